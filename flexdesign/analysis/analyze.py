@@ -1,0 +1,151 @@
+"""``flexdesign analyze``: one description -> stiffness, modes, stresses, probes (a results dict).
+
+Returns plain data (JSON-ready, SI units) plus the fields for VTU output; writing is the CLI's job.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import __version__, geometry
+from ..errors import InputError
+from ..fe import quality, stress
+from ..fe.constraints import DOF_NAMES
+from ..fe.problem import Problem
+from . import modes as modal
+
+UNITS = {
+    "length": "m", "displacement": "m (rotations rad)", "stress": "Pa", "frequency": "Hz", "mass": "kg",
+    "stiffness": "N/m, N/rad, N*m/rad (6x6, DOF order x y z rx ry rz)",
+    "compliance": "m/N, m/(N*m), rad/(N*m) (6x6, DOF order x y z rx ry rz)", "time": "s",
+}
+
+
+@dataclass
+class Analysis:
+    results: dict
+    problem: Problem
+    u_full: np.ndarray | None = None
+    nodal_stress: np.ndarray | None = None
+    mode_shapes: np.ndarray | None = None
+    fields: dict = field(default_factory=dict)
+
+
+def _matrix(a):
+    return [[None if not np.isfinite(v) else float(v) for v in row] for row in np.asarray(a)]
+
+
+def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
+    timing = {} if timing is None else timing
+    if n_modes < 0:
+        raise InputError(f"--modes: must be >= 0, got {n_modes}")
+    t0 = time.perf_counter()
+    model = geometry.build(spec)
+    timing["mesh_s"] = time.perf_counter() - t0
+    mesh = model.mesh
+    worst_jacobian = quality.check_elements(mesh)
+
+    problem = Problem.build(model, spec, timing)
+    results = {
+        "flexdesign_version": __version__,
+        "name": spec.name,
+        "kind": spec.kind,
+        "description": model.description,
+        "units": UNITS,
+        "material": {"name": spec.material.name, "youngs_modulus_pa": spec.material.youngs_modulus,
+                     "poisson_ratio": spec.material.poisson_ratio, "density_kg_m3": spec.material.density,
+                     "yield_strength_pa": spec.material.yield_strength, "source": spec.material.source},
+        "mesh": {"nodes": int(mesh.n_nodes), "elements": int(len(mesh.elements)),
+                 "dofs": int(problem.dofmap.n_free), "element": mesh.element_type,
+                 "worst_jacobian_ratio": worst_jacobian, **{k: v for k, v in model.mesh_info.items()}},
+        "mass_kg": problem.total_mass,
+    }
+
+    # static solve under the file's loads (and prescribed displacements)
+    t0 = time.perf_counter()
+    loaded = bool(np.any(problem.f) or np.any(problem.dofmap.g))
+    u_full = problem.solve_static() if loaded else np.zeros(problem.dofmap.n_full)
+    u_nodes = problem.node_displacements(u_full)
+    s_nodes = stress.nodal_stress(mesh, spec.material, u_nodes) if loaded else np.zeros((mesh.n_nodes, 6))
+    vm = stress.von_mises(s_nodes)
+    timing["static_s"] = time.perf_counter() - t0
+
+    refs = {}
+    for ref in problem.references:
+        C = problem.compliance(ref)
+        free = ~problem.dofmap.prescribed[ref.dofs(problem.dofmap.n_node_dofs)]
+        K6 = np.full((6, 6), np.nan)
+        sub = C[np.ix_(free, free)]
+        if free.any():
+            cond = np.linalg.cond(sub)
+            if cond > 1e14:
+                raise InputError(f"reference {ref.name!r}: its compliance matrix is singular (condition number "
+                                 f"{cond:.2e}); a DOF of the point is not held by the model")
+            K6[np.ix_(free, free)] = np.linalg.inv(sub)
+        refs[ref.name] = {
+            "coupling": ref.coupling,
+            "point_m": ref.position.tolist(),
+            "nodes": int(len(ref.nodes)),
+            "stiffness": _matrix(K6),
+            "compliance": _matrix(C),
+            "displacement": u_full[ref.dofs(problem.dofmap.n_node_dofs)].tolist(),
+        }
+    results["references"] = refs
+
+    locator = stress.PointLocator(mesh) if spec.probes else None
+    probes = {}
+    for p in spec.probes:
+        e, xi = locator.locate(np.array(p.point), p.name)
+        probes[p.name] = {
+            "point_m": list(p.point),
+            "displacement": locator.interpolate(e, xi, u_nodes).tolist(),
+            "stress": stress.voigt_to_tensor(locator.interpolate(e, xi, s_nodes)).tolist(),
+            "von_mises_pa": float(stress.von_mises(locator.interpolate(e, xi, s_nodes))),
+        }
+    results["probes"] = probes
+    i_max = int(np.argmax(vm))
+    results["stress"] = {
+        "loaded": loaded,
+        "max_von_mises_pa": float(vm[i_max]),
+        "max_von_mises_node": i_max,
+        "max_von_mises_location_m": mesh.points[i_max].tolist(),
+        "safety_factor": (spec.material.yield_strength / float(vm[i_max])
+                          if loaded and spec.material.yield_strength and vm[i_max] > 0 else None),
+        "recovery": "nodal average of element-node stresses",
+    }
+    results["max_displacement_m"] = float(np.linalg.norm(u_nodes, axis=1).max())
+
+    shapes = None
+    if n_modes > 0:
+        freqs, shapes = problem.modes(n_modes)
+        if problem.references:
+            about, about_name = problem.references[0].position, problem.references[0].name
+        else:
+            about, about_name = _centre_of_mass(mesh), "centre_of_mass"
+        fractions = modal.effective_mass_fractions(problem, shapes, about)
+        results["modes"] = [
+            {"mode": k + 1, "frequency_hz": float(f), "label": modal.label(fr),
+             "effective_mass_fraction": {d: float(v) for d, v in zip(DOF_NAMES, fr)}}
+            for k, (f, fr) in enumerate(zip(freqs, fractions))
+        ]
+        results["modal_reference"] = {"name": about_name, "point_m": np.asarray(about).tolist()}
+    else:
+        results["modes"] = []
+    timing["total_s"] = sum(v for k, v in timing.items() if k.endswith("_s") and k != "total_s")
+    results["timing"] = timing
+    return Analysis(results=results, problem=problem, u_full=u_full, nodal_stress=s_nodes, mode_shapes=shapes)
+
+
+def _centre_of_mass(mesh):
+    from ..fe.assembly import jacobians
+
+    et = mesh.etype
+    x, w = et.quadrature(et.mass_order)
+    N, _ = et.shape(x)
+    _, det, _ = jacobians(mesh.points, mesh.elements, et.name, x)
+    pts = np.einsum("qn,enk->eqk", N, mesh.points[mesh.elements])
+    weight = det * w
+    return (pts * weight[..., None]).sum(axis=(0, 1)) / weight.sum()

@@ -1,0 +1,101 @@
+"""Mesh convergence: headline quantities at three mesh levels, Richardson extrapolation.
+
+The reported mesh is the finest level; two coarser ones (element size x1.5 and x2.25) give the
+observed order p and the error estimate of the reported value,
+
+    f_ext = f_3 + (f_3 - f_2) / ((h_2/h_3)^p - 1),   error = |f_3 - f_ext| / |f_ext|,
+
+with h the effective element size (DOFs^-1/3, which an unstructured mesh's size field only
+approximately follows).  A figure is called converged when its estimate is below 1 %.  Where the
+three values do not converge monotonically, p is not defined, and the estimate falls back to the
+largest change between levels (reported as ``observed_order: null``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..errors import InputError
+from ..fe.constraints import DOF_NAMES
+
+LEVEL_FACTORS = (2.25, 1.5)  # coarser levels, relative to the reported mesh size
+CONVERGED_BELOW = 0.01
+
+
+def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
+    """The quantities a report states, flattened: name -> (value, unit)."""
+    q = {}
+    for m in results.get("modes", []):
+        q[f"mode_{m['mode']}_frequency"] = (m["frequency_hz"], "Hz")
+    for name, ref in results.get("references", {}).items():
+        for i, d in enumerate(DOF_NAMES):
+            k = ref["stiffness"][i][i]
+            if k is not None:
+                q[f"{name}_stiffness_{d}"] = (k, "N/m" if i < 3 else "N*m/rad")
+        disp = np.array(ref["displacement"])
+        if np.any(disp):
+            i = int(np.argmax(np.abs(disp[:3])))
+            q[f"{name}_displacement_{DOF_NAMES[i]}"] = (disp[i], "m")
+    for name, p in results.get("probes", {}).items():
+        q[f"probe_{name}_von_mises"] = (p["von_mises_pa"], "Pa")
+    if results.get("stress", {}).get("loaded"):
+        q["max_von_mises"] = (results["stress"]["max_von_mises_pa"], "Pa")
+    return q
+
+
+def richardson(h: list[float], f: list[float]) -> dict:
+    """Observed order and extrapolated value from three (h, f) pairs, h decreasing."""
+    h1, h2, h3 = h
+    f1, f2, f3 = f
+    d12, d23 = f1 - f2, f2 - f3
+    scale = max(abs(f3), 1e-300)
+    result = {"observed_order": None, "extrapolated": None}
+    if abs(d23) <= 1e-12 * scale:
+        result.update(extrapolated=f3, estimated_relative_error=0.0)
+        return result
+    if d12 * d23 > 0:
+        ratio = d12 / d23
+
+        def mismatch(p):
+            return (h1**p - h2**p) / (h2**p - h3**p) - ratio
+
+        try:
+            p = brentq(mismatch, 0.2, 12.0)
+            f_ext = f3 - d23 * h3**p / (h2**p - h3**p)
+            result.update(observed_order=round(float(p), 3), extrapolated=float(f_ext),
+                          estimated_relative_error=float(abs(f3 - f_ext) / max(abs(f_ext), 1e-300)))
+            return result
+        except ValueError:
+            pass
+    result["estimated_relative_error"] = float(max(abs(d12), abs(d23)) / scale)
+    return result
+
+
+def convergence_study(spec, finest, n_modes: int) -> dict:
+    """Solve at two coarser meshes and estimate the error of every headline quantity of ``finest``."""
+    from .analyze import analyze  # local import: analyze is the caller
+
+    size = finest.results["mesh"].get("size_m")
+    if size is None or spec.kind == "mesh":
+        raise InputError("--convergence: this part's mesh comes from a file and cannot be remeshed; "
+                         "use a kind that meshes itself (box, step, the flexure kinds)")
+    levels = []
+    for factor in LEVEL_FACTORS:
+        levels.append(analyze(spec.with_mesh_size(size * factor), n_modes=n_modes).results)
+    levels.append(finest.results)
+    dofs = [lv["mesh"]["dofs"] for lv in levels]
+    h = [float(d) ** (-1 / 3) for d in dofs]
+    per_level = [headline_quantities(lv) for lv in levels]
+    out = {}
+    for name, (value, unit) in per_level[-1].items():
+        if not all(name in q for q in per_level):
+            continue
+        values = [q[name][0] for q in per_level]
+        est = richardson(h, values)
+        out[name] = {"values": values, "unit": unit, **est,
+                     "converged": bool(est["estimated_relative_error"] < CONVERGED_BELOW)}
+    return {"levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d} for lv, d in zip(levels, dofs)],
+            "criterion": f"estimated relative error < {CONVERGED_BELOW:.0%}",
+            "method": "Richardson extrapolation over three meshes, h = DOFs^(-1/3)",
+            "quantities": out}

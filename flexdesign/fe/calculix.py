@@ -1,0 +1,142 @@
+"""CalculiX (ccx) input decks on flexdesign's mesh, and its results read back.
+
+Used to verify flexdesign against an independent solver on the *same* mesh, and to hand models to
+users who run CalculiX.  Node order: flexdesign's VTK order is CalculiX's C3D10 / C3D20 order.
+Supported: Dirichlet fixes (zero or prescribed), rigid couplings (``*RIGID BODY``), reference loads,
+``*FREQUENCY`` and ``*STATIC`` steps.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+CCX_TYPE = {"tet10": "C3D10", "tet4": "C3D4", "hex20": "C3D20"}
+
+
+def ccx_executable() -> str | None:
+    return shutil.which("ccx")
+
+
+def _write_set(f, keyword, name, ids):
+    f.write(f"*{keyword}SET, {keyword}SET={name}\n")
+    ids = np.asarray(ids) + 1
+    for i in range(0, len(ids), 16):
+        f.write(", ".join(str(v) for v in ids[i:i + 16]) + "\n")
+
+
+def write_deck(path, problem, n_modes: int = 0, static: bool = False):
+    """Write an .inp deck of ``problem`` (a :class:`flexdesign.fe.problem.Problem`)."""
+    mesh = problem.mesh
+    mat = problem.material
+    path = Path(path)
+    nd = problem.dofmap.n_node_dofs
+    with path.open("w") as f:
+        f.write("*HEADING\nflexdesign export\n*NODE, NSET=NALL\n")
+        for i, p in enumerate(mesh.points):
+            f.write(f"{i + 1}, {p[0]:.12e}, {p[1]:.12e}, {p[2]:.12e}\n")
+        ref_nodes = {}
+        next_node = mesh.n_nodes + 1
+        for ref in problem.references:
+            ref_nodes[ref.name] = (next_node, next_node + 1)  # reference node, rotation node
+            for k in range(2):
+                f.write(f"{next_node + k}, {ref.position[0]:.12e}, {ref.position[1]:.12e}, {ref.position[2]:.12e}\n")
+            next_node += 2
+        f.write(f"*ELEMENT, TYPE={CCX_TYPE[mesh.element_type]}, ELSET=EALL\n")
+        for i, e in enumerate(mesh.elements):
+            f.write(f"{i + 1}, " + ", ".join(str(v + 1) for v in e) + "\n")
+        f.write(f"*MATERIAL, NAME=MAT\n*ELASTIC\n{mat.youngs_modulus:.12e}, {mat.poisson_ratio:.12e}\n"
+                f"*DENSITY\n{mat.density:.12e}\n*SOLID SECTION, ELSET=EALL, MATERIAL=MAT\n")
+        for ref in problem.references:
+            if ref.coupling != "rigid":
+                raise ValueError(f"CalculiX export: reference {ref.name!r} is averaging; only rigid couplings export")
+            _write_set(f, "N", f"R_{ref.name}", ref.nodes)
+            rn, rot = ref_nodes[ref.name]
+            f.write(f"*RIGID BODY, NSET=R_{ref.name}, REF NODE={rn}, ROT NODE={rot}\n")
+        # Dirichlet conditions: node DOFs, then reference DOFs (translations on REF NODE, rotations on ROT NODE)
+        f.write("*BOUNDARY\n")
+        pres = np.flatnonzero(problem.dofmap.prescribed[:nd])
+        for dof in pres:
+            node, comp = divmod(int(dof), 3)
+            f.write(f"{node + 1}, {comp + 1}, {comp + 1}, {problem.dofmap.g[dof]:.12e}\n")
+        for ref in problem.references:
+            rd = ref.dofs(nd)
+            rn, rot = ref_nodes[ref.name]
+            for d in range(6):
+                if problem.dofmap.prescribed[rd[d]]:
+                    node = rn if d < 3 else rot
+                    f.write(f"{node}, {d % 3 + 1}, {d % 3 + 1}, {problem.dofmap.g[rd[d]]:.12e}\n")
+        if n_modes:
+            f.write(f"*STEP\n*FREQUENCY\n{n_modes}\n*NODE FILE\nU\n*END STEP\n")
+        if static:
+            f.write("*STEP\n*STATIC\n*CLOAD\n")
+            for dof in np.flatnonzero(problem.f[:nd]):
+                node, comp = divmod(int(dof), 3)
+                f.write(f"{node + 1}, {comp + 1}, {problem.f[dof]:.12e}\n")
+            for ref in problem.references:
+                rd = ref.dofs(nd)
+                rn, rot = ref_nodes[ref.name]
+                for d in range(6):
+                    if problem.f[rd[d]]:
+                        f.write(f"{rn if d < 3 else rot}, {d % 3 + 1}, {problem.f[rd[d]]:.12e}\n")
+            f.write("*NODE PRINT, NSET=NALL\nU\n*END STEP\n")
+    return ref_nodes
+
+
+def run(deck: Path, threads: int = 1, timeout: float = 3600) -> dict:
+    """Run ccx on ``deck`` (path without or with .inp); returns wall time and peak memory (kB)."""
+    deck = Path(deck)
+    job = deck.with_suffix("")
+    env = {"OMP_NUM_THREADS": str(threads), "CCX_NPROC_EQUATION_SOLVER": str(threads), "PATH": "/usr/bin:/bin"}
+    time_cmd = shutil.which("time") or "/usr/bin/time"
+    t0 = time.perf_counter()
+    cmd = [ccx_executable(), "-i", job.name]
+    use_time = Path(time_cmd).exists()
+    if use_time:
+        cmd = [time_cmd, "-f", "PEAKRSS %M"] + cmd
+    proc = subprocess.run(cmd, cwd=job.parent, capture_output=True, text=True, timeout=timeout, env=env)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0 or "ERROR" in proc.stdout:
+        raise RuntimeError(f"ccx failed: {proc.stdout[-2000:]} {proc.stderr[-2000:]}")
+    peak = None
+    m = re.search(r"PEAKRSS (\d+)", proc.stderr)
+    if m:
+        peak = int(m.group(1))
+    return {"wall_s": wall, "peak_rss_kb": peak, "stdout": proc.stdout}
+
+
+def read_frequencies(dat_path) -> np.ndarray:
+    """Frequencies (Hz) from the EIGENVALUE OUTPUT table of a .dat file."""
+    text = Path(dat_path).read_text()
+    block = text.split("E I G E N V A L U E   O U T P U T")[1]
+    freqs = []
+    for line in block.splitlines():
+        parts = line.split()
+        if len(parts) == 5 and parts[0].isdigit():
+            freqs.append(float(parts[3]))  # MODE, EIGENVALUE, real rad/time, real cycles/time, imag
+        elif len(parts) == 4 and parts[0].isdigit():
+            freqs.append(float(parts[3]))
+        elif freqs and not parts:
+            break
+    return np.array(freqs)
+
+
+def read_node_displacements(dat_path, n_nodes: int) -> np.ndarray:
+    """Nodal displacements (n_nodes, 3) from a *NODE PRINT U block of a .dat file."""
+    text = Path(dat_path).read_text()
+    u = np.zeros((n_nodes, 3))
+    block = text.split("displacements (vx,vy,vz)")[-1]
+    for line in block.splitlines()[1:]:
+        parts = line.split()
+        if len(parts) == 4:
+            node = int(parts[0]) - 1
+            if node < n_nodes:
+                u[node] = [float(v) for v in parts[1:]]
+        elif parts:
+            break
+    return u

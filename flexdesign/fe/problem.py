@@ -1,0 +1,171 @@
+"""A meshed part with its material, constraints and loads, reduced and factorised once.
+
+``Problem.build(model, spec)`` does the work in the order of the pipeline: references from
+regions -> DOF map (fixes, RBE2, RBE3) -> rigid-body check -> K and M assembly -> reduction
+``T^T K T`` -> one factorisation.  Static solves, reference compliances and the modal solve all
+reuse that factorisation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InputError
+from . import assembly, constraints, loads, solvers
+
+
+@dataclass
+class Problem:
+    model: object
+    material: object
+    references: list
+    dofmap: constraints.DofMap
+    K: sp.csr_matrix  # full (node + reference DOFs)
+    M: sp.csr_matrix
+    f: np.ndarray  # full load vector (N, N*m)
+    K_red: sp.csr_matrix
+    M_red: sp.csr_matrix
+    factor: solvers.Factorization
+    timing: dict = field(default_factory=dict)
+
+    @property
+    def mesh(self):
+        return self.model.mesh
+
+    def reference(self, name):
+        for r in self.references:
+            if r.name == name:
+                return r
+        raise InputError(f"reference {name!r} is not defined; defined: {[r.name for r in self.references]}")
+
+    # -- solves ------------------------------------------------------------------------------
+    def solve_static(self, f_full: np.ndarray | None = None) -> np.ndarray:
+        """Full displacement vector under ``f_full`` (default: the file's loads) and the prescribed values."""
+        f_full = self.f if f_full is None else f_full
+        rhs = self.dofmap.T.T @ (f_full - self.K @ self.dofmap.g)
+        q = self.factor.solve(rhs)
+        return self.dofmap.expand(q)
+
+    def compliance(self, reference) -> np.ndarray:
+        """6x6 compliance at a reference point: displacement per unit load, prescribed values excluded."""
+        rd = reference.dofs(self.dofmap.n_node_dofs)
+        E = np.zeros((self.dofmap.n_full, 6))
+        E[rd, np.arange(6)] = 1.0
+        q = self.factor.solve(np.asarray(self.dofmap.T.T @ E))
+        U = self.dofmap.expand_homogeneous(q)
+        C = U[rd]
+        return 0.5 * (C + C.T)
+
+    def modes(self, n_modes: int):
+        """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""
+        t0 = time.perf_counter()
+        w2, q = solvers.modes(self.K_red, self.M_red, n_modes, self.factor)
+        self.timing["modal_solve_s"] = time.perf_counter() - t0
+        if np.any(w2 < -1e-6 * abs(w2).max()):
+            raise InputError("model: negative eigenvalue in the modal solve (an inverted element or a mechanism)")
+        freqs = np.sqrt(np.clip(w2, 0, None)) / (2 * np.pi)
+        return freqs, self.dofmap.expand_homogeneous(q)
+
+    def node_displacements(self, u_full: np.ndarray) -> np.ndarray:
+        return u_full[: self.dofmap.n_node_dofs].reshape(-1, 3)
+
+    @property
+    def total_mass(self) -> float:
+        return self.material.density * assembly.volume(self.mesh)
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def build(cls, model, spec, timing: dict | None = None) -> "Problem":
+        timing = {} if timing is None else timing
+        mesh = model.mesh
+        t0 = time.perf_counter()
+        face_type = mesh.etype.face_type
+
+        references = []
+        for i, r in enumerate(spec.references):
+            region = model.region(r.region, f"reference {r.name!r}")
+            faces = region.faces(mesh)
+            if r.coupling == "averaging" and len(faces):
+                weights_all = loads.tributary_weights(mesh.n_nodes, mesh.points, faces, face_type)
+                weights = weights_all[region.nodes]
+                keep = weights > 0  # tri6 corners carry no consistent area
+                nodes, weights = region.nodes[keep], weights[keep]
+            else:
+                nodes, weights = region.nodes, np.ones(len(region.nodes))
+            position = np.array(r.point) if r.point is not None else mesh.points[nodes].mean(axis=0)
+            references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i))
+
+        node_fixes, ref_fixes = [], []
+        for fx in spec.fixes:
+            if fx.region:
+                region = model.region(fx.region, "fix")
+                node_fixes.append((region.nodes, fx.dofs, fx.values, fx.region))
+            else:
+                ref_fixes.append(([r for r in references if r.name == fx.reference][0], fx.dofs, fx.values))
+        dofmap = constraints.build_dofmap(mesh.n_nodes, mesh.points, references, node_fixes, ref_fixes)
+
+        grounded = {}
+        for s in spec.springs:
+            ref = [r for r in references if r.name == s.reference][0]
+            grounded.setdefault(ref.index, []).extend(d for d in range(6) if s.stiffness[d] > 0)
+        constraints.check_constrained(mesh.points, mesh.elements, references, dofmap, grounded)
+        timing["constraints_s"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        K_nodes, M_nodes = assembly.assemble(mesh, spec.material)
+        n_full = dofmap.n_full
+        pad = n_full - mesh.n_dofs
+        K = sp.block_diag([K_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else K_nodes
+        M = sp.block_diag([M_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else M_nodes
+        if spec.springs:
+            diag = np.zeros(n_full)
+            for s in spec.springs:
+                ref = [r for r in references if r.name == s.reference][0]
+                diag[ref.dofs(dofmap.n_node_dofs)] += s.stiffness
+            K = (K + sp.diags(diag)).tocsr()
+        timing["assembly_s"] = time.perf_counter() - t0
+
+        f = np.zeros(n_full)
+        for ld in spec.loads:
+            if ld.reference:
+                ref = [r for r in references if r.name == ld.reference][0]
+                rd = ref.dofs(dofmap.n_node_dofs)
+                if ld.force is not None:
+                    f[rd[:3]] += ld.force
+                if ld.moment is not None:
+                    f[rd[3:]] += ld.moment
+                continue
+            region = model.region(ld.region, "load")
+            faces = region.faces(mesh)
+            if len(faces) == 0:
+                if ld.pressure is not None:
+                    raise InputError(f"load: region {ld.region!r} has no boundary faces to carry a pressure")
+                f[: mesh.n_dofs] += _nodal_share(mesh.n_dofs, region.nodes, ld.force)
+            elif ld.pressure is not None:
+                f[: mesh.n_dofs] += loads.pressure_load(mesh.n_dofs, mesh.points, faces, face_type, ld.pressure)
+            else:
+                f[: mesh.n_dofs] += loads.distributed_force(mesh.n_dofs, mesh.points, faces, face_type, ld.force,
+                                                            ld.region)
+
+        t0 = time.perf_counter()
+        T = dofmap.T
+        K_red = (T.T @ K @ T).tocsr()
+        M_red = (T.T @ M @ T).tocsr()
+        timing["reduction_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        factor = solvers.Factorization(K_red)
+        timing["factorization_s"] = time.perf_counter() - t0
+        timing["solver"] = factor.backend
+        return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing)
+
+
+def _nodal_share(n_dofs, nodes, force):
+    """A force on a node set without faces: equal shares per node."""
+    f = np.zeros(n_dofs)
+    for i in range(3):
+        f[3 * nodes + i] += force[i] / len(nodes)
+    return f

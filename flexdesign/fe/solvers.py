@@ -1,0 +1,97 @@
+"""Sparse direct factorisation (factorise once, solve many) and the shift-invert modal solve.
+
+Backend: Intel MKL PARDISO through pypardiso for the symmetric positive-definite reduced stiffness
+(``mtype = 2``, Cholesky on the upper triangle) — about 12x faster than SuperLU on a 100 k-DOF
+quadratic-tet model on two cores.  Where pypardiso is not installed (it ships for x86-64 only) or
+``FLEXDESIGN_SOLVER=superlu`` is set, scipy's SuperLU is used.  Which one ran is reported in
+``results.json`` (``timing.solver``).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import InputError
+
+
+def available_backend() -> str:
+    choice = os.environ.get("FLEXDESIGN_SOLVER", "").lower()
+    if choice in ("superlu", "scipy"):
+        return "superlu"
+    try:
+        import pypardiso  # noqa: F401
+        return "pardiso"
+    except Exception:  # ImportError, or MKL missing
+        if choice == "pardiso":
+            raise InputError("FLEXDESIGN_SOLVER=pardiso, but pypardiso/MKL cannot be loaded; unset it to use SuperLU")
+        return "superlu"
+
+
+class Factorization:
+    """A factorised SPD matrix ``A``; :meth:`solve` takes one or many right-hand sides."""
+
+    def __init__(self, A: sp.spmatrix, backend: str | None = None):
+        self.backend = backend or available_backend()
+        self.n = A.shape[0]
+        A = sp.csr_matrix(A)
+        if self.n == 0:
+            raise InputError("model: every DOF is fixed; nothing to solve")
+        diag = A.diagonal()
+        if np.any(diag <= 0):
+            i = int(np.argmax(diag <= 0))
+            raise InputError(f"model: DOF {i} of the reduced system has no stiffness (a node that no element holds, "
+                             "or a reference point with nothing attached)")
+        if self.backend == "pardiso":
+            import pypardiso
+
+            self._upper = sp.triu(A, format="csr")
+            self._upper.sort_indices()
+            self._solver = pypardiso.PyPardisoSolver(mtype=2)
+            try:
+                self._solver.factorize(self._upper)
+            except pypardiso.pardiso_wrapper.PyPardisoError as exc:
+                raise InputError(f"model: the stiffness matrix is not positive definite (PARDISO error {exc}); "
+                                 "a mechanism or an unconstrained part is left") from None
+        else:
+            try:
+                self._lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            except RuntimeError as exc:
+                raise InputError(f"model: the stiffness matrix is singular ({exc}); a mechanism or an "
+                                 "unconstrained part is left") from None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=float)
+        if self.backend == "pardiso":
+            self._solver.set_phase(33)  # solve with the stored factor, no re-factorisation check
+            x = self._solver._call_pardiso(self._upper, np.asfortranarray(b))
+        else:
+            x = self._lu.solve(b)
+        if not np.all(np.isfinite(x)):
+            raise InputError("model: the solve produced non-finite values; the model is singular (a mechanism?)")
+        return x
+
+    def operator(self) -> spla.LinearOperator:
+        return spla.LinearOperator((self.n, self.n), matvec=self.solve, dtype=float)
+
+
+def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor: Factorization):
+    """The ``n_modes`` lowest eigenpairs of K phi = w^2 M phi by shift-invert Lanczos (ARPACK).
+
+    The factorisation of K (shift 0) is reused.  Returns (omega^2 ascending, M-normalised vectors).
+    """
+    n = K.shape[0]
+    massive = np.count_nonzero(M.diagonal() > 0)
+    if n_modes >= massive:
+        raise InputError(f"--modes: the model has {massive} DOFs with mass; ask for fewer than {massive} modes")
+    ncv = min(n, max(2 * n_modes + 1, 24))
+    vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=factor.operator(), ncv=ncv,
+                            tol=1e-10)
+    order = np.argsort(vals)
+    vals, vecs = vals[order], vecs[:, order]
+    norms = np.sqrt(np.einsum("ij,ij->j", vecs, M @ vecs))
+    vecs = vecs / norms
+    return vals, vecs

@@ -1,0 +1,100 @@
+"""Stress recovery: strains at element nodes, averaged to nodes (ANSYS' "nodal solution"), von Mises,
+and point probes (displacement and stress interpolated inside the containing element)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import InputError
+from .assembly import CHUNK_ELEMENTS, gradients, lame
+
+# Voigt order of the 6-vectors: xx yy zz yz xz xy
+
+
+def nodal_stress(mesh, material, u_nodes: np.ndarray) -> np.ndarray:
+    """Averaged nodal stress (N, 6) in Pa from nodal displacements (N, 3) in m."""
+    et = mesh.etype
+    lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
+    xi = et.natural_nodes
+    total = np.zeros((mesh.n_nodes, 6))
+    count = np.zeros(mesh.n_nodes)
+    for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
+        elems = mesh.elements[start:start + CHUNK_ELEMENTS]
+        G, _ = gradients(mesh.points, elems, et.name, xi)  # (ne, nq=nn, nn, 3)
+        grad = np.einsum("eqni,enj->eqji", G, u_nodes[elems])  # du_j/dx_i -> [e, q, j, i]
+        s = _stress_from_gradient(grad, lam, mu)  # (ne, nn, 6)
+        np.add.at(total, elems, s)
+        np.add.at(count, elems, 1)
+    return total / count[:, None]
+
+
+def _stress_from_gradient(grad, lam, mu):
+    eps = 0.5 * (grad + np.swapaxes(grad, -1, -2))
+    tr = np.trace(eps, axis1=-2, axis2=-1)
+    sig = 2 * mu * eps
+    for i in range(3):
+        sig[..., i, i] += lam * tr
+    return np.stack([sig[..., 0, 0], sig[..., 1, 1], sig[..., 2, 2], sig[..., 1, 2], sig[..., 0, 2], sig[..., 0, 1]],
+                    axis=-1)
+
+
+def von_mises(s: np.ndarray) -> np.ndarray:
+    xx, yy, zz, yz, xz, xy = (s[..., i] for i in range(6))
+    return np.sqrt(0.5 * ((xx - yy) ** 2 + (yy - zz) ** 2 + (zz - xx) ** 2) + 3 * (yz**2 + xz**2 + xy**2))
+
+
+def voigt_to_tensor(s: np.ndarray) -> np.ndarray:
+    xx, yy, zz, yz, xz, xy = s
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+class PointLocator:
+    """Find the element containing a point and its natural coordinates (Newton on the isoparametric map)."""
+
+    def __init__(self, mesh):
+        self.mesh = mesh
+        self.centroids = mesh.points[mesh.elements[:, : mesh.etype.n_corners]].mean(axis=1)
+        self.tree = cKDTree(self.centroids)
+        self.size = np.linalg.norm(np.ptp(mesh.points[mesh.elements[:, :2]], axis=1), axis=1).max()
+
+    def locate(self, point, name) -> tuple[int, np.ndarray]:
+        et = self.mesh.etype
+        k = min(64, len(self.centroids))
+        _, candidates = self.tree.query(point, k=k)
+        best = (np.inf, None, None)
+        start = et.natural_nodes.mean(axis=0)
+        for e in np.atleast_1d(candidates):
+            X = self.mesh.points[self.mesh.elements[e]]
+            xi = start.copy()
+            for _ in range(25):
+                N, dN = et.shape(xi[None])
+                r = N[0] @ X - point
+                J = X.T @ dN[0]
+                step = np.linalg.solve(J, r)
+                xi -= step
+                if np.abs(step).max() < 1e-13:
+                    break
+            outside = _outside(et.name, xi)
+            if outside < best[0]:
+                best = (outside, e, xi.copy())
+            if outside <= 1e-9:
+                break
+        outside, e, xi = best
+        if e is None or outside > 1e-6:
+            dist = np.min(np.linalg.norm(self.mesh.points - point, axis=1))
+            raise InputError(f"probe {name!r}: point {np.round(point, 9).tolist()} m is outside the mesh "
+                             f"(nearest node {dist:.3g} m away)")
+        return int(e), xi
+
+    def interpolate(self, element, xi, nodal_values):
+        N, _ = self.mesh.etype.shape(xi[None])
+        return N[0] @ nodal_values[self.mesh.elements[element]]
+
+
+def _outside(name, xi):
+    """How far natural coordinates lie outside the reference element (0 inside)."""
+    if name.startswith("tet"):
+        bary = np.array([1 - xi.sum(), *xi])
+        return float(max(0.0, -bary.min()))
+    return float(max(0.0, np.abs(xi).max() - 1))

@@ -1,0 +1,23 @@
+"""Geometry kinds: a description's ``kind`` -> a meshed :class:`~flexdesign.geometry.model.Model`."""
+
+from __future__ import annotations
+
+from ..errors import InputError
+from . import box, imported
+from .model import Mesh, Model, Region
+
+KINDS = {
+    "box": box.build,
+    "mesh": imported.build_mesh,
+    "step": imported.build_step,
+}
+
+
+def build(spec) -> Model:
+    """Mesh the part a :class:`~flexdesign.spec.PartSpec` describes."""
+    if spec.kind not in KINDS:
+        raise InputError(f"kind: unknown kind {spec.kind!r}; known kinds are {', '.join(sorted(KINDS))}")
+    return KINDS[spec.kind](spec.params, spec.mesh, spec.source_dir)
+
+
+__all__ = ["KINDS", "build", "Mesh", "Model", "Region"]

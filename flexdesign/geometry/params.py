@@ -1,0 +1,74 @@
+"""Reading a kind's own parameters: names, units, ranges, defaults — one line of error each."""
+
+from __future__ import annotations
+
+from ..errors import InputError
+from ..units import to_si
+
+
+class Params:
+    """Typed access to a kind's raw parameter table; reports unknown keys at :meth:`done`."""
+
+    def __init__(self, kind: str, raw: dict):
+        self.kind = kind
+        self.raw = dict(raw)
+        self.used: set[str] = set()
+
+    def _get(self, name, default):
+        self.used.add(name)
+        if name not in self.raw:
+            if default is _REQUIRED:
+                raise InputError(f"{self.kind}.{name}: missing (required parameter of kind {self.kind!r})")
+            return default
+        return self.raw[name]
+
+    def length(self, name, default=None, *, minimum=0.0, maximum=None, inclusive=False):
+        """A length in m; must exceed ``minimum`` (or equal it when ``inclusive``)."""
+        value = self._get(name, _REQUIRED if default is None else default)
+        v = to_si(value, "length", f"{self.kind}.{name}")
+        return self._range(name, value, v, minimum, maximum, inclusive, "m")
+
+    def angle(self, name, default=None, *, minimum=None, maximum=None):
+        value = self._get(name, _REQUIRED if default is None else default)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = f"{value} deg"  # bare numbers for angles are degrees, as in every CAD tool
+        v = to_si(value, "angle", f"{self.kind}.{name}")
+        return self._range(name, value, v, minimum, maximum, False, "rad")
+
+    def integer(self, name, default=None, *, minimum=None, maximum=None):
+        value = self._get(name, _REQUIRED if default is None else default)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise InputError(f"{self.kind}.{name}: expected a whole number, got {value!r}")
+        return self._range(name, value, value, minimum, maximum, True, "")
+
+    def choice(self, name, allowed, default=None):
+        value = self._get(name, _REQUIRED if default is None else default)
+        if value not in allowed:
+            raise InputError(f"{self.kind}.{name}: must be one of {list(allowed)}, got {value!r}")
+        return value
+
+    def string(self, name, default=None):
+        value = self._get(name, _REQUIRED if default is None else default)
+        if not isinstance(value, str):
+            raise InputError(f"{self.kind}.{name}: expected a string, got {value!r}")
+        return value
+
+    def raw_value(self, name, default=None):
+        return self._get(name, default)
+
+    def _range(self, name, value, v, minimum, maximum, inclusive, unit):
+        if minimum is not None and (v < minimum or (v == minimum and not inclusive)):
+            op = ">=" if inclusive else ">"
+            raise InputError(f"{self.kind}.{name}: must be {op} {minimum:g} {unit}, got {value!r}")
+        if maximum is not None and v > maximum:
+            raise InputError(f"{self.kind}.{name}: must be <= {maximum:g} {unit}, got {value!r}")
+        return v
+
+    def done(self):
+        unknown = set(self.raw) - self.used
+        if unknown:
+            raise InputError(f"{self.kind}: unknown parameter(s) {sorted(unknown)}; "
+                             f"parameters of this kind are {sorted(self.used)}")
+
+
+_REQUIRED = object()

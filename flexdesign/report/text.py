@@ -1,0 +1,63 @@
+"""Plain-text tables of a results dict, units on every number."""
+
+from __future__ import annotations
+
+from ..fe.constraints import DOF_NAMES
+
+STIFFNESS_UNITS = ["N/m", "N/m", "N/m", "N*m/rad", "N*m/rad", "N*m/rad"]
+
+
+def summary(r: dict) -> str:
+    m = r["mesh"]
+    lines = [f"{r.get('name') or r['kind']}: {r['description']}",
+             f"mesh: {m['elements']} {m['element']} elements, {m['nodes']} nodes, {m['dofs']} DOFs, "
+             f"worst Jacobian ratio {m['worst_jacobian_ratio']:.3f}",
+             f"material: {r['material']['name']}, mass {r['mass_kg']:.6g} kg"]
+    for name, ref in r.get("references", {}).items():
+        diag = [row[i] for i, row in enumerate(ref["stiffness"])]
+        parts = [f"{d} {v:.6g} {u}" for d, v, u in zip(DOF_NAMES, diag, STIFFNESS_UNITS) if v is not None]
+        lines.append(f"reference {name} ({ref['coupling']}): stiffness diagonal " + ", ".join(parts))
+        disp = ref["displacement"]
+        lines.append(f"  displacement under the loads: " + ", ".join(
+            f"{d} {v:.6g} {'m' if i < 3 else 'rad'}" for i, (d, v) in enumerate(zip(DOF_NAMES, disp))))
+    for name, p in r.get("probes", {}).items():
+        s = p["stress"]
+        lines.append(f"probe {name}: displacement {[f'{v:.6g}' for v in p['displacement']]} m, "
+                     f"sxx {s[0][0]:.6g} Pa, syy {s[1][1]:.6g} Pa, szz {s[2][2]:.6g} Pa, von Mises {p['von_mises_pa']:.6g} Pa")
+    st = r["stress"]
+    if st["loaded"]:
+        sf = f", safety factor {st['safety_factor']:.3g}" if st["safety_factor"] else ""
+        lines.append(f"max von Mises {st['max_von_mises_pa']:.6g} Pa at {[round(v, 9) for v in st['max_von_mises_location_m']]} m{sf}")
+    if r.get("modes"):
+        lines.append("mode  frequency (Hz)  label  effective mass fraction (x y z rx ry rz)")
+        for md in r["modes"]:
+            fr = " ".join(f"{md['effective_mass_fraction'][d]:.3f}" for d in DOF_NAMES)
+            lines.append(f"{md['mode']:>4}  {md['frequency_hz']:>14.6g}  {md['label']:>5}  {fr}")
+    for name, c in r.get("convergence", {}).get("quantities", {}).items():
+        flag = "converged" if c["converged"] else "NOT converged"
+        lines.append(f"convergence {name}: {c['values'][-1]:.6g} {c['unit']}, estimated error "
+                     f"{100 * c['estimated_relative_error']:.2f} % ({flag}, observed order {c['observed_order']})")
+    t = r["timing"]
+    lines.append("timing: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items() if k.endswith("_s"))
+                 + f" (solver {t.get('solver')})")
+    return "\n".join(lines)
+
+
+def markdown(r: dict, source) -> str:
+    """A short report of one analysis: the summary, and which figures are converged."""
+    lines = [f"# {r.get('name') or r['kind']}", "", f"Description file: `{source}`  ",
+             f"flexdesign {r['flexdesign_version']}, solver {r['timing'].get('solver')}", "", "```", summary(r), "```", ""]
+    conv = r.get("convergence")
+    if conv:
+        lines += ["## Mesh convergence", "", f"{conv['method']}; a figure is converged when its "
+                  f"{conv['criterion']}.", "", "| quantity | coarse | medium | reported | extrapolated | est. error | |",
+                  "|---|---|---|---|---|---|---|"]
+        for name, c in conv["quantities"].items():
+            ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
+            v = [f"{x:.6g}" for x in c["values"]]
+            lines.append(f"| {name} ({c['unit']}) | {v[0]} | {v[1]} | {v[2]} | {ext} | "
+                         f"{100 * c['estimated_relative_error']:.2f} % | {'converged' if c['converged'] else '**not converged**'} |")
+        lines.append("")
+    else:
+        lines += ["Figures above are from a single mesh (run with `--convergence` for error estimates).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,98 @@
+"""Units: every dimensional input is an SI number or a string with a unit.
+
+Everything inside flexdesign is SI (m, kg, s, N, Pa, rad).  Strings are parsed by pint and
+checked against the expected dimension, so ``"0.5 mm"`` is a length and ``"0.5 MPa"`` given
+as a length is an error.
+
+>>> to_si("0.5 mm", "length", "thickness")
+0.0005
+>>> to_si(200e9, "pressure", "E")
+200000000000.0
+>>> to_si("7.8 g/cm^3", "density", "density")
+7800.0
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import pint
+
+from .errors import InputError
+
+# dimension name -> (pint dimensionality string, SI unit name shown to users)
+DIMENSIONS = {
+    "length": ("[length]", "m"),
+    "area": ("[length]**2", "m^2"),
+    "pressure": ("[mass]/[length]/[time]**2", "Pa"),
+    "density": ("[mass]/[length]**3", "kg/m^3"),
+    "force": ("[mass]*[length]/[time]**2", "N"),
+    "moment": ("[mass]*[length]**2/[time]**2", "N*m"),
+    "mass": ("[mass]", "kg"),
+    "time": ("[time]", "s"),
+    "frequency": ("1/[time]", "Hz"),
+    "angle": ("", "rad"),
+    "dimensionless": ("", "1"),
+    "stiffness": ("[mass]/[time]**2", "N/m"),
+    "rotational_stiffness": ("[mass]*[length]**2/[time]**2", "N*m/rad"),
+    "velocity": ("[length]/[time]", "m/s"),
+}
+
+
+@functools.lru_cache(maxsize=1)
+def registry() -> pint.UnitRegistry:
+    return pint.UnitRegistry()
+
+
+def to_si(value, dimension: str, name: str) -> float:
+    """Convert ``value`` (number = SI, or ``"<number> <unit>"``) to an SI float.
+
+    ``name`` is the parameter name used in error messages.
+    """
+    dim, si_unit = DIMENSIONS[dimension]
+    if isinstance(value, bool):
+        raise InputError(f"{name}: expected a {dimension} (number in {si_unit} or a string with a unit), got {value!r}")
+    if isinstance(value, (int, float)):
+        result = float(value)
+    elif isinstance(value, str):
+        try:
+            q = registry().Quantity(value.strip())
+        except Exception:
+            raise InputError(f"{name}: cannot read {value!r} as a {dimension}; write e.g. \"1.5 {si_unit}\"") from None
+        if dim == "":
+            if not q.dimensionless:
+                raise InputError(f"{name}: {value!r} is not a {dimension} (its unit is {q.units:~}); use {si_unit}")
+            result = float(q.to("dimensionless").magnitude) if dimension != "angle" else float(q.to("radian").magnitude)
+        else:
+            if not q.check(dim):
+                raise InputError(f"{name}: {value!r} is not a {dimension} (its unit is {q.units:~}); "
+                                 f"use a unit of {si_unit}")
+            result = float(q.to_base_units().magnitude)
+            # pint's base-unit conversion leaves round-off like 7799.999999999999
+            result = float(f"{result:.15g}")
+    else:
+        raise InputError(f"{name}: expected a {dimension} (number in {si_unit} or a string with a unit), got {value!r}")
+    if not math.isfinite(result):
+        raise InputError(f"{name}: must be finite, got {value!r}")
+    return result
+
+
+def positive(value, dimension: str, name: str) -> float:
+    """Like :func:`to_si`, but the value must be > 0."""
+    result = to_si(value, dimension, name)
+    if result <= 0:
+        raise InputError(f"{name}: must be > 0 {DIMENSIONS[dimension][1]}, got {value!r}")
+    return result
+
+
+def vector_to_si(values, dimension: str, name: str, length: int = 3) -> list[float]:
+    """A list of ``length`` quantities of one dimension, e.g. a force ``["0 N", "0 N", "10 N"]``."""
+    if not isinstance(values, (list, tuple)) or len(values) != length:
+        raise InputError(f"{name}: expected a list of {length} {dimension} values, got {values!r}")
+    return [to_si(v, dimension, f"{name}[{i}]") for i, v in enumerate(values)]
+
+
+def length_scale(unit: str, name: str = "length_unit") -> float:
+    """Metres per ``unit`` (the unit of a mesh file's coordinates)."""
+    return to_si(f"1 {unit}", "length", name)

@@ -1,0 +1,16 @@
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # tests/meshes.py
+
+
+@pytest.fixture
+def write_toml(tmp_path):
+    """Write a description file and return its path."""
+    def _write(text, name="part.toml"):
+        path = tmp_path / name
+        path.write_text(text)
+        return path
+    return _write

@@ -1,0 +1,93 @@
+"""The vectorised elasticity kernel against scikit-fem's generic assembly (same forms, same rules)."""
+
+import numpy as np
+import pytest
+import skfem
+from skfem.models.elasticity import linear_elasticity
+
+from flexdesign.fe.assembly import assemble, lame
+from flexdesign.geometry.model import Mesh
+from flexdesign.materials import Material
+
+STEEL = Material("test", 210e9, 0.3, 7850.0)
+
+
+def _skfem_mass(density):
+    @skfem.BilinearForm
+    def mass(u, v, w):
+        return density * sum(u[i] * v[i] for i in range(3))
+    return mass
+
+
+def _positive(mesh_cls, p, t):
+    """Reorder skfem tets to positive orientation (flexdesign refuses inverted elements)."""
+    v = np.einsum("ij,ij->j", np.cross((p[:, t[1]] - p[:, t[0]]).T, (p[:, t[2]] - p[:, t[0]]).T).T, p[:, t[3]] - p[:, t[0]])
+    t = t.copy()
+    t[1, v < 0], t[2, v < 0] = t[2, v < 0].copy(), t[1, v < 0].copy()
+    return mesh_cls(p, t)
+
+
+def test_tet10_matches_scikit_fem():
+    m = skfem.MeshTet.init_tensor(np.linspace(0, 1, 5), np.linspace(0, 0.5, 4), np.linspace(0, 0.3, 3))
+    rng = np.random.default_rng(1)
+    p = m.p + 0.02 * rng.standard_normal(m.p.shape)  # distorted, so the Jacobians differ per element
+    m = _positive(skfem.MeshTet, p, m.t)
+    lam, mu = lame(STEEL.youngs_modulus, STEEL.poisson_ratio)
+    e = skfem.ElementVector(skfem.ElementTetP2())
+    Ks = linear_elasticity(lam, mu).assemble(skfem.Basis(m, e, intorder=2))
+    Ms = _skfem_mass(STEEL.density).assemble(skfem.Basis(m, e, intorder=4))
+    scalar = skfem.Basis(m, skfem.ElementTetP2())
+    mesh = Mesh(scalar.doflocs.T.copy(), scalar.element_dofs.T.copy(), "tet10")
+    K, M = assemble(mesh, STEEL)
+    basis = skfem.Basis(m, e)
+    perm = np.concatenate([basis.nodal_dofs, basis.edge_dofs], axis=1).T.ravel()
+    for ours, theirs in ((K, Ks[perm][:, perm]), (M, Ms[perm][:, perm])):
+        assert abs(ours - theirs).max() <= 1e-12 * abs(theirs).max()
+
+
+def test_hex20_matches_scikit_fem_serendipity():
+    m = skfem.MeshHex.init_tensor(np.linspace(0, 1, 4), np.linspace(0, 0.5, 3), np.linspace(0, 0.3, 3))
+    lam, mu = lame(STEEL.youngs_modulus, STEEL.poisson_ratio)
+    e = skfem.ElementVector(skfem.ElementHexS2())
+    basis = skfem.Basis(m, e, intorder=5)
+    Ks = linear_elasticity(lam, mu).assemble(basis)
+    Ms = _skfem_mass(STEEL.density).assemble(basis)
+    # map skfem's DOFs to our hex20 node numbering by location
+    scalar = skfem.Basis(m, skfem.ElementHexS2())
+    locs = scalar.doflocs.T
+    from flexdesign.fe.elements import ELEMENTS
+    et = ELEMENTS["hex20"]
+    Nn, _ = et.shape(et.natural_nodes)
+    corners = m.p[:, m.t].T  # (ne, 8, 3) in skfem's corner order
+    # skfem's hex corner order differs from VTK's: find, per element, our corners by position
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    from scipy.spatial import cKDTree
+    tree = cKDTree(locs)
+    elements = []
+    for e_lo, e_hi in zip(lo, hi):
+        nat = (et.natural_nodes + 1) / 2
+        pts = e_lo + nat * (e_hi - e_lo)
+        _, idx = tree.query(pts)
+        elements.append(idx)
+    mesh = Mesh(locs.copy(), np.array(elements), "hex20")
+    K, M = assemble(mesh, STEEL)
+    comp = np.zeros((len(locs), 3), dtype=int)
+    # scalar dof k, component c -> vector dof: skfem interleaves per scalar DOF
+    vec = skfem.Basis(m, e)
+    for arr, sarr in ((vec.nodal_dofs, scalar.nodal_dofs), (vec.edge_dofs, scalar.edge_dofs)):
+        comp[sarr.ravel()] = arr.reshape(3, -1).T
+    perm = comp.ravel()
+    for ours, theirs in ((K, Ks[perm][:, perm]), (M, Ms[perm][:, perm])):
+        assert abs(ours - theirs).max() <= 1e-12 * abs(theirs).max()
+
+
+def test_rigid_body_motions_are_stress_free():
+    m = skfem.MeshTet.init_tensor(np.linspace(0, 1, 3), np.linspace(0, 1, 3), np.linspace(0, 1, 3))
+    m = _positive(skfem.MeshTet, m.p, m.t)
+    scalar = skfem.Basis(m, skfem.ElementTetP2())
+    mesh = Mesh(scalar.doflocs.T.copy(), scalar.element_dofs.T.copy(), "tet10")
+    K, M = assemble(mesh, STEEL)
+    x = mesh.points
+    for motion in (np.tile([1.0, 0, 0], len(x)), np.column_stack([-x[:, 1], x[:, 0], 0 * x[:, 0]]).ravel()):
+        assert np.abs(K @ motion).max() < 1e-6 * abs(K).max()
+    assert np.tile([1.0, 0, 0], len(x)) @ M @ np.tile([1.0, 0, 0], len(x)) == pytest.approx(STEEL.density)

@@ -1,0 +1,124 @@
+"""`flexdesign analyze` end to end, and bad input: one line, exit code 2, nothing half-written."""
+
+import json
+
+import meshio
+import numpy as np
+import pytest
+
+from flexdesign.cli import main
+
+CANTILEVER = """
+kind = "box"
+material = "steel_431"
+length = "40 mm"
+width = "4 mm"
+height = "4 mm"
+[[fix]]
+region = "xmin"
+[[reference]]
+name = "tip"
+region = "xmax"
+coupling = "averaging"
+[[load]]
+reference = "tip"
+force = ["0 N", "0 N", "-1 N"]
+[[probe]]
+name = "root_top"
+point = ["2 mm", "2 mm", "4 mm"]
+"""
+
+
+def test_analyze_writes_results_and_vtu(write_toml, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "3"]) == 0
+    r = json.loads((out / "results.json").read_text())
+    assert set(r["mesh"]) >= {"nodes", "elements", "dofs", "element"} and r["mesh"]["element"] == "tet10"
+    assert len(r["modes"]) == 3 and set(r["modes"][0]) >= {"frequency_hz", "label", "effective_mass_fraction"}
+    assert set(r["modes"][0]["effective_mass_fraction"]) == {"x", "y", "z", "rx", "ry", "rz"}
+    tip = r["references"]["tip"]
+    assert np.array(tip["stiffness"]).shape == (6, 6) and np.array(tip["compliance"]).shape == (6, 6)
+    np.testing.assert_allclose(np.array(tip["stiffness"]) @ np.array(tip["compliance"]), np.eye(6), atol=1e-6)
+    assert tip["displacement"][2] < 0
+    assert np.array(r["probes"]["root_top"]["stress"]).shape == (3, 3)
+    assert r["stress"]["max_von_mises_pa"] > 0 and len(r["stress"]["max_von_mises_location_m"]) == 3
+    assert {"mesh_s", "assembly_s", "factorization_s"} <= set(r["timing"])
+    vtu = meshio.read(out / "static.vtu")
+    assert "displacement_m" in vtu.point_data and (out / "mode_03.vtu").exists()
+    assert "mode" in capsys.readouterr().out
+
+
+def test_modes_zero_skips_modal_solve(write_toml, tmp_path):
+    out = tmp_path / "out"
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "0"]) == 0
+    assert json.loads((out / "results.json").read_text())["modes"] == []
+
+
+def test_convergence_reports_error_estimates(write_toml, tmp_path):
+    out = tmp_path / "out"
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "1", "--convergence"]) == 0
+    conv = json.loads((out / "results.json").read_text())["convergence"]
+    assert len(conv["levels"]) == 3
+    f1 = conv["quantities"]["mode_1_frequency"]
+    assert len(f1["values"]) == 3 and f1["estimated_relative_error"] < 0.01 and f1["converged"]
+
+
+def _bad(text_or_path, tmp_path, capsys, write_toml, *extra):
+    out = tmp_path / "out"
+    out.mkdir(exist_ok=True)
+    (out / "results.json").write_text('{"earlier": true}')
+    path = text_or_path if not isinstance(text_or_path, str) else write_toml(text_or_path)
+    code = main(["analyze", str(path), "--out", str(out), *extra])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and err.startswith("flexdesign: error:")
+    assert "Traceback" not in err
+    assert json.loads((out / "results.json").read_text()) == {"earlier": True}  # earlier result kept
+    assert sorted(p.name for p in out.iterdir()) == ["results.json"]  # nothing half-written
+    assert not list(tmp_path.glob(".out.*"))  # no staging folder left behind
+    return err
+
+
+@pytest.mark.parametrize("change,expect", [
+    (("kind = \"box\"", "kind = \"cube\""), "unknown kind 'cube'; known kinds are box"),
+    (("steel_431", "unobtainium"), "unknown material 'unobtainium'"),
+    (("\"40 mm\"", "\"40 MPa\""), "box.length: '40 MPa' is not a length"),
+    (("\"40 mm\"", "\"-40 mm\""), "box.length: must be > 0 m"),
+    (("region = \"xmin\"", "region = \"root\""), "region 'root' is not in the model; regions are"),
+    (("[[fix]]\nregion = \"xmin\"", "[[fix]]\nregion = \"xmin\"\ndofs = [\"z\"]"), "not constrained"),
+    (("force = [\"0 N\", \"0 N\", \"-1 N\"]", "force = [\"0 N\", \"-1 N\"]"), "force: expected a list of 3"),
+    (("length = \"40 mm\"", "length = \"40 mm\"\ncolour = \"red\""), "unknown parameter(s) ['colour']"),
+    (("[[fix]]", "[[fix]\n"), "is not valid TOML"),
+])
+def test_bad_input_one_line_exit_2(change, expect, write_toml, tmp_path, capsys):
+    err = _bad(CANTILEVER.replace(*change), tmp_path, capsys, write_toml)
+    assert expect in err
+
+
+def test_missing_file(tmp_path, capsys, write_toml):
+    assert "does not exist" in _bad(tmp_path / "nope.toml", tmp_path, capsys, write_toml)
+
+
+def test_bad_modes_count(write_toml, tmp_path, capsys):
+    assert "--modes" in _bad(CANTILEVER, tmp_path, capsys, write_toml, "--modes", "-1")
+
+
+def _tet10_mesh(points):
+    edges = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]
+    mids = [(points[a] + points[b]) / 2 for a, b in edges]
+    return np.vstack([points, mids]), np.arange(10)[None]
+
+
+def test_inverted_element_is_refused(tmp_path, capsys, write_toml):
+    corners = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [0, 0, 1]], float)  # negative orientation
+    pts, cells = _tet10_mesh(corners)
+    meshio.write(tmp_path / "bad.vtu", meshio.Mesh(pts, [("tetra10", cells)]))
+    err = _bad(f'kind = "mesh"\nmaterial = "steel"\nfile = "{tmp_path / "bad.vtu"}"\n[[fix]]\nregion = "all"\n',
+               tmp_path, capsys, write_toml)
+    assert "inverted or degenerate" in err
+
+
+def test_corrupt_mesh_file(tmp_path, capsys, write_toml):
+    (tmp_path / "junk.msh").write_bytes(b"\x00\x01 not a mesh \xff" * 50)
+    err = _bad(f'kind = "mesh"\nmaterial = "steel"\nfile = "{tmp_path / "junk.msh"}"\n', tmp_path, capsys, write_toml)
+    assert "cannot read 'junk.msh'" in err
