@@ -22,14 +22,14 @@ import tempfile
 import time
 from pathlib import Path
 
-# bar 200 x 20 x 20 mm; element size chosen for the target DOF count (calibrated: dofs ~ 3.25 V / h^3)
+# bar 200 x 20 x 20 mm; element size chosen for the target DOF count (calibrated: dofs ~ 23.5 V / h^3)
 BAR = dict(length=0.2, width=0.02, height=0.02)
 REFERENCE_CCX_S = {104_000: 14.6, 280_000: 51.5}
 
 
 def size_for(dofs: int) -> float:
     volume = BAR["length"] * BAR["width"] * BAR["height"]
-    return (3.25 * volume / dofs) ** (1 / 3)
+    return (23.5 * volume / dofs) ** (1 / 3)
 
 
 def one(target_dofs: int, with_ccx: bool) -> dict:

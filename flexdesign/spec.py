@@ -25,7 +25,7 @@ COMMON_KEYS = {"kind", "material", "mesh", "fix", "reference", "load", "probe", 
 class MeshSettings:
     size: float | None = None  # m; None = the kind's default from its smallest features
     order: int = 2
-    element: str = "tet"  # "tet" or "hex" (hex where the kind can extrude)
+    element: str | None = None  # "tet" or "hex" (hex where the kind can extrude); None = the kind's default
     optimize_high_order: bool = False
 
 
@@ -146,8 +146,8 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
     order = mesh_table.get("order", 2)
     if order not in (1, 2):
         raise InputError(f"mesh.order: must be 1 (linear) or 2 (quadratic), got {order!r}")
-    element = mesh_table.get("element", "tet")
-    if element not in ("tet", "hex"):
+    element = mesh_table.get("element")
+    if element not in (None, "tet", "hex"):
         raise InputError(f"mesh.element: must be \"tet\" or \"hex\", got {element!r}")
     mesh = MeshSettings(
         size=positive(mesh_table["size"], "length", "mesh.size") if "size" in mesh_table else None,
@@ -170,11 +170,10 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
         raise InputError(f"reference: names must be unique, got {ref_names}")
 
     def _target(table, where):
+        # reference names are checked when the model is built: kinds add references of their own
         has_region, has_ref = "region" in table, "reference" in table
         if has_region == has_ref:
             raise InputError(f"{where}: give exactly one of region = \"...\" or reference = \"...\"")
-        if has_ref and table["reference"] not in ref_names:
-            raise InputError(f"{where}.reference: unknown reference {table['reference']!r}; defined: {ref_names}")
         return table.get("region"), table.get("reference")
 
     fixes = []
@@ -215,8 +214,8 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
     for i, s in enumerate(_table_list(data, "spring")):
         where = f"spring[{i}]"
         _check_keys(s, {"reference", "stiffness"}, where)
-        if s.get("reference") not in ref_names:
-            raise InputError(f"{where}.reference: unknown reference {s.get('reference')!r}; defined: {ref_names}")
+        if not isinstance(s.get("reference"), str):
+            raise InputError(f"{where}.reference: missing (the name of a reference point)")
         k = s.get("stiffness")
         if not isinstance(k, list) or len(k) != 6:
             raise InputError(f"{where}.stiffness: expected 6 values (x, y, z in N/m; rx, ry, rz in N*m/rad)")

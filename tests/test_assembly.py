@@ -49,9 +49,8 @@ def test_hex20_matches_scikit_fem_serendipity():
     m = skfem.MeshHex.init_tensor(np.linspace(0, 1, 4), np.linspace(0, 0.5, 3), np.linspace(0, 0.3, 3))
     lam, mu = lame(STEEL.youngs_modulus, STEEL.poisson_ratio)
     e = skfem.ElementVector(skfem.ElementHexS2())
-    basis = skfem.Basis(m, e, intorder=5)
-    Ks = linear_elasticity(lam, mu).assemble(basis)
-    Ms = _skfem_mass(STEEL.density).assemble(basis)
+    Ks = linear_elasticity(lam, mu).assemble(skfem.Basis(m, e, intorder=3))  # 2x2x2, as flexdesign's hex20
+    Ms = _skfem_mass(STEEL.density).assemble(skfem.Basis(m, e, intorder=5))
     # map skfem's DOFs to our hex20 node numbering by location
     scalar = skfem.Basis(m, skfem.ElementHexS2())
     locs = scalar.doflocs.T

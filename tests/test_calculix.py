@@ -41,3 +41,17 @@ def test_curved_mesh_with_rigid_coupling_matches_calculix(tmp_path):
     assert u[problem.references[0].dofs(problem.dofmap.n_node_dofs)[2]] == pytest.approx(uc[ref_node, 2], rel=1e-5)
     ours = problem.node_displacements(u)
     assert np.abs(ours - uc[: problem.mesh.n_nodes]).max() < 1e-5 * np.abs(uc).max()
+
+
+def test_hex20_diaphragm_matches_calculix(tmp_path):
+    """Extruded hex20 (C3D20) with a rigid boss: modal solve on the same mesh in both codes."""
+    s = spec.parse({"kind": "diaphragm_guider", "material": "steel_431", "outer_radius": "15 mm",
+                    "boss_radius": "4 mm", "thickness": "0.8 mm", "boss_thickness": "4 mm", "rim_thickness": "4 mm",
+                    "rim_width": "3 mm", "pattern": "arc", "beams": 3, "slot_width": "0.8 mm", "mesh": {"size": "2.5 mm"}})
+    problem = Problem.build(geometry.build(s), s)
+    assert problem.mesh.element_type == "hex20"
+    ours, _ = problem.modes(4)
+    calculix.write_deck(tmp_path / "job.inp", problem, n_modes=4)
+    calculix.run(tmp_path / "job.inp")
+    theirs = calculix.read_frequencies(tmp_path / "job.dat")[:4]
+    np.testing.assert_allclose(ours, theirs, rtol=1e-3)

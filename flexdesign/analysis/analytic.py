@@ -9,8 +9,24 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class ClosedForm:
+    """A closed-form value for a part, to print beside the FE figure it predicts.
+
+    ``compute(material) -> value`` in SI; ``fe_stiffness`` = (reference name, DOF index) whose FE
+    stiffness diagonal it predicts (or None).
+    """
+
+    formula: str
+    unit: str
+    compute: Callable
+    fe_stiffness: tuple | None = None
 
 # Fundamental and higher frequency parameters lambda^2 of a clamped circular plate (Leissa,
 # "Vibration of Plates", NASA SP-160, 1969, table 2.1): modes (0,1), (1,1), (2,1).
@@ -57,10 +73,24 @@ def annular_plate_guided_coefficient(ratio_b_over_a: float) -> float:
     rhs = -E * np.array([2 * a * math.log(a) + a, 2 * b * math.log(b) + b])
     B, C = np.linalg.solve(A_mat, rhs)
     delta = B * (b**2 - a**2) + C * math.log(b / a) + E * (b**2 * math.log(b) - a**2 * math.log(a))
-    return abs(delta)
+    return float(abs(delta))
 
 
 def annular_plate_guided_stiffness(outer_radius, inner_radius, thickness, youngs_modulus, poisson_ratio):
     """Axial stiffness W / delta (N/m) of a clamped annular plate with a rigid (guided) centre boss."""
     c = annular_plate_guided_coefficient(inner_radius / outer_radius)
     return plate_rigidity(youngs_modulus, poisson_ratio, thickness) / (c * outer_radius**2)
+
+
+def compare(closed_forms: dict, material, results: dict) -> dict:
+    """Evaluate each closed form and set it beside the FE value: {name: {analytic, fe, fe_over_analytic}}."""
+    out = {}
+    for name, cf in closed_forms.items():
+        value = float(cf.compute(material))
+        entry = {"formula": cf.formula, "unit": cf.unit, "analytic": value}
+        if cf.fe_stiffness:
+            ref, dof = cf.fe_stiffness
+            fe = results["references"][ref]["stiffness"][dof][dof]
+            entry.update(fe=fe, fe_over_analytic=fe / value if fe is not None else None)
+        out[name] = entry
+    return out

@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..fe import quality, stress
 from ..fe.constraints import DOF_NAMES
 from ..fe.problem import Problem
+from . import analytic
 from . import modes as modal
 
 UNITS = {
@@ -117,6 +118,7 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
         "recovery": "nodal average of element-node stresses",
     }
     results["max_displacement_m"] = float(np.linalg.norm(u_nodes, axis=1).max())
+    results["analytic"] = analytic.compare(model.analytic, spec.material, results)
 
     shapes = None
     if n_modes > 0:

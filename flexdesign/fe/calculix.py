@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-CCX_TYPE = {"tet10": "C3D10", "tet4": "C3D4", "hex20": "C3D20"}
+CCX_TYPE = {"tet10": "C3D10", "tet4": "C3D4", "hex20": "C3D20R"}  # integration as flexdesign's
 
 
 def ccx_executable() -> str | None:
@@ -49,7 +49,9 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False):
             next_node += 2
         f.write(f"*ELEMENT, TYPE={CCX_TYPE[mesh.element_type]}, ELSET=EALL\n")
         for i, e in enumerate(mesh.elements):
-            f.write(f"{i + 1}, " + ", ".join(str(v + 1) for v in e) + "\n")
+            ids = [str(i + 1)] + [str(v + 1) for v in e]
+            # ccx reads at most 16 entries a line; a trailing comma continues the element
+            f.write(",\n".join(", ".join(ids[k:k + 16]) for k in range(0, len(ids), 16)) + "\n")
         f.write(f"*MATERIAL, NAME=MAT\n*ELASTIC\n{mat.youngs_modulus:.12e}, {mat.poisson_ratio:.12e}\n"
                 f"*DENSITY\n{mat.density:.12e}\n*SOLID SECTION, ELSET=EALL, MATERIAL=MAT\n")
         for ref in problem.references:

@@ -176,8 +176,9 @@ ELEMENTS: dict[str, ElementType] = {
     # 4-point stiffness rule as CalculiX C3D10; degree-4 rule makes the consistent mass exact.
     "tet10": ElementType("tet10", 3, 10, 4, RefTet, (1.0, 0.0), 2, 4,
                          _quadratic_faces(TET_FACES, TET_EDGES, 4), "tri6"),
-    # 3x3x3 Gauss as CalculiX C3D20 (full integration).
-    "hex20": ElementType("hex20", 3, 20, 8, RefHex, (2.0, -1.0), 5, 5,
+    # 2x2x2 Gauss for stiffness (reduced integration, as ANSYS SOLID186's default and CalculiX C3D20R: no
+    # locking in bending, no communicable hourglass modes in hex20 meshes); 3x3x3 for the consistent mass.
+    "hex20": ElementType("hex20", 3, 20, 8, RefHex, (2.0, -1.0), 3, 5,
                          _quadratic_faces(HEX_FACES, HEX_EDGES, 8), "quad8"),
     "tri3": ElementType("tri3", 2, 3, 3, RefTri, (1.0, 0.0), 2, 2),
     "tri6": ElementType("tri6", 2, 6, 3, RefTri, (1.0, 0.0), 4, 4),

@@ -85,8 +85,17 @@ class Problem:
         t0 = time.perf_counter()
         face_type = mesh.etype.face_type
 
+        named = {r.name for r in spec.references}
+        ref_specs = list(spec.references) + [r for r in model.default_references if r.name not in named]
+        fix_specs = list(spec.fixes) if spec.fixes else list(model.default_fixes)
+        ref_names = [r.name for r in ref_specs]
+        for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs)):
+            for item in items:
+                if getattr(item, "reference", None) and item.reference not in ref_names:
+                    raise InputError(f"{what}.reference: unknown reference {item.reference!r}; "
+                                     f"defined: {ref_names or '(none)'}")
         references = []
-        for i, r in enumerate(spec.references):
+        for i, r in enumerate(ref_specs):
             region = model.region(r.region, f"reference {r.name!r}")
             faces = region.faces(mesh)
             if r.coupling == "averaging" and len(faces):
@@ -100,7 +109,7 @@ class Problem:
             references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i))
 
         node_fixes, ref_fixes = [], []
-        for fx in spec.fixes:
+        for fx in fix_specs:
             if fx.region:
                 region = model.region(fx.region, "fix")
                 node_fixes.append((region.nodes, fx.dofs, fx.values, fx.region))

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from . import box, imported
+from . import box, diaphragm, imported
 from .model import Mesh, Model, Region
 
 KINDS = {
     "box": box.build,
+    "diaphragm_guider": diaphragm.build,
     "mesh": imported.build_mesh,
     "step": imported.build_step,
 }

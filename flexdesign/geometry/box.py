@@ -44,7 +44,7 @@ def build(raw: dict, mesh_settings, source_dir):
         gmsh_mesh.name_all_volumes(gmsh)
         if mesh_settings.element == "hex":
             _transfinite(gmsh, dims, size / MM)
-        gmsh_mesh.generate(gmsh, size / MM, mesh_settings.order, mesh_settings.element,
+        gmsh_mesh.generate(gmsh, size / MM, mesh_settings.order, mesh_settings.element or "tet",
                            optimize_high_order=mesh_settings.optimize_high_order)
         model = gmsh_mesh.extract_valid(gmsh, description=f"box {L:g} x {W:g} x {H:g} m")
     model.mesh_info |= {"size_m": size, "default_size_m": default_size(L, W, H)}

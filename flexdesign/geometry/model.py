@@ -71,6 +71,12 @@ class Model:
     description: str = ""
     # characteristic sizes (m) the kind chose the mesh from; reported for traceability
     mesh_info: dict = field(default_factory=dict)
+    # what the kind supplies when the file does not: fixes (used when the file has no [[fix]]) and
+    # reference points (added unless the file defines one of the same name); spec dataclasses
+    default_fixes: list = field(default_factory=list)
+    default_references: list = field(default_factory=list)
+    # closed-form values for the same part, printed beside the FE: name -> {value, unit, source}
+    analytic: dict = field(default_factory=dict)
 
     def region(self, name: str, purpose: str) -> Region:
         if name not in self.regions:

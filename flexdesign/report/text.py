@@ -28,6 +28,9 @@ def summary(r: dict) -> str:
     if st["loaded"]:
         sf = f", safety factor {st['safety_factor']:.3g}" if st["safety_factor"] else ""
         lines.append(f"max von Mises {st['max_von_mises_pa']:.6g} Pa at {[round(v, 9) for v in st['max_von_mises_location_m']]} m{sf}")
+    for name, a in r.get("analytic", {}).items():
+        fe = f", FE {a['fe']:.6g} {a['unit']} (FE/analytic {a['fe_over_analytic']:.4f})" if a.get("fe") else ""
+        lines.append(f"closed form {name}: {a['analytic']:.6g} {a['unit']}{fe}; {a['formula']}")
     if r.get("modes"):
         lines.append("mode  frequency (Hz)  label  effective mass fraction (x y z rx ry rz)")
         for md in r["modes"]:

@@ -1,0 +1,119 @@
+"""Extruded hex20 meshes for planar flexure parts.
+
+gmsh meshes the part's plan view (the xy plane) with quadratic quadrilaterals only (quad8, curved
+edges on curved boundaries); this module stacks that one 2-D mesh into hex20 layers over z
+segments.  Each 2-D region (a physical surface: ``boss``, ``membrane``, ...) is extruded over the
+z segments it spans, so parts of different heights share the same plan mesh and conform.
+
+Hexahedra are far cheaper than tetrahedra in thin plates in bending: one hex20 layer through a
+membrane with a plan size of a few thicknesses is within a fraction of a percent of converged (see
+tests), where tet10 needs elements no larger than the thickness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .model import Mesh, Model, Region
+
+# quad8 node order (VTK): corners 0-3 counter-clockwise, midsides (0,1) (1,2) (2,3) (3,0)
+_QUAD_EDGES = [(0, 1), (1, 2), (2, 3), (3, 0)]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Extrude the 2-D regions ``regions`` from z0 to z1 (m) in ``layers`` element layers; name the volume."""
+
+    z0: float
+    z1: float
+    layers: int
+    regions: tuple[str, ...]
+
+
+def plan_mesh(gmsh, scale: float):
+    """The current gmsh 2-D quad8 mesh: points (n, 2) m, quads (nq, 8) VTK order, region name per quad."""
+    node_tags, coords, _ = gmsh.model.mesh.getNodes()
+    coords = coords.reshape(-1, 3)[:, :2] * scale
+    row = np.full(int(node_tags.max()) + 1, -1, dtype=np.int64)
+    row[node_tags.astype(np.int64)] = np.arange(len(node_tags))
+    quads, names = [], []
+    for dim, tag in gmsh.model.getPhysicalGroups(2):
+        name = gmsh.model.getPhysicalName(dim, tag)
+        for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+            types, _, conn = gmsh.model.mesh.getElements(2, int(entity))
+            for etype, c in zip(types, conn):
+                if etype != 16:  # 8-node quadrangle
+                    raise InputError("mesh: the plan view did not mesh with quadrilaterals only; "
+                                     "use [mesh] element = \"tet\" for this part")
+                q = row[np.asarray(c, dtype=np.int64).reshape(-1, 8)]
+                quads.append(q)
+                names.extend([name] * len(q))
+    quads = np.vstack(quads)
+    # counter-clockwise seen from +z, so that the extruded hexahedra are positive
+    p = coords[quads[:, :4]]
+    area2 = np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, axis=1) - np.roll(p[:, :, 0], -1, axis=1) * p[:, :, 1], axis=1)
+    flip = area2 < 0
+    quads[flip] = quads[flip][:, [0, 3, 2, 1, 7, 6, 5, 4]]
+    return coords, quads, np.array(names)
+
+
+def extrude(points2d, quads, quad_regions, segments: list[Segment], description="") -> Model:
+    """Stack the plan mesh into hex20 elements; regions: one volume per plan region (all its segments)."""
+    n2 = len(points2d)
+    # z levels: every layer boundary and layer middle, shared by touching segments
+    levels = {}
+    elements, element_regions = [], []
+    for seg in segments:
+        if seg.z1 <= seg.z0 or seg.layers < 1:
+            raise InputError(f"mesh: bad extrusion segment {seg}")
+        zs = np.linspace(seg.z0, seg.z1, 2 * seg.layers + 1)
+        for z in zs:
+            levels.setdefault(_key(z), z)
+    z_sorted = np.array(sorted(levels.values()))
+    level_index = {_key(z): i for i, z in enumerate(z_sorted)}
+
+    def node(level, plan):
+        return level * n2 + plan
+
+    for seg in segments:
+        mask = np.isin(quad_regions, seg.regions)
+        q = quads[mask]
+        names = quad_regions[mask]
+        zs = np.linspace(seg.z0, seg.z1, 2 * seg.layers + 1)
+        for layer in range(seg.layers):
+            lo, mid, hi = (level_index[_key(zs[2 * layer + k])] for k in range(3))
+            corners, mids = q[:, :4], q[:, 4:]
+            hexa = np.column_stack([
+                node(lo, corners), node(hi, corners),  # corners 0-3 bottom, 4-7 top
+                node(lo, mids), node(hi, mids),  # edges (0,1)(1,2)(2,3)(3,0) bottom, then top
+                node(mid, corners),  # vertical edges (0,4)(1,5)(2,6)(3,7)
+            ])
+            elements.append(hexa)
+            element_regions.append(names)
+    elements = np.vstack(elements)
+    element_regions = np.concatenate(element_regions)
+
+    used = np.unique(elements)
+    index = np.full(len(z_sorted) * n2, -1, dtype=np.int64)
+    index[used] = np.arange(len(used))
+    level_of, plan_of = np.divmod(used, n2)
+    points = np.column_stack([points2d[plan_of], z_sorted[level_of]])
+    mesh = Mesh(points=points, elements=index[elements], element_type="hex20")
+    regions = {}
+    for name in np.unique(element_regions):
+        ids = np.flatnonzero(element_regions == name)
+        regions[str(name)] = Region(str(name), np.unique(mesh.elements[ids]), ids)
+    return Model(mesh=mesh, regions=regions, description=description)
+
+
+def _key(z: float) -> int:
+    return int(round(z * 1e9))  # nanometre resolution: layer levels that coincide are one level
+
+
+def nodes_where(model: Model, predicate) -> np.ndarray:
+    """Indices of the nodes whose coordinates satisfy ``predicate(x, y, z)`` (vectorised)."""
+    p = model.mesh.points
+    return np.flatnonzero(predicate(p[:, 0], p[:, 1], p[:, 2]))

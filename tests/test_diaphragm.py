@@ -1,0 +1,67 @@
+"""diaphragm_guider: annular plate against Kirchhoff, slot patterns, hex vs tet, parameter validation."""
+
+import numpy as np
+import pytest
+
+from flexdesign import spec
+from flexdesign.analysis.analyze import analyze
+from flexdesign.errors import InputError
+
+SMALL = {"kind": "diaphragm_guider", "material": "steel", "outer_radius": "20 mm", "boss_radius": "5 mm",
+         "boss_thickness": "6 mm", "rim_thickness": "6 mm", "rim_width": "4 mm"}
+
+
+def _run(n_modes=0, **params):
+    return analyze(spec.parse({**SMALL, **params}), n_modes=n_modes).results
+
+
+def test_annular_plate_gap_to_kirchhoff_closes_with_thickness():
+    """3-D softer than Kirchhoff (shear, compliant boss and rim junctions), gap ~ t / (a - b)."""
+    gaps = []
+    for t in (1.0, 0.5):
+        r = _run(pattern="none", thickness=f"{t} mm", mesh={"size": "2 mm"})
+        a = r["analytic"]["annular_plate_z_stiffness"]
+        gaps.append(1 - a["fe_over_analytic"])
+    assert 0 < gaps[1] < gaps[0]
+    assert 1.5 < gaps[0] / gaps[1] < 2.6  # halving t/(a-b) about halves the gap
+    assert 0.06 < gaps[0] < 0.16
+
+
+@pytest.mark.parametrize("pattern", ["arc", "spiral"])
+def test_slotted_guider_is_a_z_theta_guider(pattern):
+    r = _run(n_modes=3, pattern=pattern, thickness="1 mm", beams=3, slot_width="1 mm", mesh={"size": "2 mm"})
+    K = np.array(r["references"]["boss"]["stiffness"])
+    kx, ky, kz = np.diag(K)[:3]
+    assert kx / kz > 20 and ky / kz > 20  # in-plane translations are constrained
+    assert r["modes"][0]["label"] == "z"
+    assert {r["modes"][1]["label"], r["modes"][2]["label"]} == {"rx", "ry"}
+    plain = _run(pattern="none", thickness="1 mm", mesh={"size": "2 mm"})
+    assert kz < 0.5 * plain["references"]["boss"]["stiffness"][2][2]  # slots make it compliant
+
+
+def test_hex_and_tet_meshes_agree():
+    k = {}
+    for element in ("hex", "tet"):
+        r = _run(pattern="arc", thickness="1 mm", beams=4, slot_width="1 mm", mesh={"size": "1.5 mm", "element": element})
+        k[element] = r["references"]["boss"]["stiffness"][2][2]
+        assert r["mesh"]["element"] == ("hex20" if element == "hex" else "tet10")
+    assert k["hex"] == pytest.approx(k["tet"], rel=0.03)
+
+
+@pytest.mark.parametrize("params,message", [
+    ({"boss_radius": "25 mm"}, "diaphragm_guider.boss_radius: must be <= 0.02 m"),
+    ({"boss_radius": "-5 mm"}, "diaphragm_guider.boss_radius: must be > 0 m"),
+    ({"thickness": "0 mm"}, "diaphragm_guider.thickness: must be > 0 m"),
+    ({"slot_width": "5.5 mm"}, "diaphragm_guider.slot_width: 0.0055 m leaves no beams"),
+    ({"bridge_width": "20 mm"}, "diaphragm_guider.bridge_width: 0.02 m leaves no slot"),
+    ({"beams": 2}, "diaphragm_guider.beams: must be >= 3"),
+    ({"pattern": "zigzag"}, "diaphragm_guider.pattern: must be one of ['arc', 'spiral', 'none']"),
+    ({"pattern": "spiral", "spiral_sweep": 1080}, "spiral slots overlap"),
+    ({"rings": 0}, "diaphragm_guider.rings: must be >= 1"),
+])
+def test_bad_parameters_are_refused_before_meshing(params, message):
+    with pytest.raises(InputError) as err:
+        spec_ = spec.parse({**SMALL, "thickness": "1 mm", "pattern": "arc", **params})
+        from flexdesign.geometry import diaphragm
+        diaphragm.read(spec_.params)
+    assert message in str(err.value)
