@@ -46,8 +46,8 @@ def test_curved_mesh_with_rigid_coupling_matches_calculix(tmp_path):
 def test_hex20_diaphragm_matches_calculix(tmp_path):
     """Extruded hex20 (C3D20) with a rigid boss: modal solve on the same mesh in both codes."""
     s = spec.parse({"kind": "diaphragm_guider", "material": "steel_431", "outer_radius": "15 mm",
-                    "boss_radius": "4 mm", "thickness": "0.8 mm", "boss_thickness": "4 mm", "rim_thickness": "4 mm",
-                    "rim_width": "3 mm", "pattern": "arc", "beams": 3, "slot_width": "0.8 mm", "mesh": {"size": "2.5 mm"}})
+                    "boss_radius": "4 mm", "thickness": "1.5 mm", "boss_thickness": "4 mm", "rim_thickness": "4 mm",
+                    "rim_width": "3 mm", "pattern": "arc", "beams": 3, "slot_width": "1.2 mm", "mesh": {"size": "2.5 mm"}})
     problem = Problem.build(geometry.build(s), s)
     assert problem.mesh.element_type == "hex20"
     ours, _ = problem.modes(4)

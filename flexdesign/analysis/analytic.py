@@ -2,7 +2,7 @@
 
 >>> round(annular_plate_guided_coefficient(0.25), 7)
 0.0084554
->>> round(cantilever_tip_deflection(1.0, 0.1, 210e9, 5e-3**4 / 12) * 1e6, 3)
+>>> round(cantilever_tip_deflection(10.0, 0.1, 210e9, 5e-3**4 / 12) * 1e6, 3)
 304.762
 """
 
