@@ -19,14 +19,16 @@ import numpy as np
 class ClosedForm:
     """A closed-form value for a part, to print beside the FE figure it predicts.
 
-    ``compute(material) -> value`` in SI; ``fe_stiffness`` = (reference name, DOF index) whose FE
-    stiffness diagonal it predicts (or None).
+    ``compute(material) -> value`` in SI.  The FE figure it predicts: ``fe_stiffness`` = (reference,
+    DOF) of the stiffness diagonal (other DOFs held), or ``fe_moment_stiffness`` = (reference, DOF) of
+    1 / compliance diagonal (other DOFs free: a pure moment or force, as the 1-D integrals assume).
     """
 
     formula: str
     unit: str
     compute: Callable
     fe_stiffness: tuple | None = None
+    fe_moment_stiffness: tuple | None = None
 
 # Fundamental and higher frequency parameters lambda^2 of a clamped circular plate (Leissa,
 # "Vibration of Plates", NASA SP-160, 1969, table 2.1): modes (0,1), (1,1), (2,1).
@@ -88,9 +90,15 @@ def compare(closed_forms: dict, material, results: dict) -> dict:
     for name, cf in closed_forms.items():
         value = float(cf.compute(material))
         entry = {"formula": cf.formula, "unit": cf.unit, "analytic": value}
+        fe = None
         if cf.fe_stiffness:
             ref, dof = cf.fe_stiffness
             fe = results["references"][ref]["stiffness"][dof][dof]
-            entry.update(fe=fe, fe_over_analytic=fe / value if fe is not None else None)
+        elif cf.fe_moment_stiffness:
+            ref, dof = cf.fe_moment_stiffness
+            c = results["references"][ref]["compliance"][dof][dof]
+            fe = 1.0 / c if c else None
+        if fe is not None:
+            entry.update(fe=fe, fe_over_analytic=fe / value)
         out[name] = entry
     return out

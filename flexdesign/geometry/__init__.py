@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from . import box, diaphragm, imported
+from . import box, diaphragm, imported, notch_hinge
 from .model import Mesh, Model, Region
 
 KINDS = {
     "box": box.build,
     "diaphragm_guider": diaphragm.build,
     "mesh": imported.build_mesh,
+    "notch_hinge": notch_hinge.build,
     "step": imported.build_step,
 }
 

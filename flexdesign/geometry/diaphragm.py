@@ -176,7 +176,7 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> tuple[float, float]:
 
 
 def _build_hex(g: Diaphragm, mesh_settings):
-    from .extrude import Segment, extrude, nodes_where, plan_mesh
+    from .extrude import Segment, extrude, mesh_plan_quads, nodes_where, plan_mesh
 
     fine, coarse = hex_sizes(g, mesh_settings.size)
     junction = min(fine, g.thickness)
@@ -232,20 +232,7 @@ def _build_hex(g: Diaphragm, mesh_settings):
         both = f.add("Min")
         f.setNumbers(both, "FieldsList", [field, grade])
         f.setAsBackgroundMesh(both)
-        for key, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
-                           ("Mesh.MeshSizeFromCurvature", 16), ("Mesh.MeshSizeMax", 2 * coarse * s),
-                           ("Mesh.MeshSizeMin", fine * s / 4), ("Mesh.RecombineAll", 1),
-                           # quasi-structured quads: all-quad without subdivision's flat boundary quads
-                           ("Mesh.Algorithm", 11), ("Mesh.Smoothing", 5), ("Mesh.SecondOrderIncomplete", 1),
-                           # straight-sided quad8: curving the quads onto arcs can fold them; the chord
-                           # error at these sizes (sagitta h^2 / 8r) is far below the discretisation error
-                           ("Mesh.SecondOrderLinear", 1)):
-            gmsh.option.setNumber(key, value)
-        try:
-            gmsh.model.mesh.generate(2)
-            gmsh.model.mesh.setOrder(2)
-        except Exception as exc:
-            raise InputError(f"mesh: gmsh could not mesh the diaphragm plan ({exc}); try another [mesh] size") from None
+        mesh_plan_quads(gmsh, 2 * coarse * s, fine * s / 4, "the diaphragm plan")
         points2d, quads, names = plan_mesh(gmsh, MM)
     t, zc = g.thickness, g.thickness / 2
     spans = {"membrane": (0.0, t), "boss": (zc - g.boss_thickness / 2, zc + g.boss_thickness / 2),

@@ -33,6 +33,25 @@ class Segment:
     regions: tuple[str, ...]
 
 
+def mesh_plan_quads(gmsh, size_max, size_min, what):
+    """Mesh the current 2-D model with quadratic quads only (sizes in model units; the background field
+    set by the caller should ask for twice the wanted size: the quasi-structured mesher halves it)."""
+    for key, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
+                       ("Mesh.MeshSizeFromCurvature", 16), ("Mesh.MeshSizeMax", size_max),
+                       ("Mesh.MeshSizeMin", size_min), ("Mesh.RecombineAll", 1),
+                       # quasi-structured quads: all-quad without subdivision's flat boundary quads
+                       ("Mesh.Algorithm", 11), ("Mesh.Smoothing", 5), ("Mesh.SecondOrderIncomplete", 1),
+                       # straight-sided quad8: curving quads onto arcs can fold them; the chord error
+                       # at flexdesign's sizes (sagitta h^2 / 8r) is far below the discretisation error
+                       ("Mesh.SecondOrderLinear", 1)):
+        gmsh.option.setNumber(key, value)
+    try:
+        gmsh.model.mesh.generate(2)
+        gmsh.model.mesh.setOrder(2)
+    except Exception as exc:
+        raise InputError(f"mesh: gmsh could not mesh {what} ({exc}); try another [mesh] size") from None
+
+
 def plan_mesh(gmsh, scale: float):
     """The current gmsh 2-D quad8 mesh: points (n, 2) m, quads (nq, 8) VTK order, region name per quad."""
     node_tags, coords, _ = gmsh.model.mesh.getNodes()

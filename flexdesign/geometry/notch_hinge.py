@@ -1,0 +1,219 @@
+"""``kind = "notch_hinge"``: one flexure hinge between two blocks, bending about z.
+
+Plan view in the xy plane (hinge axis along x, thickness along y, centred on y = 0), extruded over
+``width`` along z into hex20 elements.  ``profile`` and its parameters (lengths):
+
+* ``circular``: ``radius``, ``thickness`` (minimum), ``width`` — two circular cuts, hinge length 2R;
+* ``corner_filleted``: ``length``, ``fillet_radius``, ``thickness``, ``width``;
+* ``elliptical``: ``semi_axis_x``, ``semi_axis_y``, ``thickness``, ``width``;
+* ``leaf``: ``length``, ``thickness``, ``width``.
+
+Optional: ``block_length`` and ``block_height`` (defaults: the notch's end height, at least 4 x the
+thickness).  Regions: volumes ``base``, ``hinge``, ``tip``; faces ``base_end``, ``tip_end``.
+Defaults supplied: the ``base`` block is clamped (all of it: the hinge between rigid blocks of the
+closed forms), and the reference ``tip`` is rigidly tied to the ``tip`` block, placed at the
+hinge's end (x = L/2, y = 0, mid-width) where the 1-D integrals give the compliance.
+
+Beside the FE, ``analyze`` prints the exact 1-D beam integral of the profile (rotation per moment,
+the figure the Paros-Weisbord, Wu-Zhou and Lobontiu closed forms evaluate) and, for the circular
+profile, the Paros-Weisbord simplified stiffness 2 E b t^(5/2) / (9 pi sqrt(R)).  FE is expected to
+be softer than the 1-D integral (the stress field of a rapidly varying section; ~16 % at
+t/R = 0.13): that difference is reported per hinge, never tuned away.
+
+Mesh: at least two quadratic elements across the minimum thickness (a coarser [mesh] size is
+refined there automatically, and said so), graded to the blocks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..analysis.analytic import ClosedForm
+from ..analysis.hinges import Profile, compliance_exact, paros_weisbord_simplified
+from ..errors import InputError
+from ..spec import FixSpec, ReferenceSpec
+from . import gmsh_mesh
+from .extrude import Segment, extrude, nodes_where, plan_mesh
+from .model import Region
+from .params import Params
+
+MM = gmsh_mesh.MM
+PROFILES = ("circular", "corner_filleted", "elliptical", "leaf")
+
+
+def read(raw: dict) -> tuple[Profile, float, float, float]:
+    """(profile, width, block_length, block_height), validated."""
+    p = Params("notch_hinge", raw)
+    kind = p.choice("profile", PROFILES)
+    t = p.length("thickness")
+    b = p.length("width")
+    if kind == "circular":
+        R = p.length("radius")
+        if R < t / 4:
+            raise InputError(f"notch_hinge.radius: must be >= thickness / 4 ({t / 4:g} m) for a notch, got {R:g} m")
+        profile = Profile("circular", R, t)
+    elif kind == "corner_filleted":
+        L = p.length("length")
+        r = p.length("fillet_radius", maximum=L / 2)
+        profile = Profile("corner_filleted", r, t, L)
+    elif kind == "elliptical":
+        ax = p.length("semi_axis_x")
+        ay = p.length("semi_axis_y")
+        profile = Profile("elliptical", ay, t, 2 * ax)
+    else:
+        profile = Profile("leaf", 0.0, t, p.length("length", minimum=t))
+    end_height = float(profile.h(profile.half_length))
+    block_height = p.length("block_height", max(end_height, 4 * t), minimum=end_height * (1 - 1e-9), inclusive=True)
+    block_length = p.length("block_length", block_height)
+    p.done()
+    return profile, b, block_length, block_height
+
+
+def build(raw: dict, mesh_settings, source_dir):
+    profile, width, block_length, block_height = read(raw)
+    if mesh_settings.element == "tet":
+        raise InputError("mesh.element: notch_hinge is meshed with extruded hex20 only; remove element = \"tet\"")
+    t = profile.thickness
+    L2 = profile.half_length
+    neck = t / 2  # two quadratic elements across the minimum thickness
+    coarse = max(neck, min(block_height, block_length) / 4)
+    note = ""
+    if mesh_settings.size is not None:
+        if mesh_settings.size > neck:
+            note = (f"mesh size {mesh_settings.size:g} m refined to {neck:g} m at the hinge's neck "
+                    "(two quadratic elements across its thickness)")
+            coarse = max(neck, mesh_settings.size)
+        else:
+            neck = coarse = mesh_settings.size
+            coarse = max(neck, min(block_height, block_length) / 4)
+    points2d, quads, names = _structured_plan(profile, block_length, block_height, neck, coarse)
+    layers = int(np.clip(math.ceil(width / (2 * t)), 2, 8))
+    model = extrude(points2d, quads, names, [Segment(0.0, width, layers, ("base", "hinge", "tip"))],
+                    description=_describe(profile, width))
+    x0, x1 = -L2 - block_length, L2 + block_length
+    eps = 1e-9 + 1e-6 * block_length
+    model.regions["base_end"] = Region("base_end", nodes_where(model, lambda x, y, z: np.abs(x - x0) < eps))
+    model.regions["tip_end"] = Region("tip_end", nodes_where(model, lambda x, y, z: np.abs(x - x1) < eps))
+    model.mesh_info |= {"size_m": neck, "neck_size_m": neck, "coarse_size_m": coarse, "width_layers": layers,
+                        "element_choice": "hex20 extruded (plan quad8 x width layers)"}
+    if note:
+        model.mesh_info["note"] = note
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="base")]
+    model.default_references = [ReferenceSpec("tip", "tip", "rigid", (L2, 0.0, width / 2))]
+    model.analytic = closed_forms(profile, width)
+    return model
+
+
+ACROSS = 4  # elements across the hinge at the default size: two quadratic elements per half-thickness
+GROWTH = 1.25  # element growth per element along the hinge, away from the neck
+
+
+def _structured_plan(profile: Profile, block_length, block_height, neck, coarse):
+    """Fully structured quad8 plan: hinge halves graded to the neck, blocks as stacked rectangles."""
+    s = 1 / MM
+    L2 = profile.half_length
+    t = profile.thickness
+    # elements per hinge half: geometric from neck size (t / ACROSS * 2) up to the end
+    across = max(ACROSS, round(2 * t / neck))
+    first = min(neck, t / 2)
+    n_half = max(2, math.ceil(math.log(1 + L2 * (GROWTH - 1) / first) / math.log(GROWTH)))
+    h_end = float(profile.h(L2))
+    H = block_height / 2
+    n_block = max(2, math.ceil(block_length / max(coarse, h_end / across)))
+    extra = H - h_end / 2
+    n_extra = max(1, math.ceil(extra / coarse)) if extra > 1e-9 * block_height else 0
+    with gmsh_mesh.session("notch_hinge") as gmsh:
+        geo = gmsh.model.geo  # built-in kernel: explicit, shared curves, transfinite everywhere
+        def pt(x, y):
+            return geo.addPoint(x * s, y * s, 0)
+
+        def spline(xs, sign):
+            return geo.addSpline([pt(x, sign * float(profile.h(x)) / 2) for x in xs])
+
+        groups = {"base": [], "hinge": [], "tip": []}
+        # corner points at the hinge ends and the neck
+        ends = {}
+        for side in (-1, 1):
+            ends[side] = (pt(side * L2, -h_end / 2), pt(side * L2, h_end / 2))
+        neck_b, neck_t = pt(0, -t / 2), pt(0, t / 2)
+        neck_line = geo.addLine(neck_b, neck_t)
+        end_lines = {side: geo.addLine(*ends[side]) for side in (-1, 1)}
+        for side in (-1, 1):
+            xs = np.linspace(side * L2, 0, 41)
+            if profile.kind == "leaf":
+                bottom = geo.addLine(ends[side][0], neck_b)
+                top = geo.addLine(ends[side][1], neck_t)
+            else:
+                bottom_pts = [ends[side][0]] + [pt(x, -float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_b]
+                top_pts = [ends[side][1]] + [pt(x, float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_t]
+                bottom, top = geo.addSpline(bottom_pts), geo.addSpline(top_pts)
+            for c in (bottom, top):  # oriented end -> neck: sizes shrink towards the neck
+                geo.mesh.setTransfiniteCurve(c, n_half + 1, "Progression", 1 / GROWTH)
+            loop = geo.addCurveLoop([end_lines[side], top, -neck_line, -bottom])
+            groups["hinge"].append(geo.addPlaneSurface([loop]))
+            # block: middle rectangle against the hinge end, plus caps above and below when taller
+            xb = side * (L2 + block_length)
+            m_b, m_t = pt(xb, -h_end / 2), pt(xb, h_end / 2)
+            outer = geo.addLine(m_b, m_t)
+            lb, lt = geo.addLine(ends[side][0], m_b), geo.addLine(ends[side][1], m_t)
+            for c in (lb, lt):
+                geo.mesh.setTransfiniteCurve(c, n_block + 1)
+            geo.mesh.setTransfiniteCurve(outer, across + 1)
+            name = "tip" if side > 0 else "base"
+            groups[name].append(geo.addPlaneSurface([geo.addCurveLoop([lb, outer, -lt, -end_lines[side]])]))
+            if n_extra:
+                for sign, inner_pt, inner_line, outer_pt in ((1, ends[side][1], lt, m_t), (-1, ends[side][0], lb, m_b)):
+                    a = pt(side * L2, sign * H)
+                    c = pt(xb, sign * H)
+                    v_in, v_out, h_far = geo.addLine(inner_pt, a), geo.addLine(outer_pt, c), geo.addLine(a, c)
+                    for cv in (v_in, v_out):
+                        geo.mesh.setTransfiniteCurve(cv, n_extra + 1)
+                    geo.mesh.setTransfiniteCurve(h_far, n_block + 1)
+                    groups[name].append(geo.addPlaneSurface([geo.addCurveLoop([inner_line, v_out, -h_far, -v_in])]))
+        for c in (neck_line, *end_lines.values()):
+            geo.mesh.setTransfiniteCurve(c, across + 1)
+        geo.synchronize()
+        for name, tags in groups.items():
+            for tag in tags:
+                gmsh.model.mesh.setTransfiniteSurface(tag)
+                gmsh.model.mesh.setRecombine(2, tag)
+            gmsh.model.addPhysicalGroup(2, tags, name=name)
+        gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
+        try:
+            gmsh.model.mesh.generate(2)
+            gmsh.model.mesh.setOrder(2)
+        except Exception as exc:
+            raise InputError(f"mesh: gmsh could not mesh the hinge plan ({exc})") from None
+        return plan_mesh(gmsh, MM)
+
+
+def closed_forms(profile: Profile, width: float) -> dict:
+    out = {"rotational_stiffness_1d_exact": ClosedForm(
+        formula="K = 1 / int dx / (E b h(x)^3 / 12) over the profile (exact 1-D beam integral)",
+        unit="N*m/rad", compute=lambda m: 1 / compliance_exact(profile, width, m.youngs_modulus)["rz_moment"],
+        fe_moment_stiffness=("tip", 5)),
+        "axial_stiffness_1d_exact": ClosedForm(
+        formula="k = 1 / int dx / (E b h(x))", unit="N/m",
+        compute=lambda m: 1 / compliance_exact(profile, width, m.youngs_modulus)["x_force"],
+        fe_moment_stiffness=("tip", 0))}
+    if profile.kind == "circular":
+        out["rotational_stiffness_paros_weisbord_simplified"] = ClosedForm(
+            formula="K = 2 E b t^(5/2) / (9 pi sqrt(R)) (Paros & Weisbord 1965, t << R)", unit="N*m/rad",
+            compute=lambda m: paros_weisbord_simplified(profile.size, profile.thickness, width, m.youngs_modulus),
+            fe_moment_stiffness=("tip", 5))
+    return out
+
+
+def _describe(profile: Profile, width: float) -> str:
+    if profile.kind == "circular":
+        dims = f"R {profile.size * 1e3:g} mm"
+    elif profile.kind == "corner_filleted":
+        dims = f"L {profile.length * 1e3:g} mm, fillet {profile.size * 1e3:g} mm"
+    elif profile.kind == "elliptical":
+        dims = f"semi-axes {profile.half_length * 1e3:g} x {profile.size * 1e3:g} mm"
+    else:
+        dims = f"L {profile.length * 1e3:g} mm"
+    return (f"notch hinge ({profile.kind}): {dims}, t {profile.thickness * 1e3:g} mm, width {width * 1e3:g} mm, "
+            "hex20 extruded")
