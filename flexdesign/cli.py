@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+import numpy as np
 from pathlib import Path
 
 from .errors import InputError
@@ -37,6 +39,55 @@ def _analyze(args):
     print(f"wrote {Path(args.out) / 'results.json'}")
 
 
+def _mesh(args):
+    from . import geometry
+    from . import spec as specmod
+    from .fe.quality import check_elements
+    from .io import meshfiles
+
+    model = geometry.build(specmod.load(args.file))
+    check_elements(model.mesh)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
+    try:
+        info = meshfiles.write(model, tmp)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    print(meshfiles.quality_line(meshfiles.quality(model)))
+    extra = f" (watertight, {info['triangles']} triangles, unit {info['stl_unit']})" if info.get("watertight") else ""
+    print(f"wrote {out}{extra}")
+
+
+def _show(args):
+    from . import geometry
+    from . import spec as specmod
+    from .report.show import render
+
+    spec = specmod.load(args.file)
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        raise InputError(f"--out: show writes a PNG picture; got {out.name!r}")
+    model = geometry.build(spec)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    render(model, out, _positions(model, spec), title=f"{spec.name}: {model.description}")
+    print(f"wrote {out}")
+
+
+def _positions(model, spec):
+    """Reference points as the solver will place them (without assembling anything)."""
+    from .fe.constraints import Reference
+
+    named = {r.name for r in spec.references}
+    refs = []
+    for r in list(spec.references) + [d for d in model.default_references if d.name not in named]:
+        region = model.region(r.region, f"reference {r.name!r}")
+        pos = np.array(r.point) if r.point is not None else model.mesh.points[region.nodes].mean(axis=0)
+        refs.append(Reference(r.name, pos, region.nodes, r.coupling, np.ones(len(region.nodes))))
+    return refs
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="flexdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -47,6 +98,14 @@ def main(argv=None):
     a.add_argument("--convergence", action="store_true",
                    help="also solve at two coarser meshes and estimate the discretisation error")
     a.set_defaults(run=_analyze)
+    m = sub.add_parser("mesh", help="mesh a description and write it (.vtu, .msh, .stl) with a quality line")
+    m.add_argument("file")
+    m.add_argument("--out", required=True, help="part.vtu | part.msh | part.stl")
+    m.set_defaults(run=_mesh)
+    sh = sub.add_parser("show", help="render the part (named regions coloured, reference points marked) to PNG")
+    sh.add_argument("file")
+    sh.add_argument("--out", required=True, help="part.png")
+    sh.set_defaults(run=_show)
     args = parser.parse_args(argv)
     try:
         args.run(args)

@@ -19,7 +19,16 @@ def build(spec) -> Model:
     """Mesh the part a :class:`~flexdesign.spec.PartSpec` describes."""
     if spec.kind not in KINDS:
         raise InputError(f"kind: unknown kind {spec.kind!r}; known kinds are {', '.join(sorted(KINDS))}")
-    return KINDS[spec.kind](spec.params, spec.mesh, spec.source_dir)
+    try:
+        return KINDS[spec.kind](spec.params, spec.mesh, spec.source_dir)
+    except InputError:
+        raise
+    except Exception as exc:  # gmsh / OpenCASCADE raise bare Exceptions with their log text
+        if type(exc) is not Exception:
+            raise
+        text = str(exc).strip().splitlines()[0] if str(exc).strip() else "no message"
+        raise InputError(f"{spec.kind}: gmsh/OpenCASCADE could not build this part ({text}); "
+                         "check that its dimensions are consistent") from None
 
 
 __all__ = ["KINDS", "build", "Mesh", "Model", "Region"]

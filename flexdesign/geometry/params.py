@@ -5,6 +5,8 @@ from __future__ import annotations
 from ..errors import InputError
 from ..units import to_si
 
+MIN_FEATURE = 1e-6  # m: no machined flexure feature is smaller; far above OpenCASCADE's tolerance
+
 
 class Params:
     """Typed access to a kind's raw parameter table; reports unknown keys at :meth:`done`."""
@@ -26,7 +28,10 @@ class Params:
         """A length in m; must exceed ``minimum`` (or equal it when ``inclusive``)."""
         value = self._get(name, _REQUIRED if default is None else default)
         v = to_si(value, "length", f"{self.kind}.{name}")
-        return self._range(name, value, v, minimum, maximum, inclusive, "m")
+        v = self._range(name, value, v, minimum, maximum, inclusive, "m")
+        if v < MIN_FEATURE:
+            raise InputError(f"{self.kind}.{name}: must be >= {MIN_FEATURE:g} m (1 um), got {value!r}")
+        return v
 
     def angle(self, name, default=None, *, minimum=None, maximum=None):
         value = self._get(name, _REQUIRED if default is None else default)

@@ -1,0 +1,106 @@
+"""Writing a meshed part: VTU (ParaView), gmsh MSH (named groups round-trip through kind = "mesh"),
+STL (boundary triangles through trimesh, checked watertight), and the mesh-quality line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..fe.quality import jacobian_ratio
+from .output import MESHIO_CELL
+
+FACE_CELL = {"tri6": "triangle6", "tri3": "triangle", "quad8": "quad8"}
+FORMATS = (".vtu", ".msh", ".stl")
+
+
+def quality(model) -> dict:
+    mesh = model.mesh
+    corners = mesh.points[mesh.elements[:, : mesh.etype.n_corners]]
+    n = corners.shape[1]
+    edges = [np.linalg.norm(corners[:, i] - corners[:, j], axis=1) for i in range(n) for j in range(i + 1, n)]
+    edges = np.stack(edges, axis=1)
+    if mesh.element_type == "hex20":  # hex "edges": the 12 true edges, not the face/body diagonals
+        from ..fe.elements import HEX_EDGES
+        edges = np.stack([np.linalg.norm(corners[:, a] - corners[:, b], axis=1) for a, b in HEX_EDGES], axis=1)
+    aspect = edges.max(axis=1) / edges.min(axis=1)
+    ratio = jacobian_ratio(mesh)
+    return {"elements": int(len(mesh.elements)), "nodes": int(mesh.n_nodes), "element": mesh.element_type,
+            "worst_scaled_jacobian": float(ratio.min()), "max_aspect_ratio": float(aspect.max()),
+            "median_aspect_ratio": float(np.median(aspect))}
+
+
+def quality_line(q: dict) -> str:
+    return (f"mesh quality: {q['elements']} {q['element']} elements, {q['nodes']} nodes, worst scaled Jacobian "
+            f"{q['worst_scaled_jacobian']:.3f}, aspect ratio max {q['max_aspect_ratio']:.2f} "
+            f"(median {q['median_aspect_ratio']:.2f})")
+
+
+def boundary_triangles(mesh) -> np.ndarray:
+    faces, _ = mesh.boundary_faces()
+    if mesh.etype.face_type.startswith("tri"):
+        return faces[:, :3]
+    return np.vstack([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]])
+
+
+def write(model, path):
+    import meshio
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in FORMATS:
+        raise InputError(f"--out: unknown mesh format {path.suffix!r}; allowed {', '.join(FORMATS)}")
+    mesh = model.mesh
+    if suffix == ".stl":
+        import trimesh
+
+        tri = boundary_triangles(mesh)
+        used = np.unique(tri)
+        index = np.full(mesh.n_nodes, -1)
+        index[used] = np.arange(len(used))
+        surface = trimesh.Trimesh(vertices=mesh.points[used] * 1e3, faces=index[tri], process=True)
+        if not surface.is_watertight:
+            raise InputError("mesh: the boundary surface is not watertight (the mesh has holes or "
+                             "non-manifold edges); the STL was not written")
+        surface.export(path)  # STL has no units: written in millimetres, the CAD convention
+        return {"watertight": True, "triangles": int(len(surface.faces)), "stl_unit": "mm"}
+    if suffix == ".vtu":
+        point_data = {}
+        for name, region in model.regions.items():
+            flag = np.zeros(mesh.n_nodes, dtype=np.int8)
+            flag[region.nodes] = 1
+            point_data[name] = flag
+        meshio.write(path, meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], mesh.elements)],
+                                       point_data=point_data), binary=True)
+        return {}
+    # gmsh .msh: volume cells tagged 1 ("body" unless volume regions partition the part), faces per region
+    cells, physical, field_data = [], [], {}
+    tag = 1
+    volume_regions = {n: r for n, r in model.regions.items() if r.elements is not None and len(r.elements)}
+    owner = np.zeros(len(mesh.elements), dtype=int)
+    if volume_regions and sum(len(r.elements) for r in volume_regions.values()) == len(mesh.elements):
+        for name, r in volume_regions.items():
+            owner[r.elements] = tag
+            field_data[name] = np.array([tag, 3])
+            tag += 1
+    else:
+        owner[:] = tag
+        field_data["body"] = np.array([tag, 3])
+        tag += 1
+    for t in np.unique(owner):
+        cells.append((MESHIO_CELL[mesh.element_type], mesh.elements[owner == t]))
+        physical.append(np.full(np.count_nonzero(owner == t), t))
+    for name, region in model.regions.items():
+        if name in field_data:
+            continue
+        faces = region.faces(mesh)
+        if len(faces):
+            cells.append((FACE_CELL[mesh.etype.face_type], faces))
+            physical.append(np.full(len(faces), tag))
+            field_data[name] = np.array([tag, 2])
+            tag += 1
+    meshio.write(path, meshio.Mesh(mesh.points, cells, cell_data={"gmsh:physical": physical,
+                                                                 "gmsh:geometrical": physical},
+                                   field_data=field_data), file_format="gmsh22", binary=False)
+    return {}

@@ -1,0 +1,52 @@
+"""``flexdesign show``: a picture of a part, named boundary regions coloured, reference points marked."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def render(model, path, references=(), title=""):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    mesh = model.mesh
+    faces, _ = mesh.boundary_faces()
+    corners = faces[:, : (3 if mesh.etype.face_type.startswith("tri") else 4)]
+    inside = {}
+    for name, region in model.regions.items():
+        flag = np.zeros(mesh.n_nodes, bool)
+        flag[region.nodes] = True
+        inside[name] = flag[faces].all(axis=1)
+    # colour each face by the smallest named region holding it (faces before volumes)
+    order = sorted(inside, key=lambda n: inside[n].sum())
+    label = np.full(len(faces), -1)
+    for k, name in enumerate(order):
+        label[(label < 0) & inside[name]] = k
+    cmap = plt.get_cmap("tab20")
+    colours = np.array([cmap(k % 20) if k >= 0 else (0.8, 0.8, 0.8, 1.0) for k in label])
+    fig = plt.figure(figsize=(8, 6), dpi=120)
+    ax = fig.add_subplot(projection="3d")
+    pts = mesh.points * 1e3
+    ax.add_collection3d(Poly3DCollection(pts[corners], facecolors=colours, edgecolors=(0, 0, 0, 0.15),
+                                         linewidths=0.2))
+    for ref in references:
+        ax.scatter(*(ref.position * 1e3), color="k", s=40, marker="^", depthshade=False)
+        ax.text(*(ref.position * 1e3), f"  {ref.name}", fontsize=8)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, span = (lo + hi) / 2, (hi - lo).max() / 2
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        setter(c - span, c + span)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(k % 20)) for k, n in enumerate(order) if (label == k).any()]
+    names = [n for k, n in enumerate(order) if (label == k).any()]
+    ax.legend(handles, names, loc="upper left", fontsize=7)
+    import textwrap
+    ax.set_title("\n".join(textwrap.wrap(title or model.description, 90)), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
