@@ -255,11 +255,9 @@ def check_constrained(points, elements, references: list[Reference], dofmap: Dof
 def _null_space(R, rtol=1e-8):
     if R.shape[0] == 0:
         return np.eye(6)
-    _, s, vt = np.linalg.svd(R, full_matrices=True)
-    s_full = np.zeros(6)
-    s_full[: len(s)] = s
-    scale = max(s_full.max(), 1e-300)
-    return vt[s_full <= rtol * scale].T
+    # the 6 x 6 normal matrix has the same null space; its eigenvectors are cheap for any row count
+    w, v = np.linalg.eigh(R.T @ R)
+    return v[:, w <= (rtol**2) * max(w.max(), 1e-300)]
 
 
 def _name_motions(basis, span=1.0):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from . import box, diaphragm, imported, notch_hinge
+from . import box, diaphragm, imported, notch_hinge, parallelogram
 from .model import Mesh, Model, Region
 
 KINDS = {
@@ -11,6 +11,7 @@ KINDS = {
     "diaphragm_guider": diaphragm.build,
     "mesh": imported.build_mesh,
     "notch_hinge": notch_hinge.build,
+    "parallelogram": parallelogram.build,
     "step": imported.build_step,
 }
 

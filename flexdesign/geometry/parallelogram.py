@@ -1,0 +1,98 @@
+"""``kind = "parallelogram"``: a leaf-spring parallelogram (two parallel leaves between two blocks).
+
+Plan in the xy plane: leaves of ``length`` L along x, ``thickness`` t along y, ``leaf_spacing`` d
+between their mid-planes; extruded over ``width`` b along z (hex20, fully structured).  Optional:
+``block_length`` [L/3].  The moving block translates along y (the working direction).
+
+Regions: volumes ``base``, ``leaves``, ``stage``; defaults: ``base`` clamped, reference ``stage``
+rigid on the moving block (at its centre).  Beside the FE: the fixed-guided beam closed form
+k_y = 2 E b t^3 / L^3 (two leaves, Euler-Bernoulli; FE differs by the leaves' shear, the blocks'
+finite stiffness at the roots, and plane strain for wide leaves).
+
+Only the two-leaf form is built; a four-notch-hinge parallelogram is composed from ``notch_hinge``
+profiles in a later kind.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..analysis.analytic import ClosedForm
+from ..errors import InputError
+from ..spec import FixSpec, ReferenceSpec
+from . import gmsh_mesh
+from .extrude import Segment, extrude, plan_mesh
+from .params import Params
+
+MM = gmsh_mesh.MM
+ACROSS = 2  # quadratic elements across each leaf's thickness
+
+
+def read(raw):
+    p = Params("parallelogram", raw)
+    L = p.length("length")
+    t = p.length("thickness", maximum=L / 5)
+    d = p.length("leaf_spacing")
+    if d <= 2 * t:
+        raise InputError(f"parallelogram.leaf_spacing: the leaves overlap; must be > 2 x thickness ({2 * t:g} m), "
+                         f"got {d:g} m")
+    b = p.length("width")
+    block = p.length("block_length", L / 3)
+    p.done()
+    return L, t, d, b, block
+
+
+def build(raw: dict, mesh_settings, source_dir):
+    L, t, d, b, block = read(raw)
+    if mesh_settings.element == "tet":
+        raise InputError("mesh.element: parallelogram is meshed with extruded hex20 only; remove element = \"tet\"")
+    size = mesh_settings.size or max(t / ACROSS * 4, L / 40)  # along the leaves: aspect <= 4 in the hex20
+    s = 1 / MM
+    # y bands: bottom leaf, gap, top leaf
+    ys = [-d / 2 - t / 2, -d / 2 + t / 2, d / 2 - t / 2, d / 2 + t / 2]
+    counts = [ACROSS, max(2, math.ceil((d - t) / max(size, t))), ACROSS]
+    xs = [-block, 0.0, L, L + block]
+    xcounts = [max(2, math.ceil(block / max(size, t))), max(4, math.ceil(L / size)),
+               max(2, math.ceil(block / max(size, t)))]
+    with gmsh_mesh.session("parallelogram") as gmsh:
+        geo = gmsh.model.geo
+        P = {(i, j): geo.addPoint(x * s, y * s, 0) for i, x in enumerate(xs) for j, y in enumerate(ys)}
+        H, V = {}, {}
+        for j in range(4):
+            for i in range(3):
+                H[i, j] = geo.addLine(P[i, j], P[i + 1, j])
+                geo.mesh.setTransfiniteCurve(H[i, j], xcounts[i] + 1)
+        for i in range(4):
+            for j in range(3):
+                V[i, j] = geo.addLine(P[i, j], P[i, j + 1])
+                geo.mesh.setTransfiniteCurve(V[i, j], counts[j] + 1)
+        groups = {"base": [], "leaves": [], "stage": []}
+        for i in range(3):
+            for j in range(3):
+                if i == 1 and j == 1:
+                    continue  # the gap between the leaves
+                loop = geo.addCurveLoop([H[i, j], V[i + 1, j], -H[i, j + 1], -V[i, j]])
+                groups[("base", "leaves", "stage")[i]].append(geo.addPlaneSurface([loop]))
+        geo.synchronize()
+        for name, tags in groups.items():
+            for tag in tags:
+                gmsh.model.mesh.setTransfiniteSurface(tag)
+                gmsh.model.mesh.setRecombine(2, tag)
+            gmsh.model.addPhysicalGroup(2, tags, name=name)
+        gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
+        gmsh.model.mesh.generate(2)
+        gmsh.model.mesh.setOrder(2)
+        points2d, quads, names = plan_mesh(gmsh, MM)
+    layers = int(np.clip(math.ceil(b / max(size, t)), 2, 8))
+    model = extrude(points2d, quads, names, [Segment(0.0, b, layers, ("base", "leaves", "stage"))],
+                    description=f"leaf parallelogram: L {L * 1e3:g} mm, t {t * 1e3:g} mm, spacing {d * 1e3:g} mm, "
+                                f"width {b * 1e3:g} mm, hex20 extruded")
+    model.mesh_info |= {"size_m": size, "leaf_layers_across": ACROSS, "width_layers": layers}
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="base")]
+    model.default_references = [ReferenceSpec("stage", "stage", "rigid", (L + block / 2, 0.0, b / 2))]
+    model.analytic = {"working_stiffness_two_leaves": ClosedForm(
+        formula="k_y = 2 E b t^3 / L^3 (two fixed-guided Euler-Bernoulli leaves)", unit="N/m",
+        compute=lambda m: 2 * m.youngs_modulus * b * t**3 / L**3, fe_stiffness=("stage", 1))}
+    return model
