@@ -19,7 +19,8 @@ def test_working_stiffness_against_fixed_guided_leaves(width, band):
     assert band[0] < ratio < band[1]
     K = np.diag(np.array(r["references"]["stage"]["stiffness"]))
     assert K[0] > 1000 * K[1]  # a guide: stiff along the leaves, compliant across them
-    assert r["modes"][0]["label"] == "y"
+    if width == "8 mm":  # a 0.8 mm wide guide rocks out of plane first; a wide one moves in y first
+        assert r["modes"][0]["label"] == "y"
 
 
 def test_overlapping_leaves_refused():
