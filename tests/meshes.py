@@ -82,3 +82,14 @@ def nafems_le1(path, thickness, size):
         "bottom": lambda: _surfaces_where(lambda b: b[5] < eps),
         "top": lambda: _surfaces_where(lambda b: b[2] > thickness - eps),
     })
+
+
+def annular_plate_spec(path, thickness_mm=1.0):
+    """The a = 40 mm, b = 10 mm annular plate with a rigid (RBE2) boss and a 1 N axial load, as a spec."""
+    from flexdesign import spec
+
+    return spec.parse({"kind": "mesh", "material": "steel", "file": str(path), "length_unit": "mm",
+                       "fix": [{"region": "rim"}],
+                       "reference": [{"name": "boss", "region": "hole", "coupling": "rigid",
+                                      "point": ["0 mm", "0 mm", f"{thickness_mm / 2} mm"]}],
+                       "load": [{"reference": "boss", "force": ["0 N", "0 N", "1 N"]}]})

@@ -27,11 +27,7 @@ def test_modal_frequencies_match_calculix(tmp_path):
 def test_curved_mesh_with_rigid_coupling_matches_calculix(tmp_path):
     """Annular plate, rigid boss (RBE2 = ccx *RIGID BODY): static and modal on one curved tet10 mesh."""
     meshes.disc(tmp_path / "ann.msh", 40.0, 1.0, size=2.5, inner_radius=10.0)
-    s = spec.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "ann.msh"), "length_unit": "mm",
-                    "fix": [{"region": "rim"}],
-                    "reference": [{"name": "boss", "region": "hole", "coupling": "rigid",
-                                   "point": ["0 mm", "0 mm", "0.5 mm"]}],
-                    "load": [{"reference": "boss", "force": ["0 N", "0 N", "1 N"]}]})
+    s = meshes.annular_plate_spec(tmp_path / "ann.msh")
     problem = Problem.build(geometry.build(s), s)
     u = problem.solve_static()
     nodes = calculix.write_deck(tmp_path / "job.inp", problem, static=True)

@@ -122,3 +122,38 @@ def test_corrupt_mesh_file(tmp_path, capsys, write_toml):
     (tmp_path / "junk.msh").write_bytes(b"\x00\x01 not a mesh \xff" * 50)
     err = _bad(f'kind = "mesh"\nmaterial = "steel"\nfile = "{tmp_path / "junk.msh"}"\n', tmp_path, capsys, write_toml)
     assert "cannot read 'junk.msh'" in err
+
+
+def test_abaqus_inp_import_with_node_sets(tmp_path):
+    """A CalculiX/Abaqus .inp with NSETs (written by meshio) imports through kind = "mesh", length_unit mm."""
+    import meshio
+
+    from flexdesign import geometry, spec
+    from flexdesign.analysis.analyze import analyze
+
+    s = spec.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm"})
+    model = geometry.build(s)
+    m = model.mesh
+    meshio.write(tmp_path / "bar.inp", meshio.Mesh(m.points * 1e3, [("tetra10", m.elements)],
+                                                   point_sets={"ROOT": model.regions["xmin"].nodes}))
+    r_inp = analyze(spec.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "bar.inp"),
+                                "length_unit": "mm", "fix": [{"region": "ROOT"}]}), n_modes=1).results
+    r_box = analyze(spec.parse({**{"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm",
+                                   "height": "4 mm"}, "fix": [{"region": "xmin"}]}), n_modes=1).results
+    assert r_inp["modes"][0]["frequency_hz"] == pytest.approx(r_box["modes"][0]["frequency_hz"], rel=1e-9)
+
+
+def test_superlu_fallback_gives_the_same_answers(monkeypatch):
+    from flexdesign import spec
+    from flexdesign.analysis.analyze import analyze
+
+    s = spec.parse({"kind": "box", "material": "steel", "length": "30 mm", "width": "3 mm", "height": "3 mm",
+                    "fix": [{"region": "xmin"}], "reference": [{"name": "tip", "region": "xmax"}]})
+    fast = analyze(s, n_modes=3).results
+    monkeypatch.setenv("FLEXDESIGN_SOLVER", "superlu")
+    slow = analyze(s, n_modes=3).results
+    assert slow["timing"]["solver"] == "superlu"
+    np.testing.assert_allclose([m["frequency_hz"] for m in slow["modes"]],
+                               [m["frequency_hz"] for m in fast["modes"]], rtol=1e-9)
+    np.testing.assert_allclose(slow["references"]["tip"]["stiffness"], fast["references"]["tip"]["stiffness"],
+                               rtol=1e-7)

@@ -61,11 +61,7 @@ def test_annular_plate_with_rigid_boss(tmp_path):
     (shear softening ~0.5 % is offset by the clamps' Poisson stiffening and the mesh).
     """
     meshes.disc(tmp_path / "ann.msh", 40.0, 1.0, size=1.5, inner_radius=10.0)
-    s = spec.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "ann.msh"), "length_unit": "mm",
-                    "fix": [{"region": "rim"}],
-                    "reference": [{"name": "boss", "region": "hole", "coupling": "rigid",
-                                   "point": ["0 mm", "0 mm", "0.5 mm"]}],
-                    "load": [{"reference": "boss", "force": ["0 N", "0 N", "1 N"]}]})
+    s = meshes.annular_plate_spec(tmp_path / "ann.msh")
     r = analyze(s, n_modes=0).results
     k = r["references"]["boss"]["stiffness"][2][2]
     k_plate = analytic.annular_plate_guided_stiffness(40e-3, 10e-3, 1e-3, STEEL["E"], STEEL["nu"])

@@ -35,7 +35,6 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False):
     mesh = problem.mesh
     mat = problem.material
     path = Path(path)
-    nd = problem.dofmap.n_node_dofs
     with path.open("w") as f:
         f.write("*HEADING\nflexdesign export\n*NODE, NSET=NALL\n")
         for i, p in enumerate(mesh.points):
@@ -60,34 +59,33 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False):
             _write_set(f, "N", f"R_{ref.name}", ref.nodes)
             rn, rot = ref_nodes[ref.name]
             f.write(f"*RIGID BODY, NSET=R_{ref.name}, REF NODE={rn}, ROT NODE={rot}\n")
-        # Dirichlet conditions: node DOFs, then reference DOFs (translations on REF NODE, rotations on ROT NODE)
+        # Dirichlet conditions, then loads: node DOFs, and reference DOFs (translations on REF NODE,
+        # rotations on ROT NODE)
         f.write("*BOUNDARY\n")
-        pres = np.flatnonzero(problem.dofmap.prescribed[:nd])
-        for dof in pres:
-            node, comp = divmod(int(dof), 3)
-            f.write(f"{node + 1}, {comp + 1}, {comp + 1}, {problem.dofmap.g[dof]:.12e}\n")
-        for ref in problem.references:
-            rd = ref.dofs(nd)
-            rn, rot = ref_nodes[ref.name]
-            for d in range(6):
-                if problem.dofmap.prescribed[rd[d]]:
-                    node = rn if d < 3 else rot
-                    f.write(f"{node}, {d % 3 + 1}, {d % 3 + 1}, {problem.dofmap.g[rd[d]]:.12e}\n")
+        for node, dof, value in _entries(problem, ref_nodes, problem.dofmap.prescribed, problem.dofmap.g):
+            f.write(f"{node}, {dof}, {dof}, {value:.12e}\n")
         if n_modes:
             f.write(f"*STEP\n*FREQUENCY\n{n_modes}\n*NODE FILE\nU\n*END STEP\n")
         if static:
             f.write("*STEP\n*STATIC\n*CLOAD\n")
-            for dof in np.flatnonzero(problem.f[:nd]):
-                node, comp = divmod(int(dof), 3)
-                f.write(f"{node + 1}, {comp + 1}, {problem.f[dof]:.12e}\n")
-            for ref in problem.references:
-                rd = ref.dofs(nd)
-                rn, rot = ref_nodes[ref.name]
-                for d in range(6):
-                    if problem.f[rd[d]]:
-                        f.write(f"{rn if d < 3 else rot}, {d % 3 + 1}, {problem.f[rd[d]]:.12e}\n")
+            for node, dof, value in _entries(problem, ref_nodes, problem.f != 0, problem.f):
+                f.write(f"{node}, {dof}, {value:.12e}\n")
             f.write("*NODE PRINT, NSET=NALL\nU\n*END STEP\n")
     return ref_nodes
+
+
+def _entries(problem, ref_nodes, mask, values):
+    """(ccx node, ccx DOF 1-3, value) for the full DOFs selected by ``mask``."""
+    nd = problem.dofmap.n_node_dofs
+    for dof in np.flatnonzero(mask[:nd]):
+        node, comp = divmod(int(dof), 3)
+        yield node + 1, comp + 1, float(values[dof])
+    for ref in problem.references:
+        rd = ref.dofs(nd)
+        rn, rot = ref_nodes[ref.name]
+        for d in range(6):
+            if mask[rd[d]]:
+                yield (rn if d < 3 else rot), d % 3 + 1, float(values[rd[d]])
 
 
 def run(deck: Path, threads: int = 1, timeout: float = 3600) -> dict:

@@ -67,18 +67,23 @@ def _tet4(xi):
     return N, dN
 
 
-def _tet10(xi):
-    L, dL = _tet4(xi)  # barycentric coordinates and their (constant) gradients
-    nq = len(xi)
-    N = np.empty((nq, 10))
-    dN = np.empty((nq, 10, 3))
-    for i in range(4):
+def _quadratic_simplex(linear, edges, xi):
+    """Quadratic Lagrange functions on a simplex from its barycentric coordinates (vertices, then edges)."""
+    L, dL = linear(xi)
+    nq, nv = L.shape
+    N = np.empty((nq, nv + len(edges)))
+    dN = np.empty((nq, nv + len(edges), dL.shape[2]))
+    for i in range(nv):
         N[:, i] = L[:, i] * (2 * L[:, i] - 1)
         dN[:, i] = (4 * L[:, i] - 1)[:, None] * dL[:, i]
-    for k, (a, b) in enumerate(TET_EDGES):
-        N[:, 4 + k] = 4 * L[:, a] * L[:, b]
-        dN[:, 4 + k] = 4 * (L[:, a, None] * dL[:, b] + L[:, b, None] * dL[:, a])
+    for k, (a, b) in enumerate(edges):
+        N[:, nv + k] = 4 * L[:, a] * L[:, b]
+        dN[:, nv + k] = 4 * (L[:, a, None] * dL[:, b] + L[:, b, None] * dL[:, a])
     return N, dN
+
+
+def _tet10(xi):
+    return _quadratic_simplex(_tet4, TET_EDGES, xi)
 
 
 def _tri3(xi):
@@ -89,17 +94,7 @@ def _tri3(xi):
 
 
 def _tri6(xi):
-    L, dL = _tri3(xi)
-    nq = len(xi)
-    N = np.empty((nq, 6))
-    dN = np.empty((nq, 6, 2))
-    for i in range(3):
-        N[:, i] = L[:, i] * (2 * L[:, i] - 1)
-        dN[:, i] = (4 * L[:, i] - 1)[:, None] * dL[:, i]
-    for k, (a, b) in enumerate([(0, 1), (1, 2), (2, 0)]):
-        N[:, 3 + k] = 4 * L[:, a] * L[:, b]
-        dN[:, 3 + k] = 4 * (L[:, a, None] * dL[:, b] + L[:, b, None] * dL[:, a])
-    return N, dN
+    return _quadratic_simplex(_tri3, [(0, 1), (1, 2), (2, 0)], xi)
 
 
 HEX_CORNERS = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],

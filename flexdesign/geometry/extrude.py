@@ -52,6 +52,22 @@ def mesh_plan_quads(gmsh, size_max, size_min, what):
         raise InputError(f"mesh: gmsh could not mesh {what} ({exc}); try another [mesh] size") from None
 
 
+def mesh_structured_plan(gmsh, groups: dict, what: str):
+    """Mesh transfinite plan surfaces (``groups``: name -> surface tags) as quad8 and return :func:`plan_mesh`."""
+    for name, tags in groups.items():
+        for tag in tags:
+            gmsh.model.mesh.setTransfiniteSurface(tag)
+            gmsh.model.mesh.setRecombine(2, tag)
+        gmsh.model.addPhysicalGroup(2, tags, name=name)
+    gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
+    try:
+        gmsh.model.mesh.generate(2)
+        gmsh.model.mesh.setOrder(2)
+    except Exception as exc:
+        raise InputError(f"mesh: gmsh could not mesh {what} ({exc})") from None
+    return plan_mesh(gmsh, 1e-3)
+
+
 def plan_mesh(gmsh, scale: float):
     """The current gmsh 2-D quad8 mesh: points (n, 2) m, quads (nq, 8) VTK order, region name per quad."""
     node_tags, coords, _ = gmsh.model.mesh.getNodes()

@@ -35,7 +35,7 @@ from ..analysis.hinges import Profile, compliance_exact, paros_weisbord_simplifi
 from ..errors import InputError
 from ..spec import FixSpec, ReferenceSpec
 from . import gmsh_mesh
-from .extrude import Segment, extrude, nodes_where, plan_mesh
+from .extrude import Segment, extrude, mesh_structured_plan, nodes_where
 from .model import Region
 from .params import Params
 
@@ -175,18 +175,7 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
         for c in (neck_line, *end_lines.values()):
             geo.mesh.setTransfiniteCurve(c, across + 1)
         geo.synchronize()
-        for name, tags in groups.items():
-            for tag in tags:
-                gmsh.model.mesh.setTransfiniteSurface(tag)
-                gmsh.model.mesh.setRecombine(2, tag)
-            gmsh.model.addPhysicalGroup(2, tags, name=name)
-        gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
-        try:
-            gmsh.model.mesh.generate(2)
-            gmsh.model.mesh.setOrder(2)
-        except Exception as exc:
-            raise InputError(f"mesh: gmsh could not mesh the hinge plan ({exc})") from None
-        return plan_mesh(gmsh, MM)
+        return mesh_structured_plan(gmsh, groups, "the hinge plan")
 
 
 def closed_forms(profile: Profile, width: float) -> dict:

@@ -23,7 +23,7 @@ from ..analysis.analytic import ClosedForm
 from ..errors import InputError
 from ..spec import FixSpec, ReferenceSpec
 from . import gmsh_mesh
-from .extrude import Segment, extrude, plan_mesh
+from .extrude import Segment, extrude, mesh_structured_plan
 from .params import Params
 
 MM = gmsh_mesh.MM
@@ -76,15 +76,7 @@ def build(raw: dict, mesh_settings, source_dir):
                 loop = geo.addCurveLoop([H[i, j], V[i + 1, j], -H[i, j + 1], -V[i, j]])
                 groups[("base", "leaves", "stage")[i]].append(geo.addPlaneSurface([loop]))
         geo.synchronize()
-        for name, tags in groups.items():
-            for tag in tags:
-                gmsh.model.mesh.setTransfiniteSurface(tag)
-                gmsh.model.mesh.setRecombine(2, tag)
-            gmsh.model.addPhysicalGroup(2, tags, name=name)
-        gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
-        gmsh.model.mesh.generate(2)
-        gmsh.model.mesh.setOrder(2)
-        points2d, quads, names = plan_mesh(gmsh, MM)
+        points2d, quads, names = mesh_structured_plan(gmsh, groups, "the parallelogram plan")
     layers = int(np.clip(math.ceil(b / max(size, t)), 2, 8))
     model = extrude(points2d, quads, names, [Segment(0.0, b, layers, ("base", "leaves", "stage"))],
                     description=f"leaf parallelogram: L {L * 1e3:g} mm, t {t * 1e3:g} mm, spacing {d * 1e3:g} mm, "
