@@ -1,0 +1,25 @@
+"""Every description file in geometry/ is an example and a test: it meshes, and small ones solve."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexdesign import geometry, spec
+from flexdesign.analysis.analyze import analyze
+from flexdesign.fe.quality import check_elements
+
+FILES = sorted((Path(__file__).parent.parent / "geometry").glob("*.toml"))
+SOLVE_BELOW_DOFS = 60_000  # larger examples are meshed here and solved in the benchmarks
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_example(path):
+    s = spec.load(path)
+    model = geometry.build(s)
+    assert check_elements(model.mesh) > 0  # raises on any inverted or degenerate element
+    if model.mesh.n_dofs < SOLVE_BELOW_DOFS:
+        r = analyze(s, n_modes=1).results
+        assert r["modes"][0]["frequency_hz"] > 0
+        for ref in r["references"].values():
+            assert np.all(np.isfinite(np.array(ref["compliance"], float)))
