@@ -118,7 +118,12 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
     # elements per hinge half: geometric from neck size (t / ACROSS * 2) up to the end
     across = max(ACROSS, round(2 * t / neck))
     first = min(neck, t / 2)
-    n_half = max(2, math.ceil(math.log(1 + L2 * (GROWTH - 1) / first) / math.log(GROWTH)))
+    graded = profile.kind in ("circular", "elliptical")  # a point-like neck: grade towards it
+    if graded:
+        n_half = max(2, math.ceil(math.log(1 + L2 * (GROWTH - 1) / first) / math.log(GROWTH)))
+    else:  # the neck is the whole flat: uniform, and fine enough to follow the fillets
+        step = min(2 * t, 2 * neck, profile.size / 2 if profile.kind == "corner_filleted" else np.inf)
+        n_half = max(4, math.ceil(L2 / max(step, first)))
     h_end = float(profile.h(L2))
     H = block_height / 2
     n_block = max(2, math.ceil(block_length / max(coarse, h_end / across)))
@@ -150,7 +155,7 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
                 top_pts = [ends[side][1]] + [pt(x, float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_t]
                 bottom, top = geo.addSpline(bottom_pts), geo.addSpline(top_pts)
             for c in (bottom, top):  # oriented end -> neck: sizes shrink towards the neck
-                geo.mesh.setTransfiniteCurve(c, n_half + 1, "Progression", 1 / GROWTH)
+                geo.mesh.setTransfiniteCurve(c, n_half + 1, "Progression", 1 / GROWTH if graded else 1.0)
             loop = geo.addCurveLoop([end_lines[side], top, -neck_line, -bottom])
             groups["hinge"].append(geo.addPlaneSurface([loop]))
             # block: middle rectangle against the hinge end, plus caps above and below when taller
