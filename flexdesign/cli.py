@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-
-import numpy as np
 from pathlib import Path
 
 from .errors import InputError
@@ -63,6 +61,7 @@ def _mesh(args):
 def _show(args):
     from . import geometry
     from . import spec as specmod
+    from .fe.problem import resolve_references
     from .report.show import render
 
     spec = specmod.load(args.file)
@@ -71,21 +70,8 @@ def _show(args):
         raise InputError(f"--out: show writes a PNG picture; got {out.name!r}")
     model = geometry.build(spec)
     out.parent.mkdir(parents=True, exist_ok=True)
-    render(model, out, _positions(model, spec), title=f"{spec.name}: {model.description}")
+    render(model, out, resolve_references(model, spec), title=f"{spec.name}: {model.description}")
     print(f"wrote {out}")
-
-
-def _positions(model, spec):
-    """Reference points as the solver will place them (without assembling anything)."""
-    from .fe.constraints import Reference
-
-    named = {r.name for r in spec.references}
-    refs = []
-    for r in list(spec.references) + [d for d in model.default_references if d.name not in named]:
-        region = model.region(r.region, f"reference {r.name!r}")
-        pos = np.array(r.point) if r.point is not None else model.mesh.points[region.nodes].mean(axis=0)
-        refs.append(Reference(r.name, pos, region.nodes, r.coupling, np.ones(len(region.nodes))))
-    return refs
 
 
 def main(argv=None):

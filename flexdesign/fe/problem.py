@@ -85,28 +85,14 @@ class Problem:
         t0 = time.perf_counter()
         face_type = mesh.etype.face_type
 
-        named = {r.name for r in spec.references}
-        ref_specs = list(spec.references) + [r for r in model.default_references if r.name not in named]
+        references = resolve_references(model, spec)
         fix_specs = list(spec.fixes) if spec.fixes else list(model.default_fixes)
-        ref_names = [r.name for r in ref_specs]
+        by_name = {r.name: r for r in references}
         for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs)):
             for item in items:
-                if getattr(item, "reference", None) and item.reference not in ref_names:
+                if getattr(item, "reference", None) and item.reference not in by_name:
                     raise InputError(f"{what}.reference: unknown reference {item.reference!r}; "
-                                     f"defined: {ref_names or '(none)'}")
-        references = []
-        for i, r in enumerate(ref_specs):
-            region = model.region(r.region, f"reference {r.name!r}")
-            faces = region.faces(mesh)
-            if r.coupling == "averaging" and len(faces):
-                weights_all = loads.tributary_weights(mesh.n_nodes, mesh.points, faces, face_type)
-                weights = weights_all[region.nodes]
-                keep = weights > 0  # tri6 corners carry no consistent area
-                nodes, weights = region.nodes[keep], weights[keep]
-            else:
-                nodes, weights = region.nodes, np.ones(len(region.nodes))
-            position = np.array(r.point) if r.point is not None else mesh.points[nodes].mean(axis=0)
-            references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i))
+                                     f"defined: {list(by_name) or '(none)'}")
 
         node_fixes, ref_fixes = [], []
         for fx in fix_specs:
@@ -114,12 +100,12 @@ class Problem:
                 region = model.region(fx.region, "fix")
                 node_fixes.append((region.nodes, fx.dofs, fx.values, fx.region))
             else:
-                ref_fixes.append(([r for r in references if r.name == fx.reference][0], fx.dofs, fx.values))
+                ref_fixes.append((by_name[fx.reference], fx.dofs, fx.values))
         dofmap = constraints.build_dofmap(mesh.n_nodes, mesh.points, references, node_fixes, ref_fixes)
 
         grounded = {}
         for s in spec.springs:
-            ref = [r for r in references if r.name == s.reference][0]
+            ref = by_name[s.reference]
             grounded.setdefault(ref.index, []).extend(d for d in range(6) if s.stiffness[d] > 0)
         constraints.check_constrained(mesh.points, mesh.elements, references, dofmap, grounded)
         timing["constraints_s"] = time.perf_counter() - t0
@@ -133,7 +119,7 @@ class Problem:
         if spec.springs:
             diag = np.zeros(n_full)
             for s in spec.springs:
-                ref = [r for r in references if r.name == s.reference][0]
+                ref = by_name[s.reference]
                 diag[ref.dofs(dofmap.n_node_dofs)] += s.stiffness
             K = (K + sp.diags(diag)).tocsr()
         timing["assembly_s"] = time.perf_counter() - t0
@@ -141,7 +127,7 @@ class Problem:
         f = np.zeros(n_full)
         for ld in spec.loads:
             if ld.reference:
-                ref = [r for r in references if r.name == ld.reference][0]
+                ref = by_name[ld.reference]
                 rd = ref.dofs(dofmap.n_node_dofs)
                 if ld.force is not None:
                     f[rd[:3]] += ld.force
@@ -170,6 +156,27 @@ class Problem:
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend
         return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing)
+
+
+def resolve_references(model, spec) -> list:
+    """The file's reference points plus the kind's defaults (a file's own of the same name wins), placed
+    and weighted as the solver uses them: at ``point`` or the centroid of the coupled nodes; averaging
+    couplings weighted by the consistent area of the region's faces."""
+    mesh = model.mesh
+    named = {r.name for r in spec.references}
+    references = []
+    for i, r in enumerate(list(spec.references) + [d for d in model.default_references if d.name not in named]):
+        region = model.region(r.region, f"reference {r.name!r}")
+        faces = region.faces(mesh)
+        if r.coupling == "averaging" and len(faces):
+            weights = loads.tributary_weights(mesh.n_nodes, mesh.points, faces, mesh.etype.face_type)[region.nodes]
+            keep = weights > 0  # tri6 corners carry no consistent area
+            nodes, weights = region.nodes[keep], weights[keep]
+        else:
+            nodes, weights = region.nodes, np.ones(len(region.nodes))
+        position = np.array(r.point) if r.point is not None else mesh.points[nodes].mean(axis=0)
+        references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i))
+    return references
 
 
 def _nodal_share(n_dofs, nodes, force):
