@@ -40,11 +40,10 @@ def _analyze(args):
 def _mesh(args):
     from . import geometry
     from . import spec as specmod
-    from .fe.quality import check_elements
     from .io import meshfiles
 
     model = geometry.build(specmod.load(args.file))
-    check_elements(model.mesh)
+    quality = meshfiles.quality(model)  # refuses an invalid mesh before anything is written
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
@@ -53,7 +52,7 @@ def _mesh(args):
         tmp.replace(out)
     finally:
         tmp.unlink(missing_ok=True)
-    print(meshfiles.quality_line(meshfiles.quality(model)))
+    print(meshfiles.quality_line(quality))
     extra = f" (watertight, {info['triangles']} triangles, unit {info['stl_unit']})" if info.get("watertight") else ""
     print(f"wrote {out}{extra}")
 

@@ -21,9 +21,13 @@ Regions: volumes ``boss``, ``membrane``, ``rim``; faces ``boss_top``, ``boss_bot
 ``rim_outer``, ``rim_top``, ``rim_bottom``.  Defaults supplied: the rim's outer face is clamped
 (unless the file has ``[[fix]]``), and the reference ``boss`` is rigidly tied to ``boss_top``.
 
-Mesh: quadratic tets; the membrane gets elements no larger than its thickness and half the slot
-width (one quadratic element through a membrane in bending is within 0.5 % of converged, see
-``tests/test_verification.py``), the boss and rim coarser.
+Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals and extruded into hex20,
+two layers through the membrane, boss and rim layers growing x2 away from it, the plan graded to
+the membrane's junctions with boss and rim (re-entrant corners, where the stiffness converges
+slowest: the default is ~1 % from converged in k_z, so report figures with ``--convergence``).
+``element = "tet"``: tet10 no larger than the membrane thickness and two-thirds of the slot width,
+about 2.5 times the DOFs of the hex default for the same k_z (136 k vs 336 k DOFs, 40 mm arc
+diaphragm with a 1 mm membrane).
 """
 
 from __future__ import annotations
@@ -195,12 +199,11 @@ def _build_hex(g: Diaphragm, mesh_settings):
         for _, tag in gmsh.model.getEntities(2):
             if tag in slot_tags:
                 continue  # the slots themselves are removed: they are not meshed
-            x, y, _ = occ.getCenterOfMass(2, tag)
             x0, y0, _, x1, y1, _ = gmsh.model.getBoundingBox(2, tag)
             extent = max(abs(x0), abs(x1), abs(y0), abs(y1))
             if extent < b * (1 + 1e-6):
                 plan["boss"].append(tag)
-            elif extent > a * (1 + 1e-6) and occ.getMass(2, tag) > 0 and _inner_radius_at_least(gmsh, tag, a):
+            elif extent > a * (1 + 1e-6) and _inner_radius_at_least(gmsh, tag, a):
                 plan["rim"].append(tag)
             else:
                 plan["membrane"].append(tag)

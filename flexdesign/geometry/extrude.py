@@ -5,9 +5,10 @@ edges on curved boundaries); this module stacks that one 2-D mesh into hex20 lay
 segments.  Each 2-D region (a physical surface: ``boss``, ``membrane``, ...) is extruded over the
 z segments it spans, so parts of different heights share the same plan mesh and conform.
 
-Hexahedra are far cheaper than tetrahedra in thin plates in bending: one hex20 layer through a
-membrane with a plan size of a few thicknesses is within a fraction of a percent of converged (see
-tests), where tet10 needs elements no larger than the thickness.
+Hexahedra need far fewer DOFs than tetrahedra in thin plates in bending (a plan size of a few
+thicknesses, where tet10 needs elements no larger than the thickness; default meshes of a 40 mm arc
+diaphragm, 1 mm membrane: hex20 136 k DOFs, tet10 336 k, k_z within 0.5 %), though per DOF their
+factorisation is denser.
 """
 
 from __future__ import annotations
@@ -17,11 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .gmsh_mesh import MM
 from .model import Mesh, Model, Region
-
-# quad8 node order (VTK): corners 0-3 counter-clockwise, midsides (0,1) (1,2) (2,3) (3,0)
-_QUAD_EDGES = [(0, 1), (1, 2), (2, 3), (3, 0)]
-
 
 @dataclass(frozen=True)
 class Segment:
@@ -65,7 +63,7 @@ def mesh_structured_plan(gmsh, groups: dict, what: str):
         gmsh.model.mesh.setOrder(2)
     except Exception as exc:
         raise InputError(f"mesh: gmsh could not mesh {what} ({exc})") from None
-    return plan_mesh(gmsh, 1e-3)
+    return plan_mesh(gmsh, MM)
 
 
 def plan_mesh(gmsh, scale: float):

@@ -54,12 +54,16 @@ class Region:
     nodes: np.ndarray
     elements: np.ndarray | None = None
 
-    def faces(self, mesh: Mesh) -> np.ndarray:
-        """Boundary faces whose nodes all lie in this region (outward orientation)."""
+    def face_mask(self, mesh: Mesh) -> np.ndarray:
+        """Which of ``mesh.boundary_faces()`` have all their nodes in this region."""
         faces, _ = mesh.boundary_faces()
         inside = np.zeros(mesh.n_nodes, bool)
         inside[self.nodes] = True
-        return faces[inside[faces].all(axis=1)]
+        return inside[faces].all(axis=1)
+
+    def faces(self, mesh: Mesh) -> np.ndarray:
+        """Boundary faces whose nodes all lie in this region (outward orientation)."""
+        return mesh.boundary_faces()[0][self.face_mask(mesh)]
 
 
 @dataclass

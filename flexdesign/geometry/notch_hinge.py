@@ -16,12 +16,14 @@ hinge's end (x = L/2, y = 0, mid-width) where the 1-D integrals give the complia
 
 Beside the FE, ``analyze`` prints the exact 1-D beam integral of the profile (rotation per moment,
 the figure the Paros-Weisbord, Wu-Zhou and Lobontiu closed forms evaluate) and, for the circular
-profile, the Paros-Weisbord simplified stiffness 2 E b t^(5/2) / (9 pi sqrt(R)).  FE is expected to
-be softer than the 1-D integral (the stress field of a rapidly varying section; ~16 % at
-t/R = 0.13): that difference is reported per hinge, never tuned away.
+profile, the Paros-Weisbord simplified stiffness 2 E b t^(5/2) / (9 pi sqrt(R)).  The 1-D integral
+ignores the stress field of a rapidly varying section and the width direction: measured for R 5,
+t 0.5 mm, converged FE is 3.6 % softer at b = 0.5 mm (near plane stress) and 5.9 % stiffer at
+b = 10 mm (plane strain in the neck).  The difference is reported per hinge, never tuned away.
 
-Mesh: at least two quadratic elements across the minimum thickness (a coarser [mesh] size is
-refined there automatically, and said so), graded to the blocks.
+Mesh: fully structured; at least two quadratic elements across each half of the minimum thickness
+(a coarser [mesh] size is refined there automatically, and said so), graded geometrically from the
+neck for circular and elliptical profiles, uniform along the flat of corner-filleted and leaf ones.
 """
 
 from __future__ import annotations
@@ -86,8 +88,7 @@ def build(raw: dict, mesh_settings, source_dir):
                     "(two quadratic elements across its thickness)")
             coarse = max(neck, mesh_settings.size)
         else:
-            neck = coarse = mesh_settings.size
-            coarse = max(neck, min(block_height, block_length) / 4)
+            neck = mesh_settings.size
     points2d, quads, names = _structured_plan(profile, block_length, block_height, neck, coarse)
     layers = int(np.clip(math.ceil(width / (2 * t)), 2, 8))
     model = extrude(points2d, quads, names, [Segment(0.0, width, layers, ("base", "hinge", "tip"))],
@@ -115,7 +116,7 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
     s = 1 / MM
     L2 = profile.half_length
     t = profile.thickness
-    # elements per hinge half: geometric from neck size (t / ACROSS * 2) up to the end
+    # elements across the hinge (4 at the default neck size t/2), and per hinge half along it
     across = max(ACROSS, round(2 * t / neck))
     first = min(neck, t / 2)
     graded = profile.kind in ("circular", "elliptical")  # a point-like neck: grade towards it
@@ -133,9 +134,6 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
         geo = gmsh.model.geo  # built-in kernel: explicit, shared curves, transfinite everywhere
         def pt(x, y):
             return geo.addPoint(x * s, y * s, 0)
-
-        def spline(xs, sign):
-            return geo.addSpline([pt(x, sign * float(profile.h(x)) / 2) for x in xs])
 
         groups = {"base": [], "hinge": [], "tip": []}
         # corner points at the hinge ends and the neck

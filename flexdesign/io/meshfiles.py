@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..fe.quality import jacobian_ratio
+from ..fe.elements import HEX_EDGES, TET_EDGES
+from ..fe.quality import check_elements
 from .output import MESHIO_CELL
 
 FACE_CELL = {"tri6": "triangle6", "tri3": "triangle", "quad8": "quad8"}
@@ -16,18 +17,14 @@ FORMATS = (".vtu", ".msh", ".stl")
 
 
 def quality(model) -> dict:
+    """Element count, worst scaled Jacobian (raises on an invalid element) and edge aspect ratios."""
     mesh = model.mesh
+    edges = HEX_EDGES if mesh.element_type == "hex20" else TET_EDGES
     corners = mesh.points[mesh.elements[:, : mesh.etype.n_corners]]
-    n = corners.shape[1]
-    edges = [np.linalg.norm(corners[:, i] - corners[:, j], axis=1) for i in range(n) for j in range(i + 1, n)]
-    edges = np.stack(edges, axis=1)
-    if mesh.element_type == "hex20":  # hex "edges": the 12 true edges, not the face/body diagonals
-        from ..fe.elements import HEX_EDGES
-        edges = np.stack([np.linalg.norm(corners[:, a] - corners[:, b], axis=1) for a, b in HEX_EDGES], axis=1)
-    aspect = edges.max(axis=1) / edges.min(axis=1)
-    ratio = jacobian_ratio(mesh)
+    lengths = np.stack([np.linalg.norm(corners[:, a] - corners[:, b], axis=1) for a, b in edges], axis=1)
+    aspect = lengths.max(axis=1) / lengths.min(axis=1)
     return {"elements": int(len(mesh.elements)), "nodes": int(mesh.n_nodes), "element": mesh.element_type,
-            "worst_scaled_jacobian": float(ratio.min()), "max_aspect_ratio": float(aspect.max()),
+            "worst_scaled_jacobian": check_elements(mesh), "max_aspect_ratio": float(aspect.max()),
             "median_aspect_ratio": float(np.median(aspect))}
 
 

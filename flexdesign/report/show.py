@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 
@@ -15,11 +17,7 @@ def render(model, path, references=(), title=""):
     mesh = model.mesh
     faces, _ = mesh.boundary_faces()
     corners = faces[:, : (3 if mesh.etype.face_type.startswith("tri") else 4)]
-    inside = {}
-    for name, region in model.regions.items():
-        flag = np.zeros(mesh.n_nodes, bool)
-        flag[region.nodes] = True
-        inside[name] = flag[faces].all(axis=1)
+    inside = {name: region.face_mask(mesh) for name, region in model.regions.items()}
     # colour each face by the smallest named region holding it (faces before volumes)
     order = sorted(inside, key=lambda n: inside[n].sum())
     label = np.full(len(faces), -1)
@@ -45,7 +43,6 @@ def render(model, path, references=(), title=""):
     handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(k % 20)) for k, n in enumerate(order) if (label == k).any()]
     names = [n for k, n in enumerate(order) if (label == k).any()]
     ax.legend(handles, names, loc="upper left", fontsize=7)
-    import textwrap
     ax.set_title("\n".join(textwrap.wrap(title or model.description, 90)), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
