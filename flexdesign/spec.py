@@ -17,7 +17,7 @@ from .units import positive, to_si, vector_to_si
 
 TRANSLATIONS = ["x", "y", "z"]
 ALL_DOFS = ["x", "y", "z", "rx", "ry", "rz"]
-COMMON_KEYS = {"kind", "material", "mesh", "fix", "reference", "load", "probe", "spring", "description",
+COMMON_KEYS = {"kind", "material", "mesh", "fix", "reference", "load", "probe", "spring", "sensor", "port", "description",
                "name", "file", "length_unit", "region"}
 
 
@@ -43,6 +43,9 @@ class ReferenceSpec:
     region: str
     coupling: str  # "rigid" (RBE2) or "averaging" (RBE3)
     point: tuple[float, float, float] | None = None  # m; None = centroid of the region's nodes
+    # the point's local x, y, z axes (rows, unit vectors in global coordinates); its six DOFs, fixes,
+    # springs and compliance are along them.  None = global axes
+    axes: tuple[tuple[float, float, float], ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,24 @@ class SpringSpec:
 
 
 @dataclass(frozen=True)
+class SensorSpec:
+    """A displacement sensor reading the motion of a reference's rigid body at ``point`` along
+    ``direction`` (a capacitive probe's target on a platform): reading = n . (u + theta x (p - x_ref))."""
+    name: str
+    reference: str
+    point: tuple[float, float, float]  # m
+    direction: tuple[float, float, float]  # unit vector
+
+
+@dataclass(frozen=True)
+class PortSpec:
+    """An actuator port: the local x DOF of a reference point (the actuator's axis).  The actuator
+    holds it (a walking piezo or a stiff stack: a prescribed displacement, zero at rest)."""
+    name: str
+    reference: str
+
+
+@dataclass(frozen=True)
 class ProbeSpec:
     name: str
     point: tuple[float, float, float]  # m
@@ -78,6 +99,8 @@ class PartSpec:
     loads: tuple[LoadSpec, ...] = ()
     springs: tuple[SpringSpec, ...] = ()
     probes: tuple[ProbeSpec, ...] = ()
+    sensors: tuple[SensorSpec, ...] = ()
+    ports: tuple[PortSpec, ...] = ()
     source_dir: Path = field(default_factory=Path.cwd)
     name: str = ""
 
@@ -134,6 +157,29 @@ def _point(value, where):
     return tuple(vector_to_si(value, "length", where))
 
 
+def _unit(value, where):
+    if not isinstance(value, list) or len(value) != 3 or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise InputError(f"{where}: expected a direction [x, y, z] (dimensionless), got {value!r}")
+    n = float(sum(v * v for v in value)) ** 0.5
+    if n == 0:
+        raise InputError(f"{where}: a direction must not be zero")
+    return tuple(float(v) / n for v in value)
+
+
+def _axes(value, where):
+    """Local axes from [x_axis, y_axis] (z = x cross y) or [x, y, z]: must be orthogonal."""
+    if not isinstance(value, list) or len(value) not in (2, 3):
+        raise InputError(f"{where}: expected [[x axis], [y axis]] (z follows), got {value!r}")
+    x, y = (_unit(v, f"{where}[{k}]") for k, v in enumerate(value[:2]))
+    if abs(sum(a * b for a, b in zip(x, y))) > 1e-6:
+        raise InputError(f"{where}: the x and y axes must be perpendicular, got {value!r}")
+    z = (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+    if len(value) == 3 and sum(a * b for a, b in zip(z, _unit(value[2], f"{where}[2]"))) < 1 - 1e-6:
+        raise InputError(f"{where}: the z axis must be x cross y (a right-handed frame), got {value!r}")
+    return (x, y, z)
+
+
 def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpec:
     if "kind" not in data:
         raise InputError("kind: missing; every description file starts with kind = \"...\"")
@@ -156,7 +202,7 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
     references = []
     for i, r in enumerate(_table_list(data, "reference")):
         where = f"reference[{i}]"
-        _check_keys(r, {"name", "region", "coupling", "point"}, where)
+        _check_keys(r, {"name", "region", "coupling", "point", "axes"}, where)
         for key in ("name", "region"):
             if key not in r:
                 raise InputError(f"{where}: missing {key!r}")
@@ -164,7 +210,8 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
         if coupling not in ("rigid", "averaging"):
             raise InputError(f"{where}.coupling: must be \"rigid\" (RBE2) or \"averaging\" (RBE3), got {coupling!r}")
         references.append(ReferenceSpec(r["name"], r["region"], coupling,
-                                        _point(r["point"], f"{where}.point") if "point" in r else None))
+                                        _point(r["point"], f"{where}.point") if "point" in r else None,
+                                        _axes(r["axes"], f"{where}.axes") if "axes" in r else None))
     ref_names = [r.name for r in references]
     if len(set(ref_names)) != len(ref_names):
         raise InputError(f"reference: names must be unique, got {ref_names}")
@@ -233,9 +280,25 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
             raise InputError(f"{where}: needs name and point")
         probes.append(ProbeSpec(p["name"], _point(p["point"], f"{where}.point")))
 
+    sensors = []
+    for i, t in enumerate(_table_list(data, "sensor")):
+        where = f"sensor[{i}]"
+        _check_keys(t, {"name", "reference", "point", "direction"}, where)
+        if not all(k in t for k in ("name", "reference", "point", "direction")):
+            raise InputError(f"{where}: needs name, reference, point and direction")
+        sensors.append(SensorSpec(t["name"], t["reference"], _point(t["point"], f"{where}.point"),
+                                  _unit(t["direction"], f"{where}.direction")))
+    ports = []
+    for i, t in enumerate(_table_list(data, "port")):
+        where = f"port[{i}]"
+        _check_keys(t, {"name", "reference"}, where)
+        if not all(k in t for k in ("name", "reference")):
+            raise InputError(f"{where}: needs name and reference (the actuator's axis is the reference's local x)")
+        ports.append(PortSpec(t["name"], t["reference"]))
+
     params = {k: v for k, v in data.items() if k not in COMMON_KEYS - {"file", "length_unit", "region"}}
     params.pop("kind", None)
     params.pop("material", None)
     return PartSpec(kind=str(data["kind"]), material=material, params=params, mesh=mesh, fixes=tuple(fixes),
                     references=tuple(references), loads=tuple(loads), springs=tuple(springs), probes=tuple(probes),
-                    source_dir=source_dir or Path.cwd(), name=str(data.get("name", name)))
+                    sensors=tuple(sensors), ports=tuple(ports), source_dir=source_dir or Path.cwd(), name=str(data.get("name", name)))

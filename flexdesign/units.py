@@ -30,6 +30,7 @@ DIMENSIONS = {
     "force": ("[mass]*[length]/[time]**2", "N"),
     "moment": ("[mass]*[length]**2/[time]**2", "N*m"),
     "mass": ("[mass]", "kg"),
+    "moment_of_inertia": ("[mass]*[length]**2", "kg*m^2"),
     "time": ("[time]", "s"),
     "frequency": ("1/[time]", "Hz"),
     "angle": ("", "rad"),

@@ -29,6 +29,8 @@ class ClosedForm:
     compute: Callable
     fe_stiffness: tuple | None = None
     fe_moment_stiffness: tuple | None = None
+    fe_value: Callable | None = None  # results dict -> the FE figure, for anything else
+
 
 # Fundamental and higher frequency parameters lambda^2 of a clamped circular plate (Leissa,
 # "Vibration of Plates", NASA SP-160, 1969, table 2.1): modes (0,1), (1,1), (2,1).
@@ -98,6 +100,8 @@ def compare(closed_forms: dict, material, results: dict) -> dict:
             ref, dof = cf.fe_moment_stiffness
             c = results["references"][ref]["compliance"][dof][dof]
             fe = 1.0 / c if c else None
+        elif cf.fe_value:
+            fe = cf.fe_value(results)
         if fe is not None:
             entry.update(fe=fe, fe_over_analytic=fe / value)
         out[name] = entry

@@ -95,6 +95,7 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
             "displacement": u_full[ref.dofs(problem.dofmap.n_node_dofs)].tolist(),
         }
     results["references"] = refs
+    results.update(_ports_and_sensors(problem, u_full))
 
     locator = stress.PointLocator(mesh) if spec.probes else None
     probes = {}
@@ -139,6 +140,38 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
     timing["total_s"] = sum(v for k, v in timing.items() if k.endswith("_s") and k != "total_s")
     results["timing"] = timing
     return Analysis(results=results, problem=problem, u_full=u_full, nodal_stress=s_nodes, mode_shapes=shapes)
+
+
+def _ports_and_sensors(problem, u_full) -> dict:
+    """Sensor readings under the file's loads, and per actuator port: the response to a unit stroke
+    (every reference's six DOFs, every sensor), the actuator force per unit stroke.  With both,
+    ``J`` (sensors x ports, m/m): sensor reading per unit actuator displacement, others held."""
+    out = {}
+    S = problem.sensor_rows()
+    nd = problem.dofmap.n_node_dofs
+    if problem.sensors:
+        out["sensors"] = {s.name: {"reference": s.reference, "point_m": list(s.point), "direction": list(s.direction),
+                                   "reading_m": float(row @ u_full)} for s, row in zip(problem.sensors, S)}
+    ports = {}
+    columns = []
+    for port in problem.ports:
+        u, force = problem.port_response(port)
+        ref = problem.reference(port.reference)
+        ports[port.name] = {
+            "reference": port.reference, "point_m": ref.position.tolist(),
+            "axis": (ref.to_local[0, :3]).tolist(),
+            "force_per_stroke_n_per_m": force,
+            "response": {r.name: u[r.dofs(nd)].tolist() for r in problem.references},
+            "sensors": {s.name: float(row @ u) for s, row in zip(problem.sensors, S)},
+        }
+        columns.append(S @ u)
+    if ports:
+        out["ports"] = ports
+    if ports and problem.sensors:
+        out["J"] = _matrix(np.column_stack(columns))
+        out["J_rows"] = [s.name for s in problem.sensors]
+        out["J_columns"] = [p.name for p in problem.ports]
+    return out
 
 
 def _centre_of_mass(mesh):

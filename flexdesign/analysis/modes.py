@@ -16,6 +16,7 @@ def rigid_vectors(problem, about: np.ndarray) -> np.ndarray:
         rd = ref.dofs(nd)
         R[rd[:3]] = rigid_motion_rows(ref.position[None], about)[0]
         R[rd[3:], 3:] = np.eye(3)
+        R[rd] = ref.to_local @ R[rd]
     R[problem.dofmap.prescribed] = 0.0
     return R
 

@@ -56,6 +56,8 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False):
         for ref in problem.references:
             if ref.coupling != "rigid":
                 raise ValueError(f"CalculiX export: reference {ref.name!r} is averaging; only rigid couplings export")
+            if ref.axes is not None and not np.allclose(ref.axes, np.eye(3)):
+                raise ValueError(f"CalculiX export: reference {ref.name!r} has local axes; only global ones export")
             _write_set(f, "N", f"R_{ref.name}", ref.nodes)
             rn, rot = ref_nodes[ref.name]
             f.write(f"*RIGID BODY, NSET=R_{ref.name}, REF NODE={rn}, ROT NODE={rot}\n")

@@ -40,9 +40,20 @@ class Reference:
     coupling: str  # "rigid" | "averaging"
     weights: np.ndarray  # (len(nodes),) for averaging
     index: int = 0  # position among the model's references
+    # rows: the point's local x, y, z axes in global coordinates (its DOFs are along them, like a node
+    # with its own coordinate system in ANSYS or Nastran); None = the global axes
+    axes: np.ndarray | None = None
 
     def dofs(self, n_node_dofs: int) -> np.ndarray:
         return n_node_dofs + 6 * self.index + np.arange(6)
+
+    @property
+    def to_local(self) -> np.ndarray:
+        """6 x 6: global [t, theta] at the point -> the point's DOFs."""
+        L = np.eye(6)
+        if self.axes is not None:
+            L[:3, :3] = L[3:, 3:] = self.axes
+        return L
 
 
 def skew(d: np.ndarray) -> np.ndarray:
@@ -91,6 +102,22 @@ class DofMap:
     g: np.ndarray
     n_node_dofs: int
     prescribed: np.ndarray  # bool (n_full,)
+    C: sp.csr_matrix | None = None  # dependency coefficients: dependent DOF <- the DOFs it follows
+
+    def unit_prescribed(self, dof: int) -> np.ndarray:
+        """The full field a unit value of prescribed DOF ``dof`` imposes (itself and what follows it)."""
+        if not self.prescribed[dof]:
+            raise ValueError(f"DOF {dof} is not prescribed")
+        g = np.zeros(self.n_full)
+        g[dof] = 1.0
+        if self.C is not None:
+            g0 = g.copy()
+            for _ in range(8):
+                g_new = g0 + self.C @ g
+                if np.array_equal(g_new, g):
+                    break
+                g = g_new
+        return g
 
     @property
     def n_full(self) -> int:
@@ -152,7 +179,7 @@ def build_dofmap(n_nodes: int, points: np.ndarray, references: list[Reference],
                 what = "fixed" if status[slave.ravel()][clash][0] == 1 else "tied by another reference"
                 raise InputError(f"reference {ref.name!r}: node {node} of its rigid region is also {what}; "
                                  "a node cannot be both (shrink one of the regions)")
-            G = rigid_motion_rows(points[ref.nodes], ref.position)  # (n, 3, 6)
+            G = rigid_motion_rows(points[ref.nodes], ref.position) @ ref.to_local.T  # (n, 3, 6)
             status[slave.ravel()] = 2
             rows.append(np.repeat(slave.ravel(), 6))
             cols.append(np.tile(rd, slave.size))
@@ -160,7 +187,7 @@ def build_dofmap(n_nodes: int, points: np.ndarray, references: list[Reference],
     for ref in references:
         if ref.coupling == "averaging":
             rd = ref.dofs(nd)
-            W = averaging_weights(ref.nodes, points, ref.position, ref.weights, ref.name)  # (6, 3n)
+            W = ref.to_local @ averaging_weights(ref.nodes, points, ref.position, ref.weights, ref.name)  # (6, 3n)
             src = (3 * ref.nodes[:, None] + np.arange(3)).ravel()
             status[rd] = 2
             rows.append(np.repeat(rd, len(src)))
@@ -189,8 +216,8 @@ def build_dofmap(n_nodes: int, points: np.ndarray, references: list[Reference],
         T.eliminate_zeros()
         g = gg
     else:
-        T = B
-    return DofMap(T=T.tocsr(), g=g, n_node_dofs=nd, prescribed=status == 1)
+        T, C = B, None
+    return DofMap(T=T.tocsr(), g=g, n_node_dofs=nd, prescribed=status == 1, C=C)
 
 
 def check_constrained(points, elements, references: list[Reference], dofmap: DofMap,
@@ -233,6 +260,7 @@ def check_constrained(points, elements, references: list[Reference], dofmap: Dof
             Gr = np.zeros((6, 6))
             Gr[:3] = rigid_motion_rows(ref.position[None], centre)[0]
             Gr[3:, 3:] = np.eye(3)
+            Gr = ref.to_local @ Gr
             mask = dofmap.prescribed[rd].copy()
             for d in grounded_reference_dofs.get(ref.index, []):
                 mask[d] = True

@@ -31,6 +31,8 @@ class Problem:
     M_red: sp.csr_matrix
     factor: solvers.Factorization
     timing: dict = field(default_factory=dict)
+    sensors: list = field(default_factory=list)  # SensorSpec, the file's and the kind's
+    ports: list = field(default_factory=list)  # PortSpec
 
     @property
     def mesh(self):
@@ -60,6 +62,24 @@ class Problem:
         C = U[rd]
         return 0.5 * (C + C.T)
 
+    def port_dof(self, port) -> int:
+        """The full DOF index of an actuator port (its reference's local x)."""
+        dof = int(self.reference(port.reference).dofs(self.dofmap.n_node_dofs)[0])
+        if not self.dofmap.prescribed[dof]:
+            raise InputError(f"port {port.name!r}: the x DOF of reference {port.reference!r} is not held; "
+                             "an actuator port is a fixed (prescribed) DOF: add a [[fix]] on it")
+        return dof
+
+    def port_response(self, port) -> tuple[np.ndarray, float]:
+        """(full displacement, actuator force) for a unit displacement of ``port``, every other fix held.
+
+        The force (N per m of stroke) is the work-conjugate reaction g^T K u of the port's DOF.
+        """
+        g = self.dofmap.unit_prescribed(self.port_dof(port))
+        q = self.factor.solve(-(self.dofmap.T.T @ (self.K @ g)))
+        u = self.dofmap.T @ q + g
+        return u, float(g @ (self.K @ u))
+
     def modes(self, n_modes: int):
         """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""
         t0 = time.perf_counter()
@@ -75,7 +95,19 @@ class Problem:
 
     @property
     def total_mass(self) -> float:
-        return self.material.density * assembly.volume(self.mesh)
+        """Mesh mass plus lumped rigid bodies, kg."""
+        lumped = sum(float((m6(self.material) if callable(m6) else m6)[0, 0])
+                     for m6 in self.model.lumped_masses.values())
+        return self.material.density * assembly.volume(self.mesh) + lumped
+
+    def sensor_rows(self) -> np.ndarray:
+        """(n_sensors, n_full): each sensor's reading as a linear function of the full DOF vector."""
+        S = np.zeros((len(self.sensors), self.dofmap.n_full))
+        for i, s in enumerate(self.sensors):
+            ref = self.reference(s.reference)
+            g = constraints.rigid_motion_rows(np.array([s.point]), ref.position)[0]  # (3, 6) global
+            S[i, ref.dofs(self.dofmap.n_node_dofs)] = np.array(s.direction) @ g @ ref.to_local.T
+        return S
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
@@ -88,7 +120,15 @@ class Problem:
         references = resolve_references(model, spec)
         fix_specs = list(spec.fixes) if spec.fixes else list(model.default_fixes)
         by_name = {r.name: r for r in references}
-        for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs)):
+        sensors = _merged(spec.sensors, model.default_sensors)
+        ports = _merged(spec.ports, model.default_ports)
+        lumped = [("lumped mass", name) for name in model.lumped_masses] + [
+            ("lumped spring", name) for name in model.lumped_springs]
+        for what, name in lumped:
+            if name not in by_name:
+                raise InputError(f"{what}: reference {name!r} is not defined")
+        for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs),
+                            ("sensor", sensors), ("port", ports)):
             for item in items:
                 if getattr(item, "reference", None) and item.reference not in by_name:
                     raise InputError(f"{what}.reference: unknown reference {item.reference!r}; "
@@ -107,6 +147,9 @@ class Problem:
         for s in spec.springs:
             ref = by_name[s.reference]
             grounded.setdefault(ref.index, []).extend(d for d in range(6) if s.stiffness[d] > 0)
+        for name, k6 in model.lumped_springs.items():
+            k6 = np.asarray(k6(spec.material) if callable(k6) else k6)
+            grounded.setdefault(by_name[name].index, []).extend(d for d in range(6) if k6[d, d] > 0)
         constraints.check_constrained(mesh.points, mesh.elements, references, dofmap, grounded)
         timing["constraints_s"] = time.perf_counter() - t0
 
@@ -122,6 +165,16 @@ class Problem:
                 ref = by_name[s.reference]
                 diag[ref.dofs(dofmap.n_node_dofs)] += s.stiffness
             K = (K + sp.diags(diag)).tocsr()
+        for matrices, target in ((model.lumped_springs, "K"), (model.lumped_masses, "M")):
+            for name, m6 in matrices.items():
+                m6 = m6(spec.material) if callable(m6) else m6
+                rd = by_name[name].dofs(dofmap.n_node_dofs)
+                r, c = np.meshgrid(rd, rd, indexing="ij")
+                extra = sp.csr_matrix((np.asarray(m6, float).ravel(), (r.ravel(), c.ravel())), shape=(n_full, n_full))
+                if target == "K":
+                    K = (K + extra).tocsr()
+                else:
+                    M = (M + extra).tocsr()
         timing["assembly_s"] = time.perf_counter() - t0
 
         f = np.zeros(n_full)
@@ -155,7 +208,7 @@ class Problem:
         factor = solvers.Factorization(K_red)
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend
-        return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing)
+        return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing, sensors, ports)
 
 
 def resolve_references(model, spec) -> list:
@@ -163,9 +216,8 @@ def resolve_references(model, spec) -> list:
     and weighted as the solver uses them: at ``point`` or the centroid of the coupled nodes; averaging
     couplings weighted by the consistent area of the region's faces."""
     mesh = model.mesh
-    named = {r.name for r in spec.references}
     references = []
-    for i, r in enumerate(list(spec.references) + [d for d in model.default_references if d.name not in named]):
+    for i, r in enumerate(_merged(spec.references, model.default_references)):
         region = model.region(r.region, f"reference {r.name!r}")
         faces = region.faces(mesh)
         if r.coupling == "averaging" and len(faces):
@@ -175,8 +227,14 @@ def resolve_references(model, spec) -> list:
         else:
             nodes, weights = region.nodes, np.ones(len(region.nodes))
         position = np.array(r.point) if r.point is not None else mesh.points[nodes].mean(axis=0)
-        references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i))
+        axes = np.array(r.axes, dtype=float) if r.axes is not None else None
+        references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i, axes))
     return references
+
+
+def _merged(own, defaults):
+    names = {item.name for item in own}
+    return list(own) + [d for d in defaults if d.name not in names]
 
 
 def _nodal_share(n_dofs, nodes, force):

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from . import box, diaphragm, imported, notch_hinge, parallelogram
+from . import box, bridge_lever, diaphragm, imported, notch_guider, notch_hinge, parallelogram, z_tilt_stage
 from .model import Mesh, Model, Region
 
 KINDS = {
     "box": box.build,
+    "bridge_lever": bridge_lever.build,
     "diaphragm_guider": diaphragm.build,
     "mesh": imported.build_mesh,
+    "notch_guider": notch_guider.build,
     "notch_hinge": notch_hinge.build,
     "parallelogram": parallelogram.build,
     "step": imported.build_step,
+    "z_tilt_stage": z_tilt_stage.build,
 }
 
 

@@ -152,7 +152,7 @@ def default_sizes(g: Diaphragm, requested: float | None) -> tuple[float, float, 
 def build(raw: dict, mesh_settings, source_dir):
     g = read(raw)
     element = mesh_settings.element or "hex"
-    model = _build_hex(g, mesh_settings) if element == "hex" else _build_tet(g, mesh_settings)
+    model = build_hex(g, mesh_settings) if element == "hex" else _build_tet(g, mesh_settings)
     zc = g.thickness / 2
     model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="rim_outer")]
     model.default_references = [ReferenceSpec("boss", "boss_top", "rigid", (0.0, 0.0, zc + g.boss_thickness / 2))]
@@ -179,7 +179,7 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> tuple[float, float]:
     return fine, coarse
 
 
-def _build_hex(g: Diaphragm, mesh_settings):
+def build_hex(g: Diaphragm, mesh_settings):
     from .extrude import Segment, extrude, mesh_plan_quads, nodes_where, plan_mesh
 
     fine, coarse = hex_sizes(g, mesh_settings.size)
@@ -213,10 +213,9 @@ def _build_hex(g: Diaphragm, mesh_settings):
         for name, tags in plan.items():
             gmsh.model.addPhysicalGroup(2, tags, name=name)
         f = gmsh.model.mesh.field
-        # the quasi-structured quad mesher splits its triangulation: it delivers about half the size asked
         field = f.add("Constant")
-        f.setNumber(field, "VIn", 2 * fine * s)
-        f.setNumber(field, "VOut", 2 * coarse * s)
+        f.setNumber(field, "VIn", fine * s)
+        f.setNumber(field, "VOut", coarse * s)
         f.setNumbers(field, "SurfacesList", plan["membrane"])
         f.setNumber(field, "IncludeBoundary", 1)
         # the membrane's junctions with boss and rim are re-entrant corners (singular stress): grade to
@@ -228,14 +227,14 @@ def _build_hex(g: Diaphragm, mesh_settings):
         f.setNumber(dist, "Sampling", 400)
         grade = f.add("Threshold")
         f.setNumber(grade, "InField", dist)
-        f.setNumber(grade, "SizeMin", 2 * junction * s)
-        f.setNumber(grade, "SizeMax", 2 * coarse * s)
+        f.setNumber(grade, "SizeMin", junction * s)
+        f.setNumber(grade, "SizeMax", coarse * s)
         f.setNumber(grade, "DistMin", 0.0)
         f.setNumber(grade, "DistMax", 2 * g.thickness * s + fine * s)
         both = f.add("Min")
         f.setNumbers(both, "FieldsList", [field, grade])
         f.setAsBackgroundMesh(both)
-        mesh_plan_quads(gmsh, 2 * coarse * s, fine * s / 4, "the diaphragm plan")
+        mesh_plan_quads(gmsh, coarse * s, fine * s / 4, "the diaphragm plan")
         points2d, quads, names = plan_mesh(gmsh, MM)
     t, zc = g.thickness, g.thickness / 2
     spans = {"membrane": (0.0, t), "boss": (zc - g.boss_thickness / 2, zc + g.boss_thickness / 2),

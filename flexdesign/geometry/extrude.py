@@ -31,20 +31,40 @@ class Segment:
     regions: tuple[str, ...]
 
 
-def mesh_plan_quads(gmsh, size_max, size_min, what):
-    """Mesh the current 2-D model with quadratic quads only (sizes in model units; the background field
-    set by the caller should ask for twice the wanted size: the quasi-structured mesher halves it)."""
+def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad"):
+    """Mesh the current 2-D model with quadratic quads only (sizes in model units, from the background
+    field the caller set).
+
+    ``full_quad``: Frontal-Delaunay for quads with blossom full-quad recombination, all quads at the
+    size asked; where a surface's boundary has an odd number of edges (which full-quad cannot
+    recombine) it falls back on ``qqs``, gmsh's quasi-structured mesher, asked for twice the size
+    because it splits its quads once.  QQS over-refines large plain blocks about 4x (a 45 mm boss
+    at 1 mm where 7.5 mm was asked: 600 k DOFs instead of 125 k for the Li stage's diaphragm) but
+    grades small notched profiles well; ``qqs`` expects the caller's field at twice the size.
+    """
     for key, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
                        ("Mesh.MeshSizeFromCurvature", 16), ("Mesh.MeshSizeMax", size_max),
                        ("Mesh.MeshSizeMin", size_min), ("Mesh.RecombineAll", 1),
-                       # quasi-structured quads: all-quad without subdivision's flat boundary quads
-                       ("Mesh.Algorithm", 11), ("Mesh.Smoothing", 5), ("Mesh.SecondOrderIncomplete", 1),
+                       ("Mesh.Algorithm", 8 if method == "full_quad" else 11), ("Mesh.RecombinationAlgorithm", 3 if method == "full_quad" else 1),
+                       ("Mesh.Smoothing", 5),
+                       ("Mesh.SecondOrderIncomplete", 1),
                        # straight-sided quad8: curving quads onto arcs can fold them; the chord error
                        # at flexdesign's sizes (sagitta h^2 / 8r) is far below the discretisation error
                        ("Mesh.SecondOrderLinear", 1)):
         gmsh.option.setNumber(key, value)
     try:
-        gmsh.model.mesh.generate(2)
+        try:
+            gmsh.model.mesh.generate(2)
+        except Exception as exc:
+            if method != "full_quad" or "divided by 2" not in str(exc):
+                raise
+            # full-quad recombination needs an even number of edges round each surface: fall back on the
+            # quasi-structured mesher, which splits its quads once (so ask it for twice the size)
+            gmsh.model.mesh.clear()
+            gmsh.option.setNumber("Mesh.Algorithm", 11)
+            gmsh.option.setNumber("Mesh.RecombinationAlgorithm", 1)
+            gmsh.option.setNumber("Mesh.MeshSizeFactor", 2.0)
+            gmsh.model.mesh.generate(2)
         gmsh.model.mesh.setOrder(2)
     except Exception as exc:
         raise InputError(f"mesh: gmsh could not mesh {what} ({exc}); try another [mesh] size") from None

@@ -79,6 +79,14 @@ class Model:
     # reference points (added unless the file defines one of the same name); spec dataclasses
     default_fixes: list = field(default_factory=list)
     default_references: list = field(default_factory=list)
+    # lumped parts at reference points (6 x 6, in the point's DOFs): a rigid body's mass and inertia
+    # about the point (kg, kg*m^2), springs to ground (N/m, N*m/rad); name -> matrix, or a function of
+    # the material giving it (a rigid block of the part's own material)
+    lumped_masses: dict = field(default_factory=dict)
+    lumped_springs: dict = field(default_factory=dict)
+    # sensors and actuator ports the kind lays out (spec dataclasses; a file's own of the same name wins)
+    default_sensors: list = field(default_factory=list)
+    default_ports: list = field(default_factory=list)
     # closed-form values for the same part, printed beside the FE: name -> {value, unit, source}
     analytic: dict = field(default_factory=dict)
 

@@ -20,6 +20,15 @@ def summary(r: dict) -> str:
         disp = ref["displacement"]
         lines.append(f"  displacement under the loads: " + ", ".join(
             f"{d} {v:.6g} {'m' if i < 3 else 'rad'}" for i, (d, v) in enumerate(zip(DOF_NAMES, disp))))
+    for name, p in r.get("ports", {}).items():
+        resp = "; ".join(f"{ref} " + " ".join(f"{v:.4g}" for v in vals) for ref, vals in p["response"].items())
+        lines.append(f"port {name} (axis {[round(v, 4) for v in p['axis']]}): actuator force "
+                     f"{p['force_per_stroke_n_per_m']:.6g} N/m of stroke; per unit stroke (m/m, rad/m, "
+                     f"x y z rx ry rz): {resp}")
+    if "J" in r:
+        lines.append("J (sensor reading per unit actuator displacement, m/m; rows " + ", ".join(r["J_rows"])
+                     + "; columns " + ", ".join(r["J_columns"]) + "):")
+        lines += ["  " + "  ".join(f"{v:+.6f}" for v in row) for row in r["J"]]
     for name, p in r.get("probes", {}).items():
         s = p["stress"]
         lines.append(f"probe {name}: displacement {[f'{v:.6g}' for v in p['displacement']]} m, "

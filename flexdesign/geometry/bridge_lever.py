@@ -1,0 +1,254 @@
+"""``kind = "bridge_lever"``: a bridge-type displacement amplifier (or, at steep limb angles, reducer).
+
+Plan in the xy plane, extruded over ``width`` along z (hex20).  Two end blocks (the input, along x)
+joined to two output blocks (top and bottom, moving along y) by four limbs of ``limb_length`` L at
+``limb_angle`` theta to the x axis; the limb ends are cut by the blocks' vertical faces.
+
+Parameters (lengths; angle in degrees or with a unit): ``limb_length``, ``limb_angle``,
+``limb_thickness`` h (the limb measured square to its axis), ``width``, ``hinge`` = ``"leaf"`` (the
+limb is a uniform leaf: distributed compliance) or ``"notch"`` (a bar of thickness h with a circular
+notch of ``hinge_radius`` and minimum ``hinge_thickness`` at each end), ``drive`` = ``"both_ends"``
+(a stack between the end blocks; the bottom output block is the mount) or ``"one_end"`` (one end
+block against a fixed abutment, the other driven, as by a single walking piezo actuator), optional
+``output_length`` [max(L/3, 3h)] and ``block_length`` [max(L/2, 3h)] (x extents of the output and
+end blocks), ``output_leaf_length`` / ``output_leaf_thickness`` (a leaf on top of the output block
+that passes on y motion but not x: the decoupler between a lever and what it drives; none by default).
+
+Regions: volumes ``input_left``, ``input_right``, ``output_top``, ``output_bottom``, ``limbs`` (and
+``output_leaf``); faces ``input_left_end``, ``input_right_end``, ``output_top_face``,
+``output_bottom_face`` (and ``output_leaf_top``).  Reference ``output`` (rigid, top output block's
+top face, or the decoupler's top), ports at the driven end faces, their axes pointing inwards.
+
+The amplification ratio R is per side: output-block gap change over input gap change (both ends
+moving in by d move each output block out by R d).  Driven at one end by d, each output block
+moves R d / 2 (and sideways by d / 2).  Beside the FE: for uniform fixed-guided leaf limbs (axial
+and bending compliance) R = sin(t) cos(t) (L^2 - h^2) / (L^2 sin^2(t) + h^2 cos^2(t)) (Ling et al.,
+Rev. Sci. Instrum. 87, 2016; 4.940 at L 15 mm, h 1 mm, 10 deg), and the rigid-link limit cot(t).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis.analytic import ClosedForm
+from ..errors import InputError
+from ..spec import FixSpec, PortSpec, ReferenceSpec
+from . import gmsh_mesh
+from . import planar
+from .extrude import Segment, extrude, nodes_where
+from .model import Region
+from .params import Params
+
+MM = gmsh_mesh.MM
+
+
+@dataclass(frozen=True)
+class Bridge:
+    limb_length: float
+    limb_angle: float  # rad
+    limb_thickness: float
+    width: float
+    hinge: str
+    hinge_radius: float
+    hinge_thickness: float
+    drive: str
+    output_length: float
+    block_length: float
+    output_leaf_length: float = 0.0
+    output_leaf_thickness: float = 0.0
+
+    @property
+    def vertical_thickness(self) -> float:
+        return self.limb_thickness / math.cos(self.limb_angle)
+
+    @property
+    def x_end(self) -> float:
+        """x of the end blocks' inner faces (m)."""
+        return self.output_length / 2 + self.limb_length * math.cos(self.limb_angle)
+
+    @property
+    def top(self) -> float:
+        """y of the top output block's top face (m)."""
+        return 2 * self.vertical_thickness + self.limb_length * math.sin(self.limb_angle)
+
+    @property
+    def height(self) -> float:
+        """Top of the part: the output block, or the decoupling leaf's top (m)."""
+        return self.top + self.output_leaf_length
+
+    @property
+    def half_span(self) -> float:
+        return self.x_end + self.block_length
+
+    @property
+    def notch_offset(self) -> float:
+        """Distance along the limb axis from a block face to a notch centre (m)."""
+        R, t, th = self.hinge_radius, self.hinge_thickness, self.limb_angle
+        return ((t / 2 + R) * math.sin(th) + 1.05 * R) / math.cos(th)
+
+    @property
+    def smallest_feature(self) -> float:
+        return self.hinge_thickness if self.hinge == "notch" else self.limb_thickness
+
+
+def read(raw: dict, kind: str = "bridge_lever") -> Bridge:
+    p = Params(kind, raw)
+    L = p.length("limb_length")
+    theta = p.angle("limb_angle", minimum=math.radians(1.0), maximum=math.radians(80.0))
+    h = p.length("limb_thickness", maximum=L / 3)
+    b = p.length("width")
+    hinge = p.choice("hinge", ("leaf", "notch"), "leaf")
+    R = t = 0.0
+    if hinge == "notch":
+        R = p.length("hinge_radius")
+        t = p.length("hinge_thickness", maximum=h * 0.9)
+    drive = p.choice("drive", ("both_ends", "one_end"), "both_ends")
+    out_len = p.length("output_length", max(L / 3, 3 * h))
+    block = p.length("block_length", max(L / 2, 3 * h))
+    leaf_len = p.length("output_leaf_length", 0.0, inclusive=True) if "output_leaf_length" in raw else 0.0
+    leaf_t = 0.0
+    if leaf_len:
+        leaf_t = p.length("output_leaf_thickness", maximum=out_len)
+    p.done()
+    g = Bridge(L, theta, h, b, hinge, R, t, drive, out_len, block, leaf_len, leaf_t)
+    if 2 * L * math.sin(theta) < h:
+        raise InputError(f"{kind}.limb_angle: the output blocks would touch; need limb_length x sin(limb_angle) >= "
+                         f"limb_thickness / 2 (>= {math.degrees(math.asin(min(1.0, h / (2 * L)))):.3g} deg here), "
+                         f"got {math.degrees(theta):.4g} deg")
+    if hinge == "notch" and 2 * g.notch_offset + 2 * R > 0.95 * L:
+        tan, cos = math.tan(theta), math.cos(theta)
+        r_max = (0.95 * L - t * tan) / (2 * tan + 2.1 / cos + 2)
+        raise InputError(f"{kind}.hinge_radius: two notches of radius {R:g} m do not fit in a limb of "
+                         f"limb_length {L:g} m at {math.degrees(theta):.3g} deg; must be <= {r_max:.3g} m "
+                         "(or a longer limb)")
+    return g
+
+
+def closed_forms(g: Bridge) -> dict:
+    th, L, h = g.limb_angle, g.limb_length, g.limb_thickness
+    uniform = math.sin(th) * math.cos(th) * (L**2 - h**2) / (L**2 * math.sin(th) ** 2 + h**2 * math.cos(th) ** 2)
+    out = {"amplification_rigid_link": ClosedForm(
+        formula="R = cot(theta) (rigid limbs, ideal pivots at the limb ends; per side)", unit="m/m",
+        compute=lambda m: 1 / math.tan(th), fe_value=fe_amplification)}
+    if g.hinge == "leaf":
+        out["amplification_uniform_limbs"] = ClosedForm(
+            formula="R = sin cos (L^2 - h^2) / (L^2 sin^2 + h^2 cos^2) (fixed-guided uniform limbs, axial + "
+                    "bending; per side)", unit="m/m", compute=lambda m: uniform, fe_value=fe_amplification)
+    return out
+
+
+def fe_amplification(results: dict) -> float | None:
+    """R per side from the FE port responses: output gap change / input gap change (local y, x)."""
+    ports = results.get("ports", {})
+    if not ports:
+        return None
+    gap_out = gap_in = 0.0
+    for port in ports.values():
+        resp = port["response"]
+        top = resp["output"][1] if "output" in resp else 0.0
+        bottom = resp["output_bottom"][1] if "output_bottom" in resp else 0.0
+        gap_out += top - bottom
+        gap_in += 1.0  # every port closes the input gap by its unit stroke
+    return gap_out / gap_in
+
+
+def plan(g: Bridge, mesh_size: float | None):
+    """Mesh the lever's plan: (points2d (n, 2) m, quads (nq, 8), region per quad, sizes dict)."""
+    s = 1 / MM
+    hv, L, th = g.vertical_thickness, g.limb_length, g.limb_angle
+    ao, xe, B = g.output_length / 2, g.x_end, g.block_length
+    dy = L * math.sin(th)
+    # notch necks: four quadratic elements across (as notch_hinge and notch_guider); uniform leaf limbs: one through the thickness is
+    # within 0.2 % of converged in R (hex20 in bending; measured L 15, h 1 mm: 4.8170 at h, 4.8252 at h/4)
+    fine = mesh_size or (g.hinge_thickness / 4 if g.hinge == "notch" else g.limb_thickness)
+    # notched limbs are bars between the necks: a third of their thickness, the necks graded finer
+    limb = max(fine, g.limb_thickness / 3) if g.hinge == "notch" else fine
+    coarse = max(limb, min(B, 4 * hv, g.output_length) / 3)
+    with gmsh_mesh.session("bridge_lever") as gmsh:
+        shapes = planar.Shapes(gmsh)
+        shapes.add("input_right", shapes.rect(xe, xe + B, -2 * hv, 2 * hv))
+        shapes.add("input_left", shapes.rect(-xe - B, -xe, -2 * hv, 2 * hv))
+        shapes.add("output_top", shapes.rect(-ao, ao, dy, dy + 2 * hv))
+        shapes.add("output_bottom", shapes.rect(-ao, ao, -dy - 2 * hv, -dy))
+        for sx in (1, -1):
+            for sy in (1, -1):
+                pts = [(ao, hv + dy - hv / 2), (xe, hv / 2), (xe, 3 * hv / 2), (ao, hv + dy + hv / 2)]
+                pts = [(sx * x, sy * y) for x, y in pts]
+                bar = shapes.polygon(pts[::-1] if sx * sy < 0 else pts)  # counter-clockwise
+                if g.hinge == "notch":
+                    a = np.array([sx * xe, sy * hv])
+                    u = np.array([-sx * math.cos(th), sy * math.sin(th)])  # end block -> output block
+                    off = g.notch_offset
+                    bar = shapes.notch(bar, [a + off * u, a + (L - off) * u], u, g.hinge_radius, g.hinge_thickness)
+                shapes.add("limbs", bar)
+        if g.output_leaf_length:
+            tl = g.output_leaf_thickness
+            shapes.add("output_leaf", shapes.rect(-tl / 2, tl / 2, g.top, g.height))
+        points2d, quads, names = shapes.mesh({"limbs": limb, "output_leaf": limb}, coarse, fine,
+                                             g.hinge_radius, g.hinge_thickness, "the bridge lever plan")
+    return points2d, quads, names, {"size_m": fine, "limb_size_m": limb, "coarse_size_m": coarse}
+
+
+def width_layers(g: Bridge) -> int:
+    return int(np.clip(math.ceil(g.width / (2 * g.limb_thickness)), 2, 8))
+
+
+def extruded(g: Bridge, mesh_size: float | None, description: str):
+    """The lever's hex20 model in its own frame, with its face regions."""
+    points2d, quads, names, sizes = plan(g, mesh_size)
+    layers = width_layers(g)
+    volumes = tuple(sorted(set(names.tolist())))
+    model = extrude(points2d, quads, names, [Segment(0.0, g.width, layers, volumes)], description=description)
+    eps = 1e-6 * g.limb_length
+    faces = {"input_left_end": lambda x, y, z: np.abs(x + g.half_span) < eps,
+             "input_right_end": lambda x, y, z: np.abs(x - g.half_span) < eps}
+    for name, region, y in (("output_top_face", "output_top", g.top),
+                            ("output_bottom_face", "output_bottom", -g.top),
+                            ("output_leaf_top", "output_leaf", g.height)):
+        if region in model.regions:
+            faces[name] = (lambda yy: (lambda x, y_, z: np.abs(y_ - yy) < eps))(y)
+    for name, predicate in faces.items():
+        nodes = nodes_where(model, predicate)
+        if name.startswith("output") and name != "output_leaf_top":
+            nodes = np.intersect1d(nodes, model.regions[name.rsplit("_", 1)[0]].nodes)
+        if name == "output_leaf_top":
+            nodes = np.intersect1d(nodes, model.regions["output_leaf"].nodes)
+        model.regions[name] = Region(name, nodes)
+    model.mesh_info |= sizes | {"width_layers": layers, "element_choice": "hex20 extruded (plan quad8 x width layers)"}
+    return model
+
+
+def build(raw: dict, mesh_settings, source_dir):
+    g = read(raw)
+    if mesh_settings.element == "tet":
+        raise InputError("mesh.element: bridge_lever is meshed with extruded hex20 only; remove element = \"tet\"")
+    model = extruded(g, mesh_settings.size, _describe(g))
+    zc = g.width / 2
+    out_face = "output_leaf_top" if g.output_leaf_length else "output_top_face"
+    refs = [ReferenceSpec("output", out_face, "rigid", (0.0, g.height, zc))]
+    right = ReferenceSpec("input_right", "input_right_end", "rigid", (g.half_span, 0.0, zc),
+                          ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0)))
+    if g.drive == "both_ends":
+        left = ReferenceSpec("input_left", "input_left_end", "rigid", (-g.half_span, 0.0, zc))
+        refs += [left, right]
+        model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="output_bottom_face"),
+                               FixSpec(dofs=(0,), reference="input_left"), FixSpec(dofs=(0,), reference="input_right")]
+        model.default_ports = [PortSpec("input_left", "input_left"), PortSpec("input_right", "input_right")]
+    else:
+        refs += [right, ReferenceSpec("output_bottom", "output_bottom_face", "rigid", (0.0, -g.top, zc))]
+        model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="input_left_end"),
+                               FixSpec(dofs=(0,), reference="input_right")]
+        model.default_ports = [PortSpec("input_right", "input_right")]
+    model.default_references = refs
+    model.analytic = closed_forms(g)
+    return model
+
+
+def _describe(g: Bridge) -> str:
+    hinge = (f"notch hinges R {g.hinge_radius * 1e3:g} mm, t {g.hinge_thickness * 1e3:g} mm" if g.hinge == "notch"
+             else "leaf limbs")
+    return (f"bridge lever: limbs {g.limb_length * 1e3:g} mm at {math.degrees(g.limb_angle):g} deg, "
+            f"h {g.limb_thickness * 1e3:g} mm, {hinge}, width {g.width * 1e3:g} mm, drive {g.drive}, hex20 extruded")

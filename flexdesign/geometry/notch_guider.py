@@ -1,0 +1,140 @@
+"""``kind = "notch_guider"``: the notch-hinge alternative to the flexure diaphragm, same footprint.
+
+``struts`` radial struts (>= 3, equally spaced) from ``boss_radius`` to ``outer_radius``, each a bar
+of ``strut_height`` (along z) and ``strut_width`` (tangential) with a circular notch pair (``hinge_radius``,
+minimum ``hinge_thickness``, axis tangential) near each end.  Each strut is a two-hinge link: the
+boss end moves along z with the strut swinging about its two hinges, while x, y (strut axial) and
+rotation about z (strut bending in its wide direction) stay stiff; tilts twist the hinges.  That is
+the layout designers use when they replace a diaphragm by notch hinges (e.g. the tripod and
+3-strut Z-tilt guides of the nanopositioning literature): it keeps the diaphragm's freedoms (Z,
+theta_x, theta_y free; x, y, theta_z constrained) with the fewest hinges, and each strut can be wire-cut.
+Four struts (the default) make the two tilt axes equal, as the diaphragm's are.
+
+The boss is rigid (a lumped rigid body of the boss disc's mass and inertia: ``boss_thickness``
+[strut_height], the guider's own material) and the struts' outer ends are clamped: the rim and the
+boss are blocks, not flexures.  Mid-plane z = strut_height / 2; reference ``boss`` at the boss's top
+centre, as for ``diaphragm_guider``.  Optional ``hinge_offset`` [1.5 x hinge_radius]: notch centre
+distance from each strut end.
+
+Regions: volume ``struts``; faces ``strut_inner_ends``, ``strut_outer_ends``.  Beside the FE:
+k_z = n 2 K / l^2 (n two-hinge struts, hinge stiffness K from the exact 1-D integral of the notch,
+l the hinge-centre distance; rigid bar between the hinges).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis.analytic import ClosedForm
+from ..analysis.hinges import Profile, compliance_exact
+from ..errors import InputError
+from ..spec import FixSpec, ReferenceSpec
+from . import gmsh_mesh, planar
+from .compose import place, radial_frames
+from .extrude import Segment, extrude, nodes_where
+from .model import Model, Region
+from .params import Params
+
+
+@dataclass(frozen=True)
+class Guider:
+    outer_radius: float
+    boss_radius: float
+    struts: int
+    strut_width: float
+    strut_height: float
+    hinge_radius: float
+    hinge_thickness: float
+    hinge_offset: float
+    boss_thickness: float
+
+    @property
+    def hinge_distance(self) -> float:
+        return self.outer_radius - self.boss_radius - 2 * self.hinge_offset
+
+
+def read(raw: dict) -> Guider:
+    p = Params("notch_guider", raw)
+    a = p.length("outer_radius")
+    b = p.length("boss_radius", maximum=a * 0.9)
+    n = p.integer("struts", 4, minimum=3, maximum=12)
+    w = p.length("strut_width")
+    H = p.length("strut_height")
+    R = p.length("hinge_radius")
+    t = p.length("hinge_thickness", maximum=0.9 * H)
+    off = p.length("hinge_offset", 1.5 * R, minimum=R * 1.05, inclusive=True)
+    T = p.length("boss_thickness", H)
+    p.done()
+    g = Guider(a, b, n, w, H, R, t, off, T)
+    if n * w > 0.8 * 2 * math.pi * b:
+        raise InputError(f"notch_guider.strut_width: {n} struts of {w:g} m crowd the boss (radius {b:g} m); "
+                         f"must be <= {0.8 * 2 * math.pi * b / n:.4g} m")
+    if g.hinge_distance < 2 * R:
+        raise InputError(f"notch_guider.hinge_radius: the two notches of a strut overlap; need outer_radius - "
+                         f"boss_radius >= 2 hinge_offset + 2 hinge_radius ({2 * off + 2 * R:g} m), got {a - b:g} m")
+    return g
+
+
+def strut_model(g: Guider, mesh_size: float | None) -> Model:
+    """One strut in its own frame: x radial (boss_radius .. outer_radius), y = z height, z tangential."""
+    # four quadratic elements across the neck (as notch_hinge): measured k_z of geometry/notch_guider.toml
+    # 592.9, 579.0, 575.6 kN/m at t/2, t/4, t/8 (Richardson ~574.5: t/4 is +0.8 %)
+    fine = mesh_size or g.hinge_thickness / 4
+    coarse = max(fine, g.strut_height / 3)
+    with gmsh_mesh.session("notch_guider") as gmsh:
+        shapes = planar.Shapes(gmsh)
+        a, b, H = g.outer_radius, g.boss_radius, g.strut_height
+        bar = shapes.rect(b, a, 0.0, H)
+        centres = [np.array([b + g.hinge_offset, H / 2]), np.array([a - g.hinge_offset, H / 2])]
+        shapes.add("struts", shapes.notch(bar, centres, np.array([1.0, 0.0]), g.hinge_radius, g.hinge_thickness))
+        points2d, quads, names = shapes.mesh({}, coarse, fine, g.hinge_radius, g.hinge_thickness, "the strut profile")
+    layers = int(np.clip(math.ceil(g.strut_width / (2 * g.hinge_thickness)), 2, 8))
+    model = extrude(points2d, quads, names, [Segment(-g.strut_width / 2, g.strut_width / 2, layers, ("struts",))])
+    eps = 1e-6 * g.outer_radius
+    for name, x0 in (("strut_inner_ends", g.boss_radius), ("strut_outer_ends", g.outer_radius)):
+        model.regions[name] = Region(name, nodes_where(model, lambda x, y, z: np.abs(x - x0) < eps))
+    model.mesh_info |= {"size_m": fine, "neck_size_m": fine, "coarse_size_m": coarse, "width_layers": layers}
+    return model
+
+
+def build_guider(g: Guider, mesh_size: float | None, z0: float = 0.0) -> Model:
+    """The guider's struts placed at their angles, bottom at ``z0``; faces named, boss lumped (not referenced)."""
+    strut = strut_model(g, mesh_size)
+    frames = radial_frames(g.struts)
+    model = place(strut, frames, [np.array([0.0, 0.0, z0])] * g.struts)
+    model.description = (f"notch guider: {g.struts} radial struts {g.boss_radius * 1e3:g}-{g.outer_radius * 1e3:g} mm, "
+                         f"{g.strut_width * 1e3:g} x {g.strut_height * 1e3:g} mm, notches R {g.hinge_radius * 1e3:g} mm "
+                         f"t {g.hinge_thickness * 1e3:g} mm, rigid boss, hex20 extruded")
+    return model
+
+
+def boss_mass(g: Guider, density: float) -> np.ndarray:
+    """6x6 rigid-body mass of the boss disc about its top centre (kg, kg*m^2)."""
+    from .rigid import disc_mass_matrix
+
+    return disc_mass_matrix(density, g.boss_radius, g.boss_thickness, about_z=g.boss_thickness / 2)
+
+
+def build(raw: dict, mesh_settings, source_dir):
+    g = read(raw)
+    if mesh_settings.element == "tet":
+        raise InputError("mesh.element: notch_guider is meshed with extruded hex20 only; remove element = \"tet\"")
+    model = build_guider(g, mesh_settings.size)
+    top = g.strut_height / 2 + g.boss_thickness / 2
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="strut_outer_ends")]
+    model.default_references = [ReferenceSpec("boss", "strut_inner_ends", "rigid", (0.0, 0.0, top))]
+    model.lumped_masses = {"boss": lambda material: boss_mass(g, material.density)}
+    model.analytic = {"z_stiffness_two_hinge_struts": ClosedForm(
+        formula="k_z = n 2 K / l^2 (two-hinge struts, K exact 1-D notch integral, rigid bar, l hinge distance)",
+        unit="N/m", compute=lambda m: g.struts * 2 * hinge_stiffness(g, m.youngs_modulus) / g.hinge_distance**2,
+        fe_stiffness=("boss", 2))}
+    return model
+
+
+def hinge_stiffness(g: Guider, youngs_modulus: float) -> float:
+    """Rotational stiffness (N*m/rad) of one notch from the exact 1-D beam integral."""
+    profile = Profile("circular", g.hinge_radius, g.hinge_thickness)
+    return 1 / compliance_exact(profile, g.strut_width, youngs_modulus)["rz_moment"]

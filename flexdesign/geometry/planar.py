@@ -1,0 +1,100 @@
+"""Plan views of planar flexure parts built from OpenCASCADE pieces: blocks, bars, notch cuts.
+
+A part is a list of named 2-D pieces (polygons, polygons with circular notches cut in pairs) that
+touch along edges; :meth:`Shapes.mesh` fragments them into one conforming plan, refines the named
+flexure pieces and every notch neck, and meshes it with quadratic quadrilaterals for extrusion
+(:mod:`flexdesign.geometry.extrude`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .extrude import mesh_plan_quads, plan_mesh
+from .gmsh_mesh import MM
+
+# notched profiles are meshed by the quasi-structured mesher (it grades necks well; measured in
+# notch_guider and bridge_lever), which splits its quads once: the size field asks for twice the size
+QQS = 2.0
+
+
+class Shapes:
+    """Named plan pieces in the current gmsh model (coordinates in m; gmsh works in mm)."""
+
+    def __init__(self, gmsh):
+        self.gmsh = gmsh
+        self.occ = gmsh.model.occ
+        self.pieces: list[tuple[str, int]] = []
+        self.necks: list[np.ndarray] = []
+        self.s = 1 / MM
+
+    def polygon(self, pts) -> int:
+        tags = [self.occ.addPoint(x * self.s, y * self.s, 0) for x, y in pts]
+        lines = [self.occ.addLine(tags[i], tags[(i + 1) % len(tags)]) for i in range(len(tags))]
+        return self.occ.addPlaneSurface([self.occ.addCurveLoop(lines)])
+
+    def rect(self, x0, x1, y0, y1) -> int:
+        return self.polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+
+    def notch(self, bar: int, centres, axis, radius, thickness) -> list[int]:
+        """Cut a circular notch pair (radius, minimum thickness) across ``bar`` at each centre on its
+        axis (unit vector ``axis``); returns the remaining surface tags."""
+        n = np.array([-axis[1], axis[0]])
+        discs = []
+        for centre in centres:
+            self.necks.append(np.asarray(centre, float))
+            for side in (1, -1):
+                c = centre + side * (thickness / 2 + radius) * n
+                discs.append((2, self.occ.addDisk(c[0] * self.s, c[1] * self.s, 0, radius * self.s, radius * self.s)))
+        cut, _ = self.occ.cut([(2, bar)], discs)
+        return [t for _, t in cut]
+
+    def add(self, name: str, tags):
+        for tag in np.atleast_1d(tags):
+            self.pieces.append((name, int(tag)))
+
+    def mesh(self, fine_pieces: dict, coarse: float, neck_size: float, notch_radius: float, notch_thickness: float,
+             what: str):
+        """Fragment, size (``fine_pieces``: name -> size in m; necks graded to ``neck_size``), and
+        mesh with quad8.  Returns :func:`~flexdesign.geometry.extrude.plan_mesh`'s arrays."""
+        gmsh, occ, s = self.gmsh, self.occ, self.s
+        objects = [(2, t) for _, t in self.pieces]
+        if len(objects) > 1:
+            _, out_map = occ.fragment(objects[:1], objects[1:])
+        else:
+            out_map = [objects]
+        occ.synchronize()
+        groups: dict[str, list[int]] = {}
+        for (name, _), produced in zip(self.pieces, out_map):
+            groups.setdefault(name, []).extend(t for _, t in produced)
+        for name, tags in groups.items():
+            gmsh.model.addPhysicalGroup(2, tags, name=name)
+        f = gmsh.model.mesh.field
+        fields = []
+        for name, size in fine_pieces.items():
+            if name not in groups:
+                continue
+            constant = f.add("Constant")
+            f.setNumber(constant, "VIn", QQS * size * s)
+            f.setNumber(constant, "VOut", QQS * coarse * s)
+            f.setNumbers(constant, "SurfacesList", groups[name])
+            f.setNumber(constant, "IncludeBoundary", 1)
+            fields.append(constant)
+        if self.necks:
+            pts = [occ.addPoint(c[0] * s, c[1] * s, 0) for c in self.necks]
+            occ.synchronize()
+            dist = f.add("Distance")
+            f.setNumbers(dist, "PointsList", pts)
+            grade = f.add("Threshold")
+            f.setNumber(grade, "InField", dist)
+            f.setNumber(grade, "SizeMin", QQS * neck_size * s)
+            f.setNumber(grade, "SizeMax", QQS * coarse * s)
+            f.setNumber(grade, "DistMin", (notch_thickness / 2 + notch_radius / 2) * s)
+            f.setNumber(grade, "DistMax", (2 * notch_radius + notch_thickness) * s)
+            fields.append(grade)
+        if fields:
+            both = f.add("Min")
+            f.setNumbers(both, "FieldsList", fields)
+            f.setAsBackgroundMesh(both)
+        mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
+        return plan_mesh(gmsh, MM)
