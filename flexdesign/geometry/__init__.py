@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from . import box, bridge_lever, diaphragm, imported, notch_guider, notch_hinge, parallelogram, z_tilt_stage
+from . import box, bridge_lever, diaphragm, imported, notch_guider, notch_hinge, parallelogram, puu, z_tilt_stage
 from .model import Mesh, Model, Region
 
 KINDS = {
@@ -14,6 +14,8 @@ KINDS = {
     "notch_guider": notch_guider.build,
     "notch_hinge": notch_hinge.build,
     "parallelogram": parallelogram.build,
+    "puu_limb": puu.build_limb,
+    "puu3_stage": puu.build_stage,
     "step": imported.build_step,
     "z_tilt_stage": z_tilt_stage.build,
 }

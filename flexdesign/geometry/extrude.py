@@ -55,11 +55,15 @@ def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad"):
     try:
         try:
             gmsh.model.mesh.generate(2)
+            complete = _all_quads(gmsh)
         except Exception as exc:
             if method != "full_quad" or "divided by 2" not in str(exc):
                 raise
-            # full-quad recombination needs an even number of edges round each surface: fall back on the
-            # quasi-structured mesher, which splits its quads once (so ask it for twice the size)
+            complete = False
+        if not complete and method == "full_quad":
+            # full-quad recombination needs an even number of edges round each surface and can leave
+            # triangles: fall back on the quasi-structured mesher, which splits its quads once (so ask
+            # it for twice the size)
             gmsh.model.mesh.clear()
             gmsh.option.setNumber("Mesh.Algorithm", 11)
             gmsh.option.setNumber("Mesh.RecombinationAlgorithm", 1)
@@ -68,6 +72,11 @@ def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad"):
         gmsh.model.mesh.setOrder(2)
     except Exception as exc:
         raise InputError(f"mesh: gmsh could not mesh {what} ({exc}); try another [mesh] size") from None
+
+
+def _all_quads(gmsh) -> bool:
+    types, _, _ = gmsh.model.mesh.getElements(2)
+    return all(t == 3 for t in types)  # 4-node quadrangles only (before raising the order)
 
 
 def mesh_structured_plan(gmsh, groups: dict, what: str):
