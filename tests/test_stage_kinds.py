@@ -201,3 +201,13 @@ def test_random_levers_solve_or_fail_cleanly(angle, thickness, length, hinge):
         return
     assert r["modes"][0]["frequency_hz"] > 0
     assert np.isfinite(r["analytic"]["amplification_rigid_link"]["fe"])
+
+
+def test_four_notch_parallelogram_against_rigid_links():
+    """k_y = 4 K / l^2 with the exact 1-D notch stiffness: FE 3 % softer (measured 0.9705)."""
+    r = analyze(spec.parse({"kind": "parallelogram", "material": "al_7075_t6", "links": "notch", "length": "20 mm",
+                            "thickness": "3 mm", "leaf_spacing": "12 mm", "width": "6 mm",
+                            "hinge_radius": "1.5 mm", "hinge_thickness": "0.5 mm"}), n_modes=0).results
+    assert 0.95 < r["analytic"]["working_stiffness_four_notches"]["fe_over_analytic"] < 1.0
+    K = np.diag(np.array(r["references"]["stage"]["stiffness"]))
+    assert K[0] > 300 * K[1]

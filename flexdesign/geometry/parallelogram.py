@@ -9,8 +9,10 @@ rigid on the moving block (at its centre).  Beside the FE: the fixed-guided beam
 k_y = 2 E b t^3 / L^3 (two leaves, Euler-Bernoulli; FE differs by the leaves' shear, the blocks'
 finite stiffness at the roots, and plane strain for wide leaves).
 
-Only the two-leaf form is built; a four-notch-hinge parallelogram is composed from ``notch_hinge``
-profiles in a later kind.
+``links = "notch"``: four notch hinges instead — each leaf becomes a bar of ``thickness`` with a
+circular notch pair (``hinge_radius``, minimum ``hinge_thickness``) near each end; beside the FE
+k_y = 4 K / l^2 (rigid links, K the exact 1-D integral of one notch, l the hinge-centre distance).
+Meshed as a graded quad plan (notch necks at a quarter of the hinge thickness) extruded into hex20.
 """
 
 from __future__ import annotations
@@ -40,12 +42,24 @@ def read(raw):
                          f"got {d:g} m")
     b = p.length("width")
     block = p.length("block_length", L / 3)
+    links = p.choice("links", ("leaf", "notch"), "leaf")
+    notch = None
+    if links == "notch":
+        R = p.length("hinge_radius")
+        tn = p.length("hinge_thickness", maximum=0.9 * t)
+        offset = 1.5 * R
+        if L - 2 * offset < 2 * R:
+            raise InputError(f"parallelogram.hinge_radius: the two notches of a link overlap; must be <= "
+                             f"{L / 5:.4g} m for length {L:g} m, got {R:g} m")
+        notch = (R, tn, offset)
     p.done()
-    return L, t, d, b, block
+    return L, t, d, b, block, notch
 
 
 def build(raw: dict, mesh_settings, source_dir):
-    L, t, d, b, block = read(raw)
+    L, t, d, b, block, notch = read(raw)
+    if notch is not None:
+        return _build_notched(L, t, d, b, block, notch, mesh_settings)
     if mesh_settings.element == "tet":
         raise InputError("mesh.element: parallelogram is meshed with extruded hex20 only; remove element = \"tet\"")
     size = mesh_settings.size or max(t / ACROSS * 4, L / 40)  # along the leaves: aspect <= 4 in the hex20
@@ -87,4 +101,39 @@ def build(raw: dict, mesh_settings, source_dir):
     model.analytic = {"working_stiffness_two_leaves": ClosedForm(
         formula="k_y = 2 E b t^3 / L^3 (two fixed-guided Euler-Bernoulli leaves)", unit="N/m",
         compute=lambda m: 2 * m.youngs_modulus * b * t**3 / L**3, fe_stiffness=("stage", 1))}
+    return model
+
+
+def _build_notched(L, t, d, b, block, notch, mesh_settings):
+    from ..analysis.hinges import Profile, compliance_exact
+    from . import planar
+
+    R, tn, offset = notch
+    if mesh_settings.element == "tet":
+        raise InputError("mesh.element: parallelogram is meshed with extruded hex20 only; remove element = \"tet\"")
+    fine = mesh_settings.size or tn / 4  # four quadratic elements across each neck
+    coarse = max(fine, t / 2)
+    half = d / 2 + t / 2
+    with gmsh_mesh.session("parallelogram") as gmsh:
+        shapes = planar.Shapes(gmsh)
+        shapes.add("base", shapes.rect(-block, 0.0, -half, half))
+        shapes.add("stage", shapes.rect(L, L + block, -half, half))
+        for y in (-d / 2, d / 2):
+            bar = shapes.rect(0.0, L, y - t / 2, y + t / 2)
+            centres = [np.array([offset, y]), np.array([L - offset, y])]
+            shapes.add("links", shapes.notch(bar, centres, np.array([1.0, 0.0]), R, tn))
+        points2d, quads, names = shapes.mesh({"links": max(fine, t / 3)}, coarse, fine, R, tn, "the parallelogram plan")
+    layers = int(np.clip(math.ceil(b / (2 * tn)), 2, 8))
+    model = extrude(points2d, quads, names, [Segment(0.0, b, layers, ("base", "links", "stage"))],
+                    description=f"notch-hinge parallelogram: links {L * 1e3:g} mm, bar {t * 1e3:g} mm, notches R "
+                                f"{R * 1e3:g} t {tn * 1e3:g} mm, spacing {d * 1e3:g} mm, width {b * 1e3:g} mm, hex20 extruded")
+    model.mesh_info |= {"size_m": fine, "neck_size_m": fine, "coarse_size_m": coarse, "width_layers": layers}
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="base")]
+    model.default_references = [ReferenceSpec("stage", "stage", "rigid", (L + block / 2, 0.0, b / 2))]
+    hinge_distance = L - 2 * offset
+    model.analytic = {"working_stiffness_four_notches": ClosedForm(
+        formula="k_y = 4 K / l^2 (rigid links, K exact 1-D integral of one circular notch, l hinge distance)",
+        unit="N/m", fe_stiffness=("stage", 1),
+        compute=lambda m: 4 / compliance_exact(Profile("circular", R, tn), b, m.youngs_modulus)["rz_moment"]
+        / hinge_distance**2)}
     return model

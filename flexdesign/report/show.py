@@ -7,6 +7,9 @@ import textwrap
 import numpy as np
 
 
+MAX_LEGEND = 14
+
+
 def render(model, path, references=(), title=""):
     import matplotlib
 
@@ -18,6 +21,13 @@ def render(model, path, references=(), title=""):
     faces, _ = mesh.boundary_faces()
     corners = faces[:, : (3 if mesh.etype.face_type.startswith("tri") else 4)]
     inside = {name: region.face_mask(mesh) for name, region in model.regions.items()}
+    if len(inside) > MAX_LEGEND:  # a whole stage: colour by part (``lever1``, ``guider``, ...)
+        parts = {}
+        for name, region in model.regions.items():
+            if region.elements is not None:
+                part = name.split(".")[0]
+                parts[part] = parts[part] | inside[name] if part in parts else inside[name]
+        inside = parts
     # colour each face by the smallest named region holding it (faces before volumes)
     order = sorted(inside, key=lambda n: inside[n].sum())
     label = np.full(len(faces), -1)
@@ -34,9 +44,9 @@ def render(model, path, references=(), title=""):
         ax.scatter(*(ref.position * 1e3), color="k", s=40, marker="^", depthshade=False)
         ax.text(*(ref.position * 1e3), f"  {ref.name}", fontsize=8)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre, span = (lo + hi) / 2, (hi - lo).max() / 2
-    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
-        setter(c - span, c + span)
+    for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
+        setter(a, b)
+    ax.set_box_aspect(np.maximum(hi - lo, 0.05 * (hi - lo).max()))  # true proportions
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
