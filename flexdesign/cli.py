@@ -73,6 +73,46 @@ def _show(args):
     print(f"wrote {out}")
 
 
+def _rom(args):
+    from . import spec as specmod
+    from .io.output import write_vtu
+    from .rom.build import build_rom
+    from .units import to_si
+
+    spec = specmod.load(args.file)
+    out = Path(args.out)
+    if out.suffix.lower() not in (".npz", ".mat", ".json"):
+        raise InputError(f"--out: ROM format must be .npz, .mat or .json, got {out.name!r}")
+    cutoff = to_si(args.cutoff_hz, "frequency", "--cutoff-hz") if args.cutoff_hz is not None else None
+    k_act = to_si(args.actuator_stiffness, "stiffness", "--actuator-stiffness") if args.actuator_stiffness else None
+    rom = build_rom(spec, method=args.method, n_modes=args.modes, cutoff_hz=cutoff, damping=args.damping,
+                    inputs=args.inputs, actuator_stiffness=k_act)
+    rom.save(out)
+    checks = rom.info["checks"]
+    print(f"{spec.name}: {rom.info['method']} ROM, {len(rom.interface_names)} interface DOFs + "
+          f"{rom.info['modes_kept']} fixed-interface modes = {rom.n} coordinates (full model {rom.info['full_dofs']} DOFs)")
+    print("inputs: " + ", ".join(rom.input_names))
+    print(f"outputs: {len(rom.output_names)} (" + ", ".join(rom.output_names[:8])
+          + (", ..." if len(rom.output_names) > 8 else "") + ")")
+    print(f"static gain vs full FE: max relative difference {checks['static_gain_relative_error']:.2e}")
+    print("mode  full FE (Hz)  ROM (Hz)  difference")
+    for row in checks["frequencies"]:
+        print(f"{row['mode']:>4}  {row['full_hz']:>12.6g}  {row['rom_hz']:>8.6g}  {100 * row['relative_error']:+.3f} %")
+    missed = checks["first_mode_outside_tolerance"]
+    print(f"first mode outside {100 * checks['frequency_tolerance']:.1f} %: "
+          + (f"mode {missed}" if missed else "none of those checked"))
+    if args.vtu:
+        problem, red = rom.expansion
+        folder = Path(args.vtu)
+        folder.mkdir(parents=True, exist_ok=True)
+        nb = red.n_boundary
+        for k in range(red.T.shape[1] - nb):
+            u = problem.node_displacements(problem.dofmap.T @ red.T[:, nb + k])
+            write_vtu(folder / f"rom_mode_{k + 1:02d}.vtu", problem.mesh, {"mode_shape": u})
+        print(f"wrote {red.T.shape[1] - nb} kept mode shapes to {folder}")
+    print(f"wrote {out}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="flexdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -91,6 +131,18 @@ def main(argv=None):
     sh.add_argument("file")
     sh.add_argument("--out", required=True, help="part.png")
     sh.set_defaults(run=_show)
+    r = sub.add_parser("rom", help="reduced-order model (Guyan / Craig-Bampton) with state space, checked")
+    r.add_argument("file")
+    r.add_argument("--out", required=True, help="rom.npz | rom.mat | rom.json")
+    r.add_argument("--modes", type=int, default=None, help="fixed-interface modes kept (CB; default 10)")
+    r.add_argument("--cutoff-hz", default=None, help="keep every fixed-interface mode below this frequency (Hz)")
+    r.add_argument("--method", default="cb", choices=["cb", "guyan"])
+    r.add_argument("--damping", type=float, default=0.02, help="modal damping ratio of every ROM mode (default 0.02)")
+    r.add_argument("--inputs", default="force", choices=["force", "displacement"],
+                   help="port inputs: forces (N), or actuator displacements through --actuator-stiffness")
+    r.add_argument("--actuator-stiffness", default=None, help="actuator stiffness in series, e.g. \"100 N/um\"")
+    r.add_argument("--vtu", default=None, help="folder for the kept mode shapes expanded to the mesh (VTU)")
+    r.set_defaults(run=_rom)
     args = parser.parse_args(argv)
     try:
         args.run(args)

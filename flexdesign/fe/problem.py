@@ -9,7 +9,7 @@ reuse that factorisation.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -111,7 +111,8 @@ class Problem:
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
-    def build(cls, model, spec, timing: dict | None = None) -> "Problem":
+    def build(cls, model, spec, timing: dict | None = None, release_ports: bool = False) -> "Problem":
+        """``release_ports``: the actuator ports' DOFs are left free (a reduced model's inputs)."""
         timing = {} if timing is None else timing
         mesh = model.mesh
         t0 = time.perf_counter()
@@ -122,6 +123,10 @@ class Problem:
         by_name = {r.name: r for r in references}
         sensors = _merged(spec.sensors, model.default_sensors)
         ports = _merged(spec.ports, model.default_ports)
+        if release_ports:
+            held = {p.reference for p in ports}
+            fix_specs = [_without_dof0(fx) if fx.reference in held else fx for fx in fix_specs]
+            fix_specs = [fx for fx in fix_specs if fx.dofs]
         lumped = [("lumped mass", name) for name in model.lumped_masses] + [
             ("lumped spring", name) for name in model.lumped_springs]
         for what, name in lumped:
@@ -230,6 +235,12 @@ def resolve_references(model, spec) -> list:
         axes = np.array(r.axes, dtype=float) if r.axes is not None else None
         references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i, axes))
     return references
+
+
+def _without_dof0(fx):
+    keep = [k for k, d in enumerate(fx.dofs) if d != 0]
+    values = None if fx.values is None else tuple(fx.values[k] for k in keep)
+    return replace(fx, dofs=tuple(fx.dofs[k] for k in keep), values=values)
 
 
 def _merged(own, defaults):

@@ -4,7 +4,7 @@ For u = t + theta x (x - p), the kinetic energy of a rigid body gives
 M = [[m I, -m [c]x], [m [c]x, I_p]], c = centre of mass - p, I_p = I_c + m (|c|^2 I - c c^T).
 
 >>> M = disc_mass_matrix(7750.0, 0.1, 0.02)
->>> round(M[0, 0], 4), round(M[5, 5] / (M[0, 0] * 0.1**2 / 2), 12)
+>>> round(float(M[0, 0]), 4), round(float(M[5, 5] / (M[0, 0] * 0.1**2 / 2)), 12)
 (4.8695, 1.0)
 """
 

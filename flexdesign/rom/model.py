@@ -1,0 +1,172 @@
+"""A reduced-order model: second-order matrices, state space, names and units; save / load.
+
+Formats (one ``save`` / ``load`` pair, chosen by the suffix):
+
+* ``.npz`` — arrays ``A B C D M K Dm`` plus ``input_names output_names units`` and the interface;
+* ``.mat`` — the same variables (``scipy.io.savemat``, MATLAB-readable) plus the fields Simscape's
+  Reduced Order Flexible Solid block takes: ``origins`` (interface frame origins, m, one row each),
+  ``axes`` (their orientation, 3x3 each), ``stiffness`` and ``mass`` (the second-order K and M);
+* ``.json`` — everything, nested lists.
+
+State x = [r; r'] (r: interface DOFs in their frames, then modal amplitudes); u = the inputs; y =
+displacement outputs: x' = A x + B u, y = C x + D u.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+FORMATS = (".npz", ".mat", ".json")
+
+
+@dataclass
+class ReducedModel:
+    M: np.ndarray
+    K: np.ndarray
+    Dm: np.ndarray  # damping matrix (second order)
+    B_force: np.ndarray  # (n_r, n_inputs): generalised force per unit input
+    C_disp: np.ndarray  # (n_outputs, n_r): output per unit reduced coordinate
+    input_names: list
+    output_names: list
+    interface_names: list  # one per interface DOF ("platform.z", ...)
+    origins: np.ndarray  # (n_frames, 3) m
+    axes: np.ndarray  # (n_frames, 3, 3)
+    frame_names: list
+    units: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.K.shape[0]
+
+    @property
+    def A(self) -> np.ndarray:
+        n = self.n
+        Minv = np.linalg.inv(self.M)
+        return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ self.K, -Minv @ self.Dm]])
+
+    @property
+    def B(self) -> np.ndarray:
+        return np.vstack([np.zeros_like(self.B_force), np.linalg.solve(self.M, self.B_force)])
+
+    @property
+    def C(self) -> np.ndarray:
+        return np.hstack([self.C_disp, np.zeros_like(self.C_disp)])
+
+    @property
+    def D(self) -> np.ndarray:
+        return np.zeros((self.C_disp.shape[0], self.B_force.shape[1]))
+
+    def dc_gain(self) -> np.ndarray:
+        """Static output per unit input: C_u K^-1 B_f."""
+        return self.C_disp @ np.linalg.solve(self.K, self.B_force)
+
+    def frequencies_hz(self) -> np.ndarray:
+        import scipy.linalg as sla
+        w2 = sla.eigh(self.K, self.M, eigvals_only=True)
+        return np.sqrt(np.clip(w2, 0, None)) / (2 * np.pi)
+
+    def to_control(self):
+        """The model as a python-control ``StateSpace`` (named inputs, outputs and states; python-control
+        does not allow ``.`` in a signal name, so ``platform.z`` is ``platform_z`` there)."""
+        import control
+
+        def plain(names):
+            return [n.replace(".", "_") for n in names]
+
+        states = plain(self.interface_names) + [f"q{k + 1}" for k in range(self.n - len(self.interface_names))]
+        states = states + [f"{s}_rate" for s in states]
+        return control.ss(self.A, self.B, self.C, self.D, inputs=plain(self.input_names),
+                          outputs=plain(self.output_names), states=states, name=self.info.get("name") or "rom")
+
+    # -- files ---------------------------------------------------------------------------------
+    def arrays(self) -> dict:
+        return {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "M": self.M, "K": self.K, "Dm": self.Dm,
+                "B_force": self.B_force, "C_disp": self.C_disp, "origins": self.origins, "axes": self.axes}
+
+    def save(self, path):
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix not in FORMATS:
+            raise InputError(f"--out: ROM format must be one of {list(FORMATS)}, got {path.name!r}")
+        meta = {"input_names": list(self.input_names), "output_names": list(self.output_names),
+                "interface_names": list(self.interface_names), "frame_names": list(self.frame_names),
+                "units": self.units, "info": self.info}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp{suffix}")
+        try:
+            if suffix == ".npz":
+                with open(tmp, "wb") as f:
+                    np.savez(f, **self.arrays(), input_names=np.array(meta["input_names"]),
+                             output_names=np.array(meta["output_names"]),
+                             interface_names=np.array(meta["interface_names"]),
+                             frame_names=np.array(meta["frame_names"]), units=json.dumps(self.units),
+                             info=json.dumps(self.info, default=_plain))
+            elif suffix == ".mat":
+                from scipy.io import savemat
+                data = {**self.arrays(), "stiffness": self.K, "mass": self.M,
+                        "input_names": np.array(meta["input_names"], dtype=object),
+                        "output_names": np.array(meta["output_names"], dtype=object),
+                        "interface_names": np.array(meta["interface_names"], dtype=object),
+                        "frame_names": np.array(meta["frame_names"], dtype=object),
+                        "units": json.dumps(self.units), "info": json.dumps(self.info, default=_plain)}
+                savemat(tmp, data, do_compression=True)
+            else:
+                tmp.write_text(json.dumps({**{k: v.tolist() for k, v in self.arrays().items()}, **meta},
+                                          default=_plain, indent=1))
+            tmp.replace(path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+
+def load(path) -> ReducedModel:
+    """Read a ROM written by ``flexdesign rom`` (.npz, .mat or .json)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if not path.is_file():
+        raise InputError(f"ROM file {str(path)!r} does not exist")
+    try:
+        if suffix == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                d = {k: z[k] for k in z.files}
+            names = {k: [str(v) for v in d[k]] for k in ("input_names", "output_names", "interface_names",
+                                                         "frame_names")}
+            units, info = json.loads(str(d["units"])), json.loads(str(d["info"]))
+        elif suffix == ".mat":
+            from scipy.io import loadmat
+            d = loadmat(path)
+            names = {k: [str(np.squeeze(v)) for v in np.ravel(d[k])] for k in
+                     ("input_names", "output_names", "interface_names", "frame_names")}
+            units, info = json.loads(str(np.squeeze(d["units"]))), json.loads(str(np.squeeze(d["info"])))
+        elif suffix == ".json":
+            raw = json.loads(path.read_text())
+            d = {k: np.array(raw[k], float) for k in ("M", "K", "Dm", "B_force", "C_disp", "origins", "axes")}
+            names = {k: raw[k] for k in ("input_names", "output_names", "interface_names", "frame_names")}
+            units, info = raw["units"], raw["info"]
+        else:
+            raise InputError(f"ROM file {str(path)!r}: unknown format; expected one of {list(FORMATS)}")
+        return ReducedModel(M=np.atleast_2d(d["M"]), K=np.atleast_2d(d["K"]), Dm=np.atleast_2d(d["Dm"]),
+                            B_force=np.atleast_2d(d["B_force"]), C_disp=np.atleast_2d(d["C_disp"]),
+                            origins=np.atleast_2d(d["origins"]), axes=np.asarray(d["axes"]).reshape(-1, 3, 3),
+                            units=units, info=info, **names)
+    except InputError:
+        raise
+    except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"ROM file {str(path)!r} is not a flexdesign ROM ({type(exc).__name__}: {exc})") from None
+
+
+def _plain(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    raise TypeError(type(obj).__name__)
+
+
+__all__ = ["ReducedModel", "load", "asdict"]
