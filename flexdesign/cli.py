@@ -86,7 +86,8 @@ def _rom(args):
     cutoff = to_si(args.cutoff_hz, "frequency", "--cutoff-hz") if args.cutoff_hz is not None else None
     k_act = to_si(args.actuator_stiffness, "stiffness", "--actuator-stiffness") if args.actuator_stiffness else None
     rom = build_rom(spec, method=args.method, n_modes=args.modes, cutoff_hz=cutoff, damping=args.damping,
-                    inputs=args.inputs, actuator_stiffness=k_act)
+                    inputs=args.inputs, actuator_stiffness=k_act,
+                    rayleigh=tuple(args.rayleigh) if args.rayleigh else None)
     rom.save(out)
     checks = rom.info["checks"]
     print(f"{spec.name}: {rom.info['method']} ROM, {len(rom.interface_names)} interface DOFs + "
@@ -138,6 +139,8 @@ def main(argv=None):
     r.add_argument("--cutoff-hz", default=None, help="keep every fixed-interface mode below this frequency (Hz)")
     r.add_argument("--method", default="cb", choices=["cb", "guyan"])
     r.add_argument("--damping", type=float, default=0.02, help="modal damping ratio of every ROM mode (default 0.02)")
+    r.add_argument("--rayleigh", type=float, nargs=2, default=None, metavar=("ALPHA", "BETA"),
+                   help="Rayleigh damping D = alpha M + beta K (1/s, s) instead of modal damping")
     r.add_argument("--inputs", default="force", choices=["force", "displacement"],
                    help="port inputs: forces (N), or actuator displacements through --actuator-stiffness")
     r.add_argument("--actuator-stiffness", default=None, help="actuator stiffness in series, e.g. \"100 N/um\"")

@@ -40,6 +40,7 @@ class Factorization:
         A = sp.csr_matrix(A)
         if self.n == 0:
             raise InputError("model: every DOF is fixed; nothing to solve")
+        self.A = A  # kept for iterative refinement (no copy)
         diag = A.diagonal()
         if np.any(diag <= 0):
             i = int(np.argmax(diag <= 0))
@@ -63,7 +64,16 @@ class Factorization:
                 raise InputError(f"model: the stiffness matrix is singular ({exc}); a mechanism or an "
                                  "unconstrained part is left") from None
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
+    def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
+        """x = A^-1 b; ``refine`` steps of iterative refinement (x += A^-1 (b - A x)) for answers that
+        must be exact to the last digits (a reduced model's static gain): a thin plate's K has a condition
+        number near 1e9, so one direct solve keeps only ~8 digits."""
+        x = self._solve(b)
+        for _ in range(refine):
+            x = x + self._solve(np.asarray(b, dtype=float) - self.A @ x)
+        return x
+
+    def _solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
         if self.backend == "pardiso":
             self._solver.set_phase(33)  # solve with the stored factor, no re-factorisation check

@@ -1,5 +1,7 @@
 """``flexdesign rom``: a description file -> a Guyan or Craig-Bampton reduced model, checked.
 
+``--cutoff-hz F`` keeps the fixed-interface modes below 2 F (see ``MODE_BAND``).
+
 Interface: every rigid reference point's free DOFs (in its own axes) and every actuator port,
 released (a port is held in ``analyze``; here its DOF is an input).  Inputs: the ports' forces (N),
 or with ``inputs = "displacement"`` the actuators' displacements through a stiff spring in series
@@ -25,10 +27,17 @@ from .model import ReducedModel
 from .reduction import craig_bampton
 
 FREQUENCY_TOLERANCE = 0.005  # CB frequencies below the cutoff within 0.5 % of the full model's
+# --cutoff-hz F keeps the fixed-interface modes below MODE_BAND x F: modes of the assembled model near F
+# draw on fixed-interface modes above it (measured: a 200 x 10 x 2 mm strip, cutoff 3 kHz, modes kept
+# only below 3 kHz: its 1.49 kHz mode 9.7 % high; kept below 6 kHz: every mode below 3 kHz within 0.5 %)
+MODE_BAND = 2.0
 
 
 def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: float | None = None,
-              damping: float = 0.02, inputs: str = "force", actuator_stiffness: float | None = None) -> ReducedModel:
+              damping: float = 0.02, inputs: str = "force", actuator_stiffness: float | None = None,
+              rayleigh: tuple[float, float] | None = None) -> ReducedModel:
+    """``damping``: modal damping ratio of every ROM mode; ``rayleigh`` = (alpha 1/s, beta s) instead:
+    D = alpha M + beta K, which the reduction carries over exactly (T^T D T = alpha M_r + beta K_r)."""
     t0 = time.perf_counter()
     if method not in ("cb", "guyan"):
         raise InputError(f"--method: must be cb or guyan, got {method!r}")
@@ -72,9 +81,14 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
     if not boundary:
         raise InputError("rom: the model has no interface; add a rigid [[reference]] or a [[port]]")
 
-    cutoff_w2 = None if cutoff_hz is None else (2 * np.pi * cutoff_hz) ** 2
-    red = craig_bampton(problem.K_red, problem.M_red, boundary, n_modes=n_modes or 0, cutoff_omega2=cutoff_w2)
-    if cutoff_hz is not None and len(red.mode_omega2) == 0 and method == "cb":
+    cutoff_w2 = None if cutoff_hz is None else (2 * np.pi * MODE_BAND * cutoff_hz) ** 2
+    E = np.zeros((problem.K_red.shape[0], len(boundary)))
+    E[boundary, np.arange(len(boundary))] = 1.0
+    C_bb = problem.factor.solve(E, refine=2)[boundary]
+    red = craig_bampton(problem.K_red, problem.M_red, boundary, n_modes=n_modes or 0, cutoff_omega2=cutoff_w2,
+                        boundary_compliance=C_bb)
+    if cutoff_hz is not None and method == "cb" and (
+            len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * cutoff_hz) ** 2):
         first = np.sqrt(craig_bampton(problem.K_red, problem.M_red, boundary, n_modes=1).mode_omega2[0]) / (2 * np.pi)
         raise InputError(f"--cutoff-hz: {cutoff_hz:g} Hz is below the first fixed-interface mode ({first:.6g} Hz); "
                          "raise it or use --method guyan")
@@ -108,11 +122,15 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
     C_full = _output_rows_q(problem)
     C = np.asarray(C_full @ red.T)
 
-    # modal damping on the ROM's own modes
-    w2, V = sla.eigh(K_r, red.M)
-    w = np.sqrt(np.clip(w2, 0, None))
-    MV = red.M @ V
-    Dm = MV @ np.diag(2 * damping * w) @ MV.T
+    if rayleigh is not None:
+        alpha, beta = rayleigh
+        if alpha < 0 or beta < 0:
+            raise InputError(f"--rayleigh: alpha and beta must be >= 0, got {alpha:g}, {beta:g}")
+        Dm = alpha * red.M + beta * red.K
+    else:  # modal damping on the ROM's own modes
+        w2, V = sla.eigh(K_r, red.M)
+        MV = red.M @ V
+        Dm = MV @ np.diag(2 * damping * np.sqrt(np.clip(w2, 0, None))) @ MV.T
 
     units = {"inputs": "N (force), N*m (moment), m (displacement)", "outputs": "m (x y z, sensors), rad (rx ry rz)",
              "time": "s", "M": "kg, kg*m^2 (interface), 1 (modal)", "K": "N/m, N*m/rad", "frequency": "Hz"}
@@ -122,7 +140,7 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
         axes=np.array([r.to_local[:3, :3] for r in frames]), frame_names=[r.name for r in frames], units=units,
         info={"name": spec.name, "method": method, "modes_kept": int(len(red.mode_omega2)),
               "fixed_interface_frequencies_hz": (np.sqrt(red.mode_omega2) / (2 * np.pi)).tolist(),
-              "damping_ratio": damping, "inputs": inputs, "actuator_stiffness_n_per_m": actuator_stiffness,
+              "damping_ratio": None if rayleigh else damping, "rayleigh_alpha_beta": rayleigh, "inputs": inputs, "actuator_stiffness_n_per_m": actuator_stiffness,
               "full_dofs": int(dm.n_free), "cutoff_hz": cutoff_hz})
     rom.info["checks"] = _checks(problem, rom, red, boundary, B, K_r, C, inputs, actuator_stiffness, cutoff_hz)
     rom.info["seconds"] = time.perf_counter() - t0
@@ -145,15 +163,15 @@ def _checks(problem, rom, red, boundary, B, K_r, C, inputs, actuator_stiffness, 
     factor = Factorization(K_full.tocsr()) if inputs == "displacement" else problem.factor
     F = np.zeros((n_q, B.shape[1]))
     F[boundary] = B[: len(boundary)]
-    U = factor.solve(F)
+    U = factor.solve(F, refine=2)
     G_full = _output_rows_q(problem) @ U
     G_rom = C @ np.linalg.solve(K_r, B)
     scale = np.abs(G_full).max() or 1.0
     static_error = float(np.abs(G_rom - G_full).max() / scale)
     f_rom = np.sqrt(np.clip(sla.eigh(K_r, rom.M, eigvals_only=True), 0, None)) / (2 * np.pi)
-    # below the cutoff (or the highest kept fixed-interface mode; Guyan: the first three) the ROM must match
+    # below the cutoff (or the highest kept fixed-interface mode / MODE_BAND; Guyan: the first three)
     kept = rom.info["fixed_interface_frequencies_hz"]
-    limit = cutoff_hz or (kept[-1] if kept else None)
+    limit = cutoff_hz or (kept[-1] / MODE_BAND if kept else None)
     n_check = int(np.count_nonzero(f_rom <= limit)) if limit else 3
     n_check = max(1, min(n_check, len(f_rom), n_q - 2, 40))
     w2, _ = modes(K_full, problem.M_red, n_check + 1, factor)

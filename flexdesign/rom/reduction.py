@@ -45,11 +45,15 @@ class Reduction:
         return len(self.boundary)
 
 
-def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solver=None) -> Reduction:
+def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solver=None,
+                  boundary_compliance: np.ndarray | None = None) -> Reduction:
     """Reduce on ``boundary`` keeping ``n_modes`` fixed-interface modes (or all below ``cutoff_omega2``).
 
     ``K``, ``M``: dense arrays or sparse matrices (symmetric).  ``solver(A) -> object with .solve(B)``
-    factorises the interior stiffness (default: dense LU / SuperLU).
+    factorises the interior stiffness (default: dense LU / SuperLU).  ``boundary_compliance``: the
+    full model's compliance at the boundary, (K^-1)_bb, if known accurately; its inverse is then the
+    condensed stiffness.  (K_bb + K_bi Psi cancels ~(h / L)^3 of its digits in a thin part: 1e-8
+    relative error in the static gain of a 200 x 2 mm strip, 1e-11 through the compliance.)
     """
     boundary = np.asarray(boundary, dtype=np.int64)
     n = K.shape[0]
@@ -73,7 +77,7 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
             from ..fe.solvers import Factorization
             solver = Factorization
         factor = solver(K_ii.tocsr())
-        solve = factor.solve
+        solve = lambda B: factor.solve(B, refine=2)  # noqa: E731
     K_ib_dense = K_ib if dense else K_ib.toarray()
     Psi = -np.asarray(solve(K_ib_dense)).reshape(len(interior), len(boundary))
 
@@ -89,7 +93,7 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
             count = max(n_modes, 6)
             while True:
                 if count >= len(interior) - 1:
-                    raise InputError(f"rom: the interior has only {len(interior)} DOFs; ask for fewer modes")
+                    raise InputError(f"--modes: the interior has only {len(interior)} DOFs; ask for fewer modes")
                 w, v = eig_modes(K_ii, M_ii, count, factor)
                 if cutoff_omega2 is None or w[-1] > cutoff_omega2:
                     break
@@ -105,19 +109,23 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
         Phi = Phi / np.sqrt(np.einsum("ij,ij->j", Phi, M_ii @ Phi))
 
     nb, nm = len(boundary), Phi.shape[1]
-    if dense:
-        T = np.zeros((n, nb + nm))
-        T[boundary, np.arange(nb)] = 1.0
-        T[np.ix_(interior, np.arange(nb))] = Psi
-        T[np.ix_(interior, nb + np.arange(nm))] = Phi
-        KT, MT = Kc @ T, Mc @ T
+    T = np.zeros((n, nb + nm))
+    T[boundary, np.arange(nb)] = 1.0
+    T[np.ix_(interior, np.arange(nb))] = Psi
+    T[np.ix_(interior, nb + np.arange(nm))] = Phi
+    # K_r is block diagonal in exact arithmetic: the Schur complement K_bb + K_bi Psi (formed directly,
+    # not as T^T K T, whose terms cancel: static exactness to ~1e-12 instead of ~1e-8) and the modes'
+    # eigenvalues
+    K_bb = block(Kc, boundary, boundary)
+    K_bb = K_bb if dense else K_bb.toarray()
+    K_r = np.zeros((nb + nm, nb + nm))
+    if boundary_compliance is not None:
+        C = 0.5 * (boundary_compliance + boundary_compliance.T)
+        K_r[:nb, :nb] = np.linalg.inv(C)
     else:
-        T = np.zeros((n, nb + nm))
-        T[boundary, np.arange(nb)] = 1.0
-        T[interior, :nb] = Psi
-        T[interior, nb:] = Phi
-        KT, MT = Kc @ T, Mc @ T
-    K_r, M_r = T.T @ KT, T.T @ MT
+        K_r[:nb, :nb] = K_bb + K_ib_dense.T @ Psi
+    K_r[nb:, nb:] = np.diag(omega2)
+    M_r = T.T @ (Mc @ T)
     K_r, M_r = 0.5 * (K_r + K_r.T), 0.5 * (M_r + M_r.T)
     return Reduction(K=np.asarray(K_r), M=np.asarray(M_r), T=T, boundary=boundary, mode_omega2=omega2)
 
