@@ -114,6 +114,46 @@ def _rom(args):
     print(f"wrote {out}")
 
 
+def _simulate(args):
+    import numpy as np
+
+    from .io.output import staged_directory, write_json
+    from .report.sim_plots import error_plot, pose_plot
+    from .sim import loop, metrics
+    from .sim import spec as simspec
+
+    s = simspec.load(args.file)
+    plant, controller, trajectory, options, (step_time, start, target), claims = simspec.build(s)
+    trace = loop.run(plant, controller, trajectory, **options)
+    m = metrics.step_metrics(trace, step_time, start, target, trajectory.stepped_axes,
+                             band=s.band, claims=claims)
+    m["units"] = {"length": "m", "angle": "rad", "time": "s", "command": "amplifier input (1 = k_a of speed)"}
+    m["simulation"] = {"plant": s.plant, "servo_period_s": s.servo_period, "duration_s": s.duration,
+                       "velocity_estimation": options["velocity"], "sensor_noise_rms_m": options["noise_rms"],
+                       "seed": s.seed, "controller": type(controller).__name__}
+    with staged_directory(args.out) as tmp:
+        write_json(tmp / "metrics.json", m)
+        header = ("t_s,ref_z_m,ref_rx_rad,ref_ry_rad,z_m,rx_rad,ry_rad,z_meas_m,rx_meas_rad,ry_meas_rad,"
+                  "x1_m,x2_m,x3_m,v1_m_s,v2_m_s,v3_m_s,u1,u2,u3")
+        data = np.column_stack([trace.t, trace.reference, trace.pose, trace.pose_measured, trace.actuator,
+                                trace.actuator_speed, trace.command])
+        np.savetxt(tmp / "trace.csv", data, delimiter=",", header=header, comments="", fmt="%.9e")
+        bands = [m["band"][a] for a in metrics.AXES]
+        pose_plot(trace, tmp / "pose.png", target=np.asarray(target), band=bands, title=f"{s.name}: pose")
+        error_plot(trace, tmp / "error.png", title=f"{s.name}: tracking error")
+    for axis in metrics.AXES:
+        st = m["settling_time_s"][axis]
+        when = (f"{st * 1e3:.1f} ms" if st is not None else
+                "never" if axis in m["stepped_axes"] or s.band is not None else "(not stepped)")
+        print(f"{axis}: settling time {when}, steady-state peak error "
+              f"{m['steady_state_peak_error'][axis]:.3g} {'m' if axis == 'z' else 'rad'} "
+              f"(measured {m['steady_state_peak_error_measured'][axis]:.3g})")
+    print(f"peak command {m['peak_command']:.4g}, chattering {m['chattering']:.3g}")
+    for claim, ok in m.get("claim_met", {}).items():
+        print(f"claim {claim}: {'met' if ok else 'NOT met'}")
+    print(f"wrote {Path(args.out) / 'metrics.json'}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="flexdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -146,6 +186,10 @@ def main(argv=None):
     r.add_argument("--actuator-stiffness", default=None, help="actuator stiffness in series, e.g. \"100 N/um\"")
     r.add_argument("--vtu", default=None, help="folder for the kept mode shapes expanded to the mesh (VTU)")
     r.set_defaults(run=_rom)
+    si = sub.add_parser("simulate", help="closed-loop simulation (plant, actuators, sensors, digital controller)")
+    si.add_argument("file")
+    si.add_argument("--out", required=True, help="output folder (metrics.json, trace.csv, PNG plots)")
+    si.set_defaults(run=_simulate)
     args = parser.parse_args(argv)
     try:
         args.run(args)

@@ -38,6 +38,7 @@ DIMENSIONS = {
     "stiffness": ("[mass]/[time]**2", "N/m"),
     "rotational_stiffness": ("[mass]*[length]**2/[time]**2", "N*m/rad"),
     "velocity": ("[length]/[time]", "m/s"),
+    "acceleration": ("[length]/[time]**2", "m/s^2"),
 }
 
 

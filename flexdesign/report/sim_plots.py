@@ -1,0 +1,49 @@
+"""Pictures of a closed-loop run: pose against time with the accuracy band (as the papers' figures
+10-12), and the tracking error against time."""
+
+from __future__ import annotations
+
+import numpy as np
+
+LABELS = (("z", 1e6, "um"), ("theta_x", 1e6, "urad"), ("theta_y", 1e6, "urad"))
+
+
+def pose_plot(trace, path, target=None, band=None, title=""):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, dpi=110)
+    for i, (ax, (name, scale, unit)) in enumerate(zip(axes, LABELS)):
+        ax.plot(trace.t, trace.pose_measured[:, i] * scale, color="0.7", lw=0.6, label="measured")
+        ax.plot(trace.t, trace.pose[:, i] * scale, color="C0", lw=1.0, label="true")
+        ax.plot(trace.t, trace.reference[:, i] * scale, color="k", ls="--", lw=0.8, label="reference")
+        if target is not None and band is not None and band[i] is not None:
+            ax.axhspan((target[i] - band[i]) * scale, (target[i] + band[i]) * scale, color="C2", alpha=0.15,
+                       label="band")
+        ax.set_ylabel(f"{name} ({unit})")
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def error_plot(trace, path, title=""):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5), dpi=110)
+    for i, (name, scale, unit) in enumerate(LABELS):
+        ax.semilogy(trace.t, np.abs(trace.pose[:, i] - trace.reference[:, i]) * scale + 1e-12,
+                    lw=0.7, label=f"|error {name}| ({unit})")
+    ax.set_xlabel("time (s)")
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

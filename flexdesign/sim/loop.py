@@ -1,0 +1,67 @@
+"""The sampled loop of Li et al.'s fig. 7: sensors -> J^-1 -> estimator -> SMC per actuator -> ZOH
+-> walking piezo actuators -> J -> sensors; references through M_S2P^-1 and J^-1.
+
+The plant is advanced exactly over each servo period (its ZOH discretisation); the controller
+uses its own model of J (``controller_J``) and of the actuators, which may differ from the plant's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .estimators import VelocityEstimator
+
+
+@dataclass
+class Trace:
+    t: np.ndarray  # (N,) s
+    reference: np.ndarray  # (N, 3) pose: z m, theta_x rad, theta_y rad
+    pose: np.ndarray  # (N, 3) true
+    pose_measured: np.ndarray  # (N, 3)
+    actuator: np.ndarray  # (N, 3) m
+    actuator_speed: np.ndarray  # (N, 3) m/s
+    command: np.ndarray  # (N, 3) controller output (unit input of the amplifier)
+    info: dict = field(default_factory=dict)
+
+
+def run(plant, controller, trajectory, duration: float, dt: float, velocity: str = "backward_difference",
+        cutoff_hz: float = 500.0, noise_rms: float = 0.0, quantum: float = 0.0, delay_samples: int = 0,
+        disturbance=None, controller_J=None, seed: int = 1, process_noise: float = 1.0) -> Trace:
+    rng = np.random.default_rng(seed)
+    act = plant.actuators
+    Ad, Bu, Bd = act.discretise(dt)
+    J_c = plant.J if controller_J is None else controller_J
+    J_c_inv = np.linalg.inv(J_c)
+    to_actuators = J_c_inv @ np.linalg.inv(plant.M_S2P)  # pose -> actuator displacements (controller's view)
+    n_steps = int(round(duration / dt))
+    est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz, plant_matrices=(Ad, Bu, Bd), noise_rms=noise_rms,
+                            process_noise=process_noise)
+    p0, _, _ = trajectory(0.0)
+    x = np.zeros((3, 2))
+    x[:, 0] = np.linalg.solve(plant.M_S2P @ plant.J, p0)  # start at rest on the start pose
+    pending = [np.zeros(3)] * delay_samples
+    u_prev = np.zeros(3)
+    out = {k: np.zeros((n_steps, 3)) for k in ("reference", "pose", "pose_measured", "actuator", "speed", "command")}
+    t = np.arange(n_steps) * dt
+    for k in range(n_steps):
+        S = plant.J @ x[:, 0]
+        S_meas = S + (rng.normal(0.0, noise_rms, 3) if noise_rms > 0 else 0.0)
+        if quantum > 0:
+            S_meas = np.round(S_meas / quantum) * quantum
+        x_meas = J_c_inv @ S_meas
+        x_hat, v_hat = est.update(x_meas, u_prev, true_state=x)
+        P_d, V_d, A_d = trajectory(t[k])
+        u = controller.command(to_actuators @ P_d, to_actuators @ V_d, to_actuators @ A_d, x_hat, v_hat)
+        pending.append(u)
+        u_apply = act.saturate(pending.pop(0))
+        d = np.zeros(3) if disturbance is None else disturbance(t[k])
+        out["reference"][k], out["pose"][k] = P_d, plant.M_S2P @ S
+        out["pose_measured"][k], out["actuator"][k], out["speed"][k] = plant.M_S2P @ S_meas, x[:, 0], x[:, 1]
+        out["command"][k] = u
+        x = x @ Ad.T + np.outer(u_apply, Bu[:, 0]) + np.outer(d, Bd[:, 0])
+        u_prev = u_apply
+    return Trace(t=t, reference=out["reference"], pose=out["pose"], pose_measured=out["pose_measured"],
+                 actuator=out["actuator"], actuator_speed=out["speed"], command=out["command"],
+                 info={"servo_period_s": dt, "velocity": velocity, "noise_rms_m": noise_rms, "seed": seed})

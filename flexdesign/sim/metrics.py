@@ -1,0 +1,71 @@
+"""What the papers report, from a trace: settling time, steady-state peak error, tracking errors,
+command effort.  SI units (m, rad, s).  Keys are those of ``metrics.json``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+AXES = ("z", "rx", "ry")
+
+
+def settling_time(t, y, target, band, after):
+    """Time after ``after`` from which |y - target| <= band for good (None if never)."""
+    outside = np.abs(y - target) > band
+    outside[t < after] = True
+    if outside[-1]:
+        return None
+    idx = np.flatnonzero(outside)
+    last = idx[-1] + 1 if len(idx) else 0
+    return float(t[last] - after)
+
+
+def step_metrics(trace, step_time: float, start, target, stepped, band=None, claims=None) -> dict:
+    t, P, Pm = trace.t, trace.pose, trace.pose_measured
+    start, target = np.asarray(start, float), np.asarray(target, float)
+    size = np.abs(target - start)
+    bands = np.where(stepped, 0.02 * size, np.nan) if band is None else np.asarray(band, float)
+    settle = {}
+    for i, axis in enumerate(AXES):
+        if stepped[i] or band is not None:
+            settle[axis] = settling_time(t, P[:, i], target[i], bands[i], step_time)
+        else:
+            settle[axis] = None
+    known = [v for v in settle.values() if v is not None]
+    settled_at = step_time + (max(known) if known else 0.0)
+    window = t >= settled_at + 0.5 * (t[-1] - settled_at)
+    if not window.any():
+        window = t >= t[-1]
+    err, err_m = np.abs(P[window] - target), np.abs(Pm[window] - target)
+    du = np.diff(trace.command, axis=0)
+    metrics = {
+        "settling_time_s": settle,
+        "stepped_axes": [a for a, st in zip(AXES, stepped) if st],
+        "band": {a: (None if np.isnan(b) else float(b)) for a, b in zip(AXES, bands)},
+        "steady_state_peak_error": {a: float(v) for a, v in zip(AXES, err.max(axis=0))},
+        "steady_state_peak_error_measured": {a: float(v) for a, v in zip(AXES, err_m.max(axis=0))},
+        "steady_state_window_s": [float(t[window][0]), float(t[-1])],
+        "peak_command": float(np.abs(trace.command).max()),
+        "chattering": float(np.sqrt(np.mean(du**2))) if len(du) else 0.0,
+        "peak_actuator_speed_m_per_s": float(np.abs(trace.actuator_speed).max()),
+    }
+    if claims:
+        met = {}
+        if "settling_time" in claims:
+            met["settling_time"] = all(settle[a] is not None and settle[a] <= claims["settling_time"]
+                                       for a, s in zip(AXES, stepped) if s)
+        if "accuracy" in claims:
+            met["accuracy"] = all(metrics["steady_state_peak_error"][a] <= acc
+                                  for a, acc in zip(AXES, claims["accuracy"]))
+        metrics["claim_met"] = met
+    return metrics
+
+
+def tracking_metrics(trace, windows) -> dict:
+    e = np.linalg.norm(trace.pose - trace.reference, axis=1)
+    rms, peak = {}, {}
+    for lo, hi in windows:
+        m = (trace.t >= lo) & (trace.t < hi)
+        key = f"{lo:g}-{hi:g} s"
+        rms[key] = float(np.sqrt(np.mean(e[m] ** 2))) if m.any() else None
+        peak[key] = float(e[m].max()) if m.any() else None
+    return {"rms_tracking_error": rms, "max_tracking_error": peak}

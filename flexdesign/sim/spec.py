@@ -1,0 +1,178 @@
+"""SIM.toml -> a runnable simulation (plant, controller, estimator, trajectory, disturbance, claims)."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..units import to_si
+
+TOP_KEYS = {"plant", "duration", "servo_period", "seed", "controller", "sensors", "disturbance", "trajectory",
+            "actuators", "band", "claims", "model_error", "description"}
+
+
+@dataclass
+class SimSpec:
+    plant: str
+    duration: float
+    servo_period: float
+    seed: int
+    controller: dict
+    sensors: dict
+    disturbance: dict
+    trajectory: dict
+    actuators: dict = field(default_factory=dict)
+    band: list | None = None
+    claims: dict = field(default_factory=dict)
+    model_error: dict = field(default_factory=dict)
+    name: str = "sim"
+
+
+def _check(table, allowed, where):
+    if not isinstance(table, dict):
+        raise InputError(f"{where}: expected a [{where}] table")
+    unknown = set(table) - set(allowed)
+    if unknown:
+        raise InputError(f"{where}: unknown key(s) {sorted(unknown)}; allowed {sorted(allowed)}")
+
+
+def _pose(values, where):
+    if not isinstance(values, list) or len(values) != 3:
+        raise InputError(f"{where}: expected a pose [z, theta_x, theta_y], e.g. [\"2 um\", \"0 urad\", \"0 urad\"]")
+    return [to_si(values[0], "length", f"{where}[0]")] + [to_si(v, "angle", f"{where}[{k}]") for k, v in
+                                                         enumerate(values[1:], start=1)]
+
+
+def load(path) -> SimSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"simulation file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"simulation file {str(path)!r} is not valid TOML: {exc}") from None
+    return parse(data, name=path.stem)
+
+
+def parse(data: dict, name: str = "sim") -> SimSpec:
+    _check(data, TOP_KEYS, "simulation file")
+    plant = data.get("plant")
+    if plant != "li2021":
+        raise InputError(f"plant: this version simulates the nominal plant \"li2021\"; got {plant!r}")
+    duration = to_si(data.get("duration", "0.5 s"), "time", "duration")
+    dt = to_si(data.get("servo_period", "0.2 ms"), "time", "servo_period")
+    if not dt > 0 or not duration > 0:
+        raise InputError(f"servo_period and duration: must be > 0 s, got {dt:g} s and {duration:g} s")
+    if dt >= duration:
+        raise InputError(f"servo_period: {dt:g} s is not shorter than the duration {duration:g} s")
+    seed = data.get("seed", 1)
+    if not isinstance(seed, int):
+        raise InputError(f"seed: expected a whole number, got {seed!r}")
+    ctrl = data.get("controller", {"type": "smc"})
+    _check(ctrl, {"type", "velocity", "cutoff", "delay_samples", "gamma", "beta", "eta", "lambda", "delta",
+                  "process_noise", "kp", "ki", "kd"}, "controller")
+    if ctrl.get("type", "smc") not in ("smc", "pid"):
+        raise InputError(f"controller.type: this version offers \"smc\" and \"pid\"; got {ctrl.get('type')!r}")
+    sensors = data.get("sensors", {})
+    _check(sensors, {"noise_pv", "noise_rms", "quantization"}, "sensors")
+    for key in ("noise_pv", "noise_rms", "quantization"):
+        if key in sensors and to_si(sensors[key], "length", f"sensors.{key}") < 0:
+            raise InputError(f"sensors.{key}: must be >= 0 m, got {sensors[key]!r}")
+    disturbance = data.get("disturbance", {"type": "none"})
+    _check(disturbance, {"type", "amplitude", "frequency"}, "disturbance")
+    if disturbance.get("type", "none") not in ("none", "constant", "sine"):
+        raise InputError(f"disturbance.type: must be none, constant or sine; got {disturbance.get('type')!r}")
+    traj = data.get("trajectory")
+    if traj is None:
+        raise InputError("trajectory: missing [trajectory] table (type = \"step\", start, target, at)")
+    _check(traj, {"type", "start", "target", "at", "targets", "times"}, "trajectory")
+    if traj.get("type") not in ("step", "multi_step"):
+        raise InputError(f"trajectory.type: this version offers step and multi_step; got {traj.get('type')!r}")
+    actuators = data.get("actuators", {})
+    _check(actuators, {"max_speed", "k_a", "T_a"}, "actuators")
+    claims = data.get("claims", {})
+    _check(claims, {"settling_time", "accuracy"}, "claims")
+    model_error = data.get("model_error", {})
+    _check(model_error, {"J_scale", "T_a_scale", "k_a_scale"}, "model_error")
+    band = data.get("band")
+    return SimSpec(plant=plant, duration=duration, servo_period=dt, seed=seed, controller=ctrl, sensors=sensors,
+                   disturbance=disturbance, trajectory=traj, actuators=actuators,
+                   band=_pose(band, "band") if band is not None else None, claims=claims, model_error=model_error,
+                   name=name)
+
+
+def build(s: SimSpec):
+    """(plant, controller, trajectory, run options, step description, claims in SI)."""
+    from .controllers import PID, SlidingMode
+    from .plants import LI2021_K_A, LI2021_T_A, Li2021Nominal
+    from .trajectories import Steps
+
+    act = {}
+    if "max_speed" in s.actuators:
+        act["max_speed"] = to_si(s.actuators["max_speed"], "velocity", "actuators.max_speed")
+    if "k_a" in s.actuators:
+        act["k_a"] = to_si(s.actuators["k_a"], "velocity", "actuators.k_a")
+    if "T_a" in s.actuators:
+        act["T_a"] = to_si(s.actuators["T_a"], "time", "actuators.T_a")
+    plant = Li2021Nominal.paper(**act)
+    me = s.model_error
+    J_c = plant.J * float(me.get("J_scale", 1.0))
+    if abs(np.linalg.det(J_c)) < 1e-12:
+        raise InputError("model_error.J_scale: the controller's J would be singular")
+    c = s.controller
+    if c.get("type", "smc") == "smc":
+        gains = {k: float(c[k]) for k in ("gamma", "beta", "eta", "delta") if k in c}
+        if "lambda" in c:
+            gains["lam"] = float(c["lambda"])
+        if any(v <= 0 for v in gains.values()):
+            raise InputError(f"controller: SMC gains must be > 0, got {gains}")
+        controller = SlidingMode(**gains, k_a=LI2021_K_A * float(me.get("k_a_scale", 1.0)),
+                                 T_a=LI2021_T_A * float(me.get("T_a_scale", 1.0)))
+    else:
+        if "kp" not in c:
+            raise InputError("controller.kp: a PID needs kp (1/m)")
+        controller = PID(kp=float(c["kp"]), ki=float(c.get("ki", 0.0)), kd=float(c.get("kd", 0.0)), dt=s.servo_period)
+    sensors = s.sensors
+    noise = 0.0
+    if "noise_rms" in sensors:
+        noise = to_si(sensors["noise_rms"], "length", "sensors.noise_rms")
+    elif "noise_pv" in sensors:
+        noise = to_si(sensors["noise_pv"], "length", "sensors.noise_pv") / 6  # peak-to-valley ~ 6 sigma
+    traj = s.trajectory
+    start = _pose(traj.get("start", [0, 0, 0]), "trajectory.start")
+    if traj["type"] == "step":
+        targets, times = [_pose(traj.get("target"), "trajectory.target")], [to_si(traj.get("at", 0.0), "time",
+                                                                                   "trajectory.at")]
+    else:
+        targets = [_pose(p, f"trajectory.targets[{k}]") for k, p in enumerate(traj.get("targets", []))]
+        times = [to_si(v, "time", f"trajectory.times[{k}]") for k, v in enumerate(traj.get("times", []))]
+        if not targets or len(targets) != len(times):
+            raise InputError("trajectory.targets: multi_step needs as many targets as times")
+    if max(times) >= s.duration:
+        raise InputError(f"trajectory: a step at {max(times):g} s is not inside the run ({s.duration:g} s)")
+    trajectory = Steps(start=np.array(start), times=times, targets=[np.array(p) for p in targets])
+    d = s.disturbance
+    disturbance = None
+    if d.get("type", "none") != "none":
+        amp = to_si(d.get("amplitude", "0 m/s^2"), "acceleration", "disturbance.amplitude")
+        if d["type"] == "constant":
+            disturbance = lambda t: np.full(3, amp)  # noqa: E731
+        else:
+            f = to_si(d.get("frequency", "10 Hz"), "frequency", "disturbance.frequency")
+            disturbance = lambda t: amp * np.sin(2 * np.pi * f * t + np.array([0.0, 2.0, 4.0]))  # noqa: E731
+    options = dict(duration=s.duration, dt=s.servo_period, velocity=c.get("velocity", "backward_difference"),
+                   cutoff_hz=to_si(c.get("cutoff", "500 Hz"), "frequency", "controller.cutoff"), noise_rms=noise,
+                   quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
+                   delay_samples=int(c.get("delay_samples", 0)), disturbance=disturbance, controller_J=J_c,
+                   seed=s.seed, process_noise=float(c.get("process_noise", 1.0)))
+    claims = {}
+    if "settling_time" in s.claims:
+        claims["settling_time"] = to_si(s.claims["settling_time"], "time", "claims.settling_time")
+    if "accuracy" in s.claims:
+        claims["accuracy"] = _pose(s.claims["accuracy"], "claims.accuracy")
+    step = (times[-1], start if len(targets) == 1 else targets[-2], targets[-1])
+    return plant, controller, trajectory, options, step, claims

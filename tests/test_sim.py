@@ -1,0 +1,96 @@
+"""Closed-loop simulator: exact discretisation, the SMC error bound, the paper's step, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+from flexdesign.cli import main
+from flexdesign.errors import InputError
+from flexdesign.sim import spec as simspec
+from flexdesign.sim.controllers import SlidingMode
+from flexdesign.sim.loop import run
+from flexdesign.sim.plants import Li2021Nominal, WalkingPiezoActuators, li2021_j, m_s2p
+from flexdesign.sim.trajectories import Steps
+
+MINIMAL = """plant = "li2021"
+duration = "0.5 s"
+servo_period = "0.2 ms"
+seed = 1
+[controller]
+type = "smc"
+velocity = "backward_difference"
+[sensors]
+noise_pv = "11 nm"
+[disturbance]
+type = "none"
+[trajectory]
+type = "step"
+start = ["0 um", "0 urad", "0 urad"]
+target = ["2 um", "0 urad", "0 urad"]
+at = "0.01 s"
+"""
+
+
+def test_zero_order_hold_matches_scipy():
+    act = WalkingPiezoActuators()
+    Ad, Bu, Bd = act.discretise(2e-4)
+    A = np.array([[0.0, 1.0], [0.0, -1 / act.T_a]])
+    B = np.array([[0.0, 0.0], [act.k_a / act.T_a, 1.0]])
+    Ad2, Bd2, *_ = cont2discrete((A, B, np.eye(2), np.zeros((2, 2))), 2e-4, method="zoh")
+    np.testing.assert_allclose(Ad, Ad2, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.hstack([Bu, Bd]), Bd2, rtol=1e-12, atol=1e-18)
+
+
+def test_paper_matrices():
+    M = m_s2p(173.75e-3)
+    np.testing.assert_allclose(M[1], [-3.836930, 1.918465, 1.918465], atol=5e-7)  # urad/um, section 4.1
+    np.testing.assert_allclose(M[2], [0.0, -3.322879, 3.322879], atol=5e-7)
+    np.testing.assert_allclose(sorted(np.linalg.eigvals(li2021_j()).real), [-0.38816, -0.38816, 0.4], atol=1e-5)
+
+
+def test_smc_error_stays_inside_eq24_bound_in_an_ideal_loop():
+    """Continuous-like loop (1 us steps, true velocity, exact model) with |d| <= delta: after the
+    reaching phase |e| <= (1/lambda) sqrt((beta + delta) xi eta / gamma) = 43 nm (eq. 24)."""
+    plant = Li2021Nominal.paper()
+    ctrl = SlidingMode()
+    delta = ctrl.delta * 1e-6  # m/s^2
+    traj = Steps(start=np.zeros(3), times=[0.001], targets=[np.array([1e-6, 0.0, 0.0])])
+    tr = run(plant, ctrl, traj, 0.08, 1e-6, velocity="true",
+             disturbance=lambda t: 0.95 * delta * np.sign(np.sin(2 * np.pi * 50 * t + np.array([0, 2, 4]))))
+    target_x = np.linalg.solve(plant.M_S2P @ plant.J, [1e-6, 0, 0])
+    e = np.abs(tr.actuator - target_x)[tr.t > 0.05]
+    bound = ctrl.error_bound()
+    assert e.max() <= bound
+    assert e.max() > 0.05 * bound  # the disturbance does push the error: the check is not vacuous
+
+
+def test_paper_step_on_the_nominal_plant(write_toml, tmp_path, capsys):
+    path = write_toml(MINIMAL + '[claims]\nsettling_time = "0.2 s"\n', name="step.toml")
+    assert main(["simulate", str(path), "--out", str(tmp_path / "run")]) == 0
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert 0 < m["settling_time_s"]["z"] < 0.2 and m["claim_met"]["settling_time"]
+    assert m["settling_time_s"]["rx"] is None and m["band"]["z"] == pytest.approx(0.04e-6)
+    for key in ("steady_state_peak_error", "steady_state_peak_error_measured", "peak_command", "chattering"):
+        assert key in m
+    header = (tmp_path / "run" / "trace.csv").read_text().splitlines()[0]
+    assert header.startswith("t_s,ref_z_m") and (tmp_path / "run" / "pose.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("change,message", [
+    ('servo_period = "1 s"', "servo_period: 1 s is not shorter than the duration"),
+    ('plant = "other"', 'plant: this version simulates the nominal plant "li2021"'),
+])
+def test_bad_simulation_files(change, message):
+    key = change.split(" = ")[0]
+    text = "\n".join(change if line.startswith(key + " =") else line for line in MINIMAL.splitlines())
+    with pytest.raises(InputError, match=message):
+        import tomllib
+        simspec.parse(tomllib.loads(text))
+
+
+def test_negative_noise_refused():
+    import tomllib
+    with pytest.raises(InputError, match="sensors.noise_pv: must be >= 0 m"):
+        simspec.parse(tomllib.loads(MINIMAL.replace('"11 nm"', '"-1 nm"')))
