@@ -84,6 +84,20 @@ class Factorization:
             raise InputError("model: the solve produced non-finite values; the model is singular (a mechanism?)")
         return x
 
+    def free(self):
+        """Release the factor now.  pypardiso keeps MKL's memory until told (it has no finaliser):
+        without this every factorised model stays resident - 15 GB after the test suite's models."""
+        solver = getattr(self, "_solver", None)
+        if solver is not None:
+            try:
+                solver.free_memory(everything=True)
+            except Exception:  # interpreter shutdown: MKL may already be gone
+                pass
+            self._solver = None
+
+    def __del__(self):
+        self.free()
+
     def operator(self) -> spla.LinearOperator:
         return spla.LinearOperator((self.n, self.n), matvec=self.solve, dtype=float)
 

@@ -35,6 +35,7 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
     J_c = plant.J if controller_J is None else controller_J
     J_c_inv = np.linalg.inv(J_c)
     to_actuators = J_c_inv @ np.linalg.inv(plant.M_S2P)  # pose -> actuator displacements (controller's view)
+    seen = J_c_inv @ plant.J  # what the controller's coordinates are, in the plant's actuator displacements
     n_steps = int(round(duration / dt))
     est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz, plant_matrices=(Ad, Bu, Bd), noise_rms=noise_rms,
                             process_noise=process_noise)
@@ -51,7 +52,8 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
         if quantum > 0:
             S_meas = np.round(S_meas / quantum) * quantum
         x_meas = J_c_inv @ S_meas
-        x_hat, v_hat = est.update(x_meas, u_prev, true_state=x)
+        # "true": a noise-free, lag-free measurement of the controller's coordinates J_c^-1 J x
+        x_hat, v_hat = est.update(x_meas, u_prev, true_state=seen @ x)
         P_d, V_d, A_d = trajectory(t[k])
         u = controller.command(to_actuators @ P_d, to_actuators @ V_d, to_actuators @ A_d, x_hat, v_hat)
         pending.append(u)
