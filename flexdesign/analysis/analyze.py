@@ -15,7 +15,7 @@ from ..errors import InputError
 from ..fe import quality, stress
 from ..fe.constraints import DOF_NAMES
 from ..fe.problem import Problem
-from . import analytic
+from . import analytic, stage
 from . import modes as modal
 
 UNITS = {
@@ -95,7 +95,10 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
             "displacement": u_full[ref.dofs(problem.dofmap.n_node_dofs)].tolist(),
         }
     results["references"] = refs
-    results.update(_ports_and_sensors(problem, u_full))
+    port_results, port_fields = _ports_and_sensors(problem, u_full)
+    results.update(port_results)
+    if model.stage and problem.ports and problem.sensors:
+        results.update(stage.characterise(problem, model.stage, results, port_fields))
 
     locator = stress.PointLocator(mesh) if spec.probes else None
     probes = {}
@@ -154,13 +157,16 @@ def _ports_and_sensors(problem, u_full) -> dict:
                                    "reading_m": float(row @ u_full)} for s, row in zip(problem.sensors, S)}
     ports = {}
     columns = []
-    for port in problem.ports:
-        u, force = problem.port_response(port)
+    fields = []
+    for k, port in enumerate(problem.ports):
+        u, forces = problem.port_response(port)
+        fields.append(u)
         ref = problem.reference(port.reference)
         ports[port.name] = {
             "reference": port.reference, "point_m": ref.position.tolist(),
             "axis": (ref.to_local[0, :3]).tolist(),
-            "force_per_stroke_n_per_m": force,
+            "force_per_stroke_n_per_m": float(forces[k]),
+            "forces_at_ports_n_per_m": {p.name: float(f) for p, f in zip(problem.ports, forces)},
             "response": {r.name: u[r.dofs(nd)].tolist() for r in problem.references},
             "sensors": {s.name: float(row @ u) for s, row in zip(problem.sensors, S)},
         }
@@ -171,7 +177,7 @@ def _ports_and_sensors(problem, u_full) -> dict:
         out["J"] = _matrix(np.column_stack(columns))
         out["J_rows"] = [s.name for s in problem.sensors]
         out["J_columns"] = [p.name for p in problem.ports]
-    return out
+    return out, fields
 
 
 def _centre_of_mass(mesh):

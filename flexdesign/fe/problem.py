@@ -70,15 +70,19 @@ class Problem:
                              "an actuator port is a fixed (prescribed) DOF: add a [[fix]] on it")
         return dof
 
-    def port_response(self, port) -> tuple[np.ndarray, float]:
-        """(full displacement, actuator force) for a unit displacement of ``port``, every other fix held.
+    def port_response(self, port) -> tuple[np.ndarray, np.ndarray]:
+        """(full displacement, actuator forces) for a unit displacement of ``port``, every other fix held.
 
-        The force (N per m of stroke) is the work-conjugate reaction g^T K u of the port's DOF.
+        Forces (N per m of stroke) at every port, in ``self.ports`` order: the work-conjugate reactions
+        g_k^T K u of the ports' DOFs (the driven port's own is its actuator's force; the others' are what
+        the held actuators must resist).
         """
         g = self.dofmap.unit_prescribed(self.port_dof(port))
         q = self.factor.solve(-(self.dofmap.T.T @ (self.K @ g)))
         u = self.dofmap.T @ q + g
-        return u, float(g @ (self.K @ u))
+        Ku = self.K @ u
+        forces = np.array([self.dofmap.unit_prescribed(self.port_dof(p)) @ Ku for p in self.ports])
+        return u, forces
 
     def modes(self, n_modes: int):
         """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""

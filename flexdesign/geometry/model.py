@@ -87,6 +87,9 @@ class Model:
     # sensors and actuator ports the kind lays out (spec dataclasses; a file's own of the same name wins)
     default_sensors: list = field(default_factory=list)
     default_ports: list = field(default_factory=list)
+    # a stage's characterisation (flexdesign.analysis.stage): platform reference, working and
+    # constraint DOFs, pose range, published reference numbers; None for a part
+    stage: dict | None = None
     # closed-form values for the same part, printed beside the FE: name -> {value, unit, source}
     analytic: dict = field(default_factory=dict)
 

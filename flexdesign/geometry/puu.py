@@ -243,6 +243,9 @@ def build_stage(raw: dict, mesh_settings, source_dir):
     r = top_radius
     model.lumped_masses = {"platform": mass_matrix(mass, np.diag([mass * r**2 / 4] * 2 + [mass * r**2 / 2]),
                                                    np.zeros(3))}
+    # the Xiao & Li helix: radius 500 um, height 400 um -> +-500 um in x, y and z
+    model.stage = {"platform": "platform", "working": (0, 1, 2), "constraint": (3, 4, 5),
+                   "pose_range": (500e-6, 500e-6, 400e-6), "paper": None}
     model.mesh_info = {"size_m": one.mesh_info["size_m"], "parts": model.mesh_info,
                        "element_choice": one.mesh_info["element_choice"] + "; platform rigid"}
     return model

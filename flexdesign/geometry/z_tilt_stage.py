@@ -16,6 +16,7 @@ Parts (one material), all hanging below the movable part's underside, the plane 
   port's x DOF is fixed (prescribed) and J is its unit-stroke response;
 * six gravity-balancing springs between the movable part and the base, ``spring_stiffness`` (N/m,
   along z) each, at ``spring_radius`` every 60 deg (lumped: a 6x6 stiffness at ``platform``);
+* ``pose_range`` [80 um, 120 urad, 120 urad] (+-, the paper's) for the full-stroke stress check;
 * three capacitive sensors ``S1..S3`` reading z of the movable part at ``sensor_radius``, at -90, 30,
   150 deg: the layout eq. (1) of the paper implies (S1 on -y, S2 and S3 at +-sqrt(3)/2 r), each
   diametrically opposite its lever.
@@ -39,6 +40,7 @@ from ..units import to_si
 from . import bridge_lever, diaphragm, notch_guider
 from .compose import merge, place, union
 from .params import Params
+from ..reference_data import LI2021_COUPLING_RATIO, LI2021_MODES_HZ, LI2021_POSE_RANGE, LI2021_SENSOR_RADIUS, li2021_j, m_s2p
 from .rigid import disc_mass_matrix, mass_matrix
 
 LEVER_ANGLES = (90.0, 210.0, 330.0)  # deg: lever i opposite sensor i
@@ -71,6 +73,15 @@ def read(raw: dict):
         spring_stiffness=_nonnegative(p, "spring_stiffness", "stiffness", "N/m", 0.0),
         spring_radius=p.length("spring_radius", 0.1),
     )
+    pose_range = p.raw_value("pose_range", None)
+    if pose_range is None:
+        d["pose_range"] = LI2021_POSE_RANGE
+    else:
+        if not isinstance(pose_range, list) or len(pose_range) != 3:
+            raise InputError("z_tilt_stage.pose_range: expected [+-z, +-theta_x, +-theta_y], e.g. "
+                             "[\"80 um\", \"120 urad\", \"120 urad\"]")
+        d["pose_range"] = tuple([to_si(pose_range[0], "length", "z_tilt_stage.pose_range[0]")] + [
+            to_si(v, "angle", f"z_tilt_stage.pose_range[{k}]") for k, v in enumerate(pose_range[1:], start=1)])
     inertia = p.raw_value("movable_inertia", None)
     if inertia is not None:
         if not isinstance(inertia, list) or len(inertia) != 3:
@@ -187,6 +198,13 @@ def build(raw: dict, mesh_settings, source_dir):
     if d["guider"] == "notch":
         model.lumped_masses["platform"] = lambda m, base=model.lumped_masses["platform"]: (
             base + notch_guider.boss_mass(g, m.density))
+    paper = None
+    if d["sensor_radius"] == LI2021_SENSOR_RADIUS:
+        paper = {"source": "Li et al. 2021, section 4.1 and 2.1", "J": li2021_j().tolist(),
+                 "M_S2P": m_s2p(LI2021_SENSOR_RADIUS).tolist(), "modes_hz": LI2021_MODES_HZ,
+                 "coupling_ratio": LI2021_COUPLING_RATIO}
+    model.stage = {"platform": "platform", "working": (2, 3, 4), "constraint": (0, 1, 5),
+                   "pose_range": d["pose_range"], "paper": paper}
     model.mesh_info = {"size_m": finest, "lever_neck_size_m": lever_size, "guider_size_m": guider_size,
                        "parts": model.mesh_info,
                        "element_choice": "hex20 extruded per part (plan quad8 x layers); movable part rigid"}

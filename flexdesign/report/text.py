@@ -29,6 +29,7 @@ def summary(r: dict) -> str:
         lines.append("J (sensor reading per unit actuator displacement, m/m; rows " + ", ".join(r["J_rows"])
                      + "; columns " + ", ".join(r["J_columns"]) + "):")
         lines += ["  " + "  ".join(f"{v:+.6f}" for v in row) for row in r["J"]]
+    lines += stage_lines(r)
     for name, p in r.get("probes", {}).items():
         s = p["stress"]
         lines.append(f"probe {name}: displacement {[f'{v:.6g}' for v in p['displacement']]} m, "
@@ -73,3 +74,43 @@ def markdown(r: dict, source) -> str:
     else:
         lines += ["Figures above are from a single mesh (run with `--convergence` for error estimates).", ""]
     return "\n".join(lines)
+
+
+def _row(values, fmt="{:+.6f}"):
+    return "  ".join(fmt.format(v) for v in values)
+
+
+def stage_lines(r: dict) -> list[str]:
+    """A stage's characterisation: M_S2P, J (beside the paper's), stiffnesses, coupling, full stroke."""
+    if "M_S2P" not in r:
+        return []
+    paper = r.get("paper") or {}
+    lines = ["M_S2P (pose " + ", ".join(r["M_S2P_rows"]) + " per sensor reading; m/m, rad/m = urad/um):"]
+    lines += ["  " + _row(row) for row in r["M_S2P"]]
+    if "J" in r:
+        if paper.get("J"):
+            lines.append("J, FE | paper (m/m):")
+            lines += ["  " + _row(a) + "   |  " + _row(b) for a, b in zip(r["J"], paper["J"])]
+    ws, cs = r["working_stiffness"], r["constraint_stiffness"]
+    unit = lambda d: "N/m" if d in ("x", "y", "z") else "N*m/rad"  # noqa: E731
+    lines.append("working stiffness: " + ", ".join(f"{d} {v:.6g} {unit(d)}" for d, v in ws.items())
+                 + "; constraint stiffness: " + ", ".join(f"{d} {v:.6g} {unit(d)}" for d, v in cs.items()))
+    lines.append("stiffness ratios (constraint / working): " + ", ".join(
+        f"{k} {v:.4g}" for k, v in r["stiffness_ratios"].items()))
+    if r.get("coupling"):
+        for d, c in r["coupling"].items():
+            par = ", ".join(f"{k} {v:+.4g} {'m' if k in ('x', 'y', 'z') else 'rad'}"
+                            for k, v in c["parasitic"].items())
+            ratio = ", ".join(f"{d}:{k} {v:.4g}:1" for k, v in c["ratio"].items() if v)
+            lines.append(f"coupling per unit commanded {d} ({'m' if d in ('x', 'y', 'z') else 'rad'}): {par}"
+                         + (f"; {ratio}" if ratio else ""))
+    fs = r.get("full_stroke")
+    if fs:
+        sf = f", safety factor {fs['safety_factor']:.3g}" if fs.get("safety_factor") else ""
+        lines.append(f"full stroke (+- {fs['pose_range']} of {fs['pose_dofs']}): peak von Mises "
+                     f"{fs['max_von_mises_pa']:.4g} Pa at {[round(v, 6) for v in fs['worst_corner']['location_m']]} m"
+                     f"{sf}; actuator stroke {fs['actuator_stroke_needed_m']:.4g} m, force "
+                     f"{fs['actuator_force_needed_n']:.4g} N")
+    if paper.get("modes_hz"):
+        lines.append("paper's modes (Hz): " + ", ".join(f"{k} {v}" for k, v in paper["modes_hz"].items()))
+    return lines

@@ -13,31 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-# section 4.1 of seeds/000_5120a9f167896cf2.txt (units: um, urad)
-LI2021_RADIUS = 173.75e-3  # m: what the printed M_S2P implies
-LI2021_K_A = 1810e-6  # m/s per unit input
-LI2021_T_A = 0.00049  # s
+from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS as LI2021_RADIUS, LI2021_T_A, li2021_j, m_s2p
 
-
-def m_s2p(radius: float) -> np.ndarray:
-    """Eq. (2): pose [Z (m), theta_x (rad), theta_y (rad)] from three sensor readings (m).
-
-    >>> np.round(m_s2p(173.75e-3)[1:], 6).tolist()  # rad/m = urad/um: the paper's printed rows 2 and 3
-    [[-3.83693, 1.918465, 1.918465], [0.0, -3.322879, 3.322879]]
-    """
-    r = radius
-    return np.array([[1 / 3, 1 / 3, 1 / 3],
-                     [-2 / (3 * r), 1 / (3 * r), 1 / (3 * r)],
-                     [0.0, -1 / (np.sqrt(3) * r), 1 / (np.sqrt(3) * r)]])
-
-
-def li2021_j(rho: float = 0.9704, ratio: float = 0.4) -> np.ndarray:
-    """The paper's J: a rigid platform on three supports, each sensor opposite its actuator at ``rho``
-    of the actuator radius, each lever passing on ``ratio`` of the stroke:
-    J_ii = ratio (1 - 2 rho) / 3, J_ij = ratio (1 + rho) / 3 (eigenvalues 0.400, -0.388, -0.388)."""
-    J = np.full((3, 3), ratio * (1 + rho) / 3)
-    np.fill_diagonal(J, ratio * (1 - 2 * rho) / 3)
-    return J
+__all__ = ["LI2021_K_A", "LI2021_RADIUS", "LI2021_T_A", "Li2021Nominal", "WalkingPiezoActuators", "li2021_j", "m_s2p"]
 
 
 @dataclass
