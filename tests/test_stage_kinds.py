@@ -211,3 +211,17 @@ def test_four_notch_parallelogram_against_rigid_links():
     assert 0.95 < r["analytic"]["working_stiffness_four_notches"]["fe_over_analytic"] < 1.0
     K = np.diag(np.array(r["references"]["stage"]["stiffness"]))
     assert K[0] > 300 * K[1]
+
+
+def test_stage_characterisation(small_stage):
+    """M_S2P from the FE sensor layout is eq. (2) of Li et al.; the decoupled command achieves the pose."""
+    from flexdesign.reference_data import m_s2p
+
+    r = small_stage
+    np.testing.assert_allclose(np.array(r["M_S2P"]), m_s2p(0.058), rtol=1e-9, atol=1e-12)
+    for axis in ("z", "rx", "ry"):
+        assert r["coupling"][axis]["achieved"] == pytest.approx(1.0, rel=1e-9)
+    assert r["stiffness_ratios"]["x/z"] > 5 and r["working_stiffness"]["z"] > 0
+    fs = r["full_stroke"]
+    assert fs["max_von_mises_pa"] > 0 and fs["safety_factor"] > 0 and fs["actuator_stroke_needed_m"] > 80e-6
+    assert len(fs["worst_corner"]["strokes_m"]) == 3
