@@ -154,6 +154,31 @@ def _simulate(args):
     print(f"wrote {Path(args.out) / 'metrics.json'}")
 
 
+def _study(args):
+    import time
+
+    from .report.study_report import write_csv, write_reports
+    from .studies import run as studyrun
+    from .studies import spec as studyspec
+
+    if args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
+    study = studyspec.load(args.file)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    rows = studyrun.run_study(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    write_csv(rows, out / "results.csv")
+    write_reports(study, rows, out, time.perf_counter() - t0)
+    n_ok = sum(r["status"] == "ok" for r in rows)
+    names = list(study.parameters) + list(study.outputs)
+    print("  ".join(f"{n:>14}" for n in names) + "  status")
+    for r in rows:
+        vals = [r[f"param.{p}"] for p in study.parameters] + [r.get(o) for o in study.outputs]
+        print("  ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals) + f"  {r['status']}"
+              + (f" ({r['error']})" if r.get("error") else ""))
+    print(f"{len(rows)} points, {n_ok} ok, {len(rows) - n_ok} failed; wrote {out / 'results.csv'} and {out / 'report.md'}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="flexdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -190,6 +215,13 @@ def main(argv=None):
     si.add_argument("file")
     si.add_argument("--out", required=True, help="output folder (metrics.json, trace.csv, PNG plots)")
     si.set_defaults(run=_simulate)
+    st = sub.add_parser("study", help="run a design study (sweep or sample) and write its report")
+    st.add_argument("file")
+    st.add_argument("--out", required=True, help="study folder (results.csv, points/, report.md, report.html)")
+    st.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    st.add_argument("--scheduler", default=None, help="a dask.distributed scheduler, e.g. tcp://host:8786")
+    st.add_argument("--resume", action="store_true", help="continue a study in --out: finished points are kept")
+    st.set_defaults(run=_study)
     args = parser.parse_args(argv)
     try:
         args.run(args)

@@ -112,8 +112,11 @@ def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor: Factorization):
     if n_modes >= massive:
         raise InputError(f"--modes: the model has {massive} DOFs with mass; ask for fewer than {massive} modes")
     ncv = min(n, max(2 * n_modes + 1, 24))
+    # a fixed start vector: ARPACK's default is random, which changes the last digits from run to run
+    # (a study must give the same numbers bit for bit in any process)
+    v0 = np.random.default_rng(12345).standard_normal(n)
     vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=factor.operator(), ncv=ncv,
-                            tol=1e-10)
+                            tol=1e-10, v0=v0)
     order = np.argsort(vals)
     vals, vecs = vals[order], vecs[:, order]
     norms = np.sqrt(np.einsum("ij,ij->j", vecs, M @ vecs))

@@ -1,0 +1,96 @@
+"""Studies: executors agree bit for bit, a killed study resumes, failed points are recorded."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from flexdesign.cli import main
+from flexdesign.errors import InputError
+from flexdesign.studies import spec as studyspec
+
+BASE = """kind = "box"
+material = "steel"
+length = "40 mm"
+width = "4 mm"
+height = "4 mm"
+[mesh]
+size = "2 mm"
+[[fix]]
+region = "xmin"
+[[reference]]
+name = "tip"
+region = "xmax"
+"""
+
+
+def _study(tmp_path, lengths, extra=""):
+    (tmp_path / "base.toml").write_text(BASE)
+    values = ", ".join(f'"{v}"' for v in lengths)
+    text = f"""base = "base.toml"
+[parameters]
+length = [{values}]
+[outputs]
+k_z = "references.tip.stiffness.2.2"
+f1 = "modes.0.frequency_hz"
+k_per_f2 = "k_z / f1 ** 2"
+[analysis]
+modes = 1
+{extra}"""
+    path = tmp_path / "study.toml"
+    path.write_text(text)
+    return path
+
+
+def test_pool_serial_and_dask_agree_bit_for_bit(tmp_path):
+    from distributed import LocalCluster
+
+    path = _study(tmp_path, ["30 mm", "40 mm", "-1 mm"])
+    assert main(["study", str(path), "--out", str(tmp_path / "serial")]) == 0
+    assert main(["study", str(path), "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert main(["study", str(path), "--out", str(tmp_path / "dask"), "--scheduler", cluster.scheduler_address]) == 0
+    def table(name):  # every column but the points' wall times
+        import csv
+        with open(tmp_path / name / "results.csv") as f:
+            return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
+    serial = (tmp_path / "serial" / "results.csv").read_text()
+    assert table("pool") == table("serial") == table("dask")
+    assert "failed" in serial and "length: must be > 0 m" in serial  # the bad point, with its one-line error
+    assert (tmp_path / "serial" / "report.html").is_file() and (tmp_path / "serial" / "k_z.png").is_file()
+
+
+def test_killed_study_resumes_without_recomputing(tmp_path):
+    path = _study(tmp_path, [f"{30 + 2 * k} mm" for k in range(6)])
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "flexdesign.cli", "study", str(path), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("points/*/results.json"))) < 2:
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")}
+    assert 2 <= len(before) < 6
+    with pytest.raises(InputError, match="use --resume"):
+        from flexdesign.studies.run import run_study
+        run_study(studyspec.load(path), out, progress=False)
+    assert main(["study", str(path), "--out", str(out), "--resume"]) == 0
+    after = {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")}
+    assert len(after) == 6
+    assert all(after[p] == t for p, t in before.items())  # finished points were not recomputed
+    rows = (out / "results.csv").read_text().splitlines()[1:]
+    assert len(rows) == 6 and all(",ok," in r for r in rows)
+
+
+def test_expressions_are_safe():
+    assert studyspec.evaluate("a / b ** 2 + abs(-1)", {"a": 8.0, "b": 2.0}) == 3.0
+    for bad in ("__import__('os')", "a.__class__", "[a]"):
+        with pytest.raises(InputError):
+            studyspec.evaluate(bad, {"a": 1.0})
+    assert studyspec.evaluate("a / b", {"a": 1.0, "b": 0.0}) is None
