@@ -103,3 +103,14 @@ def test_rom_errors(write_toml, tmp_path, capsys):
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     with pytest.raises(InputError, match="is not a flexdesign ROM"):
         load(tmp_path / "bad.npz")
+
+
+def test_averaging_reference_is_an_interface():
+    """An RBE3 tip point (a fit of the face's nodes, not a DOF) as the interface: still exact in statics,
+    and its fixed-interface modes hold the fit, not the face."""
+    beam = {**BEAM, "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging",
+                                   "point": ["200 mm", "5 mm", "1 mm"]}]}
+    rom = build_rom(spec.parse(beam), cutoff_hz=1500.0)
+    assert rom.info["checks"]["static_gain_relative_error"] < 1e-8
+    assert all(abs(row["relative_error"]) < 0.005 for row in rom.info["checks"]["frequencies"])
+    assert rom.interface_names[:3] == ["tip.x", "tip.y", "tip.z"]

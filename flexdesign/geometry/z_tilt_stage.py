@@ -6,7 +6,8 @@ Parts (one material), all hanging below the movable part's underside, the plane 
   ``"notch"`` (a ``[notch_guider]`` table); rim clamped (fixed base), boss top at z = 0;
 * movable part — a rigid body (mass ``movable_mass`` kg, a disc of ``movable_radius`` and
   ``movable_thickness`` for its inertia unless ``movable_inertia`` [Ixx, Iyy, Izz] kg*m^2 about its
-  centre), sitting on z = 0; reference ``platform`` at (0, 0, 0), rigidly tied to the boss top and to
+  centre; ``movable_shape = "ring"`` puts the mass on a thin ring of movable_radius, as a lens
+  barrel's seat does), sitting on z = 0; reference ``platform`` at (0, 0, 0), rigidly tied to the boss top and to
   the levers' outputs.  Li et al. mesh it at 3 mm against 0.3 mm in the flexures (their table 1):
   it is a block, and rigid here;
 * three bridge levers (``[lever]``: ``bridge_lever`` parameters, driven at one end), their planes
@@ -70,6 +71,7 @@ def read(raw: dict):
         movable_mass=_positive(p, "movable_mass", "mass", "kg"),
         movable_radius=p.length("movable_radius", 0.19),
         movable_thickness=p.length("movable_thickness", 0.03),
+        movable_shape=p.choice("movable_shape", ("disc", "ring"), "disc"),
         spring_stiffness=_nonnegative(p, "spring_stiffness", "stiffness", "N/m", 0.0),
         spring_radius=p.length("spring_radius", 0.1),
     )
@@ -216,6 +218,9 @@ def _movable_mass(d) -> np.ndarray:
     m, R, H = d["movable_mass"], d["movable_radius"], d["movable_thickness"]
     if "movable_inertia" in d:
         return mass_matrix(m, np.diag(d["movable_inertia"]), np.array([0.0, 0.0, H / 2]))
+    if d["movable_shape"] == "ring":  # the mass on a thin ring of movable_radius (a lens barrel's seat)
+        ring = np.diag([m * (R**2 / 2 + H**2 / 12)] * 2 + [m * R**2])
+        return mass_matrix(m, ring, np.array([0.0, 0.0, H / 2]))
     density = m / (math.pi * R**2 * H)  # the disc's equivalent density: the given mass, a disc's inertia
     return disc_mass_matrix(density, R, H, about_z=-H / 2)
 

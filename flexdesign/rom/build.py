@@ -2,8 +2,8 @@
 
 ``--cutoff-hz F`` keeps the fixed-interface modes below 2 F (see ``MODE_BAND``).
 
-Interface: every rigid reference point's free DOFs (in its own axes) and every actuator port,
-released (a port is held in ``analyze``; here its DOF is an input).  Inputs: the ports' forces (N),
+Interface: every reference point's free DOFs (in its own axes; rigid points' DOFs, or averaging
+points' least-squares fits) and every actuator port, released (a port is held in ``analyze``; here its DOF is an input).  Inputs: the ports' forces (N),
 or with ``inputs = "displacement"`` the actuators' displacements through a stiff spring in series
 (``actuator_stiffness``, N/m: a real actuator is not an ideal displacement); with no ports, a force
 or moment at every interface DOF.  Outputs: every reference's six DOFs and every sensor (m, rad).
@@ -64,43 +64,38 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
     nd = dm.n_node_dofs
     T = dm.T.tocsr()
 
-    # interface: free DOFs of rigid references (independent columns of T)
-    boundary, names, frames = [], [], []
+    # interface: every reference's free DOFs as rows over q (u_full = T q): a rigid point's DOF is a
+    # DOF of q (a unit row), an averaging point's is its least-squares fit of the region's nodes
+    rows, names, frames = [], [], []
     for ref in problem.references:
-        if ref.coupling != "rigid":
-            continue
         frames.append(ref)
         for k, full in enumerate(ref.dofs(nd)):
             if dm.prescribed[full]:
                 continue
-            row = T[full]
-            if row.nnz != 1 or row.data[0] != 1.0:
-                raise InputError(f"rom: DOF {DOF_NAMES[k]} of reference {ref.name!r} is not an independent DOF")
-            boundary.append(int(row.indices[0]))
+            rows.append(T[full])
             names.append(f"{ref.name}.{DOF_NAMES[k]}")
-    if not boundary:
-        raise InputError("rom: the model has no interface; add a rigid [[reference]] or a [[port]]")
+    if not rows:
+        raise InputError("rom: the model has no interface; add a [[reference]] or a [[port]]")
+    import scipy.sparse as sp
+    C_interface = sp.vstack(rows).toarray()
+
+    def solve(B):
+        return problem.factor.solve(B, refine=2)
 
     cutoff_w2 = None if cutoff_hz is None else (2 * np.pi * MODE_BAND * cutoff_hz) ** 2
-    E = np.zeros((problem.K_red.shape[0], len(boundary)))
-    E[boundary, np.arange(len(boundary))] = 1.0
-    C_bb = problem.factor.solve(E, refine=2)[boundary]
-    red = craig_bampton(problem.K_red, problem.M_red, boundary, n_modes=n_modes or 0, cutoff_omega2=cutoff_w2,
-                        boundary_compliance=C_bb)
+    red = craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=n_modes or 0, cutoff_omega2=cutoff_w2,
+                        solve=solve)
     if cutoff_hz is not None and method == "cb" and (
             len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * cutoff_hz) ** 2):
-        first = np.sqrt(craig_bampton(problem.K_red, problem.M_red, boundary, n_modes=1).mode_omega2[0]) / (2 * np.pi)
+        first = np.sqrt(craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=1,
+                                      solve=solve).mode_omega2[0]) / (2 * np.pi)
         raise InputError(f"--cutoff-hz: {cutoff_hz:g} Hz is below the first fixed-interface mode ({first:.6g} Hz); "
                          "raise it or use --method guyan")
 
     # inputs
     nr = red.K.shape[0]
     K_r = red.K.copy()
-    port_index = {}
-    for port in problem.ports:
-        full = problem.reference(port.reference).dofs(nd)[0]
-        col = int(T[full].indices[0])
-        port_index[port.name] = boundary.index(col)
+    port_index = {port.name: names.index(f"{port.reference}.x") for port in problem.ports}
     if port_index:
         input_names = [f"{p}.{'force' if inputs == 'force' else 'displacement'}" for p in port_index]
         B = np.zeros((nr, len(port_index)))
@@ -114,7 +109,7 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
         if inputs == "displacement":
             raise InputError("--inputs displacement: the model has no [[port]] to drive")
         input_names = [f"{n}.{'force' if n.split('.')[-1] in ('x', 'y', 'z') else 'moment'}" for n in names]
-        B = np.eye(nr)[:, : len(boundary)]
+        B = np.eye(nr)[:, : len(names)]
 
     # outputs: reference DOFs and sensors, through both maps (constraints T, reduction red.T)
     output_names = [f"{ref.name}.{d}" for ref in problem.references for d in DOF_NAMES]
@@ -142,27 +137,26 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
               "fixed_interface_frequencies_hz": (np.sqrt(red.mode_omega2) / (2 * np.pi)).tolist(),
               "damping_ratio": None if rayleigh else damping, "rayleigh_alpha_beta": rayleigh, "inputs": inputs, "actuator_stiffness_n_per_m": actuator_stiffness,
               "full_dofs": int(dm.n_free), "cutoff_hz": cutoff_hz})
-    rom.info["checks"] = _checks(problem, rom, red, boundary, B, K_r, C, inputs, actuator_stiffness, cutoff_hz)
+    rom.info["checks"] = _checks(problem, rom, C_interface, B, K_r, C, inputs, actuator_stiffness, cutoff_hz)
     rom.info["seconds"] = time.perf_counter() - t0
     rom.expansion = (problem, red)  # for mode-shape VTUs; not saved
     return rom
 
 
-def _checks(problem, rom, red, boundary, B, K_r, C, inputs, actuator_stiffness, cutoff_hz):
+def _checks(problem, rom, C_interface, B, K_r, C, inputs, actuator_stiffness, cutoff_hz):
     """Static gain and frequencies of the ROM against the full model (same interface free)."""
     n_q = problem.K_red.shape[0]
     K_full = problem.K_red
     if inputs == "displacement":
         import scipy.sparse as sp
-        d = np.zeros(n_q)
-        for b, j in zip(*np.nonzero(B[: len(boundary)])):
-            d[boundary[b]] = actuator_stiffness
-        K_full = (K_full + sp.diags(d)).tocsr()
+        nb = C_interface.shape[0]
+        springs = np.zeros(nb)
+        springs[np.nonzero(B[:nb])[0]] = actuator_stiffness  # a spring along each driven port's DOF
+        K_full = (K_full + sp.csr_matrix(C_interface.T * springs) @ sp.csr_matrix(C_interface)).tocsr()
     from ..fe.solvers import Factorization, modes
 
     factor = Factorization(K_full.tocsr()) if inputs == "displacement" else problem.factor
-    F = np.zeros((n_q, B.shape[1]))
-    F[boundary] = B[: len(boundary)]
+    F = C_interface.T @ B[: C_interface.shape[0]]  # the inputs' loads on the full model
     U = factor.solve(F, refine=2)
     G_full = _output_rows_q(problem) @ U
     G_rom = C @ np.linalg.solve(K_r, B)

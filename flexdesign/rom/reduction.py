@@ -1,10 +1,19 @@
-"""Guyan and Craig-Bampton reduction of K u'' + M ... on a set of boundary (interface) DOFs.
+"""Guyan and Craig-Bampton reduction on an interface given as linear constraints ``r = C u``.
 
-Coordinates of the reduced model: the boundary DOFs (physical), then the fixed-interface modal
-amplitudes.  ``u = T r`` with ``T = [[I, 0], [Psi, Phi]]`` (rows: boundary, interior):
-``Psi = -K_ii^-1 K_ib`` (static constraint modes), ``Phi`` the lowest M_ii-normalised modes of the
-interior with the boundary held.  Guyan keeps no modes.  K_r = T^T K T is exact in statics: its
-boundary block is the Schur complement, the full model's condensed stiffness.
+The interface coordinates r are any linear functions of the DOFs: a DOF itself (a rigid reference
+point's x: a row of the identity) or a weighted fit (an averaging, RBE3, reference point: a row of
+its least-squares weights).  Reduced coordinates: r (physical), then fixed-interface modal
+amplitudes; ``u = Psi r + Phi eta`` with
+
+* ``Psi = K^-1 C^T S^-1``, ``S = C K^-1 C^T`` (the interface compliance): the static constraint
+  modes, the least-energy deformation with C u = r; for C = identity rows this is the classical
+  ``[I; -K_ii^-1 K_ib]``;
+* ``Phi``: the lowest M-normalised modes with the interface held (C u = 0), found by shift-invert
+  Lanczos with the constrained inverse ``(I - Psi C) K^-1`` - the full model's one factorisation
+  serves both, no interior factorisation is needed.
+
+K_r = diag(S^-1, omega^2) exactly (C Phi = 0 decouples them), so the static gain at the interface
+is the full model's compliance S; Guyan keeps no modes.
 
 The textbook chain (K tridiagonal 2, -1, last diagonal 1; M = diag(2, 2, 2, 1); boundary DOF 4):
 
@@ -28,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from ..errors import InputError
 
@@ -36,99 +46,93 @@ from ..errors import InputError
 class Reduction:
     K: np.ndarray  # (n_b + n_m) square
     M: np.ndarray
-    T: object  # (n, n_b + n_m): full DOFs from reduced coordinates (dense or sparse)
-    boundary: np.ndarray  # indices of the boundary DOFs in the full system
+    T: np.ndarray  # (n, n_b + n_m): DOFs from reduced coordinates
+    n_boundary: int
     mode_omega2: np.ndarray  # fixed-interface eigenvalues (rad/s)^2 of the kept modes
 
-    @property
-    def n_boundary(self) -> int:
-        return len(self.boundary)
 
+def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solve=None) -> Reduction:
+    """Reduce on the interface ``boundary``: DOF indices, or a dense (n_b, n) constraint matrix C.
 
-def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solver=None,
-                  boundary_compliance: np.ndarray | None = None) -> Reduction:
-    """Reduce on ``boundary`` keeping ``n_modes`` fixed-interface modes (or all below ``cutoff_omega2``).
-
-    ``K``, ``M``: dense arrays or sparse matrices (symmetric).  ``solver(A) -> object with .solve(B)``
-    factorises the interior stiffness (default: dense LU / SuperLU).  ``boundary_compliance``: the
-    full model's compliance at the boundary, (K^-1)_bb, if known accurately; its inverse is then the
-    condensed stiffness.  (K_bb + K_bi Psi cancels ~(h / L)^3 of its digits in a thin part: 1e-8
-    relative error in the static gain of a 200 x 2 mm strip, 1e-11 through the compliance.)
+    ``K``, ``M``: dense arrays or sparse matrices (symmetric; K positive definite: the model is
+    supported).  ``solve(B) -> K^-1 B`` (default: a dense or sparse LU of K).
     """
-    boundary = np.asarray(boundary, dtype=np.int64)
     n = K.shape[0]
-    if len(np.unique(boundary)) != len(boundary) or boundary.min() < 0 or boundary.max() >= n:
-        raise InputError("rom: interface DOFs must be distinct DOFs of the model")
-    interior = np.setdiff1d(np.arange(n), boundary)
+    if np.ndim(boundary) == 1:
+        idx = np.asarray(boundary, dtype=np.int64)
+        if len(np.unique(idx)) != len(idx) or (len(idx) and (idx.min() < 0 or idx.max() >= n)):
+            raise InputError("rom: interface DOFs must be distinct DOFs of the model")
+        C = np.zeros((len(idx), n))
+        C[np.arange(len(idx)), idx] = 1.0
+    else:
+        C = np.asarray(boundary, dtype=float)
+    nb = C.shape[0]
+    if nb == 0:
+        raise InputError("rom: the interface is empty")
     dense = not sp.issparse(K)
-    Kc = K if dense else K.tocsr()
-    Mc = M if dense else M.tocsr()
-
-    def block(A, rows, cols):
-        return A[np.ix_(rows, cols)] if dense else A[rows][:, cols]
-
-    K_ii, K_ib = block(Kc, interior, interior), block(Kc, interior, boundary)
-    M_ii = block(Mc, interior, interior)
-    if dense:
-        lu = sla.lu_factor(K_ii)
-        solve = lambda B: sla.lu_solve(lu, B)  # noqa: E731
-    else:
-        if solver is None:
-            from ..fe.solvers import Factorization
-            solver = Factorization
-        factor = solver(K_ii.tocsr())
-        solve = lambda B: factor.solve(B, refine=2)  # noqa: E731
-    K_ib_dense = K_ib if dense else K_ib.toarray()
-    Psi = -np.asarray(solve(K_ib_dense)).reshape(len(interior), len(boundary))
-
-    # fixed-interface modes
-    omega2 = np.zeros(0)
-    Phi = np.zeros((len(interior), 0))
-    wanted = n_modes
-    if cutoff_omega2 is not None or n_modes > 0:
+    if solve is None:
         if dense:
-            w, v = sla.eigh(K_ii, M_ii)
+            lu = sla.lu_factor(K)
+            solve = lambda B: sla.lu_solve(lu, B)  # noqa: E731
         else:
-            from ..fe.solvers import modes as eig_modes
-            count = max(n_modes, 6)
-            while True:
-                if count >= len(interior) - 1:
-                    raise InputError(f"--modes: the interior has only {len(interior)} DOFs; ask for fewer modes")
-                w, v = eig_modes(K_ii, M_ii, count, factor)
-                if cutoff_omega2 is None or w[-1] > cutoff_omega2:
-                    break
-                count *= 2
-        if cutoff_omega2 is not None:
-            wanted = int(np.count_nonzero(w <= cutoff_omega2))
-        if wanted > len(w):
-            raise InputError(f"--modes: the interior has only {len(w)} modes; asked for {wanted}")
-        omega2, Phi = w[:wanted], v[:, :wanted]
-        # sign convention: each mode's largest entry positive (a reproducible export)
-        k = np.argmax(np.abs(Phi), axis=0)
-        Phi = Phi * np.sign(Phi[k, np.arange(Phi.shape[1])])
-        Phi = Phi / np.sqrt(np.einsum("ij,ij->j", Phi, M_ii @ Phi))
+            lu = spla.splu(sp.csc_matrix(K))
+            solve = lu.solve
+    KinvCt = np.asarray(solve(C.T)).reshape(n, nb)
+    S = C @ KinvCt
+    S = 0.5 * (S + S.T)
+    if np.linalg.cond(S) > 1e14:
+        raise InputError("rom: the interface constraints are dependent (two interface points tie the same motion)")
+    Psi = KinvCt @ np.linalg.inv(S)
 
-    nb, nm = len(boundary), Phi.shape[1]
-    T = np.zeros((n, nb + nm))
-    T[boundary, np.arange(nb)] = 1.0
-    T[np.ix_(interior, np.arange(nb))] = Psi
-    T[np.ix_(interior, nb + np.arange(nm))] = Phi
-    # K_r is block diagonal in exact arithmetic: the Schur complement K_bb + K_bi Psi (formed directly,
-    # not as T^T K T, whose terms cancel: static exactness to ~1e-12 instead of ~1e-8) and the modes'
-    # eigenvalues
-    K_bb = block(Kc, boundary, boundary)
-    K_bb = K_bb if dense else K_bb.toarray()
-    K_r = np.zeros((nb + nm, nb + nm))
-    if boundary_compliance is not None:
-        C = 0.5 * (boundary_compliance + boundary_compliance.T)
-        K_r[:nb, :nb] = np.linalg.inv(C)
-    else:
-        K_r[:nb, :nb] = K_bb + K_ib_dense.T @ Psi
+    omega2, Phi = np.zeros(0), np.zeros((n, 0))
+    if n_modes or cutoff_omega2 is not None:
+        omega2, Phi = _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense)
+    T = np.hstack([Psi, Phi])
+    K_r = np.zeros((nb + len(omega2),) * 2)
+    K_r[:nb, :nb] = np.linalg.inv(S)
     K_r[nb:, nb:] = np.diag(omega2)
-    M_r = T.T @ (Mc @ T)
+    M_r = T.T @ (M @ T)
     K_r, M_r = 0.5 * (K_r + K_r.T), 0.5 * (M_r + M_r.T)
-    return Reduction(K=np.asarray(K_r), M=np.asarray(M_r), T=T, boundary=boundary, mode_omega2=omega2)
+    return Reduction(K=K_r, M=np.asarray(M_r), T=T, n_boundary=nb, mode_omega2=omega2)
 
 
-def guyan(K, M, boundary, solver=None) -> Reduction:
-    return craig_bampton(K, M, boundary, n_modes=0, solver=solver)
+def _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense):
+    n, nb = K.shape[0], C.shape[0]
+    free = n - nb
+    if dense:
+        N = sla.null_space(C)
+        w, v = sla.eigh(N.T @ K @ N, N.T @ M @ N)
+        vecs = N @ v
+    else:
+        def op(x):
+            y = np.asarray(solve(x)).ravel()
+            return y - Psi @ (C @ y)  # the inverse of K on the constrained space C u = 0
+
+        operator = spla.LinearOperator((n, n), matvec=op, dtype=float)
+        count = max(n_modes, 6)
+        rng = np.random.default_rng(12345)
+        while True:
+            if count >= free - 1:
+                raise InputError(f"--modes: the interior has only {free} DOFs; ask for fewer modes")
+            v0 = rng.standard_normal(n)
+            v0 -= Psi @ (C @ v0)
+            w, vecs = spla.eigsh(K, k=count, M=M, sigma=0.0, which="LM", OPinv=operator, v0=v0, tol=1e-10,
+                                 ncv=min(n, max(2 * count + 1, 24)))
+            order = np.argsort(w)
+            w, vecs = w[order], vecs[:, order]
+            if cutoff_omega2 is None or w[-1] > cutoff_omega2:
+                break
+            count *= 2
+    wanted = n_modes if cutoff_omega2 is None else int(np.count_nonzero(w <= cutoff_omega2))
+    if wanted > len(w):
+        raise InputError(f"--modes: the interior has only {len(w)} modes; asked for {wanted}")
+    Phi = vecs[:, :wanted]
+    Phi = Phi - Psi @ (C @ Phi)  # exactly on the constrained space
+    k = np.argmax(np.abs(Phi), axis=0)  # sign convention: each mode's largest entry positive
+    Phi = Phi * np.sign(Phi[k, np.arange(Phi.shape[1])])
+    Phi = Phi / np.sqrt(np.einsum("ij,ij->j", Phi, M @ Phi))
+    return w[:wanted], Phi
+
+
+def guyan(K, M, boundary, solve=None) -> Reduction:
+    return craig_bampton(K, M, boundary, n_modes=0, solve=solve)
