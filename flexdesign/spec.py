@@ -111,15 +111,22 @@ class PartSpec:
         return replace(self, params={**self.params, **params})
 
 
-def load(path) -> PartSpec:
-    """Read and validate a description file."""
+def read_toml(path, what: str = "description file") -> tuple[dict, str]:
+    """(data, text) of a TOML file; a missing or corrupt file is a one-line error naming it."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"description file {str(path)!r} does not exist")
+        raise InputError(f"{what} {str(path)!r} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
+        return tomllib.loads(text), text
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"description file {str(path)!r} is not valid TOML: {exc}") from None
+        raise InputError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def load(path) -> PartSpec:
+    """Read and validate a description file."""
+    data, _ = read_toml(path)
+    path = Path(path)
     return parse(data, source_dir=path.parent.resolve(), name=path.stem)
 
 

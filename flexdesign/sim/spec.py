@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,14 +47,10 @@ def _pose(values, where):
 
 
 def load(path) -> SimSpec:
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"simulation file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"simulation file {str(path)!r} is not valid TOML: {exc}") from None
-    return parse(data, name=path.stem)
+    from ..spec import read_toml
+
+    data, _ = read_toml(path, "simulation file")
+    return parse(data, name=Path(path).stem)
 
 
 def parse(data: dict, name: str = "sim") -> SimSpec:

@@ -24,7 +24,6 @@ import ast
 import itertools
 import math
 import operator
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,14 +99,10 @@ def _join(v, unit):
 
 
 def load(path) -> Study:
+    from ..spec import read_toml
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"study file {str(path)!r} does not exist")
-    text = path.read_text()
-    try:
-        data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"study file {str(path)!r} is not valid TOML: {exc}") from None
+    data, text = read_toml(path, "study file")
     unknown = set(data) - {"base", "description", "parameters", "sample", "outputs", "analysis", "report"}
     if unknown:
         raise InputError(f"study: unknown key(s) {sorted(unknown)}")
@@ -116,10 +111,7 @@ def load(path) -> Study:
     base_path = (path.parent / data["base"]).resolve()
     if not base_path.is_file():
         raise InputError(f"study.base: {str(base_path)!r} does not exist")
-    try:
-        base = tomllib.loads(base_path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"study.base: {str(base_path)!r} is not valid TOML: {exc}") from None
+    base, _ = read_toml(base_path, "study.base")
     parameters = data.get("parameters", {})
     if not isinstance(parameters, dict) or not parameters:
         raise InputError("study.parameters: give at least one parameter to vary")
