@@ -179,6 +179,35 @@ def _study(args):
     print(f"{len(rows)} points, {n_ok} ok, {len(rows) - n_ok} failed; wrote {out / 'results.csv'} and {out / 'report.md'}")
 
 
+def _tolerance(args):
+    import json
+
+    from .analysis import tolerance
+    from .report.study_report import write_csv
+    from .spec import read_toml
+    from .studies import run as studyrun
+    from .studies.spec import Study
+
+    base, text = read_toml(args.file)
+    values = tolerance.perturbations(base, tolerance.parse_tolerances(args.tolerance), args.samples, args.seed)
+    path = Path(args.file).resolve()
+    study = Study(path=path, base_path=path, base=base, parameters=values, method="list", n=args.samples,
+                  seed=args.seed, outputs=dict(tolerance.OUTPUTS), modes=3,
+                  text=f"# flexdesign tolerance {args.file} --samples {args.samples} --seed {args.seed}\n")
+    out = Path(args.out)
+    rows = studyrun.run_study(study, out, workers=args.workers, resume=args.resume)
+    write_csv(rows, out / "samples.csv")
+    stats = tolerance.summarise(rows)
+    (out / "tolerance.json").write_text(json.dumps({"seed": args.seed, "samples": args.samples, "statistics": stats,
+                                                    "units": {"f": "Hz", "z_to_x": "m/m", "rz_per_z": "rad/m"}},
+                                                   indent=1))
+    print(f"{'output':>10}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  (over {args.samples} samples, seed {args.seed})")
+    for name, st in stats.items():
+        print(f"{name:>10}  {st['median']:>12.5g}  {st['p5']:>12.5g}  {st['p95']:>12.5g}")
+    failed = sum(r["status"] != "ok" for r in rows)
+    print(f"{failed} samples failed; wrote {out / 'tolerance.json'} and {out / 'samples.csv'}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="flexdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -222,6 +251,17 @@ def main(argv=None):
     st.add_argument("--scheduler", default=None, help="a dask.distributed scheduler, e.g. tcp://host:8786")
     st.add_argument("--resume", action="store_true", help="continue a study in --out: finished points are kept")
     st.set_defaults(run=_study)
+    tl = sub.add_parser("tolerance", help="manufacturing scatter on a stage -> coupling and mode distributions")
+    tl.add_argument("file")
+    tl.add_argument("--samples", type=int, default=8)
+    tl.add_argument("--seed", type=int, default=1)
+    tl.add_argument("--out", required=True, help="folder (tolerance.json, samples.csv, points/)")
+    tl.add_argument("--tolerance", action="append", default=[],
+                    help="name=value, e.g. hinge_thickness=\"5 um\" (names: hinge_thickness, limb_angle, "
+                         "membrane_thickness, slot_width)")
+    tl.add_argument("--workers", type=int, default=1)
+    tl.add_argument("--resume", action="store_true")
+    tl.set_defaults(run=_tolerance)
     args = parser.parse_args(argv)
     try:
         args.run(args)

@@ -225,3 +225,37 @@ def test_stage_characterisation(small_stage):
     fs = r["full_stroke"]
     assert fs["max_von_mises_pa"] > 0 and fs["safety_factor"] > 0 and fs["actuator_stroke_needed_m"] > 80e-6
     assert len(fs["worst_corner"]["strokes_m"]) == 3
+
+
+def test_collinear_sensors_are_refused_before_solving():
+    sensors = [{"name": f"S{k}", "reference": "platform", "point": ["0 mm", f"{y} mm", "0 mm"], "direction": [0, 0, 1]}
+               for k, y in ((1, -58), (2, 0), (3, 58))]
+    with pytest.raises(InputError, match=r"sensors: they do not determine the pose \['z', 'rx', 'ry'\]"):
+        analyze(spec.parse({**SMALL_STAGE, "sensor": sensors}), n_modes=0)
+
+
+def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
+    """Each lever and the guider perturbed within +-10 um / +-0.05 deg: reproducible for a seed, and the
+    ideal stage's vanishing z -> x coupling becomes finite."""
+    import json
+    import tomllib
+
+    from flexdesign.analysis import tolerance
+    from flexdesign.cli import main
+
+    text = "\n".join(f"{k} = {json.dumps(v)}" for k, v in SMALL_STAGE.items() if not isinstance(v, dict))
+    for table in ("notch_guider", "lever"):
+        text += f"\n[{table}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in SMALL_STAGE[table].items())
+    text += '\n[mesh]\nsize = "1.2 mm"\n'
+    path = tmp_path / "stage.toml"
+    path.write_text(text)
+    base = tomllib.loads(text)
+    a = tolerance.perturbations(base, tolerance.DEFAULT_TOLERANCES, 3, seed=7)
+    assert a == tolerance.perturbations(base, tolerance.DEFAULT_TOLERANCES, 3, seed=7)
+    assert a != tolerance.perturbations(base, tolerance.DEFAULT_TOLERANCES, 3, seed=8)
+    assert all(abs(v - 0.8e-3) <= 10e-6 for v in a["lever2.hinge_thickness"])
+    assert main(["tolerance", str(path), "--samples", "2", "--seed", "7", "--out", str(tmp_path / "tol"),
+                 "--workers", "2"]) == 0
+    stats = json.loads((tmp_path / "tol" / "tolerance.json").read_text())["statistics"]
+    assert 1e2 < stats["z_to_x"]["median"] < 1e9  # symmetric: ~1e12 (round-off); scattered: finite
+    assert stats["f1"]["p5"] > 0

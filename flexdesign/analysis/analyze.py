@@ -50,6 +50,8 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
     worst_jacobian = quality.check_elements(mesh)
 
     problem = Problem.build(model, spec, timing)
+    if model.stage and problem.sensors:
+        stage.sensor_to_pose(problem, model.stage)  # a layout that cannot give the pose fails before solving
     results = {
         "flexdesign_version": __version__,
         "name": spec.name,

@@ -21,8 +21,26 @@ import itertools
 
 import numpy as np
 
+from ..errors import InputError
 from ..fe import stress
 from ..fe.constraints import DOF_NAMES, rigid_motion_rows
+
+
+def sensor_to_pose(problem, stage: dict) -> np.ndarray:
+    """M_S2P from the sensor layout: reading_i = n_i . (t + theta x (p_i - x_ref)), pose = working DOFs.
+    Refuses a layout that does not determine the pose (before anything is solved)."""
+    platform = problem.reference(stage["platform"])
+    working = list(stage["working"])
+    G = np.array([np.array(s.direction) @ rigid_motion_rows(np.array([s.point]), platform.position)[0]
+                  for s in problem.sensors])  # (n_sensors, 6) global
+    G = G @ platform.to_local.T
+    span = max(np.ptp(np.array([s.point for s in problem.sensors]), axis=0).max(), 1e-12)
+    scale = np.array([1.0 if d < 3 else span for d in working])  # rotations x a lever arm: like units
+    cond = np.linalg.cond(G[:, working] * scale) if len(problem.sensors) >= len(working) else np.inf
+    if not np.isfinite(cond) or cond > 1e8:
+        raise InputError(f"sensors: they do not determine the pose {[DOF_NAMES[d] for d in working]} (M_S2P "
+                         f"would be singular, condition number {cond:.3g}); place them off a line, one per pose DOF")
+    return np.linalg.pinv(G[:, working])
 
 
 def characterise(problem, stage: dict, results: dict, port_fields: list) -> dict:
@@ -30,11 +48,7 @@ def characterise(problem, stage: dict, results: dict, port_fields: list) -> dict
     working, constraint = list(stage["working"]), list(stage["constraint"])
     nd = problem.dofmap.n_node_dofs
 
-    # M_S2P from the sensor layout: reading_i = n_i . (t + theta x (p_i - x_ref)), pose = working DOFs
-    G = np.array([np.array(s.direction) @ rigid_motion_rows(np.array([s.point]), platform.position)[0]
-                  for s in problem.sensors])  # (n_sensors, 6) global
-    G = G @ platform.to_local.T
-    M_S2P = np.linalg.pinv(G[:, working])
+    M_S2P = sensor_to_pose(problem, stage)
     J = np.array(results["J"], float)
     out = {"M_S2P": M_S2P.tolist(), "M_S2P_rows": [DOF_NAMES[d] for d in working],
            "M_S2P_columns": [s.name for s in problem.sensors]}
@@ -53,9 +67,13 @@ def characterise(problem, stage: dict, results: dict, port_fields: list) -> dict
 
     # platform motion per unit actuator stroke (6 x n_ports), then per unit commanded pose
     R = np.column_stack([u[platform.dofs(nd)] for u in port_fields])
-    if J.shape[0] != J.shape[1] or abs(np.linalg.det(J)) < 1e-12 * max(abs(J).max(), 1e-300) ** J.shape[0]:
-        out["coupling"] = None  # no square, invertible J: the controller's decoupling does not exist
+    if J.shape[0] != J.shape[1]:
+        out["coupling"] = None  # as many sensors as actuators are needed for the controller's J^-1
         return out
+    cond_j = np.linalg.cond(J)
+    if not np.isfinite(cond_j) or cond_j > 1e8:
+        raise InputError(f"J: the actuator->sensor matrix is singular (condition number {cond_j:.3g}): an actuator "
+                         "moves nothing the sensors see, or two do the same")
     to_strokes = np.linalg.solve(J, np.linalg.inv(M_S2P))  # J^-1 M_S2P^-1: pose command -> strokes
     per_pose = R @ to_strokes  # (6, n_working): platform DOFs per unit commanded working DOF
     coupling = {}

@@ -15,6 +15,8 @@ Parts (one material), all hanging below the movable part's underside, the plane 
   abutment end is clamped and its other end is the actuator port ``actuator1..3`` (reference of the
   same name, local x along the actuator's push); the walking piezo actuator holds position, so the
   port's x DOF is fixed (prescribed) and J is its unit-stroke response;
+* ``[lever1]`` .. ``[lever3]``: optional per-lever overrides of ``[lever]`` (the tolerance study's
+  manufacturing scatter);
 * six gravity-balancing springs between the movable part and the base, ``spring_stiffness`` (N/m,
   along z) each, at ``spring_radius`` every 60 deg (lumped: a 6x6 stiffness at ``platform``);
 * ``pose_range`` [80 um, 120 urad, 120 urad] (+-, the paper's) for the full-stroke stress check;
@@ -64,8 +66,16 @@ def read(raw: dict):
         raise InputError("z_tilt_stage.lever.drive: a stage lever is driven at one end (one walking piezo actuator "
                          f"against an abutment); must be \"one_end\", got {lever_table['drive']!r}")
     lever = bridge_lever.read({**lever_table, "drive": "one_end"}, kind="z_tilt_stage.lever")
+    # per-lever overrides ([lever1] ... [lever3]): manufacturing scatter, one lever at a time
+    levers = []
+    for i in (1, 2, 3):
+        own = p.raw_value(f"lever{i}", {})
+        if not isinstance(own, dict):
+            raise InputError(f"z_tilt_stage.lever{i}: expected a table of bridge_lever parameters overriding [lever]")
+        levers.append(bridge_lever.read({**lever_table, **own, "drive": "one_end"}, kind=f"z_tilt_stage.lever{i}")
+                      if own else lever)
     d = dict(
-        guider=guider, guider_geometry=g, lever=lever,
+        guider=guider, guider_geometry=g, lever=lever, levers=levers,
         lever_radius=p.length("lever_radius", 179.06e-3),
         sensor_radius=p.length("sensor_radius", 173.75e-3),
         movable_mass=_positive(p, "movable_mass", "mass", "kg"),
@@ -166,18 +176,21 @@ def build(raw: dict, mesh_settings, source_dir):
         seat, clamp = "guider.strut_inner_ends", "guider.strut_outer_ends"
 
     # levers: local x tangential, local y up, local z (width) radial outwards; output top at z = 0
-    one = bridge_lever.extruded(lever, lever_size, "")
+    meshed = {}  # identical levers are meshed once
+    for lv in d["levers"]:
+        if lv not in meshed:
+            meshed[lv] = bridge_lever.extruded(lv, lever_size, "")
     parts = [("guider", guider)]
     frames, offsets, refs, ports, fixes = [], [], [], [], []
     out_face = "output_leaf_top" if lever.output_leaf_length else "output_top_face"
-    for i, phi_deg in enumerate(LEVER_ANGLES, start=1):
+    for i, (phi_deg, lever) in enumerate(zip(LEVER_ANGLES, d["levers"]), start=1):
         phi = math.radians(phi_deg)
         radial = np.array([math.cos(phi), math.sin(phi), 0.0])
         e1 = np.array([-math.sin(phi), math.cos(phi), 0.0])
         up = np.array([0.0, 0.0, 1.0])
         F = np.column_stack([e1, up, radial])
         o = d["lever_radius"] * radial - lever.height * up - lever.width / 2 * radial
-        parts.append((f"lever{i}", place(one, [F], [o])))
+        parts.append((f"lever{i}", place(meshed[lever], [F], [o])))
         end = F @ np.array([lever.half_span, 0.0, lever.width / 2]) + o
         name = f"actuator{i}"
         refs.append(ReferenceSpec(name, f"lever{i}.input_right_end", "rigid", tuple(end),

@@ -1,0 +1,89 @@
+"""``flexdesign tolerance``: manufacturing scatter on a stage -> distributions of coupling and modes.
+
+The ideal stage is symmetric and barely couples; real ones couple because their three levers and
+their membrane are not the drawing. Each sample perturbs, independently and uniformly within +-
+its tolerance: every lever's notch thickness and limb angle (each lever on its own, through the
+stage's ``[lever1]`` .. ``[lever3]`` overrides), the membrane thickness and the slot width (or the
+notch guider's hinge thickness). The samples run as a study (process pool, hashed points, resumable).
+Reproducible for a given seed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import InputError
+from ..units import to_si
+
+DEFAULT_TOLERANCES = {"hinge_thickness": 10e-6, "limb_angle": math.radians(0.05), "membrane_thickness": 10e-6,
+                      "slot_width": 10e-6}  # m, rad
+OUTPUTS = {"f1": "modes.0.frequency_hz", "f2": "modes.1.frequency_hz", "f3": "modes.2.frequency_hz",
+           "z_to_x": "coupling.z.ratio.x", "z_to_y": "coupling.z.ratio.y",
+           "rz_per_z": "coupling.z.parasitic.rz", "rx_to_x": "coupling.rx.parasitic.x"}
+
+
+def parse_tolerances(items: list[str]) -> dict:
+    tol = dict(DEFAULT_TOLERANCES)
+    for item in items or []:
+        if "=" not in item:
+            raise InputError(f"--tolerance: expected name=value (e.g. hinge_thickness=\"5 um\"), got {item!r}")
+        name, value = item.split("=", 1)
+        if name not in tol:
+            raise InputError(f"--tolerance: unknown name {name!r}; known: {sorted(tol)}")
+        v = to_si(value, "angle" if name == "limb_angle" else "length", f"--tolerance {name}")
+        if v < 0:
+            raise InputError(f"--tolerance {name}: must be >= 0, got {value!r}")
+        tol[name] = v
+    return tol
+
+
+def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict:
+    """{dotted description key: [value per sample]} (SI numbers), uniform within +- tolerance."""
+    if base.get("kind") != "z_tilt_stage":
+        raise InputError(f"tolerance: supports z_tilt_stage descriptions (got kind {base.get('kind')!r})")
+    if samples < 2:
+        raise InputError(f"--samples: need at least 2 samples for a distribution, got {samples}")
+    rng = np.random.default_rng(seed)
+    lever = base.get("lever", {})
+    keys = {}
+    for i in (1, 2, 3):
+        if lever.get("hinge", "leaf") == "notch":
+            keys[f"lever{i}.hinge_thickness"] = (to_si(lever["hinge_thickness"], "length", "lever.hinge_thickness"),
+                                                 tolerances["hinge_thickness"])
+        else:
+            keys[f"lever{i}.limb_thickness"] = (to_si(lever["limb_thickness"], "length", "lever.limb_thickness"),
+                                                tolerances["hinge_thickness"])
+        angle = lever["limb_angle"]
+        angle = f"{angle} deg" if isinstance(angle, (int, float)) else angle
+        keys[f"lever{i}.limb_angle"] = (to_si(angle, "angle", "lever.limb_angle"), tolerances["limb_angle"])
+    if base.get("guider", "diaphragm") == "diaphragm":
+        table = base.get("diaphragm", {})
+        keys["diaphragm.thickness"] = (to_si(table["thickness"], "length", "diaphragm.thickness"),
+                                       tolerances["membrane_thickness"])
+        if "slot_width" in table:
+            keys["diaphragm.slot_width"] = (to_si(table["slot_width"], "length", "diaphragm.slot_width"),
+                                            tolerances["slot_width"])
+    else:
+        table = base.get("notch_guider", {})
+        keys["notch_guider.hinge_thickness"] = (to_si(table["hinge_thickness"], "length", "notch_guider.hinge_thickness"),
+                                                tolerances["hinge_thickness"])
+    out = {}
+    for key, (nominal, tol) in keys.items():
+        values = nominal + rng.uniform(-tol, tol, samples)
+        # angles: the description reads bare numbers as degrees
+        out[key] = [f"{math.degrees(v):.9g} deg" if key.endswith("limb_angle") else float(v) for v in values]
+    return out
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Median and 5-95 % of every output over the samples that solved."""
+    stats = {}
+    for name in OUTPUTS:
+        v = np.array([r[name] for r in rows if r["status"] == "ok" and isinstance(r.get(name), float)])
+        if len(v):
+            stats[name] = {"median": float(np.median(v)), "p5": float(np.percentile(v, 5)),
+                           "p95": float(np.percentile(v, 95)), "min": float(v.min()), "max": float(v.max()),
+                           "samples": int(len(v))}
+    return stats
