@@ -83,7 +83,12 @@ def _rom(args):
     out = Path(args.out)
     if out.suffix.lower() not in (".npz", ".mat", ".json"):
         raise InputError(f"--out: ROM format must be .npz, .mat or .json, got {out.name!r}")
-    cutoff = to_si(args.cutoff_hz, "frequency", "--cutoff-hz") if args.cutoff_hz is not None else None
+    cutoff = None
+    if args.cutoff_hz is not None:
+        try:
+            cutoff = float(args.cutoff_hz)  # the option is in Hz; a unit may still be given ("2 kHz")
+        except ValueError:
+            cutoff = to_si(args.cutoff_hz, "frequency", "--cutoff-hz")
     k_act = to_si(args.actuator_stiffness, "stiffness", "--actuator-stiffness") if args.actuator_stiffness else None
     rom = build_rom(spec, method=args.method, n_modes=args.modes, cutoff_hz=cutoff, damping=args.damping,
                     inputs=args.inputs, actuator_stiffness=k_act,
