@@ -166,8 +166,6 @@ def _study(args):
     from .studies import run as studyrun
     from .studies import spec as studyspec
 
-    if args.workers < 1:
-        raise InputError(f"--workers: must be >= 1, got {args.workers}")
     study = studyspec.load(args.file)
     out = Path(args.out)
     t0 = time.perf_counter()
@@ -185,9 +183,8 @@ def _study(args):
 
 
 def _tolerance(args):
-    import json
-
     from .analysis import tolerance
+    from .io.output import write_json
     from .report.study_report import write_csv
     from .spec import read_toml
     from .studies import run as studyrun
@@ -200,17 +197,23 @@ def _tolerance(args):
                   seed=args.seed, outputs=dict(tolerance.OUTPUTS), modes=3,
                   text=f"# flexdesign tolerance {args.file} --samples {args.samples} --seed {args.seed}\n")
     out = Path(args.out)
-    rows = studyrun.run_study(study, out, workers=args.workers, resume=args.resume)
+    rows = studyrun.run_study(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
     write_csv(rows, out / "samples.csv")
     stats = tolerance.summarise(rows)
-    (out / "tolerance.json").write_text(json.dumps({"seed": args.seed, "samples": args.samples, "statistics": stats,
-                                                    "units": {"f": "Hz", "z_to_x": "m/m", "rz_per_z": "rad/m"}},
-                                                   indent=1))
+    write_json(out / "tolerance.json", {"seed": args.seed, "samples": args.samples, "statistics": stats,
+                                        "units": {"f": "Hz", "z_to_x": "m/m", "rz_per_z": "rad/m"}})
     print(f"{'output':>10}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  (over {args.samples} samples, seed {args.seed})")
     for name, st in stats.items():
         print(f"{name:>10}  {st['median']:>12.5g}  {st['p5']:>12.5g}  {st['p95']:>12.5g}")
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"{failed} samples failed; wrote {out / 'tolerance.json'} and {out / 'samples.csv'}")
+
+
+def _executor_options(parser):
+    """Options of every command that runs its points as a study."""
+    parser.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    parser.add_argument("--scheduler", default=None, help="a dask.distributed scheduler, e.g. tcp://host:8786")
+    parser.add_argument("--resume", action="store_true", help="continue in --out: finished points are kept")
 
 
 def main(argv=None):
@@ -252,9 +255,7 @@ def main(argv=None):
     st = sub.add_parser("study", help="run a design study (sweep or sample) and write its report")
     st.add_argument("file")
     st.add_argument("--out", required=True, help="study folder (results.csv, points/, report.md, report.html)")
-    st.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
-    st.add_argument("--scheduler", default=None, help="a dask.distributed scheduler, e.g. tcp://host:8786")
-    st.add_argument("--resume", action="store_true", help="continue a study in --out: finished points are kept")
+    _executor_options(st)
     st.set_defaults(run=_study)
     tl = sub.add_parser("tolerance", help="manufacturing scatter on a stage -> coupling and mode distributions")
     tl.add_argument("file")
@@ -264,8 +265,7 @@ def main(argv=None):
     tl.add_argument("--tolerance", action="append", default=[],
                     help="name=value, e.g. hinge_thickness=\"5 um\" (names: hinge_thickness, limb_angle, "
                          "membrane_thickness, slot_width)")
-    tl.add_argument("--workers", type=int, default=1)
-    tl.add_argument("--resume", action="store_true")
+    _executor_options(tl)
     tl.set_defaults(run=_tolerance)
     args = parser.parse_args(argv)
     try:

@@ -11,7 +11,8 @@ from flexdesign.errors import InputError
 from flexdesign.sim import spec as simspec
 from flexdesign.sim.controllers import SlidingMode
 from flexdesign.sim.loop import run
-from flexdesign.sim.plants import Li2021Nominal, WalkingPiezoActuators, li2021_j, m_s2p
+from flexdesign.reference_data import li2021_j, m_s2p
+from flexdesign.sim.plants import Li2021Nominal, WalkingPiezoActuators
 from flexdesign.sim.trajectories import Steps
 
 MINIMAL = """plant = "li2021"

@@ -50,8 +50,8 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
     worst_jacobian = quality.check_elements(mesh)
 
     problem = Problem.build(model, spec, timing)
-    if model.stage and problem.sensors:
-        stage.sensor_to_pose(problem, model.stage)  # a layout that cannot give the pose fails before solving
+    # a sensor layout that cannot give the pose fails here, before anything is solved
+    M_S2P = stage.sensor_to_pose(problem, model.stage) if model.stage and problem.sensors else None
     results = {
         "flexdesign_version": __version__,
         "name": spec.name,
@@ -100,7 +100,7 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
     port_results, port_fields = _ports_and_sensors(problem, u_full)
     results.update(port_results)
     if model.stage and problem.ports and problem.sensors:
-        results.update(stage.characterise(problem, model.stage, results, port_fields))
+        results.update(stage.characterise(problem, model.stage, results, port_fields, M_S2P))
 
     locator = stress.PointLocator(mesh) if spec.probes else None
     probes = {}

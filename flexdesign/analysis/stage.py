@@ -43,12 +43,13 @@ def sensor_to_pose(problem, stage: dict) -> np.ndarray:
     return np.linalg.pinv(G[:, working])
 
 
-def characterise(problem, stage: dict, results: dict, port_fields: list) -> dict:
+def characterise(problem, stage: dict, results: dict, port_fields: list, M_S2P: np.ndarray) -> dict:
+    """The stage's figures (``M_S2P`` from :func:`sensor_to_pose`, ``port_fields`` the unit-stroke
+    responses in ``problem.ports`` order)."""
     platform = problem.reference(stage["platform"])
     working, constraint = list(stage["working"]), list(stage["constraint"])
     nd = problem.dofmap.n_node_dofs
 
-    M_S2P = sensor_to_pose(problem, stage)
     J = np.array(results["J"], float)
     out = {"M_S2P": M_S2P.tolist(), "M_S2P_rows": [DOF_NAMES[d] for d in working],
            "M_S2P_columns": [s.name for s in problem.sensors]}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +34,7 @@ class Problem:
     timing: dict = field(default_factory=dict)
     sensors: list = field(default_factory=list)  # SensorSpec, the file's and the kind's
     ports: list = field(default_factory=list)  # PortSpec
+    lumped_masses: dict = field(default_factory=dict)  # reference name -> 6x6, resolved for the material
 
     @property
     def mesh(self):
@@ -77,12 +79,18 @@ class Problem:
         g_k^T K u of the ports' DOFs (the driven port's own is its actuator's force; the others' are what
         the held actuators must resist).
         """
-        g = self.dofmap.unit_prescribed(self.port_dof(port))
+        fields = self.port_unit_fields
+        g = fields[port.name]
         q = self.factor.solve(-(self.dofmap.T.T @ (self.K @ g)))
         u = self.dofmap.T @ q + g
         Ku = self.K @ u
-        forces = np.array([self.dofmap.unit_prescribed(self.port_dof(p)) @ Ku for p in self.ports])
+        forces = np.array([fields[p.name] @ Ku for p in self.ports])
         return u, forces
+
+    @cached_property
+    def port_unit_fields(self) -> dict:
+        """Each port's unit prescribed field (itself and the nodes that follow it), made once."""
+        return {p.name: self.dofmap.unit_prescribed(self.port_dof(p)) for p in self.ports}
 
     def modes(self, n_modes: int):
         """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""
@@ -100,8 +108,7 @@ class Problem:
     @property
     def total_mass(self) -> float:
         """Mesh mass plus lumped rigid bodies, kg."""
-        lumped = sum(float((m6(self.material) if callable(m6) else m6)[0, 0])
-                     for m6 in self.model.lumped_masses.values())
+        lumped = sum(float(m6[0, 0]) for m6 in self.lumped_masses.values())
         return self.material.density * assembly.volume(self.mesh) + lumped
 
     def sensor_rows(self) -> np.ndarray:
@@ -131,11 +138,15 @@ class Problem:
             held = {p.reference for p in ports}
             fix_specs = [_without_dof0(fx) if fx.reference in held else fx for fx in fix_specs]
             fix_specs = [fx for fx in fix_specs if fx.dofs]
-        lumped = [("lumped mass", name) for name in model.lumped_masses] + [
-            ("lumped spring", name) for name in model.lumped_springs]
-        for what, name in lumped:
-            if name not in by_name:
-                raise InputError(f"{what}: reference {name!r} is not defined")
+        def resolved(matrices, what):  # a kind may give a matrix as a function of the material
+            for name in matrices:
+                if name not in by_name:
+                    raise InputError(f"{what}: reference {name!r} is not defined")
+            return {name: np.asarray(m6(spec.material) if callable(m6) else m6, float)
+                    for name, m6 in matrices.items()}
+
+        lumped_masses = resolved(model.lumped_masses, "lumped mass")
+        lumped_springs = resolved(model.lumped_springs, "lumped spring")
         for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs),
                             ("sensor", sensors), ("port", ports)):
             for item in items:
@@ -156,8 +167,7 @@ class Problem:
         for s in spec.springs:
             ref = by_name[s.reference]
             grounded.setdefault(ref.index, []).extend(d for d in range(6) if s.stiffness[d] > 0)
-        for name, k6 in model.lumped_springs.items():
-            k6 = np.asarray(k6(spec.material) if callable(k6) else k6)
+        for name, k6 in lumped_springs.items():
             grounded.setdefault(by_name[name].index, []).extend(d for d in range(6) if k6[d, d] > 0)
         constraints.check_constrained(mesh.points, mesh.elements, references, dofmap, grounded)
         timing["constraints_s"] = time.perf_counter() - t0
@@ -174,12 +184,11 @@ class Problem:
                 ref = by_name[s.reference]
                 diag[ref.dofs(dofmap.n_node_dofs)] += s.stiffness
             K = (K + sp.diags(diag)).tocsr()
-        for matrices, target in ((model.lumped_springs, "K"), (model.lumped_masses, "M")):
+        for matrices, target in ((lumped_springs, "K"), (lumped_masses, "M")):
             for name, m6 in matrices.items():
-                m6 = m6(spec.material) if callable(m6) else m6
                 rd = by_name[name].dofs(dofmap.n_node_dofs)
                 r, c = np.meshgrid(rd, rd, indexing="ij")
-                extra = sp.csr_matrix((np.asarray(m6, float).ravel(), (r.ravel(), c.ravel())), shape=(n_full, n_full))
+                extra = sp.csr_matrix((m6.ravel(), (r.ravel(), c.ravel())), shape=(n_full, n_full))
                 if target == "K":
                     K = (K + extra).tocsr()
                 else:
@@ -217,7 +226,8 @@ class Problem:
         factor = solvers.Factorization(K_red)
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend
-        return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing, sensors, ports)
+        return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing, sensors, ports,
+                   lumped_masses)
 
 
 def resolve_references(model, spec) -> list:

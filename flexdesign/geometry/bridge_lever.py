@@ -38,7 +38,7 @@ from ..errors import InputError
 from ..spec import FixSpec, PortSpec, ReferenceSpec
 from . import gmsh_mesh
 from . import planar
-from .extrude import Segment, extrude, nodes_where
+from .extrude import Segment, extrude
 from .model import Region
 from .params import Params
 
@@ -203,20 +203,15 @@ def extruded(g: Bridge, mesh_size: float | None, description: str):
     volumes = tuple(sorted(set(names.tolist())))
     model = extrude(points2d, quads, names, [Segment(0.0, g.width, layers, volumes)], description=description)
     eps = 1e-6 * g.limb_length
-    faces = {"input_left_end": lambda x, y, z: np.abs(x + g.half_span) < eps,
-             "input_right_end": lambda x, y, z: np.abs(x - g.half_span) < eps}
-    for name, region, y in (("output_top_face", "output_top", g.top),
-                            ("output_bottom_face", "output_bottom", -g.top),
-                            ("output_leaf_top", "output_leaf", g.height)):
-        if region in model.regions:
-            faces[name] = (lambda yy: (lambda x, y_, z: np.abs(y_ - yy) < eps))(y)
-    for name, predicate in faces.items():
-        nodes = nodes_where(model, predicate)
-        if name.startswith("output") and name != "output_leaf_top":
-            nodes = np.intersect1d(nodes, model.regions[name.rsplit("_", 1)[0]].nodes)
-        if name == "output_leaf_top":
-            nodes = np.intersect1d(nodes, model.regions["output_leaf"].nodes)
-        model.regions[name] = Region(name, nodes)
+    p = model.mesh.points
+    # face name: (volume it bounds, coordinate axis, value there)
+    faces = {"input_left_end": ("input_left", 0, -g.half_span), "input_right_end": ("input_right", 0, g.half_span),
+             "output_top_face": ("output_top", 1, g.top), "output_bottom_face": ("output_bottom", 1, -g.top),
+             "output_leaf_top": ("output_leaf", 1, g.height)}
+    for name, (volume, axis, value) in faces.items():
+        if volume in model.regions:
+            on_plane = np.flatnonzero(np.abs(p[:, axis] - value) < eps)
+            model.regions[name] = Region(name, np.intersect1d(on_plane, model.regions[volume].nodes))
     model.mesh_info |= sizes | {"width_layers": layers, "element_choice": "hex20 extruded (plan quad8 x width layers)"}
     return model
 

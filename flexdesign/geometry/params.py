@@ -33,6 +33,14 @@ class Params:
             raise InputError(f"{self.kind}.{name}: must be >= {MIN_FEATURE:g} m (1 um), got {value!r}")
         return v
 
+    def quantity(self, name, dimension: str, default=None, *, minimum=0.0, inclusive=False):
+        """Any other physical quantity (``"mass"``, ``"stiffness"``, ...) in SI; must exceed ``minimum``."""
+        from ..units import DIMENSIONS
+
+        value = self._get(name, _REQUIRED if default is None else default)
+        v = to_si(value, dimension, f"{self.kind}.{name}")
+        return self._range(name, value, v, minimum, None, inclusive, DIMENSIONS[dimension][1])
+
     def angle(self, name, default=None, *, minimum=None, maximum=None):
         value = self._get(name, _REQUIRED if default is None else default)
         if isinstance(value, (int, float)) and not isinstance(value, bool):

@@ -31,7 +31,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..spec import FixSpec, PortSpec, ReferenceSpec, SensorSpec
-from ..units import to_si
 from . import gmsh_mesh
 from .compose import merge, place, union
 from .model import Model, Region
@@ -203,12 +202,7 @@ def build_stage(raw: dict, mesh_settings, source_dir):
         raise InputError("puu3_stage.limb: missing [limb] table of puu_limb parameters")
     limb = read_limb(table, kind="puu3_stage.limb")
     base_radius = p.length("base_radius")
-    mass_value = p.raw_value("platform_mass", None)
-    if mass_value is None:
-        raise InputError("puu3_stage.platform_mass: missing (kg)")
-    mass = to_si(mass_value, "mass", "puu3_stage.platform_mass")
-    if mass <= 0:
-        raise InputError(f"puu3_stage.platform_mass: must be > 0 kg, got {mass_value!r}")
+    mass = p.quantity("platform_mass", "mass")
     p.done()
     top_radius = base_radius - limb.rod_length * math.sin(limb.rod_angle)
     if top_radius < limb.rod_width:

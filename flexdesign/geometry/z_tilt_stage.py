@@ -78,11 +78,11 @@ def read(raw: dict):
         guider=guider, guider_geometry=g, lever=lever, levers=levers,
         lever_radius=p.length("lever_radius", 179.06e-3),
         sensor_radius=p.length("sensor_radius", 173.75e-3),
-        movable_mass=_positive(p, "movable_mass", "mass", "kg"),
+        movable_mass=p.quantity("movable_mass", "mass"),
         movable_radius=p.length("movable_radius", 0.19),
         movable_thickness=p.length("movable_thickness", 0.03),
         movable_shape=p.choice("movable_shape", ("disc", "ring"), "disc"),
-        spring_stiffness=_nonnegative(p, "spring_stiffness", "stiffness", "N/m", 0.0),
+        spring_stiffness=p.quantity("spring_stiffness", "stiffness", "0 N/m", inclusive=True),
         spring_radius=p.length("spring_radius", 0.1),
     )
     pose_range = p.raw_value("pose_range", None)
@@ -105,24 +105,6 @@ def read(raw: dict):
     p.done()
     _check_layout(d)
     return d
-
-
-def _positive(p, name, quantity, unit):
-    value = p.raw_value(name, None)
-    if value is None:
-        raise InputError(f"z_tilt_stage.{name}: missing (in {unit})")
-    v = to_si(value, quantity, f"z_tilt_stage.{name}")
-    if v <= 0:
-        raise InputError(f"z_tilt_stage.{name}: must be > 0 {unit}, got {value!r}")
-    return v
-
-
-def _nonnegative(p, name, quantity, unit, default):
-    value = p.raw_value(name, default)
-    v = to_si(value, quantity, f"z_tilt_stage.{name}")
-    if v < 0:
-        raise InputError(f"z_tilt_stage.{name}: must be >= 0 {unit}, got {value!r}")
-    return v
 
 
 def _guider_extent(d) -> float:

@@ -139,7 +139,7 @@ def build_rom(spec, method: str = "cb", n_modes: int | None = None, cutoff_hz: f
               "full_dofs": int(dm.n_free), "cutoff_hz": cutoff_hz})
     rom.info["checks"] = _checks(problem, rom, C_interface, B, K_r, C, inputs, actuator_stiffness, cutoff_hz)
     rom.info["seconds"] = time.perf_counter() - t0
-    rom.expansion = (problem, red)  # for mode-shape VTUs; not saved
+    rom.expansion = (problem, red)
     return rom
 
 

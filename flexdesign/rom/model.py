@@ -40,6 +40,8 @@ class ReducedModel:
     frame_names: list
     units: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    # (problem, reduction) of a model just built, to expand kept modes onto the mesh; not saved
+    expansion: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .plants import LI2021_K_A, LI2021_T_A
+from ..reference_data import LI2021_K_A, LI2021_SMC, LI2021_T_A
 
 UM = 1e-6
 XI = 0.2785  # Lemma 1: the root of x = exp(-(x + 1))
@@ -28,11 +28,11 @@ XI = 0.2785  # Lemma 1: the root of x = exp(-(x + 1))
 
 @dataclass
 class SlidingMode:
-    gamma: float = 200.0
-    beta: float = 6000.0
-    eta: float = 1.15
-    lam: float = 150.0
-    delta: float = 20000.0
+    gamma: float = LI2021_SMC["gamma"]  # the paper's gains (section 4.1)
+    beta: float = LI2021_SMC["beta"]
+    eta: float = LI2021_SMC["eta"]
+    lam: float = LI2021_SMC["lam"]
+    delta: float = LI2021_SMC["delta"]
     k_a: float = LI2021_K_A  # m/s per unit input, the controller's model of the actuator
     T_a: float = LI2021_T_A  # s
 

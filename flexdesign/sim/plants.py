@@ -13,9 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS as LI2021_RADIUS, LI2021_T_A, li2021_j, m_s2p
-
-__all__ = ["LI2021_K_A", "LI2021_RADIUS", "LI2021_T_A", "Li2021Nominal", "WalkingPiezoActuators", "li2021_j", "m_s2p"]
+from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS, LI2021_T_A, li2021_j, m_s2p
 
 
 @dataclass
@@ -52,7 +50,7 @@ class Li2021Nominal:
 
     @classmethod
     def paper(cls, **actuator_options):
-        return cls(J=li2021_j(), M_S2P=m_s2p(LI2021_RADIUS), actuators=WalkingPiezoActuators(**actuator_options))
+        return cls(J=li2021_j(), M_S2P=m_s2p(LI2021_SENSOR_RADIUS), actuators=WalkingPiezoActuators(**actuator_options))
 
     def sensors(self, x: np.ndarray) -> np.ndarray:
         """Sensor readings (m) from the actuator displacements (m)."""

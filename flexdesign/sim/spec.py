@@ -103,7 +103,8 @@ def parse(data: dict, name: str = "sim") -> SimSpec:
 def build(s: SimSpec):
     """(plant, controller, trajectory, run options, step description, claims in SI)."""
     from .controllers import PID, SlidingMode
-    from .plants import LI2021_K_A, LI2021_T_A, Li2021Nominal
+    from ..reference_data import LI2021_K_A, LI2021_T_A
+    from .plants import Li2021Nominal
     from .trajectories import Steps
 
     act = {}

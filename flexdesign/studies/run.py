@@ -55,18 +55,12 @@ def run_point(description: dict, source_dir: str, modes: int, folder: str) -> di
         spec = partspec.parse(description, source_dir=Path(source_dir), name=description.get("name", "point"))
         results = analyze(spec, n_modes=modes).results
         results["study_point"] = {"seconds": time.perf_counter() - t0}
-        _atomic_json(folder / "results.json", results, write_json)
+        write_json(folder / "results.json", results)  # atomic: a temporary file, then a rename
         return {"status": "ok", "seconds": time.perf_counter() - t0}
     except InputError as exc:
         error = {"status": "failed", "error": str(exc), "seconds": time.perf_counter() - t0}
-        _atomic_json(folder / "error.json", error, write_json)
+        write_json(folder / "error.json", error)
         return error
-
-
-def _atomic_json(path: Path, data, writer):
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    writer(tmp, data)
-    os.replace(tmp, path)
 
 
 def finished(folder: Path):
@@ -83,6 +77,8 @@ def finished(folder: Path):
 
 def run_study(study, out: Path, workers: int = 1, scheduler: str | None = None, resume: bool = False,
               progress=True) -> list[dict]:
+    if workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {workers}")
     out = Path(out)
     points = study.points()
     jobs = []
@@ -110,30 +106,12 @@ def run_study(study, out: Path, workers: int = 1, scheduler: str | None = None, 
               end="", file=sys.stderr, flush=True)
 
     if todo:
-        if scheduler:
-            try:
-                from distributed import Client
-            except ImportError:
-                raise InputError("--scheduler: dask.distributed is not installed (pip install \"flexdesign[cluster]\")") from None
-            with Client(scheduler) as client:
-                futures = client.map(run_point, [j["description"] for j in todo], [source] * len(todo),
-                                     [study.modes] * len(todo), [str(j["folder"]) for j in todo], pure=False)
-                for future in _as_completed_dask(futures):
-                    result = future.result()
-                    done += 1
-                    failed += result["status"] == "failed"
-                    report(done)
-        else:
-            # spawn: a fresh interpreter per worker (gmsh and MKL do not survive fork safely)
-            with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                     initializer=_point_environment) as pool:
-                futures = [pool.submit(run_point, j["description"], source, study.modes, str(j["folder"]))
-                           for j in todo]
-                for future in as_completed(futures):
-                    result = future.result()
-                    done += 1
-                    failed += result["status"] == "failed"
-                    report(done)
+        args = ([j["description"] for j in todo], [source] * len(todo), [study.modes] * len(todo),
+                [str(j["folder"]) for j in todo])
+        for result in _executed(args, workers, scheduler):
+            done += 1
+            failed += result["status"] == "failed"
+            report(done)
     if progress:
         print(file=sys.stderr)
     rows = []
@@ -153,6 +131,19 @@ def run_study(study, out: Path, workers: int = 1, scheduler: str | None = None, 
     return rows
 
 
-def _as_completed_dask(futures):
-    from distributed import as_completed as dask_completed
-    return dask_completed(futures)
+def _executed(args, workers: int, scheduler: str | None):
+    """Run ``run_point`` over the argument lists; yield each summary as it finishes."""
+    if scheduler:
+        try:
+            from distributed import Client, as_completed as dask_completed
+        except ImportError:
+            raise InputError("--scheduler: dask.distributed is not installed (pip install \"flexdesign[cluster]\")") from None
+        with Client(scheduler) as client:
+            for future in dask_completed(client.map(run_point, *args, pure=False)):
+                yield future.result()
+        return
+    # spawn: a fresh interpreter per worker (gmsh and MKL do not survive fork safely)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                             initializer=_point_environment) as pool:
+        for future in as_completed([pool.submit(run_point, *a) for a in zip(*args)]):
+            yield future.result()

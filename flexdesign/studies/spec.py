@@ -21,13 +21,12 @@ Ranges are sampled in SI; a range's unit comes from its bounds (``low = "0.5 mm"
 from __future__ import annotations
 
 import ast
+import copy
 import itertools
 import math
 import operator
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
 
 from ..errors import InputError
 
@@ -136,7 +135,7 @@ def load(path) -> Study:
 
 def with_parameters(base: dict, values: dict) -> dict:
     """A copy of the description with dotted keys set (``lever.limb_angle``, ``mesh.size``)."""
-    out = _copy(base)
+    out = copy.deepcopy(base)
     for key, value in values.items():
         table = out
         parts = key.split(".")
@@ -146,10 +145,6 @@ def with_parameters(base: dict, values: dict) -> dict:
                 raise InputError(f"parameters.{key}: {part!r} is not a table of the description")
         table[parts[-1]] = value
     return out
-
-
-def _copy(d):
-    return {k: _copy(v) if isinstance(v, dict) else (list(v) if isinstance(v, list) else v) for k, v in d.items()}
 
 
 # -- outputs ------------------------------------------------------------------------------------
@@ -234,4 +229,3 @@ def collect(outputs: dict, results: dict) -> dict:
     return values
 
 
-__all__ = ["Study", "collect", "evaluate", "load", "lookup", "with_parameters", "np"]
