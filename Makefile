@@ -12,8 +12,8 @@ system:  # CalculiX (verification) and the X/GL libraries the gmsh wheel links a
 install: system
 	$(PYTHON) -m pip install -q -e ".[test]"
 
-run: install
-	flexdesign analyze geometry/cantilever.toml --out reports/cantilever --convergence
+run: install  # the main job: studies/li2021.toml (a finished point is reused; delete reports/li2021 to redo it)
+	flexdesign study studies/li2021.toml --out reports/li2021 --workers 2 --resume
 
 test: install
 	$(PYTHON) -m pytest -q

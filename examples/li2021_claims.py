@@ -11,8 +11,8 @@ import json
 import tomllib
 from pathlib import Path
 
-from flexdesign.sim import loop, metrics
 from flexdesign.sim import spec as simspec
+from flexdesign.sim.experiment import simulate
 
 HERE = Path(__file__).parent
 EXPERIMENTS = [HERE / f"li2021_step_{k}.toml" for k in (1, 2, 3)]
@@ -28,10 +28,7 @@ def main(out=HERE.parent / "reports" / "li2021_control"):
         for velocity in VELOCITY:
             for label, error in MODEL_ERRORS.items():
                 data = {**base, "controller": {**base["controller"], "velocity": velocity}, "model_error": error}
-                s = simspec.parse(data, name=path.stem)
-                plant, controller, trajectory, options, (t_step, start, target), claims = simspec.build(s)
-                trace = loop.run(plant, controller, trajectory, **options)
-                m = metrics.step_metrics(trace, t_step, start, target, trajectory.stepped_axes, claims=claims)
+                _, m = simulate(simspec.parse(data, name=path.stem))
                 rows.append({"experiment": path.stem, "velocity": velocity, "model": label,
                              "settling_time_s": m["settling_time_s"], "steady_state_peak_error": m["steady_state_peak_error"],
                              "claim_met": m["claim_met"]})

@@ -120,32 +120,16 @@ def _rom(args):
 
 
 def _simulate(args):
-    import numpy as np
-
-    from .io.output import staged_directory, write_json
-    from .report.sim_plots import error_plot, pose_plot
-    from .sim import loop, metrics
+    from .io.output import staged_directory
+    from .report.sim_plots import write_simulation
+    from .sim import metrics
     from .sim import spec as simspec
+    from .sim.experiment import simulate
 
     s = simspec.load(args.file)
-    plant, controller, trajectory, options, (step_time, start, target), claims = simspec.build(s)
-    trace = loop.run(plant, controller, trajectory, **options)
-    m = metrics.step_metrics(trace, step_time, start, target, trajectory.stepped_axes,
-                             band=s.band, claims=claims)
-    m["units"] = {"length": "m", "angle": "rad", "time": "s", "command": "amplifier input (1 = k_a of speed)"}
-    m["simulation"] = {"plant": s.plant, "servo_period_s": s.servo_period, "duration_s": s.duration,
-                       "velocity_estimation": options["velocity"], "sensor_noise_rms_m": options["noise_rms"],
-                       "seed": s.seed, "controller": type(controller).__name__}
+    trace, m = simulate(s)
     with staged_directory(args.out) as tmp:
-        write_json(tmp / "metrics.json", m)
-        header = ("t_s,ref_z_m,ref_rx_rad,ref_ry_rad,z_m,rx_rad,ry_rad,z_meas_m,rx_meas_rad,ry_meas_rad,"
-                  "x1_m,x2_m,x3_m,v1_m_s,v2_m_s,v3_m_s,u1,u2,u3")
-        data = np.column_stack([trace.t, trace.reference, trace.pose, trace.pose_measured, trace.actuator,
-                                trace.actuator_speed, trace.command])
-        np.savetxt(tmp / "trace.csv", data, delimiter=",", header=header, comments="", fmt="%.9e")
-        bands = [m["band"][a] for a in metrics.AXES]
-        pose_plot(trace, tmp / "pose.png", target=np.asarray(target), band=bands, title=f"{s.name}: pose")
-        error_plot(trace, tmp / "error.png", title=f"{s.name}: tracking error")
+        write_simulation(tmp, s.name, trace, m)
     for axis in metrics.AXES:
         st = m["settling_time_s"][axis]
         when = (f"{st * 1e3:.1f} ms" if st is not None else

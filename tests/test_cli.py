@@ -59,6 +59,8 @@ def test_convergence_reports_error_estimates(write_toml, tmp_path):
     assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "1", "--convergence"]) == 0
     conv = json.loads((out / "results.json").read_text())["convergence"]
     assert len(conv["levels"]) == 3
+    nodes = [lv["nodes"] for lv in conv["levels"]]  # each level 1.25x (coarse) and 1.4x (medium) coarser than the next
+    assert nodes[0] * 1.25 <= nodes[1] and nodes[1] * 1.4 <= nodes[2]
     f1 = conv["quantities"]["mode_1_frequency"]
     assert len(f1["values"]) == 3 and f1["estimated_relative_error"] < 0.01 and f1["converged"]
 

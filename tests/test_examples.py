@@ -23,3 +23,19 @@ def test_example(path):
         assert r["modes"][0]["frequency_hz"] > 0
         for ref in r["references"].values():
             assert np.all(np.isfinite(np.array(ref["compliance"], float)))
+
+
+STUDIES = sorted((Path(__file__).parent.parent / "studies").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=[p.stem for p in STUDIES])
+def test_study_file_is_valid(path):
+    """Every shipped study parses, names outputs, and its points are well-formed descriptions (solving
+    them is the benchmarks' and `make run`'s job)."""
+    from flexdesign.studies import spec as studyspec
+
+    study = studyspec.load(path)
+    points = study.points()
+    assert points and study.outputs
+    for values in points[:2]:
+        spec.parse(studyspec.with_parameters(study.base, values), source_dir=study.base_path.parent)

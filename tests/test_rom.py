@@ -70,11 +70,11 @@ def test_step_response_matches_full_newmark():
 
     K, M = problem.K_red, problem.M_red
     D = alpha * M + beta * K
-    from flexdesign.rom.build import _output_rows_q
+    from flexdesign.rom.build import _output_rows_full
     nd = problem.dofmap.n_node_dofs
     T = problem.dofmap.T.tocsr()
     f = np.asarray(T.T @ np.eye(problem.dofmap.n_full)[:, problem.reference("tip").dofs(nd)[2]]).ravel()
-    sensor = np.asarray(_output_rows_q(problem)[-1].todense()).ravel()
+    sensor = np.asarray((_output_rows_full(problem)[-1] @ T).todense()).ravel()
     dt = t[1] - t[0]
     a0, a1 = 4 / dt**2, 2 / dt
     lu = spla.splu((K + a0 * M + a1 * D).tocsc())

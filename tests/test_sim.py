@@ -81,11 +81,15 @@ def test_paper_step_on_the_nominal_plant(write_toml, tmp_path, capsys):
 
 @pytest.mark.parametrize("change,message", [
     ('servo_period = "1 s"', "servo_period: 1 s is not shorter than the duration"),
-    ('plant = "other"', 'plant: this version simulates the nominal plant "li2021"'),
+    ('plant = "other"', 'plant: expected the built-in "li2021" or a ROM file'),
+    ('decoupling = "ideal"', "decoupling: must be one of"),
 ])
 def test_bad_simulation_files(change, message):
     key = change.split(" = ")[0]
-    text = "\n".join(change if line.startswith(key + " =") else line for line in MINIMAL.splitlines())
+    lines = MINIMAL.splitlines()
+    text = "\n".join(change if line.startswith(key + " =") else line for line in lines)
+    if not any(line.startswith(key + " =") for line in lines):
+        text = change + "\n" + text
     with pytest.raises(InputError, match=message):
         import tomllib
         simspec.parse(tomllib.loads(text))

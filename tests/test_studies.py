@@ -94,3 +94,40 @@ def test_expressions_are_safe():
         with pytest.raises(InputError):
             studyspec.evaluate(bad, {"a": 1.0})
     assert studyspec.evaluate("a / b", {"a": 1.0, "b": 0.0}) is None
+
+
+def test_optimisation_finds_the_active_constraint_and_replays_from_the_points(tmp_path):
+    """Lightest cantilever (40 x 4 mm, height h) with tip stiffness k_z >= 2e5 N/m: the optimum sits on the
+    constraint.  k_z is the stiffness matrix's diagonal (tip rotation held): 12EI/L^3 -> h* = (k L^3 /
+    (E w))^(1/3) = 2.48 mm in beam theory (the FE optimum differs by well under 3 %)."""
+    import csv
+
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "opt.toml").write_text("""base = "base.toml"
+constraints = ["k_z >= 2e5"]
+[parameters]
+height = {low = "2 mm", high = "6 mm"}
+[outputs]
+k_z = "references.tip.stiffness.2.2"
+mass = "mass_kg"
+[optimize]
+minimize = "mass"
+method = "COBYLA"
+max_evaluations = 14
+[analysis]
+modes = 0
+""")
+    out = tmp_path / "opt"
+    assert main(["study", str(tmp_path / "opt.toml"), "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    best = [r for r in rows if r["best"] == "True"]
+    assert len(best) == 1 and best[0]["feasible"] == "True"
+    k = float(best[0]["k_z"])
+    assert 2e5 <= k < 2e5 * 1.05  # on the active constraint
+    h_beam = (2e5 * 0.04**3 / (210e9 * 0.004)) ** (1 / 3)
+    assert float(best[0]["param.height"].split()[0]) * 1e-3 == pytest.approx(h_beam, rel=0.03)
+    assert "## Optimisation" in (out / "report.md").read_text()
+    # a re-run replays the deterministic search from the finished points: nothing is solved again
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")}
+    assert main(["study", str(tmp_path / "opt.toml"), "--out", str(out), "--resume"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")} == stamps

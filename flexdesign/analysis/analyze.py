@@ -39,17 +39,19 @@ def _matrix(a):
     return [[None if not np.isfinite(v) else float(v) for v in row] for row in np.asarray(a)]
 
 
-def analyze(spec, n_modes: int = 6, timing: dict | None = None) -> Analysis:
+def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refine: int = 0) -> Analysis:
+    """``model``: the meshed ``spec`` when the caller has it already (geometry.build(spec)); ``refine``:
+    see :meth:`Problem.build` (a reduced model built from this analysis needs REFINE_FOR_REDUCTION)."""
     timing = {} if timing is None else timing
     if n_modes < 0:
         raise InputError(f"--modes: must be >= 0, got {n_modes}")
     t0 = time.perf_counter()
-    model = geometry.build(spec)
+    model = geometry.build(spec) if model is None else model
     timing["mesh_s"] = time.perf_counter() - t0
     mesh = model.mesh
     worst_jacobian = quality.check_elements(mesh)
 
-    problem = Problem.build(model, spec, timing)
+    problem = Problem.build(model, spec, timing, refine=refine)
     # a sensor layout that cannot give the pose fails here, before anything is solved
     M_S2P = stage.sensor_to_pose(problem, model.stage) if model.stage and problem.sensors else None
     results = {

@@ -1,6 +1,7 @@
 """Mesh convergence: headline quantities at three mesh levels, Richardson extrapolation.
 
-The reported mesh is the finest level; two coarser ones (element size x1.5 and x2.25) give the
+The reported mesh is the finest level; two coarser ones (element size x1.5 and x2.25, grown until each
+has at least MIN_NODE_RATIO times fewer nodes than the next finer one) give the
 observed order p and the error estimate of the reported value,
 
     f_ext = f_3 + (f_3 - f_2) / ((h_2/h_3)^p - 1),   error = |f_3 - f_ext| / |f_ext|,
@@ -21,6 +22,10 @@ from ..fe.constraints import DOF_NAMES
 
 LEVEL_FACTORS = (2.25, 1.5)  # coarser levels, relative to the reported mesh size
 CONVERGED_BELOW = 0.01
+# a level must have this many times fewer nodes than the next finer one (h ratio >= 1.08 .. 1.12): the
+# size field is not the mesh - a kind's mesher may switch strategy with the size (a plan that no longer
+# pairs into quads falls back to a subdivided, finer mesh) - so a level's size grows until its mesh is coarser
+MIN_NODE_RATIO = (1.4, 1.25)  # medium vs reported, coarse vs medium
 
 
 def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
@@ -41,6 +46,19 @@ def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
         q[f"probe_{name}_von_mises"] = (p["von_mises_pa"], "Pa")
     if results.get("stress", {}).get("loaded"):
         q["max_von_mises"] = (results["stress"]["max_von_mises_pa"], "Pa")
+    # a stage's figures (analysis.stage)
+    for i, row in enumerate(results.get("J") or []):
+        for j, v in enumerate(row):
+            q[f"J_{i + 1}{j + 1}"] = (v, "m/m")
+    for group in ("working_stiffness", "constraint_stiffness"):
+        for d, v in (results.get(group) or {}).items():
+            q[f"{group}_{d}"] = (v, "N/m" if d in ("x", "y", "z") else "N*m/rad")
+    for commanded, c in (results.get("coupling") or {}).items():
+        for axis, ratio in c.get("ratio", {}).items():
+            if ratio is not None:  # commanded motion per unit parasitic motion, like the paper's 1600:1
+                q[f"coupling_{commanded}_to_{axis}_ratio"] = (ratio, "1")
+    if results.get("full_stroke"):
+        q["full_stroke_max_von_mises"] = (results["full_stroke"]["max_von_mises_pa"], "Pa")
     return q
 
 
@@ -77,13 +95,39 @@ def convergence_study(spec, finest, n_modes: int) -> dict:
     from .analyze import analyze  # local import: analyze is the caller
 
     size = finest.results["mesh"].get("size_m")
+    levels = [analyze(s, n_modes=n_modes, model=m).results
+              for s, m in coarser_levels(spec, size, finest.results["mesh"]["nodes"])]
+    return assemble(levels + [finest.results])
+
+
+def coarser_levels(spec, size: float | None, finest_nodes: int) -> list:
+    """The two coarser levels' (spec, model), coarsest first: element size x1.5 and x2.25, each grown
+    until its mesh has MIN_NODE_RATIO times fewer nodes than the next finer one."""
     if size is None or spec.kind == "mesh":
         raise InputError("--convergence: this part's mesh comes from a file and cannot be remeshed; "
                          "use a kind that meshes itself (box, step, the flexure kinds)")
-    levels = []
-    for factor in LEVEL_FACTORS:
-        levels.append(analyze(spec.with_mesh_size(size * factor), n_modes=n_modes).results)
-    levels.append(finest.results)
+    from .. import geometry
+
+    coarse, factors, finer_nodes = [], [], finest_nodes
+    for factor, ratio in zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO):
+        factor = max(factor, factors[-1] * 1.2 if factors else factor)
+        for _ in range(8):
+            level_spec = spec.with_mesh_size(size * factor)
+            model = geometry.build(level_spec)
+            if model.mesh.n_nodes * ratio <= finer_nodes:
+                break
+            factor *= 1.2
+        else:
+            raise InputError(f"--convergence: no mesh coarser than {finer_nodes} nodes up to mesh size "
+                             f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
+        coarse.append((level_spec, model))
+        finer_nodes = model.mesh.n_nodes
+        factors.append(factor)
+    return coarse[::-1]
+
+
+def assemble(levels: list[dict]) -> dict:
+    """The convergence table from three levels' results (coarsest first, the reported mesh last)."""
     dofs = [lv["mesh"]["dofs"] for lv in levels]
     h = [float(d) ** (-1 / 3) for d in dofs]
     per_level = [headline_quantities(lv) for lv in levels]
@@ -95,7 +139,8 @@ def convergence_study(spec, finest, n_modes: int) -> dict:
         est = richardson(h, values)
         out[name] = {"values": values, "unit": unit, **est,
                      "converged": bool(est["estimated_relative_error"] < CONVERGED_BELOW)}
-    return {"levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d} for lv, d in zip(levels, dofs)],
+    return {"levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d, "nodes": lv["mesh"]["nodes"]}
+                       for lv, d in zip(levels, dofs)],
             "criterion": f"estimated relative error < {CONVERGED_BELOW:.0%}",
             "method": "Richardson extrapolation over three meshes, h = DOFs^(-1/3)",
             "quantities": out}

@@ -9,7 +9,7 @@ reuse that factorisation.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -17,6 +17,10 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from . import assembly, constraints, loads, solvers
+
+# iterative refinement steps for the solves a reduced model reuses (``Problem.refine``): a thin strip's K
+# (condition ~1e9) keeps ~8 digits in one direct solve; one step gave a ROM static gain 5.5e-8 off, two 1e-9
+REFINE_FOR_REDUCTION = 2
 
 
 @dataclass
@@ -35,6 +39,10 @@ class Problem:
     sensors: list = field(default_factory=list)  # SensorSpec, the file's and the kind's
     ports: list = field(default_factory=list)  # PortSpec
     lumped_masses: dict = field(default_factory=dict)  # reference name -> 6x6, resolved for the material
+    # solves made once and shared by analyze and the reduced model (same factorisation)
+    refine: int = 0  # refinement steps of those shared solves (REFINE_FOR_REDUCTION when a ROM follows)
+    _unit_load_responses: dict = field(default_factory=dict, repr=False)
+    _port_responses: dict = field(default_factory=dict, repr=False)
 
     @property
     def mesh(self):
@@ -54,13 +62,21 @@ class Problem:
         q = self.factor.solve(rhs)
         return self.dofmap.expand(q)
 
+    def unit_load_response(self, reference) -> np.ndarray:
+        """q (n_free, 6) under a unit force / moment on each of the reference's DOFs, solved once (refined: a
+        reduced model's static gain reuses these to the last digits)."""
+        if not self._unit_load_responses:  # every reference at once: one block of right-hand sides
+            n = len(self.references)
+            E = sp.csr_matrix((np.ones(6 * n), (np.concatenate([r.dofs(self.dofmap.n_node_dofs) for r in self.references]),
+                                                np.arange(6 * n))), shape=(self.dofmap.n_full, 6 * n))
+            Q = self.factor.solve(np.asarray((self.dofmap.T.T @ E).todense()), refine=self.refine).reshape(-1, 6 * n)
+            self._unit_load_responses.update({r.name: Q[:, 6 * i: 6 * i + 6] for i, r in enumerate(self.references)})
+        return self._unit_load_responses[reference.name]
+
     def compliance(self, reference) -> np.ndarray:
         """6x6 compliance at a reference point: displacement per unit load, prescribed values excluded."""
         rd = reference.dofs(self.dofmap.n_node_dofs)
-        E = np.zeros((self.dofmap.n_full, 6))
-        E[rd, np.arange(6)] = 1.0
-        q = self.factor.solve(np.asarray(self.dofmap.T.T @ E))
-        U = self.dofmap.expand_homogeneous(q)
+        U = self.dofmap.expand_homogeneous(self.unit_load_response(reference))
         C = U[rd]
         return 0.5 * (C + C.T)
 
@@ -81,11 +97,18 @@ class Problem:
         """
         fields = self.port_unit_fields
         g = fields[port.name]
-        q = self.factor.solve(-(self.dofmap.T.T @ (self.K @ g)))
-        u = self.dofmap.T @ q + g
+        u = self.dofmap.T @ self.port_interior_response(port) + g
         Ku = self.K @ u
         forces = np.array([fields[p.name] @ Ku for p in self.ports])
         return u, forces
+
+    def port_interior_response(self, port) -> np.ndarray:
+        """q of a unit displacement of ``port``, every other fix held (all ports solved at once, refined)."""
+        if not self._port_responses:
+            G = np.column_stack([self.port_unit_fields[p.name] for p in self.ports])
+            Q = self.factor.solve(-np.asarray(self.dofmap.T.T @ (self.K @ G)), refine=self.refine).reshape(-1, G.shape[1])
+            self._port_responses.update({p.name: Q[:, k] for k, p in enumerate(self.ports)})
+        return self._port_responses[port.name]
 
     @cached_property
     def port_unit_fields(self) -> dict:
@@ -122,8 +145,9 @@ class Problem:
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
-    def build(cls, model, spec, timing: dict | None = None, release_ports: bool = False) -> "Problem":
-        """``release_ports``: the actuator ports' DOFs are left free (a reduced model's inputs)."""
+    def build(cls, model, spec, timing: dict | None = None, refine: int = 0) -> "Problem":
+        """``refine``: iterative refinement of the reference and port solves (a reduced model needs them
+        exact to the last digits: ``REFINE_FOR_REDUCTION``)."""
         timing = {} if timing is None else timing
         mesh = model.mesh
         t0 = time.perf_counter()
@@ -134,10 +158,6 @@ class Problem:
         by_name = {r.name: r for r in references}
         sensors = _merged(spec.sensors, model.default_sensors)
         ports = _merged(spec.ports, model.default_ports)
-        if release_ports:
-            held = {p.reference for p in ports}
-            fix_specs = [_without_dof0(fx) if fx.reference in held else fx for fx in fix_specs]
-            fix_specs = [fx for fx in fix_specs if fx.dofs]
         def resolved(matrices, what):  # a kind may give a matrix as a function of the material
             for name in matrices:
                 if name not in by_name:
@@ -184,15 +204,19 @@ class Problem:
                 ref = by_name[s.reference]
                 diag[ref.dofs(dofmap.n_node_dofs)] += s.stiffness
             K = (K + sp.diags(diag)).tocsr()
-        for matrices, target in ((lumped_springs, "K"), (lumped_masses, "M")):
+        def lumped(matrices):  # every 6x6 block in one sparse matrix: one addition to the big one
+            rows, cols, vals = [], [], []
             for name, m6 in matrices.items():
                 rd = by_name[name].dofs(dofmap.n_node_dofs)
                 r, c = np.meshgrid(rd, rd, indexing="ij")
-                extra = sp.csr_matrix((m6.ravel(), (r.ravel(), c.ravel())), shape=(n_full, n_full))
-                if target == "K":
-                    K = (K + extra).tocsr()
-                else:
-                    M = (M + extra).tocsr()
+                rows.append(r.ravel()), cols.append(c.ravel()), vals.append(m6.ravel())
+            return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                 shape=(n_full, n_full))
+
+        if lumped_springs:
+            K = (K + lumped(lumped_springs)).tocsr()
+        if lumped_masses:
+            M = (M + lumped(lumped_masses)).tocsr()
         timing["assembly_s"] = time.perf_counter() - t0
 
         f = np.zeros(n_full)
@@ -227,7 +251,7 @@ class Problem:
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend
         return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing, sensors, ports,
-                   lumped_masses)
+                   lumped_masses, refine)
 
 
 def resolve_references(model, spec) -> list:
@@ -249,12 +273,6 @@ def resolve_references(model, spec) -> list:
         axes = np.array(r.axes, dtype=float) if r.axes is not None else None
         references.append(constraints.Reference(r.name, position, nodes, r.coupling, weights, i, axes))
     return references
-
-
-def _without_dof0(fx):
-    keep = [k for k, d in enumerate(fx.dofs) if d != 0]
-    values = None if fx.values is None else tuple(fx.values[k] for k in keep)
-    return replace(fx, dofs=tuple(fx.dofs[k] for k in keep), values=values)
 
 
 def _merged(own, defaults):

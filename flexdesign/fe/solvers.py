@@ -102,10 +102,11 @@ class Factorization:
         return spla.LinearOperator((self.n, self.n), matvec=self.solve, dtype=float)
 
 
-def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor: Factorization):
+def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor):
     """The ``n_modes`` lowest eigenpairs of K phi = w^2 M phi by shift-invert Lanczos (ARPACK).
 
-    The factorisation of K (shift 0) is reused.  Returns (omega^2 ascending, M-normalised vectors).
+    ``factor``: the factorisation of K (shift 0), reused, or any operator applying K^-1.
+    Returns (omega^2 ascending, M-normalised vectors).
     """
     n = K.shape[0]
     massive = np.count_nonzero(M.diagonal() > 0)
@@ -115,8 +116,8 @@ def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor: Factorization):
     # a fixed start vector: ARPACK's default is random, which changes the last digits from run to run
     # (a study must give the same numbers bit for bit in any process)
     v0 = np.random.default_rng(12345).standard_normal(n)
-    vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=factor.operator(), ncv=ncv,
-                            tol=1e-10, v0=v0)
+    vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=factor.operator() if isinstance(factor, Factorization) else factor, ncv=ncv,
+                            tol=1e-9, v0=v0)
     order = np.argsort(vals)
     vals, vecs = vals[order], vecs[:, order]
     norms = np.sqrt(np.einsum("ij,ij->j", vecs, M @ vecs))

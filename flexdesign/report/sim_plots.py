@@ -47,3 +47,25 @@ def error_plot(trace, path, title=""):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+TRACE_HEADER = ("t_s,ref_z_m,ref_rx_rad,ref_ry_rad,z_m,rx_rad,ry_rad,z_meas_m,rx_meas_rad,ry_meas_rad,"
+                "x1_m,x2_m,x3_m,v1_m_s,v2_m_s,v3_m_s,u1,u2,u3")
+
+
+def write_simulation(folder, name: str, trace, m: dict):
+    """``metrics.json``, ``trace.csv`` (SI, units in the header), ``pose.png`` and ``error.png`` in ``folder``."""
+    from pathlib import Path
+
+    from ..io.output import write_json
+    from ..sim.metrics import AXES
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json(folder / "metrics.json", m)
+    data = np.column_stack([trace.t, trace.reference, trace.pose, trace.pose_measured, trace.actuator,
+                            trace.actuator_speed, trace.command])
+    np.savetxt(folder / "trace.csv", data, delimiter=",", header=TRACE_HEADER, comments="", fmt="%.9e")
+    bands = [m["band"][a] for a in AXES]
+    pose_plot(trace, folder / "pose.png", target=np.asarray(m["target"]), band=bands, title=f"{name}: pose")
+    error_plot(trace, folder / "error.png", title=f"{name}: tracking error")

@@ -88,25 +88,141 @@ def _fmt(v):
     return str(v)
 
 
+def paper_table(study, rows) -> list[str]:
+    """``[report] paper = {output = value}``: each output beside the published number (markdown lines)."""
+    paper = study.report.get("paper") or {}
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not paper or not ok:
+        return []
+    lines = ["## flexdesign beside the paper", "",
+             "| output | key | flexdesign | paper | flexdesign / paper - 1 |", "|---|---|---|---|---|"]
+    for name, ref in paper.items():
+        ours = ok[0].get(name)
+        diff = (f"{100 * (ours / ref - 1):+.1f} %" if isinstance(ours, (int, float)) and isinstance(ref, (int, float))
+                and ref else "—")
+        lines.append(f"| {name} | `{study.outputs.get(name, '')}` | {_fmt(ours)} | {_fmt(ref)} | {diff} |")
+    note = study.report.get("paper_note")
+    return lines + ([""] + [note] if note else []) + [""]
+
+
+def optimisation_lines(study, rows) -> list[str]:
+    o = study.report.get("optimisation")
+    if not o:
+        return []
+    lines = ["## Optimisation", "", f"{o['sense']} `{o['objective']}` with scipy.optimize.minimize "
+             f"({o['method']}) over {', '.join(study.parameters)}; {o['evaluations']} evaluations; scipy: "
+             f"{o['scipy_message']}"]
+    if study.constraints:
+        lines.append("subject to " + ", ".join(f"`{a} {op} {b}`" for a, op, b in study.constraints))
+    best = next((r for r in rows if r.get("best")), None)
+    if best:
+        lines += ["", "Best feasible point (evaluation " + str(best["evaluation"]) + "): " + ", ".join(
+            f"{p} = {_fmt(best[f'param.{p}'])}" for p in study.parameters) + "; " + ", ".join(
+            f"{o_} = {_fmt(best.get(o_))}" for o_ in study.outputs), ""]
+    else:
+        lines += ["", "**No feasible point was found.**", ""]
+    return lines
+
+
+def point_sections(results: dict, rel: str) -> list[str]:
+    """One point in full: the analysis summary, its mesh convergence, the ROM's checks, the simulations."""
+    from . import text
+
+    lines = [f"## Point `{rel}`", "", "```", text.summary(results), "```", ""]
+    conv = text.markdown(results, results.get("name")).split("## Mesh convergence", 1)
+    if len(conv) == 2:
+        lines += ["### Mesh convergence" + conv[1].rstrip(), ""]
+    rom = results.get("rom")
+    if rom:
+        checks = rom["checks"]
+        lines += ["### Reduced model", "", f"{rom['method']} with {rom['modes_kept']} fixed-interface modes, "
+                  f"{rom['coordinates']} coordinates, inputs {', '.join(rom['inputs'])}"
+                  + (f", actuator stiffness {rom['actuator_stiffness_n_per_m']:.4g} N/m in series"
+                     if rom.get("actuator_stiffness_n_per_m") else "")
+                  + f"; static gain vs the full FE model: {checks['static_gain_relative_error']:.2e} (relative); "
+                  f"file `{rel}/{rom['file']}`.", "", "| mode | full FE (Hz) | ROM (Hz) | difference |", "|---|---|---|---|"]
+        lines += [f"| {c['mode']} | {c['full_hz']:.6g} | {c['rom_hz']:.6g} | {100 * c['relative_error']:+.3f} % |"
+                  for c in checks["frequencies"]]
+        lines.append("")
+    for name, m in (results.get("metrics") or {}).items():
+        st = m["settling_time_s"]
+        pe = m["steady_state_peak_error"]
+        lines += [f"### Simulation `{name}` on the ROM", "",
+                  "settling time (s): " + ", ".join(f"{a} {_fmt(v)}" for a, v in st.items())
+                  + "; steady-state peak error: " + ", ".join(
+                      f"{a} {_fmt(v)} {'m' if a == 'z' else 'rad'}" for a, v in pe.items())
+                  + "; claims: " + (", ".join(f"{k} {'met' if v else '**not met**'}"
+                                              for k, v in m.get("claim_met", {}).items()) or "none"), "",
+                  f"![{name} pose]({rel}/sims/{name}/pose.png)", ""]
+    return lines
+
+
 def write_reports(study, rows, folder: Path, seconds: float):
     params = list(study.parameters)
     outputs = list(study.outputs)
-    images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto"))
+    images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto")) if params else []
     n_ok = sum(r["status"] == "ok" for r in rows)
-    head = ["point"] + params + outputs + ["status", "s"]
-    table = [[r["key"][:8]] + [_fmt(r[f"param.{p}"]) for p in params] + [_fmt(r.get(o)) for o in outputs]
+    extra = [c for c in ("evaluation", "feasible", "best") if any(c in r for r in rows)]
+    head = ["point"] + extra + params + outputs + ["status", "s"]
+    table = [[r["key"][:8]] + [_fmt(r.get(c)) for c in extra] + [_fmt(r[f"param.{p}"]) for p in params]
+             + [_fmt(r.get(o)) for o in outputs]
              + [r["status"] + (f": {r['error']}" if r.get("error") else ""), _fmt(r.get("seconds"))] for r in rows]
     md = [f"# Study {study.path.stem}", "", f"Base description: `{study.base_path.name}`; sample: {study.method}, "
           f"{len(rows)} points ({n_ok} ok, {len(rows) - n_ok} failed); {seconds:.1f} s.", "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(row) + " |" for row in table]
-    md += [""] + [f"![{i}]({i})" for i in images] + ["", "## Study file", "", "```toml", study.text.rstrip(), "```", ""]
+    md += [""] + paper_table(study, rows) + optimisation_lines(study, rows)
+    md += [f"![{i}]({i})" for i in images]
+    if study.pipeline.get("rom") or study.pipeline.get("convergence"):
+        import json
+        for r in [r for r in rows if r["status"] == "ok"][: study.report.get("points_in_full", 1)]:
+            results = json.loads((folder / "points" / r["key"] / "results.json").read_text())
+            md += point_sections(results, f"points/{r['key']}")
+    md += ["", "## Study file", "", "```toml", study.text.rstrip(), "```", ""]
     (folder / "report.md").write_text("\n".join(md))
-    h = [f"<html><head><meta charset='utf-8'><title>Study {html.escape(study.path.stem)}</title></head><body>",
-         f"<h1>Study {html.escape(study.path.stem)}</h1>",
-         f"<p>{len(rows)} points ({n_ok} ok), sample {study.method}, {seconds:.1f} s.</p><table border=1 cellpadding=3>",
-         "<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr>"]
-    h += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in table]
-    h += ["</table>"] + [f"<p><img src='{i}'></p>" for i in images]
-    h += ["<h2>Study file</h2><pre>" + html.escape(study.text) + "</pre></body></html>"]
-    (folder / "report.html").write_text("\n".join(h))
+    (folder / "report.html").write_text(markdown_to_html(md, f"Study {study.path.stem}"))
+
+
+def markdown_to_html(lines: list[str], title: str) -> str:
+    """The subset of markdown these reports use: headings, tables, images, code blocks, paragraphs."""
+    import re
+
+    def inline(t):
+        t = html.escape(t)
+        t = re.sub(r"`([^`]*)`", r"<code>\1</code>", t)
+        return re.sub(r"\*\*([^*]*)\*\*", r"<b>\1</b>", t)
+
+    out = [f"<html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head><body>"]
+    code = table = False
+    for line in lines:
+        if line.startswith("```"):
+            out.append("</pre>" if code else "<pre>")
+            code = not code
+            continue
+        if code:
+            out.append(html.escape(line))
+            continue
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if all(set(c) <= set("-: ") for c in cells):
+                continue
+            tag = "th" if not table else "td"
+            if not table:
+                out.append("<table border=1 cellpadding=3>")
+                table = True
+            out.append("<tr>" + "".join(f"<{tag}>{inline(c)}</{tag}>" for c in cells) + "</tr>")
+            continue
+        if table:
+            out.append("</table>")
+            table = False
+        image = re.fullmatch(r"!\[([^]]*)\]\(([^)]*)\)", line.strip())
+        if image:
+            out.append(f"<p><img src='{html.escape(image.group(2))}' alt='{html.escape(image.group(1))}'></p>")
+        elif line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            out.append(f"<h{level}>{inline(line[level:].strip())}</h{level}>")
+        elif line.strip():
+            out.append(f"<p>{inline(line)}</p>")
+    if table:
+        out.append("</table>")
+    return "\n".join(out + ["</body></html>"])

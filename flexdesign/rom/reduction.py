@@ -51,11 +51,14 @@ class Reduction:
     mode_omega2: np.ndarray  # fixed-interface eigenvalues (rad/s)^2 of the kept modes
 
 
-def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solve=None) -> Reduction:
+def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solve=None,
+                  modal_solve=None, KinvCt=None) -> Reduction:
     """Reduce on the interface ``boundary``: DOF indices, or a dense (n_b, n) constraint matrix C.
 
     ``K``, ``M``: dense arrays or sparse matrices (symmetric; K positive definite: the model is
-    supported).  ``solve(B) -> K^-1 B`` (default: a dense or sparse LU of K).
+    supported).  ``solve(B) -> K^-1 B`` (default: a dense or sparse LU of K); ``modal_solve`` the
+    same for the Lanczos iterations, which need no iterative refinement (default: ``solve``);
+    ``KinvCt``: K^-1 C^T when the caller has it already.
     """
     n = K.shape[0]
     if np.ndim(boundary) == 1:
@@ -77,7 +80,7 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
         else:
             lu = spla.splu(sp.csc_matrix(K))
             solve = lu.solve
-    KinvCt = np.asarray(solve(C.T)).reshape(n, nb)
+    KinvCt = np.asarray(solve(C.T) if KinvCt is None else KinvCt).reshape(n, nb)
     S = C @ KinvCt
     S = 0.5 * (S + S.T)
     if np.linalg.cond(S) > 1e14:
@@ -86,7 +89,7 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
 
     omega2, Phi = np.zeros(0), np.zeros((n, 0))
     if n_modes or cutoff_omega2 is not None:
-        omega2, Phi = _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense)
+        omega2, Phi = _fixed_interface_modes(K, M, C, Psi, modal_solve or solve, n_modes, cutoff_omega2, dense)
     T = np.hstack([Psi, Phi])
     K_r = np.zeros((nb + len(omega2),) * 2)
     K_r[:nb, :nb] = np.linalg.inv(S)
@@ -109,14 +112,14 @@ def _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense):
             return y - Psi @ (C @ y)  # the inverse of K on the constrained space C u = 0
 
         operator = spla.LinearOperator((n, n), matvec=op, dtype=float)
-        count = max(n_modes, 6)
+        count = max(n_modes, 6 if cutoff_omega2 is None else 12)  # a cutoff usually needs more than 6
         rng = np.random.default_rng(12345)
         while True:
             if count >= free - 1:
                 raise InputError(f"--modes: the interior has only {free} DOFs; ask for fewer modes")
             v0 = rng.standard_normal(n)
             v0 -= Psi @ (C @ v0)
-            w, vecs = spla.eigsh(K, k=count, M=M, sigma=0.0, which="LM", OPinv=operator, v0=v0, tol=1e-10,
+            w, vecs = spla.eigsh(K, k=count, M=M, sigma=0.0, which="LM", OPinv=operator, v0=v0, tol=1e-9,
                                  ncv=min(n, max(2 * count + 1, 24)))
             order = np.argsort(w)
             w, vecs = w[order], vecs[:, order]

@@ -1,5 +1,5 @@
 """The sampled loop of Li et al.'s fig. 7: sensors -> J^-1 -> estimator -> SMC per actuator -> ZOH
--> walking piezo actuators -> J -> sensors; references through M_S2P^-1 and J^-1.
+-> actuators -> plant -> sensors; references through M_S2P^-1 and J^-1.
 
 The plant is advanced exactly over each servo period (its ZOH discretisation); the controller
 uses its own model of J (``controller_J``) and of the actuators, which may differ from the plant's.
@@ -28,41 +28,43 @@ class Trace:
 
 def run(plant, controller, trajectory, duration: float, dt: float, velocity: str = "backward_difference",
         cutoff_hz: float = 500.0, noise_rms: float = 0.0, quantum: float = 0.0, delay_samples: int = 0,
-        disturbance=None, controller_J=None, seed: int = 1, process_noise: float = 1.0) -> Trace:
+        disturbance=None, controller_J=None, controller_M_S2P=None, seed: int = 1,
+        process_noise: float = 1.0) -> Trace:
     rng = np.random.default_rng(seed)
     act = plant.actuators
-    Ad, Bu, Bd = act.discretise(dt)
+    Ad, Bu, Bd = plant.discretise(dt)
     J_c = plant.J if controller_J is None else controller_J
+    M_c = plant.M_S2P if controller_M_S2P is None else controller_M_S2P
     J_c_inv = np.linalg.inv(J_c)
-    to_actuators = J_c_inv @ np.linalg.inv(plant.M_S2P)  # pose -> actuator displacements (controller's view)
-    seen = J_c_inv @ plant.J  # what the controller's coordinates are, in the plant's actuator displacements
+    to_actuators = J_c_inv @ np.linalg.inv(M_c)  # pose -> actuator displacements (controller's view)
     n_steps = int(round(duration / dt))
-    est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz, plant_matrices=(Ad, Bu, Bd), noise_rms=noise_rms,
-                            process_noise=process_noise)
+    est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz, plant_matrices=act.discretise(dt),
+                            noise_rms=noise_rms, process_noise=process_noise)
     p0, _, _ = trajectory(0.0)
-    x = np.zeros((3, 2))
-    x[:, 0] = np.linalg.solve(plant.M_S2P @ plant.J, p0)  # start at rest on the start pose
+    x = plant.initial_state(p0)  # at rest on the start pose
     pending = [np.zeros(3)] * delay_samples
     u_prev = np.zeros(3)
     out = {k: np.zeros((n_steps, 3)) for k in ("reference", "pose", "pose_measured", "actuator", "speed", "command")}
     t = np.arange(n_steps) * dt
     for k in range(n_steps):
-        S = plant.J @ x[:, 0]
+        S = plant.sensors(x)
         S_meas = S + (rng.normal(0.0, noise_rms, 3) if noise_rms > 0 else 0.0)
         if quantum > 0:
             S_meas = np.round(S_meas / quantum) * quantum
         x_meas = J_c_inv @ S_meas
-        # "true": a noise-free, lag-free measurement of the controller's coordinates J_c^-1 J x
-        x_hat, v_hat = est.update(x_meas, u_prev, true_state=seen @ x)
+        rods, speeds = plant.actuator_states(x)
+        # "true": a noise-free, lag-free measurement of the controller's coordinates J_c^-1 S and their rate
+        x_hat, v_hat = est.update(x_meas, u_prev, true_state=np.column_stack([J_c_inv @ S,
+                                                                               J_c_inv @ plant.sensor_rates(x)]))
         P_d, V_d, A_d = trajectory(t[k])
         u = controller.command(to_actuators @ P_d, to_actuators @ V_d, to_actuators @ A_d, x_hat, v_hat)
         pending.append(u)
         u_apply = act.saturate(pending.pop(0))
         d = np.zeros(3) if disturbance is None else disturbance(t[k])
-        out["reference"][k], out["pose"][k] = P_d, plant.M_S2P @ S
-        out["pose_measured"][k], out["actuator"][k], out["speed"][k] = plant.M_S2P @ S_meas, x[:, 0], x[:, 1]
+        out["reference"][k], out["pose"][k] = P_d, plant.pose(x)
+        out["pose_measured"][k], out["actuator"][k], out["speed"][k] = M_c @ S_meas, rods, speeds
         out["command"][k] = u
-        x = x @ Ad.T + np.outer(u_apply, Bu[:, 0]) + np.outer(d, Bd[:, 0])
+        x = Ad @ x + Bu @ u_apply + Bd @ d
         u_prev = u_apply
     return Trace(t=t, reference=out["reference"], pose=out["pose"], pose_measured=out["pose_measured"],
                  actuator=out["actuator"], actuator_speed=out["speed"], command=out["command"],

@@ -11,7 +11,9 @@ from ..errors import InputError
 from ..units import to_si
 
 TOP_KEYS = {"plant", "duration", "servo_period", "seed", "controller", "sensors", "disturbance", "trajectory",
-            "actuators", "band", "claims", "model_error", "description"}
+            "actuators", "band", "claims", "model_error", "description", "decoupling"}
+ROM_SUFFIXES = (".npz", ".mat", ".json")
+DECOUPLING = ("plant", "paper")  # the controller's J and M_S2P: the plant's own (identified), or the paper's
 
 
 @dataclass
@@ -29,6 +31,7 @@ class SimSpec:
     claims: dict = field(default_factory=dict)
     model_error: dict = field(default_factory=dict)
     name: str = "sim"
+    decoupling: str = "plant"
 
 
 def _check(table, allowed, where):
@@ -50,14 +53,26 @@ def load(path) -> SimSpec:
     from ..spec import read_toml
 
     data, _ = read_toml(path, "simulation file")
-    return parse(data, name=Path(path).stem)
+    return parse(data, name=Path(path).stem, source_dir=Path(path).parent)
 
 
-def parse(data: dict, name: str = "sim") -> SimSpec:
+def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimSpec:
+    """``plant``: "li2021" (the paper's nominal plant) or a ROM file from ``flexdesign rom`` (relative
+    paths from the simulation file's folder)."""
     _check(data, TOP_KEYS, "simulation file")
     plant = data.get("plant")
+    if not isinstance(plant, str):
+        raise InputError(f"plant: expected \"li2021\" or a ROM file (.npz, .mat, .json); got {plant!r}")
     if plant != "li2021":
-        raise InputError(f"plant: this version simulates the nominal plant \"li2021\"; got {plant!r}")
+        if Path(plant).suffix.lower() not in ROM_SUFFIXES:
+            raise InputError(f"plant: expected the built-in \"li2021\" or a ROM file (.npz, .mat, .json) from "
+                             f"flexdesign rom; got {plant!r}")
+        path = Path(plant) if source_dir is None or Path(plant).is_absolute() else Path(source_dir) / plant
+        plant = str(path)
+    decoupling = data.get("decoupling", "plant")
+    if decoupling not in DECOUPLING:
+        raise InputError(f"decoupling: must be one of {list(DECOUPLING)} (the controller's J and M_S2P: the "
+                         f"plant's static ones, or the paper's printed ones); got {decoupling!r}")
     duration = to_si(data.get("duration", "0.5 s"), "time", "duration")
     dt = to_si(data.get("servo_period", "0.2 ms"), "time", "servo_period")
     if not dt > 0 or not duration > 0:
@@ -97,14 +112,14 @@ def parse(data: dict, name: str = "sim") -> SimSpec:
     return SimSpec(plant=plant, duration=duration, servo_period=dt, seed=seed, controller=ctrl, sensors=sensors,
                    disturbance=disturbance, trajectory=traj, actuators=actuators,
                    band=_pose(band, "band") if band is not None else None, claims=claims, model_error=model_error,
-                   name=name)
+                   name=name, decoupling=decoupling)
 
 
 def build(s: SimSpec):
     """(plant, controller, trajectory, run options, step description, claims in SI)."""
     from .controllers import PID, SlidingMode
-    from ..reference_data import LI2021_K_A, LI2021_T_A
-    from .plants import Li2021Nominal
+    from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS, LI2021_T_A, li2021_j, m_s2p
+    from .plants import FEPlant, Li2021Nominal, WalkingPiezoActuators
     from .trajectories import Steps
 
     act = {}
@@ -114,11 +129,22 @@ def build(s: SimSpec):
         act["k_a"] = to_si(s.actuators["k_a"], "velocity", "actuators.k_a")
     if "T_a" in s.actuators:
         act["T_a"] = to_si(s.actuators["T_a"], "time", "actuators.T_a")
-    plant = Li2021Nominal.paper(**act)
+    if s.plant == "li2021":
+        plant = Li2021Nominal.paper(**act)
+    else:
+        from ..rom.model import load as load_rom
+        plant = FEPlant(load_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}")
     me = s.model_error
-    J_c = plant.J * float(me.get("J_scale", 1.0))
-    if abs(np.linalg.det(J_c)) < 1e-12:
-        raise InputError("model_error.J_scale: the controller's J would be singular")
+    J_0, M_c = (plant.J, plant.M_S2P) if s.decoupling == "plant" else (li2021_j(), m_s2p(LI2021_SENSOR_RADIUS))
+    J_c = J_0 * float(me.get("J_scale", 1.0))
+    cond = np.linalg.cond(J_c)
+    if not np.isfinite(cond) or cond > 1e8:
+        raise InputError(f"model_error.J_scale / decoupling: the controller's J would be singular (condition "
+                         f"number {cond:.3g})")
+    closed = np.linalg.eigvals(np.linalg.solve(J_c, plant.J))
+    if np.any(closed.real <= 0):
+        raise InputError(f"decoupling: J_controller^-1 J_plant has eigenvalue(s) {np.round(closed, 4).tolist()} with "
+                         "real part <= 0: the loop would run away; decouple with the plant's own J")
     c = s.controller
     if c.get("type", "smc") == "smc":
         gains = {k: float(c[k]) for k in ("gamma", "beta", "eta", "delta") if k in c}
@@ -164,6 +190,7 @@ def build(s: SimSpec):
                    cutoff_hz=to_si(c.get("cutoff", "500 Hz"), "frequency", "controller.cutoff"), noise_rms=noise,
                    quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
                    delay_samples=int(c.get("delay_samples", 0)), disturbance=disturbance, controller_J=J_c,
+                   controller_M_S2P=M_c,
                    seed=s.seed, process_noise=float(c.get("process_noise", 1.0)))
     claims = {}
     if "settling_time" in s.claims:

@@ -25,25 +25,31 @@ from ..errors import InputError
 from . import spec as studyspec
 
 
-def point_key(description: dict, modes: int) -> str:
-    payload = json.dumps({"description": description, "modes": modes, "version": __version__},
-                         sort_keys=True, default=str)
+def point_key(description: dict, modes: int, pipeline: dict | None = None) -> str:
+    payload = {"description": description, "modes": modes, "version": __version__}
+    if pipeline and (pipeline.get("convergence") or pipeline.get("rom") or pipeline.get("level") is not None
+                     or pipeline.get("threads", 1) != 1):
+        payload["pipeline"] = pipeline
+    payload = json.dumps(payload, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
-# every point runs single-threaded in a fresh worker with MKL's reproducible mode: the same numbers bit for
-# bit under any executor (threaded MKL sums in a thread-count-dependent order: 1e-12 differences in
-# eigenvalues); parallelism comes from the workers
+# every point runs with a fixed thread count (the study's [analysis] threads, default 1) in a fresh worker
+# with MKL's reproducible mode: the same numbers bit for bit under any executor (threaded MKL sums in a
+# thread-count-dependent order: 1e-12 differences in eigenvalues); parallelism comes from the workers, or
+# for a study of one big point (the main job) from its threads
 POINT_ENVIRONMENT = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_CBWR": "COMPATIBLE"}
 
 
-def _point_environment():
-    os.environ.update(POINT_ENVIRONMENT)
+def _point_environment(threads: int = 1):
+    os.environ.update({**POINT_ENVIRONMENT, "MKL_NUM_THREADS": str(threads), "OMP_NUM_THREADS": str(threads)})
 
 
-def run_point(description: dict, source_dir: str, modes: int, folder: str) -> dict:
-    """Analyse one design point and write its results (or its error) atomically; return a summary."""
-    _point_environment()  # before MKL loads (a dask worker's first point)
+def run_point(description: dict, source_dir: str, modes: int, folder: str, pipeline: dict | None = None) -> dict:
+    """Analyse one design point (and, as the study asks, reduce it and run the simulations on its ROM),
+    or one coarser level of its convergence check (``pipeline["level"]``); write its results (or its
+    error) atomically; return a summary."""
+    _point_environment((pipeline or {}).get("threads", 1))  # before MKL loads (a dask worker's first point)
     from .. import spec as partspec
     from ..analysis.analyze import analyze
     from ..io.output import write_json
@@ -51,16 +57,59 @@ def run_point(description: dict, source_dir: str, modes: int, folder: str) -> di
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    pipeline = pipeline or {}
     try:
         spec = partspec.parse(description, source_dir=Path(source_dir), name=description.get("name", "point"))
-        results = analyze(spec, n_modes=modes).results
-        results["study_point"] = {"seconds": time.perf_counter() - t0}
+        if pipeline.get("level") is not None:  # a coarser mesh of a point's convergence check
+            from .. import geometry
+            from ..analysis.convergence import coarser_levels
+            model = geometry.build(spec)
+            level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"),
+                                                     model.mesh.n_nodes)[pipeline["level"]]
+            del model
+            results = analyze(level_spec, n_modes=modes, model=level_model).results
+            steps = {"analyze_s": time.perf_counter() - t0}
+        else:
+            from ..fe.problem import REFINE_FOR_REDUCTION
+            analysis = analyze(spec, n_modes=modes, refine=REFINE_FOR_REDUCTION if pipeline.get("rom") else 0)
+            results = analysis.results
+            steps = {"analyze_s": time.perf_counter() - t0}
+            if pipeline.get("rom") is not None:
+                t1 = time.perf_counter()
+                results["rom"], results["metrics"] = _reduce_and_simulate(analysis, spec, pipeline, folder)
+                steps["rom_and_simulations_s"] = time.perf_counter() - t1
+            analysis.problem.factor.free()
+        results["study_point"] = {"seconds": time.perf_counter() - t0, **steps}
         write_json(folder / "results.json", results)  # atomic: a temporary file, then a rename
         return {"status": "ok", "seconds": time.perf_counter() - t0}
     except InputError as exc:
         error = {"status": "failed", "error": str(exc), "seconds": time.perf_counter() - t0}
         write_json(folder / "error.json", error)
         return error
+
+
+def _reduce_and_simulate(analysis, spec, pipeline: dict, folder: Path) -> dict:
+    """The point's ROM from ``analyze``'s own factorisation, saved as ``rom.npz``; each simulation run on
+    it (``sims/<name>/``); returns (the ROM's summary, name -> the simulation's metrics)."""
+    from ..report.sim_plots import write_simulation
+    from ..rom.build import reduce_problem
+    from ..sim import spec as simspec
+    from ..sim.experiment import simulate
+
+    rom = reduce_problem(analysis.problem, name=spec.name, **pipeline["rom"])
+    rom.save(folder / "rom.npz")
+    summary = {"file": "rom.npz", "coordinates": rom.n, "inputs": rom.input_names,
+               "frequencies_hz": rom.frequencies_hz()[:12].tolist(),
+               **{k: rom.info[k] for k in ("method", "modes_kept", "cutoff_hz", "actuator_stiffness_n_per_m",
+                                           "damping_ratio", "checks", "seconds")}}
+    metrics = {}
+    for name, data in pipeline["simulations"].items():
+        s = simspec.parse({**data, "plant": str(folder / "rom.npz")}, name=name)
+        trace, m = simulate(s)
+        m["simulation"]["plant"] = "rom.npz"  # the point's own; an absolute path would change with the folder
+        write_simulation(folder / "sims" / name, name, trace, m)
+        metrics[name] = m
+    return summary, metrics
 
 
 def finished(folder: Path):
@@ -75,25 +124,85 @@ def finished(folder: Path):
     return None
 
 
+def job(study, values: dict, out: Path) -> dict:
+    """One design point of ``study``: its description, hash key and folder."""
+    description = studyspec.with_parameters(study.base, values)
+    key = point_key(description, study.modes, study.pipeline)
+    return {"values": values, "description": description, "key": key, "folder": Path(out) / "points" / key,
+            "pipeline": study.pipeline}
+
+
+def level_jobs(study, main: dict, out: Path) -> list[dict]:
+    """The two coarser meshes of a point's convergence check, as points of their own (they run beside the
+    point itself, on other workers)."""
+    jobs = []
+    for level in (0, 1):
+        pipeline = {"level": level, "threads": study.pipeline.get("threads", 1)}
+        key = point_key(main["description"], study.modes, pipeline)
+        jobs.append({**main, "key": key, "folder": Path(out) / "points" / key, "pipeline": pipeline})
+    return jobs
+
+
+def attach_convergence(main: dict, levels: list[dict]):
+    """Write the point's convergence table (from its two level points) into its results.json."""
+    from ..analysis.convergence import assemble
+    from ..io.output import write_json
+
+    state = finished(main["folder"])
+    if not state or state[0] != "ok" or "convergence" in state[1]:
+        return
+    results = state[1]
+    level_states = [finished(j["folder"]) for j in levels]
+    if all(st and st[0] == "ok" for st in level_states):
+        results["convergence"] = assemble([st[1] for st in level_states] + [results])
+    else:
+        errors = [st[1].get("error", "missing") if st else "missing" for st in level_states]
+        results["convergence"] = {"error": "; ".join(e for e in errors if e)}
+    write_json(main["folder"] / "results.json", results)
+
+
+def row(study, j: dict) -> dict:
+    """A point's line of results.csv: parameters, outputs, feasibility, status, seconds, error."""
+    state = finished(j["folder"])
+    status, data = state if state else ("missing", {})
+    out = {"key": j["key"], **{f"param.{k}": v for k, v in j["values"].items()}, "status": status}
+    if status == "ok":
+        out.update(studyspec.collect(study.outputs, data))
+        if study.constraints:
+            out["feasible"] = studyspec.feasible(study.constraints, out)
+        out["seconds"] = data.get("study_point", {}).get("seconds")
+        out["error"] = ""
+    else:
+        out.update({name: None for name in study.outputs})
+        if study.constraints:
+            out["feasible"] = False
+        out["seconds"] = data.get("seconds")
+        out["error"] = data.get("error", "")
+    return out
+
+
+def prepare(study, out: Path, jobs: list[dict], resume: bool):
+    """Refuse to mix with another study's points unless resuming; echo the study file."""
+    out = Path(out)
+    if out.exists() and not resume and any(j["folder"].exists() for j in jobs):
+        raise InputError(f"--out: {str(out)!r} already holds points of a study; use --resume to continue it "
+                         "or choose another folder")
+    (out / "points").mkdir(parents=True, exist_ok=True)
+    (out / "study.toml").write_text(study.text)
+
+
 def run_study(study, out: Path, workers: int = 1, scheduler: str | None = None, resume: bool = False,
               progress=True) -> list[dict]:
     if workers < 1:
         raise InputError(f"--workers: must be >= 1, got {workers}")
-    out = Path(out)
-    points = study.points()
-    jobs = []
-    for values in points:
-        description = studyspec.with_parameters(study.base, values)
-        key = point_key(description, study.modes)
-        jobs.append({"values": values, "description": description, "key": key,
-                     "folder": out / "points" / key})
-    if out.exists() and not resume and any((j["folder"]).exists() for j in jobs):
-        raise InputError(f"--out: {str(out)!r} already holds points of a study; use --resume to continue it "
-                         "or choose another folder")
-    todo = [j for j in jobs if finished(j["folder"]) is None]
-    (out / "points").mkdir(parents=True, exist_ok=True)
-    (out / "study.toml").write_text(study.text)
-    source = str(study.base_path.parent)
+    if study.optimize:
+        from .optimize import optimise
+        return optimise(study, out, workers=workers, scheduler=scheduler, resume=resume, progress=progress)
+    jobs = [job(study, values, out) for values in study.points()]
+    levels = {j["key"]: level_jobs(study, j, out) for j in jobs} if study.pipeline.get("convergence") else {}
+    everything = jobs + [lj for ljs in levels.values() for lj in ljs]  # the points first: they take longest
+    prepare(study, out, jobs, resume)
+    todo = [j for j in everything if finished(j["folder"]) is None]
     t_start = time.perf_counter()
     done = failed = 0
 
@@ -102,48 +211,60 @@ def run_study(study, out: Path, workers: int = 1, scheduler: str | None = None, 
             return
         elapsed = time.perf_counter() - t_start
         eta = elapsed / n_done * (len(todo) - n_done) if n_done else float("nan")
-        print(f"\rpoints {len(jobs) - len(todo) + n_done}/{len(jobs)} done, {failed} failed, ETA {eta:.0f} s   ",
+        print(f"\rpoints {len(everything) - len(todo) + n_done}/{len(everything)} done, {failed} failed, "
+              f"ETA {eta:.0f} s   ",
               end="", file=sys.stderr, flush=True)
 
     if todo:
-        args = ([j["description"] for j in todo], [source] * len(todo), [study.modes] * len(todo),
-                [str(j["folder"]) for j in todo])
-        for result in _executed(args, workers, scheduler):
-            done += 1
-            failed += result["status"] == "failed"
-            report(done)
+        report(0)
+        with Executor(workers, scheduler, study.pipeline.get("threads", 1)) as executor:
+            for result in executor.map(study, todo):
+                done += 1
+                failed += result["status"] == "failed"
+                report(done)
     if progress:
         print(file=sys.stderr)
-    rows = []
     for j in jobs:
-        state = finished(j["folder"])
-        status, data = state if state else ("missing", {})
-        row = {"key": j["key"], **{f"param.{k}": v for k, v in j["values"].items()}, "status": status}
-        if status == "ok":
-            row.update(studyspec.collect(study.outputs, data))
-            row["seconds"] = data.get("study_point", {}).get("seconds")
-            row["error"] = ""
+        if j["key"] in levels:
+            attach_convergence(j, levels[j["key"]])
+    return [row(study, j) for j in jobs]
+
+
+class Executor:
+    """Where points run: a local process pool (spawned workers, kept for the executor's life) or an
+    existing dask.distributed cluster; the same :func:`run_point` either way."""
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None, threads: int = 1):
+        self.workers, self.scheduler, self.threads = workers, scheduler, threads
+
+    def __enter__(self):
+        if self.scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise InputError("--scheduler: dask.distributed is not installed "
+                                 "(pip install \"flexdesign[cluster]\")") from None
+            self._client = Client(self.scheduler)
+        else:  # spawn: a fresh interpreter per worker (gmsh and MKL do not survive fork safely)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
+                                             initializer=_point_environment, initargs=(self.threads,))
+        return self
+
+    def __exit__(self, *exc):
+        if self.scheduler:
+            self._client.close()
         else:
-            row.update({name: None for name in study.outputs})
-            row["seconds"] = data.get("seconds")
-            row["error"] = data.get("error", "")
-        rows.append(row)
-    return rows
+            self._pool.shutdown()
 
-
-def _executed(args, workers: int, scheduler: str | None):
-    """Run ``run_point`` over the argument lists; yield each summary as it finishes."""
-    if scheduler:
-        try:
-            from distributed import Client, as_completed as dask_completed
-        except ImportError:
-            raise InputError("--scheduler: dask.distributed is not installed (pip install \"flexdesign[cluster]\")") from None
-        with Client(scheduler) as client:
-            for future in dask_completed(client.map(run_point, *args, pure=False)):
+    def map(self, study, jobs: list[dict]):
+        """Run the jobs; yield each point's summary as it finishes."""
+        source = str(study.base_path.parent)
+        args = [(j["description"], source, study.modes, str(j["folder"]), j.get("pipeline", study.pipeline))
+                for j in jobs]
+        if self.scheduler:
+            from distributed import as_completed as dask_completed
+            for future in dask_completed(self._client.map(run_point, *zip(*args), pure=False)):
                 yield future.result()
-        return
-    # spawn: a fresh interpreter per worker (gmsh and MKL do not survive fork safely)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                             initializer=_point_environment) as pool:
-        for future in as_completed([pool.submit(run_point, *a) for a in zip(*args)]):
-            yield future.result()
+        else:
+            for future in as_completed([self._pool.submit(run_point, *a) for a in args]):
+                yield future.result()

@@ -1,0 +1,62 @@
+"""Closed-loop simulation speed (not a test): one simulated second at a 5 kHz servo rate, the Li
+SMC loop with 11 nm sensor noise, on (a) the paper's nominal plant and (b) an FE plant: a stage's
+Craig-Bampton ROM driven by three walking piezo actuators.  Prints the wall time, the speed relative
+to real time and the ratio to the goal (issue 6: >= 100x faster than real time with a ~30-state ROM).
+
+The ROM is the small test stage's (tests/test_stage_kinds.py SMALL_STAGE at a 1.2 mm mesh, Guyan plus
+a few fixed-interface modes), built once (~1 min), or read from ``--rom FILE``.
+
+    python benchmarks/sim_speed.py [--rom stage_rom.npz] [--modes 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+GOAL = 100.0  # x faster than real time
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--rom", help="a stage ROM (flexdesign rom --inputs displacement); default: build one")
+    parser.add_argument("--modes", type=int, default=2, help="fixed-interface modes of the built ROM")
+    args = parser.parse_args()
+    from flexdesign.rom.model import load
+    from flexdesign.sim import spec as simspec
+    from flexdesign.sim.experiment import simulate
+
+    if args.rom:
+        rom_path = Path(args.rom)
+    else:
+        from flexdesign import spec
+        from flexdesign.rom.build import build_rom
+        sys.path.insert(0, str(ROOT / "tests"))
+        from test_stage_kinds import SMALL_STAGE
+        rom = build_rom(spec.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}), n_modes=args.modes,
+                        inputs="displacement", actuator_stiffness=2e7)
+        rom_path = Path("/tmp/flexdesign_sim_speed_rom.npz")
+        rom.save(rom_path)
+    rom = load(rom_path)
+    base = {"duration": "1 s", "servo_period": "0.2 ms", "seed": 1,
+            "controller": {"type": "smc", "velocity": "lowpass", "cutoff": "500 Hz"}, "sensors": {"noise_pv": "11 nm"},
+            "trajectory": {"type": "step", "start": ["0 um", "0 urad", "0 urad"], "target": ["2 um", "0 urad", "0 urad"],
+                           "at": "0.01 s"}}
+    print(f"{'plant':>28}  {'states':>6}  {'wall (s)':>8}  {'x real time':>11}  {'/ goal 100x':>11}")
+    for label, plant in (("li2021 nominal", "li2021"), (f"FE ROM ({rom.n} coordinates)", str(rom_path))):
+        s = simspec.parse({**base, "plant": plant})
+        simulate(s)  # warm-up (imports, discretisation caches)
+        t0 = time.perf_counter()
+        _, m = simulate(s)
+        wall = time.perf_counter() - t0
+        states = 6 if plant == "li2021" else 6 + 2 * rom.n
+        speed = 1.0 / wall
+        print(f"{label:>28}  {states:>6}  {wall:>8.3f}  {speed:>11.1f}  {speed / GOAL:>11.3f}   "
+              f"(z settles in {m['settling_time_s']['z'] * 1e3:.1f} ms)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""The FE plant in the loop: a stage's ROM driven by walking piezo actuators, checked against
+python-control's own simulation of the same interconnection, and the study pipeline (analyze ->
+ROM -> simulations) that the main job runs."""
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from flexdesign.cli import main
+from flexdesign.rom.model import load
+from flexdesign.sim.plants import FEPlant, WalkingPiezoActuators
+
+from test_stage_kinds import SMALL_STAGE
+
+STAGE = {**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}
+
+
+def _toml(data):
+    top = "\n".join(f"{k} = {json.dumps(v)}" for k, v in data.items() if not isinstance(v, dict))
+    tables = "".join(f"\n[{k}]\n" + "\n".join(f"{a} = {json.dumps(b)}" for a, b in v.items())
+                     for k, v in data.items() if isinstance(v, dict))
+    return top + tables + "\n"
+
+
+@pytest.fixture(scope="module")
+def study_point(tmp_path_factory):
+    """The pipeline study of the small stage: analyze -> ROM (from the same factorisation) -> the Li step."""
+    tmp_path = tmp_path_factory.mktemp("pipeline")
+    (tmp_path / "stage.toml").write_text(_toml(STAGE))
+    sim = tomllib.loads(open("examples/li2021_step_1.toml").read())
+    sim["duration"] = "0.25 s"
+    (tmp_path / "step.toml").write_text(_toml(sim))
+    (tmp_path / "study.toml").write_text("""base = "stage.toml"
+[analysis]
+modes = 4
+[rom]
+modes = 6
+inputs = "displacement"
+actuator_stiffness = "20 N/um"
+[simulate]
+step = "step.toml"
+[outputs]
+f1 = "modes.0.frequency_hz"
+rom_error = "rom.checks.static_gain_relative_error"
+settling = "metrics.step.settling_time_s.z"
+error_z = "metrics.step.steady_state_peak_error.z"
+[report]
+paper = { settling = 0.2 }
+""")
+    assert main(["study", str(tmp_path / "study.toml"), "--out", str(tmp_path / "out")]) == 0
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    return tmp_path / "out", rows
+
+
+@pytest.fixture(scope="module")
+def stage_rom(study_point):
+    out, rows = study_point
+    return load(out / "points" / rows[0]["key"] / "rom.npz")
+
+
+def test_stage_rom_carries_the_sensor_layout_and_is_exact(stage_rom):
+    rom = stage_rom
+    assert rom.info["checks"]["static_gain_relative_error"] < 1e-8
+    assert rom.info["pose_outputs"] == ["platform.z", "platform.rx", "platform.ry"]
+    M = np.array(rom.info["M_S2P"])
+    # the sensors see the platform's rigid motion: M_S2P . (sensor gains) = the platform pose, statically
+    G = rom.dc_gain()
+    S = G[[rom.output_names.index(n) for n in rom.info["sensor_outputs"]]]
+    P = G[[rom.output_names.index(n) for n in rom.info["pose_outputs"]]]
+    np.testing.assert_allclose(M @ S, P, rtol=1e-6, atol=1e-9 * np.abs(P).max())
+
+
+def test_fe_plant_discretisation_matches_python_control(stage_rom):
+    """Open loop: speed commands through the actuators into the ROM; the plant's exact ZOH steps against
+    python-control's: the continuous interconnection (control.series of the actuator and ROM systems),
+    discretised by control.c2d and run by forced_response; sensor outputs."""
+    import control
+
+    act = WalkingPiezoActuators()
+    plant = FEPlant(stage_rom, act)
+    dt, n = 2e-4, 200
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-0.01, 0.01, (n, 3))
+    Ad, Bu, _ = plant.discretise(dt)
+    x = np.zeros(Ad.shape[0])
+    ours = []
+    for k in range(n):
+        ours.append(plant.sensors(x))
+        x = Ad @ x + Bu @ u[k]
+    one = control.tf2ss(control.tf([act.k_a], [act.T_a, 1.0, 0.0]))  # x / u = k_a / (s (T_a s + 1))
+    actuators = control.append(one, one, one)
+    rom = stage_rom.to_control()
+    sensors = [rom.output_labels.index(n) for n in stage_rom.info["sensor_outputs"]]
+    loop = control.series(actuators, rom[sensors, :])
+    t = np.arange(n) * dt
+    discrete = control.c2d(loop, dt, method="zoh")  # python-control's (scipy's) own ZOH
+    theirs = control.forced_response(discrete, t, u.T).outputs.T
+    scale = np.abs(theirs).max()
+    assert scale > 0
+    np.testing.assert_allclose(np.array(ours), theirs, atol=1e-7 * scale)
+
+
+def test_pipeline_study_runs_the_li_step_on_the_rom(study_point):
+    out, rows = study_point
+    assert len(rows) == 1 and rows[0]["status"] == "ok"
+    assert float(rows[0]["rom_error"]) < 1e-8
+    assert 0 < float(rows[0]["settling"]) < 0.2  # the paper's SMC settles the 2 um step on the FE plant
+    folder = out / "points" / rows[0]["key"]
+    m = json.loads((folder / "sims" / "step" / "metrics.json").read_text())
+    assert m["simulation"]["plant"] == "rom.npz"
+    report = (out / "report.md").read_text()
+    assert "flexdesign beside the paper" in report and "Simulation `step` on the ROM" in report
+    assert "<table" in (out / "report.html").read_text()
