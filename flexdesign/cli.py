@@ -200,27 +200,29 @@ def _executor_options(parser):
     parser.add_argument("--resume", action="store_true", help="continue in --out: finished points are kept")
 
 
+def _command(sub, name: str, help: str, run, out_help: str):
+    """A verb: ``flexdesign NAME FILE --out OUT ...``."""
+    parser = sub.add_parser(name, help=help)
+    parser.add_argument("file")
+    parser.add_argument("--out", required=True, help=out_help)
+    parser.set_defaults(run=run)
+    return parser
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="flexdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    a = sub.add_parser("analyze", help="static + modal FE of a part or stage description (TOML)")
-    a.add_argument("file")
-    a.add_argument("--out", required=True, help="output folder (results.json, VTU files)")
+    a = _command(sub, "analyze", "static + modal FE of a part or stage description (TOML)", _analyze,
+                 "output folder (results.json, VTU files)")
     a.add_argument("--modes", type=int, default=6, help="number of modes (0 skips the modal solve); default 6")
     a.add_argument("--convergence", action="store_true",
                    help="also solve at two coarser meshes and estimate the discretisation error")
-    a.set_defaults(run=_analyze)
-    m = sub.add_parser("mesh", help="mesh a description and write it (.vtu, .msh, .stl) with a quality line")
-    m.add_argument("file")
-    m.add_argument("--out", required=True, help="part.vtu | part.msh | part.stl")
-    m.set_defaults(run=_mesh)
-    sh = sub.add_parser("show", help="render the part (named regions coloured, reference points marked) to PNG")
-    sh.add_argument("file")
-    sh.add_argument("--out", required=True, help="part.png")
-    sh.set_defaults(run=_show)
-    r = sub.add_parser("rom", help="reduced-order model (Guyan / Craig-Bampton) with state space, checked")
-    r.add_argument("file")
-    r.add_argument("--out", required=True, help="rom.npz | rom.mat | rom.json")
+    _command(sub, "mesh", "mesh a description and write it (.vtu, .msh, .stl) with a quality line", _mesh,
+             "part.vtu | part.msh | part.stl")
+    _command(sub, "show", "render the part (named regions coloured, reference points marked) to PNG", _show,
+             "part.png")
+    r = _command(sub, "rom", "reduced-order model (Guyan / Craig-Bampton) with state space, checked", _rom,
+                 "rom.npz | rom.mat | rom.json")
     r.add_argument("--modes", type=int, default=None, help="fixed-interface modes kept (CB; default 10)")
     r.add_argument("--cutoff-hz", default=None, help="keep every fixed-interface mode below this frequency (Hz)")
     r.add_argument("--method", default="cb", choices=["cb", "guyan"])
@@ -231,26 +233,19 @@ def main(argv=None):
                    help="port inputs: forces (N), or actuator displacements through --actuator-stiffness")
     r.add_argument("--actuator-stiffness", default=None, help="actuator stiffness in series, e.g. \"100 N/um\"")
     r.add_argument("--vtu", default=None, help="folder for the kept mode shapes expanded to the mesh (VTU)")
-    r.set_defaults(run=_rom)
-    si = sub.add_parser("simulate", help="closed-loop simulation (plant, actuators, sensors, digital controller)")
-    si.add_argument("file")
-    si.add_argument("--out", required=True, help="output folder (metrics.json, trace.csv, PNG plots)")
-    si.set_defaults(run=_simulate)
-    st = sub.add_parser("study", help="run a design study (sweep or sample) and write its report")
-    st.add_argument("file")
-    st.add_argument("--out", required=True, help="study folder (results.csv, points/, report.md, report.html)")
+    _command(sub, "simulate", "closed-loop simulation (plant, actuators, sensors, digital controller)", _simulate,
+             "output folder (metrics.json, trace.csv, PNG plots)")
+    st = _command(sub, "study", "run a design study (sweep or sample) and write its report", _study,
+                  "study folder (results.csv, points/, report.md, report.html)")
     _executor_options(st)
-    st.set_defaults(run=_study)
-    tl = sub.add_parser("tolerance", help="manufacturing scatter on a stage -> coupling and mode distributions")
-    tl.add_argument("file")
+    tl = _command(sub, "tolerance", "manufacturing scatter on a stage -> coupling and mode distributions", _tolerance,
+                  "folder (tolerance.json, samples.csv, points/)")
     tl.add_argument("--samples", type=int, default=8)
     tl.add_argument("--seed", type=int, default=1)
-    tl.add_argument("--out", required=True, help="folder (tolerance.json, samples.csv, points/)")
     tl.add_argument("--tolerance", action="append", default=[],
                     help="name=value, e.g. hinge_thickness=\"5 um\" (names: hinge_thickness, limb_angle, "
                          "membrane_thickness, slot_width)")
     _executor_options(tl)
-    tl.set_defaults(run=_tolerance)
     args = parser.parse_args(argv)
     try:
         args.run(args)

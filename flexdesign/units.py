@@ -95,6 +95,14 @@ def vector_to_si(values, dimension: str, name: str, length: int = 3) -> list[flo
     return [to_si(v, dimension, f"{name}[{i}]") for i, v in enumerate(values)]
 
 
+def pose_to_si(values, name: str) -> list[float]:
+    """A z / theta_x / theta_y pose (or its +- range), e.g. ``["2 um", "0 urad", "0 urad"]`` -> [m, rad, rad]."""
+    if not isinstance(values, (list, tuple)) or len(values) != 3:
+        raise InputError(f"{name}: expected a pose [z, theta_x, theta_y], e.g. [\"2 um\", \"0 urad\", \"0 urad\"]")
+    return [to_si(values[0], "length", f"{name}[0]")] + [to_si(v, "angle", f"{name}[{k}]")
+                                                        for k, v in enumerate(values[1:], start=1)]
+
+
 def length_scale(unit: str, name: str = "length_unit") -> float:
     """Metres per ``unit`` (the unit of a mesh file's coordinates)."""
     return to_si(f"1 {unit}", "length", name)

@@ -12,26 +12,19 @@ from flexdesign.cli import main
 from flexdesign.rom.model import load
 from flexdesign.sim.plants import FEPlant, WalkingPiezoActuators
 
-from test_stage_kinds import SMALL_STAGE
+from test_stage_kinds import SMALL_STAGE, toml_text
 
 STAGE = {**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}
-
-
-def _toml(data):
-    top = "\n".join(f"{k} = {json.dumps(v)}" for k, v in data.items() if not isinstance(v, dict))
-    tables = "".join(f"\n[{k}]\n" + "\n".join(f"{a} = {json.dumps(b)}" for a, b in v.items())
-                     for k, v in data.items() if isinstance(v, dict))
-    return top + tables + "\n"
 
 
 @pytest.fixture(scope="module")
 def study_point(tmp_path_factory):
     """The pipeline study of the small stage: analyze -> ROM (from the same factorisation) -> the Li step."""
     tmp_path = tmp_path_factory.mktemp("pipeline")
-    (tmp_path / "stage.toml").write_text(_toml(STAGE))
+    (tmp_path / "stage.toml").write_text(toml_text(STAGE))
     sim = tomllib.loads(open("examples/li2021_step_1.toml").read())
     sim["duration"] = "0.25 s"
-    (tmp_path / "step.toml").write_text(_toml(sim))
+    (tmp_path / "step.toml").write_text(toml_text(sim))
     (tmp_path / "study.toml").write_text("""base = "stage.toml"
 [analysis]
 modes = 4

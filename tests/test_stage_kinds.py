@@ -113,6 +113,16 @@ SMALL_STAGE = {
     "mesh": {"size": "0.5 mm"}}
 
 
+def toml_text(data: dict) -> str:
+    """A description dict (one level of tables) as the TOML file a user would write."""
+    import json
+
+    top = "\n".join(f"{k} = {json.dumps(v)}" for k, v in data.items() if not isinstance(v, dict))
+    tables = "".join(f"\n[{k}]\n" + "\n".join(f"{a} = {json.dumps(b)}" for a, b in v.items())
+                     for k, v in data.items() if isinstance(v, dict))
+    return top + tables + "\n"
+
+
 @pytest.fixture(scope="module")
 def small_stage():
     return analyze(spec.parse(SMALL_STAGE), n_modes=4).results
@@ -243,10 +253,7 @@ def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
     from flexdesign.analysis import tolerance
     from flexdesign.cli import main
 
-    text = "\n".join(f"{k} = {json.dumps(v)}" for k, v in SMALL_STAGE.items() if not isinstance(v, dict))
-    for table in ("notch_guider", "lever"):
-        text += f"\n[{table}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in SMALL_STAGE[table].items())
-    text += '\n[mesh]\nsize = "1.2 mm"\n'
+    text = toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}})
     path = tmp_path / "stage.toml"
     path.write_text(text)
     base = tomllib.loads(text)

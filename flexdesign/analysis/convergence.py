@@ -100,16 +100,17 @@ def convergence_study(spec, finest, n_modes: int) -> dict:
     return assemble(levels + [finest.results])
 
 
-def coarser_levels(spec, size: float | None, finest_nodes: int) -> list:
-    """The two coarser levels' (spec, model), coarsest first: element size x1.5 and x2.25, each grown
-    until its mesh has MIN_NODE_RATIO times fewer nodes than the next finer one."""
+def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len(LEVEL_FACTORS)) -> list:
+    """The coarser levels' (spec, model), coarsest first: element size x1.5 and x2.25, each grown until
+    its mesh has MIN_NODE_RATIO times fewer nodes than the next finer one; ``depth`` 1 stops at the first
+    (x1.5) level, which is all a point computing only that level needs to mesh."""
     if size is None or spec.kind == "mesh":
         raise InputError("--convergence: this part's mesh comes from a file and cannot be remeshed; "
                          "use a kind that meshes itself (box, step, the flexure kinds)")
     from .. import geometry
 
     coarse, factors, finer_nodes = [], [], finest_nodes
-    for factor, ratio in zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO):
+    for factor, ratio in list(zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO))[:depth]:
         factor = max(factor, factors[-1] * 1.2 if factors else factor)
         for _ in range(8):
             level_spec = spec.with_mesh_size(size * factor)

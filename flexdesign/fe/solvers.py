@@ -116,8 +116,8 @@ def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor):
     # a fixed start vector: ARPACK's default is random, which changes the last digits from run to run
     # (a study must give the same numbers bit for bit in any process)
     v0 = np.random.default_rng(12345).standard_normal(n)
-    vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=factor.operator() if isinstance(factor, Factorization) else factor, ncv=ncv,
-                            tol=1e-9, v0=v0)
+    inverse = factor.operator() if isinstance(factor, Factorization) else factor
+    vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=inverse, ncv=ncv, tol=1e-9, v0=v0)
     order = np.argsort(vals)
     vals, vecs = vals[order], vecs[:, order]
     norms = np.sqrt(np.einsum("ij,ij->j", vecs, M @ vecs))

@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import InputError
 from ..fe.constraints import rigid_motion_rows
 from ..spec import FixSpec, MeshSettings, PortSpec, ReferenceSpec, SensorSpec
-from ..units import to_si
+from ..units import pose_to_si, to_si
 from . import bridge_lever, diaphragm, notch_guider
 from .compose import merge, place, union
 from .params import Params
@@ -85,15 +85,9 @@ def read(raw: dict):
         spring_stiffness=p.quantity("spring_stiffness", "stiffness", "0 N/m", inclusive=True),
         spring_radius=p.length("spring_radius", 0.1),
     )
-    pose_range = p.raw_value("pose_range", None)
-    if pose_range is None:
-        d["pose_range"] = LI2021_POSE_RANGE
-    else:
-        if not isinstance(pose_range, list) or len(pose_range) != 3:
-            raise InputError("z_tilt_stage.pose_range: expected [+-z, +-theta_x, +-theta_y], e.g. "
-                             "[\"80 um\", \"120 urad\", \"120 urad\"]")
-        d["pose_range"] = tuple([to_si(pose_range[0], "length", "z_tilt_stage.pose_range[0]")] + [
-            to_si(v, "angle", f"z_tilt_stage.pose_range[{k}]") for k, v in enumerate(pose_range[1:], start=1)])
+    pose_range = p.raw_value("pose_range", None)  # +- z, theta_x, theta_y
+    d["pose_range"] = (LI2021_POSE_RANGE if pose_range is None
+                       else tuple(pose_to_si(pose_range, "z_tilt_stage.pose_range")))
     inertia = p.raw_value("movable_inertia", None)
     if inertia is not None:
         if not isinstance(inertia, list) or len(inertia) != 3:

@@ -79,22 +79,19 @@ def reduce_problem(problem, method: str = "cb", n_modes: int | None = None, cuto
                 names.append(f"{ref.name}.{DOF_NAMES[k]}")
                 responses.append(problem.unit_load_response(ref)[:, k])  # K^-1 C^T, shared with analyze
     ports = problem.ports
-    if not rows and not ports:
-        raise InputError("rom: the model has no interface; add a [[reference]] or a [[port]]")
-    C_interface = sp.vstack(rows).toarray() if rows else np.zeros((0, T.shape[1]))
-
-    def solve(B):
-        return problem.factor.solve(B, refine=2)
+    if not rows:
+        raise InputError("rom: the model has no interface; add a [[reference]] (a model with ports needs one "
+                         "besides them: an output to watch)")
+    C_interface = sp.vstack(rows).toarray()
+    KinvCt = np.column_stack(responses)
 
     cutoff_w2 = None if cutoff_hz is None else (2 * np.pi * MODE_BAND * cutoff_hz) ** 2
-    if not rows:
-        raise InputError("rom: a model with ports needs a [[reference]] besides them (an output to watch)")
     red = craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=n_modes or 0, cutoff_omega2=cutoff_w2,
-                        solve=solve, modal_solve=problem.factor.solve, KinvCt=np.column_stack(responses))
+                        solve=problem.factor.solve, KinvCt=KinvCt)
     if cutoff_hz is not None and method == "cb" and (
             len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * cutoff_hz) ** 2):
         first = np.sqrt(craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=1,
-                                      solve=solve).mode_omega2[0]) / (2 * np.pi)
+                                      solve=problem.factor.solve, KinvCt=KinvCt).mode_omega2[0]) / (2 * np.pi)
         raise InputError(f"--cutoff-hz: {cutoff_hz:g} Hz is below the first fixed-interface mode ({first:.6g} Hz); "
                          "raise it or use --method guyan")
 
@@ -156,8 +153,8 @@ def reduce_problem(problem, method: str = "cb", n_modes: int | None = None, cuto
         interface_names=names, origins=np.array([r.position for r in frames]),
         axes=np.array([r.to_local[:3, :3] for r in frames]), frame_names=[r.name for r in frames], units=units,
         info=info)
-    rom.info["checks"] = _checks(problem, rom, C_interface, ports_part, B, K_r, inputs, actuator_stiffness,
-                                 cutoff_hz, O_full)
+    rom.info["checks"] = _checks(problem, rom, KinvCt, ports_part, B, K_r, inputs, actuator_stiffness, cutoff_hz,
+                                 O_full)
     rom.info["seconds"] = time.perf_counter() - t0
     rom.expansion = (problem, red)
     return rom
@@ -200,8 +197,7 @@ class _PortModes:
         self.W = -np.column_stack([problem.port_interior_response(p) for p in problem.ports])
         self.GKG, self.GMG = self.G.T @ self.KG, self.G.T @ self.MG
         # with every reference DOF held too: q_p = -W + Psi (C W)
-        Psi = red.T[:, : red.n_boundary]
-        self.Q = -self.W + Psi @ (C_interface @ self.W) if red.n_boundary else -self.W
+        self.Q = -self.W + red.T[:, : red.n_boundary] @ (C_interface @ self.W)
 
     def blocks(self, red, O_full):
         """K, M, C of the coordinates [ports, red's] (the full fields h_p = G + T Q, then red.T over q)."""
@@ -246,7 +242,7 @@ class _PortModes:
         return K, M, spla.LinearOperator((n_q + n_p,) * 2, matvec=inverse, dtype=float)
 
 
-def _checks(problem, rom, C_interface, ports_part, B, K_r, inputs, actuator_stiffness, cutoff_hz, O_full):
+def _checks(problem, rom, KinvCt, ports_part, B, K_r, inputs, actuator_stiffness, cutoff_hz, O_full):
     """Static gain and frequencies of the ROM against the full model (ports released, springs on)."""
     from ..fe.solvers import modes
     T = problem.dofmap.T
@@ -260,9 +256,8 @@ def _checks(problem, rom, C_interface, ports_part, B, K_r, inputs, actuator_stif
         loads = B[:n_p] if inputs == "force" else np.diag(springs)
         G_full = O_full @ (U_ports @ np.linalg.solve(K_ports, loads))
         K_check, M_check, inverse = ports_part.released(problem, springs)
-    else:
-        F = C_interface.T @ B[: C_interface.shape[0]]
-        G_full = O_full @ (T @ problem.factor.solve(F, refine=2))
+    else:  # a load on each interface DOF: the interface's own unit-load responses K^-1 C^T
+        G_full = O_full @ (T @ (KinvCt @ B[: KinvCt.shape[1]]))
         K_check, M_check, inverse = problem.K_red, problem.M_red, problem.factor.operator()
     scale = np.abs(G_full).max() or 1.0
     static_error = float(np.abs(G_rom - G_full).max() / scale)

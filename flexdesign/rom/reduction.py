@@ -52,13 +52,13 @@ class Reduction:
 
 
 def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None = None, solve=None,
-                  modal_solve=None, KinvCt=None) -> Reduction:
+                  KinvCt=None) -> Reduction:
     """Reduce on the interface ``boundary``: DOF indices, or a dense (n_b, n) constraint matrix C.
 
     ``K``, ``M``: dense arrays or sparse matrices (symmetric; K positive definite: the model is
-    supported).  ``solve(B) -> K^-1 B`` (default: a dense or sparse LU of K); ``modal_solve`` the
-    same for the Lanczos iterations, which need no iterative refinement (default: ``solve``);
-    ``KinvCt``: K^-1 C^T when the caller has it already.
+    supported).  ``solve(B) -> K^-1 B`` (default: a dense or sparse LU of K), for the Lanczos iterations
+    and, unless the caller gives ``KinvCt`` (K^-1 C^T, which a reduced model's static gain needs exact
+    to the last digits), for the constraint modes.
     """
     n = K.shape[0]
     if np.ndim(boundary) == 1:
@@ -89,7 +89,7 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
 
     omega2, Phi = np.zeros(0), np.zeros((n, 0))
     if n_modes or cutoff_omega2 is not None:
-        omega2, Phi = _fixed_interface_modes(K, M, C, Psi, modal_solve or solve, n_modes, cutoff_omega2, dense)
+        omega2, Phi = _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense)
     T = np.hstack([Psi, Phi])
     K_r = np.zeros((nb + len(omega2),) * 2)
     K_r[:nb, :nb] = np.linalg.inv(S)

@@ -123,12 +123,12 @@ class FEPlant(_ActuatorStates):
         if missing:
             raise InputError(f"plant: {source} has no output(s) {missing}")
         self.rom, self.actuators, self.M_S2P = rom, actuators, np.asarray(info["M_S2P"], float)
-        self.sensor_rows = rom.C[[rom.output_names.index(n) for n in info["sensor_outputs"]]]
+        sensors = [rom.output_names.index(n) for n in info["sensor_outputs"]]
+        self.sensor_rows = rom.C[sensors]
         self.pose_rows = rom.C[[rom.output_names.index(n) for n in info["pose_outputs"]]]
         if self.M_S2P.shape != (3, 3):
             raise InputError(f"plant: {source}'s M_S2P is {self.M_S2P.shape}, the controller needs 3 sensors")
-        self.J = rom.dc_gain()[[rom.output_names.index(n) for n in info["sensor_outputs"]]]
-        self._gain = rom.C_disp @ np.linalg.solve(rom.K, rom.B_force)  # static outputs per actuator position
+        self.J = rom.dc_gain()[sensors]  # static sensor readings per actuator position
 
     def _continuous(self):
         Aa, Bu, Bd = self.actuators.all_continuous()

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..units import to_si
+from ..units import pose_to_si, to_si
 
 TOP_KEYS = {"plant", "duration", "servo_period", "seed", "controller", "sensors", "disturbance", "trajectory",
             "actuators", "band", "claims", "model_error", "description", "decoupling"}
@@ -40,13 +40,6 @@ def _check(table, allowed, where):
     unknown = set(table) - set(allowed)
     if unknown:
         raise InputError(f"{where}: unknown key(s) {sorted(unknown)}; allowed {sorted(allowed)}")
-
-
-def _pose(values, where):
-    if not isinstance(values, list) or len(values) != 3:
-        raise InputError(f"{where}: expected a pose [z, theta_x, theta_y], e.g. [\"2 um\", \"0 urad\", \"0 urad\"]")
-    return [to_si(values[0], "length", f"{where}[0]")] + [to_si(v, "angle", f"{where}[{k}]") for k, v in
-                                                         enumerate(values[1:], start=1)]
 
 
 def load(path) -> SimSpec:
@@ -111,7 +104,7 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     band = data.get("band")
     return SimSpec(plant=plant, duration=duration, servo_period=dt, seed=seed, controller=ctrl, sensors=sensors,
                    disturbance=disturbance, trajectory=traj, actuators=actuators,
-                   band=_pose(band, "band") if band is not None else None, claims=claims, model_error=model_error,
+                   band=pose_to_si(band, "band") if band is not None else None, claims=claims, model_error=model_error,
                    name=name, decoupling=decoupling)
 
 
@@ -165,12 +158,12 @@ def build(s: SimSpec):
     elif "noise_pv" in sensors:
         noise = to_si(sensors["noise_pv"], "length", "sensors.noise_pv") / 6  # peak-to-valley ~ 6 sigma
     traj = s.trajectory
-    start = _pose(traj.get("start", [0, 0, 0]), "trajectory.start")
+    start = pose_to_si(traj.get("start", [0, 0, 0]), "trajectory.start")
     if traj["type"] == "step":
-        targets, times = [_pose(traj.get("target"), "trajectory.target")], [to_si(traj.get("at", 0.0), "time",
+        targets, times = [pose_to_si(traj.get("target"), "trajectory.target")], [to_si(traj.get("at", 0.0), "time",
                                                                                    "trajectory.at")]
     else:
-        targets = [_pose(p, f"trajectory.targets[{k}]") for k, p in enumerate(traj.get("targets", []))]
+        targets = [pose_to_si(p, f"trajectory.targets[{k}]") for k, p in enumerate(traj.get("targets", []))]
         times = [to_si(v, "time", f"trajectory.times[{k}]") for k, v in enumerate(traj.get("times", []))]
         if not targets or len(targets) != len(times):
             raise InputError("trajectory.targets: multi_step needs as many targets as times")
@@ -196,6 +189,6 @@ def build(s: SimSpec):
     if "settling_time" in s.claims:
         claims["settling_time"] = to_si(s.claims["settling_time"], "time", "claims.settling_time")
     if "accuracy" in s.claims:
-        claims["accuracy"] = _pose(s.claims["accuracy"], "claims.accuracy")
+        claims["accuracy"] = pose_to_si(s.claims["accuracy"], "claims.accuracy")
     step = (times[-1], start if len(targets) == 1 else targets[-2], targets[-1])
     return plant, controller, trajectory, options, step, claims

@@ -33,7 +33,7 @@ def optimise(study, out, workers: int = 1, scheduler: str | None = None, resume:
              progress: bool = True) -> list[dict]:
     from scipy.optimize import minimize
 
-    from .run import Executor, finished, job, prepare, row
+    from .run import Executor, attach_convergence, finished, job, level_jobs, prepare, row
 
     opt = study.optimize
     names = list(study.parameters)
@@ -51,9 +51,12 @@ def optimise(study, out, workers: int = 1, scheduler: str | None = None, resume:
         if key in cache:
             return cache[key]
         j = job(study, study.values_at(x), out)
-        if finished(j["folder"]) is None:
-            for _ in executor.map(study, [j]):
-                pass
+        levels = level_jobs(study, j, out) if study.pipeline.get("convergence") else []
+        todo = [k for k in [j] + levels if finished(k["folder"]) is None]
+        for _ in executor.map(study, todo):
+            pass
+        if levels:
+            attach_convergence(j, levels)
         r = row(study, j)
         r["evaluation"] = len(evaluations) + 1
         value = r.get(opt["objective"])
@@ -91,12 +94,9 @@ def optimise(study, out, workers: int = 1, scheduler: str | None = None, resume:
 
     constraints = ([{"type": "ineq", "fun": margin(k)} for k in range(len(study.constraints))]
                    if opt["method"] in ("COBYLA", "COBYQA") else [])
-    options = {"maxiter": opt["max_evaluations"]} if opt["method"] != "COBYLA" else {
-        "maxiter": opt["max_evaluations"], "rhobeg": 0.25}
-    if opt["method"] == "COBYQA":
-        options = {"maxfev": opt["max_evaluations"], "initial_tr_radius": 0.25}
-    elif opt["method"] in ("Nelder-Mead", "Powell"):
-        options = {"maxfev": opt["max_evaluations"]}
+    n = opt["max_evaluations"]  # each method's names for its evaluation budget and first step (unit cube)
+    options = {"COBYLA": {"maxiter": n, "rhobeg": 0.25}, "COBYQA": {"maxfev": n, "initial_tr_radius": 0.25},
+               "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}}[opt["method"]]
     with Executor(workers, scheduler, study.pipeline.get("threads", 1)) as executor:
         result = minimize(objective, x0, method=opt["method"], bounds=[(0.0, 1.0)] * len(names),
                           constraints=constraints, options=options)

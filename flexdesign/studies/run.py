@@ -64,8 +64,9 @@ def run_point(description: dict, source_dir: str, modes: int, folder: str, pipel
             from .. import geometry
             from ..analysis.convergence import coarser_levels
             model = geometry.build(spec)
-            level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"),
-                                                     model.mesh.n_nodes)[pipeline["level"]]
+            # level 0 is the coarsest (it needs the medium one meshed first), level 1 the medium
+            level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes,
+                                                     depth=2 - pipeline["level"])[0]
             del model
             results = analyze(level_spec, n_modes=modes, model=level_model).results
             steps = {"analyze_s": time.perf_counter() - t0}
@@ -88,7 +89,7 @@ def run_point(description: dict, source_dir: str, modes: int, folder: str, pipel
         return error
 
 
-def _reduce_and_simulate(analysis, spec, pipeline: dict, folder: Path) -> dict:
+def _reduce_and_simulate(analysis, spec, pipeline: dict, folder: Path) -> tuple[dict, dict]:
     """The point's ROM from ``analyze``'s own factorisation, saved as ``rom.npz``; each simulation run on
     it (``sims/<name>/``); returns (the ROM's summary, name -> the simulation's metrics)."""
     from ..report.sim_plots import write_simulation
@@ -156,8 +157,9 @@ def attach_convergence(main: dict, levels: list[dict]):
     if all(st and st[0] == "ok" for st in level_states):
         results["convergence"] = assemble([st[1] for st in level_states] + [results])
     else:
-        errors = [st[1].get("error", "missing") if st else "missing" for st in level_states]
-        results["convergence"] = {"error": "; ".join(e for e in errors if e)}
+        errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
+                  if not st or st[0] != "ok"]
+        results["convergence"] = {"error": "; ".join(errors)}
     write_json(main["folder"] / "results.json", results)
 
 
@@ -258,6 +260,8 @@ class Executor:
 
     def map(self, study, jobs: list[dict]):
         """Run the jobs; yield each point's summary as it finishes."""
+        if not jobs:
+            return
         source = str(study.base_path.parent)
         args = [(j["description"], source, study.modes, str(j["folder"]), j.get("pipeline", study.pipeline))
                 for j in jobs]
