@@ -130,7 +130,11 @@ def _simulate(args):
     trace, m = simulate(s)
     with staged_directory(args.out) as tmp:
         write_simulation(tmp, s.name, trace, m)
-    for axis in metrics.AXES:
+    for window, peak in (m["max_tracking_error"] if "settling_time_s" not in m else {}).items():
+        print(f"tracking error {window}: max {peak:.4g} m, RMS {m['rms_tracking_error'][window]:.4g} m")
+    for name, value in m.get("claim_values", {}).items():
+        print(f"claim {name}: {value:.4g} m")
+    for axis in metrics.AXES if "settling_time_s" in m else ():
         st = m["settling_time_s"][axis]
         when = (f"{st * 1e3:.1f} ms" if st is not None else
                 "never" if axis in m["stepped_axes"] or s.band is not None else "(not stepped)")
@@ -153,6 +157,8 @@ def _study(args):
     study = studyspec.load(args.file)
     out = Path(args.out)
     t0 = time.perf_counter()
+    if not isinstance(study, studyspec.Study):  # a comparison of designs
+        return _comparison(study, args, out, t0)
     rows = studyrun.run_study(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
     write_csv(rows, out / "results.csv")
     write_reports(study, rows, out, time.perf_counter() - t0)
@@ -164,6 +170,28 @@ def _study(args):
         print("  ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals) + f"  {r['status']}"
               + (f" ({r['error']})" if r.get("error") else ""))
     print(f"{len(rows)} points, {n_ok} ok, {len(rows) - n_ok} failed; wrote {out / 'results.csv'} and {out / 'report.md'}")
+
+
+def _comparison(comp, args, out: Path, t0: float):
+    import time
+
+    from .report.compare_report import write_comparison_reports
+    from .studies.compare import run_comparison, verdict
+
+    result = run_comparison(comp, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    write_comparison_reports(comp, result, out, time.perf_counter() - t0)
+    names = [d.name for d in comp.designs]
+    print(f"{'output':>24} {'':>16} " + " ".join(f"{n:>14}" for n in names) + "  winner")
+    for line in verdict(comp, result):
+        vals = [line["values"].get(n) for n in names]
+        print(f"{line['output']:>24} {line['what']:>16} "
+              + " ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals)
+              + f"  {line['winner'] or '-'}" + (f" ({line['by']:.3g}x)" if line["by"] else ""))
+    failed = [r for r in result["rows"] if r["status"] != "ok" or r.get("error")]
+    for r in failed:
+        print(f"{r['design']} {r['role']} {r['sweep']}: {r['status']} {r.get('error', '')}")
+    print(f"{len(result['rows'])} points, {len(failed)} with errors; wrote {out / 'results.csv'} and "
+          f"{out / 'report.md'}")
 
 
 def _tolerance(args):

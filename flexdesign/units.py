@@ -39,6 +39,12 @@ DIMENSIONS = {
     "rotational_stiffness": ("[mass]*[length]**2/[time]**2", "N*m/rad"),
     "velocity": ("[length]/[time]", "m/s"),
     "acceleration": ("[length]/[time]**2", "m/s^2"),
+    "jerk": ("[length]/[time]**3", "m/s^3"),
+    "voltage": ("[mass]*[length]**2/[time]**3/[current]", "V"),
+    "current": ("[current]", "A"),
+    "resistance": ("[mass]*[length]**2/[time]**3/[current]**2", "ohm"),
+    "inductance": ("[mass]*[length]**2/[time]**2/[current]**2", "H"),
+    "force_constant": ("[mass]*[length]/[time]**2/[current]", "N/A"),
 }
 
 

@@ -35,6 +35,15 @@ def test_study_file_is_valid(path):
     from flexdesign.studies import spec as studyspec
 
     study = studyspec.load(path)
+    if not isinstance(study, studyspec.Study):  # a comparison: every design, the sweep on the first
+        first = study.designs[0].study
+        for value in study.sweep["values"] if study.sweep else []:
+            spec.parse(studyspec.with_parameters(first.base, {study.sweep["parameter"]: value}),
+                       source_dir=first.base_path.parent)
+        for d in study.designs:
+            spec.parse(d.study.base, source_dir=d.study.base_path.parent)
+        assert study.verdict and set(study.verdict) <= set(study.outputs)
+        return
     points = study.points()
     assert points and study.outputs
     for values in points[:2]:

@@ -81,7 +81,7 @@ def test_paper_step_on_the_nominal_plant(write_toml, tmp_path, capsys):
 
 @pytest.mark.parametrize("change,message", [
     ('servo_period = "1 s"', "servo_period: 1 s is not shorter than the duration"),
-    ('plant = "other"', 'plant: expected the built-in "li2021" or a ROM file'),
+    ('plant = "other"', 'plant: expected a built-in plant \\[.li2021., .xiao_3puu.\\] or a ROM file'),
     ('decoupling = "ideal"', "decoupling: must be one of"),
 ])
 def test_bad_simulation_files(change, message):

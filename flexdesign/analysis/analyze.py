@@ -15,7 +15,7 @@ from ..errors import InputError
 from ..fe import quality, stress
 from ..fe.constraints import DOF_NAMES
 from ..fe.problem import Problem
-from . import analytic, stage
+from . import analytic, guidance, stage
 from . import modes as modal
 
 UNITS = {
@@ -104,6 +104,9 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
     if model.stage and problem.ports and problem.sensors:
         results.update(stage.characterise(problem, model.stage, results, port_fields, M_S2P))
 
+    if model.guide:
+        results["guidance"] = guidance.characterise(problem, model.guide, results)
+
     locator = stress.PointLocator(mesh) if spec.probes else None
     probes = {}
     for p in spec.probes:
@@ -142,6 +145,9 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
             for k, (f, fr) in enumerate(zip(freqs, fractions))
         ]
         results["modal_reference"] = {"name": about_name, "point_m": np.asarray(about).tolist()}
+        if model.guide:
+            results["guidance"]["first_parasitic_mode"] = guidance.first_parasitic_mode(
+                results["modes"], results["guidance"]["constraint_dofs"])
     else:
         results["modes"] = []
     timing["total_s"] = sum(v for k, v in timing.items() if k.endswith("_s") and k != "total_s")

@@ -59,6 +59,12 @@ def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
                 q[f"coupling_{commanded}_to_{axis}_ratio"] = (ratio, "1")
     if results.get("full_stroke"):
         q["full_stroke_max_von_mises"] = (results["full_stroke"]["max_von_mises_pa"], "Pa")
+    guidance = results.get("guidance")  # a guider's figures (analysis.guidance)
+    if guidance:
+        q["guidance_full_stroke_max_von_mises"] = (guidance["full_stroke"]["max_von_mises_pa"], "Pa")
+        parasitic = guidance.get("first_parasitic_mode") or {}
+        if parasitic.get("frequency_hz") is not None:
+            q["guidance_first_parasitic_mode_frequency"] = (parasitic["frequency_hz"], "Hz")
     return q
 
 

@@ -90,17 +90,12 @@ def characterise(problem, stage: dict, results: dict, port_fields: list, M_S2P: 
 
     # full stroke: the corners of the pose range
     pose_range = np.asarray(stage["pose_range"], float)
-    sig = [stress.nodal_stress(problem.mesh, problem.material, problem.node_displacements(u)) for u in port_fields]
     F = np.array([[results["ports"][p.name]["forces_at_ports_n_per_m"][q.name] for p in problem.ports]
                   for q in problem.ports])  # F[k, j]: force at port k per unit stroke of port j
-    corners = []
-    for signs in itertools.product((-1.0, 1.0), repeat=len(working)):
-        pose = pose_range * np.array(signs)
-        a = to_strokes @ pose
-        vm = stress.von_mises(sum(ak * s for ak, s in zip(a, sig)))
-        i = int(np.argmax(vm))
-        corners.append({"pose": pose.tolist(), "strokes_m": a.tolist(), "forces_n": (F @ a).tolist(),
-                        "max_von_mises_pa": float(vm[i]), "location_m": problem.mesh.points[i].tolist()})
+    corners = all_corners(problem, port_fields, to_strokes, pose_range)
+    for c in corners:
+        c["strokes_m"] = c.pop("amplitudes")
+        c["forces_n"] = (F @ np.array(c["strokes_m"])).tolist()
     worst = max(corners, key=lambda c: c["max_von_mises_pa"])
     y = problem.material.yield_strength
     out["full_stroke"] = {
@@ -114,3 +109,22 @@ def characterise(problem, stage: dict, results: dict, port_fields: list, M_S2P: 
     if paper:
         out["paper"] = paper
     return out
+
+
+def all_corners(problem, fields: list, to_amplitudes: np.ndarray, pose_range: np.ndarray) -> list[dict]:
+    """Peak von Mises stress at every corner of +- ``pose_range``: the fields (full displacement vectors,
+    one per input) combined with amplitudes ``to_amplitudes @ pose``."""
+    sig = [stress.nodal_stress(problem.mesh, problem.material, problem.node_displacements(u)) for u in fields]
+    corners = []
+    for signs in itertools.product((-1.0, 1.0), repeat=len(pose_range)):
+        pose = pose_range * np.array(signs)
+        a = to_amplitudes @ pose
+        vm = stress.von_mises(sum(ak * s for ak, s in zip(a, sig)))
+        i = int(np.argmax(vm))
+        corners.append({"pose": pose.tolist(), "amplitudes": a.tolist(), "max_von_mises_pa": float(vm[i]),
+                        "location_m": problem.mesh.points[i].tolist()})
+    return corners
+
+
+def worst_corner(problem, fields: list, to_amplitudes: np.ndarray, pose_range: np.ndarray) -> dict:
+    return max(all_corners(problem, fields, to_amplitudes, pose_range), key=lambda c: c["max_von_mises_pa"])

@@ -15,7 +15,15 @@ Parameters (lengths; defaults in brackets):
   bridges), ``"spiral"`` (``beams`` Archimedean spiral slots sweeping ``spiral_sweep`` [270 deg]),
   or ``"none"`` (a plain annular plate: Kirchhoff's closed form is printed beside the FE);
 * ``beams`` (>= 3), ``slot_width``; for ``arc``: ``rings`` [2] and ``bridge_width`` (the land
-  between two slots of a ring, [the strip width]).
+  between two slots of a ring, [the strip width]);
+* ``thickness_wedge`` [["0 m", "0 m"]] — a machining error for tolerance studies: the membrane's
+  thickness changes linearly across the part, by the two values at (outer_radius, 0) and (0,
+  outer_radius) (a lapped or pocket-milled membrane whose floor is tilted).  The nominal mesh is
+  morphed about the mid-plane, so the perturbed part keeps the nominal mesh topology and its
+  parasitic motions are not buried in meshing noise;
+* ``stroke`` [["80 um", "120 urad", "120 urad"]] — the working range (+- z, theta_x, theta_y) over
+  which ``results.json`` ``guidance.full_stroke`` reports the peak stress (see
+  :mod:`flexdesign.analysis.guidance`).
 
 Regions: volumes ``boss``, ``membrane``, ``rim``; faces ``boss_top``, ``boss_bottom``,
 ``rim_outer``, ``rim_top``, ``rim_bottom``.  Defaults supplied: the rim's outer face is clamped
@@ -39,7 +47,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..spec import FixSpec, ReferenceSpec
-from . import gmsh_mesh
+from . import gmsh_mesh, params
 from .model import Region
 from .params import Params
 
@@ -61,6 +69,7 @@ class Diaphragm:
     rings: int
     bridge_width: float
     spiral_sweep: float
+    thickness_wedge: tuple = (0.0, 0.0)
 
     @property
     def ring_radii(self) -> list[float]:
@@ -92,8 +101,9 @@ def read(raw: dict) -> Diaphragm:
                                                                    maximum=math.radians(1080)))
     strip = (a - b) / (rings + 1) - slot
     bridge = p.length("bridge_width", max(strip, slot)) if pattern == "arc" else 0.0
+    wedge = p.signed_lengths("thickness_wedge", 2, limit=0.25 * t)
     p.done()
-    g = Diaphragm(**{**g0, "bridge_width": bridge})
+    g = Diaphragm(**{**g0, "bridge_width": bridge, "thickness_wedge": wedge})
     validate(g)
     return g
 
@@ -150,13 +160,19 @@ def default_sizes(g: Diaphragm, requested: float | None) -> tuple[float, float, 
 
 
 def build(raw: dict, mesh_settings, source_dir):
+    raw, guide = params.guide(raw, "diaphragm_guider")
     g = read(raw)
     element = mesh_settings.element or "hex"
-    model = build_hex(g, mesh_settings) if element == "hex" else _build_tet(g, mesh_settings)
+    if element == "hex":
+        model = build_hex(g, mesh_settings)
+    else:
+        model = _build_tet(g, mesh_settings)
+        morph_wedge(model.mesh.points, g)
     zc = g.thickness / 2
     model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="rim_outer")]
     model.default_references = [ReferenceSpec("boss", "boss_top", "rigid", (0.0, 0.0, zc + g.boss_thickness / 2))]
     model.analytic = analytic_values(g)
+    model.guide = guide
     return model
 
 
@@ -263,7 +279,22 @@ def build_hex(g: Diaphragm, mesh_settings):
     model.regions["rim_outer"] = Region("rim_outer", np.flatnonzero(np.abs(r - (g.outer_radius + g.rim_width)) < eps))
     model.mesh_info |= {"size_m": fine, "membrane_plan_size_m": fine, "coarse_size_m": coarse,
                         "membrane_layers": MEMBRANE_LAYERS, "element_choice": "hex20 extruded (plan quad8 x z layers)"}
+    morph_wedge(model.mesh.points, g)
     return model
+
+
+def morph_wedge(points: np.ndarray, g: Diaphragm):
+    """Apply ``thickness_wedge`` in place: the membrane (0 <= z <= t) scaled about its mid-plane to the
+    local thickness t + (w_x x + w_y y) / outer_radius, boss and rim above / below it shifted with
+    its faces."""
+    wx, wy = g.thickness_wedge
+    if not (wx or wy):
+        return
+    t, zc = g.thickness, g.thickness / 2
+    change = (wx * points[:, 0] + wy * points[:, 1]) / g.outer_radius
+    z = points[:, 2]
+    inside = (z >= -1e-12 * t) & (z <= t * (1 + 1e-12))
+    points[:, 2] = np.where(inside, zc + (z - zc) * (1 + change / t), z + np.sign(z - zc) * change / 2)
 
 
 def _graded(z0, z1, first, largest, upwards):

@@ -90,6 +90,9 @@ class Model:
     # a stage's characterisation (flexdesign.analysis.stage): platform reference, working and
     # constraint DOFs, pose range, published reference numbers; None for a part
     stage: dict | None = None
+    # a guider's characterisation (flexdesign.analysis.guidance): guided reference, working and
+    # constraint DOFs, working range; None for anything else
+    guide: dict | None = None
     # closed-form values for the same part, printed beside the FE: name -> {value, unit, source}
     analytic: dict = field(default_factory=dict)
 

@@ -14,7 +14,12 @@ The boss is rigid (a lumped rigid body of the boss disc's mass and inertia: ``bo
 [strut_height], the guider's own material) and the struts' outer ends are clamped: the rim and the
 boss are blocks, not flexures.  Mid-plane z = strut_height / 2; reference ``boss`` at the boss's top
 centre, as for ``diaphragm_guider``.  Optional ``hinge_offset`` [1.5 x hinge_radius]: notch centre
-distance from each strut end.
+distance from each strut end.  Optional ``hinge_thickness_errors`` [zeros]: 2 x ``struts`` lengths,
+each notch's deviation from ``hinge_thickness`` (inner then outer notch of strut 1, 2, ...), the
+scatter of a wire-cut part for tolerance studies.  The nominal mesh is morphed (the neck scaled in
+height, smoothly back to the drawing within one hinge radius), so a perturbed part has the same mesh
+topology as the nominal one and its parasitic motions are not buried in meshing noise.  ``stroke``
+[the Li stage's +- 80 um, 120 urad, 120 urad]: the working range of ``guidance.full_stroke``.
 
 Regions: volume ``struts``; faces ``strut_inner_ends``, ``strut_outer_ends``.  Beside the FE:
 k_z = n 2 K / l^2 (n two-hinge struts, hinge stiffness K from the exact 1-D integral of the notch,
@@ -32,7 +37,7 @@ from ..analysis.analytic import ClosedForm
 from ..analysis.hinges import Profile, compliance_exact
 from ..errors import InputError
 from ..spec import FixSpec, ReferenceSpec
-from . import gmsh_mesh, planar
+from . import gmsh_mesh, params, planar
 from .compose import place, radial_frames
 from .extrude import Segment, extrude, nodes_where
 from .model import Model, Region
@@ -50,6 +55,7 @@ class Guider:
     hinge_thickness: float
     hinge_offset: float
     boss_thickness: float
+    hinge_thickness_errors: tuple = ()
 
     @property
     def hinge_distance(self) -> float:
@@ -67,8 +73,9 @@ def read(raw: dict) -> Guider:
     t = p.length("hinge_thickness", maximum=0.9 * H)
     off = p.length("hinge_offset", 1.5 * R, minimum=R * 1.05, inclusive=True)
     T = p.length("boss_thickness", H)
+    errors = p.signed_lengths("hinge_thickness_errors", 2 * n, limit=0.5 * t)
     p.done()
-    g = Guider(a, b, n, w, H, R, t, off, T)
+    g = Guider(a, b, n, w, H, R, t, off, T, errors)
     if n * w > 0.8 * 2 * math.pi * b:
         raise InputError(f"notch_guider.strut_width: {n} struts of {w:g} m crowd the boss (radius {b:g} m); "
                          f"must be <= {0.8 * 2 * math.pi * b / n:.4g} m")
@@ -83,7 +90,10 @@ def strut_model(g: Guider, mesh_size: float | None) -> Model:
     # four quadratic elements across the neck (as notch_hinge): measured k_z of geometry/notch_guider.toml
     # 592.9, 579.0, 575.6 kN/m at t/2, t/4, t/8 (Richardson ~574.5: t/4 is +0.8 %)
     fine = mesh_size or g.hinge_thickness / 4
-    coarse = max(fine, g.strut_height / 3)
+    # a coarser (finer) size than the default coarsens (refines) the whole strut, not only the necks: the
+    # bar and the layers across the width set most of the nodes, and a convergence check needs fewer
+    refinement = fine / (g.hinge_thickness / 4)
+    coarse = max(fine, g.strut_height / 3 * refinement)
     with gmsh_mesh.session("notch_guider") as gmsh:
         shapes = planar.Shapes(gmsh)
         a, b, H = g.outer_radius, g.boss_radius, g.strut_height
@@ -91,7 +101,8 @@ def strut_model(g: Guider, mesh_size: float | None) -> Model:
         centres = [np.array([b + g.hinge_offset, H / 2]), np.array([a - g.hinge_offset, H / 2])]
         shapes.add("struts", shapes.notch(bar, centres, np.array([1.0, 0.0]), g.hinge_radius, g.hinge_thickness))
         points2d, quads, names = shapes.mesh({}, coarse, fine, g.hinge_radius, g.hinge_thickness, "the strut profile")
-    layers = int(np.clip(math.ceil(g.strut_width / (2 * g.hinge_thickness)), 2, 8))
+    layers = int(np.clip(math.ceil(g.strut_width / (2 * g.hinge_thickness) / refinement),
+                         2 if refinement <= 1 else 1, 8))  # one layer only in a coarser-than-default level
     model = extrude(points2d, quads, names, [Segment(-g.strut_width / 2, g.strut_width / 2, layers, ("struts",))])
     eps = 1e-6 * g.outer_radius
     for name, x0 in (("strut_inner_ends", g.boss_radius), ("strut_outer_ends", g.outer_radius)):
@@ -105,10 +116,31 @@ def build_guider(g: Guider, mesh_size: float | None, z0: float = 0.0) -> Model:
     strut = strut_model(g, mesh_size)
     frames = radial_frames(g.struts)
     model = place(strut, frames, [np.array([0.0, 0.0, z0])] * g.struts)
+    if any(g.hinge_thickness_errors):
+        _morph_necks(model.mesh.points, strut.mesh.n_nodes, g, z0)
     model.description = (f"notch guider: {g.struts} radial struts {g.boss_radius * 1e3:g}-{g.outer_radius * 1e3:g} mm, "
                          f"{g.strut_width * 1e3:g} x {g.strut_height * 1e3:g} mm, notches R {g.hinge_radius * 1e3:g} mm "
                          f"t {g.hinge_thickness * 1e3:g} mm, rigid boss, hex20 extruded")
     return model
+
+
+def _morph_necks(points: np.ndarray, per_strut: int, g: Guider, z0: float):
+    """Scale each notch's neck by (t + error) / t about the strut's mid-height, with a cosine blend to
+    the drawing at one hinge radius from the notch centre (in place; copy k of the strut is rows
+    k n .. (k+1) n, as :func:`place` lays them out)."""
+    centres = (g.boss_radius + g.hinge_offset, g.outer_radius - g.hinge_offset)
+    mid = z0 + g.strut_height / 2
+    for k in range(g.struts):
+        rows = slice(k * per_strut, (k + 1) * per_strut)
+        phi = 2 * math.pi * k / g.struts
+        radial = points[rows, 0] * math.cos(phi) + points[rows, 1] * math.sin(phi)
+        scale = np.ones(per_strut)
+        for j, centre in enumerate(centres):
+            s = np.abs(radial - centre) / g.hinge_radius
+            blend = np.where(s < 1.0, 0.5 * (1 + np.cos(np.pi * np.minimum(s, 1.0))), 0.0)
+            scale += blend * g.hinge_thickness_errors[2 * k + j] / g.hinge_thickness
+        moved = np.flatnonzero(scale != 1.0) + k * per_strut  # the rest stay bit for bit
+        points[moved, 2] = mid + (points[moved, 2] - mid) * scale[moved - k * per_strut]
 
 
 def boss_mass(g: Guider, density: float) -> np.ndarray:
@@ -119,6 +151,7 @@ def boss_mass(g: Guider, density: float) -> np.ndarray:
 
 
 def build(raw: dict, mesh_settings, source_dir):
+    raw, guide = params.guide(raw, "notch_guider")
     g = read(raw)
     if mesh_settings.element == "tet":
         raise InputError("mesh.element: notch_guider is meshed with extruded hex20 only; remove element = \"tet\"")
@@ -127,6 +160,7 @@ def build(raw: dict, mesh_settings, source_dir):
     model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="strut_outer_ends")]
     model.default_references = [ReferenceSpec("boss", "strut_inner_ends", "rigid", (0.0, 0.0, top))]
     model.lumped_masses = {"boss": lambda material: boss_mass(g, material.density)}
+    model.guide = guide
     model.analytic = {"z_stiffness_two_hinge_struts": ClosedForm(
         formula="k_z = n 2 K / l^2 (two-hinge struts, K exact 1-D notch integral, rigid bar, l hinge distance)",
         unit="N/m", compute=lambda m: g.struts * 2 * hinge_stiffness(g, m.youngs_modulus) / g.hinge_distance**2,

@@ -33,6 +33,20 @@ class Params:
             raise InputError(f"{self.kind}.{name}: must be >= {MIN_FEATURE:g} m (1 um), got {value!r}")
         return v
 
+    def signed_lengths(self, name, count: int, limit: float) -> tuple:
+        """``count`` lengths in m, each of either sign with |value| <= ``limit`` (manufacturing errors);
+        zeros when absent."""
+        value = self._get(name, None)
+        if value is None:
+            return (0.0,) * count
+        if not isinstance(value, list) or len(value) != count:
+            raise InputError(f"{self.kind}.{name}: expected a list of {count} lengths, got {value!r}")
+        out = tuple(to_si(v, "length", f"{self.kind}.{name}[{k}]") for k, v in enumerate(value))
+        for k, v in enumerate(out):
+            if abs(v) > limit:
+                raise InputError(f"{self.kind}.{name}[{k}]: must be within +-{limit:g} m, got {value[k]!r}")
+        return out
+
     def quantity(self, name, dimension: str, default=None, *, minimum=0.0, inclusive=False):
         """Any other physical quantity (``"mass"``, ``"stiffness"``, ...) in SI; must exceed ``minimum``."""
         from ..units import DIMENSIONS
@@ -85,3 +99,17 @@ class Params:
 
 
 _REQUIRED = object()
+
+GUIDER_STROKE = ["80 um", "120 urad", "120 urad"]  # the Li et al. stage's working range (+- z, theta_x, theta_y)
+
+
+def guide(raw: dict, kind: str, reference: str = "boss") -> tuple[dict, dict]:
+    """A guider's ``stroke`` (its working range, default the Li stage's) taken out of its parameter table ->
+    (the other parameters, ``Model.guide``): z, theta_x, theta_y free, x, y, theta_z constrained."""
+    from ..units import pose_to_si
+
+    raw = dict(raw)
+    stroke = pose_to_si(raw.pop("stroke", GUIDER_STROKE), f"{kind}.stroke")
+    if any(v <= 0 for v in stroke):
+        raise InputError(f"{kind}.stroke: every entry must be > 0 (the +- working range), got {stroke}")
+    return raw, {"reference": reference, "working": (2, 3, 4), "constraint": (0, 1, 5), "stroke": stroke}

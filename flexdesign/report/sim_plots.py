@@ -6,16 +6,17 @@ from __future__ import annotations
 import numpy as np
 
 LABELS = (("z", 1e6, "um"), ("theta_x", 1e6, "urad"), ("theta_y", 1e6, "urad"))
+LABELS_XYZ = (("x", 1e6, "um"), ("y", 1e6, "um"), ("z", 1e6, "um"))  # the 3-PUU platform
 
 
-def pose_plot(trace, path, target=None, band=None, title=""):
+def pose_plot(trace, path, target=None, band=None, title="", labels=LABELS):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, dpi=110)
-    for i, (ax, (name, scale, unit)) in enumerate(zip(axes, LABELS)):
+    for i, (ax, (name, scale, unit)) in enumerate(zip(axes, labels)):
         ax.plot(trace.t, trace.pose_measured[:, i] * scale, color="0.7", lw=0.6, label="measured")
         ax.plot(trace.t, trace.pose[:, i] * scale, color="C0", lw=1.0, label="true")
         ax.plot(trace.t, trace.reference[:, i] * scale, color="k", ls="--", lw=0.8, label="reference")
@@ -31,14 +32,14 @@ def pose_plot(trace, path, target=None, band=None, title=""):
     plt.close(fig)
 
 
-def error_plot(trace, path, title=""):
+def error_plot(trace, path, title="", labels=LABELS):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 3.5), dpi=110)
-    for i, (name, scale, unit) in enumerate(LABELS):
+    for i, (name, scale, unit) in enumerate(labels):
         ax.semilogy(trace.t, np.abs(trace.pose[:, i] - trace.reference[:, i]) * scale + 1e-12,
                     lw=0.7, label=f"|error {name}| ({unit})")
     ax.set_xlabel("time (s)")
@@ -51,6 +52,8 @@ def error_plot(trace, path, title=""):
 
 TRACE_HEADER = ("t_s,ref_z_m,ref_rx_rad,ref_ry_rad,z_m,rx_rad,ry_rad,z_meas_m,rx_meas_rad,ry_meas_rad,"
                 "x1_m,x2_m,x3_m,v1_m_s,v2_m_s,v3_m_s,u1,u2,u3")
+TRACE_HEADER_XYZ = ("t_s,ref_x_m,ref_y_m,ref_z_m,x_m,y_m,z_m,x_meas_m,y_meas_m,z_meas_m,"
+                    "i1_A,i2_A,i3_A,di1_A_s,di2_A_s,di3_A_s,V1_V,V2_V,V3_V")
 
 
 def write_simulation(folder, name: str, trace, m: dict):
@@ -65,7 +68,34 @@ def write_simulation(folder, name: str, trace, m: dict):
     write_json(folder / "metrics.json", m)
     data = np.column_stack([trace.t, trace.reference, trace.pose, trace.pose_measured, trace.actuator,
                             trace.actuator_speed, trace.command])
-    np.savetxt(folder / "trace.csv", data, delimiter=",", header=TRACE_HEADER, comments="", fmt="%.9e")
-    bands = [m["band"][a] for a in AXES]
-    pose_plot(trace, folder / "pose.png", target=np.asarray(m["target"]), band=bands, title=f"{name}: pose")
-    error_plot(trace, folder / "error.png", title=f"{name}: tracking error")
+    xyz = m.get("simulation", {}).get("plant") == "xiao_3puu"
+    np.savetxt(folder / "trace.csv", data, delimiter=",", header=TRACE_HEADER_XYZ if xyz else TRACE_HEADER,
+               comments="", fmt="%.9e")
+    labels = LABELS_XYZ if xyz else LABELS
+    if "band" in m:
+        bands = [m["band"][a] for a in AXES]
+        pose_plot(trace, folder / "pose.png", target=np.asarray(m["target"]), band=bands, title=f"{name}: pose")
+    else:
+        pose_plot(trace, folder / "pose.png", title=f"{name}: pose", labels=labels)
+    error_plot(trace, folder / "error.png", title=f"{name}: tracking error", labels=labels)
+    if xyz:
+        contour_plot(trace, folder / "contour.png", title=f"{name}: contour")
+
+
+def contour_plot(trace, path, title=""):
+    """The 3-D contour, reference and true (as the Xiao & Li figures 4-5)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(5.5, 5), dpi=110)
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*(trace.reference.T * 1e6), "k--", lw=0.7, label="reference")
+    ax.plot(*(trace.pose.T * 1e6), "C0", lw=0.9, label="true")
+    ax.set_xlabel("x (um)"), ax.set_ylabel("y (um)"), ax.set_zlabel("z (um)")
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

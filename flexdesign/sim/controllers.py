@@ -76,3 +76,96 @@ class PID:
         self._d = a * self._d + (1 - a) * (e - self._prev) / self.dt
         self._prev = e.copy()
         return self.kp * e + self.ki * self._integral + self.kd * self._d
+
+
+class FiniteTimePolynomial:
+    """p(t) of Xiao & Li's eq. (25), n = 3, per axis: the Taylor polynomial of the initial error
+    e(0), e'(0), e''(0), e'''(0) plus t^4 .. t^7 terms whose coefficients (the paper's a_jl) make p and
+    its first three derivatives vanish at t = T; p = 0 after T.  With the sliding surface
+    sigma = C E - C P(t) this makes sigma(0) = 0 whatever the initial error, so the error follows
+    p(t) to zero in the finite time T.
+
+    >>> p = FiniteTimePolynomial(np.array([[1.0], [0.0], [0.0], [0.0]]), 2.0)
+    >>> [round(float(v), 12) for v in p.derivatives(0.0)[:, 0]], [round(float(v), 12) for v in p.derivatives(2.0)[:, 0]]
+    ([1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    """
+
+    def __init__(self, e0: np.ndarray, T: float):
+        from math import factorial
+
+        e0 = np.asarray(e0, float)  # (4, n_axes): e, e', e'', e''' at t = 0
+        self.T = float(T)
+        coeffs = np.zeros((8, e0.shape[1]))
+        for k in range(4):
+            coeffs[k] = e0[k] / factorial(k)
+        # p^(m)(T) = 0, m = 0..3: a 4 x 4 system for the t^4..t^7 coefficients
+        powers = np.arange(8)
+        rows = np.array([[_falling(j, m) * T ** (j - m) for j in range(4, 8)] for m in range(4)])
+        rhs = np.array([[sum(_falling(j, m) * T ** (j - m) * coeffs[j, a] for j in range(4) if j >= m)
+                         for a in range(e0.shape[1])] for m in range(4)])
+        coeffs[4:] = np.linalg.solve(rows, -rhs)
+        self.coeffs, self.powers = coeffs, powers
+
+    def derivatives(self, t: float) -> np.ndarray:
+        """(4, n_axes): p, p', p'', p''' at t."""
+        if t > self.T:
+            return np.zeros((4, self.coeffs.shape[1]))
+        out = np.zeros((4, self.coeffs.shape[1]))
+        for m in range(4):
+            for j in range(m, 8):
+                out[m] += _falling(j, m) * t ** (j - m) * self.coeffs[j]
+        return out
+
+
+def _falling(j: int, m: int) -> float:
+    """j (j - 1) ... (j - m + 1): the m-th derivative's factor of t^j."""
+    out = 1.0
+    for k in range(m):
+        out *= j - k
+    return out
+
+
+@dataclass
+class TerminalSlidingMode:
+    """The MIMO terminal sliding mode of Xiao & Li (section IV) for the voice-coil 3-PUU stage.
+
+    States x1 = q, x2 = q', x3 = q''; e = q - x_d; sigma = C1 (e - p) + C2 (e' - p') + C3 (e'' - p'')
+    (eq. 24, C_i = c_i I).  The coil voltage reaches x3' = q''' (relative degree 3: V -> i -> F -> q''),
+    so the law asks for
+
+        q'''_cmd = x_d''' + p''' - C3^-1 C1 (e' - p') - C3^-1 C2 (e'' - p'') - rho s / (|s| + phi),  s = C3^T sigma,
+
+    and inverts the controller's model M q''' = B k_f i' - K q' - D q'' for the coil current's rate,
+    V = L i' + R i + k_f B^T q'.  rho (m/s^3) bounds the unmodelled terms (the paper's Q_D + F_D + Gamma
+    after M^-1: hysteresis, force disturbances); the unit vector s / |s| is smoothed by ``boundary``
+    (phi, m/s^2) because a sampled loop cannot switch infinitely fast.  c_1 = w^2, c_2 = 2 zeta w,
+    c_3 = 1 (w = 2 pi ``bandwidth_hz``): on the surface the error obeys e'' + 2 zeta w e' + w^2 e = 0.
+    """
+
+    model: object  # the controller's plant model (M, D, K, B, actuators)
+    T: float = 10.0  # s: the paper's convergence time
+    bandwidth_hz: float = 20.0
+    zeta: float = 1.0
+    rho: float = 20.0  # m/s^3
+    boundary: float = 1e-4  # m/s^2
+
+    def __post_init__(self):
+        w = 2 * np.pi * self.bandwidth_hz
+        self.c1, self.c2, self.c3 = w**2, 2 * self.zeta * w, 1.0
+        self.polynomial = None
+
+    def command(self, t: float, reference, q, v, a, i) -> np.ndarray:
+        """Coil voltages (V) from the reference (x_d and three derivatives) and the state estimates (SI)."""
+        xd, vd, ad, jd = reference
+        e, de, dde = q - xd, v - vd, a - ad
+        if self.polynomial is None:  # the first sample fixes p(t): sigma starts at zero
+            self.t0 = t
+            self.polynomial = FiniteTimePolynomial(np.array([e, de, dde, -jd]), self.T)
+        p, dp, ddp, dddp = self.polynomial.derivatives(t - self.t0)
+        sigma = self.c1 * (e - p) + self.c2 * (de - dp) + self.c3 * (dde - ddp)
+        s = self.c3 * sigma
+        jerk = jd + dddp - (self.c1 * (de - dp) + self.c2 * (dde - ddp)) / self.c3 \
+            - self.rho * s / (np.linalg.norm(s) + self.boundary)
+        m, act = self.model, self.model.actuators
+        di = np.linalg.solve(m.B * act.k_f, m.M @ jerk + m.D @ a + m.K @ v)
+        return act.inductance * di + act.resistance * i + act.k_f * m.B.T @ v

@@ -62,3 +62,45 @@ class VelocityEstimator:
         else:
             self.v = self.alpha * self.v + (1 - self.alpha) * diff
         return x_measured.copy(), self.v.copy()
+
+
+class DisturbanceObserver:
+    """Position, velocity and acceleration of q from sampled positions and the known coil forces: a
+    steady-state Kalman filter per axis on q'' = (u - k q - c q' + d) / m with a random-walk force d
+    (the extended-state observer of model-based sliding-mode control: d lumps the hysteresis, the
+    model's errors and the disturbances, so the acceleration estimate has no hysteresis bias).
+    ``force_noise`` (N/sqrt(s)): how fast d may wander; with the sensor noise it sets the bandwidth."""
+
+    def __init__(self, model, dt: float, noise_rms: float, force_noise: float = 1.0):
+        from .actuators import zoh
+
+        self.model, self.dt = model, dt
+        self.gains, self.Ad, self.Bd = [], [], []
+        for axis in range(3):
+            m, k, c = model.M[axis, axis], model.K[axis, axis], model.D[axis, axis]
+            A = np.array([[0.0, 1.0, 0.0], [-k / m, -c / m, 1.0 / m], [0.0, 0.0, 0.0]])
+            Ad, Bd = zoh(A, np.array([[0.0], [1.0 / m], [0.0]]), dt)
+            Q = np.diag([0.0, 1e-18, force_noise**2 * dt])
+            R = np.array([[max(noise_rms, 1e-12) ** 2]])
+            C = np.array([[1.0, 0.0, 0.0]])
+            P = sla.solve_discrete_are(Ad.T, C.T, Q + 1e-30 * np.eye(3), R)
+            self.gains.append((P @ C.T @ np.linalg.inv(C @ P @ C.T + R))[:, 0])
+            self.Ad.append(Ad), self.Bd.append(Bd[:, 0])
+        self.state = None
+        self.u_prev = None
+
+    def update(self, q_measured: np.ndarray, force: np.ndarray):
+        """(q, q', q'') estimates after a sample; ``force`` the coil forces on q now (N, B k_f i)."""
+        if self.state is None:
+            self.state = np.column_stack([q_measured, np.zeros(3), np.zeros(3)])
+            u_prev = force
+        else:
+            u_prev = self.u_prev
+        for axis in range(3):
+            x = self.Ad[axis] @ self.state[axis] + self.Bd[axis] * u_prev[axis]
+            self.state[axis] = x + self.gains[axis] * (q_measured[axis] - x[0])
+        self.u_prev = force.copy()
+        m = self.model
+        q, v, d = self.state[:, 0], self.state[:, 1], self.state[:, 2]
+        a = np.linalg.solve(m.M, force - m.K @ q - m.D @ v + d)
+        return q.copy(), v.copy(), a

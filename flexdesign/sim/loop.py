@@ -69,3 +69,56 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
     return Trace(t=t, reference=out["reference"], pose=out["pose"], pose_measured=out["pose_measured"],
                  actuator=out["actuator"], actuator_speed=out["speed"], command=out["command"],
                  info={"servo_period_s": dt, "velocity": velocity, "noise_rms_m": noise_rms, "seed": seed})
+
+
+def run_tracking(plant, controller, trajectory, duration: float, dt: float, velocity: str = "observer",
+                 noise_rms: float = 0.0, quantum: float = 0.0, delay_samples: int = 0, disturbance=None,
+                 seed: int = 1, force_noise: float = 1.0, start: str = "rest") -> Trace:
+    """The task-space loop of Xiao & Li (section IV): sensors read the platform's x, y, z; an observer
+    (or the true state) gives q, q', q''; the controller (``TerminalSlidingMode``, or None for the open
+    loop: the nominal inverse model's voltages, ``plant.feedforward``) commands the coils through a ZOH;
+    the plant is stepped over each servo period.  ``start``: "rest" at the origin, or "reference" (on
+    the trajectory, moving with it: an open-loop test starts there).  Trace: ``actuator`` holds the
+    coil currents (A), ``actuator_speed`` their rates (A/s), ``command`` the voltages (V)."""
+    from .estimators import DisturbanceObserver
+
+    if velocity not in ("observer", "true"):
+        raise ValueError(velocity)
+    rng = np.random.default_rng(seed)
+    plant.discretise(dt)
+    n_steps = int(round(duration / dt))
+    ref0 = trajectory.at(0.0)
+    x = plant.initial_state(*ref0[:3]) if start == "reference" else plant.initial_state(np.zeros(3))
+    observer = DisturbanceObserver(plant if controller is None else controller.model, dt, noise_rms, force_noise)
+    pending = [np.zeros(3)] * delay_samples
+    out = {k: np.zeros((n_steps, 3)) for k in ("reference", "pose", "pose_measured", "actuator", "speed", "command")}
+    t = np.arange(n_steps) * dt
+    i_prev = plant.currents(x)
+    force_per_amp = (controller.model if controller is not None else plant).B * plant.actuators.k_f
+    for k in range(n_steps):
+        q_meas = plant.sensors(x) + (rng.normal(0.0, noise_rms, 3) if noise_rms > 0 else 0.0)
+        if quantum > 0:
+            q_meas = np.round(q_meas / quantum) * quantum
+        i = plant.currents(x)
+        reference = trajectory.at(t[k])
+        if controller is None:
+            V = plant.feedforward(*reference)
+        else:
+            if velocity == "true":
+                q_hat, v_hat = plant.pose(x), plant.sensor_rates(x)
+                a_hat = np.linalg.solve(plant.M, plant.B * plant.actuators.k_f @ (i - x[9:]) - plant.K @ q_hat
+                                        - plant.D @ v_hat)
+            else:
+                q_hat, v_hat, a_hat = observer.update(q_meas, force_per_amp @ i)
+            V = controller.command(t[k], reference, q_hat, v_hat, a_hat, i)
+        pending.append(V)
+        V_apply = plant.actuators.saturate(pending.pop(0))
+        f = np.zeros(3) if disturbance is None else disturbance(t[k])
+        out["reference"][k], out["pose"][k], out["pose_measured"][k] = reference[0], plant.pose(x), q_meas
+        out["actuator"][k], out["speed"][k], out["command"][k] = i, (i - i_prev) / dt, V
+        i_prev = i
+        x = plant.step(x, V_apply, f)
+    return Trace(t=t, reference=out["reference"], pose=out["pose"], pose_measured=out["pose_measured"],
+                 actuator=out["actuator"], actuator_speed=out["speed"], command=out["command"],
+                 info={"servo_period_s": dt, "velocity": velocity if controller is not None else "none (open loop)",
+                       "noise_rms_m": noise_rms, "seed": seed, "start": start})

@@ -60,7 +60,10 @@ def step_metrics(trace, step_time: float, start, target, stepped, band=None, cla
     return metrics
 
 
-def tracking_metrics(trace, windows) -> dict:
+def tracking_metrics(trace, windows, claims=None, axes=("x", "y", "z")) -> dict:
+    """Per window [t0, t1): RMS and peak of the tracking error |pose - reference| (the 3-D distance for
+    the 3-PUU stage's x, y, z; the norm of z, theta_x, theta_y mixes units and is only for contours in
+    one of them), the commands' peak and chattering, and each claim {name, window, max} met or not."""
     e = np.linalg.norm(trace.pose - trace.reference, axis=1)
     rms, peak = {}, {}
     for lo, hi in windows:
@@ -68,4 +71,16 @@ def tracking_metrics(trace, windows) -> dict:
         key = f"{lo:g}-{hi:g} s"
         rms[key] = float(np.sqrt(np.mean(e[m] ** 2))) if m.any() else None
         peak[key] = float(e[m].max()) if m.any() else None
-    return {"rms_tracking_error": rms, "max_tracking_error": peak}
+    du = np.diff(trace.command, axis=0)
+    out = {"rms_tracking_error": rms, "max_tracking_error": peak, "peak_command": float(np.abs(trace.command).max()),
+           "chattering": float(np.sqrt(np.mean(du**2))) if len(du) else 0.0,
+           "max_tracking_error_per_axis": {a: float(v) for a, v in zip(
+               axes, np.abs(trace.pose - trace.reference).max(axis=0))}}
+    if claims is not None:
+        met, values = {}, {}
+        for c in claims:
+            m = (trace.t >= c["window"][0]) & (trace.t < c["window"][1])
+            values[c["name"]] = float(e[m].max()) if m.any() else None
+            met[c["name"]] = values[c["name"]] is not None and values[c["name"]] <= c["max"]
+        out["claim_met"], out["claim_values"] = met, values
+    return out

@@ -22,50 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import InputError
-from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS, LI2021_T_A, li2021_j, m_s2p
-
-
-def zoh(A: np.ndarray, B: np.ndarray, dt: float):
-    """Exact zero-order-hold discretisation: (Ad, Bd) with x_{k+1} = Ad x_k + Bd u_k."""
-    n, m = B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n], big[:n, n:] = A, B
-    E = sla.expm(big * dt)
-    return E[:n, :n], E[:n, n:]
-
-
-@dataclass
-class WalkingPiezoActuators:
-    """n identical actuators x'' = -x'/T_a + (k_a/T_a) u + d; state [x, x'] each (m, m/s)."""
-
-    k_a: float = LI2021_K_A
-    T_a: float = LI2021_T_A
-    n: int = 3
-    max_speed: float | None = None  # m/s: the gait's top speed (saturation of k_a u)
-
-    def continuous(self):
-        """(A, B) of one actuator: state [x, x'], inputs [u, d]."""
-        return np.array([[0.0, 1.0], [0.0, -1.0 / self.T_a]]), np.array([[0.0, 0.0], [self.k_a / self.T_a, 1.0]])
-
-    def discretise(self, dt: float):
-        """Exact ZOH matrices for one actuator: x_{k+1} = Ad x_k + Bd u_k + Ed d_k."""
-        Ad, Bd = zoh(*self.continuous(), dt)
-        return Ad, Bd[:, :1], Bd[:, 1:]
-
-    def all_continuous(self):
-        """(A, B_u, B_d) of all n actuators, state [x_1, x_1', x_2, ...]."""
-        A, B = self.continuous()
-        eye = np.eye(self.n)
-        return np.kron(eye, A), np.kron(eye, B[:, :1]), np.kron(eye, B[:, 1:])
-
-    def saturate(self, u: np.ndarray) -> np.ndarray:
-        if self.max_speed is None:
-            return u
-        limit = self.max_speed / self.k_a
-        return np.clip(u, -limit, limit)
+from ..reference_data import LI2021_SENSOR_RADIUS, li2021_j, m_s2p
+from .actuators import VoiceCoilActuators, WalkingPiezoActuators, zoh  # noqa: F401  (the plants' actuators)
 
 
 class _ActuatorStates:
@@ -161,3 +121,105 @@ class FEPlant(_ActuatorStates):
     def pose(self, x: np.ndarray) -> np.ndarray:
         """The platform's true pose (its reference point's z, rx, ry)."""
         return self.pose_rows @ x[6:]
+
+
+# The Xiao & Li 3-PUU stage (001_467ba3f119a90a0c.txt) prints no masses or stiffnesses; these are
+# plausible for its build (a 0.2 kg platform, three 45-deg limbs on 120-deg centres, voice coils with a
+# +-500 um range) and are what ``plant = "xiao_3puu"`` uses:
+XIAO_3PUU = {
+    "mass_kg": 0.35,  # eq. (13): M + 3/4 m_l (0.2 kg + 3/4 x 0.05 kg) plus the P joints' coils, 0.1 kg
+    "stiffness_n_per_m": (2.0e4, 2.0e4, 4.0e4),  # x, y, z: 10 N for 500 um laterally
+    "damping_ratio": 0.01,  # structural, per axis
+    "limb_angle_rad": np.radians(45.0),  # of each limb's c_3 to the base plane
+    "limb_azimuths_rad": np.radians([0.0, 120.0, 240.0]),
+}
+
+
+@dataclass
+class Xiao3PUUNominal:
+    """M q'' + D q' + K q = B F + f_D (eq. 22; q = platform x, y, z in m): F the voice coils' forces
+    along the limbs (Q_F = sum F_i c_3^i, eq. 23: B's columns are the limb directions c_3^i), f_D a
+    force disturbance (N).  Nonlinear with the coils' hysteresis, so it is stepped (``step``), not
+    discretised: the linear part [q, q', i] exactly over ``substeps`` sub-intervals of the servo
+    period, the hysteresis state between them.  State [q, q', i, h] (m, m/s, A, A)."""
+
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    B: np.ndarray
+    actuators: VoiceCoilActuators
+    substeps: int = 4
+
+    @classmethod
+    def paper(cls, actuators: VoiceCoilActuators | None = None):
+        p = XIAO_3PUU
+        k = np.diag(p["stiffness_n_per_m"])
+        m = p["mass_kg"] * np.eye(3)
+        a = p["limb_angle_rad"]
+        B = np.array([[np.cos(phi) * np.cos(a), np.sin(phi) * np.cos(a), np.sin(a)] for phi in p["limb_azimuths_rad"]]).T
+        D = 2 * p["damping_ratio"] * np.sqrt(k * m)
+        return cls(M=m, D=D, K=k, B=B, actuators=actuators or VoiceCoilActuators())
+
+    @property
+    def J(self) -> np.ndarray:  # the sensors read q itself (three capacitive sensors on x, y, z)
+        return np.eye(3)
+
+    M_S2P = property(lambda self: np.eye(3))
+
+    def continuous(self):
+        """(A, B) of [q, q', i] with inputs [V, h, f_D]."""
+        a = self.actuators
+        Minv = np.linalg.inv(self.M)
+        force = self.B * a.k_f  # N per A of each coil
+        A = np.zeros((9, 9))
+        A[0:3, 3:6] = np.eye(3)
+        A[3:6, 0:3], A[3:6, 3:6], A[3:6, 6:9] = -Minv @ self.K, -Minv @ self.D, Minv @ force
+        A[6:9, 3:6] = -a.k_f * self.B.T / a.inductance  # back-EMF: each coil moves at c_3^i . q'
+        A[6:9, 6:9] = -a.resistance / a.inductance * np.eye(3)
+        Bm = np.zeros((9, 9))
+        Bm[6:9, 0:3] = np.eye(3) / a.inductance
+        Bm[3:6, 3:6] = -Minv @ force  # the hysteresis takes force away: F = k_f (i - h)
+        Bm[3:6, 6:9] = Minv
+        return A, Bm
+
+    def discretise(self, dt: float):
+        self._Ad, self._Bd = zoh(*self.continuous(), dt / self.substeps)
+        return self._Ad, self._Bd
+
+    def step(self, x: np.ndarray, V: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """The state one servo period later under voltages V (held) and force disturbance f."""
+        lin, h = x[:9].copy(), x[9:].copy()
+        bw = self.actuators.hysteresis
+        for _ in range(self.substeps):
+            i_before = lin[6:9].copy()
+            lin = self._Ad @ lin + self._Bd @ np.concatenate([V, h, f])
+            if bw.active:
+                h = bw.step(h, lin[6:9] - i_before)
+        return np.concatenate([lin, h])
+
+    def initial_state(self, q, v=None, a=None) -> np.ndarray:
+        """On q (m) moving at v (m/s), accelerating at a, with the nominal currents for it, h = 0."""
+        v = np.zeros(3) if v is None else np.asarray(v, float)
+        a = np.zeros(3) if a is None else np.asarray(a, float)
+        i = np.linalg.solve(self.B * self.actuators.k_f, self.M @ a + self.D @ v + self.K @ np.asarray(q, float))
+        return np.concatenate([q, v, i, np.zeros(3)])
+
+    def feedforward(self, q, v, a, jerk) -> np.ndarray:
+        """The nominal inverse model (no hysteresis): the coil voltages that make q(t) (open loop)."""
+        act = self.actuators
+        force = self.B * act.k_f
+        i = np.linalg.solve(force, self.M @ a + self.D @ v + self.K @ q)
+        di = np.linalg.solve(force, self.M @ jerk + self.D @ a + self.K @ v)
+        return act.inductance * di + act.resistance * i + act.k_f * self.B.T @ v
+
+    def sensors(self, x: np.ndarray) -> np.ndarray:
+        return x[0:3].copy()
+
+    def sensor_rates(self, x: np.ndarray) -> np.ndarray:
+        return x[3:6].copy()
+
+    def pose(self, x: np.ndarray) -> np.ndarray:
+        return x[0:3].copy()
+
+    def currents(self, x: np.ndarray) -> np.ndarray:
+        return x[6:9].copy()

@@ -11,7 +11,8 @@ from ..errors import InputError
 from ..units import pose_to_si, to_si
 
 TOP_KEYS = {"plant", "duration", "servo_period", "seed", "controller", "sensors", "disturbance", "trajectory",
-            "actuators", "band", "claims", "model_error", "description", "decoupling"}
+            "actuators", "band", "claims", "model_error", "description", "decoupling", "windows"}
+BUILT_IN = ("li2021", "xiao_3puu")
 ROM_SUFFIXES = (".npz", ".mat", ".json")
 DECOUPLING = ("plant", "paper")  # the controller's J and M_S2P: the plant's own (identified), or the paper's
 
@@ -32,6 +33,8 @@ class SimSpec:
     model_error: dict = field(default_factory=dict)
     name: str = "sim"
     decoupling: str = "plant"
+    windows: list = field(default_factory=list)  # s: tracking-error windows [t0, t1), [t1, t2), ...
+    source_dir: Path | None = None
 
 
 def _check(table, allowed, where):
@@ -55,11 +58,11 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     _check(data, TOP_KEYS, "simulation file")
     plant = data.get("plant")
     if not isinstance(plant, str):
-        raise InputError(f"plant: expected \"li2021\" or a ROM file (.npz, .mat, .json); got {plant!r}")
-    if plant != "li2021":
+        raise InputError(f"plant: expected \"li2021\", \"xiao_3puu\" or a ROM file (.npz, .mat, .json); got {plant!r}")
+    if plant not in BUILT_IN:
         if Path(plant).suffix.lower() not in ROM_SUFFIXES:
-            raise InputError(f"plant: expected the built-in \"li2021\" or a ROM file (.npz, .mat, .json) from "
-                             f"flexdesign rom; got {plant!r}")
+            raise InputError(f"plant: expected a built-in plant {list(BUILT_IN)} or a ROM file (.npz, .mat, .json) "
+                             f"from flexdesign rom; got {plant!r}")
         path = Path(plant) if source_dir is None or Path(plant).is_absolute() else Path(source_dir) / plant
         plant = str(path)
     decoupling = data.get("decoupling", "plant")
@@ -75,11 +78,14 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     seed = data.get("seed", 1)
     if not isinstance(seed, int):
         raise InputError(f"seed: expected a whole number, got {seed!r}")
-    ctrl = data.get("controller", {"type": "smc"})
+    tracking = plant == "xiao_3puu"
+    ctrl = data.get("controller", {"type": "tsmc" if tracking else "smc"})
     _check(ctrl, {"type", "velocity", "cutoff", "delay_samples", "gamma", "beta", "eta", "lambda", "delta",
-                  "process_noise", "kp", "ki", "kd"}, "controller")
-    if ctrl.get("type", "smc") not in ("smc", "pid"):
-        raise InputError(f"controller.type: this version offers \"smc\" and \"pid\"; got {ctrl.get('type')!r}")
+                  "process_noise", "kp", "ki", "kd", "T", "bandwidth", "zeta", "rho", "boundary", "force_noise"},
+           "controller")
+    types = ("tsmc", "open_loop") if tracking else ("smc", "pid")
+    if ctrl.get("type", types[0]) not in types:
+        raise InputError(f"controller.type: plant {plant!r} takes {list(types)}; got {ctrl.get('type')!r}")
     sensors = data.get("sensors", {})
     _check(sensors, {"noise_pv", "noise_rms", "quantization"}, "sensors")
     for key in ("noise_pv", "noise_rms", "quantization"):
@@ -92,20 +98,28 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     traj = data.get("trajectory")
     if traj is None:
         raise InputError("trajectory: missing [trajectory] table (type = \"step\", start, target, at)")
-    _check(traj, {"type", "start", "target", "at", "targets", "times"}, "trajectory")
-    if traj.get("type") not in ("step", "multi_step"):
-        raise InputError(f"trajectory.type: this version offers step and multi_step; got {traj.get('type')!r}")
+    _check(traj, {"type", "start", "target", "at", "targets", "times", "offset", "amplitude", "frequency", "centre",
+                  "radius", "height", "turns", "file", "start_on"}, "trajectory")
+    kinds = ("step", "multi_step", "sine", "helix", "csv")
+    if traj.get("type") not in kinds:
+        raise InputError(f"trajectory.type: must be one of {list(kinds)}; got {traj.get('type')!r}")
+    if traj["type"] == "helix" and not tracking:
+        raise InputError("trajectory.type: a helix is a contour in x, y, z: use plant = \"xiao_3puu\"")
     actuators = data.get("actuators", {})
-    _check(actuators, {"max_speed", "k_a", "T_a"}, "actuators")
+    _check(actuators, {"max_speed", "k_a", "T_a", "k_f", "resistance", "inductance", "max_voltage", "hysteresis"},
+           "actuators")
     claims = data.get("claims", {})
-    _check(claims, {"settling_time", "accuracy"}, "claims")
+    _check(claims, {"settling_time", "accuracy", "tracking"}, "claims")
+    windows = [to_si(w, "time", f"windows[{k}]") for k, w in enumerate(data.get("windows", []))]
+    if any(b <= a for a, b in zip(windows, windows[1:])):
+        raise InputError(f"windows: must increase, got {data['windows']}")
     model_error = data.get("model_error", {})
     _check(model_error, {"J_scale", "T_a_scale", "k_a_scale"}, "model_error")
     band = data.get("band")
     return SimSpec(plant=plant, duration=duration, servo_period=dt, seed=seed, controller=ctrl, sensors=sensors,
                    disturbance=disturbance, trajectory=traj, actuators=actuators,
                    band=pose_to_si(band, "band") if band is not None else None, claims=claims, model_error=model_error,
-                   name=name, decoupling=decoupling)
+                   name=name, decoupling=decoupling, windows=windows, source_dir=source_dir)
 
 
 def build(s: SimSpec):
@@ -113,8 +127,6 @@ def build(s: SimSpec):
     from .controllers import PID, SlidingMode
     from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS, LI2021_T_A, li2021_j, m_s2p
     from .plants import FEPlant, Li2021Nominal, WalkingPiezoActuators
-    from .trajectories import Steps
-
     act = {}
     if "max_speed" in s.actuators:
         act["max_speed"] = to_si(s.actuators["max_speed"], "velocity", "actuators.max_speed")
@@ -157,28 +169,8 @@ def build(s: SimSpec):
         noise = to_si(sensors["noise_rms"], "length", "sensors.noise_rms")
     elif "noise_pv" in sensors:
         noise = to_si(sensors["noise_pv"], "length", "sensors.noise_pv") / 6  # peak-to-valley ~ 6 sigma
-    traj = s.trajectory
-    start = pose_to_si(traj.get("start", [0, 0, 0]), "trajectory.start")
-    if traj["type"] == "step":
-        targets, times = [pose_to_si(traj.get("target"), "trajectory.target")], [to_si(traj.get("at", 0.0), "time",
-                                                                                   "trajectory.at")]
-    else:
-        targets = [pose_to_si(p, f"trajectory.targets[{k}]") for k, p in enumerate(traj.get("targets", []))]
-        times = [to_si(v, "time", f"trajectory.times[{k}]") for k, v in enumerate(traj.get("times", []))]
-        if not targets or len(targets) != len(times):
-            raise InputError("trajectory.targets: multi_step needs as many targets as times")
-    if max(times) >= s.duration:
-        raise InputError(f"trajectory: a step at {max(times):g} s is not inside the run ({s.duration:g} s)")
-    trajectory = Steps(start=np.array(start), times=times, targets=[np.array(p) for p in targets])
-    d = s.disturbance
-    disturbance = None
-    if d.get("type", "none") != "none":
-        amp = to_si(d.get("amplitude", "0 m/s^2"), "acceleration", "disturbance.amplitude")
-        if d["type"] == "constant":
-            disturbance = lambda t: np.full(3, amp)  # noqa: E731
-        else:
-            f = to_si(d.get("frequency", "10 Hz"), "frequency", "disturbance.frequency")
-            disturbance = lambda t: amp * np.sin(2 * np.pi * f * t + np.array([0.0, 2.0, 4.0]))  # noqa: E731
+    trajectory, step = _trajectory(s, pose_to_si)
+    disturbance = _disturbance(s.disturbance, "acceleration")
     options = dict(duration=s.duration, dt=s.servo_period, velocity=c.get("velocity", "backward_difference"),
                    cutoff_hz=to_si(c.get("cutoff", "500 Hz"), "frequency", "controller.cutoff"), noise_rms=noise,
                    quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
@@ -190,5 +182,133 @@ def build(s: SimSpec):
         claims["settling_time"] = to_si(s.claims["settling_time"], "time", "claims.settling_time")
     if "accuracy" in s.claims:
         claims["accuracy"] = pose_to_si(s.claims["accuracy"], "claims.accuracy")
-    step = (times[-1], start if len(targets) == 1 else targets[-2], targets[-1])
     return plant, controller, trajectory, options, step, claims
+
+
+def lengths_to_si(values, name: str) -> list[float]:
+    """Three lengths (the 3-PUU platform's x, y, z), e.g. ``["500 um", "0 um", "0 um"]`` -> m."""
+    if not isinstance(values, (list, tuple)) or len(values) != 3:
+        raise InputError(f"{name}: expected three lengths [x, y, z], e.g. [\"500 um\", \"0 um\", \"0 um\"]")
+    return [to_si(v, "length", f"{name}[{k}]") for k, v in enumerate(values)]
+
+
+def _trajectory(s: SimSpec, coordinates):
+    """(trajectory, step) from [trajectory]; step = (time, start, target) of the last step, or None for a
+    contour (sine, helix, table)."""
+    from .trajectories import Helix, Sine, Steps, Table
+
+    traj = s.trajectory
+    kind = traj["type"]
+    if kind in ("step", "multi_step"):
+        start = coordinates(traj.get("start", [0, 0, 0]), "trajectory.start")
+        if kind == "step":
+            targets = [coordinates(traj.get("target"), "trajectory.target")]
+            times = [to_si(traj.get("at", 0.0), "time", "trajectory.at")]
+        else:
+            targets = [coordinates(p, f"trajectory.targets[{k}]") for k, p in enumerate(traj.get("targets", []))]
+            times = [to_si(v, "time", f"trajectory.times[{k}]") for k, v in enumerate(traj.get("times", []))]
+            if not targets or len(targets) != len(times):
+                raise InputError("trajectory.targets: multi_step needs as many targets as times")
+        if max(times) >= s.duration:
+            raise InputError(f"trajectory: a step at {max(times):g} s is not inside the run ({s.duration:g} s)")
+        trajectory = Steps(start=np.array(start), times=times, targets=[np.array(p) for p in targets])
+        return trajectory, (times[-1], start if len(targets) == 1 else targets[-2], targets[-1])
+    if kind == "sine":
+        f = to_si(traj.get("frequency", "1 Hz"), "frequency", "trajectory.frequency")
+        if not f > 0:
+            raise InputError(f"trajectory.frequency: must be > 0 Hz, got {traj.get('frequency')!r}")
+        return Sine(offset=np.array(coordinates(traj.get("offset", [0, 0, 0]), "trajectory.offset")),
+                    amplitude=np.array(coordinates(traj.get("amplitude"), "trajectory.amplitude")), frequency_hz=f), None
+    if kind == "helix":
+        radius = to_si(traj.get("radius", "500 um"), "length", "trajectory.radius")
+        height = to_si(traj.get("height", "400 um"), "length", "trajectory.height")
+        turns = traj.get("turns", 2)
+        if not radius > 0 or not isinstance(turns, (int, float)) or not turns > 0:
+            raise InputError(f"trajectory: a helix needs radius > 0 m and turns > 0, got {traj.get('radius')!r}, {turns!r}")
+        centre = np.array(coordinates(traj.get("centre", [0, 0, 0]), "trajectory.centre"))
+        return Helix(centre=centre, radius=radius, period=s.duration / turns, rise=height / s.duration), None
+    # csv: time and three coordinates in SI (s, then m / rad), one header line
+    if "file" not in traj:
+        raise InputError("trajectory.file: a csv trajectory needs file = \"path.csv\" (columns t, then three coordinates, SI)")
+    path = Path(traj["file"]) if s.source_dir is None or Path(traj["file"]).is_absolute() else s.source_dir / traj["file"]
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"trajectory.file: cannot read {str(path)!r} as CSV (t, three coordinates): {exc}") from None
+    if table.shape[1] != 4 or len(table) < 2 or np.any(np.diff(table[:, 0]) <= 0) or not np.all(np.isfinite(table)):
+        raise InputError(f"trajectory.file: {str(path)!r} must have 4 columns (t, three coordinates), >= 2 rows, "
+                         "increasing times and finite values")
+    return Table(table[:, 0], table[:, 1:]), None
+
+
+def _disturbance(d: dict, dimension: str):
+    """d(t): none, constant or sine (three phases 0, 2, 4 rad), amplitude in ``dimension``."""
+    if d.get("type", "none") == "none":
+        return None
+    amp = to_si(d.get("amplitude", 0.0), dimension, "disturbance.amplitude")
+    if d["type"] == "constant":
+        return lambda t: np.full(3, amp)  # noqa: E731
+    f = to_si(d.get("frequency", "10 Hz"), "frequency", "disturbance.frequency")
+    return lambda t: amp * np.sin(2 * np.pi * f * t + np.array([0.0, 2.0, 4.0]))  # noqa: E731
+
+
+def build_tracking(s: SimSpec):
+    """The 3-PUU stage (``plant = "xiao_3puu"``): (plant, controller or None for the open loop,
+    trajectory, run options, claims in SI)."""
+    from .actuators import BoucWen, VoiceCoilActuators
+    from .controllers import TerminalSlidingMode
+    from .plants import Xiao3PUUNominal
+
+    a = s.actuators
+    coil = {}
+    for key, dim in (("k_f", "force_constant"), ("resistance", "resistance"), ("inductance", "inductance"),
+                     ("max_voltage", "voltage")):
+        if key in a:
+            coil[key] = to_si(a[key], dim, f"actuators.{key}")
+            if not coil[key] > 0:
+                raise InputError(f"actuators.{key}: must be > 0, got {a[key]!r}")
+    bw = a.get("hysteresis", {})
+    _check(bw, {"A", "beta", "gamma"}, "actuators.hysteresis")
+    hysteresis = BoucWen(**{k: float(v) for k, v in bw.items()})
+    if not 0 <= hysteresis.A <= 1 or hysteresis.beta + hysteresis.gamma < 0:
+        raise InputError(f"actuators.hysteresis: need 0 <= A <= 1 and beta + gamma >= 0 (1/A), got {bw}")
+    plant = Xiao3PUUNominal.paper(VoiceCoilActuators(**coil, hysteresis=hysteresis))
+    c = s.controller
+    controller = None
+    if c.get("type", "tsmc") == "tsmc":
+        model = Xiao3PUUNominal.paper(VoiceCoilActuators(**coil))  # the controller knows no hysteresis
+        gains = {}
+        for key, name, dim in (("T", "T", "time"), ("bandwidth", "bandwidth_hz", "frequency"), ("rho", "rho", "jerk"),
+                               ("boundary", "boundary", "acceleration")):
+            if key in c:
+                gains[name] = to_si(c[key], dim, f"controller.{key}")
+        if "zeta" in c:
+            gains["zeta"] = float(c["zeta"])
+        if any(not v > 0 for v in gains.values()):
+            raise InputError(f"controller: TSMC gains must be > 0, got {gains}")
+        controller = TerminalSlidingMode(model, **gains)
+        if controller.T >= s.duration:
+            raise InputError(f"controller.T: the convergence time {controller.T:g} s must be shorter than the run "
+                             f"({s.duration:g} s)")
+    velocity = c.get("velocity", "observer")
+    if velocity not in ("observer", "true"):
+        raise InputError(f"controller.velocity: the 3-PUU loop offers \"observer\" and \"true\"; got {velocity!r}")
+    trajectory, _ = _trajectory(s, lengths_to_si)
+    start = s.trajectory.get("start_on", "reference" if controller is None else "rest")
+    if start not in ("rest", "reference"):
+        raise InputError(f"trajectory.start_on: \"rest\" (at the origin) or \"reference\"; got {start!r}")
+    sensors = s.sensors
+    noise = (to_si(sensors["noise_rms"], "length", "sensors.noise_rms") if "noise_rms" in sensors else
+             to_si(sensors.get("noise_pv", 0.0), "length", "sensors.noise_pv") / 6)
+    options = dict(duration=s.duration, dt=s.servo_period, velocity=velocity, noise_rms=noise,
+                   quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
+                   delay_samples=int(c.get("delay_samples", 0)), seed=s.seed,
+                   disturbance=_disturbance(s.disturbance, "force"), force_noise=float(c.get("force_noise", 1.0)),
+                   start=start)
+    claims = []
+    for k, claim in enumerate(s.claims.get("tracking", [])):
+        _check(claim, {"window", "max", "name"}, f"claims.tracking[{k}]")
+        lo, hi = (to_si(v, "time", f"claims.tracking[{k}].window") for v in claim["window"])
+        claims.append({"name": claim.get("name", f"max error {claim['window'][0]}-{claim['window'][1]}"),
+                       "window": (lo, hi), "max": to_si(claim["max"], "length", f"claims.tracking[{k}].max")})
+    return plant, controller, trajectory, options, claims

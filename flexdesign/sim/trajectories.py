@@ -1,4 +1,9 @@
-"""Pose references (z m, theta_x rad, theta_y rad) with their first two derivatives."""
+"""References for the loop: three coordinates (the Li stage's pose z m, theta_x rad, theta_y rad, or
+the 3-PUU platform's x, y, z in m) with their derivatives.
+
+``trajectory(t)`` gives (value, first, second derivative); ``trajectory.at(t)`` adds the third (a
+relative-degree-3 controller, the terminal sliding mode of a voltage-driven voice coil, needs it).
+"""
 
 from __future__ import annotations
 
@@ -22,6 +27,9 @@ class Steps:
                 p = np.asarray(target, float)
         return p, np.zeros(3), np.zeros(3)
 
+    def at(self, t: float):
+        return (*self(t), np.zeros(3))
+
     @property
     def stepped_axes(self) -> np.ndarray:
         """True for each axis that some step moves."""
@@ -41,9 +49,58 @@ class Sine:
     amplitude: np.ndarray
     frequency_hz: float
 
-    def __call__(self, t: float):
+    def at(self, t: float):
         w = 2 * np.pi * self.frequency_hz
         a = np.asarray(self.amplitude, float)
-        return (np.asarray(self.offset, float) + a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t))
+        s, c = np.sin(w * t), np.cos(w * t)
+        return np.asarray(self.offset, float) + a * s, a * w * c, -a * w**2 * s, -a * w**3 * c
+
+    def __call__(self, t: float):
+        return self.at(t)[:3]
 
     stepped_axes = None
+
+
+@dataclass
+class Helix:
+    """x = r cos(2 pi t / period), y = r sin(2 pi t / period), z = rise t (from the centre ``centre``):
+    the Xiao & Li contouring test (radius 500 um, height 400 um)."""
+
+    centre: np.ndarray
+    radius: float
+    period: float
+    rise: float  # m/s
+
+    def at(self, t: float):
+        w = 2 * np.pi / self.period
+        r = self.radius
+        c, s = np.cos(w * t), np.sin(w * t)
+        p = np.asarray(self.centre, float) + np.array([r * c, r * s, self.rise * t])
+        return (p, np.array([-r * w * s, r * w * c, self.rise]), np.array([-r * w**2 * c, -r * w**2 * s, 0.0]),
+                np.array([r * w**3 * s, -r * w**3 * c, 0.0]))
+
+    def __call__(self, t: float):
+        return self.at(t)[:3]
+
+    stepped_axes = None
+
+
+class Table:
+    """A reference read from a table (time, three coordinates), interpolated by a cubic spline (its
+    derivatives are the spline's); held at the last row after the table ends."""
+
+    stepped_axes = None
+
+    def __init__(self, t: np.ndarray, values: np.ndarray):
+        from scipy.interpolate import CubicSpline
+
+        self.t_end = float(t[-1])
+        self.spline = CubicSpline(t, values, axis=0)  # not-a-knot: the samples' own slope at the ends
+
+    def at(self, t: float):
+        if t > self.t_end:
+            return (np.asarray(self.spline(self.t_end)),) + (np.zeros(3),) * 3
+        return tuple(np.asarray(self.spline(t, nu)) for nu in range(4))
+
+    def __call__(self, t: float):
+        return self.at(t)[:3]

@@ -130,7 +130,7 @@ def job(study, values: dict, out: Path) -> dict:
     description = studyspec.with_parameters(study.base, values)
     key = point_key(description, study.modes, study.pipeline)
     return {"values": values, "description": description, "key": key, "folder": Path(out) / "points" / key,
-            "pipeline": study.pipeline}
+            "pipeline": study.pipeline, "source": str(study.base_path.parent)}
 
 
 def level_jobs(study, main: dict, out: Path) -> list[dict]:
@@ -262,9 +262,8 @@ class Executor:
         """Run the jobs; yield each point's summary as it finishes."""
         if not jobs:
             return
-        source = str(study.base_path.parent)
-        args = [(j["description"], source, study.modes, str(j["folder"]), j.get("pipeline", study.pipeline))
-                for j in jobs]
+        args = [(j["description"], j.get("source", str(study.base_path.parent)), study.modes, str(j["folder"]),
+                 j.get("pipeline", study.pipeline)) for j in jobs]
         if self.scheduler:
             from distributed import as_completed as dask_completed
             for future in dask_completed(self._client.map(run_point, *zip(*args), pure=False)):

@@ -128,6 +128,9 @@ def load(path) -> Study:
 
     path = Path(path)
     data, text = read_toml(path, "study file")
+    if "designs" in data:  # a comparison of designs (studies.compare)
+        from .compare import parse as parse_comparison
+        return parse_comparison(data, path, text)
     unknown = set(data) - {"base", "description", "parameters", "sample", "outputs", "analysis", "report", "rom",
                            "simulate", "constraints", "optimize"}
     if unknown:
@@ -147,6 +150,17 @@ def load(path) -> Study:
     outputs = data.get("outputs", {})
     if not outputs:
         raise InputError("study.outputs: name at least one output (a results.json key, e.g. \"modes.0.frequency_hz\")")
+    settings = parse_outputs_and_analysis(data, outputs, path.parent)
+    modes, pipeline = settings["modes"], settings["pipeline"]
+    constraints = [parse_constraint(c, outputs) for c in data.get("constraints", [])]
+    optimize = _optimize(data["optimize"], outputs, parameters) if "optimize" in data else None
+    return Study(path=path, base_path=base_path, base=base, parameters=parameters, method=method, n=n,
+                 seed=int(sample.get("seed", 1)), outputs=outputs, modes=modes, text=text,
+                 report=data.get("report", {}), pipeline=pipeline, constraints=constraints, optimize=optimize)
+
+
+def parse_outputs_and_analysis(data: dict, outputs: dict, folder: Path | None = None) -> dict:
+    """Output names checked; ``[analysis]``, ``[rom]``, ``[simulate]`` -> {"modes", "pipeline"}."""
     for name in outputs:
         if not name.isidentifier():
             raise InputError(f"outputs.{name}: output names must be identifiers (letters, digits, _)")
@@ -158,14 +172,10 @@ def load(path) -> Study:
     modes = _whole(analysis, "modes", 6, 0, "analysis")
     pipeline = {"convergence": bool(analysis.get("convergence", False)), "threads": threads,
                 "rom": _rom_options(data["rom"]) if "rom" in data else None,
-                "simulations": _simulations(data.get("simulate", {}), path.parent)}
+                "simulations": _simulations(data.get("simulate", {}), folder or Path("."))}
     if pipeline["simulations"] and pipeline["rom"] is None:
         raise InputError("study.simulate: the simulations run on each point's reduced model; add a [rom] table")
-    constraints = [parse_constraint(c, outputs) for c in data.get("constraints", [])]
-    optimize = _optimize(data["optimize"], outputs, parameters) if "optimize" in data else None
-    return Study(path=path, base_path=base_path, base=base, parameters=parameters, method=method, n=n,
-                 seed=int(sample.get("seed", 1)), outputs=outputs, modes=int(modes), text=text,
-                 report=data.get("report", {}), pipeline=pipeline, constraints=constraints, optimize=optimize)
+    return {"modes": int(modes), "pipeline": pipeline}
 
 
 def _choice(table: dict, key: str, default, allowed, where: str):

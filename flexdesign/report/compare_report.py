@@ -1,0 +1,164 @@
+"""A comparison study's report: the verdict table, the sweep table and plots, the tolerance
+distributions, each final point's mesh convergence, the study file echoed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .study_report import _fmt, _numeric, markdown_to_html, write_csv
+
+
+def _by(line) -> str:
+    if line["winner"] is None:
+        return "—"
+    return f"**{line['winner']}**" + (f" ({line['by']:.3g}×)" if line["by"] is not None else "")
+
+
+def verdict_lines(comp, lines: list[dict], names: list[str]) -> list[str]:
+    out = ["| output | | better | " + " | ".join(names) + " | winner (better / worse) |",
+           "|---|---|---|" + "---|" * len(names) + "---|"]
+    for ln in lines:
+        cells = []
+        for d in names:
+            v, err = ln["values"].get(d), ln["errors"].get(d)
+            cells.append(_fmt(v) + (f" (±{100 * err:.2g} %)" if isinstance(err, float) else ""))
+        out.append(f"| `{ln['output']}` | {ln['what']} | {ln['better_is']} | " + " | ".join(cells) + f" | {_by(ln)} |")
+    return out
+
+
+def sweep_lines(comp, result, names) -> list[str]:
+    if not comp.sweep:
+        return []
+    matched = [d for d in comp.designs if d.match_parameter]
+    head = [comp.sweep["parameter"]] + [f"{d.name}.{d.match_parameter}" for d in matched]
+    head += [f"{o}: winner" for o in comp.verdict]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for pair in result["pairs"]:
+        cells = [_fmt(pair["sweep"])]
+        for d in matched:
+            r = pair["rows"][d.name]
+            cells.append(_fmt(r.get(f"param.{d.match_parameter}"))
+                         + (f" — **{pair['match_error'][d.name]}**" if pair["match_error"].get(d.name) else ""))
+        for o, sense in comp.verdict.items():
+            vals = {d: pair["rows"][d].get(o) for d in names}
+            known = {d: v for d, v in vals.items() if isinstance(v, (int, float))}
+            if len(known) == len(names):
+                win = max(known, key=lambda d: sense * known[d])
+                cells.append(f"{win} (" + ", ".join(f"{_fmt(known[d])}" for d in names) + ")")
+            else:
+                cells.append("—")
+        out.append("| " + " | ".join(cells) + " |")
+    return out
+
+
+def sweep_plots(comp, result, names, folder: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not comp.sweep or len(result["pairs"]) < 2:
+        return []
+    x = _numeric([p["sweep"] for p in result["pairs"]])
+    unit = str(result["pairs"][0]["sweep"]).split(None, 1)[1] if " " in str(result["pairs"][0]["sweep"]) else ""
+    files = []
+    for o in comp.verdict:
+        fig, ax = plt.subplots(figsize=(4.5, 3.3), dpi=100)
+        for d in names:
+            y = _numeric([p["rows"][d].get(o) for p in result["pairs"]])
+            ax.plot(x, y, "o-", ms=4, label=d)
+        ax.set_xlabel(f"{comp.designs[0].name}.{comp.sweep['parameter']}" + (f" ({unit})" if unit else ""))
+        ax.set_ylabel(o)
+        if np.nanmin(_numeric([p["rows"][d].get(o) for p in result["pairs"] for d in names])) > 0:
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        name = f"sweep_{o}.png"
+        fig.savefig(folder / name)
+        plt.close(fig)
+        files.append(name)
+    return files
+
+
+def tolerance_lines(comp, result, names) -> list[str]:
+    if not result["tolerance"]:
+        return []
+    specs = "; ".join(f"{d.name}: " + ", ".join(f"`{k}` {n} entries each uniform within ±{w * 1e6:g} um"
+                                               for k, (n, w) in d.tolerance.items()) for d in comp.designs if d.tolerance)
+    out = [f"{comp.samples} samples per design (seed {comp.seed}) around the nominal pair; {specs}.", "",
+           "| output | design | median | 5 % | 95 % | min | max | samples |", "|---|---|---|---|---|---|---|---|"]
+    for o in comp.tolerance_outputs:
+        for d in names:
+            s = result["tolerance"].get(d, {}).get(o)
+            if s:
+                out.append(f"| `{o}` | {d} | {_fmt(s['median'])} | {_fmt(s['p5'])} | {_fmt(s['p95'])} | "
+                           f"{_fmt(s['min'])} | {_fmt(s['max'])} | {s['samples']} |")
+    return out
+
+
+def convergence_lines(result, names, folder: Path) -> list[str]:
+    import json
+
+    pair = next(p for p in result["pairs"] if p["sweep"] == result["nominal"])
+    out = []
+    for d in names:
+        r = pair["rows"][d]
+        f = folder / "points" / r["key"] / "results.json"
+        if r["status"] != "ok" or not f.is_file():
+            continue
+        conv = json.loads(f.read_text()).get("convergence")
+        if not conv or "quantities" not in conv:
+            continue
+        out += [f"### {d} (`points/{r['key']}`): DOFs " + " / ".join(str(lv["dofs"]) for lv in conv["levels"]), "",
+                "| quantity | values (coarse → reported) | est. error | converged |", "|---|---|---|---|"]
+        for name, q in conv["quantities"].items():
+            out.append(f"| {name} ({q['unit']}) | " + " / ".join(f"{v:.6g}" for v in q["values"])
+                       + f" | {100 * q['estimated_relative_error']:.2g} % | {'yes' if q['converged'] else '**no**'} |")
+        out.append("")
+    return out
+
+
+def write_comparison_reports(comp, result, folder: Path, seconds: float):
+    from ..studies.compare import verdict
+
+    folder = Path(folder)
+    names = [d.name for d in comp.designs]
+    write_csv(result["rows"], folder / "results.csv")
+    images = sweep_plots(comp, result, names, folder)
+    n_ok = sum(r["status"] == "ok" for r in result["rows"])
+    pair = next(p for p in result["pairs"] if p["sweep"] == result["nominal"])
+    md = [f"# Comparison {comp.path.stem}", "", comp.description, "",
+          "Designs: " + ", ".join(f"{d.name} (`{d.study.base_path.name}`)" for d in comp.designs)
+          + (f"; matched on `{comp.match_output}` to {100 * comp.match_tolerance:g} % by tuning "
+             + ", ".join(f"{d.name}.{d.match_parameter}" for d in comp.designs if d.match_parameter)
+             if comp.match_output else "")
+          + f"; {len(result['rows'])} points ({n_ok} ok); {seconds:.0f} s.", ""]
+    md += ["## Verdict" + (f" at {comp.sweep['parameter']} = {comp.sweep['nominal']}" if comp.sweep else ""), "",
+           "Matched pair: " + ", ".join(f"{d} " + ", ".join(f"{k.removeprefix('param.')} = {_fmt(v)}" for k, v in
+                                                             pair["rows"][d].items() if k.startswith("param."))
+                                        for d in names) + ". Mesh-convergence estimates in brackets "
+           "(Richardson over three meshes; see the end).", ""]
+    md += verdict_lines(comp, verdict(comp, result), names) + [""]
+    note = comp.report.get("note")
+    if note:
+        md += [note, ""]
+    if comp.sweep:
+        md += [f"## How the answer moves with {comp.designs[0].name}.{comp.sweep['parameter']}", "",
+               "Each row is a matched pair (the match redone at every value); winner (values of "
+               + ", ".join(names) + ").", ""]
+        md += sweep_lines(comp, result, names) + [""] + [f"![{i}]({i})" for i in images] + [""]
+    if result["tolerance"]:
+        md += ["## Under manufacturing tolerances", ""] + tolerance_lines(comp, result, names) + [""]
+    md += ["## All points", "", "| design | role | sweep | " + " | ".join(comp.outputs) + " | status |",
+           "|---|---|---|" + "---|" * len(comp.outputs) + "---|"]
+    for r in result["rows"]:
+        md.append(f"| {r['design']} | {r['role']} | {_fmt(r['sweep'])} | "
+                  + " | ".join(_fmt(r.get(o)) for o in comp.outputs)
+                  + f" | {r['status']}{': ' + r['error'] if r.get('error') else ''} |")
+    md += ["", "## Mesh convergence of the nominal pair", ""] + convergence_lines(result, names, folder)
+    md += ["## Study file", "", "```toml", comp.text.rstrip(), "```", ""]
+    (folder / "report.md").write_text("\n".join(md))
+    (folder / "report.html").write_text(markdown_to_html(md, f"Comparison {comp.path.stem}"))
