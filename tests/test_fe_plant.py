@@ -107,3 +107,16 @@ def test_pipeline_study_runs_the_li_step_on_the_rom(study_point):
     report = (out / "report.md").read_text()
     assert "flexdesign beside the paper" in report and "Simulation `step` on the ROM" in report
     assert "<table" in (out / "report.html").read_text()
+
+
+def test_port_force_disturbance_is_the_rod_displaced_through_the_spring(stage_rom):
+    """A constant force F at port 1 (actuators holding still): the sensors settle at J[:, 0] F / k_a."""
+    plant = FEPlant(stage_rom, WalkingPiezoActuators(), disturbance_input="port_force")
+    Ad, Bu, Bd = plant.discretise(2e-4)
+    x = np.zeros(Ad.shape[0])
+    F = np.array([2.0, 0.0, 0.0])  # N
+    for _ in range(5000):  # 1 s: the 2 % damped modes ring down
+        x = Ad @ x + Bd @ F
+    k_a = stage_rom.info["actuator_stiffness_n_per_m"]
+    np.testing.assert_allclose(plant.sensors(x), plant.J[:, 0] * F[0] / k_a, rtol=1e-6,
+                               atol=1e-6 * np.abs(plant.J[:, 0]).max() * F[0] / k_a)

@@ -99,3 +99,28 @@ def test_negative_noise_refused():
     import tomllib
     with pytest.raises(InputError, match="sensors.noise_pv: must be >= 0 m"):
         simspec.parse(tomllib.loads(MINIMAL.replace('"11 nm"', '"-1 nm"')))
+
+
+def test_pid_notch_removes_its_frequency_and_passes_dc():
+    """The PID's notch (scipy.signal.iirnotch) on a sine at the notch frequency: the output dies out;
+    at DC it is the plain gain."""
+    from flexdesign.sim.controllers import PID
+
+    dt, f0 = 2e-4, 175.0
+    pid = PID(kp=1.0, dt=dt, notches=((f0, 5.0),))
+    t = np.arange(20000) * dt
+    out = np.array([pid.command(np.array([np.sin(2 * np.pi * f0 * tk)]), 0, 0, np.zeros(1), 0)[0] for tk in t])
+    assert np.abs(out[-2000:]).max() < 1e-3
+    dc = PID(kp=2.0, dt=dt, notches=((f0, 5.0),))
+    assert [dc.command(np.ones(1), 0, 0, np.zeros(1), 0)[0] for _ in range(5000)][-1] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_sensor_bandwidth_lags_a_step_like_a_first_order_filter():
+    from flexdesign.sim.sensors import CapacitiveSensors
+
+    dt, fc = 2e-4, 100.0
+    s = CapacitiveSensors(dt, bandwidth_hz=fc)
+    s.read(np.zeros(3))
+    y = [s.read(np.ones(3))[0] for _ in range(10)]
+    tau = 1 / (2 * np.pi * fc)
+    assert y[-1] == pytest.approx(1 - np.exp(-10 * dt / tau), rel=1e-12)

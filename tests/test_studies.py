@@ -130,3 +130,12 @@ modes = 0
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")}
     assert main(["study", str(tmp_path / "opt.toml"), "--out", str(out), "--resume"]) == 0
     assert {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")} == stamps
+
+
+def test_report_draws_the_best_points_mode_shapes(tmp_path):
+    path = _study(tmp_path, ["30 mm", "40 mm"], extra="[report]\nmode_shapes = 1\n")
+    assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out" / "best_point_modes.png").stat().st_size > 10_000
+    assert "best_point_modes.png" in (tmp_path / "out" / "report.md").read_text()
+    bad = _study(tmp_path, ["30 mm"], extra="[report]\nmode_shapes = 3\n")
+    assert main(["study", str(bad), "--out", str(tmp_path / "bad")]) == 2  # more shapes than modes

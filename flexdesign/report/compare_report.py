@@ -121,6 +121,19 @@ def convergence_lines(result, names, folder: Path) -> list[str]:
     return out
 
 
+def pair_mode_shapes(comp, pair, names, folder: Path) -> list[str]:
+    """The nominal pair's first modes (``[report] mode_shapes = n``), one picture per design."""
+    from .mode_shapes import render
+
+    out = []
+    for d in names:
+        npz = folder / "points" / pair["rows"][d]["key"] / "modes.npz"
+        if comp.pipeline.get("mode_shapes") and npz.is_file():
+            render(npz, folder / f"modes_{d}.png", title=d)
+            out += [f"![{d} mode shapes](modes_{d}.png)", ""]
+    return out
+
+
 def write_comparison_reports(comp, result, folder: Path, seconds: float):
     from ..studies.compare import verdict
 
@@ -145,6 +158,7 @@ def write_comparison_reports(comp, result, folder: Path, seconds: float):
     note = comp.report.get("note")
     if note:
         md += [note, ""]
+    md += pair_mode_shapes(comp, pair, names, folder)
     if comp.sweep:
         md += [f"## How the answer moves with {comp.designs[0].name}.{comp.sweep['parameter']}", "",
                "Each row is a matched pair (the match redone at every value); winner (values of "

@@ -173,6 +173,7 @@ def write_reports(study, rows, folder: Path, seconds: float):
     md += ["| " + " | ".join(row) + " |" for row in table]
     md += [""] + paper_table(study, rows) + optimisation_lines(study, rows)
     md += [f"![{i}]({i})" for i in images]
+    md += best_mode_shapes(study, rows, folder)
     if study.pipeline.get("rom") or study.pipeline.get("convergence"):
         import json
         for r in [r for r in rows if r["status"] == "ok"][: study.report.get("points_in_full", 1)]:
@@ -181,6 +182,22 @@ def write_reports(study, rows, folder: Path, seconds: float):
     md += ["", "## Study file", "", "```toml", study.text.rstrip(), "```", ""]
     (folder / "report.md").write_text("\n".join(md))
     (folder / "report.html").write_text(markdown_to_html(md, f"Study {study.path.stem}"))
+
+
+def best_mode_shapes(study, rows, folder: Path) -> list[str]:
+    """``[report] mode_shapes = n``: the best point's (the optimum, else the first that solved) first modes."""
+    from .mode_shapes import render
+
+    if not study.pipeline.get("mode_shapes"):
+        return []
+    ok = [r for r in rows if r["status"] == "ok"]
+    best = next((r for r in ok if r.get("best")), ok[0] if ok else None)
+    npz = folder / "points" / best["key"] / "modes.npz" if best else None
+    if npz is None or not npz.is_file():
+        return []
+    render(npz, folder / "best_point_modes.png", title=f"point {best['key'][:8]}")
+    return ["", f"Mode shapes of point `{best['key'][:8]}`" + (" (the optimum)" if best.get("best") else "") + ":",
+            "", "![mode shapes](best_point_modes.png)", ""]
 
 
 def markdown_to_html(lines: list[str], title: str) -> str:

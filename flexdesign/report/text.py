@@ -18,7 +18,7 @@ def summary(r: dict) -> str:
         parts = [f"{d} {v:.6g} {u}" for d, v, u in zip(DOF_NAMES, diag, STIFFNESS_UNITS) if v is not None]
         lines.append(f"reference {name} ({ref['coupling']}): stiffness diagonal " + ", ".join(parts))
         disp = ref["displacement"]
-        lines.append(f"  displacement under the loads: " + ", ".join(
+        lines.append("  displacement under the loads: " + ", ".join(
             f"{d} {v:.6g} {'m' if i < 3 else 'rad'}" for i, (d, v) in enumerate(zip(DOF_NAMES, disp))))
     for name, p in r.get("ports", {}).items():
         resp = "; ".join(f"{ref} " + " ".join(f"{v:.4g}" for v in vals) for ref, vals in p["response"].items())

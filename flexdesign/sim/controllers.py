@@ -54,18 +54,25 @@ class SlidingMode:
 @dataclass
 class PID:
     """Parallel PID on the actuator error (SI gains: kp 1/m, ki 1/(m s), kd s/m) with a first-order
-    derivative filter (``derivative_cutoff_hz``)."""
+    derivative filter (``derivative_cutoff_hz``) and optional notch filters on its output
+    (``notches``: (frequency Hz, quality factor) pairs, scipy.signal.iirnotch at the servo rate: what a
+    designer puts on a lightly damped structural mode the loop would otherwise excite)."""
 
     kp: float
     ki: float = 0.0
     kd: float = 0.0
     dt: float = 2e-4
     derivative_cutoff_hz: float = 1000.0
+    notches: tuple = ()
 
     def __post_init__(self):
+        from scipy.signal import iirnotch
+
         self._integral = None
         self._prev = None
         self._d = None
+        self._filters = [iirnotch(f, q, fs=1.0 / self.dt) for f, q in self.notches]
+        self._states = None
 
     def command(self, x_d, v_d, a_d, x, v) -> np.ndarray:
         e = np.asarray(x_d) - x
@@ -75,7 +82,18 @@ class PID:
         a = np.exp(-2 * np.pi * self.derivative_cutoff_hz * self.dt)
         self._d = a * self._d + (1 - a) * (e - self._prev) / self.dt
         self._prev = e.copy()
-        return self.kp * e + self.ki * self._integral + self.kd * self._d
+        return self._notched(self.kp * e + self.ki * self._integral + self.kd * self._d)
+
+    def _notched(self, u: np.ndarray) -> np.ndarray:
+        """Each notch as a direct-form-II transposed biquad, one state pair per channel."""
+        if self._states is None:
+            self._states = [np.zeros((2, len(u))) for _ in self._filters]
+        for (b, a), z in zip(self._filters, self._states):
+            y = b[0] * u + z[0]
+            z[0] = b[1] * u - a[1] * y + z[1]
+            z[1] = b[2] * u - a[2] * y
+            u = y
+        return u
 
 
 class FiniteTimePolynomial:

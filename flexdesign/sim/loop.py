@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .estimators import VelocityEstimator
+from .sensors import CapacitiveSensors
 
 
 @dataclass
@@ -29,8 +30,8 @@ class Trace:
 def run(plant, controller, trajectory, duration: float, dt: float, velocity: str = "backward_difference",
         cutoff_hz: float = 500.0, noise_rms: float = 0.0, quantum: float = 0.0, delay_samples: int = 0,
         disturbance=None, controller_J=None, controller_M_S2P=None, seed: int = 1,
-        process_noise: float = 1.0) -> Trace:
-    rng = np.random.default_rng(seed)
+        process_noise: float = 1.0, sensor_bandwidth_hz: float | None = None, sensor_gain: float = 1.0) -> Trace:
+    sensors = CapacitiveSensors(dt, noise_rms, quantum, sensor_bandwidth_hz, sensor_gain, seed)
     act = plant.actuators
     Ad, Bu, Bd = plant.discretise(dt)
     J_c = plant.J if controller_J is None else controller_J
@@ -48,9 +49,7 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
     t = np.arange(n_steps) * dt
     for k in range(n_steps):
         S = plant.sensors(x)
-        S_meas = S + (rng.normal(0.0, noise_rms, 3) if noise_rms > 0 else 0.0)
-        if quantum > 0:
-            S_meas = np.round(S_meas / quantum) * quantum
+        S_meas = sensors.read(S)
         x_meas = J_c_inv @ S_meas
         rods, speeds = plant.actuator_states(x)
         # "true": a noise-free, lag-free measurement of the controller's coordinates J_c^-1 S and their rate
@@ -73,7 +72,8 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
 
 def run_tracking(plant, controller, trajectory, duration: float, dt: float, velocity: str = "observer",
                  noise_rms: float = 0.0, quantum: float = 0.0, delay_samples: int = 0, disturbance=None,
-                 seed: int = 1, force_noise: float = 1.0, start: str = "rest") -> Trace:
+                 seed: int = 1, force_noise: float = 1.0, start: str = "rest", sensor_bandwidth_hz: float | None = None,
+                 sensor_gain: float = 1.0) -> Trace:
     """The task-space loop of Xiao & Li (section IV): sensors read the platform's x, y, z; an observer
     (or the true state) gives q, q', q''; the controller (``TerminalSlidingMode``, or None for the open
     loop: the nominal inverse model's voltages, ``plant.feedforward``) commands the coils through a ZOH;
@@ -84,7 +84,7 @@ def run_tracking(plant, controller, trajectory, duration: float, dt: float, velo
 
     if velocity not in ("observer", "true"):
         raise ValueError(velocity)
-    rng = np.random.default_rng(seed)
+    sensors = CapacitiveSensors(dt, noise_rms, quantum, sensor_bandwidth_hz, sensor_gain, seed)
     plant.discretise(dt)
     n_steps = int(round(duration / dt))
     ref0 = trajectory.at(0.0)
@@ -96,9 +96,7 @@ def run_tracking(plant, controller, trajectory, duration: float, dt: float, velo
     i_prev = plant.currents(x)
     force_per_amp = (controller.model if controller is not None else plant).B * plant.actuators.k_f
     for k in range(n_steps):
-        q_meas = plant.sensors(x) + (rng.normal(0.0, noise_rms, 3) if noise_rms > 0 else 0.0)
-        if quantum > 0:
-            q_meas = np.round(q_meas / quantum) * quantum
+        q_meas = sensors.read(plant.sensors(x))
         i = plant.currents(x)
         reference = trajectory.at(t[k])
         if controller is None:

@@ -70,7 +70,7 @@ class Li2021Nominal(_ActuatorStates):
 class FEPlant(_ActuatorStates):
     """Walking piezo actuators -> a reduced FE model's displacement inputs; state [actuators; r; r']."""
 
-    def __init__(self, rom, actuators: WalkingPiezoActuators, source: str = "ROM"):
+    def __init__(self, rom, actuators: WalkingPiezoActuators, source: str = "ROM", disturbance_input: str = "acceleration"):
         info = rom.info
         if not all(name.endswith(".displacement") for name in rom.input_names) or len(rom.input_names) != 3:
             raise InputError(f"plant: {source} must have three actuator displacement inputs (flexdesign rom "
@@ -89,6 +89,12 @@ class FEPlant(_ActuatorStates):
         if self.M_S2P.shape != (3, 3):
             raise InputError(f"plant: {source}'s M_S2P is {self.M_S2P.shape}, the controller needs 3 sensors")
         self.J = rom.dc_gain()[sensors]  # static sensor readings per actuator position
+        # d of eq. (6) on each actuator's acceleration (m/s^2), or a force on the structure at each port (N):
+        # through the series spring k_a a port force f is the rod displaced by f / k_a
+        self.disturbance_input = disturbance_input
+        self.k_a = info.get("actuator_stiffness_n_per_m")
+        if disturbance_input == "port_force" and not self.k_a:
+            raise InputError(f"disturbance.input: {source} records no actuator stiffness for port forces")
 
     def _continuous(self):
         Aa, Bu, Bd = self.actuators.all_continuous()
@@ -97,6 +103,8 @@ class FEPlant(_ActuatorStates):
         A = np.zeros((na + nr, na + nr))
         A[:na, :na], A[na:, na:] = Aa, Ar
         A[na:, :na] = Br @ np.kron(np.eye(3), [[1.0, 0.0]])  # the rods' positions drive the springs
+        if self.disturbance_input == "port_force":
+            return A, np.vstack([Bu, np.zeros((nr, 3))]), np.vstack([np.zeros_like(Bd), Br / self.k_a])
         return A, np.vstack([Bu, np.zeros((nr, 3))]), np.vstack([Bd, np.zeros((nr, 3))])
 
     def discretise(self, dt: float):

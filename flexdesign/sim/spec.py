@@ -81,18 +81,27 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     tracking = plant == "xiao_3puu"
     ctrl = data.get("controller", {"type": "tsmc" if tracking else "smc"})
     _check(ctrl, {"type", "velocity", "cutoff", "delay_samples", "gamma", "beta", "eta", "lambda", "delta",
-                  "process_noise", "kp", "ki", "kd", "T", "bandwidth", "zeta", "rho", "boundary", "force_noise"},
+                  "process_noise", "kp", "ki", "kd", "notches", "T", "bandwidth", "zeta", "rho", "boundary", "force_noise"},
            "controller")
     types = ("tsmc", "open_loop") if tracking else ("smc", "pid")
     if ctrl.get("type", types[0]) not in types:
         raise InputError(f"controller.type: plant {plant!r} takes {list(types)}; got {ctrl.get('type')!r}")
     sensors = data.get("sensors", {})
-    _check(sensors, {"noise_pv", "noise_rms", "quantization"}, "sensors")
+    _check(sensors, {"noise_pv", "noise_rms", "quantization", "bandwidth", "gain"}, "sensors")
+    if "bandwidth" in sensors and not to_si(sensors["bandwidth"], "frequency", "sensors.bandwidth") > 0:
+        raise InputError(f"sensors.bandwidth: must be > 0 Hz, got {sensors['bandwidth']!r}")
+    if "gain" in sensors and not (isinstance(sensors["gain"], (int, float)) and sensors["gain"] > 0):
+        raise InputError(f"sensors.gain: a number > 0 (1 = calibrated), got {sensors['gain']!r}")
     for key in ("noise_pv", "noise_rms", "quantization"):
         if key in sensors and to_si(sensors[key], "length", f"sensors.{key}") < 0:
             raise InputError(f"sensors.{key}: must be >= 0 m, got {sensors[key]!r}")
     disturbance = data.get("disturbance", {"type": "none"})
-    _check(disturbance, {"type", "amplitude", "frequency"}, "disturbance")
+    _check(disturbance, {"type", "amplitude", "frequency", "input"}, "disturbance")
+    if disturbance.get("input", "acceleration") not in ("acceleration", "port_force"):
+        raise InputError(f"disturbance.input: \"acceleration\" (eq. 6's d, m/s^2 on each actuator) or \"port_force\" "
+                         f"(N at each port of an FE plant); got {disturbance.get('input')!r}")
+    if disturbance.get("input") == "port_force" and (plant in BUILT_IN):
+        raise InputError("disturbance.input: port forces act on an FE plant (a ROM file), not on a nominal plant")
     if disturbance.get("type", "none") not in ("none", "constant", "sine"):
         raise InputError(f"disturbance.type: must be none, constant or sine; got {disturbance.get('type')!r}")
     traj = data.get("trajectory")
@@ -138,7 +147,8 @@ def build(s: SimSpec):
         plant = Li2021Nominal.paper(**act)
     else:
         from ..rom.model import load as load_rom
-        plant = FEPlant(load_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}")
+        plant = FEPlant(load_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}",
+                        disturbance_input=s.disturbance.get("input", "acceleration"))
     me = s.model_error
     J_0, M_c = (plant.J, plant.M_S2P) if s.decoupling == "plant" else (li2021_j(), m_s2p(LI2021_SENSOR_RADIUS))
     J_c = J_0 * float(me.get("J_scale", 1.0))
@@ -162,7 +172,17 @@ def build(s: SimSpec):
     else:
         if "kp" not in c:
             raise InputError("controller.kp: a PID needs kp (1/m)")
-        controller = PID(kp=float(c["kp"]), ki=float(c.get("ki", 0.0)), kd=float(c.get("kd", 0.0)), dt=s.servo_period)
+        notches = []
+        for k, n in enumerate(c.get("notches", [])):
+            _check(n, {"frequency", "q"}, f"controller.notches[{k}]")
+            f = to_si(n.get("frequency"), "frequency", f"controller.notches[{k}].frequency")
+            q = n.get("q", 5.0)
+            if not 0 < f < 0.5 / s.servo_period or not (isinstance(q, (int, float)) and q > 0):
+                raise InputError(f"controller.notches[{k}]: need 0 < frequency < Nyquist ({0.5 / s.servo_period:g} Hz) "
+                                 f"and q > 0, got {n}")
+            notches.append((f, float(q)))
+        controller = PID(kp=float(c["kp"]), ki=float(c.get("ki", 0.0)), kd=float(c.get("kd", 0.0)), dt=s.servo_period,
+                         notches=tuple(notches))
     sensors = s.sensors
     noise = 0.0
     if "noise_rms" in sensors:
@@ -170,13 +190,13 @@ def build(s: SimSpec):
     elif "noise_pv" in sensors:
         noise = to_si(sensors["noise_pv"], "length", "sensors.noise_pv") / 6  # peak-to-valley ~ 6 sigma
     trajectory, step = _trajectory(s, pose_to_si)
-    disturbance = _disturbance(s.disturbance, "acceleration")
+    disturbance = _disturbance(s.disturbance, "force" if s.disturbance.get("input") == "port_force" else "acceleration")
     options = dict(duration=s.duration, dt=s.servo_period, velocity=c.get("velocity", "backward_difference"),
                    cutoff_hz=to_si(c.get("cutoff", "500 Hz"), "frequency", "controller.cutoff"), noise_rms=noise,
                    quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
                    delay_samples=int(c.get("delay_samples", 0)), disturbance=disturbance, controller_J=J_c,
                    controller_M_S2P=M_c,
-                   seed=s.seed, process_noise=float(c.get("process_noise", 1.0)))
+                   seed=s.seed, process_noise=float(c.get("process_noise", 1.0)), **_sensor_options(sensors))
     claims = {}
     if "settling_time" in s.claims:
         claims["settling_time"] = to_si(s.claims["settling_time"], "time", "claims.settling_time")
@@ -239,6 +259,12 @@ def _trajectory(s: SimSpec, coordinates):
         raise InputError(f"trajectory.file: {str(path)!r} must have 4 columns (t, three coordinates), >= 2 rows, "
                          "increasing times and finite values")
     return Table(table[:, 0], table[:, 1:]), None
+
+
+def _sensor_options(sensors: dict) -> dict:
+    return {"sensor_bandwidth_hz": (to_si(sensors["bandwidth"], "frequency", "sensors.bandwidth")
+                                    if "bandwidth" in sensors else None),
+            "sensor_gain": float(sensors.get("gain", 1.0))}
 
 
 def _disturbance(d: dict, dimension: str):
@@ -304,7 +330,7 @@ def build_tracking(s: SimSpec):
                    quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
                    delay_samples=int(c.get("delay_samples", 0)), seed=s.seed,
                    disturbance=_disturbance(s.disturbance, "force"), force_noise=float(c.get("force_noise", 1.0)),
-                   start=start)
+                   start=start, **_sensor_options(sensors))
     claims = []
     for k, claim in enumerate(s.claims.get("tracking", [])):
         _check(claim, {"window", "max", "name"}, f"claims.tracking[{k}]")

@@ -28,7 +28,7 @@ from . import spec as studyspec
 def point_key(description: dict, modes: int, pipeline: dict | None = None) -> str:
     payload = {"description": description, "modes": modes, "version": __version__}
     if pipeline and (pipeline.get("convergence") or pipeline.get("rom") or pipeline.get("level") is not None
-                     or pipeline.get("threads", 1) != 1):
+                     or pipeline.get("threads", 1) != 1 or pipeline.get("mode_shapes")):
         payload["pipeline"] = pipeline
     payload = json.dumps(payload, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
@@ -79,6 +79,9 @@ def run_point(description: dict, source_dir: str, modes: int, folder: str, pipel
                 t1 = time.perf_counter()
                 results["rom"], results["metrics"] = _reduce_and_simulate(analysis, spec, pipeline, folder)
                 steps["rom_and_simulations_s"] = time.perf_counter() - t1
+            if pipeline.get("mode_shapes") and analysis.mode_shapes is not None:
+                from ..report.mode_shapes import save
+                save(analysis, folder / "modes.npz", pipeline["mode_shapes"])
             analysis.problem.factor.free()
         results["study_point"] = {"seconds": time.perf_counter() - t0, **steps}
         write_json(folder / "results.json", results)  # atomic: a temporary file, then a rename

@@ -173,6 +173,12 @@ def parse_outputs_and_analysis(data: dict, outputs: dict, folder: Path | None = 
     pipeline = {"convergence": bool(analysis.get("convergence", False)), "threads": threads,
                 "rom": _rom_options(data["rom"]) if "rom" in data else None,
                 "simulations": _simulations(data.get("simulate", {}), folder or Path("."))}
+    shapes = (data.get("report") or {}).get("mode_shapes", 0)  # the best point's first modes, pictured
+    if shapes:
+        if not isinstance(shapes, int) or isinstance(shapes, bool) or not 1 <= shapes <= min(modes, 6):
+            raise InputError(f"report.mode_shapes: a whole number of modes to draw, 1 .. min(6, analysis.modes = "
+                             f"{modes}); got {shapes!r}")
+        pipeline["mode_shapes"] = shapes
     if pipeline["simulations"] and pipeline["rom"] is None:
         raise InputError("study.simulate: the simulations run on each point's reduced model; add a [rom] table")
     return {"modes": int(modes), "pipeline": pipeline}
