@@ -159,3 +159,26 @@ def test_superlu_fallback_gives_the_same_answers(monkeypatch):
                                [m["frequency_hz"] for m in fast["modes"]], rtol=1e-9)
     np.testing.assert_allclose(slow["references"]["tip"]["stiffness"], fast["references"]["tip"]["stiffness"],
                                rtol=1e-7)
+
+
+def test_a_model_too_big_for_the_memory_is_refused_before_factorising(write_toml, tmp_path, capsys, monkeypatch):
+    """PARDISO's analysis predicts the factor's memory; with (pretend) 1 MB free the run stops with the
+    numbers, exit code 2, nothing written - not a killed process."""
+    from flexdesign.fe import solvers
+
+    if solvers.available_backend() != "pardiso":
+        pytest.skip("the prediction is PARDISO's")
+    monkeypatch.setattr(solvers, "available_memory_bytes", lambda: 1_000_000)
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "MB (PARDISO's estimate), more than 85% of the 1.0 MB free" in err and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()
+    monkeypatch.undo()
+    f = solvers.Factorization(sp_laplacian(2000))
+    assert f.predicted_bytes > 2000 * 8  # at least the factor's diagonal
+
+
+def sp_laplacian(n):
+    import scipy.sparse as sp
+
+    return sp.diags([-np.ones(n - 1), 2.001 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1], format="csr")

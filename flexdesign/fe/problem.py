@@ -250,6 +250,8 @@ class Problem:
         factor = solvers.Factorization(K_red)
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend
+        if getattr(factor, "predicted_bytes", None):
+            timing["factor_memory_predicted_gb"] = factor.predicted_bytes / 1e9  # PARDISO's analysis phase
         return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing, sensors, ports,
                    lumped_masses, refine)
 

@@ -31,6 +31,40 @@ def available_backend() -> str:
         return "superlu"
 
 
+MEMORY_HEADROOM = 0.85  # of the memory the kernel reports available: the modal solve's vectors need the rest
+
+
+def pardiso_factor_bytes(iparm) -> int:
+    """Peak memory of PARDISO's factorisation and solve from its analysis phase (iparm 15-17, kB):
+    max(symbolic peak, permanent + numerical)."""
+    return int(max(iparm[14], iparm[15] + iparm[16]) * 1024)
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable from /proc/meminfo (Linux); None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def check_memory(needed: int, n_dofs: int, available: int | None = None):
+    """Refuse, with the numbers, a factorisation that would not fit (rather than be killed mid-way)."""
+    available = available_memory_bytes() if available is None else available
+    if available is not None and needed > MEMORY_HEADROOM * available:
+        raise InputError(f"model: factorising {n_dofs} DOFs needs about {_size(needed)} (PARDISO's estimate), "
+                         f"more than {MEMORY_HEADROOM:.0%} of the {_size(available)} free; coarsen [mesh] size "
+                         "(the flexures set the size: refine only them) or free memory")
+
+
+def _size(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.1f} MB"
+
+
 class Factorization:
     """A factorised SPD matrix ``A``; :meth:`solve` takes one or many right-hand sides."""
 
@@ -41,6 +75,7 @@ class Factorization:
         if self.n == 0:
             raise InputError("model: every DOF is fixed; nothing to solve")
         self.A = A  # kept for iterative refinement (no copy)
+        self.predicted_bytes = None
         diag = A.diagonal()
         if np.any(diag <= 0):
             i = int(np.argmax(diag <= 0))
@@ -52,8 +87,16 @@ class Factorization:
             self._upper = sp.triu(A, format="csr")
             self._upper.sort_indices()
             self._solver = pypardiso.PyPardisoSolver(mtype=2)
+            zeros = np.zeros((self.n, 1))
             try:
-                self._solver.factorize(self._upper)
+                # analysis first (ordering, symbolic factorisation): PARDISO's own prediction of the factor's
+                # memory, checked against what the machine has free before the numerical factorisation
+                self._solver.set_phase(11)
+                self._solver._call_pardiso(self._upper, zeros)
+                self.predicted_bytes = pardiso_factor_bytes(self._solver.iparm)
+                check_memory(self.predicted_bytes, self.n)
+                self._solver.set_phase(22)
+                self._solver._call_pardiso(self._upper, zeros)
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:
                 raise InputError(f"model: the stiffness matrix is not positive definite (PARDISO error {exc}); "
                                  "a mechanism or an unconstrained part is left") from None

@@ -52,7 +52,9 @@ def summary(r: dict) -> str:
                      f"{100 * c['estimated_relative_error']:.2f} % ({flag}, observed order {c['observed_order']})")
     t = r["timing"]
     lines.append("timing: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items() if k.endswith("_s"))
-                 + f" (solver {t.get('solver')})")
+                 + f" (solver {t.get('solver')}"
+                 + (f", factor {t['factor_memory_predicted_gb']:.2f} GB" if t.get("factor_memory_predicted_gb") else "")
+                 + ")")
     return "\n".join(lines)
 
 
