@@ -45,6 +45,7 @@ DIMENSIONS = {
     "resistance": ("[mass]*[length]**2/[time]**3/[current]**2", "ohm"),
     "inductance": ("[mass]*[length]**2/[time]**2/[current]**2", "H"),
     "force_constant": ("[mass]*[length]/[time]**2/[current]", "N/A"),
+    "length_per_voltage": ("[time]**3*[current]/[mass]/[length]", "m/V"),
 }
 
 

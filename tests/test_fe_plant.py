@@ -120,3 +120,45 @@ def test_port_force_disturbance_is_the_rod_displaced_through_the_spring(stage_ro
     k_a = stage_rom.info["actuator_stiffness_n_per_m"]
     np.testing.assert_allclose(plant.sensors(x), plant.J[:, 0] * F[0] / k_a, rtol=1e-6,
                                atol=1e-6 * np.abs(plant.J[:, 0]).max() * F[0] / k_a)
+
+
+def test_piezo_stacks_on_the_fe_plant(stage_rom, tmp_path):
+    """Voltages held on three stacks (no hysteresis): the sensors settle at J gain V (the stack is the
+    ROM's series spring, its free stroke gain V the rod); with hysteresis the same voltage gives less
+    (the loading curve), and a PID through the CLI brings a 1 um step in."""
+    from flexdesign.sim.actuators import BoucWen, PiezoStackActuators
+    from flexdesign.sim.plants import FEPiezoPlant
+
+    V = np.array([10.0, 20.0, -5.0])
+    for bw, check in ((BoucWen(), "exact"), (BoucWen(A=0.3, beta=0.02, gamma=0.01), "less")):
+        plant = FEPiezoPlant(stage_rom, PiezoStackActuators(gain=0.15e-6, hysteresis=bw))
+        plant.discretise(2e-4)
+        x = plant.initial_state(np.zeros(3))
+        for k in range(5000):
+            x = plant.step(x, V * min(1.0, k / 100), np.zeros(3))  # ramped in: the hysteresis sees a path
+        expected = plant.J @ (0.15e-6 * V)
+        if check == "exact":
+            np.testing.assert_allclose(plant.sensors(x), expected, rtol=1e-6)
+        else:
+            assert np.linalg.norm(plant.sensors(x)) < 0.95 * np.linalg.norm(expected)
+    stage_rom.save(tmp_path / "rom.npz")
+    (tmp_path / "pid.toml").write_text("""plant = "rom.npz"
+duration = "0.3 s"
+[actuators]
+type = "piezo_stack"
+gain = "0.15 um/V"
+hysteresis = {A = 0.3, beta = 0.02, gamma = 0.01}
+[controller]
+type = "pid"
+kp = 1e5
+ki = 4e8
+velocity = "lowpass"
+[trajectory]
+type = "step"
+target = ["1 um", "0 urad", "0 urad"]
+at = "0.02 s"
+""")
+    assert main(["simulate", str(tmp_path / "pid.toml"), "--out", str(tmp_path / "out")]) == 0
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    # integral-dominated: the stage's 2 % damped modes put a 25x resonance peak into a proportional loop
+    assert m["settling_time_s"]["z"] < 0.15 and m["steady_state_peak_error"]["z"] < 2e-9

@@ -8,6 +8,9 @@
   with an optional Bouc-Wen hysteresis h of the current-to-force map (magnetic hysteresis of the
   iron circuit; the paper blames "serious hysteresis" of its actuators for its open-loop error):
   dh = A di - beta |di| h - gamma di |h| (n = 1; loop amplitude A / (beta + gamma), in A).
+* ``PiezoStackActuators`` — piezo stacks driving an FE plant's ports: free stroke gain (V - h) with a
+  Bouc-Wen hysteresis h of the voltage, in series with the structure through the stack's stiffness
+  (the ROM's actuator stiffness); blocked force = stiffness x gain x max voltage.
 """
 
 from __future__ import annotations
@@ -100,3 +103,26 @@ class VoiceCoilActuators:
 
     def saturate(self, V: np.ndarray) -> np.ndarray:
         return V if self.max_voltage is None else np.clip(V, -self.max_voltage, self.max_voltage)
+
+
+@dataclass
+class PiezoStackActuators:
+    """n piezo stacks: ``gain`` (m/V of free stroke), ``max_voltage`` (V, both signs), ``hysteresis`` of
+    the stroke on the voltage (Bouc-Wen, in V: free stroke = gain (V - h))."""
+
+    gain: float = 0.15e-6
+    max_voltage: float = 150.0
+    hysteresis: BoucWen = None
+    n: int = 3
+
+    def __post_init__(self):
+        if self.hysteresis is None:
+            self.hysteresis = BoucWen()
+
+    def saturate(self, V: np.ndarray) -> np.ndarray:
+        return np.clip(V, -self.max_voltage, self.max_voltage)
+
+    def blocked_force(self, stiffness: float) -> float:
+        """N: what the stack pushes against an infinitely stiff structure at ``max_voltage``."""
+        return stiffness * self.gain * self.max_voltage
+

@@ -39,8 +39,10 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
     J_c_inv = np.linalg.inv(J_c)
     to_actuators = J_c_inv @ np.linalg.inv(M_c)  # pose -> actuator displacements (controller's view)
     n_steps = int(round(duration / dt))
-    est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz, plant_matrices=act.discretise(dt),
+    est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz,
+                            plant_matrices=act.discretise(dt) if velocity == "kalman" else None,
                             noise_rms=noise_rms, process_noise=process_noise)
+    stepped = hasattr(plant, "step")  # a nonlinear plant (hysteresis) steps itself
     p0, _, _ = trajectory(0.0)
     x = plant.initial_state(p0)  # at rest on the start pose
     pending = [np.zeros(3)] * delay_samples
@@ -63,7 +65,7 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
         out["reference"][k], out["pose"][k] = P_d, plant.pose(x)
         out["pose_measured"][k], out["actuator"][k], out["speed"][k] = M_c @ S_meas, rods, speeds
         out["command"][k] = u
-        x = Ad @ x + Bu @ u_apply + Bd @ d
+        x = plant.step(x, u_apply, d) if stepped else Ad @ x + Bu @ u_apply + Bd @ d
         u_prev = u_apply
     return Trace(t=t, reference=out["reference"], pose=out["pose"], pose_measured=out["pose_measured"],
                  actuator=out["actuator"], actuator_speed=out["speed"], command=out["command"],

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..reference_data import LI2021_SENSOR_RADIUS, li2021_j, m_s2p
-from .actuators import VoiceCoilActuators, WalkingPiezoActuators, zoh  # noqa: F401  (the plants' actuators)
+from .actuators import PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators, zoh  # noqa: F401
 
 
 class _ActuatorStates:
@@ -130,6 +130,63 @@ class FEPlant(_ActuatorStates):
         """The platform's true pose (its reference point's z, rx, ry)."""
         return self.pose_rows @ x[6:]
 
+
+
+class FEPiezoPlant(FEPlant):
+    """Piezo stacks -> a reduced FE model's displacement inputs: each port's rod is the stack's free
+    stroke gain (V - h), its series spring the stack's own stiffness (the ROM's actuator stiffness).
+    Nonlinear with the hysteresis, so stepped (``step``); state [h; r; r'] (V, ROM coordinates)."""
+
+    n_actuators = 3
+
+    def __init__(self, rom, actuators: PiezoStackActuators, source: str = "ROM", disturbance_input: str = "port_force"):
+        super().__init__(rom, WalkingPiezoActuators(), source, disturbance_input="port_force" if
+                         disturbance_input == "port_force" else "acceleration")
+        if disturbance_input != "port_force":
+            raise InputError("disturbance.input: a piezo-stack FE plant takes port forces (N), not actuator accelerations")
+        if not self.k_a:
+            raise InputError(f"plant: {source} records no actuator (stack) stiffness; reduce it with --inputs "
+                             "displacement --actuator-stiffness")
+        self.actuators = actuators
+        self._rods = np.zeros(3)
+        self._speeds = np.zeros(3)
+
+    def discretise(self, dt: float):
+        rom = self.rom
+        self._Ad, B = zoh(rom.A, np.hstack([rom.B, rom.B / self.k_a]), dt)  # rods, and port forces as rods
+        self._Bu, self._Bf = B[:, :3], B[:, 3:]
+        self._dt = dt
+        return self._Ad, self._Bu, self._Bf
+
+    def step(self, x: np.ndarray, V: np.ndarray, f: np.ndarray) -> np.ndarray:
+        act = self.actuators
+        h_old = x[:3]
+        V_old = getattr(self, "_V", np.zeros(3))
+        h = act.hysteresis.step(h_old, V - V_old) if act.hysteresis.active else h_old
+        self._V = V.copy()
+        rods = act.gain * (V - h)
+        self._speeds, self._rods = (rods - self._rods) / self._dt, rods
+        r = self._Ad @ x[3:] + self._Bu @ rods + self._Bf @ f
+        return np.concatenate([h, r])
+
+    def initial_state(self, pose) -> np.ndarray:
+        rods = np.linalg.solve(self.M_S2P @ self.J, pose)
+        self._rods, self._V = rods.copy(), rods / self.actuators.gain
+        x = np.zeros(3 + 2 * self.rom.n)
+        x[3:3 + self.rom.n] = np.linalg.solve(self.rom.K, self.rom.B_force @ rods)
+        return x
+
+    def actuator_states(self, x: np.ndarray):
+        return self._rods.copy(), self._speeds.copy()
+
+    def sensors(self, x: np.ndarray) -> np.ndarray:
+        return self.sensor_rows @ x[3:]
+
+    def sensor_rates(self, x: np.ndarray) -> np.ndarray:
+        return self.sensor_rows[:, : self.rom.n] @ x[3 + self.rom.n:]
+
+    def pose(self, x: np.ndarray) -> np.ndarray:
+        return self.pose_rows @ x[3:]
 
 # The Xiao & Li 3-PUU stage (001_467ba3f119a90a0c.txt) prints no masses or stiffnesses; these are
 # plausible for its build (a 0.2 kg platform, three 45-deg limbs on 120-deg centres, voice coils with a

@@ -115,8 +115,20 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     if traj["type"] == "helix" and not tracking:
         raise InputError("trajectory.type: a helix is a contour in x, y, z: use plant = \"xiao_3puu\"")
     actuators = data.get("actuators", {})
-    _check(actuators, {"max_speed", "k_a", "T_a", "k_f", "resistance", "inductance", "max_voltage", "hysteresis"},
-           "actuators")
+    _check(actuators, {"type", "max_speed", "k_a", "T_a", "k_f", "resistance", "inductance", "max_voltage",
+                       "hysteresis", "gain"}, "actuators")
+    if actuators.get("type", "walking_piezo") not in ("walking_piezo", "piezo_stack"):
+        raise InputError(f"actuators.type: \"walking_piezo\" (the Li stage's) or \"piezo_stack\" (an FE plant's ports); "
+                         f"got {actuators.get('type')!r}")
+    if actuators.get("type") == "piezo_stack":
+        if plant in BUILT_IN:
+            raise InputError("actuators.type: piezo stacks drive an FE plant (a ROM file with actuator stiffness)")
+        if ctrl.get("type", "smc") != "pid":
+            raise InputError("controller.type: the SMC's model is the walking piezo actuator; drive piezo stacks "
+                             "with type = \"pid\" (kp in V/m)")
+        if ctrl.get("velocity") == "kalman":
+            raise InputError("controller.velocity: the Kalman observer models the walking piezo actuator; use "
+                             "\"lowpass\" or \"backward_difference\" with piezo stacks")
     claims = data.get("claims", {})
     _check(claims, {"settling_time", "accuracy", "tracking"}, "claims")
     windows = [to_si(w, "time", f"windows[{k}]") for k, w in enumerate(data.get("windows", []))]
@@ -135,9 +147,9 @@ def build(s: SimSpec):
     """(plant, controller, trajectory, run options, step description, claims in SI)."""
     from .controllers import PID, SlidingMode
     from ..reference_data import LI2021_K_A, LI2021_SENSOR_RADIUS, LI2021_T_A, li2021_j, m_s2p
-    from .plants import FEPlant, Li2021Nominal, WalkingPiezoActuators
+    from .plants import FEPiezoPlant, FEPlant, Li2021Nominal, WalkingPiezoActuators
     act = {}
-    if "max_speed" in s.actuators:
+    if "max_speed" in s.actuators and s.actuators.get("type") != "piezo_stack":
         act["max_speed"] = to_si(s.actuators["max_speed"], "velocity", "actuators.max_speed")
     if "k_a" in s.actuators:
         act["k_a"] = to_si(s.actuators["k_a"], "velocity", "actuators.k_a")
@@ -147,8 +159,12 @@ def build(s: SimSpec):
         plant = Li2021Nominal.paper(**act)
     else:
         from ..rom.model import load as load_rom
-        plant = FEPlant(load_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}",
-                        disturbance_input=s.disturbance.get("input", "acceleration"))
+        if s.actuators.get("type") == "piezo_stack":
+            plant = FEPiezoPlant(load_rom(s.plant), _piezo_stacks(s.actuators), source=f"ROM file {s.plant!r}",
+                                 disturbance_input="port_force")
+        else:
+            plant = FEPlant(load_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}",
+                            disturbance_input=s.disturbance.get("input", "acceleration"))
     me = s.model_error
     J_0, M_c = (plant.J, plant.M_S2P) if s.decoupling == "plant" else (li2021_j(), m_s2p(LI2021_SENSOR_RADIUS))
     J_c = J_0 * float(me.get("J_scale", 1.0))
@@ -203,6 +219,30 @@ def build(s: SimSpec):
     if "accuracy" in s.claims:
         claims["accuracy"] = pose_to_si(s.claims["accuracy"], "claims.accuracy")
     return plant, controller, trajectory, options, step, claims
+
+
+def _piezo_stacks(a: dict):
+    from .actuators import PiezoStackActuators
+
+    options = {}
+    if "gain" in a:
+        options["gain"] = to_si(a["gain"], "length_per_voltage", "actuators.gain")
+    if "max_voltage" in a:
+        options["max_voltage"] = to_si(a["max_voltage"], "voltage", "actuators.max_voltage")
+    if any(not v > 0 for v in options.values()):
+        raise InputError(f"actuators: gain and max_voltage must be > 0, got {a}")
+    return PiezoStackActuators(**options, hysteresis=_bouc_wen(a.get("hysteresis", {}), "1/V"))
+
+
+def _bouc_wen(table: dict, unit: str):
+    """[actuators] hysteresis = {A, beta, gamma} (beta, gamma in ``unit``) -> BoucWen, checked."""
+    from .actuators import BoucWen
+
+    _check(table, {"A", "beta", "gamma"}, "actuators.hysteresis")
+    hysteresis = BoucWen(**{k: float(v) for k, v in table.items()})
+    if not 0 <= hysteresis.A <= 1 or hysteresis.beta + hysteresis.gamma < 0:
+        raise InputError(f"actuators.hysteresis: need 0 <= A <= 1 and beta + gamma >= 0 ({unit}), got {table}")
+    return hysteresis
 
 
 def lengths_to_si(values, name: str) -> list[float]:
@@ -281,7 +321,7 @@ def _disturbance(d: dict, dimension: str):
 def build_tracking(s: SimSpec):
     """The 3-PUU stage (``plant = "xiao_3puu"``): (plant, controller or None for the open loop,
     trajectory, run options, claims in SI)."""
-    from .actuators import BoucWen, VoiceCoilActuators
+    from .actuators import VoiceCoilActuators
     from .controllers import TerminalSlidingMode
     from .plants import Xiao3PUUNominal
 
@@ -293,12 +333,7 @@ def build_tracking(s: SimSpec):
             coil[key] = to_si(a[key], dim, f"actuators.{key}")
             if not coil[key] > 0:
                 raise InputError(f"actuators.{key}: must be > 0, got {a[key]!r}")
-    bw = a.get("hysteresis", {})
-    _check(bw, {"A", "beta", "gamma"}, "actuators.hysteresis")
-    hysteresis = BoucWen(**{k: float(v) for k, v in bw.items()})
-    if not 0 <= hysteresis.A <= 1 or hysteresis.beta + hysteresis.gamma < 0:
-        raise InputError(f"actuators.hysteresis: need 0 <= A <= 1 and beta + gamma >= 0 (1/A), got {bw}")
-    plant = Xiao3PUUNominal.paper(VoiceCoilActuators(**coil, hysteresis=hysteresis))
+    plant = Xiao3PUUNominal.paper(VoiceCoilActuators(**coil, hysteresis=_bouc_wen(a.get("hysteresis", {}), "1/A")))
     c = s.controller
     controller = None
     if c.get("type", "tsmc") == "tsmc":
