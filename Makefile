@@ -19,4 +19,4 @@ test: install
 	$(PYTHON) -m pytest -q
 
 benchmark: install
-	$(PYTHON) benchmarks/fe_scaling.py
+	$(PYTHON) benchmarks/vs_calculix.py

@@ -77,10 +77,10 @@ def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict
     return out
 
 
-def summarise(rows: list[dict]) -> dict:
-    """Median and 5-95 % of every output over the samples that solved."""
+def summarise(rows: list[dict], names=OUTPUTS) -> dict:
+    """Median and 5-95 % of every named output over the samples that solved."""
     stats = {}
-    for name in OUTPUTS:
+    for name in names:
         v = np.array([r[name] for r in rows if r["status"] == "ok" and isinstance(r.get(name), float)])
         if len(v):
             stats[name] = {"median": float(np.median(v)), "p5": float(np.percentile(v, 5)),

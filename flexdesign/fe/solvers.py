@@ -40,6 +40,21 @@ def pardiso_factor_bytes(iparm) -> int:
     return int(max(iparm[14], iparm[15] + iparm[16]) * 1024)
 
 
+def predicted_factor_bytes(A: sp.spmatrix) -> int:
+    """PARDISO's memory estimate for factorising the SPD ``A`` (its analysis phase only: ordering and
+    symbolic factorisation, no numerical work) - how a benchmark sizes a model before building it."""
+    import pypardiso
+
+    upper = sp.triu(sp.csr_matrix(A), format="csr")
+    upper.sort_indices()
+    solver = pypardiso.PyPardisoSolver(mtype=2)
+    solver.set_phase(11)
+    solver._call_pardiso(upper, np.zeros((A.shape[0], 1)))
+    out = pardiso_factor_bytes(solver.iparm)
+    solver.free_memory(everything=True)
+    return out
+
+
 def available_memory_bytes() -> int | None:
     """MemAvailable from /proc/meminfo (Linux); None where it cannot be read."""
     try:

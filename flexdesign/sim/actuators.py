@@ -15,7 +15,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -94,12 +94,8 @@ class VoiceCoilActuators:
     resistance: float = 2.0
     inductance: float = 2e-3
     max_voltage: float | None = 24.0
-    hysteresis: BoucWen = None
+    hysteresis: BoucWen = field(default_factory=BoucWen)
     n: int = 3
-
-    def __post_init__(self):
-        if self.hysteresis is None:
-            self.hysteresis = BoucWen()
 
     def saturate(self, V: np.ndarray) -> np.ndarray:
         return V if self.max_voltage is None else np.clip(V, -self.max_voltage, self.max_voltage)
@@ -112,15 +108,10 @@ class PiezoStackActuators:
 
     gain: float = 0.15e-6
     max_voltage: float = 150.0
-    hysteresis: BoucWen = None
+    hysteresis: BoucWen = field(default_factory=BoucWen)
     n: int = 3
 
-    def __post_init__(self):
-        if self.hysteresis is None:
-            self.hysteresis = BoucWen()
-
-    def saturate(self, V: np.ndarray) -> np.ndarray:
-        return np.clip(V, -self.max_voltage, self.max_voltage)
+    saturate = VoiceCoilActuators.saturate  # +- max_voltage
 
     def blocked_force(self, stiffness: float) -> float:
         """N: what the stack pushes against an infinitely stiff structure at ``max_voltage``."""

@@ -188,6 +188,7 @@ def run_comparison(comp: Comparison, out, workers: int = 1, scheduler: str | Non
                    progress: bool = True) -> dict:
     """Every sweep value's matched pair, their convergence levels and the nominal pair's tolerance
     samples; returns {"rows": [...], "pairs": [{sweep value, design -> row}], "tolerance": {...}}."""
+    from ..analysis.tolerance import summarise
     from .run import Executor, attach_convergence, finished, job, level_jobs, prepare, row
 
     out = Path(out)
@@ -358,18 +359,6 @@ def _relative_to(comp: Comparison, r: dict, nominal: dict):
         else:
             values[name] = r.get(name)
     r.update(values)
-
-
-def summarise(rows: list[dict], names: list[str]) -> dict:
-    """Median and 5-95 % of every named output over the samples that solved."""
-    stats = {}
-    for name in names:
-        v = np.array([r[name] for r in rows if r["status"] == "ok" and isinstance(r.get(name), float)])
-        if len(v):
-            stats[name] = {"median": float(np.median(v)), "p5": float(np.percentile(v, 5)),
-                           "p95": float(np.percentile(v, 95)), "min": float(v.min()), "max": float(v.max()),
-                           "samples": int(len(v))}
-    return stats
 
 
 def verdict(comp: Comparison, result: dict) -> list[dict]:
