@@ -124,3 +124,32 @@ def test_sensor_bandwidth_lags_a_step_like_a_first_order_filter():
     y = [s.read(np.ones(3))[0] for _ in range(10)]
     tau = 1 / (2 * np.pi * fc)
     assert y[-1] == pytest.approx(1 - np.exp(-10 * dt / tau), rel=1e-12)
+
+
+@pytest.mark.parametrize("velocity", ["backward_difference", "lowpass", "kalman", "true"])
+def test_compiled_loop_is_the_python_loop(velocity):
+    """The numba kernel against the Python loop (itself checked against python-control's ZOH and the
+    eq. 24 bound) with every option on: noise, sensor bandwidth, delay, saturation, a disturbance."""
+    from flexdesign.sim import loop
+    from flexdesign.sim import spec as simspec
+
+    s = simspec.parse({"plant": "li2021", "duration": "0.1 s", "controller": {"velocity": velocity, "delay_samples": 1},
+                       "sensors": {"noise_pv": "11 nm", "bandwidth": "2 kHz", "quantization": "0.1 nm"},
+                       "actuators": {"max_speed": "5 mm/s"},
+                       "disturbance": {"type": "sine", "amplitude": "1e-3 m/s^2", "frequency": "20 Hz"},
+                       "trajectory": {"type": "step", "target": ["2 um", "1 urad", "0 urad"], "at": "0.01 s"}})
+    plant, controller, trajectory, options, _, _ = simspec.build(s)
+    compiled = loop.run(plant, controller, trajectory, **options)
+
+    class Calls:  # a trajectory without sample(): the Python loop
+        stepped_axes = trajectory.stepped_axes
+
+        def __call__(self, t):
+            return trajectory(t)
+
+    plant, controller, trajectory, options, _, _ = simspec.build(s)
+    python = loop.run(plant, controller, Calls(), **options)
+    assert (compiled.info["loop"], python.info["loop"]) == ("compiled (numba)", "python")
+    for a, b in ((compiled.pose, python.pose), (compiled.command, python.command),
+                 (compiled.pose_measured, python.pose_measured), (compiled.actuator, python.actuator)):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.abs(b).max())

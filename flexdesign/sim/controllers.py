@@ -38,13 +38,16 @@ class SlidingMode:
 
     def command(self, x_d, v_d, a_d, x, v) -> np.ndarray:
         """u per actuator from reference position/velocity/acceleration and estimates (SI)."""
-        e = (np.asarray(x_d) - x) / UM
-        de = (np.asarray(v_d) - v) / UM
-        S = de + self.lam * e
-        k_a = self.k_a / UM
-        switch = np.tanh(S / self.eta)
-        return (self.T_a / k_a) * (self.gamma * S + self.beta * switch) + (self.T_a / k_a) * (
-            np.asarray(a_d) / UM + (v / UM) / self.T_a + self.lam * de + self.delta * switch)
+        from .kernel import smc_law  # the one law, compiled: the fast loop runs it too
+
+        return smc_law((np.asarray(x_d, float) - x) / UM, (np.asarray(v_d, float) - v) / UM,
+                       np.asarray(a_d, float) / UM, np.asarray(v, float) / UM, self.gamma, self.beta, self.eta,
+                       self.lam, self.delta, self.k_a / UM, self.T_a)
+
+    @property
+    def gains(self) -> np.ndarray:
+        """gamma, beta, eta, lambda, delta, k_a (m/s per input), T_a: the compiled loop's order."""
+        return np.array([self.gamma, self.beta, self.eta, self.lam, self.delta, self.k_a, self.T_a])
 
     def error_bound(self) -> float:
         """Eq. (24): the ultimate bound on |e| (m) for |d| <= delta in an ideal continuous loop."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .controllers import SlidingMode
 from .estimators import VelocityEstimator
 from .sensors import CapacitiveSensors
 
@@ -43,6 +44,9 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
                             plant_matrices=act.discretise(dt) if velocity == "kalman" else None,
                             noise_rms=noise_rms, process_noise=process_noise)
     stepped = hasattr(plant, "step")  # a nonlinear plant (hysteresis) steps itself
+    if not stepped and isinstance(controller, SlidingMode) and hasattr(trajectory, "sample"):
+        return _compiled(plant, controller, trajectory, duration, dt, est, sensors, Ad, Bu, Bd, J_c_inv, M_c,
+                         to_actuators, delay_samples, disturbance, velocity, noise_rms, seed)
     p0, _, _ = trajectory(0.0)
     x = plant.initial_state(p0)  # at rest on the start pose
     pending = [np.zeros(3)] * delay_samples
@@ -69,7 +73,44 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
         u_prev = u_apply
     return Trace(t=t, reference=out["reference"], pose=out["pose"], pose_measured=out["pose_measured"],
                  actuator=out["actuator"], actuator_speed=out["speed"], command=out["command"],
-                 info={"servo_period_s": dt, "velocity": velocity, "noise_rms_m": noise_rms, "seed": seed})
+                 info={"servo_period_s": dt, "velocity": velocity, "noise_rms_m": noise_rms, "seed": seed,
+                       "loop": "python"})
+
+
+def _linear_rows(f, n: int) -> np.ndarray:
+    """The matrix of a linear read-out of the state (f(x) for every unit vector)."""
+    return np.column_stack([f(e) for e in np.eye(n)])
+
+
+def _compiled(plant, controller, trajectory, duration, dt, est, sensors, Ad, Bu, Bd, J_c_inv, M_c, to_actuators,
+              delay_samples, disturbance, velocity, noise_rms, seed) -> Trace:
+    """The same loop as :func:`run`, in :func:`flexdesign.sim.kernel.li_loop`: inputs as arrays."""
+    from .kernel import METHOD_CODES, li_loop
+
+    n_steps = int(round(duration / dt))
+    t = np.arange(n_steps) * dt
+    P, V, A = trajectory.sample(t)
+    refs = np.stack([P @ to_actuators.T, V @ to_actuators.T, A @ to_actuators.T], axis=1)
+    dist = np.zeros((n_steps, 3)) if disturbance is None else np.asarray(disturbance(t), float).reshape(n_steps, 3)
+    # the noise stream of CapacitiveSensors.read, drawn at once (same generator, same order)
+    noise = sensors.rng.normal(0.0, sensors.noise_rms, (n_steps, 3)) if sensors.noise_rms > 0 else np.zeros((n_steps, 3))
+    x0 = plant.initial_state(P[0])
+    n = len(x0)
+    rows = [_linear_rows(f, n) for f in (plant.sensors, plant.sensor_rates, plant.pose,
+                                         lambda x: plant.actuator_states(x)[0], lambda x: plant.actuator_states(x)[1])]
+    act = plant.actuators
+    limit = act.max_speed / act.k_a if getattr(act, "max_speed", None) else np.inf
+    kalman = velocity == "kalman"
+    out = [np.zeros((n_steps, 3)) for _ in range(5)]
+    c = np.ascontiguousarray  # one array layout: one compiled specialisation of the kernel
+    li_loop(c(Ad), c(Bu), c(Bd), *map(c, rows), c(x0), c(J_c_inv), c(M_c), c(refs), c(dist), c(noise),
+            float(sensors.quantum), float(sensors.alpha), float(sensors.gain), METHOD_CODES[velocity], float(est.alpha),
+            float(dt), c(est.Ad) if kalman else np.zeros((2, 2)), c(est.Bd[:, 0]) if kalman else np.zeros(2),
+            c(est.K[:, 0]) if kalman else np.zeros(2), c(controller.gains), int(delay_samples), float(limit), *out)
+    pose, meas, rods, speeds, command = out
+    return Trace(t=t, reference=P, pose=pose, pose_measured=meas, actuator=rods, actuator_speed=speeds,
+                 command=command, info={"servo_period_s": dt, "velocity": velocity, "noise_rms_m": noise_rms,
+                                        "seed": seed, "loop": "compiled (numba)"})
 
 
 def run_tracking(plant, controller, trajectory, duration: float, dt: float, velocity: str = "observer",

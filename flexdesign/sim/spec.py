@@ -312,10 +312,11 @@ def _disturbance(d: dict, dimension: str):
     if d.get("type", "none") == "none":
         return None
     amp = to_si(d.get("amplitude", 0.0), dimension, "disturbance.amplitude")
+    # functions of a time or an array of times (the compiled loop takes them as arrays)
     if d["type"] == "constant":
-        return lambda t: np.full(3, amp)  # noqa: E731
+        return lambda t: np.full(np.shape(t) + (3,), amp)  # noqa: E731
     f = to_si(d.get("frequency", "10 Hz"), "frequency", "disturbance.frequency")
-    return lambda t: amp * np.sin(2 * np.pi * f * t + np.array([0.0, 2.0, 4.0]))  # noqa: E731
+    return lambda t: amp * np.sin(2 * np.pi * f * np.asarray(t)[..., None] + np.array([0.0, 2.0, 4.0]))  # noqa: E731
 
 
 def build_tracking(s: SimSpec):

@@ -30,6 +30,13 @@ class Steps:
     def at(self, t: float):
         return (*self(t), np.zeros(3))
 
+    def sample(self, t: np.ndarray):
+        """(value, first, second derivative) at every time of ``t``: (n, 3) arrays."""
+        p = np.tile(np.asarray(self.start, float), (len(t), 1))
+        for when, target in zip(self.times, self.targets):
+            p[t >= when] = np.asarray(target, float)
+        return p, np.zeros_like(p), np.zeros_like(p)
+
     @property
     def stepped_axes(self) -> np.ndarray:
         """True for each axis that some step moves."""
@@ -58,6 +65,9 @@ class Sine:
     def __call__(self, t: float):
         return self.at(t)[:3]
 
+    def sample(self, t: np.ndarray):
+        return tuple(np.asarray(v) for v in self.at(np.asarray(t)[:, None])[:3])
+
     stepped_axes = None
 
 
@@ -82,6 +92,13 @@ class Helix:
     def __call__(self, t: float):
         return self.at(t)[:3]
 
+    def sample(self, t: np.ndarray):
+        w, r = 2 * np.pi / self.period, self.radius
+        c, s = np.cos(w * t), np.sin(w * t)
+        zero, rise = np.zeros_like(t), np.full_like(t, self.rise)
+        p = np.asarray(self.centre, float) + np.column_stack([r * c, r * s, self.rise * t])
+        return p, np.column_stack([-r * w * s, r * w * c, rise]), np.column_stack([-r * w**2 * c, -r * w**2 * s, zero])
+
     stepped_axes = None
 
 
@@ -104,3 +121,9 @@ class Table:
 
     def __call__(self, t: float):
         return self.at(t)[:3]
+
+    def sample(self, t: np.ndarray):
+        inside = np.minimum(t, self.t_end)
+        p, v, a = (np.asarray(self.spline(inside, nu)) for nu in range(3))
+        v[t > self.t_end], a[t > self.t_end] = 0.0, 0.0
+        return p, v, a

@@ -1,0 +1,110 @@
+"""The sampled loop of :func:`flexdesign.sim.loop.run`, compiled with numba for linear plants.
+
+A Python loop costs ~35 us a sample (a few dozen small numpy calls), six times faster than real time
+at 5 kHz; this kernel runs the same loop - sensors (gain, first-order bandwidth, noise, quantum),
+J^-1, velocity estimate, the sliding-mode law, delay, saturation, the plant's exact ZOH step - as
+one compiled function, with the references, disturbances and sensor noise computed beforehand as
+arrays.  The sliding-mode law itself (:func:`smc_law`) is the one ``SlidingMode.command`` calls, so
+there is one law, not two.  :func:`flexdesign.sim.loop.run` uses the kernel whenever it can (a linear
+plant and the SMC) and says which ran in ``trace.info["loop"]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+METHOD_CODES = {"backward_difference": 0, "lowpass": 1, "kalman": 2, "true": 3}
+
+
+@njit(cache=True)
+def smc_law(e, de, a_d, v, gamma, beta, eta, lam, delta, k_a, T_a):
+    """Eq. (7)-(11) in the paper's units (um, um/s; k_a in um/s per unit input): the unit input u."""
+    S = de + lam * e
+    switch = np.tanh(S / eta)
+    return (T_a / k_a) * (gamma * S + beta * switch) + (T_a / k_a) * (a_d + v / T_a + lam * de + delta * switch)
+
+
+@njit(cache=True)
+def _matvec(A, x, out):
+    for i in range(A.shape[0]):
+        s = 0.0
+        for j in range(A.shape[1]):
+            s += A[i, j] * x[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise, quantum, sensor_alpha, sensor_gain,
+            method, velocity_alpha, dt, kal_Ad, kal_Bd, kal_K, gains, delay, u_limit,
+            out_pose, out_meas, out_act, out_speed, out_cmd):
+    """One run; ``refs`` (n, 3, 3): the actuator-coordinate references (position, velocity, acceleration);
+    ``gains``: gamma, beta, eta, lambda, delta, k_a (m/s per input), T_a.  Fills the out_* arrays."""
+    n_steps = refs.shape[0]
+    n = x0.shape[0]
+    x = x0.copy()
+    x_next = np.empty(n)
+    S, S_rate, S_meas, filtered = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    x_meas, x_hat, v_hat, prev, v_est = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.zeros(3)
+    kal = np.zeros((3, 2))
+    u_prev = np.zeros(3)
+    pending = np.zeros((max(delay, 1), 3))
+    um = 1e-6
+    gamma, beta, eta, lam, delta, k_a, T_a = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5], gains[6]
+    tmp = np.empty(3)
+    for k in range(n_steps):
+        _matvec(Cs, x, S)
+        for i in range(3):  # sensors: gain, bandwidth, noise, quantum
+            y = sensor_gain * S[i]
+            filtered[i] = y if k == 0 else sensor_alpha * filtered[i] + (1.0 - sensor_alpha) * y
+            s = filtered[i] + noise[k, i]
+            S_meas[i] = np.round(s / quantum) * quantum if quantum > 0 else s
+        _matvec(J_c_inv, S_meas, x_meas)
+        if method == 3:  # true: J_c^-1 of the noise-free readings and their rates
+            _matvec(J_c_inv, S, x_hat)
+            _matvec(Cr, x, S_rate)
+            _matvec(J_c_inv, S_rate, v_hat)
+        elif method == 2:  # steady-state Kalman filter on each actuator's model
+            for i in range(3):
+                if k == 0:
+                    kal[i, 0], kal[i, 1] = x_meas[i], 0.0
+                p0 = kal_Ad[0, 0] * kal[i, 0] + kal_Ad[0, 1] * kal[i, 1] + kal_Bd[0] * u_prev[i]
+                p1 = kal_Ad[1, 0] * kal[i, 0] + kal_Ad[1, 1] * kal[i, 1] + kal_Bd[1] * u_prev[i]
+                innovation = x_meas[i] - p0
+                kal[i, 0], kal[i, 1] = p0 + kal_K[0] * innovation, p1 + kal_K[1] * innovation
+                x_hat[i], v_hat[i] = kal[i, 0], kal[i, 1]
+        else:  # backward difference, optionally low-pass filtered
+            for i in range(3):
+                if k == 0:
+                    prev[i] = x_meas[i]
+                diff = (x_meas[i] - prev[i]) / dt
+                prev[i] = x_meas[i]
+                v_est[i] = diff if method == 0 else velocity_alpha * v_est[i] + (1.0 - velocity_alpha) * diff
+                x_hat[i], v_hat[i] = x_meas[i], v_est[i]
+        u = smc_law((refs[k, 0] - x_hat) / um, (refs[k, 1] - v_hat) / um, refs[k, 2] / um, v_hat / um,
+                    gamma, beta, eta, lam, delta, k_a / um, T_a)
+        if delay > 0:
+            u_apply = pending[k % delay].copy()
+            pending[k % delay] = u
+        else:
+            u_apply = u
+        for i in range(3):
+            u_apply[i] = min(max(u_apply[i], -u_limit), u_limit)
+        _matvec(Cp, x, tmp)
+        out_pose[k] = tmp
+        _matvec(M_c, S_meas, tmp)
+        out_meas[k] = tmp
+        _matvec(Ca, x, tmp)
+        out_act[k] = tmp
+        _matvec(Cv, x, tmp)
+        out_speed[k] = tmp
+        out_cmd[k] = u
+        for i in range(n):  # x = Ad x + Bu u + Bd d
+            s = 0.0
+            for j in range(n):
+                s += Ad[i, j] * x[j]
+            for j in range(3):
+                s += Bu[i, j] * u_apply[j] + Bd[i, j] * dist[k, j]
+            x_next[i] = s
+        x[:] = x_next
+        u_prev[:] = u_apply
