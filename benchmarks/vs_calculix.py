@@ -1,6 +1,6 @@
 """flexdesign against CalculiX on the same mesh (a benchmark, not a test; issue 8).
 
-1. The clamped tet10 cantilever at ~100 k, ~300 k and ~550 k DOFs, 6 modes: flexdesign's wall time
+1. The clamped tet10 cantilever at ~100 k, ~300 k and ~550 k DOFs (the sizes asked for: 100 k, 300 k, 620 k), 6 modes: flexdesign's wall time
    (mesh + assembly + factorisation + modal solve) and peak memory beside CalculiX 2.20's (SPOOLES,
    1 thread) on the same mesh, their ratios (goals: time <= 0.5, memory <= 1.5) and the largest
    frequency difference (goal <= 0.1 %).
@@ -71,7 +71,7 @@ def one(target_dofs: int, with_ccx: bool) -> dict:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", type=int, nargs="*", default=[100_000, 300_000, 550_000])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[100_000, 300_000, 620_000])
     ap.add_argument("--no-ccx", action="store_true")
     ap.add_argument("--skip-assembly", action="store_true")
     ap.add_argument("--skip-largest", action="store_true")
@@ -95,14 +95,15 @@ def main():
         if ccx:
             print(f"{'':>8} memory ratio {r['peak_mb'] / r['ccx_peak_mb']:.2f} (goal <= 1.5), time ratio "
                   f"{ours / ccx:.2f} (goal <= 0.5)", flush=True)
-    print(f"solver: {r['solver']}; reference CalculiX times on this kind of machine: {REFERENCE_CCX_S} s")
+    if args.sizes:
+        print(f"solver: {r['solver']}; reference CalculiX times on this kind of machine: {REFERENCE_CCX_S} s")
     if not args.skip_assembly:
         assembly_against_scikit_fem()
     if not args.skip_largest:
         largest_stage()
 
 
-def assembly_against_scikit_fem(target_dofs: int = 100_000):
+def assembly_against_scikit_fem(target_dofs: int = 100_000):  # (the tensor mesh lands at ~430 k)
     """Our vectorised kernel against skfem's asm for K and M on one tet10 mesh (same quadrature)."""
     import numpy as np
     import skfem
@@ -115,6 +116,11 @@ def assembly_against_scikit_fem(target_dofs: int = 100_000):
     steel = Material("steel", 210e9, 0.3, 7850.0)
     n = max(2, round((target_dofs / 3 / 8 / 10) ** (1 / 3) * 2))  # P2 nodes ~ (2n)^2 (10 n) / 8 x 8
     m = skfem.MeshTet.init_tensor(np.linspace(0, 1, 5 * n + 1), np.linspace(0, 0.1, n + 1), np.linspace(0, 0.1, n + 1))
+    t = m.t.copy()  # positive orientation (flexdesign refuses inverted elements): swap two vertices where needed
+    p = m.p
+    v = np.einsum("ij,ij->j", np.cross((p[:, t[1]] - p[:, t[0]]).T, (p[:, t[2]] - p[:, t[0]]).T).T, p[:, t[3]] - p[:, t[0]])
+    t[1, v < 0], t[2, v < 0] = t[2, v < 0].copy(), t[1, v < 0].copy()
+    m = skfem.MeshTet(p, t)
     lam, mu = lame(steel.youngs_modulus, steel.poisson_ratio)
     e = skfem.ElementVector(skfem.ElementTetP2())
 

@@ -182,3 +182,12 @@ def sp_laplacian(n):
     import scipy.sparse as sp
 
     return sp.diags([-np.ones(n - 1), 2.001 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1], format="csr")
+
+
+def test_factor_memory_estimate_does_not_overflow():
+    """MKL reports kB in int32: a 3 GB factor is 3e6 kB, 3e9 bytes - past int32 once in bytes."""
+    from flexdesign.fe.solvers import pardiso_factor_bytes
+
+    iparm = np.zeros(64, dtype=np.int32)
+    iparm[14], iparm[15], iparm[16] = 2_000_000, 1_000_000, 2_000_000
+    assert pardiso_factor_bytes(iparm) == 3_000_000 * 1024

@@ -49,7 +49,9 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
     model = geometry.build(spec) if model is None else model
     timing["mesh_s"] = time.perf_counter() - t0
     mesh = model.mesh
-    worst_jacobian = quality.check_elements(mesh)
+    ratios = quality.jacobian_ratio(mesh)
+    worst_jacobian = quality.check_elements(mesh, ratios)
+    poor_nodes = quality.poor_element_nodes(mesh, ratios)
 
     problem = Problem.build(model, spec, timing, refine=refine)
     # a sensor layout that cannot give the pose fails here, before anything is solved
@@ -65,7 +67,9 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
                      "yield_strength_pa": spec.material.yield_strength, "source": spec.material.source},
         "mesh": {"nodes": int(mesh.n_nodes), "elements": int(len(mesh.elements)),
                  "dofs": int(problem.dofmap.n_free), "element": mesh.element_type,
-                 "worst_jacobian_ratio": worst_jacobian, **{k: v for k, v in model.mesh_info.items()}},
+                 "worst_jacobian_ratio": worst_jacobian,
+                 "poor_elements": int((ratios < quality.POOR_ELEMENT).sum()),
+                 **{k: v for k, v in model.mesh_info.items()}},
         "mass_kg": problem.total_mass,
     }
 
@@ -106,6 +110,8 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
 
     if model.guide:
         results["guidance"] = guidance.characterise(problem, model.guide, results)
+        fs = results["guidance"]["full_stroke"]
+        fs["at_poor_element"] = bool(np.isin(fs["worst_corner"]["node"], poor_nodes))
 
     locator = stress.PointLocator(mesh) if spec.probes else None
     probes = {}
@@ -127,6 +133,8 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
         "safety_factor": (spec.material.yield_strength / float(vm[i_max])
                           if loaded and spec.material.yield_strength and vm[i_max] > 0 else None),
         "recovery": "nodal average of element-node stresses",
+        # a peak on an element with Jacobian ratio < 0.05 is the mesh's, not the part's
+        "at_poor_element": bool(np.isin(i_max, poor_nodes)),
     }
     results["max_displacement_m"] = float(np.linalg.norm(u_nodes, axis=1).max())
     results["analytic"] = analytic.compare(model.analytic, spec.material, results)

@@ -122,7 +122,7 @@ def all_corners(problem, fields: list, to_amplitudes: np.ndarray, pose_range: np
         vm = stress.von_mises(sum(ak * s for ak, s in zip(a, sig)))
         i = int(np.argmax(vm))
         corners.append({"pose": pose.tolist(), "amplitudes": a.tolist(), "max_von_mises_pa": float(vm[i]),
-                        "location_m": problem.mesh.points[i].tolist()})
+                        "location_m": problem.mesh.points[i].tolist(), "node": i})
     return corners
 
 

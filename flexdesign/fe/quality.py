@@ -22,9 +22,17 @@ def jacobian_ratio(mesh) -> np.ndarray:
     return ratios
 
 
-def check_elements(mesh) -> float:
+POOR_ELEMENT = 0.05  # Jacobian ratio below which an element's stresses are not to be trusted
+
+
+def poor_element_nodes(mesh, ratios: np.ndarray) -> np.ndarray:
+    """The nodes of every element whose Jacobian ratio is below POOR_ELEMENT (sorted, unique)."""
+    return np.unique(mesh.elements[ratios < POOR_ELEMENT])
+
+
+def check_elements(mesh, ratios: np.ndarray | None = None) -> float:
     """Raise on any inverted or degenerate element; return the worst Jacobian ratio."""
-    ratios = jacobian_ratio(mesh)
+    ratios = jacobian_ratio(mesh) if ratios is None else ratios
     bad = np.flatnonzero(~(ratios > 1e-6))
     if len(bad):
         e = int(bad[0])

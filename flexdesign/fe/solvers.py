@@ -37,7 +37,8 @@ MEMORY_HEADROOM = 0.85  # of the memory the kernel reports available: the modal 
 def pardiso_factor_bytes(iparm) -> int:
     """Peak memory of PARDISO's factorisation and solve from its analysis phase (iparm 15-17, kB):
     max(symbolic peak, permanent + numerical)."""
-    return int(max(iparm[14], iparm[15] + iparm[16]) * 1024)
+    peak_symbolic, permanent, numerical = (int(iparm[i]) for i in (14, 15, 16))  # int32 in MKL: overflow in bytes
+    return max(peak_symbolic, permanent + numerical) * 1024
 
 
 def predicted_factor_bytes(A: sp.spmatrix) -> int:

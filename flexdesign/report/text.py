@@ -7,6 +7,9 @@ from ..fe.constraints import DOF_NAMES
 STIFFNESS_UNITS = ["N/m", "N/m", "N/m", "N*m/rad", "N*m/rad", "N*m/rad"]
 
 
+POOR = " (WARNING: on an element of Jacobian ratio < 0.05: the mesh's peak, not the part's)"
+
+
 def summary(r: dict) -> str:
     m = r["mesh"]
     lines = [f"{r.get('name') or r['kind']}: {r['description']}",
@@ -37,7 +40,18 @@ def summary(r: dict) -> str:
     st = r["stress"]
     if st["loaded"]:
         sf = f", safety factor {st['safety_factor']:.3g}" if st["safety_factor"] else ""
-        lines.append(f"max von Mises {st['max_von_mises_pa']:.6g} Pa at {[round(v, 9) for v in st['max_von_mises_location_m']]} m{sf}")
+        lines.append(f"max von Mises {st['max_von_mises_pa']:.6g} Pa at {[round(v, 9) for v in st['max_von_mises_location_m']]} m{sf}"
+                     + (POOR if st.get("at_poor_element") else ""))
+    g = r.get("guidance")
+    if g:
+        gs = g["full_stroke"]
+        ratios = ", ".join(f"{k} {v:.4g}" for k, v in g["stiffness_ratios"].items())
+        mode = g.get("first_parasitic_mode") or {}
+        lines.append(f"guidance: stiffness ratios (constraint / working) {ratios}; first parasitic mode "
+                     + (f"{mode['frequency_hz']:.6g} Hz ({mode['label']})" if mode.get("frequency_hz") else
+                        f"above {mode.get('above_hz')} Hz (none in the modes computed)" if mode else "not computed")
+                     + f"; over the working range +- {[float(f'{v:.6g}') for v in gs['pose_range']]} ({', '.join(gs['pose_dofs'])}): peak von Mises "
+                     f"{gs['max_von_mises_pa']:.4g} Pa" + (POOR if gs.get("at_poor_element") else ""))
     for name, a in r.get("analytic", {}).items():
         fe = f", FE {a['fe']:.6g} {a['unit']} (FE/analytic {a['fe_over_analytic']:.4f})" if a.get("fe") else ""
         lines.append(f"closed form {name}: {a['analytic']:.6g} {a['unit']}{fe}; {a['formula']}")

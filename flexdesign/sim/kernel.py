@@ -25,7 +25,7 @@ def smc_law(e, de, a_d, v, gamma, beta, eta, lam, delta, k_a, T_a):
     return (T_a / k_a) * (gamma * S + beta * switch) + (T_a / k_a) * (a_d + v / T_a + lam * de + delta * switch)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)  # fastmath: the dot products vectorise (reassociated sums)
 def _matvec(A, x, out):
     for i in range(A.shape[0]):
         s = 0.0
@@ -99,12 +99,9 @@ def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise,
         _matvec(Cv, x, tmp)
         out_speed[k] = tmp
         out_cmd[k] = u
-        for i in range(n):  # x = Ad x + Bu u + Bd d
-            s = 0.0
-            for j in range(n):
-                s += Ad[i, j] * x[j]
-            for j in range(3):
-                s += Bu[i, j] * u_apply[j] + Bd[i, j] * dist[k, j]
-            x_next[i] = s
+        _matvec(Ad, x, x_next)  # x = Ad x + Bu u + Bd d
+        for i in range(n):
+            x_next[i] += (Bu[i, 0] * u_apply[0] + Bu[i, 1] * u_apply[1] + Bu[i, 2] * u_apply[2]
+                          + Bd[i, 0] * dist[k, 0] + Bd[i, 1] * dist[k, 1] + Bd[i, 2] * dist[k, 2])
         x[:] = x_next
         u_prev[:] = u_apply

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -158,12 +159,11 @@ def build(s: SimSpec):
     if s.plant == "li2021":
         plant = Li2021Nominal.paper(**act)
     else:
-        from ..rom.model import load as load_rom
         if s.actuators.get("type") == "piezo_stack":
-            plant = FEPiezoPlant(load_rom(s.plant), _piezo_stacks(s.actuators), source=f"ROM file {s.plant!r}",
+            plant = FEPiezoPlant(_rom(s.plant), _piezo_stacks(s.actuators), source=f"ROM file {s.plant!r}",
                                  disturbance_input="port_force")
         else:
-            plant = FEPlant(load_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}",
+            plant = FEPlant(_rom(s.plant), WalkingPiezoActuators(**act), source=f"ROM file {s.plant!r}",
                             disturbance_input=s.disturbance.get("input", "acceleration"))
     me = s.model_error
     J_0, M_c = (plant.J, plant.M_S2P) if s.decoupling == "plant" else (li2021_j(), m_s2p(LI2021_SENSOR_RADIUS))
@@ -219,6 +219,24 @@ def build(s: SimSpec):
     if "accuracy" in s.claims:
         claims["accuracy"] = pose_to_si(s.claims["accuracy"], "claims.accuracy")
     return plant, controller, trajectory, options, step, claims
+
+
+def _rom(path: str):
+    """A ROM file, read once per version of the file (a study runs several simulations on one ROM)."""
+    import os
+
+    try:
+        stamp = os.stat(path).st_mtime_ns
+    except OSError:
+        stamp = None  # the loader names the missing file
+    return _rom_cached(path, stamp)
+
+
+@functools.lru_cache(maxsize=4)
+def _rom_cached(path: str, stamp):
+    from ..rom.model import load as load_rom
+
+    return load_rom(path)
 
 
 def _piezo_stacks(a: dict):
