@@ -77,6 +77,17 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
                        "loop": "python"})
 
 
+def _sampled(f, t: np.ndarray) -> np.ndarray:
+    """f at every time of ``t`` as an (n, 3) array: at once where f takes arrays, else time by time."""
+    try:
+        values = np.asarray(f(t), float)
+        if values.shape == (len(t), 3):
+            return values
+    except (ValueError, TypeError):
+        pass
+    return np.array([f(tk) for tk in t], float)
+
+
 def _linear_rows(f, n: int) -> np.ndarray:
     """The matrix of a linear read-out of the state (f(x) for every unit vector)."""
     return np.column_stack([f(e) for e in np.eye(n)])
@@ -91,7 +102,7 @@ def _compiled(plant, controller, trajectory, duration, dt, est, sensors, Ad, Bu,
     t = np.arange(n_steps) * dt
     P, V, A = trajectory.sample(t)
     refs = np.stack([P @ to_actuators.T, V @ to_actuators.T, A @ to_actuators.T], axis=1)
-    dist = np.zeros((n_steps, 3)) if disturbance is None else np.asarray(disturbance(t), float).reshape(n_steps, 3)
+    dist = np.zeros((n_steps, 3)) if disturbance is None else _sampled(disturbance, t)
     # the noise stream of CapacitiveSensors.read, drawn at once (same generator, same order)
     noise = sensors.rng.normal(0.0, sensors.noise_rms, (n_steps, 3)) if sensors.noise_rms > 0 else np.zeros((n_steps, 3))
     x0 = plant.initial_state(P[0])
