@@ -162,3 +162,17 @@ at = "0.02 s"
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
     # integral-dominated: the stage's 2 % damped modes put a 25x resonance peak into a proportional loop
     assert m["settling_time_s"]["z"] < 0.15 and m["steady_state_peak_error"]["z"] < 2e-9
+
+
+def test_gait_ripple_displaces_the_rods_on_the_fe_plant(stage_rom):
+    """Actuators held at x (no command): the structure settles on the rods' rippled positions."""
+    act = WalkingPiezoActuators(ripple=30e-9, step_length=3e-6)
+    plant = FEPlant(stage_rom, act)
+    assert plant.stepped
+    plant.discretise(2e-4)
+    pose = np.array([1e-6, 0.0, 0.0])
+    x = plant.initial_state(pose)
+    smooth = x[0:6:2].copy()
+    for _ in range(5000):
+        x = plant.step(x, np.zeros(3), np.zeros(3))
+    np.testing.assert_allclose(plant.sensors(x), plant.J @ act.rod(smooth), rtol=1e-6)

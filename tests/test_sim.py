@@ -135,11 +135,12 @@ def test_compiled_loop_is_the_python_loop(velocity):
 
     s = simspec.parse({"plant": "li2021", "duration": "0.1 s", "controller": {"velocity": velocity, "delay_samples": 1},
                        "sensors": {"noise_pv": "11 nm", "bandwidth": "2 kHz", "quantization": "0.1 nm"},
-                       "actuators": {"max_speed": "5 mm/s"},
+                       "actuators": {"max_speed": "0.5 mm/s", "dead_zone": 0.02},
                        "disturbance": {"type": "sine", "amplitude": "1e-3 m/s^2", "frequency": "20 Hz"},
-                       "trajectory": {"type": "step", "target": ["2 um", "1 urad", "0 urad"], "at": "0.01 s"}})
+                       "trajectory": {"type": "step", "target": ["20 um", "1 urad", "0 urad"], "at": "0.01 s"}})
     plant, controller, trajectory, options, _, _ = simspec.build(s)
     compiled = loop.run(plant, controller, trajectory, **options)
+    assert np.abs(compiled.actuator_speed).max() == pytest.approx(0.5e-3, rel=0.01)  # the limit binds
 
     class Calls:  # a trajectory without sample(): the Python loop
         stepped_axes = trajectory.stepped_axes
@@ -153,3 +154,15 @@ def test_compiled_loop_is_the_python_loop(velocity):
     for a, b in ((compiled.pose, python.pose), (compiled.command, python.command),
                  (compiled.pose_measured, python.pose_measured), (compiled.actuator, python.actuator)):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.abs(b).max())
+
+
+def test_walking_gait_ripple_and_dead_zone():
+    """The rods carry ripple sin(2 pi x / step) on the smooth position (the sensors see J of it), and a
+    command inside the dead zone moves nothing."""
+    act = WalkingPiezoActuators(ripple=20e-9, step_length=3e-6, dead_zone=0.05)
+    plant = Li2021Nominal(J=np.eye(3), M_S2P=np.eye(3), actuators=act)
+    x = np.zeros(6)
+    x[0::2] = [0.75e-6, 1.5e-6, 2.0e-6]
+    np.testing.assert_allclose(plant.sensors(x) - x[0::2], 20e-9 * np.sin(2 * np.pi * x[0::2] / 3e-6), atol=1e-18)
+    assert plant.linear is False
+    np.testing.assert_array_equal(act.saturate(np.array([0.04, -0.04, 0.3])), [0.0, 0.0, 0.25])

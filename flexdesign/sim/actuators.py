@@ -34,12 +34,28 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float):
 
 @dataclass
 class WalkingPiezoActuators:
-    """n identical actuators x'' = -x'/T_a + (k_a/T_a) u + d; state [x, x'] each (m, m/s)."""
+    """n identical actuators x'' = -x'/T_a + (k_a/T_a) u + d; state [x, x'] each (m, m/s).
+
+    The walking gait's imperfections, both off by default: ``dead_zone`` (unit input: commands smaller
+    than it move nothing, larger ones lose it - the legs' stiction) and ``ripple`` (m): the rod's
+    position deviates by ripple sin(2 pi x / step_length) from the smooth x (each ~3 um step of the
+    gait hands the load from one leg pair to the other)."""
 
     k_a: float = LI2021_K_A
     T_a: float = LI2021_T_A
     n: int = 3
     max_speed: float | None = None  # m/s: the gait's top speed (saturation of k_a u)
+    dead_zone: float = 0.0
+    ripple: float = 0.0  # m
+    step_length: float = 3e-6  # m
+
+    def rod(self, x: np.ndarray) -> np.ndarray:
+        """The rods' positions from the smooth actuator positions x (the gait's ripple on them)."""
+        return x + self.ripple * np.sin(2 * np.pi * x / self.step_length) if self.ripple else x
+
+    def rod_rate(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return v * (1 + self.ripple * 2 * np.pi / self.step_length * np.cos(2 * np.pi * x / self.step_length)) \
+            if self.ripple else v
 
     def continuous(self):
         """(A, B) of one actuator: state [x, x'], inputs [u, d]."""
@@ -56,11 +72,16 @@ class WalkingPiezoActuators:
         eye = np.eye(self.n)
         return np.kron(eye, A), np.kron(eye, B[:, :1]), np.kron(eye, B[:, 1:])
 
+    @property
+    def speed_limit(self) -> float:
+        """The top speed as a unit input (inf without one)."""
+        return self.max_speed / self.k_a if self.max_speed else np.inf
+
     def saturate(self, u: np.ndarray) -> np.ndarray:
-        if self.max_speed is None:
-            return u
-        limit = self.max_speed / self.k_a
-        return np.clip(u, -limit, limit)
+        """The drive's input map: the dead zone, then the speed limit."""
+        if self.dead_zone:
+            u = np.sign(u) * np.maximum(np.abs(u) - self.dead_zone, 0.0)
+        return np.clip(u, -self.speed_limit, self.speed_limit) if self.max_speed else u
 
 
 

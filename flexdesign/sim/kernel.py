@@ -36,7 +36,7 @@ def _matvec(A, x, out):
 
 @njit(cache=True)
 def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise, quantum, sensor_alpha, sensor_gain,
-            method, velocity_alpha, dt, kal_Ad, kal_Bd, kal_K, gains, delay, u_limit,
+            method, velocity_alpha, dt, kal_Ad, kal_Bd, kal_K, gains, delay, u_limit, dead_zone,
             out_pose, out_meas, out_act, out_speed, out_cmd):
     """One run; ``refs`` (n, 3, 3): the actuator-coordinate references (position, velocity, acceleration);
     ``gains``: gamma, beta, eta, lambda, delta, k_a (m/s per input), T_a.  Fills the out_* arrays."""
@@ -87,8 +87,10 @@ def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise,
             u_apply = pending[k % delay].copy()
             pending[k % delay] = u
         else:
-            u_apply = u
-        for i in range(3):
+            u_apply = u.copy()  # the command is recorded as the controller gave it
+        for i in range(3):  # the drive: dead zone, then speed limit
+            if dead_zone > 0:
+                u_apply[i] = np.sign(u_apply[i]) * max(abs(u_apply[i]) - dead_zone, 0.0)
             u_apply[i] = min(max(u_apply[i], -u_limit), u_limit)
         _matvec(Cp, x, tmp)
         out_pose[k] = tmp

@@ -43,8 +43,9 @@ def run(plant, controller, trajectory, duration: float, dt: float, velocity: str
     est = VelocityEstimator(velocity, dt, 3, cutoff_hz=cutoff_hz,
                             plant_matrices=act.discretise(dt) if velocity == "kalman" else None,
                             noise_rms=noise_rms, process_noise=process_noise)
-    stepped = hasattr(plant, "step")  # a nonlinear plant (hysteresis) steps itself
-    if not stepped and isinstance(controller, SlidingMode) and hasattr(trajectory, "sample"):
+    stepped = getattr(plant, "stepped", False)  # a nonlinear plant (hysteresis, gait ripple) steps itself
+    if (not stepped and getattr(plant, "linear", True) and isinstance(controller, SlidingMode)
+            and hasattr(trajectory, "sample")):
         return _compiled(plant, controller, trajectory, duration, dt, est, sensors, Ad, Bu, Bd, J_c_inv, M_c,
                          to_actuators, delay_samples, disturbance, velocity, noise_rms, seed)
     p0, _, _ = trajectory(0.0)
@@ -110,14 +111,14 @@ def _compiled(plant, controller, trajectory, duration, dt, est, sensors, Ad, Bu,
     rows = [_linear_rows(f, n) for f in (plant.sensors, plant.sensor_rates, plant.pose,
                                          lambda x: plant.actuator_states(x)[0], lambda x: plant.actuator_states(x)[1])]
     act = plant.actuators
-    limit = act.max_speed / act.k_a if getattr(act, "max_speed", None) else np.inf
     kalman = velocity == "kalman"
     out = [np.zeros((n_steps, 3)) for _ in range(5)]
     c = np.ascontiguousarray  # one array layout: one compiled specialisation of the kernel
     li_loop(c(Ad), c(Bu), c(Bd), *map(c, rows), c(x0), c(J_c_inv), c(M_c), c(refs), c(dist), c(noise),
             float(sensors.quantum), float(sensors.alpha), float(sensors.gain), METHOD_CODES[velocity], float(est.alpha),
             float(dt), c(est.Ad) if kalman else np.zeros((2, 2)), c(est.Bd[:, 0]) if kalman else np.zeros(2),
-            c(est.K[:, 0]) if kalman else np.zeros(2), c(controller.gains), int(delay_samples), float(limit), *out)
+            c(est.K[:, 0]) if kalman else np.zeros(2), c(controller.gains), int(delay_samples), float(act.speed_limit),
+            float(act.dead_zone), *out)
     pose, meas, rods, speeds, command = out
     return Trace(t=t, reference=P, pose=pose, pose_measured=meas, actuator=rods, actuator_speed=speeds,
                  command=command, info={"servo_period_s": dt, "velocity": velocity, "noise_rms_m": noise_rms,

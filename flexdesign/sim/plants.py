@@ -56,12 +56,16 @@ class Li2021Nominal(_ActuatorStates):
         x[0::2] = np.linalg.solve(self.M_S2P @ self.J, pose)
         return x
 
+    @property
+    def linear(self) -> bool:  # the gait's ripple makes the read-out nonlinear
+        return not self.actuators.ripple
+
     def sensors(self, x: np.ndarray) -> np.ndarray:
-        """Sensor readings (m) from the state."""
-        return self.J @ x[0::2]
+        """Sensor readings (m) from the state (the rods, with the gait's ripple)."""
+        return self.J @ self.actuators.rod(x[0::2])
 
     def sensor_rates(self, x: np.ndarray) -> np.ndarray:
-        return self.J @ x[1::2]
+        return self.J @ self.actuators.rod_rate(x[0::2], x[1::2])
 
     def pose(self, x: np.ndarray) -> np.ndarray:
         return self.M_S2P @ self.sensors(x)
@@ -109,8 +113,21 @@ class FEPlant(_ActuatorStates):
 
     def discretise(self, dt: float):
         A, Bu, Bd = self._continuous()
-        Ad, B = zoh(A, np.hstack([Bu, Bd]), dt)
-        return Ad, B[:, :3], B[:, 3:]
+        na = 2 * self.n_actuators
+        ripple = np.vstack([np.zeros((na, 3)), self.rom.B])  # the gait's ripple: an extra rod displacement
+        Ad, B = zoh(A, np.hstack([Bu, Bd, ripple]), dt)
+        self._discrete = Ad, B[:, :3], B[:, 3:6], B[:, 6:]
+        return Ad, B[:, :3], B[:, 3:6]
+
+    @property
+    def stepped(self) -> bool:  # the ripple makes the plant nonlinear: stepped, not a matrix update
+        return bool(self.actuators.ripple)
+
+    def step(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """One servo period, the ripple of the rods' positions now held over it."""
+        Ad, Bu, Bd, Br = self._discrete
+        smooth = x[0:2 * self.n_actuators:2]
+        return Ad @ x + Bu @ u + Bd @ d + Br @ (self.actuators.rod(smooth) - smooth)
 
     def initial_state(self, pose) -> np.ndarray:
         """At rest on ``pose`` (z m, rx, ry rad as the sensors measure it): rods placed by the static J."""
@@ -138,6 +155,7 @@ class FEPiezoPlant(FEPlant):
     Nonlinear with the hysteresis, so stepped (``step``); state [h; r; r'] (V, ROM coordinates)."""
 
     n_actuators = 3
+    stepped = True
 
     def __init__(self, rom, actuators: PiezoStackActuators, source: str = "ROM", disturbance_input: str = "port_force"):
         super().__init__(rom, WalkingPiezoActuators(), source, disturbance_input="port_force" if

@@ -117,7 +117,7 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
         raise InputError("trajectory.type: a helix is a contour in x, y, z: use plant = \"xiao_3puu\"")
     actuators = data.get("actuators", {})
     _check(actuators, {"type", "max_speed", "k_a", "T_a", "k_f", "resistance", "inductance", "max_voltage",
-                       "hysteresis", "gain"}, "actuators")
+                       "hysteresis", "gain", "ripple", "step_length", "dead_zone"}, "actuators")
     if actuators.get("type", "walking_piezo") not in ("walking_piezo", "piezo_stack"):
         raise InputError(f"actuators.type: \"walking_piezo\" (the Li stage's) or \"piezo_stack\" (an FE plant's ports); "
                          f"got {actuators.get('type')!r}")
@@ -156,6 +156,13 @@ def build(s: SimSpec):
         act["k_a"] = to_si(s.actuators["k_a"], "velocity", "actuators.k_a")
     if "T_a" in s.actuators:
         act["T_a"] = to_si(s.actuators["T_a"], "time", "actuators.T_a")
+    for key, dim in (("ripple", "length"), ("step_length", "length")):
+        if key in s.actuators:
+            act[key] = to_si(s.actuators[key], dim, f"actuators.{key}")
+    if "dead_zone" in s.actuators:
+        act["dead_zone"] = float(s.actuators["dead_zone"])
+    if any(act.get(k, 0) < 0 for k in ("ripple", "dead_zone")) or act.get("step_length", 1) <= 0:
+        raise InputError(f"actuators: ripple and dead_zone must be >= 0 and step_length > 0, got {s.actuators}")
     if s.plant == "li2021":
         plant = Li2021Nominal.paper(**act)
     else:
