@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .study_report import _fmt, _numeric, markdown_to_html, write_csv
+from .study_report import _fmt, _numeric, markdown_to_html, save_figure, write_csv
 
 
 def _by(line) -> str:
@@ -75,11 +75,7 @@ def sweep_plots(comp, result, names, folder: Path) -> list[str]:
             ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        name = f"sweep_{o}.png"
-        fig.savefig(folder / name)
-        plt.close(fig)
-        files.append(name)
+        save_figure(fig, folder, f"sweep_{o}.png", files)
     return files
 
 

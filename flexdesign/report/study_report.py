@@ -59,11 +59,7 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
             ax.set_xlabel(f"{p} ({unit})" if unit else p)
             ax.set_ylabel(out)
             ax.grid(alpha=0.3)
-        fig.tight_layout()
-        name = f"{out}.png"
-        fig.savefig(folder / name)
-        plt.close(fig)
-        files.append(name)
+        save_figure(fig, folder, f"{out}.png", files)
     if pareto and len(pareto) == 2:
         a, b = (_numeric([r.get(k) for r in ok]) for k in pareto)
         fig, ax = plt.subplots(figsize=(4.5, 3.5), dpi=100)
@@ -73,11 +69,18 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
         front = sorted(front, key=lambda i: a[i])
         ax.plot(a[front], b[front], "r-", lw=1, label="Pareto front (both minimised)")
         ax.set_xlabel(pareto[0]), ax.set_ylabel(pareto[1]), ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(folder / "pareto.png")
-        plt.close(fig)
-        files.append("pareto.png")
+        save_figure(fig, folder, "pareto.png", files)
     return files
+
+
+def save_figure(fig, folder: Path, name: str, files: list):
+    """Lay out, write ``folder/name``, close, and list it in ``files``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(folder / name)
+    plt.close(fig)
+    files.append(name)
 
 
 def _fmt(v):
