@@ -32,7 +32,12 @@ def simulate(s: simspec.SimSpec):
     m["simulation"] = {"plant": s.plant, "servo_period_s": s.servo_period, "duration_s": s.duration,
                        "velocity_estimation": options["velocity"], "sensor_noise_rms_m": options["noise_rms"],
                        "seed": s.seed, "controller": type(controller).__name__, "decoupling": s.decoupling,
-                       "controller_J": options["controller_J"].tolist(), "plant_J": plant.J.tolist()}
+                       "controller_J": options["controller_J"].tolist(), "plant_J": plant.J.tolist(),
+                       "loop": trace.info["loop"]}
+    if s.actuators.get("type") == "piezo_stack":
+        act = plant.actuators
+        m["simulation"]["piezo_stack"] = {"gain_m_per_v": act.gain, "max_voltage_v": act.max_voltage,
+                                          "stiffness_n_per_m": plant.k_a, "blocked_force_n": act.blocked_force(plant.k_a)}
     return trace, m
 
 
