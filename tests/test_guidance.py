@@ -152,6 +152,10 @@ parameter = {{leaves = "thickness"}}
 range = {{leaves = {{low = "0.2 mm", high = "2 mm"}}}}
 exponent = {{leaves = 3}}
 tolerance = 0.003
+[sweep]
+parameter = "hinge_thickness"
+values = ["0.5 mm", "0.6 mm"]
+nominal = "0.5 mm"
 [outputs]
 k_y = "references.stage.stiffness.1.1"
 k_x = "references.stage.stiffness.0.0"
@@ -174,6 +178,8 @@ def test_comparison_matches_a_leaf_parallelogram_to_the_closed_form(tmp_path):
     study.write_text(COMPARISON.format(geometry=geometry_dir.as_posix()))
     assert main(["study", str(study), "--out", str(tmp_path / "out")]) == 0
     rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    assert {r["sweep"] for r in rows if r["role"] == "final"} == {"0.5 mm", "0.6 mm"}  # a match per sweep value
+    rows = [r for r in rows if r["sweep"] == "0.5 mm"]
     final = {r["design"]: r for r in rows if r["role"] == "final"}
     k_target = float(final["notches"]["k_y"])
     assert float(final["leaves"]["k_y"]) == pytest.approx(k_target, rel=0.003)

@@ -215,7 +215,8 @@ def run_comparison(comp: Comparison, out, workers: int = 1, scheduler: str | Non
     t0 = time.perf_counter()
     with Executor(workers, scheduler, comp.pipeline.get("threads", 1)) as executor:
         def run(jobs, what):
-            todo = [j for j in jobs if finished(j["folder"]) is None]
+            # once each: the searches of several sweep values start from the same point
+            todo = list({j["key"]: j for j in jobs if finished(j["folder"]) is None}.values())
             if progress:
                 print(f"\r{what}: {len(todo)} of {len(jobs)} points to solve, {time.perf_counter() - t0:.0f} s   ",
                       end="", file=sys.stderr, flush=True)
