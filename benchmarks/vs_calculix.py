@@ -159,7 +159,7 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
         t0 = time.perf_counter()
         model = geometry.build(s)
         K, _ = assemble(model.mesh, s.material)
-        predicted = solvers.predicted_factor_bytes(K + 1e-3 * abs(K).max() * _identity(K.shape[0]))
+        predicted = solvers.predicted_factor_bytes(K)  # the analysis reads the pattern only
         points.append((3 * model.mesh.n_nodes, predicted))
         print(f"li2021 stage, mesh size {size} mm: {3 * model.mesh.n_nodes} DOFs, predicted factor "
               f"{predicted / 1e9:.2f} GB ({time.perf_counter() - t0:.0f} s to mesh, assemble and analyse)", flush=True)
@@ -172,11 +172,6 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
           f"largest stage that factorises within {solvers.MEMORY_HEADROOM:.0%} of it: ~{largest / 1e6:.2f} M DOFs "
           "(the modal solve and the mesh need a few GB more: the run refuses what does not fit)")
 
-
-def _identity(n):
-    import scipy.sparse as sp
-
-    return sp.identity(n, format="csr")
 
 
 if __name__ == "__main__":

@@ -41,9 +41,9 @@ def pardiso_factor_bytes(iparm) -> int:
     return max(peak_symbolic, permanent + numerical) * 1024
 
 
-def predicted_factor_bytes(A: sp.spmatrix) -> int:
-    """PARDISO's memory estimate for factorising the SPD ``A`` (its analysis phase only: ordering and
-    symbolic factorisation, no numerical work) - how a benchmark sizes a model before building it."""
+def _pardiso_analysis(A: sp.spmatrix):
+    """PARDISO's analysis phase (ordering, symbolic factorisation, no numerical work) on the upper
+    triangle of the SPD ``A``: (solver, upper triangle, predicted factor memory in bytes)."""
     import pypardiso
 
     upper = sp.triu(sp.csr_matrix(A), format="csr")
@@ -51,9 +51,14 @@ def predicted_factor_bytes(A: sp.spmatrix) -> int:
     solver = pypardiso.PyPardisoSolver(mtype=2)
     solver.set_phase(11)
     solver._call_pardiso(upper, np.zeros((A.shape[0], 1)))
-    out = pardiso_factor_bytes(solver.iparm)
+    return solver, upper, pardiso_factor_bytes(solver.iparm)
+
+
+def predicted_factor_bytes(A: sp.spmatrix) -> int:
+    """PARDISO's memory estimate for factorising ``A`` - how a benchmark sizes a model before building it."""
+    solver, _, needed = _pardiso_analysis(A)
     solver.free_memory(everything=True)
-    return out
+    return needed
 
 
 def available_memory_bytes() -> int | None:
@@ -100,19 +105,13 @@ class Factorization:
         if self.backend == "pardiso":
             import pypardiso
 
-            self._upper = sp.triu(A, format="csr")
-            self._upper.sort_indices()
-            self._solver = pypardiso.PyPardisoSolver(mtype=2)
-            zeros = np.zeros((self.n, 1))
             try:
-                # analysis first (ordering, symbolic factorisation): PARDISO's own prediction of the factor's
-                # memory, checked against what the machine has free before the numerical factorisation
-                self._solver.set_phase(11)
-                self._solver._call_pardiso(self._upper, zeros)
-                self.predicted_bytes = pardiso_factor_bytes(self._solver.iparm)
+                # analysis first: PARDISO's own prediction of the factor's memory, checked against what the
+                # machine has free before the numerical factorisation
+                self._solver, self._upper, self.predicted_bytes = _pardiso_analysis(A)
                 check_memory(self.predicted_bytes, self.n)
                 self._solver.set_phase(22)
-                self._solver._call_pardiso(self._upper, zeros)
+                self._solver._call_pardiso(self._upper, np.zeros((self.n, 1)))
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:
                 raise InputError(f"model: the stiffness matrix is not positive definite (PARDISO error {exc}); "
                                  "a mechanism or an unconstrained part is left") from None

@@ -158,9 +158,7 @@ def run_tracking(plant, controller, trajectory, duration: float, dt: float, velo
             V = plant.feedforward(*reference)
         else:
             if velocity == "true":
-                q_hat, v_hat = plant.pose(x), plant.sensor_rates(x)
-                a_hat = np.linalg.solve(plant.M, plant.B * plant.actuators.k_f @ (i - x[9:]) - plant.K @ q_hat
-                                        - plant.D @ v_hat)
+                q_hat, v_hat, a_hat = plant.pose(x), plant.sensor_rates(x), plant.acceleration(x)
             else:
                 q_hat, v_hat, a_hat = observer.update(q_meas, force_per_amp @ i)
             V = controller.command(t[k], reference, q_hat, v_hat, a_hat, i)

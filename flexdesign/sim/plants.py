@@ -148,7 +148,6 @@ class FEPlant(_ActuatorStates):
         return self.pose_rows @ x[6:]
 
 
-
 class FEPiezoPlant(FEPlant):
     """Piezo stacks -> a reduced FE model's displacement inputs: each port's rod is the stack's free
     stroke gain (V - h), its series spring the stack's own stiffness (the ROM's actuator stiffness).
@@ -158,16 +157,12 @@ class FEPiezoPlant(FEPlant):
     stepped = True
 
     def __init__(self, rom, actuators: PiezoStackActuators, source: str = "ROM", disturbance_input: str = "port_force"):
-        super().__init__(rom, WalkingPiezoActuators(), source, disturbance_input="port_force" if
-                         disturbance_input == "port_force" else "acceleration")
         if disturbance_input != "port_force":
             raise InputError("disturbance.input: a piezo-stack FE plant takes port forces (N), not actuator accelerations")
-        if not self.k_a:
-            raise InputError(f"plant: {source} records no actuator (stack) stiffness; reduce it with --inputs "
-                             "displacement --actuator-stiffness")
+        # port forces need the series (stack) stiffness: FEPlant refuses a ROM without one
+        super().__init__(rom, WalkingPiezoActuators(), source, disturbance_input="port_force")
         self.actuators = actuators
-        self._rods = np.zeros(3)
-        self._speeds = np.zeros(3)
+        self._rods, self._speeds, self._V = np.zeros(3), np.zeros(3), np.zeros(3)
 
     def discretise(self, dt: float):
         rom = self.rom
@@ -179,8 +174,7 @@ class FEPiezoPlant(FEPlant):
     def step(self, x: np.ndarray, V: np.ndarray, f: np.ndarray) -> np.ndarray:
         act = self.actuators
         h_old = x[:3]
-        V_old = getattr(self, "_V", np.zeros(3))
-        h = act.hysteresis.step(h_old, V - V_old) if act.hysteresis.active else h_old
+        h = act.hysteresis.step(h_old, V - self._V) if act.hysteresis.active else h_old
         self._V = V.copy()
         rods = act.gain * (V - h)
         self._speeds, self._rods = (rods - self._rods) / self._dt, rods
@@ -306,3 +300,8 @@ class Xiao3PUUNominal:
 
     def currents(self, x: np.ndarray) -> np.ndarray:
         return x[6:9].copy()
+
+    def acceleration(self, x: np.ndarray) -> np.ndarray:
+        """q'' (m/s^2) from eq. (22) with the coils' true forces k_f (i - h)."""
+        force = self.B * self.actuators.k_f @ (x[6:9] - x[9:])
+        return np.linalg.solve(self.M, force - self.K @ x[0:3] - self.D @ x[3:6])

@@ -206,20 +206,13 @@ def build(s: SimSpec):
             notches.append((f, float(q)))
         controller = PID(kp=float(c["kp"]), ki=float(c.get("ki", 0.0)), kd=float(c.get("kd", 0.0)), dt=s.servo_period,
                          notches=tuple(notches))
-    sensors = s.sensors
-    noise = 0.0
-    if "noise_rms" in sensors:
-        noise = to_si(sensors["noise_rms"], "length", "sensors.noise_rms")
-    elif "noise_pv" in sensors:
-        noise = to_si(sensors["noise_pv"], "length", "sensors.noise_pv") / 6  # peak-to-valley ~ 6 sigma
     trajectory, step = _trajectory(s, pose_to_si)
     disturbance = _disturbance(s.disturbance, "force" if s.disturbance.get("input") == "port_force" else "acceleration")
     options = dict(duration=s.duration, dt=s.servo_period, velocity=c.get("velocity", "backward_difference"),
-                   cutoff_hz=to_si(c.get("cutoff", "500 Hz"), "frequency", "controller.cutoff"), noise_rms=noise,
-                   quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
+                   cutoff_hz=to_si(c.get("cutoff", "500 Hz"), "frequency", "controller.cutoff"),
                    delay_samples=int(c.get("delay_samples", 0)), disturbance=disturbance, controller_J=J_c,
                    controller_M_S2P=M_c,
-                   seed=s.seed, process_noise=float(c.get("process_noise", 1.0)), **_sensor_options(sensors))
+                   seed=s.seed, process_noise=float(c.get("process_noise", 1.0)), **_sensor_options(s.sensors))
     claims = {}
     if "settling_time" in s.claims:
         claims["settling_time"] = to_si(s.claims["settling_time"], "time", "claims.settling_time")
@@ -327,7 +320,13 @@ def _trajectory(s: SimSpec, coordinates):
 
 
 def _sensor_options(sensors: dict) -> dict:
-    return {"sensor_bandwidth_hz": (to_si(sensors["bandwidth"], "frequency", "sensors.bandwidth")
+    """[sensors] -> the loops' noise_rms (m; a peak-to-valley figure is ~6 sigma), quantum, bandwidth, gain."""
+    if "noise_rms" in sensors:
+        noise = to_si(sensors["noise_rms"], "length", "sensors.noise_rms")
+    else:
+        noise = to_si(sensors.get("noise_pv", 0.0), "length", "sensors.noise_pv") / 6
+    return {"noise_rms": noise, "quantum": to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
+            "sensor_bandwidth_hz": (to_si(sensors["bandwidth"], "frequency", "sensors.bandwidth")
                                     if "bandwidth" in sensors else None),
             "sensor_gain": float(sensors.get("gain", 1.0))}
 
@@ -384,14 +383,10 @@ def build_tracking(s: SimSpec):
     start = s.trajectory.get("start_on", "reference" if controller is None else "rest")
     if start not in ("rest", "reference"):
         raise InputError(f"trajectory.start_on: \"rest\" (at the origin) or \"reference\"; got {start!r}")
-    sensors = s.sensors
-    noise = (to_si(sensors["noise_rms"], "length", "sensors.noise_rms") if "noise_rms" in sensors else
-             to_si(sensors.get("noise_pv", 0.0), "length", "sensors.noise_pv") / 6)
-    options = dict(duration=s.duration, dt=s.servo_period, velocity=velocity, noise_rms=noise,
-                   quantum=to_si(sensors.get("quantization", 0.0), "length", "sensors.quantization"),
+    options = dict(duration=s.duration, dt=s.servo_period, velocity=velocity,
                    delay_samples=int(c.get("delay_samples", 0)), seed=s.seed,
                    disturbance=_disturbance(s.disturbance, "force"), force_noise=float(c.get("force_noise", 1.0)),
-                   start=start, **_sensor_options(sensors))
+                   start=start, **_sensor_options(s.sensors))
     claims = []
     for k, claim in enumerate(s.claims.get("tracking", [])):
         _check(claim, {"window", "max", "name"}, f"claims.tracking[{k}]")

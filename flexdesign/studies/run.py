@@ -265,8 +265,8 @@ class Executor:
         """Run the jobs; yield each point's summary as it finishes."""
         if not jobs:
             return
-        args = [(j["description"], j.get("source", str(study.base_path.parent)), study.modes, str(j["folder"]),
-                 j.get("pipeline", study.pipeline)) for j in jobs]
+        args = [(j["description"], j["source"], study.modes, str(j["folder"]), j["pipeline"])
+                for j in jobs]
         if self.scheduler:
             from distributed import as_completed as dask_completed
             for future in dask_completed(self._client.map(run_point, *zip(*args), pure=False)):
