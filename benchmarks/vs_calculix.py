@@ -146,12 +146,12 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
     """PARDISO's predicted factor memory of the Li stage at finer meshes -> the DOFs that fit."""
     import numpy as np
 
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, memory, spec
     from flexdesign.fe import solvers
     from flexdesign.fe.assembly import assemble
 
     base = Path(__file__).resolve().parents[1] / "geometry" / "li2021_stage.toml"
-    available = solvers.available_memory_bytes()
+    available = memory.available_memory_bytes()
     total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     points = []
     for size in sizes_mm:
@@ -166,10 +166,10 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
         del model, K
     n, b = (np.array(v, float) for v in zip(*points))
     slope, intercept = np.polyfit(np.log(n), np.log(b), 1)
-    budget = solvers.MEMORY_HEADROOM * total
+    budget = memory.MEMORY_HEADROOM * total
     largest = float(np.exp((np.log(budget) - intercept) / slope))
     print(f"factor memory ~ DOFs^{slope:.2f}; with {total / 1e9:.1f} GB ({(available or 0) / 1e9:.1f} GB free now) the "
-          f"largest stage that factorises within {solvers.MEMORY_HEADROOM:.0%} of it: ~{largest / 1e6:.2f} M DOFs "
+          f"largest stage that factorises within {memory.MEMORY_HEADROOM:.0%} of it: ~{largest / 1e6:.2f} M DOFs "
           "(the modal solve and the mesh need a few GB more: the run refuses what does not fit)")
 
 

@@ -27,6 +27,7 @@ class MeshSettings:
     order: int = 2
     element: str | None = None  # "tet" or "hex" (hex where the kind can extrude); None = the kind's default
     optimize_high_order: bool = False
+    max_dofs: int | None = None  # refuse a finer mesh before assembling it; None = only the memory check
 
 
 @dataclass(frozen=True)
@@ -195,16 +196,20 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
     material = get_material(data["material"])
 
     mesh_table = data.get("mesh", {})
-    _check_keys(mesh_table, {"size", "order", "element", "optimize_high_order"}, "mesh")
+    _check_keys(mesh_table, {"size", "order", "element", "optimize_high_order", "max_dofs"}, "mesh")
     order = mesh_table.get("order", 2)
     if order not in (1, 2):
         raise InputError(f"mesh.order: must be 1 (linear) or 2 (quadratic), got {order!r}")
     element = mesh_table.get("element")
     if element not in (None, "tet", "hex"):
         raise InputError(f"mesh.element: must be \"tet\" or \"hex\", got {element!r}")
+    max_dofs = mesh_table.get("max_dofs")
+    if max_dofs is not None and (isinstance(max_dofs, bool) or not isinstance(max_dofs, int) or max_dofs < 1):
+        raise InputError(f"mesh.max_dofs: must be a whole number >= 1, got {max_dofs!r}")
     mesh = MeshSettings(
         size=positive(mesh_table["size"], "length", "mesh.size") if "size" in mesh_table else None,
-        order=order, element=element, optimize_high_order=bool(mesh_table.get("optimize_high_order", False)))
+        order=order, element=element, optimize_high_order=bool(mesh_table.get("optimize_high_order", False)),
+        max_dofs=max_dofs)
 
     references = []
     for i, r in enumerate(_table_list(data, "reference")):

@@ -161,21 +161,38 @@ def test_superlu_fallback_gives_the_same_answers(monkeypatch):
                                rtol=1e-7)
 
 
-def test_a_model_too_big_for_the_memory_is_refused_before_factorising(write_toml, tmp_path, capsys, monkeypatch):
-    """PARDISO's analysis predicts the factor's memory; with (pretend) 1 MB free the run stops with the
-    numbers, exit code 2, nothing written - not a killed process."""
+def test_a_model_too_big_for_the_memory_is_refused_before_assembling_or_factorising(write_toml, tmp_path, capsys,
+                                                                                     monkeypatch):
+    """The element matrices' entries and PARDISO's analysis predict the memory; with (pretend) 1 MB free
+    the run stops with the numbers, exit code 2, nothing written - not a killed process."""
+    from flexdesign import memory
     from flexdesign.fe import solvers
 
-    if solvers.available_backend() != "pardiso":
-        pytest.skip("the prediction is PARDISO's")
-    monkeypatch.setattr(solvers, "available_memory_bytes", lambda: 1_000_000)
+    monkeypatch.setattr(memory, "available_memory_bytes", lambda: 1_000_000)
     assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "MB (PARDISO's estimate), more than 85% of the 1.0 MB free" in err and err.count("\n") == 1
-    assert not (tmp_path / "out").exists()
+    assert "tet10 elements" in err and "(the element matrices' entries), more than 85% of the 1.0 MB free" in err
+    assert err.count("\n") == 1 and not (tmp_path / "out").exists()
+    if solvers.available_backend() != "pardiso":
+        return  # the factor's prediction is PARDISO's
+    monkeypatch.setattr(memory, "available_memory_bytes", lambda: 100_000)
+    from flexdesign.errors import InputError
+
+    with pytest.raises(InputError, match=r"factorising 2000 DOFs needs about .* MB \(PARDISO's estimate\), more than "
+                                         r"85% of the 0.1 MB free"):
+        solvers.Factorization(sp_laplacian(2000))
     monkeypatch.undo()
     f = solvers.Factorization(sp_laplacian(2000))
     assert f.predicted_bytes > 2000 * 8  # at least the factor's diagonal
+
+
+def test_max_dofs_refuses_a_finer_mesh_before_assembling(write_toml, tmp_path, capsys):
+    path = write_toml(CANTILEVER + "[mesh]\nmax_dofs = 100\n")
+    assert main(["analyze", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexdesign: error: mesh.max_dofs: the mesh has ") and "more than max_dofs = 100" in err
+    assert main(["analyze", str(write_toml(CANTILEVER + "[mesh]\nmax_dofs = 0\n")), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == "flexdesign: error: mesh.max_dofs: must be a whole number >= 1, got 0\n"
 
 
 def sp_laplacian(n):

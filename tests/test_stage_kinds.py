@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from flexdesign import geometry, spec
@@ -197,17 +197,24 @@ def test_puu_limb_errors():
 
 
 @settings(max_examples=6, deadline=None)
-@given(angle=st.floats(-5, 85), thickness=st.floats(-0.5, 3.0), length=st.floats(-2, 20),
-       hinge=st.sampled_from(["leaf", "notch"]))
+@given(angle=st.floats(-5, 85), thickness=st.one_of(st.floats(-0.5, 0.0009), st.floats(0.4, 3.0)),
+       length=st.floats(-2, 20), hinge=st.sampled_from(["leaf", "notch"]))
+@example(angle=10.0, thickness=0.001, length=20.0, hinge="leaf")  # 1 um limbs: ~500 k hex20, ~110 GB
+@example(angle=10.0, thickness=0.004, length=20.0, hinge="notch")  # found by CI: meshed for minutes, then killed
 def test_random_levers_solve_or_fail_cleanly(angle, thickness, length, hinge):
+    """Random levers solve or are refused in one line - the ones too fine to mesh in this machine's
+    memory before gmsh starts.  mesh.max_dofs keeps the solved ones small (a 0.4 mm notched limb of
+    20 mm is 470 k DOFs at the default sizes)."""
     params = {**LEVER, "limb_angle": f"{angle} deg", "limb_thickness": f"{thickness} mm",
-              "limb_length": f"{length} mm", "hinge": hinge, "width": "3 mm"}
+              "limb_length": f"{length} mm", "hinge": hinge, "width": "3 mm", "mesh": {"max_dofs": 60_000}}
     if hinge == "notch":
         params |= {"hinge_radius": f"{thickness / 2} mm", "hinge_thickness": f"{thickness / 4} mm"}
     try:
         r = analyze(spec.parse(params), n_modes=1).results
     except InputError as exc:
         assert "\n" not in str(exc) and ":" in str(exc)
+        if thickness in (0.001, 0.004):
+            assert "(set by bridge_lever." in str(exc) and "estimated from the plan's areas and sizes" in str(exc)
         return
     assert r["modes"][0]["frequency_hz"] > 0
     assert np.isfinite(r["analytic"]["amplification_rigid_link"]["fe"])

@@ -14,6 +14,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from .elements import ELEMENTS
+from ..memory import assembly_bytes, check_memory
 
 CHUNK_ELEMENTS = 8000  # elements per vectorised block: ~60 MB of temporaries for tet10
 
@@ -99,6 +100,8 @@ def element_dofs(elements: np.ndarray) -> np.ndarray:
 
 def assemble(mesh, material, mass: bool = True):
     """Global stiffness K and (optionally) consistent mass M, CSR, in SI units."""
+    check_memory(assembly_bytes(*mesh.elements.shape), f"assembling {len(mesh.elements)} {mesh.etype.name} elements "
+                 f"({mesh.n_dofs} DOFs)", "the element matrices' entries")
     et = mesh.etype
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xk, wk = et.quadrature(et.stiffness_order)

@@ -150,6 +150,12 @@ class Problem:
         exact to the last digits: ``REFINE_FOR_REDUCTION``)."""
         timing = {} if timing is None else timing
         mesh = model.mesh
+        limit = spec.mesh.max_dofs
+        if limit is not None and mesh.n_dofs > limit:
+            size = model.mesh_info.get("size_m")
+            raise InputError(f"mesh.max_dofs: the mesh has {mesh.n_dofs} DOFs ({len(mesh.elements)} {mesh.etype.name} "
+                             f"elements{f', size {size:.3g} m' if size else ''}), more than max_dofs = {limit}; "
+                             "coarsen mesh.size (or thicken the thinnest feature) or raise mesh.max_dofs")
         t0 = time.perf_counter()
         face_type = mesh.etype.face_type
 

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import InputError
+from ..memory import check_memory
 
 
 def available_backend() -> str:
@@ -29,9 +30,6 @@ def available_backend() -> str:
         if choice == "pardiso":
             raise InputError("FLEXDESIGN_SOLVER=pardiso, but pypardiso/MKL cannot be loaded; unset it to use SuperLU")
         return "superlu"
-
-
-MEMORY_HEADROOM = 0.85  # of the memory the kernel reports available: the modal solve's vectors need the rest
 
 
 def pardiso_factor_bytes(iparm) -> int:
@@ -61,31 +59,6 @@ def predicted_factor_bytes(A: sp.spmatrix) -> int:
     return needed
 
 
-def available_memory_bytes() -> int | None:
-    """MemAvailable from /proc/meminfo (Linux); None where it cannot be read."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
-def check_memory(needed: int, n_dofs: int, available: int | None = None):
-    """Refuse, with the numbers, a factorisation that would not fit (rather than be killed mid-way)."""
-    available = available_memory_bytes() if available is None else available
-    if available is not None and needed > MEMORY_HEADROOM * available:
-        raise InputError(f"model: factorising {n_dofs} DOFs needs about {_size(needed)} (PARDISO's estimate), "
-                         f"more than {MEMORY_HEADROOM:.0%} of the {_size(available)} free; coarsen [mesh] size "
-                         "(the flexures set the size: refine only them) or free memory")
-
-
-def _size(n: float) -> str:
-    return f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.1f} MB"
-
-
 class Factorization:
     """A factorised SPD matrix ``A``; :meth:`solve` takes one or many right-hand sides."""
 
@@ -109,7 +82,7 @@ class Factorization:
                 # analysis first: PARDISO's own prediction of the factor's memory, checked against what the
                 # machine has free before the numerical factorisation
                 self._solver, self._upper, self.predicted_bytes = _pardiso_analysis(A)
-                check_memory(self.predicted_bytes, self.n)
+                check_memory(self.predicted_bytes, f"factorising {self.n} DOFs", "PARDISO's estimate")
                 self._solver.set_phase(22)
                 self._solver._call_pardiso(self._upper, np.zeros((self.n, 1)))
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:

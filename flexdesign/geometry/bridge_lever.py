@@ -187,8 +187,11 @@ def plan(g: Bridge, mesh_size: float | None):
         if g.output_leaf_length:
             tl = g.output_leaf_thickness
             shapes.add("output_leaf", shapes.rect(-tl / 2, tl / 2, g.top, g.height))
+        size_from = "mesh.size" if mesh_size else (
+            "bridge_lever.hinge_thickness / 4" if g.hinge == "notch" else "bridge_lever.limb_thickness")
         points2d, quads, names = shapes.mesh({"limbs": limb, "output_leaf": limb}, coarse, fine,
-                                             g.hinge_radius, g.hinge_thickness, "the bridge lever plan")
+                                             g.hinge_radius, g.hinge_thickness, "the bridge lever plan",
+                                             width_layers(g), size_from)
     return points2d, quads, names, {"size_m": fine, "limb_size_m": limb, "coarse_size_m": coarse}
 
 

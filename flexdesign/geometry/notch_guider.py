@@ -100,9 +100,11 @@ def strut_model(g: Guider, mesh_size: float | None) -> Model:
         bar = shapes.rect(b, a, 0.0, H)
         centres = [np.array([b + g.hinge_offset, H / 2]), np.array([a - g.hinge_offset, H / 2])]
         shapes.add("struts", shapes.notch(bar, centres, np.array([1.0, 0.0]), g.hinge_radius, g.hinge_thickness))
-        points2d, quads, names = shapes.mesh({}, coarse, fine, g.hinge_radius, g.hinge_thickness, "the strut profile")
-    layers = int(np.clip(math.ceil(g.strut_width / (2 * g.hinge_thickness) / refinement),
-                         2 if refinement <= 1 else 1, 8))  # one layer only in a coarser-than-default level
+        layers = int(np.clip(math.ceil(g.strut_width / (2 * g.hinge_thickness) / refinement),
+                             2 if refinement <= 1 else 1, 8))  # one layer only in a coarser-than-default level
+        points2d, quads, names = shapes.mesh({}, coarse, fine, g.hinge_radius, g.hinge_thickness, "the strut profile",
+                                             layers * g.struts,
+                                             "mesh.size" if mesh_size else "notch_guider.hinge_thickness / 4")
     model = extrude(points2d, quads, names, [Segment(-g.strut_width / 2, g.strut_width / 2, layers, ("struts",))])
     eps = 1e-6 * g.outer_radius
     for name, x0 in (("strut_inner_ends", g.boss_radius), ("strut_outer_ends", g.outer_radius)):

@@ -122,8 +122,9 @@ def _build_notched(L, t, d, b, block, notch, mesh_settings):
             bar = shapes.rect(0.0, L, y - t / 2, y + t / 2)
             centres = [np.array([offset, y]), np.array([L - offset, y])]
             shapes.add("links", shapes.notch(bar, centres, np.array([1.0, 0.0]), R, tn))
-        points2d, quads, names = shapes.mesh({"links": max(fine, t / 3)}, coarse, fine, R, tn, "the parallelogram plan")
-    layers = int(np.clip(math.ceil(b / (2 * tn)), 2, 8))
+        layers = int(np.clip(math.ceil(b / (2 * tn)), 2, 8))
+        points2d, quads, names = shapes.mesh({"links": max(fine, t / 3)}, coarse, fine, R, tn, "the parallelogram plan",
+                                             layers, "mesh.size" if mesh_settings.size else "parallelogram.hinge_thickness / 4")
     model = extrude(points2d, quads, names, [Segment(0.0, b, layers, ("base", "links", "stage"))],
                     description=f"notch-hinge parallelogram: links {L * 1e3:g} mm, bar {t * 1e3:g} mm, notches R "
                                 f"{R * 1e3:g} t {tn * 1e3:g} mm, spacing {d * 1e3:g} mm, width {b * 1e3:g} mm, hex20 extruded")

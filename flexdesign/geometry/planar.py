@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..memory import assembly_bytes, check_memory
 from .extrude import mesh_plan_quads, plan_mesh
 from .gmsh_mesh import MM
 
@@ -54,9 +55,14 @@ class Shapes:
             self.pieces.append((name, int(tag)))
 
     def mesh(self, fine_pieces: dict, coarse: float, neck_size: float, notch_radius: float, notch_thickness: float,
-             what: str):
+             what: str, hex_per_quad: int = 1, size_from: str = "mesh.size"):
         """Fragment, size (``fine_pieces``: name -> size in m; necks graded to ``neck_size``), and
-        mesh with quad8.  Returns :func:`~flexdesign.geometry.extrude.plan_mesh`'s arrays."""
+        mesh with quad8.  Returns :func:`~flexdesign.geometry.extrude.plan_mesh`'s arrays.
+
+        Before meshing, the plan's quads are estimated from its areas and sizes: when the model of
+        ``hex_per_quad`` hex20 per quad (layers x copies) could not be assembled in the memory free,
+        it is refused naming ``size_from``, the parameter that set the sizes (gmsh would otherwise
+        mesh for minutes and the assembly be killed)."""
         gmsh, occ, s = self.gmsh, self.occ, self.s
         objects = [(2, t) for _, t in self.pieces]
         if len(objects) > 1:
@@ -69,6 +75,12 @@ class Shapes:
             groups.setdefault(name, []).extend(t for _, t in produced)
         for name, tags in groups.items():
             gmsh.model.addPhysicalGroup(2, tags, name=name)
+        # the estimate is 0.3-1.6x gmsh's count (geometry/*.toml): halved, so that no model that fits is
+        # refused here; the assembly's exact check follows the meshing
+        quads = self.estimated_quads(groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness) / 2
+        check_memory(assembly_bytes(int(quads * hex_per_quad), 20),
+                     f"meshing {what} at {neck_size:.3g} m (set by {size_from}) into ~{quads * hex_per_quad:.3g} hex20",
+                     "estimated from the plan's areas and sizes")
         f = gmsh.model.mesh.field
         fields = []
         for name, size in fine_pieces.items():
@@ -98,3 +110,18 @@ class Shapes:
             f.setAsBackgroundMesh(both)
         mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
         return plan_mesh(gmsh, MM)
+
+    def estimated_quads(self, groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness) -> float:
+        """Quads the plan will have: each piece's area / its size^2, plus each neck's graded disc
+        (constant ``neck_size`` to DistMin, then linear to ``coarse`` at DistMax, as the field),
+        a neck's share at most its whole part at ``neck_size``."""
+        area = {name: sum(self.occ.getMass(2, t) for t in tags) * MM**2 for name, tags in groups.items()}
+        quads = sum(a / fine_pieces.get(name, coarse) ** 2 for name, a in area.items())
+        if self.necks and neck_size < coarse:
+            r0 = notch_thickness / 2 + notch_radius / 2
+            r1 = 2 * notch_radius + notch_thickness
+            r = np.linspace(r0, r1, 64)
+            h = neck_size + (coarse - neck_size) * (r - r0) / (r1 - r0)
+            disc = np.pi * r0**2 / neck_size**2 + np.trapezoid(2 * np.pi * r / h**2, r)
+            quads += min(len(self.necks) * disc, sum(area.values()) / neck_size**2)
+        return quads

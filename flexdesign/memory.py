@@ -1,0 +1,47 @@
+"""Refusing work that would not fit in memory, before starting it (a refused model is a one-line
+error naming what to change; a killed process loses the whole run).
+
+The kernel's ``MemAvailable`` is the budget.  :data:`MEMORY_HEADROOM` of it may be spent by one step:
+the rest is for what the step's result is used with (the modal solve's vectors, the mesh, Python).
+"""
+
+from __future__ import annotations
+
+from .errors import InputError
+
+MEMORY_HEADROOM = 0.85
+# peak bytes per element-matrix entry of the assembly: the int32 row and column and the K and M values of
+# every entry (24), then each matrix's CSR before duplicates are summed (measured 56 with tracemalloc on a
+# hex20 lever)
+ASSEMBLY_BYTES_PER_ENTRY = 56
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable from /proc/meminfo (Linux); None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def assembly_bytes(n_elements: int, nodes_per_element: int) -> int:
+    """Peak memory of assembling K and M (3 DOFs per node)."""
+    return n_elements * (3 * nodes_per_element) ** 2 * ASSEMBLY_BYTES_PER_ENTRY
+
+
+def format_bytes(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.1f} MB"
+
+
+def check_memory(needed: int, what: str, source: str, available: int | None = None):
+    """Refuse ``what`` (e.g. "factorising 1200000 DOFs") when its ``needed`` bytes (estimated by
+    ``source``) exceed the headroom of the memory free now."""
+    available = available_memory_bytes() if available is None else available
+    if available is not None and needed > MEMORY_HEADROOM * available:
+        raise InputError(f"model: {what} needs about {format_bytes(needed)} ({source}), more than "
+                         f"{MEMORY_HEADROOM:.0%} of the {format_bytes(available)} free; coarsen [mesh] size "
+                         "(the flexures set the size: refine only them), set [mesh] max_dofs, or free memory")
