@@ -38,9 +38,10 @@ def size_for(dofs: int) -> float:
 
 
 def one(target_dofs: int, with_ccx: bool) -> dict:
+    from flexdesign import geometry, spec  # first: it sets OpenBLAS's threads before numpy loads it
+
     import numpy as np
 
-    from flexdesign import geometry, spec
     from flexdesign.fe import calculix
     from flexdesign.fe.problem import Problem
 

@@ -1,3 +1,11 @@
 """flexdesign: finite-element design and analysis of flexure-based precision positioning stages."""
 
+import os
+
+# Before numpy loads OpenBLAS: the large solves run in MKL PARDISO on every core, and OpenBLAS's threads,
+# spinning after each of ARPACK's small dense products, take a core from PARDISO's substitutions (measured
+# at 100 k DOFs: 0.10 s a solve interleaved with them, 0.047 s with OpenBLAS on one thread).  A value the
+# user set is kept.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 __version__ = "0.1.0"

@@ -10,10 +10,9 @@ from __future__ import annotations
 from .errors import InputError
 
 MEMORY_HEADROOM = 0.85
-# peak bytes per element-matrix entry of the assembly: the int32 row and column and the K and M values of
-# every entry (24), then each matrix's CSR before duplicates are summed (measured 56 with tracemalloc on a
-# hex20 lever)
-ASSEMBLY_BYTES_PER_ENTRY = 56
+# peak bytes of the assembly per element node pair (nn^2 per element): the pattern's sort keys and
+# positions, the 3x3 blocks of K, its CSR and M's (measured with tracemalloc: 167 tet10 box, 154 hex20 lever)
+ASSEMBLY_BYTES_PER_NODE_PAIR = 170
 
 
 def available_memory_bytes() -> int | None:
@@ -29,8 +28,8 @@ def available_memory_bytes() -> int | None:
 
 
 def assembly_bytes(n_elements: int, nodes_per_element: int) -> int:
-    """Peak memory of assembling K and M (3 DOFs per node)."""
-    return n_elements * (3 * nodes_per_element) ** 2 * ASSEMBLY_BYTES_PER_ENTRY
+    """Peak memory of assembling K and M."""
+    return n_elements * nodes_per_element**2 * ASSEMBLY_BYTES_PER_NODE_PAIR
 
 
 def format_bytes(n: float) -> str:

@@ -171,7 +171,7 @@ def test_a_model_too_big_for_the_memory_is_refused_before_assembling_or_factoris
     monkeypatch.setattr(memory, "available_memory_bytes", lambda: 1_000_000)
     assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "tet10 elements" in err and "(the element matrices' entries), more than 85% of the 1.0 MB free" in err
+    assert "tet10 elements" in err and "(the node pattern and the element blocks), more than 85% of the 1.0 MB free" in err
     assert err.count("\n") == 1 and not (tmp_path / "out").exists()
     if solvers.available_backend() != "pardiso":
         return  # the factor's prediction is PARDISO's

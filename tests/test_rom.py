@@ -95,7 +95,8 @@ def test_rom_errors(write_toml, tmp_path, capsys):
     with pytest.raises(InputError, match="--cutoff-hz: 1 Hz is below the first fixed-interface mode"):
         build_rom(spec.parse(BEAM), cutoff_hz=1.0)
     with pytest.raises(InputError, match="--modes: the interior has only"):
-        build_rom(spec.parse({**BEAM, "mesh": {"size": "20 mm", "element": "hex"}, "length": "40 mm"}),
+        # 10 hex20 (324 DOFs); at 20 mm its 3 elements have 4 spurious zero-energy modes of the 2x2x2 rule
+        build_rom(spec.parse({**BEAM, "mesh": {"size": "10 mm", "element": "hex"}, "length": "40 mm"}),
                   n_modes=500)
     path = write_toml("\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in BEAM.items() if isinstance(v, str)))
     assert main(["rom", str(path), "--out", str(tmp_path / "r.txt")]) == 2

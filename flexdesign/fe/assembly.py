@@ -17,6 +17,7 @@ from .elements import ELEMENTS
 from ..memory import assembly_bytes, check_memory
 
 CHUNK_ELEMENTS = 8000  # elements per vectorised block: ~60 MB of temporaries for tet10
+CHUNK_PAIRS = 800_000  # element node pairs per assembly block: ~60 MB per 3x3-block temporary
 
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
@@ -47,83 +48,64 @@ def gradients(points, elements, element_type, xi):
     return G, det
 
 
-def elasticity_matrix(lam, mu) -> np.ndarray:
-    """Isotropic D (6x6), Voigt order xx yy zz yz xz xy with engineering shear strains."""
-    D = np.zeros((6, 6))
-    D[:3, :3] = lam
-    D[np.arange(3), np.arange(3)] += 2 * mu
-    D[np.arange(3, 6), np.arange(3, 6)] = mu
-    return D
-
-
-def strain_displacement(G):
-    """B (ne, nq, 6, 3nn) from shape gradients G (ne, nq, nn, 3); DOFs node-interleaved."""
+def _element_blocks(G, wdet, lam, mu):
+    """Ke as 3x3 blocks (ne, nn, nn, 3, 3), Ke[a, b, i, j] = int lam G_ai G_bj + mu G_aj G_bi
+    + mu delta_ij G_a.G_b: one batched product P = sum_q (sqrt(w) G)^T (sqrt(w) G) per element
+    (exactly symmetric) instead of B^T D B with its zeros (7x fewer operations for tet10)."""
     ne, nq, nn, _ = G.shape
-    B = np.zeros((ne, nq, 6, nn, 3))
-    gx, gy, gz = G[..., 0], G[..., 1], G[..., 2]
-    B[:, :, 0, :, 0] = gx
-    B[:, :, 1, :, 1] = gy
-    B[:, :, 2, :, 2] = gz
-    B[:, :, 3, :, 1] = gz
-    B[:, :, 3, :, 2] = gy
-    B[:, :, 4, :, 0] = gz
-    B[:, :, 4, :, 2] = gx
-    B[:, :, 5, :, 0] = gy
-    B[:, :, 5, :, 1] = gx
-    return B.reshape(ne, nq, 6, 3 * nn)
+    Gs = (G * np.sqrt(wdet)[:, :, None, None]).reshape(ne, nq, 3 * nn)
+    P = np.matmul(Gs.transpose(0, 2, 1), Gs).reshape(ne, nn, 3, nn, 3).transpose(0, 1, 3, 2, 4)  # [a, b, i, j]
+    Ke = lam * P + mu * P.transpose(0, 1, 2, 4, 3)
+    Ke += (mu * np.trace(P, axis1=3, axis2=4))[..., None, None] * np.eye(3)
+    return Ke
 
 
-def _element_stiffness(G, wdet, lam, mu):
-    """Ke (ne, 3nn, 3nn) = sum_q w_q detJ_q B_q^T D B_q, as one batched matrix product."""
-    ne, nq, nn, _ = G.shape
-    B = strain_displacement(G)  # (ne, nq, 6, 3nn)
-    DB = np.matmul(elasticity_matrix(lam, mu), B) * wdet[:, :, None, None]
-    Bt = B.reshape(ne, nq * 6, 3 * nn).transpose(0, 2, 1)
-    return np.matmul(Bt, DB.reshape(ne, nq * 6, 3 * nn))
-
-
-def _element_mass(N, wdet, density):
-    """Me (ne, 3nn, 3nn): rho * int N_a N_b * delta_ij."""
-    ne = wdet.shape[0]
-    nn = N.shape[1]
-    scalar = np.einsum("eq,qa,qb->eab", wdet, N, N) * density
-    Me = np.zeros((ne, nn, 3, nn, 3))
-    for i in range(3):
-        Me[:, :, i, :, i] = scalar
-    return Me.reshape(ne, 3 * nn, 3 * nn)
-
-
-def element_dofs(elements: np.ndarray) -> np.ndarray:
-    """(ne, 3nn) global DOFs of each element, node-interleaved."""
-    return (3 * elements[:, :, None] + np.arange(3)).reshape(len(elements), -1)
+def node_pattern(elements: np.ndarray, n_nodes: int):
+    """The node-to-node sparsity (CSR indptr, indices, sorted) and, for every element's (a, b) node
+    pair, its position in it (ne, nn * nn)."""
+    ne, nn = elements.shape
+    keys = (elements.astype(np.int64)[:, :, None] * n_nodes + elements[:, None, :]).ravel()
+    pairs, position = np.unique(keys, return_inverse=True)
+    indptr = np.zeros(n_nodes + 1, np.int64)
+    np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes), out=indptr[1:])
+    return indptr, (pairs % n_nodes).astype(np.int32), position.reshape(ne, nn * nn)
 
 
 def assemble(mesh, material, mass: bool = True):
-    """Global stiffness K and (optionally) consistent mass M, CSR, in SI units."""
-    check_memory(assembly_bytes(*mesh.elements.shape), f"assembling {len(mesh.elements)} {mesh.etype.name} elements "
-                 f"({mesh.n_dofs} DOFs)", "the element matrices' entries")
+    """Global stiffness K and (optionally) consistent mass M, CSR, in SI units.
+
+    Element matrices are summed straight into the node-pair pattern (3x3 blocks for K, one scalar
+    per pair for M, whose blocks are scalar x identity), never as a list of every element entry:
+    about 170 bytes per element node pair at the peak (flexdesign.memory), a third of that list."""
     et = mesh.etype
+    ne, nn = mesh.elements.shape
+    check_memory(assembly_bytes(ne, nn), f"assembling {ne} {et.name} elements ({mesh.n_dofs} DOFs)",
+                 "the node pattern and the element blocks")
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xk, wk = et.quadrature(et.stiffness_order)
     xm, wm = et.quadrature(et.mass_order)
     Nm, _ = et.shape(xm)
-    n = mesh.n_dofs
-    rows, cols, kdata, mdata = [], [], [], []
-    for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
-        elems = mesh.elements[start:start + CHUNK_ELEMENTS]
+    n_nodes = mesh.n_nodes
+    indptr, indices, position = node_pattern(mesh.elements, n_nodes)
+    k_blocks = np.zeros(9 * len(indices))  # (pairs, 3, 3), flat: np.add.at's fast path is one-dimensional
+    m_pairs = np.zeros(len(indices))
+    chunk = max(1, CHUNK_PAIRS // nn**2)
+    for start in range(0, ne, chunk):
+        elems = mesh.elements[start:start + chunk]
+        where = position[start:start + chunk].ravel()
         G, det = gradients(mesh.points, elems, et.name, xk)
-        Ke = _element_stiffness(G, det * wk, lam, mu)
-        dofs = element_dofs(elems).astype(np.int32)
-        rows.append(np.repeat(dofs, dofs.shape[1], axis=1).ravel())
-        cols.append(np.tile(dofs, (1, dofs.shape[1])).ravel())
-        kdata.append(Ke.ravel())
+        np.add.at(k_blocks, (9 * where[:, None] + np.arange(9)).ravel(), _element_blocks(G, det * wk, lam, mu).ravel())
         if mass:
             _, detm, _ = jacobians(mesh.points, elems, et.name, xm)
-            mdata.append(_element_mass(Nm, detm * wm, material.density).ravel())
-    rows = np.concatenate(rows)
-    cols = np.concatenate(cols)
-    K = sp.csr_matrix((np.concatenate(kdata), (rows, cols)), shape=(n, n))
-    M = sp.csr_matrix((np.concatenate(mdata), (rows, cols)), shape=(n, n)) if mass else None
+            m = np.einsum("eq,qa,qb->eab", detm * wm, Nm, Nm) * material.density
+            np.add.at(m_pairs, where, m.ravel())
+    shape = (mesh.n_dofs, mesh.n_dofs)
+    K = sp.bsr_matrix((k_blocks.reshape(-1, 3, 3), indices, indptr), shape=shape).tocsr()
+    del k_blocks
+    M = None
+    if mass:
+        scalar = sp.csr_matrix((m_pairs, indices, indptr), shape=(n_nodes, n_nodes))
+        M = sp.kron(scalar, sp.identity(3), format="csr")
     return K, M
 
 

@@ -19,17 +19,43 @@ from ..errors import InputError
 from ..memory import check_memory
 
 
+def _locate_mkl():
+    """Point pypardiso at MKL's runtime when it is beside this Python: without the path, pypardiso walks
+    the whole of site-packages for it at every solver it makes (0.6 s each, measured)."""
+    if "PYPARDISO_MKL_RT" not in os.environ:
+        import glob
+        import sys
+
+        found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
+        if found:
+            os.environ["PYPARDISO_MKL_RT"] = found[0]
+
+
 def available_backend() -> str:
     choice = os.environ.get("FLEXDESIGN_SOLVER", "").lower()
     if choice in ("superlu", "scipy"):
         return "superlu"
     try:
+        _locate_mkl()
         import pypardiso  # noqa: F401
         return "pardiso"
     except Exception:  # ImportError, or MKL missing
         if choice == "pardiso":
             raise InputError("FLEXDESIGN_SOLVER=pardiso, but pypardiso/MKL cannot be loaded; unset it to use SuperLU")
         return "superlu"
+
+
+# MKL PARDISO's iparm (0-based) for SPD matrices.  pypardiso leaves iparm[0] = 0, "all defaults", which
+# also runs two steps of iterative refinement in every solve: set explicitly, each solve is one forward and
+# one backward substitution (measured 0.047 s instead of 0.128 s at 100 k DOFs, same residual), and
+# iparm[24] = 2 runs them on both cores (0.042 s; six right-hand sides 0.086 s instead of 0.375 s)
+PARDISO_IPARM = np.zeros(64, dtype=np.int32)
+PARDISO_IPARM[[0, 1, 9, 17, 20, 24]] = [1,  # the values below, not the defaults
+                                        2,  # nested-dissection ordering (METIS)
+                                        8,  # pivot perturbation 1e-8 (MKL's default for symmetric)
+                                        -1,  # report the factor's non-zeros (iparm[17])
+                                        1,  # Bunch-Kaufman pivoting (MKL's default; unused for SPD)
+                                        2]  # parallel forward / backward substitution
 
 
 def pardiso_factor_bytes(iparm) -> int:
@@ -47,6 +73,7 @@ def _pardiso_analysis(A: sp.spmatrix):
     upper = sp.triu(sp.csr_matrix(A), format="csr")
     upper.sort_indices()
     solver = pypardiso.PyPardisoSolver(mtype=2)
+    solver.iparm[:] = PARDISO_IPARM
     solver.set_phase(11)
     solver._call_pardiso(upper, np.zeros((A.shape[0], 1)))
     return solver, upper, pardiso_factor_bytes(solver.iparm)
