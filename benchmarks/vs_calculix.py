@@ -8,7 +8,8 @@
    tests/test_assembly.py checks the matrices equal to 1e-12).
 3. The largest whole stage (geometry/li2021_stage.toml, finer [mesh] sizes) that fits in this
    machine's memory: PARDISO's analysis phase predicts each mesh's factor memory (no numerical
-   factorisation), a power law in the DOFs is fitted, and the DOFs at 85 % of the memory are printed.
+   factorisation), a power law in the DOFs is fitted, and the DOFs at 85 % of the memory are printed;
+   the finest of those meshes that fits is then solved (6 modes) in its own process: DOFs, time, peak.
 
 Machines are shared and noisy: compare ratios within one run.
 
@@ -77,7 +78,11 @@ def main():
     ap.add_argument("--skip-assembly", action="store_true")
     ap.add_argument("--skip-largest", action="store_true")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--stage-size", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.stage_size:
+        print(json.dumps(stage_solve(args.stage_size)))
+        return
     if args.one:
         print(json.dumps(one(args.one, not args.no_ccx)))
         return
@@ -143,36 +148,65 @@ def assembly_against_scikit_fem(target_dofs: int = 100_000):  # (the tensor mesh
     del skfem_M
 
 
+STAGE = Path(__file__).resolve().parents[1] / "geometry" / "li2021_stage.toml"
+
+
+def stage_solve(size_mm: float) -> dict:
+    """The Li stage at ``size_mm``: mesh, assemble, factorise, 6 modes (in its own process, so that its
+    peak memory is its own)."""
+    from flexdesign import geometry, spec
+    from flexdesign.fe.problem import Problem
+
+    s = spec.load(STAGE).with_mesh_size(size_mm * 1e-3)
+    t0 = time.perf_counter()
+    model = geometry.build(s)
+    timing = {}
+    problem = Problem.build(model, s, timing)
+    freqs, _ = problem.modes(6)
+    return {"dofs": problem.dofmap.n_free, "wall_s": time.perf_counter() - t0, "factorization_s": timing["factorization_s"],
+            "modal_s": problem.timing["modal_solve_s"], "predicted_gb": timing.get("factor_memory_predicted_gb"),
+            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "freqs": freqs.tolist()}
+
+
 def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
-    """PARDISO's predicted factor memory of the Li stage at finer meshes -> the DOFs that fit."""
+    """PARDISO's predicted factor memory of the Li stage at finer meshes -> the DOFs that fit; then the
+    finest sampled mesh that fits is solved for real (6 modes), its DOFs, time and peak memory printed."""
     import numpy as np
 
     from flexdesign import geometry, memory, spec
     from flexdesign.fe import solvers
     from flexdesign.fe.assembly import assemble
 
-    base = Path(__file__).resolve().parents[1] / "geometry" / "li2021_stage.toml"
     available = memory.available_memory_bytes()
     total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    budget = memory.MEMORY_HEADROOM * (available or total)
     points = []
     for size in sizes_mm:
-        s = spec.load(base).with_mesh_size(size * 1e-3)
+        s = spec.load(STAGE).with_mesh_size(size * 1e-3)
         t0 = time.perf_counter()
         model = geometry.build(s)
         K, _ = assemble(model.mesh, s.material)
         predicted = solvers.predicted_factor_bytes(K)  # the analysis reads the pattern only
-        points.append((3 * model.mesh.n_nodes, predicted))
+        points.append((size, 3 * model.mesh.n_nodes, predicted))
         print(f"li2021 stage, mesh size {size} mm: {3 * model.mesh.n_nodes} DOFs, predicted factor "
               f"{predicted / 1e9:.2f} GB ({time.perf_counter() - t0:.0f} s to mesh, assemble and analyse)", flush=True)
         del model, K
-    n, b = (np.array(v, float) for v in zip(*points))
+    _, n, b = (np.array(v, float) for v in zip(*points))
     slope, intercept = np.polyfit(np.log(n), np.log(b), 1)
-    budget = memory.MEMORY_HEADROOM * total
-    largest = float(np.exp((np.log(budget) - intercept) / slope))
+    largest = float(np.exp((np.log(memory.MEMORY_HEADROOM * total) - intercept) / slope))
     print(f"factor memory ~ DOFs^{slope:.2f}; with {total / 1e9:.1f} GB ({(available or 0) / 1e9:.1f} GB free now) the "
           f"largest stage that factorises within {memory.MEMORY_HEADROOM:.0%} of it: ~{largest / 1e6:.2f} M DOFs "
-          "(the modal solve and the mesh need a few GB more: the run refuses what does not fit)")
-
+          "(predicted; the modal solve and the mesh need a few GB more: the run refuses what does not fit)", flush=True)
+    # the factor beside its model's matrices (K, M, reduced, the factor's upper triangle: ~5 GB at 1 M hex20 DOFs)
+    fitting = [p for p in points if p[2] < 0.6 * budget]
+    if fitting:
+        size = max(fitting, key=lambda p: p[1])[0]  # the most DOFs (a finer size can give fewer: parts keep their own floors)
+        cmd = [sys.executable, __file__, "--stage-size", str(size)]
+        r = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()[-1])
+        print(f"li2021 stage solved at {size} mm: {r['dofs']} DOFs, {r['wall_s']:.0f} s (factorisation "
+              f"{r['factorization_s']:.0f} s, 6 modes {r['modal_s']:.0f} s), peak {r['peak_mb'] / 1e3:.1f} GB "
+              f"(factor predicted {r['predicted_gb']:.1f} GB); first modes "
+              + ", ".join(f"{f:.2f}" for f in r["freqs"][:3]) + " Hz", flush=True)
 
 
 if __name__ == "__main__":

@@ -95,6 +95,16 @@ def test_neck_morph_changes_one_notch_only():
     assert np.ptp(after[neck, 2]) / np.ptp(before[neck, 2]) == pytest.approx(1.04, rel=2e-3)
 
 
+def test_a_notch_centred_microns_inside_the_strut_edge_meshes_cleanly():
+    """hinge_thickness + 2 hinge_radius = strut_height to 4 um (0.996 + 3 vs 4 mm, where the comparison's
+    match landed): the cut leaves 2 um arcs at the discs' seams, healed away.  Unhealed, gmsh folded one
+    quad per layer there (worst Jacobian ratio 0.012, a 2 GPa stress artefact)."""
+    from flexdesign.fe import quality
+
+    data = {k: v for k, v in NOTCH.items() if k != "mesh"} | {"hinge_thickness": "0.996 mm"}
+    assert quality.jacobian_ratio(geometry.build(spec.parse(data)).mesh).min() > 0.2
+
+
 def test_diaphragm_wedge_thickens_one_side():
     """A +20 um wedge along x: the membrane is 1.02 mm thick at the clamped edge on +x, 0.98 mm on -x,
     and the boss tilts away from the stiffer side; the opposite wedge tilts it back."""

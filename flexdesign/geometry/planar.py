@@ -39,7 +39,12 @@ class Shapes:
 
     def notch(self, bar: int, centres, axis, radius, thickness) -> list[int]:
         """Cut a circular notch pair (radius, minimum thickness) across ``bar`` at each centre on its
-        axis (unit vector ``axis``); returns the remaining surface tags."""
+        axis (unit vector ``axis``); returns the remaining surface tags.
+
+        Where a disc's centre falls within microns of the bar's edge (thickness + 2 radius equal to the
+        bar's thickness to a few microns, as a matching search lands on), the cut leaves an arc of a few
+        microns between the edge and the disc's seam, which no mesh resolves (a folded quad next to the
+        notch guider's clamp at hinge_thickness 0.996 mm): edges under 1 % of the radius are healed away."""
         n = np.array([-axis[1], axis[0]])
         discs = []
         for centre in centres:
@@ -48,6 +53,11 @@ class Shapes:
                 c = centre + side * (thickness / 2 + radius) * n
                 discs.append((2, self.occ.addDisk(c[0] * self.s, c[1] * self.s, 0, radius * self.s, radius * self.s)))
         cut, _ = self.occ.cut([(2, bar)], discs)
+        small = 0.01 * radius * self.s
+        if any(self.occ.getMass(1, int(c)) < small for _, t in cut for loop in self.occ.getCurveLoops(t)[1] for c in loop):
+            healed = self.occ.healShapes(cut, tolerance=small, fixDegenerated=True, fixSmallEdges=True,
+                                         fixSmallFaces=True, sewFaces=False, makeSolids=False)
+            cut = [(dim, t) for dim, t in healed if dim == 2]
         return [t for _, t in cut]
 
     def add(self, name: str, tags):

@@ -108,15 +108,23 @@ def read_limb(raw: dict, kind: str = "puu_limb") -> Limb:
     return limb
 
 
+# quadratic tetrahedra across each notch's minimum thickness and through each prismatic-joint leaf.
+# Measured on geometry/puu_limb.toml, tip rotational stiffness k_rx at 2 / 3 / 4 / 6 across the neck:
+# 27.814 / 27.540 / 27.479 / 27.445 N m/rad (90 k / 179 k / 316 k / 810 k DOFs; ~27.43 extrapolated, so
+# 3 is within 0.4 %, 2 was 1.4 % stiff); two through the leaves changed nothing (27.813)
+NECK_ELEMENTS = 3
+LEAF_ELEMENTS = 1
+
+
 def limb_model(limb: Limb, mesh_settings) -> Model:
     """One limb, tet10, in its own frame; regions ``base_bottom``, ``carriage``, ``rod_end``."""
     s = 1 / MM
     L, tp, w, d, hb = limb.leaf_length, limb.leaf_thickness, limb.leaf_width, limb.leaf_spacing, limb.block_height
     bl = limb.block_length
-    neck = limb.hinge_thickness / 2  # two quadratic tetrahedra across the neck
+    neck = limb.hinge_thickness / NECK_ELEMENTS
     fine = mesh_settings.size or neck
     scale = fine / neck
-    leaf_size = min(tp, limb.hinge_thickness) * scale
+    leaf_size = min(tp / LEAF_ELEMENTS, limb.hinge_thickness) * scale
     coarse = max(fine, min(limb.rod_width, hb, w) / 2 * scale)
     with gmsh_mesh.session("puu_limb") as gmsh:
         occ = gmsh.model.occ
