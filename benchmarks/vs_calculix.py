@@ -196,17 +196,28 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
     largest = float(np.exp((np.log(memory.MEMORY_HEADROOM * total) - intercept) / slope))
     print(f"factor memory ~ DOFs^{slope:.2f}; with {total / 1e9:.1f} GB ({(available or 0) / 1e9:.1f} GB free now) the "
           f"largest stage that factorises within {memory.MEMORY_HEADROOM:.0%} of it: ~{largest / 1e6:.2f} M DOFs "
-          "(predicted; the modal solve and the mesh need a few GB more: the run refuses what does not fit)", flush=True)
-    # the factor beside its model's matrices (K, M, reduced, the factor's upper triangle: ~5 GB at 1 M hex20 DOFs)
+          "(the factor alone)", flush=True)
+    # the factor beside its model's matrices (K, M, reduced, the factor's upper triangle: 8.4 GB at 1.07 M hex20 DOFs)
     fitting = [p for p in points if p[2] < 0.6 * budget]
-    if fitting:
-        size = max(fitting, key=lambda p: p[1])[0]  # the most DOFs (a finer size can give fewer: parts keep their own floors)
-        cmd = [sys.executable, __file__, "--stage-size", str(size)]
-        r = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()[-1])
-        print(f"li2021 stage solved at {size} mm: {r['dofs']} DOFs, {r['wall_s']:.0f} s (factorisation "
-              f"{r['factorization_s']:.0f} s, 6 modes {r['modal_s']:.0f} s), peak {r['peak_mb'] / 1e3:.1f} GB "
-              f"(factor predicted {r['predicted_gb']:.1f} GB); first modes "
-              + ", ".join(f"{f:.2f}" for f in r["freqs"][:3]) + " Hz", flush=True)
+    if not fitting:
+        return
+    size = max(fitting, key=lambda p: p[1])[0]  # the most DOFs (a finer size can give fewer: parts keep their own floors)
+    cmd = [sys.executable, __file__, "--stage-size", str(size)]
+    r = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()[-1])
+    print(f"li2021 stage solved at {size} mm: {r['dofs']} DOFs, {r['wall_s']:.0f} s (factorisation "
+          f"{r['factorization_s']:.0f} s, 6 modes {r['modal_s']:.0f} s), peak {r['peak_mb'] / 1e3:.1f} GB "
+          f"(factor predicted {r['predicted_gb']:.1f} GB); first modes "
+          + ", ".join(f"{f:.2f}" for f in r["freqs"][:3]) + " Hz", flush=True)
+    # the whole run: the factor's power law plus the rest of the measured peak (the matrices, full and
+    # reduced, the mesh), proportional to the DOFs
+    rest_per_dof = (r["peak_mb"] * 2**20 - r["predicted_gb"] * 1e9) / r["dofs"]
+    whole = lambda dofs: np.exp(intercept) * dofs**slope + rest_per_dof * dofs  # noqa: E731
+    lo, hi = float(r["dofs"]) / 8, float(r["dofs"]) * 8
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if whole(mid) < memory.MEMORY_HEADROOM * total else (lo, mid)
+    print(f"with the rest of the run ({rest_per_dof / 1e3:.1f} kB per DOF beside the factor) the largest stage "
+          f"that runs within {memory.MEMORY_HEADROOM:.0%} of {total / 1e9:.1f} GB: ~{lo / 1e6:.2f} M DOFs", flush=True)
 
 
 if __name__ == "__main__":

@@ -8,4 +8,6 @@ import os
 # user set is kept.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-__version__ = "0.1.0"
+# in every study point's hash: raise it whenever a figure can change (0.2.0: the node-pair assembly, explicit
+# PARDISO settings, puu_limb necks three elements across, healed notch cuts)
+__version__ = "0.2.0"

@@ -1,9 +1,6 @@
 """`flexdesign mesh` and `flexdesign show`; parameter sets that mesh and solve or fail cleanly."""
 
-import json
-
 import numpy as np
-import pytest
 import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st

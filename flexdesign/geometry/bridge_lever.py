@@ -42,8 +42,6 @@ from .extrude import Segment, extrude
 from .model import Region
 from .params import Params
 
-MM = gmsh_mesh.MM
-
 
 @dataclass(frozen=True)
 class Bridge:
@@ -157,7 +155,6 @@ def fe_amplification(results: dict) -> float | None:
 
 def plan(g: Bridge, mesh_size: float | None):
     """Mesh the lever's plan: (points2d (n, 2) m, quads (nq, 8), region per quad, sizes dict)."""
-    s = 1 / MM
     hv, L, th = g.vertical_thickness, g.limb_length, g.limb_angle
     ao, xe, B = g.output_length / 2, g.x_end, g.block_length
     dy = L * math.sin(th)

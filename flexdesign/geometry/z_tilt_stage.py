@@ -157,7 +157,7 @@ def build(raw: dict, mesh_settings, source_dir):
         if lv not in meshed:
             meshed[lv] = bridge_lever.extruded(lv, lever_size, "")
     parts = [("guider", guider)]
-    frames, offsets, refs, ports, fixes = [], [], [], [], []
+    refs, ports, fixes = [], [], []
     out_face = "output_leaf_top" if lever.output_leaf_length else "output_top_face"
     for i, (phi_deg, lever) in enumerate(zip(LEVER_ANGLES, d["levers"]), start=1):
         phi = math.radians(phi_deg)
