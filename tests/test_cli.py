@@ -163,12 +163,18 @@ def test_superlu_fallback_gives_the_same_answers(monkeypatch):
 
 def test_a_model_too_big_for_the_memory_is_refused_before_assembling_or_factorising(write_toml, tmp_path, capsys,
                                                                                      monkeypatch):
-    """The element matrices' entries and PARDISO's analysis predict the memory; with (pretend) 1 MB free
-    the run stops with the numbers, exit code 2, nothing written - not a killed process."""
+    """The mesher's lower bound, the assembly's pattern and PARDISO's analysis predict the memory; with
+    (pretend) 1 MB free the run stops with the numbers, exit code 2, nothing written - not a killed process."""
     from flexdesign import memory
     from flexdesign.fe import solvers
 
+    from flexdesign.geometry import gmsh_mesh
+
     monkeypatch.setattr(memory, "available_memory_bytes", lambda: 1_000_000)
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err  # first the mesher's lower bound
+    assert "meshing into at least ~" in err and "(a lower bound from the volumes and sizes)" in err
+    monkeypatch.setattr(gmsh_mesh, "check_memory", lambda *args: None)  # past the mesher: the assembly's own
     assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "tet10 elements" in err and "(the node pattern and the element blocks), more than 85% of the 1.0 MB free" in err
@@ -184,6 +190,15 @@ def test_a_model_too_big_for_the_memory_is_refused_before_assembling_or_factoris
     monkeypatch.undo()
     f = solvers.Factorization(sp_laplacian(2000))
     assert f.predicted_bytes > 2000 * 8  # at least the factor's diagonal
+
+
+def test_a_mesh_too_fine_for_the_memory_is_refused_before_gmsh_meshes_it(write_toml, tmp_path, capsys):
+    """A 20 um mesh of a 100 mm bar is ~7.5e9 tetrahedra at least (volume / size^3 x 6): refused at once,
+    not meshed for hours."""
+    fine = CANTILEVER.replace('height = "4 mm"', 'height = "4 mm"\n[mesh]\nsize = "0.02 mm"')
+    assert main(["analyze", str(write_toml(fine)), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "meshing into at least ~" in err and "(sizes set by mesh.size)" in err and err.count("\n") == 1
 
 
 def test_max_dofs_refuses_a_finer_mesh_before_assembling(write_toml, tmp_path, capsys):

@@ -194,6 +194,9 @@ def test_puu_stage_translates_the_platform():
 def test_puu_limb_errors():
     with pytest.raises(InputError, match=r"puu_limb\.rod_length: the two universal joints overlap"):
         geometry.build(spec.parse({"kind": "puu_limb", "material": "steel", **PUU_LIMB, "rod_length": "15 mm"}))
+    # 2 um necks at a third of that: ~2.6e9 tetrahedra in the neck slabs alone, refused before gmsh starts
+    with pytest.raises(InputError, match=r"\(sizes set by puu_limb.hinge_thickness / 3\)"):
+        geometry.build(spec.parse({"kind": "puu_limb", "material": "steel", **PUU_LIMB, "hinge_thickness": "0.002 mm"}))
 
 
 @settings(max_examples=6, deadline=None)

@@ -14,6 +14,7 @@ import contextlib
 import numpy as np
 
 from ..errors import InputError
+from ..memory import assembly_bytes, check_memory
 from .model import Mesh, Model, Region
 
 MM = 1e-3  # metres per model unit
@@ -45,8 +46,17 @@ def session(name: str = "flexdesign"):
 
 
 def generate(gmsh, size_mm: float, order: int, element: str = "tet", size_min_mm: float | None = None,
-             optimize_high_order: bool = False):
-    """Mesh the current OCC model: 3-D tetrahedra (or recombined hexahedra), then raise the order."""
+             optimize_high_order: bool = False, elements_at_least: float = 0.0, size_from: str = "mesh.size"):
+    """Mesh the current OCC model: 3-D tetrahedra (or recombined hexahedra), then raise the order.
+
+    Refused before meshing when even a lower bound of the element count could not be assembled in the
+    memory free: the model's volume at ``size_mm`` (six tetrahedra a cube), or the caller's
+    ``elements_at_least`` (e.g. the material of its necks at their size), the size named by ``size_from``."""
+    volume = sum(gmsh.model.occ.getMass(3, t) for _, t in gmsh.model.occ.getEntities(3))
+    count = max(6 * volume / size_mm**3, elements_at_least)
+    nodes = {("tet", 1): 4, ("tet", 2): 10, ("hex", 1): 8, ("hex", 2): 20}[(element, order)]
+    check_memory(assembly_bytes(int(count), nodes), f"meshing into at least ~{count:.3g} elements (sizes set by "
+                 f"{size_from})", "a lower bound from the volumes and sizes")
     gmsh.option.setNumber("Mesh.MeshSizeMax", size_mm)
     gmsh.option.setNumber("Mesh.MeshSizeMin", size_min_mm if size_min_mm else size_mm / 100)
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 12)  # elements per 2*pi of curvature

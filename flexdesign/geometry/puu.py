@@ -174,8 +174,11 @@ def limb_model(limb: Limb, mesh_settings) -> Model:
         f.setAsBackgroundMesh(both)
         gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+        # at least each neck's minimum-thickness slab (t x min(a, 2R) x 2R) at the neck size
+        neck_tets = 4 * 6 * t * min(a, 2 * R) * 2 * R / fine**3
         gmsh_mesh.generate(gmsh, coarse * s, mesh_settings.order, "tet", size_min_mm=fine * s / 2,
-                           optimize_high_order=mesh_settings.optimize_high_order)
+                           optimize_high_order=mesh_settings.optimize_high_order, elements_at_least=neck_tets,
+                           size_from="mesh.size" if mesh_settings.size else "puu_limb.hinge_thickness / 3")
         model = gmsh_mesh.extract_valid(gmsh)
     P = model.mesh.points
     eps = 1e-6 * limb.rod_length
