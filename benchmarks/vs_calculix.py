@@ -172,6 +172,7 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
     """PARDISO's predicted factor memory of the Li stage at finer meshes -> the DOFs that fit; then the
     finest sampled mesh that fits is solved for real (6 modes), its DOFs, time and peak memory printed."""
     import numpy as np
+    from scipy.optimize import brentq
 
     from flexdesign import geometry, memory, spec
     from flexdesign.fe import solvers
@@ -211,13 +212,10 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
     # the whole run: the factor's power law plus the rest of the measured peak (the matrices, full and
     # reduced, the mesh), proportional to the DOFs
     rest_per_dof = (r["peak_mb"] * 2**20 - r["predicted_gb"] * 1e9) / r["dofs"]
-    whole = lambda dofs: np.exp(intercept) * dofs**slope + rest_per_dof * dofs  # noqa: E731
-    lo, hi = float(r["dofs"]) / 8, float(r["dofs"]) * 8
-    for _ in range(60):
-        mid = np.sqrt(lo * hi)
-        lo, hi = (mid, hi) if whole(mid) < memory.MEMORY_HEADROOM * total else (lo, mid)
+    fits = brentq(lambda dofs: np.exp(intercept) * dofs**slope + rest_per_dof * dofs - memory.MEMORY_HEADROOM * total,
+                  r["dofs"] / 8, r["dofs"] * 8)
     print(f"with the rest of the run ({rest_per_dof / 1e3:.1f} kB per DOF beside the factor) the largest stage "
-          f"that runs within {memory.MEMORY_HEADROOM:.0%} of {total / 1e9:.1f} GB: ~{lo / 1e6:.2f} M DOFs", flush=True)
+          f"that runs within {memory.MEMORY_HEADROOM:.0%} of {total / 1e9:.1f} GB: ~{fits / 1e6:.2f} M DOFs", flush=True)
 
 
 if __name__ == "__main__":

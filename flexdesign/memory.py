@@ -11,7 +11,7 @@ from .errors import InputError
 
 MEMORY_HEADROOM = 0.85
 # peak bytes of the assembly per element node pair (nn^2 per element): the pattern's sort keys and
-# positions, the 3x3 blocks of K, its CSR and M's (measured with tracemalloc: 167 tet10 box, 154 hex20 lever)
+# positions, the 3x3 blocks of K, its CSR and M's (benchmarks/meshes.py, tracemalloc: 166 tet10 box, 154 hex20 lever)
 ASSEMBLY_BYTES_PER_NODE_PAIR = 170
 
 

@@ -166,8 +166,8 @@ def test_a_model_too_big_for_the_memory_is_refused_before_assembling_or_factoris
     """The mesher's lower bound, the assembly's pattern and PARDISO's analysis predict the memory; with
     (pretend) 1 MB free the run stops with the numbers, exit code 2, nothing written - not a killed process."""
     from flexdesign import memory
+    from flexdesign.errors import InputError
     from flexdesign.fe import solvers
-
     from flexdesign.geometry import gmsh_mesh
 
     monkeypatch.setattr(memory, "available_memory_bytes", lambda: 1_000_000)
@@ -182,8 +182,6 @@ def test_a_model_too_big_for_the_memory_is_refused_before_assembling_or_factoris
     if solvers.available_backend() != "pardiso":
         return  # the factor's prediction is PARDISO's
     monkeypatch.setattr(memory, "available_memory_bytes", lambda: 100_000)
-    from flexdesign.errors import InputError
-
     with pytest.raises(InputError, match=r"factorising 2000 DOFs needs about .* MB \(PARDISO's estimate\), more than "
                                          r"85% of the 0.1 MB free"):
         solvers.Factorization(sp_laplacian(2000))

@@ -85,7 +85,7 @@ class Shapes:
             groups.setdefault(name, []).extend(t for _, t in produced)
         for name, tags in groups.items():
             gmsh.model.addPhysicalGroup(2, tags, name=name)
-        # the estimate is 0.3-1.6x gmsh's count (geometry/*.toml): halved, so that no model that fits is
+        # the estimate is 0.3-1.6x gmsh's count (geometry/*.toml, benchmarks/meshes.py): halved, so that no model that fits is
         # refused here; the assembly's exact check follows the meshing
         quads = self.estimated_quads(groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness) / 2
         check_memory(assembly_bytes(int(quads * hex_per_quad), 20),

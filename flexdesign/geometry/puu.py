@@ -109,7 +109,7 @@ def read_limb(raw: dict, kind: str = "puu_limb") -> Limb:
 
 
 # quadratic tetrahedra across each notch's minimum thickness and through each prismatic-joint leaf.
-# Measured on geometry/puu_limb.toml, tip rotational stiffness k_rx at 2 / 3 / 4 / 6 across the neck:
+# Measured on geometry/puu_limb.toml (benchmarks/meshes.py), tip rotational stiffness k_rx at 2 / 3 / 4 / 6 across the neck:
 # 27.814 / 27.540 / 27.479 / 27.445 N m/rad (90 k / 179 k / 316 k / 810 k DOFs; ~27.43 extrapolated, so
 # 3 is within 0.4 %, 2 was 1.4 % stiff); two through the leaves changed nothing (27.813)
 NECK_ELEMENTS = 3
@@ -178,7 +178,7 @@ def limb_model(limb: Limb, mesh_settings) -> Model:
         neck_tets = 4 * 6 * t * min(a, 2 * R) * 2 * R / fine**3
         gmsh_mesh.generate(gmsh, coarse * s, mesh_settings.order, "tet", size_min_mm=fine * s / 2,
                            optimize_high_order=mesh_settings.optimize_high_order, elements_at_least=neck_tets,
-                           size_from="mesh.size" if mesh_settings.size else "puu_limb.hinge_thickness / 3")
+                           size_from="mesh.size" if mesh_settings.size else f"puu_limb.hinge_thickness / {NECK_ELEMENTS}")
         model = gmsh_mesh.extract_valid(gmsh)
     P = model.mesh.points
     eps = 1e-6 * limb.rod_length
