@@ -27,6 +27,27 @@ def available_memory_bytes() -> int | None:
     return None
 
 
+def release_freed_memory():
+    """Give the heap's freed pages back to the system (glibc's ``malloc_trim``), where a big allocation
+    follows many freed ones: glibc keeps freed heap memory resident, so the matrices a reduction has just
+    freed would still count beside the factor PARDISO allocates next (measured at 100 k DOFs: 95 MB of
+    the peak).  No-op where the C library is not glibc."""
+    global _malloc_trim
+    if _malloc_trim is None:
+        import ctypes
+        import ctypes.util
+
+        try:
+            _malloc_trim = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _malloc_trim = False
+    if _malloc_trim:
+        _malloc_trim(0)
+
+
+_malloc_trim = None
+
+
 def assembly_bytes(n_elements: int, nodes_per_element: int) -> int:
     """Peak memory of assembling K and M."""
     return n_elements * nodes_per_element**2 * ASSEMBLY_BYTES_PER_NODE_PAIR

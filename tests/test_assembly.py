@@ -90,3 +90,27 @@ def test_rigid_body_motions_are_stress_free():
     for motion in (np.tile([1.0, 0, 0], len(x)), np.column_stack([-x[:, 1], x[:, 0], 0 * x[:, 0]]).ravel()):
         assert np.abs(K @ motion).max() < 1e-6 * abs(K).max()
     assert np.tile([1.0, 0, 0], len(x)) @ M @ np.tile([1.0, 0, 0], len(x)) == pytest.approx(STEEL.density)
+
+
+def test_a_factorised_model_keeps_each_matrix_once():
+    """K and M as upper triangles, the reduced K only inside the factor (its upper triangle), the reduced
+    matrices remade on demand and equal to it."""
+    import scipy.sparse as sp
+
+    from flexdesign import geometry, spec
+    from flexdesign.fe.problem import Problem
+    from flexdesign.fe.symmetric import SymmetricMatrix
+
+    s = spec.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm",
+                    "fix": [{"region": "xmin"}], "reference": [{"name": "tip", "region": "xmax"}]})
+    problem = Problem.build(geometry.build(s), s)
+    assert isinstance(problem.K, SymmetricMatrix) and isinstance(problem.M, SymmetricMatrix)
+    assert "K_red" not in vars(problem) and "M_red" not in vars(problem)
+    assert not hasattr(problem.factor, "A")
+    assert abs(sp.triu(problem.K_red) - problem.factor.upper).max() == 0
+    f, _ = problem.modes(2)
+    assert "M_red" not in vars(problem)  # the modal solve applies T^T M T without forming it
+    import scipy.linalg
+
+    w2 = scipy.linalg.eigh(problem.K_red.toarray(), problem.M_red.toarray(), eigvals_only=True)
+    assert np.allclose(np.sqrt(w2[:2]) / (2 * np.pi), f, rtol=1e-8)

@@ -65,3 +65,21 @@ def test_bad_parameters_are_refused_before_meshing(params, message):
         from flexdesign.geometry import diaphragm
         diaphragm.read(spec_.params)
     assert message in str(err.value)
+
+
+def test_rim_clamp_holds_the_midside_nodes_of_the_outer_face():
+    """The plan's quad8 are straight-sided: a midside node of the outer circle lies on the chord, inside
+    the circle, and must be clamped with the two corners it sits between."""
+    from flexdesign import geometry
+    from flexdesign.fe.elements import HEX_EDGES
+
+    model = geometry.build(spec.parse({**SMALL, "pattern": "none", "thickness": "1 mm", "mesh": {"size": "2 mm"}}))
+    clamped = np.zeros(model.mesh.n_nodes, bool)
+    clamped[model.regions["rim_outer"].nodes] = True
+    E = model.mesh.elements
+    edges = 0
+    for k, (a, b) in enumerate(HEX_EDGES):
+        on_face = clamped[E[:, a]] & clamped[E[:, b]]
+        edges += int(on_face.sum())
+        assert clamped[E[on_face, 8 + k]].all()
+    assert edges > 0

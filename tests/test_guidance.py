@@ -119,11 +119,14 @@ def test_diaphragm_wedge_thickens_one_side():
         expected = 1e-3 + 20e-6 * pts[corner, 0] / 20e-3
         assert membrane.max() - membrane.min() == pytest.approx(expected, rel=1e-9)
     tilt = {}
-    for sign in (1, -1):
+    for sign in (1, 0, -1):
         r = _guidance({**DIAPHRAGM, "thickness_wedge": [f"{20 * sign} um", "0 um"]})
         tilt[sign] = r["guidance"]["parasitic"]["z"]["ry"]
-    assert tilt[1] > 0 > tilt[-1]
-    assert tilt[1] == pytest.approx(-tilt[-1], rel=0.1)  # linear in the error, around a near-symmetric part
+    # the wedge's share, the nominal part's own tilt (meshing noise of a symmetric drawing) taken off: the
+    # morphed mesh keeps the nominal topology, so the change is the wedge's and linear in it
+    change = {sign: tilt[sign] - tilt[0] for sign in (1, -1)}
+    assert change[1] > 0 > change[-1]
+    assert change[1] == pytest.approx(-change[-1], rel=0.1)
 
 
 @pytest.mark.parametrize("data,message", [

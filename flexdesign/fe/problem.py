@@ -14,9 +14,12 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from ..errors import InputError
+from ..memory import release_freed_memory
 from . import assembly, constraints, loads, solvers
+from .symmetric import SymmetricMatrix, upper_triangle
 
 # iterative refinement steps for the solves a reduced model reuses (``Problem.refine``): a thin strip's K
 # (condition ~1e9) keeps ~8 digits in one direct solve; one step gave a ROM static gain 5.5e-8 off, two 1e-9
@@ -29,12 +32,10 @@ class Problem:
     material: object
     references: list
     dofmap: constraints.DofMap
-    K: sp.csr_matrix  # full (node + reference DOFs)
-    M: sp.csr_matrix
+    K: SymmetricMatrix  # full (node + reference DOFs), upper triangle
+    M: SymmetricMatrix
     f: np.ndarray  # full load vector (N, N*m)
-    K_red: sp.csr_matrix
-    M_red: sp.csr_matrix
-    factor: solvers.Factorization
+    factor: solvers.Factorization  # of the reduced stiffness T^T K T
     timing: dict = field(default_factory=dict)
     sensors: list = field(default_factory=list)  # SensorSpec, the file's and the kind's
     ports: list = field(default_factory=list)  # PortSpec
@@ -47,6 +48,29 @@ class Problem:
     @property
     def mesh(self):
         return self.model.mesh
+
+    # The reduced matrices T^T K T and T^T M T are made when a reduced model asks for them, not kept beside
+    # the factor: a static or modal job has the factor (with K_red's upper triangle) and the full K and M
+    # (at 100 k DOFs, 125 MB of a 1 GB job).
+    @cached_property
+    def K_red(self) -> sp.csr_matrix:
+        T = self.dofmap.T
+        return (T.T @ self.K.tocsr() @ T).tocsr()
+
+    @cached_property
+    def M_red(self) -> sp.csr_matrix:
+        T = self.dofmap.T
+        return (T.T @ self.M.tocsr() @ T).tocsr()
+
+    def reduced_mass_operator(self) -> spla.LinearOperator:
+        """T^T M T as an operator (x -> T^T (M (T x))), without forming it."""
+        T, M = self.dofmap.T, self.M
+        n = T.shape[1]
+
+        def product(x):
+            return T.T @ (M @ (T @ x))
+
+        return spla.LinearOperator((n, n), matvec=product, matmat=product, dtype=float)
 
     def reference(self, name):
         for r in self.references:
@@ -118,7 +142,10 @@ class Problem:
     def modes(self, n_modes: int):
         """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""
         t0 = time.perf_counter()
-        w2, q = solvers.modes(self.K_red, self.M_red, n_modes, self.factor)
+        T = self.dofmap.T
+        has_mass = abs(T).T @ self.M.diagonal() > 0  # the reduced mass matrix's diagonal is positive there
+        w2, q = solvers.modes(self.factor.matrix_operator(), self.reduced_mass_operator(), n_modes, self.factor,
+                              massive=int(np.count_nonzero(has_mass)))
         self.timing["modal_solve_s"] = time.perf_counter() - t0
         if np.any(w2 < -1e-6 * abs(w2).max()):
             raise InputError("model: negative eigenvalue in the modal solve (an inverted element or a mechanism)")
@@ -204,6 +231,7 @@ class Problem:
         pad = n_full - mesh.n_dofs
         K = sp.block_diag([K_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else K_nodes
         M = sp.block_diag([M_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else M_nodes
+        del K_nodes, M_nodes  # (each is K or M, or a copy of it: not kept in this frame through the factorisation)
         if spec.springs:
             diag = np.zeros(n_full)
             for s in spec.springs:
@@ -249,16 +277,20 @@ class Problem:
 
         t0 = time.perf_counter()
         T = dofmap.T
-        K_red = (T.T @ K @ T).tocsr()
-        M_red = (T.T @ M @ T).tocsr()
+        # only the upper triangle of T^T K T is kept (the full one is freed before the factorisation);
+        # Problem.K_red remakes it for a reduced model
+        upper = upper_triangle(T.T @ K @ T)
+        K, M = SymmetricMatrix.from_full(K), SymmetricMatrix.from_full(M)  # each triangle kept once
         timing["reduction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        factor = solvers.Factorization(K_red)
+        release_freed_memory()  # the full K, M and T^T K T, freed, off the heap before the factor is allocated
+        factor = solvers.Factorization(upper, upper=True)
+        del upper
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend
         if getattr(factor, "predicted_bytes", None):
             timing["factor_memory_predicted_gb"] = factor.predicted_bytes / 1e9  # PARDISO's analysis phase
-        return cls(model, spec.material, references, dofmap, K, M, f, K_red, M_red, factor, timing, sensors, ports,
+        return cls(model, spec.material, references, dofmap, K, M, f, factor, timing, sensors, ports,
                    lumped_masses, refine)
 
 

@@ -17,6 +17,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import InputError
 from ..memory import check_memory
+from .symmetric import symmetric_product, upper_triangle
 
 
 def _locate_mkl():
@@ -50,12 +51,13 @@ def available_backend() -> str:
 # one backward substitution (measured 0.047 s instead of 0.128 s at 100 k DOFs, same residual), and
 # iparm[24] = 2 runs them on both cores (0.042 s; six right-hand sides 0.086 s instead of 0.375 s)
 PARDISO_IPARM = np.zeros(64, dtype=np.int32)
-PARDISO_IPARM[[0, 1, 9, 17, 20, 24]] = [1,  # the values below, not the defaults
-                                        2,  # nested-dissection ordering (METIS)
-                                        8,  # pivot perturbation 1e-8 (MKL's default for symmetric)
-                                        -1,  # report the factor's non-zeros (iparm[17])
-                                        1,  # Bunch-Kaufman pivoting (MKL's default; unused for SPD)
-                                        2]  # parallel forward / backward substitution
+PARDISO_IPARM[[0, 1, 9, 17, 20, 24, 34]] = [1,  # the values below, not the defaults
+                                            2,  # nested-dissection ordering (METIS)
+                                            8,  # pivot perturbation 1e-8 (MKL's default for symmetric)
+                                            -1,  # report the factor's non-zeros (iparm[17])
+                                            1,  # Bunch-Kaufman pivoting (MKL's default; unused for SPD)
+                                            2,  # parallel forward / backward substitution
+                                            1]  # zero-based indices: scipy's own arrays, no copy per call
 
 
 def pardiso_factor_bytes(iparm) -> int:
@@ -65,62 +67,93 @@ def pardiso_factor_bytes(iparm) -> int:
     return max(peak_symbolic, permanent + numerical) * 1024
 
 
-def _pardiso_analysis(A: sp.spmatrix):
-    """PARDISO's analysis phase (ordering, symbolic factorisation, no numerical work) on the upper
-    triangle of the SPD ``A``: (solver, upper triangle, predicted factor memory in bytes)."""
+def _call_pardiso(solver, upper: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+    """One PARDISO phase on ``upper`` (pypardiso's own call copies both index arrays, one-based, at every
+    call: at 100 k DOFs 24 MB and ~10 % of a solve; with iparm[34] = 1 MKL reads scipy's arrays as they are)."""
+    import ctypes
+
     import pypardiso
 
-    upper = sp.triu(sp.csr_matrix(A), format="csr")
-    upper.sort_indices()
+    b = np.asfortranarray(b, dtype=float)
+    x = np.zeros_like(b)
+    error = ctypes.c_int32(0)
+    i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
+    solver._mkl_pardiso(solver.pt.ctypes.data_as(ctypes.POINTER(solver._pt_type[0])),
+                        ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),  # maxfct, mnum
+                        ctypes.byref(ctypes.c_int32(solver.mtype)), ctypes.byref(ctypes.c_int32(solver.phase)),
+                        ctypes.byref(ctypes.c_int32(upper.shape[0])), upper.data.ctypes.data_as(f64),
+                        upper.indptr.ctypes.data_as(i32), upper.indices.ctypes.data_as(i32),
+                        solver.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(1 if b.ndim == 1 else b.shape[1])),
+                        solver.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(solver.msglvl)),
+                        b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(error))
+    if error.value != 0:
+        raise pypardiso.pardiso_wrapper.PyPardisoError(error.value)
+    return np.ascontiguousarray(x)
+
+
+def _pardiso_analysis(upper: sp.csr_matrix):
+    """PARDISO's analysis phase (ordering, symbolic factorisation, no numerical work) on the upper
+    triangle of an SPD matrix: (solver, predicted factor memory in bytes)."""
+    import pypardiso
+
     solver = pypardiso.PyPardisoSolver(mtype=2)
     solver.iparm[:] = PARDISO_IPARM
     solver.set_phase(11)
-    solver._call_pardiso(upper, np.zeros((A.shape[0], 1)))
-    return solver, upper, pardiso_factor_bytes(solver.iparm)
+    _call_pardiso(solver, upper, np.zeros((upper.shape[0], 1)))
+    return solver, pardiso_factor_bytes(solver.iparm)
 
 
 def predicted_factor_bytes(A: sp.spmatrix) -> int:
     """PARDISO's memory estimate for factorising ``A`` - how a benchmark sizes a model before building it."""
-    solver, _, needed = _pardiso_analysis(A)
+    solver, needed = _pardiso_analysis(upper_triangle(A))
     solver.free_memory(everything=True)
     return needed
 
 
 class Factorization:
-    """A factorised SPD matrix ``A``; :meth:`solve` takes one or many right-hand sides."""
+    """A factorised SPD matrix ``A``; :meth:`solve` takes one or many right-hand sides.
 
-    def __init__(self, A: sp.spmatrix, backend: str | None = None):
+    Keeps A's upper triangle only (PARDISO's input, and the residuals of iterative refinement), so the
+    caller can drop A itself: at 100 k DOFs that is 94 MB of a 1 GB job."""
+
+    def __init__(self, A: sp.spmatrix, backend: str | None = None, upper: bool = False):
+        """``upper``: ``A`` is already the upper triangle (:func:`upper_triangle`), so that the caller never
+        holds the full matrix and the factor at once."""
         self.backend = backend or available_backend()
         self.n = A.shape[0]
-        A = sp.csr_matrix(A)
         if self.n == 0:
             raise InputError("model: every DOF is fixed; nothing to solve")
-        self.A = A  # kept for iterative refinement (no copy)
         self.predicted_bytes = None
         diag = A.diagonal()
         if np.any(diag <= 0):
             i = int(np.argmax(diag <= 0))
             raise InputError(f"model: DOF {i} of the reduced system has no stiffness (a node that no element holds, "
                              "or a reference point with nothing attached)")
+        self.upper = A if upper else upper_triangle(A)
         if self.backend == "pardiso":
             import pypardiso
 
             try:
                 # analysis first: PARDISO's own prediction of the factor's memory, checked against what the
                 # machine has free before the numerical factorisation
-                self._solver, self._upper, self.predicted_bytes = _pardiso_analysis(A)
+                self._solver, self.predicted_bytes = _pardiso_analysis(self.upper)
                 check_memory(self.predicted_bytes, f"factorising {self.n} DOFs", "PARDISO's estimate")
                 self._solver.set_phase(22)
-                self._solver._call_pardiso(self._upper, np.zeros((self.n, 1)))
+                _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:
                 raise InputError(f"model: the stiffness matrix is not positive definite (PARDISO error {exc}); "
                                  "a mechanism or an unconstrained part is left") from None
         else:
             try:
-                self._lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
+                full = self.upper + sp.triu(self.upper, k=1).T if upper else A
+                self._lu = spla.splu(sp.csc_matrix(full), permc_spec="MMD_AT_PLUS_A")
             except RuntimeError as exc:
                 raise InputError(f"model: the stiffness matrix is singular ({exc}); a mechanism or an "
                                  "unconstrained part is left") from None
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """A @ x (from the upper triangle)."""
+        return symmetric_product(self.upper, x)
 
     def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
         """x = A^-1 b; ``refine`` steps of iterative refinement (x += A^-1 (b - A x)) for answers that
@@ -128,14 +161,14 @@ class Factorization:
         number near 1e9, so one direct solve keeps only ~8 digits."""
         x = self._solve(b)
         for _ in range(refine):
-            x = x + self._solve(np.asarray(b, dtype=float) - self.A @ x)
+            x = x + self._solve(np.asarray(b, dtype=float) - self.matvec(x))
         return x
 
     def _solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
         if self.backend == "pardiso":
             self._solver.set_phase(33)  # solve with the stored factor, no re-factorisation check
-            x = self._solver._call_pardiso(self._upper, np.asfortranarray(b))
+            x = _call_pardiso(self._solver, self.upper, b)
         else:
             x = self._lu.solve(b)
         if not np.all(np.isfinite(x)):
@@ -157,17 +190,23 @@ class Factorization:
         self.free()
 
     def operator(self) -> spla.LinearOperator:
-        return spla.LinearOperator((self.n, self.n), matvec=self.solve, dtype=float)
+        """A^-1 as an operator (shift-invert's OPinv)."""
+        return spla.LinearOperator((self.n, self.n), matvec=self.solve, matmat=self.solve, dtype=float)
+
+    def matrix_operator(self) -> spla.LinearOperator:
+        """A itself as an operator, from the upper triangle."""
+        return spla.LinearOperator((self.n, self.n), matvec=self.matvec, matmat=self.matvec, dtype=float)
 
 
-def modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, factor):
+def modes(K, M, n_modes: int, factor, massive: int | None = None):
     """The ``n_modes`` lowest eigenpairs of K phi = w^2 M phi by shift-invert Lanczos (ARPACK).
 
-    ``factor``: the factorisation of K (shift 0), reused, or any operator applying K^-1.
+    ``factor``: the factorisation of K (shift 0), reused, or any operator applying K^-1; K and M may be
+    operators (shift-invert applies only K^-1 and M), then ``massive``, the number of DOFs with mass, is given.
     Returns (omega^2 ascending, M-normalised vectors).
     """
     n = K.shape[0]
-    massive = np.count_nonzero(M.diagonal() > 0)
+    massive = np.count_nonzero(M.diagonal() > 0) if massive is None else massive
     if n_modes >= massive:
         raise InputError(f"--modes: the model has {massive} DOFs with mass; ask for fewer than {massive} modes")
     ncv = min(n, max(2 * n_modes + 1, 24))

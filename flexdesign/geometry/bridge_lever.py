@@ -153,6 +153,12 @@ def fe_amplification(results: dict) -> float | None:
     return gap_out / gap_in
 
 
+def default_size(g: Bridge) -> float:
+    """The finest element of the default mesh (m): a quarter of the notch thickness, or the leaf limb's
+    thickness (hex20 in bending)."""
+    return g.hinge_thickness / 4 if g.hinge == "notch" else g.limb_thickness
+
+
 def plan(g: Bridge, mesh_size: float | None):
     """Mesh the lever's plan: (points2d (n, 2) m, quads (nq, 8), region per quad, sizes dict)."""
     hv, L, th = g.vertical_thickness, g.limb_length, g.limb_angle
@@ -160,10 +166,13 @@ def plan(g: Bridge, mesh_size: float | None):
     dy = L * math.sin(th)
     # notch necks: four quadratic elements across (as notch_hinge and notch_guider); uniform leaf limbs: one through the thickness is
     # within 0.2 % of converged in R (hex20 in bending; measured L 15, h 1 mm: 4.8170 at h, 4.8252 at h/4)
-    fine = mesh_size or (g.hinge_thickness / 4 if g.hinge == "notch" else g.limb_thickness)
-    # notched limbs are bars between the necks: a third of their thickness, the necks graded finer
-    limb = max(fine, g.limb_thickness / 3) if g.hinge == "notch" else fine
-    coarse = max(limb, min(B, 4 * hv, g.output_length) / 3)
+    default = default_size(g)
+    fine = mesh_size or default
+    # notched limbs are bars between the necks: a third of their thickness, the necks graded finer.  A
+    # [mesh] size scales every size alike (necks, limbs, blocks), so that a finer mesh refines the whole lever
+    ratio = fine / default
+    limb = (max(default, g.limb_thickness / 3) if g.hinge == "notch" else default) * ratio
+    coarse = max(limb, min(B, 4 * hv, g.output_length) / 3 * ratio)
     with gmsh_mesh.session("bridge_lever") as gmsh:
         shapes = planar.Shapes(gmsh)
         shapes.add("input_right", shapes.rect(xe, xe + B, -2 * hv, 2 * hv))
@@ -188,18 +197,22 @@ def plan(g: Bridge, mesh_size: float | None):
             "bridge_lever.hinge_thickness / 4" if g.hinge == "notch" else "bridge_lever.limb_thickness")
         points2d, quads, names = shapes.mesh({"limbs": limb, "output_leaf": limb}, coarse, fine,
                                              g.hinge_radius, g.hinge_thickness, "the bridge lever plan",
-                                             width_layers(g), size_from)
+                                             width_layers(g, mesh_size), size_from)
     return points2d, quads, names, {"size_m": fine, "limb_size_m": limb, "coarse_size_m": coarse}
 
 
-def width_layers(g: Bridge) -> int:
-    return int(np.clip(math.ceil(g.width / (2 * g.limb_thickness)), 2, 8))
+def width_layers(g: Bridge, mesh_size: float | None = None) -> int:
+    """hex20 layers across the width: one per two limb thicknesses (2 to 8) at the default size, in
+    proportion at another (at least 2)."""
+    layers = int(np.clip(math.ceil(g.width / (2 * g.limb_thickness)), 2, 8))
+    ratio = (mesh_size or default_size(g)) / default_size(g)
+    return max(2, math.ceil(layers / ratio - 1e-9))
 
 
 def extruded(g: Bridge, mesh_size: float | None, description: str):
     """The lever's hex20 model in its own frame, with its face regions."""
     points2d, quads, names, sizes = plan(g, mesh_size)
-    layers = width_layers(g)
+    layers = width_layers(g, mesh_size)
     volumes = tuple(sorted(set(names.tolist())))
     model = extrude(points2d, quads, names, [Segment(0.0, g.width, layers, volumes)], description=description)
     eps = 1e-6 * g.limb_length

@@ -32,7 +32,10 @@ Regions: volumes ``boss``, ``membrane``, ``rim``; faces ``boss_top``, ``boss_bot
 Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals and extruded into hex20,
 two layers through the membrane, boss and rim layers growing x2 away from it, the plan graded to
 the membrane's junctions with boss and rim (re-entrant corners, where the stiffness converges
-slowest: the default is ~1 % from converged in k_z, so report figures with ``--convergence``).
+slowest).  ``[mesh] size`` scales all of it alike (:class:`HexSizes`).  The unstructured plan's
+distorted quads make the figures scatter by ~0.5-1 % between neighbouring sizes, so the default
+is not shown to be within 1 % of converged (benchmarks/default_meshes.py): report figures with
+``--convergence``.
 ``element = "tet"``: tet10 no larger than the membrane thickness and two-thirds of the slot width,
 about 2.5 times the DOFs of the hex default for the same k_z (136 k vs 336 k DOFs, 40 mm arc
 diaphragm with a 1 mm membrane).
@@ -53,6 +56,11 @@ from .params import Params
 
 MM = gmsh_mesh.MM
 MEMBRANE_LAYERS = 2  # hex20 layers through the membrane: resolves the junction corners through the thickness
+# default plan: elements across the membrane's radial width and across each beam.  Finer plans (14 and 4)
+# did not bring the 40 mm arc diaphragm closer to converged: its k_rz and first modes moved < 0.1 % (the
+# boss, rim and junction sizes set them; benchmarks/default_meshes.py)
+RADIAL_ELEMENTS = 10
+BEAM_ELEMENTS = 2
 
 
 @dataclass(frozen=True)
@@ -176,30 +184,46 @@ def build(raw: dict, mesh_settings, source_dir):
     return model
 
 
-def hex_sizes(g: Diaphragm, requested: float | None) -> tuple[float, float]:
-    """(membrane plan size, boss/rim size) in m for the extruded hex20 mesh.
+@dataclass(frozen=True)
+class HexSizes:
+    """The extruded mesh's sizes (m): every one scales with ``[mesh] size`` / the default plan size, so a
+    finer size refines the whole part (plan, boss and rim, the junctions, the layers through the membrane)
+    and a convergence study sees every discretisation error, not only the plan's."""
 
-    Plan size a few membrane thicknesses (hex20 in bending tolerates that), at least two elements
-    across each beam, ten across the membrane's radial width.
+    plan: float  # membrane plan size
+    coarse: float  # boss and rim plan size, and their thickest layer
+    junction: float  # plan size at the membrane's junctions with boss and rim
+    first_layer: float  # boss and rim layer next to the membrane
+    membrane_layers: int
+
+
+def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
+    """Sizes of the extruded hex20 mesh; ``requested`` is the membrane's plan size (default below).
+
+    Default plan size at most 2.5 membrane thicknesses (hex20 in bending tolerates that), with
+    RADIAL_ELEMENTS across the membrane's radial width and BEAM_ELEMENTS across each beam (what puts
+    the default within 1 % of converged: benchmarks/default_meshes.py); MEMBRANE_LAYERS layers through
+    the membrane, more in proportion at a finer size (never fewer).
     """
-    fine = min(2.5 * g.thickness, (g.outer_radius - g.boss_radius) / 10)
+    fine = min(2.5 * g.thickness, (g.outer_radius - g.boss_radius) / RADIAL_ELEMENTS)
     if g.pattern == "arc":
-        fine = min(fine, g.strip_width / 2)
+        fine = min(fine, g.strip_width / BEAM_ELEMENTS)
     if g.pattern == "spiral":
         r_in, r_out = _spiral_radii(g)
         pitch = (r_out - r_in) * (2 * math.pi / g.beams) / g.spiral_sweep
-        fine = min(fine, (pitch - g.slot_width) / 2)
-    if requested is not None:
-        fine = requested
+        fine = min(fine, (pitch - g.slot_width) / BEAM_ELEMENTS)
+    ratio = 1.0 if requested is None else requested / fine
     coarse = max(fine, min(g.boss_radius, g.rim_width, g.boss_thickness, g.rim_thickness) / 2)
-    return fine, coarse
+    return HexSizes(plan=fine * ratio, coarse=coarse * ratio, junction=min(fine, g.thickness) * ratio,
+                    first_layer=g.thickness * ratio,
+                    membrane_layers=max(MEMBRANE_LAYERS, math.ceil(MEMBRANE_LAYERS / ratio - 1e-9)))
 
 
 def build_hex(g: Diaphragm, mesh_settings):
     from .extrude import Segment, extrude, mesh_plan_quads, nodes_where, plan_mesh
 
-    fine, coarse = hex_sizes(g, mesh_settings.size)
-    junction = min(fine, g.thickness)
+    sizes = hex_sizes(g, mesh_settings.size)
+    fine, coarse, junction = sizes.plan, sizes.coarse, sizes.junction
     s = 1 / MM
     a, b, wr = g.outer_radius * s, g.boss_radius * s, g.rim_width * s
     with gmsh_mesh.session("diaphragm_plan") as gmsh:
@@ -262,12 +286,12 @@ def build_hex(g: Diaphragm, mesh_settings):
         if not active:
             continue
         if (z0, z1) == (0.0, round(t, 12)):
-            segments.append(Segment(z0, z1, MEMBRANE_LAYERS, active))
+            segments.append(Segment(z0, z1, sizes.membrane_layers, active))
             continue
         # boss and rim above/below the membrane: layers grow geometrically away from it (x2 per layer,
         # starting at the membrane thickness), so the junction corners see elements of its size
         towards = z0 >= t - 1e-12  # segment above the membrane: grow upwards
-        for lo, hi in _graded(z0, z1, t, coarse, upwards=towards):
+        for lo, hi in _graded(z0, z1, sizes.first_layer, coarse, upwards=towards):
             segments.append(Segment(lo, hi, 1, active))
     model = extrude(points2d, quads, names, segments, description=_describe(g) + ", hex20 extruded")
     eps = 1e-6 * g.outer_radius
@@ -276,9 +300,15 @@ def build_hex(g: Diaphragm, mesh_settings):
                             ("rim_top", "rim", zc + g.rim_thickness / 2), ("rim_bottom", "rim", zc - g.rim_thickness / 2)):
         nodes = np.intersect1d(model.regions[region].nodes, nodes_where(model, lambda x, y, zz: np.abs(zz - z) < eps))
         model.regions[name] = Region(name, nodes)
-    model.regions["rim_outer"] = Region("rim_outer", np.flatnonzero(np.abs(r - (g.outer_radius + g.rim_width)) < eps))
+    # the plan's quad8 are straight-sided: a midside node on the outer circle sits on the chord, up to
+    # (edge^2 / 8 r) inside it (20 um at 2 mm on a 24 mm circle), and must be clamped with the corners (left
+    # free, the clamp was corner nodes only and the stiffness mesh-dependent at the 1 % level).  The next
+    # nodes inward are half an element away.
+    outer = g.outer_radius + g.rim_width
+    chord = max(eps, 0.1 * coarse)
+    model.regions["rim_outer"] = Region("rim_outer", np.flatnonzero(r > outer - chord))
     model.mesh_info |= {"size_m": fine, "membrane_plan_size_m": fine, "coarse_size_m": coarse,
-                        "membrane_layers": MEMBRANE_LAYERS, "element_choice": "hex20 extruded (plan quad8 x z layers)"}
+                        "membrane_layers": sizes.membrane_layers, "element_choice": "hex20 extruded (plan quad8 x z layers)"}
     morph_wedge(model.mesh.points, g)
     return model
 

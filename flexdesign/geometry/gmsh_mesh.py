@@ -14,7 +14,7 @@ import contextlib
 import numpy as np
 
 from ..errors import InputError
-from ..memory import assembly_bytes, check_memory
+from ..memory import assembly_bytes, check_memory, release_freed_memory
 from .model import Mesh, Model, Region
 
 MM = 1e-3  # metres per model unit
@@ -43,6 +43,7 @@ def session(name: str = "flexdesign"):
         yield gmsh
     finally:
         gmsh.finalize()
+        release_freed_memory()  # gmsh's freed model and mesh would otherwise stay resident beside the FE
 
 
 def generate(gmsh, size_mm: float, order: int, element: str = "tet", size_min_mm: float | None = None,

@@ -126,9 +126,9 @@ def _check_layout(d):
 def mesh_sizes(d, requested):
     """(lever neck size, guider size, finest) in m; a requested size scales both defaults alike."""
     lever = d["lever"]
-    lever_fine = lever.hinge_thickness / 4 if lever.hinge == "notch" else lever.limb_thickness
+    lever_fine = bridge_lever.default_size(lever)
     g = d["guider_geometry"]
-    guider_fine = diaphragm.hex_sizes(g, None)[0] if d["guider"] == "diaphragm" else g.hinge_thickness / 4
+    guider_fine = diaphragm.hex_sizes(g, None).plan if d["guider"] == "diaphragm" else g.hinge_thickness / 4
     finest = min(lever_fine, guider_fine)
     scale = 1.0 if requested is None else requested / finest
     return lever_fine * scale, guider_fine * scale, finest * scale

@@ -1,0 +1,90 @@
+"""How far each kind's default mesh is from converged (a benchmark, not a test: ~25 min on two cores).
+
+Issue 3 asks that a description file with no ``[mesh]`` table give stiffnesses and first frequencies
+within 1 % of the converged value.  For every file in geometry/ (its ``[mesh]`` table dropped) this
+solves the default mesh and two finer ones, ``[mesh] size`` x 0.7 and x 0.5 of the default size (x 0.8 and
+x 0.65 where the finest would exceed FINEST_DOFS; every kind refines its whole mesh with the size: plan,
+layers, blocks), extrapolates each figure from the three finest levels
+(Richardson, flexdesign.analysis.convergence.richardson, h = the size), and prints the default's
+relative error against that value: the reference stiffness matrix's diagonal and the first three
+frequencies.  The whole stages, too large to refine twice in 24 GB, are extrapolated from the default
+and two coarser levels (x1.5, x1.22), which states the default's error only as well as their
+asymptotic range allows.
+
+    python benchmarks/default_meshes.py [FILE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+STAGE_SCALES = (1.5, 1.22)  # coarser than the default: finer stage meshes do not fit twice in 24 GB
+WITHIN = 0.01
+FINE_SCALES, CLOSE_SCALES = (0.7, 0.5), (0.8, 0.65)
+FINEST_DOFS = 700_000  # the finest level's DOFs, estimated as the default's x scale^-2.5 (extruded meshes: -2 to -3)
+
+
+def figures(results: dict) -> dict[str, tuple[float, str]]:
+    from flexdesign.analysis.convergence import headline_quantities
+
+    wanted = {f"mode_{i}_frequency" for i in (1, 2, 3)}
+    return {k: v for k, v in headline_quantities(results).items()
+            if k in wanted or ("_stiffness_" in k and not k.startswith(("working_", "constraint_")))}
+
+
+def study(path: Path, stage: bool) -> list[str]:
+    """Solve the default and the scaled meshes of ``path``; one line per figure, the failures returned."""
+    from flexdesign import spec
+    from flexdesign.analysis.analyze import analyze
+    from flexdesign.analysis.convergence import richardson
+
+    s = spec.load(path)
+    s = replace(s, mesh=spec.MeshSettings())
+    t0 = time.perf_counter()
+    default = analyze(s, n_modes=3).results
+    size = default["mesh"]["size_m"]
+    scales = STAGE_SCALES if stage else (
+        FINE_SCALES if default["mesh"]["dofs"] / FINE_SCALES[-1] ** 2.5 <= FINEST_DOFS else CLOSE_SCALES)
+    levels = {1.0: default}
+    for scale in scales:
+        levels[scale] = analyze(s.with_mesh_size(size * scale), n_modes=3).results
+    order = sorted(levels, reverse=True)  # coarsest first
+    finest3 = order[-3:]
+    dofs = ", ".join(f"x{k:g} {levels[k]['mesh']['dofs']}" for k in order)
+    print(f"\n{path.name}: default size {size * 1e3:.4g} mm; DOFs {dofs} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    per_level = {k: figures(lv) for k, lv in levels.items()}
+    failed = []
+    for name, (value, unit) in per_level[1.0].items():
+        est = richardson(list(finest3), [per_level[k][name][0] for k in finest3])
+        reference = est["extrapolated"]
+        values = "  ".join(f"{per_level[k][name][0]:.6g}" for k in order)
+        if reference is None:  # not monotone: the error is bounded by the largest change between levels
+            error, how = est["estimated_relative_error"], "largest change"
+        else:
+            error, how = abs(value / reference - 1), f"p {est['observed_order']:.2f}"
+        flag = "" if error < WITHIN else "  > 1 %"
+        if flag:
+            failed.append(f"{path.name} {name}")
+        print(f"  {name:<34} {values}  {unit:<8} converged {reference if reference is not None else float('nan'):.6g} "
+              f"({how}): default {100 * error:.2f} %{flag}", flush=True)
+    return failed
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("files", nargs="*", type=Path)
+    args = ap.parse_args()
+    files = args.files or sorted((ROOT / "geometry").glob("*.toml"))
+    failed = []
+    for path in files:
+        text = path.read_text()
+        failed += study(path, stage='kind = "z_tilt_stage"' in text or 'kind = "puu3_stage"' in text)
+    print(f"\n{len(failed)} figures more than 1 % from converged" + (": " + ", ".join(failed) if failed else ""))
+
+
+if __name__ == "__main__":
+    main()
