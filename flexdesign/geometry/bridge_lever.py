@@ -169,10 +169,12 @@ def plan(g: Bridge, mesh_size: float | None):
     default = default_size(g)
     fine = mesh_size or default
     # notched limbs are bars between the necks: a third of their thickness, the necks graded finer.  A
-    # [mesh] size scales every size alike (necks, limbs, blocks), so that a finer mesh refines the whole lever
-    ratio = fine / default
-    limb = (max(default, g.limb_thickness / 3) if g.hinge == "notch" else default) * ratio
-    coarse = max(limb, min(B, 4 * hv, g.output_length) / 3 * ratio)
+    # finer [mesh] size than the default refines every size alike (necks, limbs, blocks, width layers); a
+    # coarser one (a convergence check's levels) only the flexures: the blocks stay resolved (as the
+    # diaphragm's, diaphragm.HexSizes)
+    finer = min(fine / default, 1.0)
+    limb = max(fine, (g.limb_thickness / 3 if g.hinge == "notch" else default) * finer)
+    coarse = max(limb, min(B, 4 * hv, g.output_length) / 3 * finer)
     with gmsh_mesh.session("bridge_lever") as gmsh:
         shapes = planar.Shapes(gmsh)
         shapes.add("input_right", shapes.rect(xe, xe + B, -2 * hv, 2 * hv))
@@ -202,11 +204,11 @@ def plan(g: Bridge, mesh_size: float | None):
 
 
 def width_layers(g: Bridge, mesh_size: float | None = None) -> int:
-    """hex20 layers across the width: one per two limb thicknesses (2 to 8) at the default size, in
-    proportion at another (at least 2)."""
+    """hex20 layers across the width: one per two limb thicknesses (2 to 8) at the default size, more in
+    proportion at a finer one."""
     layers = int(np.clip(math.ceil(g.width / (2 * g.limb_thickness)), 2, 8))
-    ratio = (mesh_size or default_size(g)) / default_size(g)
-    return max(2, math.ceil(layers / ratio - 1e-9))
+    finer = min((mesh_size or default_size(g)) / default_size(g), 1.0)
+    return math.ceil(layers / finer - 1e-9)
 
 
 def extruded(g: Bridge, mesh_size: float | None, description: str):

@@ -32,7 +32,8 @@ Regions: volumes ``boss``, ``membrane``, ``rim``; faces ``boss_top``, ``boss_bot
 Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals and extruded into hex20,
 two layers through the membrane, boss and rim layers growing x2 away from it, the plan graded to
 the membrane's junctions with boss and rim (re-entrant corners, where the stiffness converges
-slowest).  ``[mesh] size`` scales all of it alike (:class:`HexSizes`).  The unstructured plan's
+slowest).  ``[mesh] size`` scales it (:class:`HexSizes`: all of it when finer than the default, the
+plan when coarser).  The unstructured plan's
 distorted quads make the figures scatter by ~0.5-1 % between neighbouring sizes, so the default
 is not shown to be within 1 % of converged (benchmarks/default_meshes.py): report figures with
 ``--convergence``.
@@ -186,9 +187,15 @@ def build(raw: dict, mesh_settings, source_dir):
 
 @dataclass(frozen=True)
 class HexSizes:
-    """The extruded mesh's sizes (m): every one scales with ``[mesh] size`` / the default plan size, so a
-    finer size refines the whole part (plan, boss and rim, the junctions, the layers through the membrane)
-    and a convergence study sees every discretisation error, not only the plan's."""
+    """The extruded mesh's sizes (m), scaled by ratio = ``[mesh] size`` / the default plan size.
+
+    Finer than the default (ratio < 1) every size shrinks (plan, boss and rim, the junctions, the layers
+    through the membrane), so a refinement series sees every discretisation error.  Coarser (a
+    convergence check's levels) only the plan grows: the blocks' size (already half their smallest
+    dimension), the junctions' (already at most the membrane thickness) and the layers stay, because a
+    level whose blocks are no longer resolved is outside the asymptotic range the estimate assumes
+    (coarsened too, the Li stage's x1.5 and x2.25 levels moved its modes by 1 %, non-monotonically).
+    """
 
     plan: float  # membrane plan size
     coarse: float  # boss and rim plan size, and their thickest layer
@@ -213,10 +220,10 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
         pitch = (r_out - r_in) * (2 * math.pi / g.beams) / g.spiral_sweep
         fine = min(fine, (pitch - g.slot_width) / BEAM_ELEMENTS)
     ratio = 1.0 if requested is None else requested / fine
+    finer = min(ratio, 1.0)
     coarse = max(fine, min(g.boss_radius, g.rim_width, g.boss_thickness, g.rim_thickness) / 2)
-    return HexSizes(plan=fine * ratio, coarse=coarse * ratio, junction=min(fine, g.thickness) * ratio,
-                    first_layer=g.thickness * ratio,
-                    membrane_layers=max(MEMBRANE_LAYERS, math.ceil(MEMBRANE_LAYERS / ratio - 1e-9)))
+    return HexSizes(plan=fine * ratio, coarse=max(fine * ratio, coarse * finer), junction=min(fine, g.thickness) * finer,
+                    first_layer=g.thickness * finer, membrane_layers=math.ceil(MEMBRANE_LAYERS / finer - 1e-9))
 
 
 def build_hex(g: Diaphragm, mesh_settings):
