@@ -8,8 +8,9 @@ layers, blocks), extrapolates each figure from the three finest levels
 (Richardson, flexdesign.analysis.convergence.richardson, h = the size), and prints the default's
 relative error against that value: the reference stiffness matrix's diagonal and the first three
 frequencies.  The whole stages, too large to refine twice in 24 GB, are extrapolated from the default
-and two coarser levels (x1.5, x1.22), which states the default's error only as well as their
-asymptotic range allows.
+and the two coarser levels of ``--convergence`` (x1.5 and x2.25, grown until each mesh has fewer nodes
+than the next finer one: a stage's mesher may switch strategy with the size), which states the
+default's error only as well as their asymptotic range allows.
 
     python benchmarks/default_meshes.py [FILE ...]
 """
@@ -22,7 +23,6 @@ from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-STAGE_SCALES = (1.5, 1.22)  # coarser than the default: finer stage meshes do not fit twice in 24 GB
 WITHIN = 0.01
 FINE_SCALES, CLOSE_SCALES = (0.7, 0.5), (0.8, 0.65)
 FINEST_DOFS = 700_000  # the finest level's DOFs, estimated as the default's x scale^-2.5 (extruded meshes: -2 to -3)
@@ -40,18 +40,21 @@ def study(path: Path, stage: bool) -> list[str]:
     """Solve the default and the scaled meshes of ``path``; one line per figure, the failures returned."""
     from flexdesign import spec
     from flexdesign.analysis.analyze import analyze
-    from flexdesign.analysis.convergence import richardson
+    from flexdesign.analysis.convergence import coarser_levels, richardson
 
     s = spec.load(path)
     s = replace(s, mesh=spec.MeshSettings())
     t0 = time.perf_counter()
     default = analyze(s, n_modes=3).results
     size = default["mesh"]["size_m"]
-    scales = STAGE_SCALES if stage else (
-        FINE_SCALES if default["mesh"]["dofs"] / FINE_SCALES[-1] ** 2.5 <= FINEST_DOFS else CLOSE_SCALES)
     levels = {1.0: default}
-    for scale in scales:
-        levels[scale] = analyze(s.with_mesh_size(size * scale), n_modes=3).results
+    if stage:  # coarser: finer stage meshes do not fit twice in 24 GB
+        for level_spec, model in coarser_levels(s, size, default["mesh"]["nodes"]):
+            levels[level_spec.mesh.size / size] = analyze(level_spec, n_modes=3, model=model).results
+    else:
+        scales = FINE_SCALES if default["mesh"]["dofs"] / FINE_SCALES[-1] ** 2.5 <= FINEST_DOFS else CLOSE_SCALES
+        for scale in scales:
+            levels[scale] = analyze(s.with_mesh_size(size * scale), n_modes=3).results
     order = sorted(levels, reverse=True)  # coarsest first
     finest3 = order[-3:]
     dofs = ", ".join(f"x{k:g} {levels[k]['mesh']['dofs']}" for k in order)
