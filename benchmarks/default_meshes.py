@@ -23,7 +23,7 @@ from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-WITHIN = 0.01
+STAGE_KINDS = ("z_tilt_stage", "puu3_stage")
 FINE_SCALES, CLOSE_SCALES = (0.7, 0.5), (0.8, 0.65)
 FINEST_DOFS = 700_000  # the finest level's DOFs, estimated as the default's x scale^-2.5 (extruded meshes: -2 to -3)
 
@@ -36,11 +36,11 @@ def figures(results: dict) -> dict[str, tuple[float, str]]:
             if k in wanted or ("_stiffness_" in k and not k.startswith(("working_", "constraint_")))}
 
 
-def study(path: Path, stage: bool) -> list[str]:
+def study(path: Path) -> list[str]:
     """Solve the default and the scaled meshes of ``path``; one line per figure, the failures returned."""
     from flexdesign import spec
     from flexdesign.analysis.analyze import analyze
-    from flexdesign.analysis.convergence import coarser_levels, richardson
+    from flexdesign.analysis.convergence import CONVERGED_BELOW, coarser_levels, richardson
 
     s = spec.load(path)
     s = replace(s, mesh=spec.MeshSettings())
@@ -48,7 +48,7 @@ def study(path: Path, stage: bool) -> list[str]:
     default = analyze(s, n_modes=3).results
     size = default["mesh"]["size_m"]
     levels = {1.0: default}
-    if stage:  # coarser: finer stage meshes do not fit twice in 24 GB
+    if s.kind in STAGE_KINDS:  # coarser: finer stage meshes do not fit twice in 24 GB
         for level_spec, model in coarser_levels(s, size, default["mesh"]["nodes"]):
             levels[level_spec.mesh.size / size] = analyze(level_spec, n_modes=3, model=model).results
     else:
@@ -69,7 +69,7 @@ def study(path: Path, stage: bool) -> list[str]:
             error, how = est["estimated_relative_error"], "largest change"
         else:
             error, how = abs(value / reference - 1), f"p {est['observed_order']:.2f}"
-        flag = "" if error < WITHIN else "  > 1 %"
+        flag = "" if error < CONVERGED_BELOW else "  > 1 %"
         if flag:
             failed.append(f"{path.name} {name}")
         print(f"  {name:<34} {values}  {unit:<8} converged {reference if reference is not None else float('nan'):.6g} "
@@ -84,8 +84,7 @@ def main():
     files = args.files or sorted((ROOT / "geometry").glob("*.toml"))
     failed = []
     for path in files:
-        text = path.read_text()
-        failed += study(path, stage='kind = "z_tilt_stage"' in text or 'kind = "puu3_stage"' in text)
+        failed += study(path)
     print(f"\n{len(failed)} figures more than 1 % from converged" + (": " + ", ".join(failed) if failed else ""))
 
 

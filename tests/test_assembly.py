@@ -95,6 +95,7 @@ def test_rigid_body_motions_are_stress_free():
 def test_a_factorised_model_keeps_each_matrix_once():
     """K and M as upper triangles, the reduced K only inside the factor (its upper triangle), the reduced
     matrices remade on demand and equal to it."""
+    import scipy.linalg
     import scipy.sparse as sp
 
     from flexdesign import geometry, spec
@@ -110,7 +111,5 @@ def test_a_factorised_model_keeps_each_matrix_once():
     assert abs(sp.triu(problem.K_red) - problem.factor.upper).max() == 0
     f, _ = problem.modes(2)
     assert "M_red" not in vars(problem)  # the modal solve applies T^T M T without forming it
-    import scipy.linalg
-
     w2 = scipy.linalg.eigh(problem.K_red.toarray(), problem.M_red.toarray(), eigvals_only=True)
     assert np.allclose(np.sqrt(w2[:2]) / (2 * np.pi), f, rtol=1e-8)

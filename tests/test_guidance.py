@@ -1,7 +1,6 @@
 """Guiders (diaphragm, notch): the guidance figures, manufacturing errors as mesh morphs, and the
 comparison study that matches one design to another."""
 
-
 import numpy as np
 import pytest
 

@@ -172,9 +172,10 @@ def plan(g: Bridge, mesh_size: float | None):
     # finer [mesh] size than the default refines every size alike (necks, limbs, blocks, width layers); a
     # coarser one (a convergence check's levels) only the flexures: the blocks stay resolved (as the
     # diaphragm's, diaphragm.HexSizes)
-    finer = min(fine / default, 1.0)
+    finer = _finer(g, mesh_size)
     limb = max(fine, (g.limb_thickness / 3 if g.hinge == "notch" else default) * finer)
     coarse = max(limb, min(B, 4 * hv, g.output_length) / 3 * finer)
+    layers = width_layers(g, mesh_size)
     with gmsh_mesh.session("bridge_lever") as gmsh:
         shapes = planar.Shapes(gmsh)
         shapes.add("input_right", shapes.rect(xe, xe + B, -2 * hv, 2 * hv))
@@ -199,22 +200,26 @@ def plan(g: Bridge, mesh_size: float | None):
             "bridge_lever.hinge_thickness / 4" if g.hinge == "notch" else "bridge_lever.limb_thickness")
         points2d, quads, names = shapes.mesh({"limbs": limb, "output_leaf": limb}, coarse, fine,
                                              g.hinge_radius, g.hinge_thickness, "the bridge lever plan",
-                                             width_layers(g, mesh_size), size_from)
-    return points2d, quads, names, {"size_m": fine, "limb_size_m": limb, "coarse_size_m": coarse}
+                                             layers, size_from)
+    return points2d, quads, names, {"size_m": fine, "limb_size_m": limb, "coarse_size_m": coarse, "width_layers": layers}
+
+
+def _finer(g: Bridge, mesh_size: float | None) -> float:
+    """[mesh] size / the default size, where below 1 (a finer mesh); 1 otherwise."""
+    return min((mesh_size or default_size(g)) / default_size(g), 1.0)
 
 
 def width_layers(g: Bridge, mesh_size: float | None = None) -> int:
     """hex20 layers across the width: one per two limb thicknesses (2 to 8) at the default size, more in
     proportion at a finer one."""
     layers = int(np.clip(math.ceil(g.width / (2 * g.limb_thickness)), 2, 8))
-    finer = min((mesh_size or default_size(g)) / default_size(g), 1.0)
-    return math.ceil(layers / finer - 1e-9)
+    return math.ceil(layers / _finer(g, mesh_size) - 1e-9)
 
 
 def extruded(g: Bridge, mesh_size: float | None, description: str):
     """The lever's hex20 model in its own frame, with its face regions."""
     points2d, quads, names, sizes = plan(g, mesh_size)
-    layers = width_layers(g, mesh_size)
+    layers = sizes["width_layers"]
     volumes = tuple(sorted(set(names.tolist())))
     model = extrude(points2d, quads, names, [Segment(0.0, g.width, layers, volumes)], description=description)
     eps = 1e-6 * g.limb_length
@@ -227,7 +232,7 @@ def extruded(g: Bridge, mesh_size: float | None, description: str):
         if volume in model.regions:
             on_plane = np.flatnonzero(np.abs(p[:, axis] - value) < eps)
             model.regions[name] = Region(name, np.intersect1d(on_plane, model.regions[volume].nodes))
-    model.mesh_info |= sizes | {"width_layers": layers, "element_choice": "hex20 extruded (plan quad8 x width layers)"}
+    model.mesh_info |= sizes | {"element_choice": "hex20 extruded (plan quad8 x width layers)"}
     return model
 
 

@@ -208,9 +208,8 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
     """Sizes of the extruded hex20 mesh; ``requested`` is the membrane's plan size (default below).
 
     Default plan size at most 2.5 membrane thicknesses (hex20 in bending tolerates that), with
-    RADIAL_ELEMENTS across the membrane's radial width and BEAM_ELEMENTS across each beam (what puts
-    the default within 1 % of converged: benchmarks/default_meshes.py); MEMBRANE_LAYERS layers through
-    the membrane, more in proportion at a finer size (never fewer).
+    RADIAL_ELEMENTS across the membrane's radial width and BEAM_ELEMENTS across each beam;
+    MEMBRANE_LAYERS layers through the membrane, more in proportion at a finer size (never fewer).
     """
     fine = min(2.5 * g.thickness, (g.outer_radius - g.boss_radius) / RADIAL_ELEMENTS)
     if g.pattern == "arc":
