@@ -33,10 +33,9 @@ Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals and e
 two layers through the membrane, boss and rim layers growing x2 away from it, the plan graded to
 the membrane's junctions with boss and rim (re-entrant corners, where the stiffness converges
 slowest).  ``[mesh] size`` scales it (:class:`HexSizes`: all of it when finer than the default, the
-plan when coarser).  The unstructured plan's
-distorted quads make the figures scatter by ~0.5-1 % between neighbouring sizes, so the default
-is not shown to be within 1 % of converged (benchmarks/default_meshes.py): report figures with
-``--convergence``.
+plan when coarser).  The default is not within 1 % of converged (the 40 mm arc diaphragm's k_rz
+1.27 %, first modes 1.0-1.05 %: benchmarks/default_meshes.py; the unstructured plan's quads are
+distorted, worst scaled Jacobian 0.09): report figures with ``--convergence``.
 ``element = "tet"``: tet10 no larger than the membrane thickness and two-thirds of the slot width,
 about 2.5 times the DOFs of the hex default for the same k_z (136 k vs 336 k DOFs, 40 mm arc
 diaphragm with a 1 mm membrane).
