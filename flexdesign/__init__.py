@@ -10,4 +10,4 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # in every study point's hash: raise it whenever a figure can change (0.2.0: the node-pair assembly, explicit
 # PARDISO settings, puu_limb necks three elements across, healed notch cuts)
-__version__ = "0.3.0"
+__version__ = "0.4.0"

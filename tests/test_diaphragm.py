@@ -83,3 +83,22 @@ def test_rim_clamp_holds_the_midside_nodes_of_the_outer_face():
         edges += int(on_face.sum())
         assert clamped[E[on_face, 8 + k]].all()
     assert edges > 0
+
+
+def test_curved_boundaries_are_meshed_on_the_circles():
+    """The boss and rim volumes of the hex mesh against pi r^2 h: gmsh's full-quad split left boundary
+    nodes on the chords of a twice-coarser polygon (the 5 mm boss a 16-gon, its volume 2.5 % short);
+    flexdesign.geometry.extrude puts them, and the quad8 midside nodes, back on the curves."""
+    from flexdesign import geometry
+    from flexdesign.fe.assembly import volume
+    from flexdesign.geometry.model import Mesh
+
+    model = geometry.build(spec.parse({**SMALL, "pattern": "arc", "beams": 3, "slot_width": "1 mm", "thickness": "1 mm"}))
+    mesh = model.mesh
+
+    def region_volume(name):
+        return volume(Mesh(mesh.points, mesh.elements[model.regions[name].elements], mesh.element_type))
+
+    # within 0.5 %: a few nodes stay on their chords, where moving them would fold an element (-0.2 % here)
+    assert region_volume("boss") == pytest.approx(np.pi * 5e-3**2 * 6e-3, rel=5e-3)
+    assert region_volume("rim") == pytest.approx(np.pi * (24e-3**2 - 20e-3**2) * 6e-3, rel=5e-3)

@@ -107,14 +107,14 @@ def test_diaphragm_wedge_thickens_one_side():
     """A +20 um wedge along x: the membrane is 1.02 mm thick at the clamped edge on +x, 0.98 mm on -x,
     and the boss tilts away from the stiffer side; the opposite wedge tilts it back."""
     data = {**DIAPHRAGM, "thickness_wedge": ["20 um", "0 um"]}
-    pts = geometry.build(spec.parse(data)).mesh.points
+    model = geometry.build(spec.parse(data))
+    pts = model.mesh.points
     on_edge = np.flatnonzero(np.abs(np.hypot(pts[:, 0], pts[:, 1]) - 20e-3) < 1e-7)
     for side in (1, -1):
         candidates = on_edge[np.sign(pts[on_edge, 0]) == side]
         corner = candidates[np.argmin(np.abs(pts[candidates, 1]))]  # the edge node nearest the x axis
         column = np.flatnonzero(np.hypot(*(pts[:, :2] - pts[corner, :2]).T) < 1e-9)
-        z = pts[column, 2]
-        membrane = z[(z > -0.1e-3) & (z < 1.1e-3)]
+        membrane = pts[np.intersect1d(column, model.regions["membrane"].nodes), 2]  # not the rim above and below
         expected = 1e-3 + 20e-6 * pts[corner, 0] / 20e-3
         assert membrane.max() - membrane.min() == pytest.approx(expected, rel=1e-9)
     tilt = {}

@@ -29,16 +29,17 @@ Regions: volumes ``boss``, ``membrane``, ``rim``; faces ``boss_top``, ``boss_bot
 ``rim_outer``, ``rim_top``, ``rim_bottom``.  Defaults supplied: the rim's outer face is clamped
 (unless the file has ``[[fix]]``), and the reference ``boss`` is rigidly tied to ``boss_top``.
 
-Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals and extruded into hex20,
-two layers through the membrane, boss and rim layers growing x2 away from it, the plan graded to
-the membrane's junctions with boss and rim (re-entrant corners, where the stiffness converges
-slowest).  ``[mesh] size`` scales it (:class:`HexSizes`: all of it when finer than the default, the
-plan when coarser).  The default is not within 1 % of converged (the 40 mm arc diaphragm's k_rz
-1.27 %, first modes 1.0-1.05 %: benchmarks/default_meshes.py; the unstructured plan's quads are
-distorted, worst scaled Jacobian 0.09): report figures with ``--convergence``.
-``element = "tet"``: tet10 no larger than the membrane thickness and two-thirds of the slot width,
-about 2.5 times the DOFs of the hex default for the same k_z (136 k vs 336 k DOFs, 40 mm arc
-diaphragm with a 1 mm membrane).
+Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals (curved onto the circles and
+slot outlines) and extruded into hex20, four layers through the membrane graded towards its faces, boss and
+rim layers growing x2 away from it, the plan graded to the membrane's junctions with boss and rim
+(re-entrant corners, where the stiffness converges slowest).  ``[mesh] size`` scales it
+(:class:`HexSizes`: all of it when finer than the default, the plan when coarser).  Refined x0.7 and x0.5,
+the 40 mm arc diaphragm's default k_z is 0.36 % from the extrapolated value and its first mode 0.2 %;
+single meshes of the unstructured full-quad plan still scatter by up to 1.4 % (the x0.65 level of
+benchmarks/default_meshes.py: stiff in k_x and the tilts), so report figures with ``--convergence``.
+``element = "tet"``: tet10 no larger than the membrane thickness and two-thirds of the slot width: on
+the 40 mm arc diaphragm (1 mm membrane) 299 k DOFs and k_z 1.4 % above the extrapolated value, where the
+hex default has 135 k DOFs and 0.36 %.
 """
 
 from __future__ import annotations
@@ -55,10 +56,16 @@ from .model import Region
 from .params import Params
 
 MM = gmsh_mesh.MM
-MEMBRANE_LAYERS = 2  # hex20 layers through the membrane: resolves the junction corners through the thickness
+# layers through the membrane, graded towards both faces: the membrane's junctions with boss and rim are
+# re-entrant corners at its faces (a singular stress), where the compliance converges slowest.  The face
+# layers are thickness / FACE_LAYER_DIVISOR (so 1/6, 1/3, 1/3, 1/6 of it), the boss and rim layers grow
+# x2 away from them.  Uniform halves (two layers, the boss and rim starting at the membrane thickness) left
+# the 40 mm arc diaphragm's k_z 1.1 % stiff; this takes it to 0.36 % (x0.7 / x0.5 refinement) for 1.8x the
+# DOFs, where refining the plan at the junctions as much cost 3-4x (the junction circles are long)
+FACE_LAYER_DIVISOR = 6
 # default plan: elements across the membrane's radial width and across each beam.  Finer plans (14 and 4)
-# did not bring the 40 mm arc diaphragm closer to converged: its k_rz and first modes moved < 0.1 % (the
-# boss, rim and junction sizes set them; benchmarks/default_meshes.py)
+# moved the 40 mm arc diaphragm's k_rz and first modes < 0.1 % (measured before the boundary nodes were
+# put on the curves)
 RADIAL_ELEMENTS = 10
 BEAM_ELEMENTS = 2
 
@@ -199,8 +206,12 @@ class HexSizes:
     plan: float  # membrane plan size
     coarse: float  # boss and rim plan size, and their thickest layer
     junction: float  # plan size at the membrane's junctions with boss and rim
-    first_layer: float  # boss and rim layer next to the membrane
-    membrane_layers: int
+    first_layer: float  # the membrane's face layers, and the boss and rim layers next to the membrane
+
+    def membrane_layer_bounds(self, thickness: float) -> list[tuple[float, float]]:
+        """z bounds of the membrane's layers (m, from its bottom face): first_layer at each face, x2 inwards."""
+        half = _graded(0.0, thickness / 2, self.first_layer, thickness, upwards=True)
+        return half + [(thickness - hi, thickness - lo) for lo, hi in reversed(half)]
 
 
 def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
@@ -208,7 +219,7 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
 
     Default plan size at most 2.5 membrane thicknesses (hex20 in bending tolerates that), with
     RADIAL_ELEMENTS across the membrane's radial width and BEAM_ELEMENTS across each beam;
-    MEMBRANE_LAYERS layers through the membrane, more in proportion at a finer size (never fewer).
+    the membrane's face layers thickness / FACE_LAYER_DIVISOR, thinner in proportion at a finer size.
     """
     fine = min(2.5 * g.thickness, (g.outer_radius - g.boss_radius) / RADIAL_ELEMENTS)
     if g.pattern == "arc":
@@ -221,7 +232,7 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
     finer = min(ratio, 1.0)
     coarse = max(fine, min(g.boss_radius, g.rim_width, g.boss_thickness, g.rim_thickness) / 2)
     return HexSizes(plan=fine * ratio, coarse=max(fine * ratio, coarse * finer), junction=min(fine, g.thickness) * finer,
-                    first_layer=g.thickness * finer, membrane_layers=math.ceil(MEMBRANE_LAYERS / finer - 1e-9))
+                    first_layer=g.thickness / FACE_LAYER_DIVISOR * finer)
 
 
 def build_hex(g: Diaphragm, mesh_settings):
@@ -291,10 +302,10 @@ def build_hex(g: Diaphragm, mesh_settings):
         if not active:
             continue
         if (z0, z1) == (0.0, round(t, 12)):
-            segments.append(Segment(z0, z1, sizes.membrane_layers, active))
+            segments += [Segment(lo, hi, 1, active) for lo, hi in sizes.membrane_layer_bounds(t)]
             continue
         # boss and rim above/below the membrane: layers grow geometrically away from it (x2 per layer,
-        # starting at the membrane thickness), so the junction corners see elements of its size
+        # starting at the membrane's face layer), so the junction corners see elements of its size
         towards = z0 >= t - 1e-12  # segment above the membrane: grow upwards
         for lo, hi in _graded(z0, z1, sizes.first_layer, coarse, upwards=towards):
             segments.append(Segment(lo, hi, 1, active))
@@ -313,7 +324,7 @@ def build_hex(g: Diaphragm, mesh_settings):
     chord = max(eps, 0.1 * coarse)
     model.regions["rim_outer"] = Region("rim_outer", np.flatnonzero(r > outer - chord))
     model.mesh_info |= {"size_m": fine, "membrane_plan_size_m": fine, "coarse_size_m": coarse,
-                        "membrane_layers": sizes.membrane_layers, "element_choice": "hex20 extruded (plan quad8 x z layers)"}
+                        "membrane_layers": len(sizes.membrane_layer_bounds(t)), "element_choice": "hex20 extruded (plan quad8 x z layers)"}
     morph_wedge(model.mesh.points, g)
     return model
 

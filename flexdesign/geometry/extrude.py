@@ -7,8 +7,8 @@ z segments it spans, so parts of different heights share the same plan mesh and 
 
 Hexahedra need far fewer DOFs than tetrahedra in thin plates in bending (a plan size of a few
 thicknesses, where tet10 needs elements no larger than the thickness; default meshes of a 40 mm arc
-diaphragm, 1 mm membrane: hex20 136 k DOFs, tet10 336 k, k_z within 0.5 %), though per DOF their
-factorisation is denser.
+diaphragm, 1 mm membrane: hex20 135 k DOFs with k_z 0.36 % from converged, tet10 299 k and 1.4 %), though
+per DOF their factorisation is denser.
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad"):
                        ("Mesh.Algorithm", 8 if method == "full_quad" else 11), ("Mesh.RecombinationAlgorithm", 3 if method == "full_quad" else 1),
                        ("Mesh.Smoothing", 5),
                        ("Mesh.SecondOrderIncomplete", 1),
-                       # straight-sided quad8: curving quads onto arcs can fold them; the chord error
-                       # at flexdesign's sizes (sagitta h^2 / 8r) is far below the discretisation error
+                       # midside nodes at the chords' middles: gmsh curves them through parametric
+                       # midpoints (wrong across a circle's seam); _snap_to_curves projects them
                        ("Mesh.SecondOrderLinear", 1)):
         gmsh.option.setNumber(key, value)
     try:
@@ -69,9 +69,46 @@ def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad"):
             gmsh.option.setNumber("Mesh.RecombinationAlgorithm", 1)
             gmsh.option.setNumber("Mesh.MeshSizeFactor", 2.0)
             gmsh.model.mesh.generate(2)
+        _snap_to_curves(gmsh)
         gmsh.model.mesh.setOrder(2)
+        _snap_to_curves(gmsh)
     except Exception as exc:
         raise InputError(f"mesh: gmsh could not mesh {what} ({exc}); try another [mesh] size") from None
+
+
+def _snap_to_curves(gmsh, worst_allowed=0.2):
+    """Move the mesh nodes classified on geometric curves onto them (closest point), except where that
+    degrades an element (call once on the linear mesh, once after raising it to quad8).
+
+    gmsh's full-quad recombination splits each element of a twice-coarser mesh and leaves the new
+    boundary nodes on the chords: a 5 mm circle became a 16-gon (its area 2.5 % short) where the 1-D
+    mesh had 32 nodes, and the midside nodes of quad8 sit on the chords too.  An element with two edges
+    on one curve (left by the split) has a corner angle near 180 deg: bulging its edges out makes it
+    degenerate, so every node of an element whose scaled Jacobian drops below ``worst_allowed`` (and
+    below its value before) goes back, until no element does.
+    """
+    _, elem_tags, elem_nodes = gmsh.model.mesh.getElements(2)
+    elem_tags = np.concatenate(elem_tags).astype(np.int64)
+    elem_nodes = np.concatenate(elem_nodes).astype(np.int64).reshape(len(elem_tags), -1)
+    before = np.asarray(gmsh.model.mesh.getElementQualities(elem_tags, "minSJ"))
+    moved = {}  # node tag -> (xyz, parametric coordinate) before the move
+    for _, curve in gmsh.model.getEntities(1):
+        tags, coords, params = gmsh.model.mesh.getNodes(1, curve, includeBoundary=False)
+        if len(tags) == 0:
+            continue
+        closest, closest_params = gmsh.model.getClosestPoint(1, curve, coords)
+        closest, coords = np.reshape(closest, (-1, 3)), np.reshape(coords, (-1, 3))
+        for i in np.flatnonzero(np.any(closest != coords, axis=1)):
+            moved[int(tags[i])] = (coords[i].tolist(), [params[i]] if len(params) == len(tags) else [])
+            gmsh.model.mesh.setNode(int(tags[i]), closest[i].tolist(), [closest_params[i]])
+    while moved:
+        after = np.asarray(gmsh.model.mesh.getElementQualities(elem_tags, "minSJ"))
+        bad = (after < worst_allowed) & (after < before - 1e-12)
+        back = [int(t) for t in np.unique(elem_nodes[bad]) if int(t) in moved]
+        if not back:
+            break
+        for tag in back:
+            gmsh.model.mesh.setNode(tag, *moved.pop(tag))
 
 
 def _all_quads(gmsh) -> bool:

@@ -87,8 +87,9 @@ def read(raw: dict) -> Guider:
 
 def strut_model(g: Guider, mesh_size: float | None) -> Model:
     """One strut in its own frame: x radial (boss_radius .. outer_radius), y = z height, z tangential."""
-    # four quadratic elements across the neck (as notch_hinge): measured k_z of geometry/notch_guider.toml
-    # 592.9, 579.0, 575.6 kN/m at t/2, t/4, t/8 (Richardson ~574.5: t/4 is +0.8 %)
+    # four quadratic elements across the neck (as notch_hinge): k_z of geometry/notch_guider.toml 574.44,
+    # 574.33, 574.32 kN/m at x1, x0.7, x0.5 of it, modes within 0.01 % (benchmarks/default_meshes.py; while
+    # the midside nodes sat on the chords of the notch arcs, which thicken the neck, t/4 was 0.8 % stiff)
     fine = mesh_size or g.hinge_thickness / 4
     # a coarser (finer) size than the default coarsens (refines) the whole strut, not only the necks: the
     # bar and the layers across the width set most of the nodes, and a convergence check needs fewer
