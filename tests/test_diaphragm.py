@@ -68,8 +68,8 @@ def test_bad_parameters_are_refused_before_meshing(params, message):
 
 
 def test_rim_clamp_holds_the_midside_nodes_of_the_outer_face():
-    """The plan's quad8 are straight-sided: a midside node of the outer circle lies on the chord, inside
-    the circle, and must be clamped with the two corners it sits between."""
+    """Every midside node between two clamped corners of the outer face is clamped, also one left on the
+    chord inside the circle (where curving its element would fold it)."""
     from flexdesign import geometry
     from flexdesign.fe.elements import HEX_EDGES
 

@@ -17,7 +17,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import InputError
 from ..memory import check_memory
-from .symmetric import symmetric_product, upper_triangle
+from .symmetric import full_from_upper, symmetric_product, upper_triangle
 
 
 def _locate_mkl():
@@ -145,7 +145,7 @@ class Factorization:
                                  "a mechanism or an unconstrained part is left") from None
         else:
             try:
-                full = self.upper + sp.triu(self.upper, k=1).T if upper else A
+                full = full_from_upper(self.upper) if upper else A
                 self._lu = spla.splu(sp.csc_matrix(full), permc_spec="MMD_AT_PLUS_A")
             except RuntimeError as exc:
                 raise InputError(f"model: the stiffness matrix is singular ({exc}); a mechanism or an "

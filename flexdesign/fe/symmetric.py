@@ -22,6 +22,11 @@ def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
     return upper
 
 
+def full_from_upper(upper: sp.spmatrix) -> sp.csr_matrix:
+    """The whole symmetric matrix from its upper triangle."""
+    return (upper + sp.triu(upper, k=1).T).tocsr()
+
+
 def symmetric_product(upper: sp.csr_matrix, x):
     """A @ x from A's upper triangle alone (x dense, one or many columns)."""
     x = np.asarray(x)
@@ -54,4 +59,4 @@ class SymmetricMatrix:
         return self.upper.diagonal()
 
     def tocsr(self) -> sp.csr_matrix:
-        return (self.upper + sp.triu(self.upper, k=1).T).tocsr()
+        return full_from_upper(self.upper)

@@ -316,9 +316,9 @@ def build_hex(g: Diaphragm, mesh_settings):
                             ("rim_top", "rim", zc + g.rim_thickness / 2), ("rim_bottom", "rim", zc - g.rim_thickness / 2)):
         nodes = np.intersect1d(model.regions[region].nodes, nodes_where(model, lambda x, y, zz: np.abs(zz - z) < eps))
         model.regions[name] = Region(name, nodes)
-    # the plan's quad8 are straight-sided: a midside node on the outer circle sits on the chord, up to
-    # (edge^2 / 8 r) inside it (20 um at 2 mm on a 24 mm circle), and must be clamped with the corners (left
-    # free, the clamp was corner nodes only and the stiffness mesh-dependent at the 1 % level).  The next
+    # a midside node left on the chord of the outer circle (where curving its element would fold it:
+    # extrude._snap_to_curves) sits up to edge^2 / 8 r inside it (20 um at 2 mm on a 24 mm circle) and must
+    # be clamped with its corners (left free, the stiffness was mesh-dependent at the 1 % level).  The next
     # nodes inward are half an element away.
     outer = g.outer_radius + g.rim_width
     chord = max(eps, 0.1 * coarse)
