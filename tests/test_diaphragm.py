@@ -102,3 +102,38 @@ def test_curved_boundaries_are_meshed_on_the_circles():
     # within 0.5 %: a few nodes stay on their chords, where moving them would fold an element (-0.2 % here)
     assert region_volume("boss") == pytest.approx(np.pi * 5e-3**2 * 6e-3, rel=5e-3)
     assert region_volume("rim") == pytest.approx(np.pi * (24e-3**2 - 20e-3**2) * 6e-3, rel=5e-3)
+
+
+def test_a_folded_plan_element_is_found():
+    """Two quads side by side, then the same with one given clockwise (turned over): extrude.folded_elements
+    counts what runs against the rest of its surface."""
+    from flexdesign.geometry import gmsh_mesh
+    from flexdesign.geometry.extrude import folded_elements
+
+    with gmsh_mesh.session("folded") as gmsh:
+        surface = gmsh.model.addDiscreteEntity(2)
+        xy = [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1)]
+        gmsh.model.mesh.addNodes(2, surface, list(range(1, 7)), [c for x, y in xy for c in (x, y, 0.0)])
+        gmsh.model.mesh.addElementsByType(surface, 3, [1, 2], [1, 2, 5, 4, 2, 3, 6, 5])
+        assert folded_elements(gmsh) == 0
+        gmsh.model.mesh.clear()
+        gmsh.model.mesh.addNodes(2, surface, list(range(1, 7)), [c for x, y in xy for c in (x, y, 0.0)])
+        gmsh.model.mesh.addElementsByType(surface, 3, [1, 2], [1, 2, 5, 4, 2, 5, 6, 3])
+        assert folded_elements(gmsh) == 1
+
+
+def test_plan_elements_do_not_overlap():
+    """At a plan size of 1 mm gmsh's full-quad mesher folded 15 quads at the slot tips of this part (which
+    plan_mesh then turned over, so they overlapped their neighbours and the slot: 1-1.7 % stiff, and no
+    quality measure showed it).  Every element edge of the plan (the faces of the hexahedra on the
+    membrane's bottom face, z = 0), counter-clockwise seen from +z, must be crossed once each way at most:
+    an overlap runs one edge twice the same way."""
+    from flexdesign import geometry
+
+    model = geometry.build(spec.parse({**SMALL, "pattern": "arc", "beams": 3, "slot_width": "1 mm", "thickness": "1 mm",
+                                       "mesh": {"size": "1 mm"}}))
+    P, E = model.mesh.points, model.mesh.elements
+    bottom = E[np.all(np.abs(P[E[:, :4], 2]) < 1e-12, axis=1), :4]
+    assert len(bottom) > 100
+    directed = np.stack([bottom, np.roll(bottom, -1, axis=1)], axis=-1).reshape(-1, 2)
+    assert len(np.unique(directed, axis=0)) == len(directed)

@@ -32,14 +32,13 @@ Regions: volumes ``boss``, ``membrane``, ``rim``; faces ``boss_top``, ``boss_bot
 Mesh (default ``element = "hex"``): the plan is meshed with quadrilaterals (curved onto the circles and
 slot outlines) and extruded into hex20, four layers through the membrane graded towards its faces, boss and
 rim layers growing x2 away from it, the plan graded to the membrane's junctions with boss and rim
-(re-entrant corners, where the stiffness converges slowest).  ``[mesh] size`` scales it
-(:class:`HexSizes`: all of it when finer than the default, the plan when coarser).  Refined x0.7 and x0.5,
-the 40 mm arc diaphragm's default k_z is 0.36 % from the extrapolated value and its first mode 0.2 %;
-single meshes of the unstructured full-quad plan still scatter by up to 1.4 % (the x0.65 level of
-benchmarks/default_meshes.py: stiff in k_x and the tilts), so report figures with ``--convergence``.
+(re-entrant corners, where the stiffness converges slowest) and to a quarter of the slot width at the
+slots' rounded ends.  ``[mesh] size`` scales it (:class:`HexSizes`: all of it when finer than the default,
+the plan when coarser).  Refined x0.8 and x0.65, the 40 mm arc diaphragm's default is within 0.55 % of
+the extrapolated value in every stiffness and first mode (k_z 0.21 %, f1 0.16 %; benchmarks/default_meshes.py).
 ``element = "tet"``: tet10 no larger than the membrane thickness and two-thirds of the slot width: on
 the 40 mm arc diaphragm (1 mm membrane) 299 k DOFs and k_z 1.4 % above the extrapolated value, where the
-hex default has 135 k DOFs and 0.36 %.
+hex default has 152 k DOFs and 0.21 %.
 """
 
 from __future__ import annotations
@@ -68,6 +67,10 @@ FACE_LAYER_DIVISOR = 6
 # put on the curves)
 RADIAL_ELEMENTS = 10
 BEAM_ELEMENTS = 2
+# plan size at the slots' rounded ends / slot width: coarser, gmsh's full-quad mesher folded quads at the tips
+# (extrude.mesh_plan_quads then meshes again another way, with more DOFs); at 0.5 the 40 mm arc diaphragm still
+# folded at four plan sizes of ten between 0.7 and 1.5 mm, at 0.25 at none (the Li stage's guider neither)
+TIP_SIZE_FRACTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -287,10 +290,25 @@ def build_hex(g: Diaphragm, mesh_settings):
         f.setNumber(grade, "SizeMax", coarse * s)
         f.setNumber(grade, "DistMin", 0.0)
         f.setNumber(grade, "DistMax", 2 * g.thickness * s + fine * s)
+        fields = [field, grade]
+        # the slots' rounded ends: small concave arcs where the full-quad mesher folds elements when a
+        # tip is crossed by a few coarse ones (extrude.mesh_plan_quads); a quarter of the slot width there
+        tips = [tag for _, tag in gmsh.model.getEntities(1) if gmsh.model.getType(1, tag) == "Circle"
+                and max(np.ptp(np.reshape(gmsh.model.getBoundingBox(1, tag), (2, 3)), axis=0)) < g.slot_width * s]
+        if tips:
+            tip_dist = f.add("Distance")
+            f.setNumbers(tip_dist, "CurvesList", tips)
+            tip_grade = f.add("Threshold")
+            f.setNumber(tip_grade, "InField", tip_dist)
+            f.setNumber(tip_grade, "SizeMin", min(fine, TIP_SIZE_FRACTION * g.slot_width) * s)
+            f.setNumber(tip_grade, "SizeMax", coarse * s)
+            f.setNumber(tip_grade, "DistMin", 0.0)
+            f.setNumber(tip_grade, "DistMax", 2 * g.slot_width * s + fine * s)
+            fields.append(tip_grade)
         both = f.add("Min")
-        f.setNumbers(both, "FieldsList", [field, grade])
+        f.setNumbers(both, "FieldsList", fields)
         f.setAsBackgroundMesh(both)
-        mesh_plan_quads(gmsh, coarse * s, fine * s / 4, "the diaphragm plan")
+        plan_mesher = mesh_plan_quads(gmsh, coarse * s, fine * s / 4, "the diaphragm plan")
         points2d, quads, names = plan_mesh(gmsh, MM)
     t, zc = g.thickness, g.thickness / 2
     spans = {"membrane": (0.0, t), "boss": (zc - g.boss_thickness / 2, zc + g.boss_thickness / 2),
@@ -324,7 +342,7 @@ def build_hex(g: Diaphragm, mesh_settings):
     chord = max(eps, 0.1 * coarse)
     model.regions["rim_outer"] = Region("rim_outer", np.flatnonzero(r > outer - chord))
     model.mesh_info |= {"size_m": fine, "membrane_plan_size_m": fine, "coarse_size_m": coarse,
-                        "membrane_layers": len(sizes.membrane_layer_bounds(t)), "element_choice": "hex20 extruded (plan quad8 x z layers)"}
+                        "membrane_layers": len(sizes.membrane_layer_bounds(t)), "plan_mesher": plan_mesher, "element_choice": "hex20 extruded (plan quad8 x z layers)"}
     morph_wedge(model.mesh.points, g)
     return model
 

@@ -7,7 +7,7 @@ z segments it spans, so parts of different heights share the same plan mesh and 
 
 Hexahedra need far fewer DOFs than tetrahedra in thin plates in bending (a plan size of a few
 thicknesses, where tet10 needs elements no larger than the thickness; default meshes of a 40 mm arc
-diaphragm, 1 mm membrane: hex20 135 k DOFs with k_z 0.36 % from converged, tet10 299 k and 1.4 %), though
+diaphragm, 1 mm membrane: hex20 152 k DOFs with k_z 0.21 % from converged, tet10 299 k and 1.4 %), though
 per DOF their factorisation is denser.
 """
 
@@ -31,49 +31,91 @@ class Segment:
     regions: tuple[str, ...]
 
 
-def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad"):
-    """Mesh the current 2-D model with quadratic quads only (sizes in model units, from the background
-    field the caller set).
+# (Mesh.Algorithm, Mesh.RecombinationAlgorithm, Mesh.MeshSizeFactor) tried in turn: blossom full-quad on
+# Frontal-Delaunay for quads, then on Frontal-Delaunay, then the quasi-structured mesher
+FULL_QUAD_ATTEMPTS = ((8, 3, 1.0), (6, 3, 1.0), (11, 1, 2.0))
+QQS_ATTEMPTS = ((11, 1, 1.0),)
+_ALGORITHM_NAMES = {8: "full-quad (frontal-Delaunay for quads)", 6: "full-quad (frontal-Delaunay)", 11: "quasi-structured"}
 
-    ``full_quad``: Frontal-Delaunay for quads with blossom full-quad recombination, all quads at the
-    size asked; where a surface's boundary has an odd number of edges (which full-quad cannot
-    recombine) it falls back on ``qqs``, gmsh's quasi-structured mesher, asked for twice the size
-    because it splits its quads once.  QQS over-refines large plain blocks about 4x (a 45 mm boss
-    at 1 mm where 7.5 mm was asked: 600 k DOFs instead of 125 k for the Li stage's diaphragm) but
-    grades small notched profiles well; ``qqs`` expects the caller's field at twice the size.
+
+def mesh_plan_quads(gmsh, size_max, size_min, what, method="full_quad") -> str:
+    """Mesh the current 2-D model with quadratic quads only (sizes in model units, from the background
+    field the caller set); return the name of the mesher that did it.
+
+    ``full_quad``: blossom full-quad recombination, all quads at the size asked.  It fails where a
+    surface's boundary has an odd number of edges, can leave triangles, and at some sizes leaves a few
+    folded quads at small concave arcs (before its slot tips were refined, the arc diaphragm's at plan
+    sizes 0.7, 0.85, 0.95 and 1 mm: 15-21 quads, 1-1.7 % too stiff); each such mesh is discarded for
+    the next of FULL_QUAD_ATTEMPTS, the last being gmsh's quasi-structured mesher (QQS), asked for
+    twice the size because it splits its quads once.  QQS over-refines large plain blocks about 4x (a
+    45 mm boss at 1 mm where 7.5 mm was asked: 600 k DOFs instead of 125 k for the Li stage's
+    diaphragm) but grades small notched profiles well; ``qqs`` expects the caller's field at twice the
+    size.
     """
     for key, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
                        ("Mesh.MeshSizeFromCurvature", 16), ("Mesh.MeshSizeMax", size_max),
                        ("Mesh.MeshSizeMin", size_min), ("Mesh.RecombineAll", 1),
-                       ("Mesh.Algorithm", 8 if method == "full_quad" else 11), ("Mesh.RecombinationAlgorithm", 3 if method == "full_quad" else 1),
                        ("Mesh.Smoothing", 5),
                        ("Mesh.SecondOrderIncomplete", 1),
                        # midside nodes at the chords' middles: gmsh curves them through parametric
                        # midpoints (wrong across a circle's seam); _snap_to_curves projects them
                        ("Mesh.SecondOrderLinear", 1)):
         gmsh.option.setNumber(key, value)
+    rejected = []
     try:
-        try:
-            gmsh.model.mesh.generate(2)
-            complete = _all_quads(gmsh)
-        except Exception as exc:
-            if method != "full_quad" or "divided by 2" not in str(exc):
-                raise
-            complete = False
-        if not complete and method == "full_quad":
-            # full-quad recombination needs an even number of edges round each surface and can leave
-            # triangles: fall back on the quasi-structured mesher, which splits its quads once (so ask
-            # it for twice the size)
+        for algorithm, recombination, size_factor in FULL_QUAD_ATTEMPTS if method == "full_quad" else QQS_ATTEMPTS:
             gmsh.model.mesh.clear()
-            gmsh.option.setNumber("Mesh.Algorithm", 11)
-            gmsh.option.setNumber("Mesh.RecombinationAlgorithm", 1)
-            gmsh.option.setNumber("Mesh.MeshSizeFactor", 2.0)
-            gmsh.model.mesh.generate(2)
+            gmsh.option.setNumber("Mesh.Algorithm", algorithm)
+            gmsh.option.setNumber("Mesh.RecombinationAlgorithm", recombination)
+            gmsh.option.setNumber("Mesh.MeshSizeFactor", size_factor)
+            try:
+                gmsh.model.mesh.generate(2)
+            except Exception as exc:
+                if recombination != 3 or "divided by 2" not in str(exc):
+                    raise
+                rejected.append("an odd number of boundary edges")
+                continue
+            folded = folded_elements(gmsh)
+            if _all_quads(gmsh) and not folded:
+                break
+            rejected.append(f"{folded} folded elements" if folded else "triangles left")
+        else:
+            raise InputError(f"mesh: gmsh could not mesh {what} with unfolded quadrilaterals "
+                             f"({'; '.join(rejected)}); try another [mesh] size")
         _snap_to_curves(gmsh)
         gmsh.model.mesh.setOrder(2)
         _snap_to_curves(gmsh)
+    except InputError:
+        raise
     except Exception as exc:
         raise InputError(f"mesh: gmsh could not mesh {what} ({exc}); try another [mesh] size") from None
+    return _ALGORITHM_NAMES[algorithm]
+
+
+def folded_elements(gmsh) -> int:
+    """How many 2-D elements of the current mesh are turned over against the rest of their surface.
+
+    A folded quad covers part of its neighbours (or of a hole) with positive area of its own, so no
+    quality measure of it alone shows it; its corners run the other way round than its surface's."""
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    xy = np.zeros((int(tags.max()) + 1, 2))
+    xy[tags.astype(np.int64)] = coords.reshape(-1, 3)[:, :2]
+    folded = 0
+    for _, surface in gmsh.model.getEntities(2):
+        areas = []
+        for etype, _, conn in zip(*gmsh.model.mesh.getElements(2, surface)):
+            _, _, _, n_nodes, _, n_corners = gmsh.model.mesh.getElementProperties(int(etype))
+            nodes = np.asarray(conn, dtype=np.int64).reshape(-1, n_nodes)
+            areas.append(_signed_area2(xy[nodes[:, :n_corners]]))
+        if areas:
+            areas = np.concatenate(areas)
+            folded += int(min((areas > 0).sum(), (areas < 0).sum()))
+    return folded
+
+
+def _signed_area2(p):
+    """Twice the signed area of polygons p (n, corners, 2): positive counter-clockwise."""
+    return np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, axis=1) - np.roll(p[:, :, 0], -1, axis=1) * p[:, :, 1], axis=1)
 
 
 def _snap_to_curves(gmsh, worst_allowed=0.2):
@@ -151,10 +193,12 @@ def plan_mesh(gmsh, scale: float):
                 quads.append(q)
                 names.extend([name] * len(q))
     quads = np.vstack(quads)
-    # counter-clockwise seen from +z, so that the extruded hexahedra are positive
-    p = coords[quads[:, :4]]
-    area2 = np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, axis=1) - np.roll(p[:, :, 0], -1, axis=1) * p[:, :, 1], axis=1)
-    flip = area2 < 0
+    # counter-clockwise seen from +z, so that the extruded hexahedra are positive (surfaces whose normal
+    # is -z come clockwise); a folded element would come out positive, so none may be there
+    folded = folded_elements(gmsh)
+    if folded:
+        raise InputError(f"mesh: the plan view has {folded} folded elements; try another [mesh] size")
+    flip = _signed_area2(coords[quads[:, :4]]) < 0
     quads[flip] = quads[flip][:, [0, 3, 2, 1, 7, 6, 5, 4]]
     return coords, quads, np.array(names)
 
