@@ -198,7 +198,13 @@ def plan(g: Bridge, mesh_size: float | None):
             shapes.add("output_leaf", shapes.rect(-tl / 2, tl / 2, g.top, g.height))
         size_from = "mesh.size" if mesh_size else (
             "bridge_lever.hinge_thickness / 4" if g.hinge == "notch" else "bridge_lever.limb_thickness")
-        points2d, quads, names = shapes.mesh({"limbs": limb, "output_leaf": limb}, coarse, fine,
+        fine_pieces = {"limbs": limb, "output_leaf": limb}
+        if g.output_leaf_length:
+            # the leaf's root corners on the top output block are re-entrant (singular stress): meshed at the
+            # block's size the block's share of the output's compliance scattered 3.3-3.9 % between meshes
+            # (output k_x, k_y 1.2 % stiff at x0.7 alone); at the leaf's size it converges (x0.7 to x0.5: 0.06 %)
+            fine_pieces["output_top"] = limb
+        points2d, quads, names = shapes.mesh(fine_pieces, coarse, fine,
                                              g.hinge_radius, g.hinge_thickness, "the bridge lever plan",
                                              layers, size_from)
     return points2d, quads, names, {"size_m": fine, "limb_size_m": limb, "coarse_size_m": coarse, "width_layers": layers}
@@ -210,9 +216,14 @@ def _finer(g: Bridge, mesh_size: float | None) -> float:
 
 
 def width_layers(g: Bridge, mesh_size: float | None = None) -> int:
-    """hex20 layers across the width: one per two limb thicknesses (2 to 8) at the default size, more in
-    proportion at a finer one."""
-    layers = int(np.clip(math.ceil(g.width / (2 * g.limb_thickness)), 2, 8))
+    """hex20 layers across the width at the default size: none thicker than two limb thicknesses or three
+    of the thinnest flexure's (notch neck, leaf limb, output leaf), 2 to 8; more in proportion at a finer
+    size.  The flexure bound is for the output's twist about its axis (k_ry), which bends the thin output
+    leaf and necks across the width: the notched 12 mm lever (4 mm limbs, 1 mm necks and leaf) at 2 / 3 / 4
+    layers was 1.9 / 1.0 / 0.5 % stiff in k_ry against a x0.5 plan with 8 layers."""
+    thinnest = min([g.limb_thickness] + ([g.hinge_thickness] if g.hinge == "notch" else [])
+                   + ([g.output_leaf_thickness] if g.output_leaf_length else []))
+    layers = int(np.clip(math.ceil(g.width / min(2 * g.limb_thickness, 3 * thinnest) - 1e-9), 2, 8))
     return math.ceil(layers / _finer(g, mesh_size) - 1e-9)
 
 
