@@ -281,30 +281,14 @@ def build_hex(g: Diaphragm, mesh_settings):
         # junction_size within a few thicknesses of them, where the compliance converges slowest
         junctions = [tag for _, tag in gmsh.model.getEntities(1)
                      if _on_circle(gmsh, tag, b) or _on_circle(gmsh, tag, a)]
-        dist = f.add("Distance")
-        f.setNumbers(dist, "CurvesList", junctions)
-        f.setNumber(dist, "Sampling", 400)
-        grade = f.add("Threshold")
-        f.setNumber(grade, "InField", dist)
-        f.setNumber(grade, "SizeMin", junction * s)
-        f.setNumber(grade, "SizeMax", coarse * s)
-        f.setNumber(grade, "DistMin", 0.0)
-        f.setNumber(grade, "DistMax", 2 * g.thickness * s + fine * s)
-        fields = [field, grade]
+        fields = [field, _graded_towards(f, junctions, junction * s, coarse * s, 2 * g.thickness * s + fine * s, sampling=400)]
         # the slots' rounded ends: small concave arcs where the full-quad mesher folds elements when a
         # tip is crossed by a few coarse ones (extrude.mesh_plan_quads); a quarter of the slot width there
         tips = [tag for _, tag in gmsh.model.getEntities(1) if gmsh.model.getType(1, tag) == "Circle"
                 and max(np.ptp(np.reshape(gmsh.model.getBoundingBox(1, tag), (2, 3)), axis=0)) < g.slot_width * s]
         if tips:
-            tip_dist = f.add("Distance")
-            f.setNumbers(tip_dist, "CurvesList", tips)
-            tip_grade = f.add("Threshold")
-            f.setNumber(tip_grade, "InField", tip_dist)
-            f.setNumber(tip_grade, "SizeMin", min(fine, TIP_SIZE_FRACTION * g.slot_width) * s)
-            f.setNumber(tip_grade, "SizeMax", coarse * s)
-            f.setNumber(tip_grade, "DistMin", 0.0)
-            f.setNumber(tip_grade, "DistMax", 2 * g.slot_width * s + fine * s)
-            fields.append(tip_grade)
+            fields.append(_graded_towards(f, tips, min(fine, TIP_SIZE_FRACTION * g.slot_width) * s, coarse * s,
+                                          2 * g.slot_width * s + fine * s))
         both = f.add("Min")
         f.setNumbers(both, "FieldsList", fields)
         f.setAsBackgroundMesh(both)
@@ -374,6 +358,22 @@ def _graded(z0, z1, first, largest, upwards):
     bounds = z0 + np.concatenate([[0.0], np.cumsum(widths)])
     bounds[-1] = z1
     return list(zip(bounds[:-1], bounds[1:]))
+
+
+def _graded_towards(f, curves, size_min, size_max, dist_max, sampling=None) -> int:
+    """A gmsh size field (``f``: gmsh.model.mesh.field): size_min on ``curves``, growing linearly to
+    size_max at dist_max from them (model units); returns its tag."""
+    dist = f.add("Distance")
+    f.setNumbers(dist, "CurvesList", curves)
+    if sampling:
+        f.setNumber(dist, "Sampling", sampling)
+    grade = f.add("Threshold")
+    f.setNumber(grade, "InField", dist)
+    f.setNumber(grade, "SizeMin", size_min)
+    f.setNumber(grade, "SizeMax", size_max)
+    f.setNumber(grade, "DistMin", 0.0)
+    f.setNumber(grade, "DistMax", dist_max)
+    return grade
 
 
 def _on_circle(gmsh, curve, radius):
