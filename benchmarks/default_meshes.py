@@ -7,10 +7,13 @@ x 0.65 where the finest would exceed FINEST_DOFS; every kind refines its whole m
 layers, blocks), extrapolates each figure from the three finest levels
 (Richardson, flexdesign.analysis.convergence.richardson, h = the size), and prints the default's
 relative error against that value: the reference stiffness matrix's diagonal and the first three
-frequencies.  The whole stages, too large to refine twice in 24 GB, are extrapolated from the default
-and the two coarser levels of ``--convergence`` (x1.5 and x2.25, grown until each mesh has fewer nodes
-than the next finer one: a stage's mesher may switch strategy with the size), which states the
-default's error only as well as their asymptotic range allows.
+frequencies.  A whole stage is refined to x0.9 and x0.75
+where the finest fits (STAGE_FINEST_DOFS: the Xiao stage, 1.14 M DOFs and 11.4 GB at x0.75); one too large
+for that (the Li stage: 861 k DOFs, 15 GB at the default) is extrapolated from the default and the two
+coarser levels of ``--convergence`` (x1.5 and x2.25, grown until each mesh has fewer nodes than the next
+finer one: a stage's mesher may switch strategy with the size), which states the default's error only as
+well as their asymptotic range allows (the Xiao stage's x2.25 level alone put a 1.7 % bound on its
+actuators' k_rx, which the finer levels put at 0.32 %).
 
     python benchmarks/default_meshes.py [FILE ...]
 """
@@ -24,8 +27,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 STAGE_KINDS = ("z_tilt_stage", "puu3_stage")
-FINE_SCALES, CLOSE_SCALES = (0.7, 0.5), (0.8, 0.65)
+FINE_SCALES, CLOSE_SCALES, STAGE_SCALES = (0.7, 0.5), (0.8, 0.65), (0.9, 0.75)
 FINEST_DOFS = 700_000  # the finest level's DOFs, estimated as the default's x scale^-2.5 (extruded meshes: -2 to -3)
+STAGE_FINEST_DOFS = 1_200_000
 
 
 def figures(results: dict) -> dict[str, tuple[float, str]]:
@@ -48,11 +52,13 @@ def study(path: Path) -> list[str]:
     default = analyze(s, n_modes=3).results
     size = default["mesh"]["size_m"]
     levels = {1.0: default}
-    if s.kind in STAGE_KINDS:  # coarser: finer stage meshes do not fit twice in 24 GB
+    default_dofs = default["mesh"]["dofs"]
+    if s.kind in STAGE_KINDS and default_dofs / STAGE_SCALES[-1] ** 2.5 > STAGE_FINEST_DOFS:  # too large to refine: coarser
         for level_spec, model in coarser_levels(s, size, default["mesh"]["nodes"]):
             levels[level_spec.mesh.size / size] = analyze(level_spec, n_modes=3, model=model).results
     else:
-        scales = FINE_SCALES if default["mesh"]["dofs"] / FINE_SCALES[-1] ** 2.5 <= FINEST_DOFS else CLOSE_SCALES
+        scales = (STAGE_SCALES if s.kind in STAGE_KINDS else
+                  FINE_SCALES if default_dofs / FINE_SCALES[-1] ** 2.5 <= FINEST_DOFS else CLOSE_SCALES)
         for scale in scales:
             levels[scale] = analyze(s.with_mesh_size(size * scale), n_modes=3).results
     order = sorted(levels, reverse=True)  # coarsest first
