@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 import meshes  # noqa: E402  (the tests' benchmark geometries)
 
 from flexdesign import spec  # noqa: E402
-from flexdesign.analysis import analytic  # noqa: E402
+from flexdesign.formulas import elastic as analytic  # noqa: E402
 from flexdesign.analysis.analyze import analyze  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent

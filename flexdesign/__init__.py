@@ -9,5 +9,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # in every study point's hash: raise it whenever a figure can change (0.2.0: the node-pair assembly, explicit
-# PARDISO settings, puu_limb necks three elements across, healed notch cuts; 0.4.1: no folded plan quads, the notched lever finer at its output)
-__version__ = "0.4.1"
+# PARDISO settings, puu_limb necks three elements across, healed notch cuts; 0.4.1: no folded plan quads, the notched lever finer at its output;
+# 0.5.0: stages from superelements, the declarative input layer)
+__version__ = "0.5.0"

@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .errors import InputError
-from .units import positive, to_si
 
 
 @dataclass(frozen=True)
@@ -47,31 +46,9 @@ LIBRARY: dict[str, Material] = {
 }
 
 
-def get_material(spec) -> Material:
-    """A material from a library name or an inline table ``{E, nu, density, yield_strength}``."""
-    if isinstance(spec, str):
-        if spec not in LIBRARY:
-            raise InputError(f"material: unknown material {spec!r}; built-in materials are "
-                             f"{', '.join(sorted(LIBRARY))}, or give an inline [material] table with E, nu, density")
-        return LIBRARY[spec]
-    if isinstance(spec, dict):
-        allowed = {"name", "E", "nu", "density", "yield_strength"}
-        unknown = set(spec) - allowed
-        if unknown:
-            raise InputError(f"material: unknown key(s) {sorted(unknown)}; allowed {sorted(allowed)}")
-        for key in ("E", "nu", "density"):
-            if key not in spec:
-                raise InputError(f"material: inline table needs {key!r} (keys E, nu, density, optional yield_strength)")
-        nu = to_si(spec["nu"], "dimensionless", "material.nu")
-        if not -1.0 < nu < 0.5:
-            raise InputError(f"material.nu: must be in (-1, 0.5), got {nu}")
-        ys = spec.get("yield_strength")
-        return Material(
-            name=str(spec.get("name", "inline")),
-            youngs_modulus=positive(spec["E"], "pressure", "material.E"),
-            poisson_ratio=nu,
-            density=positive(spec["density"], "density", "material.density"),
-            yield_strength=None if ys is None else positive(ys, "pressure", "material.yield_strength"),
-            source="inline",
-        )
-    raise InputError(f"material: expected a library name or a table, got {spec!r}")
+def get_material(name) -> Material:
+    """A built-in material by name (an inline ``[material]`` table is read by :mod:`flexdesign.spec`)."""
+    if not isinstance(name, str) or name not in LIBRARY:
+        raise InputError(f"material: unknown material {name!r} (allowed {', '.join(sorted(LIBRARY))}, "
+                         "or an inline [material] table with E, nu, density)")
+    return LIBRARY[name]

@@ -57,11 +57,13 @@ def format_bytes(n: float) -> str:
     return f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.1f} MB"
 
 
-def check_memory(needed: int, what: str, source: str, available: int | None = None):
+def check_memory(needed: int, what: str, source: str, available: int | None = None, key: str = "model",
+                 advice: str | None = None):
     """Refuse ``what`` (e.g. "factorising 1200000 DOFs") when its ``needed`` bytes (estimated by
-    ``source``) exceed the headroom of the memory free now."""
+    ``source``) exceed the headroom of the memory free now; the message starts with the input ``key``."""
     available = available_memory_bytes() if available is None else available
     if available is not None and needed > MEMORY_HEADROOM * available:
-        raise InputError(f"model: {what} needs about {format_bytes(needed)} ({source}), more than "
-                         f"{MEMORY_HEADROOM:.0%} of the {format_bytes(available)} free; coarsen [mesh] size "
-                         "(the flexures set the size: refine only them), set [mesh] max_dofs, or free memory")
+        advice = advice or ("coarsen [mesh] size (the flexures set the size: refine only them), set [mesh] max_dofs, "
+                            "or free memory")
+        raise InputError(f"{key}: {what} needs about {format_bytes(needed)} ({source}), more than "
+                         f"{MEMORY_HEADROOM:.0%} of the {format_bytes(available)} free; {advice}")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import pint
 
@@ -54,37 +55,48 @@ def registry() -> pint.UnitRegistry:
     return pint.UnitRegistry()
 
 
+def quantity(value, dimension: str) -> float:
+    """``value`` (a number = SI, or ``"<number> <unit>"``) as an SI float; ValueError with a message that
+    does not name the parameter (the caller does).  A unit alone (``"mm"``) is not a quantity."""
+    dim, si_unit = DIMENSIONS[dimension]
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ValueError(f"expected a {dimension} (a number in {si_unit} or a string with a unit), got {value!r}")
+    if isinstance(value, str):
+        text = value.strip()
+        if not NUMBER_FIRST.match(text):  # pint reads "mm" as 1 mm: a unit without its number is a typo
+            raise ValueError(f"cannot read {value!r} as a {dimension}: it must start with a number, e.g. \"1.5 {si_unit}\"")
+        try:
+            q = registry().Quantity(text)
+        except Exception:
+            raise ValueError(f"cannot read {value!r} as a {dimension}; write e.g. \"1.5 {si_unit}\"") from None
+        if dim == "":
+            if not q.dimensionless:
+                raise ValueError(f"{value!r} is not a {dimension} (its unit is {q.units:~}); use {si_unit}")
+            result = float(q.to("radian" if dimension == "angle" else "dimensionless").magnitude)
+        else:
+            if not q.check(dim):
+                raise ValueError(f"{value!r} is not a {dimension} (its unit is {q.units:~}); use a unit of {si_unit}")
+            # pint's base-unit conversion leaves round-off like 7799.999999999999
+            result = float(f"{float(q.to_base_units().magnitude):.15g}")
+    else:
+        result = float(value)
+    if not math.isfinite(result):
+        raise ValueError(f"must be finite, got {value!r}")
+    return result
+
+
+NUMBER_FIRST = re.compile(r"^[+-]?(\d|\.\d)")
+
+
 def to_si(value, dimension: str, name: str) -> float:
     """Convert ``value`` (number = SI, or ``"<number> <unit>"``) to an SI float.
 
     ``name`` is the parameter name used in error messages.
     """
-    dim, si_unit = DIMENSIONS[dimension]
-    if isinstance(value, bool):
-        raise InputError(f"{name}: expected a {dimension} (number in {si_unit} or a string with a unit), got {value!r}")
-    if isinstance(value, (int, float)):
-        result = float(value)
-    elif isinstance(value, str):
-        try:
-            q = registry().Quantity(value.strip())
-        except Exception:
-            raise InputError(f"{name}: cannot read {value!r} as a {dimension}; write e.g. \"1.5 {si_unit}\"") from None
-        if dim == "":
-            if not q.dimensionless:
-                raise InputError(f"{name}: {value!r} is not a {dimension} (its unit is {q.units:~}); use {si_unit}")
-            result = float(q.to("dimensionless").magnitude) if dimension != "angle" else float(q.to("radian").magnitude)
-        else:
-            if not q.check(dim):
-                raise InputError(f"{name}: {value!r} is not a {dimension} (its unit is {q.units:~}); "
-                                 f"use a unit of {si_unit}")
-            result = float(q.to_base_units().magnitude)
-            # pint's base-unit conversion leaves round-off like 7799.999999999999
-            result = float(f"{result:.15g}")
-    else:
-        raise InputError(f"{name}: expected a {dimension} (number in {si_unit} or a string with a unit), got {value!r}")
-    if not math.isfinite(result):
-        raise InputError(f"{name}: must be finite, got {value!r}")
-    return result
+    try:
+        return quantity(value, dimension)
+    except ValueError as exc:
+        raise InputError(f"{name}: {exc}") from None
 
 
 def positive(value, dimension: str, name: str) -> float:

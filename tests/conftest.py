@@ -14,3 +14,13 @@ def write_toml(tmp_path):
         path.write_text(text)
         return path
     return _write
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _superelement_cache(tmp_path_factory):
+    """The tests' superelements in a folder of their own (shared by the session's tests and study workers),
+    never the user's cache."""
+    import os
+
+    os.environ["FLEXDESIGN_CACHE"] = str(tmp_path_factory.mktemp("superelement_cache"))
+    yield

@@ -82,14 +82,19 @@ def _bad(text_or_path, tmp_path, capsys, write_toml, *extra):
 
 
 @pytest.mark.parametrize("change,expect", [
-    (("kind = \"box\"", "kind = \"cube\""), "unknown kind 'cube'; known kinds are box"),
-    (("steel_431", "unobtainium"), "unknown material 'unobtainium'"),
-    (("\"40 mm\"", "\"40 MPa\""), "box.length: '40 MPa' is not a length"),
-    (("\"40 mm\"", "\"-40 mm\""), "box.length: must be > 0 m"),
+    (("kind = \"box\"", "kind = \"cube\""), "kind: unknown kind 'cube' (allowed box, bridge_lever"),
+    (("steel_431", "unobtainium"), "material: unknown material 'unobtainium' (allowed al_6061_t6"),
+    (("\"40 mm\"", "\"40 MPa\""), "box.length: '40 MPa' is not a length (its unit is MPa); use a unit of m "
+                                   "(allowed a length (m, or a string with a unit), >= 1e-06 m, <= 1 m)"),
+    (("\"40 mm\"", "\"-40 mm\""), "box.length: got '-40 mm' (allowed a length (m, or a string with a unit), "
+                                   ">= 1e-06 m, <= 1 m)"),
+    (("\"40 mm\"", "\"mm\""), "box.length: cannot read 'mm' as a length: it must start with a number"),
     (("region = \"xmin\"", "region = \"root\""), "region 'root' is not in the model; regions are"),
     (("[[fix]]\nregion = \"xmin\"", "[[fix]]\nregion = \"xmin\"\ndofs = [\"z\"]"), "not constrained"),
-    (("force = [\"0 N\", \"0 N\", \"-1 N\"]", "force = [\"0 N\", \"-1 N\"]"), "force: expected a list of 3"),
-    (("length = \"40 mm\"", "length = \"40 mm\"\ncolour = \"red\""), "unknown parameter(s) ['colour']"),
+    (("force = [\"0 N\", \"0 N\", \"-1 N\"]", "force = [\"0 N\", \"-1 N\"]"),
+     "load[0].force: expected a list of 3 values"),
+    (("length = \"40 mm\"", "length = \"40 mm\"\ncolour = \"red\""),
+     "box: unknown key 'colour' (allowed height, length, width)"),
     (("[[fix]]", "[[fix]\n"), "is not valid TOML"),
 ])
 def test_bad_input_one_line_exit_2(change, expect, write_toml, tmp_path, capsys):
@@ -102,7 +107,26 @@ def test_missing_file(tmp_path, capsys, write_toml):
 
 
 def test_bad_modes_count(write_toml, tmp_path, capsys):
-    assert "--modes" in _bad(CANTILEVER, tmp_path, capsys, write_toml, "--modes", "-1")
+    assert "error: --modes: got -1" in _bad(CANTILEVER, tmp_path, capsys, write_toml, "--modes", "-1")
+
+
+def test_input_that_is_a_directory_or_an_out_under_a_file(write_toml, tmp_path, capsys):
+    assert "is a directory, not a TOML file" in _bad(tmp_path, tmp_path, capsys, write_toml)
+    (tmp_path / "a_file").write_text("x")
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(tmp_path / "a_file" / "out")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_analyze_replaces_the_folder_as_a_whole(write_toml, tmp_path):
+    out = tmp_path / "out"
+    path = write_toml(CANTILEVER)
+    assert main(["analyze", str(path), "--out", str(out), "--modes", "4", "--no-pictures"]) == 0
+    assert (out / "mode_04.vtu").exists()
+    assert main(["analyze", str(path), "--out", str(out), "--modes", "2", "--no-pictures"]) == 0
+    assert (out / "mode_02.vtu").exists() and not (out / "mode_03.vtu").exists()
+    pvd = (out / "modes.pvd").read_text()
+    assert pvd.count("<DataSet") == 2 and "mode_02.vtu" in pvd
+    assert meshio.read(out / "mode_02.vtu").field_data["frequency_hz"][0] > 0
 
 
 def _tet10_mesh(points):
@@ -205,7 +229,7 @@ def test_max_dofs_refuses_a_finer_mesh_before_assembling(write_toml, tmp_path, c
     err = capsys.readouterr().err
     assert err.startswith("flexdesign: error: mesh.max_dofs: the mesh has ") and "more than max_dofs = 100" in err
     assert main(["analyze", str(write_toml(CANTILEVER + "[mesh]\nmax_dofs = 0\n")), "--out", str(tmp_path / "o")]) == 2
-    assert capsys.readouterr().err == "flexdesign: error: mesh.max_dofs: must be a whole number >= 1, got 0\n"
+    assert capsys.readouterr().err == "flexdesign: error: mesh.max_dofs: got 0 (allowed a whole number, >= 1)\n"
 
 
 def sp_laplacian(n):

@@ -49,21 +49,21 @@ def test_hex_and_tet_meshes_agree():
 
 
 @pytest.mark.parametrize("params,message", [
-    ({"boss_radius": "25 mm"}, "diaphragm_guider.boss_radius: must be <= 0.02 m"),
-    ({"boss_radius": "-5 mm"}, "diaphragm_guider.boss_radius: must be > 0 m"),
-    ({"thickness": "0 mm"}, "diaphragm_guider.thickness: must be > 0 m"),
+    ({"boss_radius": "25 mm"}, "diaphragm_guider.boss_radius: got '25 mm' (allowed a length (m, or a string with a unit), >= 1e-06 m, <= 0.02 m: outer_radius)"),
+    ({"boss_radius": "-5 mm"}, "diaphragm_guider.boss_radius: got '-5 mm' (allowed a length"),
+    ({"thickness": "0 mm"}, "diaphragm_guider.thickness: got '0 mm' (allowed a length"),
     ({"slot_width": "5.5 mm"}, "diaphragm_guider.slot_width: 0.0055 m leaves no beams"),
     ({"bridge_width": "20 mm"}, "diaphragm_guider.bridge_width: 0.02 m leaves no slot"),
-    ({"beams": 2}, "diaphragm_guider.beams: must be >= 3"),
-    ({"pattern": "zigzag"}, "diaphragm_guider.pattern: must be one of ['arc', 'spiral', 'none']"),
+    ({"beams": 2}, "diaphragm_guider.beams: got 2 (allowed a whole number, >= 3, <= 64)"),
+    ({"pattern": "zigzag"}, "diaphragm_guider.pattern: got 'zigzag' (allowed \"arc\", \"spiral\" or \"none\")"),
     ({"pattern": "spiral", "spiral_sweep": 1080}, "spiral slots overlap"),
-    ({"rings": 0}, "diaphragm_guider.rings: must be >= 1"),
+    ({"rings": 0}, "diaphragm_guider.rings: got 0 (allowed a whole number, >= 1, <= 12)"),
 ])
 def test_bad_parameters_are_refused_before_meshing(params, message):
     with pytest.raises(InputError) as err:
         spec_ = spec.parse({**SMALL, "thickness": "1 mm", "pattern": "arc", **params})
         from flexdesign.geometry import diaphragm
-        diaphragm.read(spec_.params)
+        diaphragm.read(spec_.params, diaphragm.PARAMETERS)
     assert message in str(err.value)
 
 

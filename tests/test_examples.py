@@ -32,19 +32,21 @@ STUDIES = sorted((Path(__file__).parent.parent / "studies").glob("*.toml"))
 def test_study_file_is_valid(path):
     """Every shipped study parses, names outputs, and its points are well-formed descriptions (solving
     them is the benchmarks' and `make run`'s job)."""
-    from flexdesign.studies import spec as studyspec
+    from flexdesign.spec.study import ComparisonSpec
+    from flexdesign.studies import plan
+    from flexdesign.studies.run import load
 
-    study = studyspec.load(path)
-    if not isinstance(study, studyspec.Study):  # a comparison: every design, the sweep on the first
+    study = load(path)
+    if isinstance(study, ComparisonSpec):  # a comparison: every design, the sweep on the first
         first = study.designs[0].study
         for value in study.sweep["values"] if study.sweep else []:
-            spec.parse(studyspec.with_parameters(first.base, {study.sweep["parameter"]: value}),
+            spec.parse(plan.with_parameters(first.base, {study.sweep["parameter"]: value}),
                        source_dir=first.base_path.parent)
         for d in study.designs:
             spec.parse(d.study.base, source_dir=d.study.base_path.parent)
         assert study.verdict and set(study.verdict) <= set(study.outputs)
         return
-    points = study.points()
+    points = plan.points(study)
     assert points and study.outputs
     for values in points[:2]:
-        spec.parse(studyspec.with_parameters(study.base, values), source_dir=study.base_path.parent)
+        spec.parse(plan.with_parameters(study.base, values), source_dir=study.base_path.parent)

@@ -7,7 +7,7 @@ import pytest
 from flexdesign import geometry, spec
 from flexdesign.analysis import guidance
 from flexdesign.analysis.analyze import analyze
-from flexdesign.analysis.hinges import Profile, compliance_exact
+from flexdesign.formulas.hinges import Profile, compliance_exact
 from flexdesign.cli import main
 from flexdesign.errors import InputError
 
@@ -131,9 +131,9 @@ def test_diaphragm_wedge_thickens_one_side():
 @pytest.mark.parametrize("data,message", [
     ({**NOTCH, "hinge_thickness_errors": ["1 um"] * 3}, r"notch_guider\.hinge_thickness_errors: expected a list of 8"),
     ({**NOTCH, "hinge_thickness_errors": ["0.3 mm"] + ["0 um"] * 7},
-     r"notch_guider\.hinge_thickness_errors\[0\]: must be within \+-0.00025 m"),
-    ({**DIAPHRAGM, "thickness_wedge": ["0.3 mm", "0 um"]}, r"diaphragm_guider\.thickness_wedge\[0\]: must be within"),
-    ({**NOTCH, "stroke": ["-80 um", "1 urad", "1 urad"]}, r"notch_guider\.stroke: every entry must be > 0"),
+     r"notch_guider\.hinge_thickness_errors\[0\]: got '0.3 mm' \(allowed within \+-0.00025 m\)"),
+    ({**DIAPHRAGM, "thickness_wedge": ["0.3 mm", "0 um"]}, r"diaphragm_guider\.thickness_wedge\[0\]: got '0.3 mm' \(allowed within"),
+    ({**NOTCH, "stroke": ["-80 um", "1 urad", "1 urad"]}, r"notch_guider\.stroke: got \[-8e-05, 1e-06, 1e-06\] \(allowed every entry > 0"),
 ])
 def test_bad_guider_errors_are_refused(data, message):
     with pytest.raises(InputError, match=message):

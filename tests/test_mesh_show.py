@@ -50,7 +50,7 @@ def test_show_writes_png(write_toml, tmp_path):
 
 def test_unknown_mesh_format(write_toml, tmp_path, capsys):
     assert main(["mesh", str(write_toml(HINGE)), "--out", str(tmp_path / "part.obj")]) == 2
-    assert "unknown mesh format '.obj'" in capsys.readouterr().err
+    assert "--out: got 'part.obj' (allowed a file ending .vtu, .msh, .inp, .stl)" in capsys.readouterr().err
 
 
 lengths = st.floats(min_value=-1.0, max_value=12.0, allow_nan=False)

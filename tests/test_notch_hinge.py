@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from flexdesign import spec
-from flexdesign.analysis import hinges
+from flexdesign.formulas import hinges
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
 
@@ -79,12 +79,12 @@ def test_default_mesh_is_converged_for_the_rotational_stiffness():
 
 
 @pytest.mark.parametrize("params,message", [
-    ({"profile": "circular", "radius": "-1 mm"}, "notch_hinge.radius: must be > 0 m"),
-    ({"profile": "circular", "radius": "0.05 mm"}, "notch_hinge.radius: must be >= thickness / 4"),
-    ({"profile": "corner_filleted", "length": "4 mm", "fillet_radius": "3 mm"}, "notch_hinge.fillet_radius: must be <= 0.002 m"),
+    ({"profile": "circular", "radius": "-1 mm"}, "notch_hinge.radius: got '-1 mm' (allowed a length (m, or a string with a unit), >= 0.000125 m"),
+    ({"profile": "circular", "radius": "0.05 mm"}, "notch_hinge.radius: got '0.05 mm' (allowed a length (m, or a string with a unit), >= 0.000125 m, <= 1 m: thickness / 4)"),
+    ({"profile": "corner_filleted", "length": "4 mm", "fillet_radius": "3 mm"}, "notch_hinge.fillet_radius: got '3 mm' (allowed a length (m, or a string with a unit), >= 1e-06 m, <= 0.002 m: length / 2)"),
     ({"profile": "leaf"}, "notch_hinge.length: missing"),
-    ({"profile": "hyperbolic"}, "notch_hinge.profile: must be one of"),
-    ({"profile": "leaf", "length": "6 mm", "block_height": "0.1 mm"}, "notch_hinge.block_height: must be >="),
+    ({"profile": "hyperbolic"}, "notch_hinge.profile: got 'hyperbolic' (allowed \"circular\", \"corner_filleted\", \"elliptical\" or \"leaf\")"),
+    ({"profile": "leaf", "length": "6 mm", "block_height": "0.1 mm"}, "notch_hinge.block_height: got '0.1 mm' (allowed a length (m, or a string with a unit), >= 0.0005 m, <= 1 m: the notch's end height)"),
 ])
 def test_bad_parameters(params, message):
     with pytest.raises(InputError) as err:

@@ -10,7 +10,7 @@ from flexdesign.cli import main
 from flexdesign.errors import InputError
 from flexdesign.rom.build import build_rom
 from flexdesign.rom.model import load
-from flexdesign.rom.reduction import craig_bampton, guyan
+from flexdesign.fe.reduction import craig_bampton, guyan
 
 CHAIN_K = np.diag([2., 2., 2., 1.]) - np.diag([1., 1., 1.], 1) - np.diag([1., 1., 1.], -1)
 CHAIN_M = np.diag([2., 2., 2., 1.])
@@ -35,12 +35,12 @@ BEAM = {"kind": "box", "material": "steel", "length": "200 mm", "width": "10 mm"
 
 @pytest.mark.parametrize("method", ["cb", "guyan"])
 def test_static_gain_is_exact(method):
-    rom = build_rom(spec.parse(BEAM), method=method, n_modes=6)
+    rom = build_rom(spec.parse(BEAM), method=method, modes=6)
     assert rom.info["checks"]["static_gain_relative_error"] < 1e-8
 
 
 def test_cb_frequencies_below_cutoff_and_files(tmp_path):
-    rom = build_rom(spec.parse(BEAM), cutoff_hz=3000.0)
+    rom = build_rom(spec.parse(BEAM), cutoff=3000.0)
     table = rom.info["checks"]["frequencies"]
     assert len(table) >= 3 and all(abs(row["relative_error"]) < 0.005 for row in table)
     G = rom.dc_gain()
@@ -61,7 +61,7 @@ def test_step_response_matches_full_newmark():
     import control
 
     alpha, beta = 30.0, 1e-6
-    rom = build_rom(spec.parse(BEAM), n_modes=8, rayleigh=(alpha, beta))
+    rom = build_rom(spec.parse(BEAM), modes=8, rayleigh=[alpha, beta])
     problem, _ = rom.expansion
     j_in = rom.input_names.index("tip.z.force")
     j_out = rom.output_names.index("S")
@@ -92,15 +92,20 @@ def test_step_response_matches_full_newmark():
 
 
 def test_rom_errors(write_toml, tmp_path, capsys):
-    with pytest.raises(InputError, match="--cutoff-hz: 1 Hz is below the first fixed-interface mode"):
-        build_rom(spec.parse(BEAM), cutoff_hz=1.0)
-    with pytest.raises(InputError, match="--modes: the interior has only"):
+    with pytest.raises(InputError, match="rom.cutoff: 1 Hz is below the first fixed-interface mode"):
+        build_rom(spec.parse(BEAM), cutoff=1.0)
+    with pytest.raises(InputError, match="rom.modes: the interior has only"):
         # 10 hex20 (324 DOFs); at 20 mm its 3 elements have 4 spurious zero-energy modes of the 2x2x2 rule
         build_rom(spec.parse({**BEAM, "mesh": {"size": "10 mm", "element": "hex"}, "length": "40 mm"}),
-                  n_modes=500)
-    path = write_toml("\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in BEAM.items() if isinstance(v, str)))
+                  modes=500)
+    path = write_toml("\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in BEAM.items() if isinstance(v, str))
+                      + '\n[mesh]\nsize = "2 mm"\nelement = "hex"\n[[fix]]\nregion = "xmin"\n[[reference]]\nname = "tip"\n'
+                      'region = "xmax"\n')
     assert main(["rom", str(path), "--out", str(tmp_path / "r.txt")]) == 2
-    assert "ROM format must be" in capsys.readouterr().err
+    assert "--out: got 'r.txt' (allowed a file ending" in capsys.readouterr().err
+    # the library names the key; the CLI the flag the value came from
+    assert main(["rom", str(path), "--out", str(tmp_path / "r.npz"), "--cutoff-hz", "1"]) == 2
+    assert capsys.readouterr().err.startswith("flexdesign: error: --cutoff-hz: 1 Hz is below the first")
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     with pytest.raises(InputError, match="is not a flexdesign ROM"):
         load(tmp_path / "bad.npz")
@@ -111,7 +116,7 @@ def test_averaging_reference_is_an_interface():
     and its fixed-interface modes hold the fit, not the face."""
     beam = {**BEAM, "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging",
                                    "point": ["200 mm", "5 mm", "1 mm"]}]}
-    rom = build_rom(spec.parse(beam), cutoff_hz=1500.0)
+    rom = build_rom(spec.parse(beam), cutoff=1500.0)
     assert rom.info["checks"]["static_gain_relative_error"] < 1e-8
     assert all(abs(row["relative_error"]) < 0.005 for row in rom.info["checks"]["frequencies"])
     assert rom.interface_names[:3] == ["tip.x", "tip.y", "tip.z"]

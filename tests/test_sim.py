@@ -8,9 +8,12 @@ from scipy.signal import cont2discrete
 
 from flexdesign.cli import main
 from flexdesign.errors import InputError
-from flexdesign.sim import spec as simspec
-from flexdesign.sim.controllers import SlidingMode
+from flexdesign.sim.build import build
+from flexdesign.spec import simulation as simspec
+from flexdesign.sim.controllers import ActuatorSpace, SlidingMode
+from flexdesign.sim.estimators import VelocityEstimator
 from flexdesign.sim.loop import run
+from flexdesign.sim.sensors import CapacitiveSensors
 from flexdesign.reference_data import li2021_j, m_s2p
 from flexdesign.sim.plants import Li2021Nominal, WalkingPiezoActuators
 from flexdesign.sim.trajectories import Steps
@@ -55,14 +58,15 @@ def test_smc_error_stays_inside_eq24_bound_in_an_ideal_loop():
     """Continuous-like loop (1 us steps, true velocity, exact model) with |d| <= delta: after the
     reaching phase |e| <= (1/lambda) sqrt((beta + delta) xi eta / gamma) = 43 nm (eq. 24)."""
     plant = Li2021Nominal.paper()
-    ctrl = SlidingMode()
-    delta = ctrl.delta * 1e-6  # m/s^2
+    law = SlidingMode()
+    ctrl = ActuatorSpace(law, VelocityEstimator("true", 1e-6, 3), plant.J, plant.M_S2P)
+    delta = law.delta * 1e-6  # m/s^2
     traj = Steps(start=np.zeros(3), times=[0.001], targets=[np.array([1e-6, 0.0, 0.0])])
-    tr = run(plant, ctrl, traj, 0.08, 1e-6, velocity="true",
+    tr = run(plant, ctrl, traj, 0.08, 1e-6, sensors=CapacitiveSensors(1e-6),
              disturbance=lambda t: 0.95 * delta * np.sign(np.sin(2 * np.pi * 50 * t + np.array([0, 2, 4]))))
     target_x = np.linalg.solve(plant.M_S2P @ plant.J, [1e-6, 0, 0])
     e = np.abs(tr.actuator - target_x)[tr.t > 0.05]
-    bound = ctrl.error_bound()
+    bound = law.error_bound()
     assert e.max() <= bound
     assert e.max() > 0.05 * bound  # the disturbance does push the error: the check is not vacuous
 
@@ -81,8 +85,9 @@ def test_paper_step_on_the_nominal_plant(write_toml, tmp_path, capsys):
 
 @pytest.mark.parametrize("change,message", [
     ('servo_period = "1 s"', "servo_period: 1 s is not shorter than the duration"),
-    ('plant = "other"', 'plant: expected a built-in plant \\[.li2021., .xiao_3puu.\\] or a ROM file'),
-    ('decoupling = "ideal"', "decoupling: must be one of"),
+    ('plant = "other"', "plant: got 'other' \\(allowed a built-in plant \\[.li2021., .xiao_3puu.\\] or a ROM file"),
+    ('decoupling = "ideal"', "decoupling: got 'ideal' \\(allowed \"plant\" or \"paper\"\\)"),
+    ('seed = "fast"', "seed: expected a whole number, got 'fast'"),
 ])
 def test_bad_simulation_files(change, message):
     key = change.split(" = ")[0]
@@ -97,7 +102,7 @@ def test_bad_simulation_files(change, message):
 
 def test_negative_noise_refused():
     import tomllib
-    with pytest.raises(InputError, match="sensors.noise_pv: must be >= 0 m"):
+    with pytest.raises(InputError, match=r"sensors.noise_pv: got '-1 nm' \(allowed a length \(m, or a string with a unit\), >= 0 m\)"):
         simspec.parse(tomllib.loads(MINIMAL.replace('"11 nm"', '"-1 nm"')))
 
 
@@ -131,25 +136,24 @@ def test_compiled_loop_is_the_python_loop(velocity):
     """The numba kernel against the Python loop (itself checked against python-control's ZOH and the
     eq. 24 bound) with every option on: noise, sensor bandwidth, delay, saturation, a disturbance."""
     from flexdesign.sim import loop
-    from flexdesign.sim import spec as simspec
 
     s = simspec.parse({"plant": "li2021", "duration": "0.1 s", "controller": {"velocity": velocity, "delay_samples": 1},
                        "sensors": {"noise_pv": "11 nm", "bandwidth": "2 kHz", "quantization": "0.1 nm"},
                        "actuators": {"max_speed": "0.5 mm/s", "dead_zone": 0.02},
                        "disturbance": {"type": "sine", "amplitude": "1e-3 m/s^2", "frequency": "20 Hz"},
                        "trajectory": {"type": "step", "target": ["20 um", "1 urad", "0 urad"], "at": "0.01 s"}})
-    plant, controller, trajectory, options, _, _ = simspec.build(s)
-    compiled = loop.run(plant, controller, trajectory, **options)
+    e = build(s)
+    compiled = loop.run(e.plant, e.controller, e.trajectory, sensors=e.sensors, **e.run_options)
     assert np.abs(compiled.actuator_speed).max() == pytest.approx(0.5e-3, rel=0.01)  # the limit binds
 
     class Calls:  # a trajectory without sample(): the Python loop
-        stepped_axes = trajectory.stepped_axes
+        stepped_axes = e.trajectory.stepped_axes
 
-        def __call__(self, t):
-            return trajectory(t)
+        def at(self, t):
+            return e.trajectory.at(t)
 
-    plant, controller, trajectory, options, _, _ = simspec.build(s)
-    python = loop.run(plant, controller, Calls(), **options)
+    e = build(s)
+    python = loop.run(e.plant, e.controller, Calls(), sensors=e.sensors, **e.run_options)
     assert (compiled.info["loop"], python.info["loop"]) == ("compiled (numba)", "python")
     for a, b in ((compiled.pose, python.pose), (compiled.command, python.command),
                  (compiled.pose_measured, python.pose_measured), (compiled.actuator, python.actuator)):

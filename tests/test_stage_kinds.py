@@ -155,13 +155,15 @@ def test_stage_modes_are_the_working_freedoms(small_stage):
 @pytest.mark.parametrize("change,message", [
     ({"lever_radius": "30 mm"}, "z_tilt_stage.lever_radius: the levers overlap the guider"),
     ({"sensor_radius": "80 mm"}, "z_tilt_stage.sensor_radius: sensors must sit under the movable part"),
-    ({"movable_mass": "-1 kg"}, "z_tilt_stage.movable_mass: must be > 0 kg"),
-    ({"guider": "diaphragm"}, "z_tilt_stage.diaphragm: missing table"),
+    ({"movable_mass": "-1 kg"}, "z_tilt_stage.movable_mass: got '-1 kg' (allowed a mass (kg, or a string with a unit), > 0 kg)"),
+    ({"guider": "diaphragm"}, "z_tilt_stage.diaphragm: missing (allowed a [diaphragm] table of the guider's parameters"),
     ({"lever": {**SMALL_STAGE["lever"], "drive": "both_ends"}}, "z_tilt_stage.lever.drive"),
     ({"lever": {**SMALL_STAGE["lever"], "hinge_radius": "4 mm"}}, "z_tilt_stage.lever.hinge_radius: two notches"),
 ])
 def test_stage_layout_errors(change, message):
-    with pytest.raises(InputError, match=message.replace(".", r"\.")):
+    import re
+
+    with pytest.raises(InputError, match=re.escape(message)):
         geometry.build(spec.parse({**SMALL_STAGE, **change}))
 
 
@@ -260,7 +262,7 @@ def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
     import json
     import tomllib
 
-    from flexdesign.analysis import tolerance
+    from flexdesign.studies import tolerance
     from flexdesign.cli import main
 
     text = toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}})

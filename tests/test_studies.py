@@ -10,7 +10,8 @@ import pytest
 
 from flexdesign.cli import main
 from flexdesign.errors import InputError
-from flexdesign.studies import spec as studyspec
+from flexdesign.studies import outputs
+from flexdesign.studies import run as studies
 
 BASE = """kind = "box"
 material = "steel"
@@ -49,25 +50,26 @@ def test_pool_serial_and_dask_agree_bit_for_bit(tmp_path):
     from distributed import LocalCluster
 
     path = _study(tmp_path, ["30 mm", "40 mm", "-1 mm"])
-    assert main(["study", str(path), "--out", str(tmp_path / "serial")]) == 0
-    assert main(["study", str(path), "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
+    # a failed point: the study finishes, says so, and exits 3
+    assert main(["study", str(path), "--out", str(tmp_path / "serial")]) == 3
+    assert main(["study", str(path), "--out", str(tmp_path / "pool"), "--workers", "2"]) == 3
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster:
-        assert main(["study", str(path), "--out", str(tmp_path / "dask"), "--scheduler", cluster.scheduler_address]) == 0
+        assert main(["study", str(path), "--out", str(tmp_path / "dask"), "--scheduler", cluster.scheduler_address]) == 3
     def table(name):  # every column but the points' wall times
         import csv
         with open(tmp_path / name / "results.csv") as f:
             return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
     serial = (tmp_path / "serial" / "results.csv").read_text()
     assert table("pool") == table("serial") == table("dask")
-    assert "failed" in serial and "length: must be > 0 m" in serial  # the bad point, with its one-line error
+    assert "failed" in serial and "box.length: got '-1 mm'" in serial  # the bad point, with its one-line error
     assert (tmp_path / "serial" / "report.html").is_file() and (tmp_path / "serial" / "k_z.png").is_file()
 
 
 def test_killed_study_resumes_without_recomputing(tmp_path):
     path = _study(tmp_path, [f"{30 + 2 * k} mm" for k in range(6)])
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "flexdesign.cli", "study", str(path), "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "flexdesign", "study", str(path), "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("points/*/results.json"))) < 2:
@@ -77,8 +79,7 @@ def test_killed_study_resumes_without_recomputing(tmp_path):
     before = {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")}
     assert 2 <= len(before) < 6
     with pytest.raises(InputError, match="use --resume"):
-        from flexdesign.studies.run import run_study
-        run_study(studyspec.load(path), out, progress=False)
+        studies.run(studies.load(path), out)
     assert main(["study", str(path), "--out", str(out), "--resume"]) == 0
     after = {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")}
     assert len(after) == 6
@@ -88,11 +89,25 @@ def test_killed_study_resumes_without_recomputing(tmp_path):
 
 
 def test_expressions_are_safe():
-    assert studyspec.evaluate("a / b ** 2 + abs(-1)", {"a": 8.0, "b": 2.0}) == 3.0
-    for bad in ("__import__('os')", "a.__class__", "[a]"):
+    assert outputs.evaluate("a / b ** 2 + abs(-1)", {"a": 8.0, "b": 2.0}) == 3.0
+    for bad in ("__import__('os')", "a.__class__", "[a]", "10 ** 5000 ** 2 + 'x'"):
         with pytest.raises(InputError):
-            studyspec.evaluate(bad, {"a": 1.0})
-    assert studyspec.evaluate("a / b", {"a": 1.0, "b": 0.0}) is None
+            outputs.evaluate(bad, {"a": 1.0})
+    assert outputs.evaluate("a / b", {"a": 1.0, "b": 0.0}) is None
+    t0 = time.perf_counter()  # powers cannot grow without bound: an overflow is no value, at once
+    assert outputs.evaluate("9 ** 9 ** 9", {}) is None and outputs.evaluate("10 ** 5000", {}) is None
+    assert outputs.evaluate("a * 1e308 * 10", {"a": 1.0}) is None  # inf is not a value either
+    assert time.perf_counter() - t0 < 0.1
+
+
+def test_bad_outputs_are_refused_when_the_study_loads(tmp_path, capsys):
+    """An output naming an unknown output, or a constraint over one, fails before any point runs."""
+    path = _study(tmp_path, ["30 mm"])
+    path.write_text(path.read_text().replace('k_per_f2 = "k_z / f1 ** 2"', 'k_per_f2 = "k_z / f9"'))
+    t0 = time.perf_counter()
+    assert main(["study", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "outputs.k_per_f2: 'k_z / f9' uses 'f9'" in capsys.readouterr().err
+    assert time.perf_counter() - t0 < 5 and not (tmp_path / "o").exists()
 
 
 def test_optimisation_finds_the_active_constraint_and_replays_from_the_points(tmp_path):

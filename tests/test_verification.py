@@ -7,7 +7,7 @@ import pytest
 
 import meshes
 from flexdesign import spec
-from flexdesign.analysis import analytic
+from flexdesign.formulas import elastic as analytic
 from flexdesign.analysis.analyze import analyze
 
 STEEL = dict(E=210e9, nu=0.3, rho=7850.0)  # the built-in "steel"

@@ -5,13 +5,15 @@ import pytest
 
 from flexdesign.cli import main
 from flexdesign.errors import InputError
-from flexdesign.sim import spec as simspec
 from flexdesign.sim.actuators import BoucWen, VoiceCoilActuators
-from flexdesign.sim.controllers import FiniteTimePolynomial, TerminalSlidingMode
+from flexdesign.sim.controllers import FiniteTimePolynomial, OpenLoop, TaskSpace, TerminalSlidingMode
+from flexdesign.sim.estimators import DisturbanceObserver
 from flexdesign.sim.experiment import simulate
-from flexdesign.sim.loop import run_tracking
+from flexdesign.sim.loop import run
 from flexdesign.sim.plants import Xiao3PUUNominal
+from flexdesign.sim.sensors import CapacitiveSensors
 from flexdesign.sim.trajectories import Helix
+from flexdesign.spec import simulation as simspec
 
 
 def test_constant_voltage_settles_on_ohms_law_and_hookes_law():
@@ -47,7 +49,8 @@ def test_ideal_terminal_sliding_mode_follows_p_to_zero_at_T():
     """True states, no noise, no hysteresis: sigma stays ~0, so the error is p(t) and vanishes at T."""
     plant = Xiao3PUUNominal.paper()
     controller = TerminalSlidingMode(Xiao3PUUNominal.paper(), T=0.3)
-    trace = run_tracking(plant, controller, _helix(), duration=0.6, dt=2e-4, velocity="true")
+    loop = TaskSpace(controller, DisturbanceObserver(controller.model, 2e-4, 0.0), "true")
+    trace = run(plant, loop, _helix(), duration=0.6, dt=2e-4, sensors=CapacitiveSensors(2e-4), start="rest")
     e = trace.pose - trace.reference
     p = np.array([controller.polynomial.derivatives(t)[0] for t in trace.t])
     assert np.abs(e[0]).max() == pytest.approx(50e-6, rel=1e-6)  # starts at rest, 50 um off the helix
@@ -57,14 +60,14 @@ def test_ideal_terminal_sliding_mode_follows_p_to_zero_at_T():
 
 def test_open_loop_error_comes_from_the_hysteresis():
     plant = Xiao3PUUNominal.paper()
-    clean = run_tracking(plant, None, _helix(), duration=1.0, dt=2e-4, start="reference")
+    clean = run(plant, OpenLoop(plant), _helix(), duration=1.0, dt=2e-4, sensors=CapacitiveSensors(2e-4))
     # the nominal inverse model is the plant: what is left is the ZOH's half-sample lag, |v| dt / 2
     speed = np.hypot(2 * np.pi * 50e-6 / 1.0, 20e-6)
     error = np.linalg.norm(clean.pose - clean.reference, axis=1)
     assert error[-1] == pytest.approx(speed * 2e-4 / 2, rel=0.02)  # once the start's small transient is gone
     assert error.max() < 2 * speed * 2e-4 / 2
     hysteretic = Xiao3PUUNominal.paper(VoiceCoilActuators(hysteresis=BoucWen(A=0.3, beta=0.5, gamma=0.1667)))
-    worse = run_tracking(hysteretic, None, _helix(), duration=1.0, dt=2e-4, start="reference")
+    worse = run(hysteretic, OpenLoop(plant), _helix(), duration=1.0, dt=2e-4, sensors=CapacitiveSensors(2e-4))
     assert np.abs(worse.pose - worse.reference).max() > 1e-6
 
 
@@ -104,11 +107,15 @@ def test_csv_trajectory_matches_the_sine_it_samples(tmp_path):
     ({"plant": "xiao_3puu", "controller": {"type": "smc"}, "trajectory": {"type": "helix"}},
      r"controller.type: plant 'xiao_3puu' takes \['tsmc', 'open_loop'\]"),
     ({"plant": "xiao_3puu", "controller": {"type": "open_loop"}, "actuators": {"hysteresis": {"A": 2.0}},
-      "trajectory": {"type": "helix"}}, "actuators.hysteresis: need 0 <= A <= 1"),
+      "trajectory": {"type": "helix"}}, r"actuators.hysteresis.A: got 2.0 \(allowed a number, >= 0, <= 1\)"),
     ({"plant": "xiao_3puu", "controller": {"type": "open_loop"}, "trajectory": {"type": "csv", "file": "nope.csv"}},
      "trajectory.file: cannot read"),
     ({"plant": "xiao_3puu", "actuators": {"resistance": "-2 ohm"}, "trajectory": {"type": "helix"}},
-     "actuators.resistance: must be > 0"),
+     r"actuators.resistance: got '-2 ohm' \(allowed a resistance \(ohm, or a string with a unit\), > 0 ohm\)"),
+    ({"plant": "li2021", "controller": {"gamma": "fast"}, "trajectory": {"type": "step", "target": [0, 0, 0]}},
+     "controller.gamma: expected a number, got 'fast'"),
+    ({"plant": "li2021", "controller": {"delay_samples": "two"}, "trajectory": {"type": "step", "target": [0, 0, 0]}},
+     "controller.delay_samples: expected a whole number, got 'two'"),
 ])
 def test_bad_tracking_files_are_refused(data, message, tmp_path):
     with pytest.raises(InputError, match=message):

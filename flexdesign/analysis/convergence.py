@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
+from .. import geometry
 from ..errors import InputError
-from ..fe.constraints import DOF_NAMES
+from ..spec import DOF_NAMES
 
 LEVEL_FACTORS = (2.25, 1.5)  # coarser levels, relative to the reported mesh size
 CONVERGED_BELOW = 0.01
@@ -96,12 +97,15 @@ def richardson(h: list[float], f: list[float]) -> dict:
     return result
 
 
-def convergence_study(spec, finest, n_modes: int) -> dict:
-    """Solve at two coarser meshes and estimate the error of every headline quantity of ``finest``."""
+def convergence_study(spec, finest, n_modes: int, method: str | None = None, cache=None) -> dict:
+    """Solve at two coarser meshes and estimate the error of every headline quantity of ``finest`` (a stage
+    solved from superelements: each level's parts reduced on their own, the stage assembled at each level)."""
     from .analyze import analyze  # local import: analyze is the caller
+    from .system import method_of
 
     size = finest.results["mesh"].get("size_m")
-    levels = [analyze(s, n_modes=n_modes, model=m).results
+    full = method_of(spec, method) == "full"
+    levels = [analyze(s, n_modes=n_modes, model=m if full else None, method=method, cache=cache).results
               for s, m in coarser_levels(spec, size, finest.results["mesh"]["nodes"])]
     return assemble(levels + [finest.results])
 
@@ -111,9 +115,8 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
     its mesh has MIN_NODE_RATIO times fewer nodes than the next finer one; ``depth`` 1 stops at the first
     (x1.5) level, which is all a point computing only that level needs to mesh."""
     if size is None or spec.kind == "mesh":
-        raise InputError("--convergence: this part's mesh comes from a file and cannot be remeshed; "
+        raise InputError("analysis.convergence: this part's mesh comes from a file and cannot be remeshed; "
                          "use a kind that meshes itself (box, step, the flexure kinds)")
-    from .. import geometry
 
     coarse, factors, finer_nodes = [], [], finest_nodes
     for factor, ratio in list(zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO))[:depth]:
@@ -125,7 +128,7 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
                 break
             factor *= 1.2
         else:
-            raise InputError(f"--convergence: no mesh coarser than {finer_nodes} nodes up to mesh size "
+            raise InputError(f"analysis.convergence: no mesh coarser than {finer_nodes} nodes up to mesh size "
                              f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
         coarse.append((level_spec, model))
         finer_nodes = model.mesh.n_nodes

@@ -1,9 +1,10 @@
 """What a guider designer compares: working vs constraint stiffness, parasitic motion, the first
 parasitic mode, the stress over the working range.
 
-``model.guide`` (set by ``diaphragm_guider`` and ``notch_guider``) names the guided reference (the
-boss), its working DOFs (z, theta_x, theta_y: what the guider lets move), its constraint DOFs (x, y,
-theta_z: what it must hold) and the working range (``stroke``: +- z m, theta_x rad, theta_y rad).
+``model.guide`` (:class:`~flexdesign.geometry.model.Guide`, set by ``diaphragm_guider`` and
+``notch_guider``) names the guided reference (the boss), its motion (working DOFs z, theta_x, theta_y:
+what the guider lets move; constraint DOFs x, y, theta_z: what it must hold) and the working range
+(``stroke``: +- z m, theta_x rad, theta_y rad).
 
 * ``working_stiffness`` / ``constraint_stiffness`` — the boss's 6x6 stiffness diagonal (N/m, N*m/rad);
   ``stiffness_ratios`` constraint / working for like units (``x/z``, ``rz/rx``);
@@ -21,18 +22,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fe.constraints import DOF_NAMES
+from ..spec import DOF_NAMES
 from .stage import worst_corner
 
 PARASITIC_FRACTION = 0.01
 
 
-def characterise(problem, guide: dict, results: dict) -> dict:
-    ref = problem.reference(guide["reference"])
-    working, constraint = list(guide["working"]), list(guide["constraint"])
-    entry = results["references"][ref.name]
-    diag = np.diag(np.array(entry["stiffness"], float))
-    C = np.array(entry["compliance"], float)
+def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray) -> dict:
+    """The figures of ``results.json`` ``guidance``, from the guided reference's 6x6 stiffness and compliance."""
+    ref = system.reference(guide.reference)
+    working, constraint = list(guide.motion.working), list(guide.motion.constraint)
+    diag = np.diag(stiffness)
+    C = compliance
     out = {"reference": ref.name, "working_dofs": [DOF_NAMES[d] for d in working],
            "constraint_dofs": [DOF_NAMES[d] for d in constraint],
            "working_stiffness": {DOF_NAMES[d]: float(diag[d]) for d in working},
@@ -46,12 +47,12 @@ def characterise(problem, guide: dict, results: dict) -> dict:
     out["parasitic"] = parasitic
 
     # the working range: boss displacements -> loads through the working block of the compliance
-    U = problem.dofmap.expand_homogeneous(problem.unit_load_response(ref))[:, working]
+    U = system.load_states(ref)[:, working]
     to_loads = np.linalg.inv(C[np.ix_(working, working)])
-    pose_range = np.asarray(guide["stroke"], float)
-    corner = worst_corner(problem, [U[:, j] for j in range(len(working))], to_loads, pose_range)
+    pose_range = np.asarray(guide.stroke, float)
+    corner = worst_corner(system, [U[:, j] for j in range(len(working))], to_loads, pose_range)
     corner["loads"] = corner.pop("amplitudes")  # N, N*m on the working DOFs
-    y = problem.material.yield_strength
+    y = system.material.yield_strength
     out["full_stroke"] = {"pose_range": pose_range.tolist(), "pose_dofs": out["working_dofs"],
                           "worst_corner": corner, "max_von_mises_pa": corner["max_von_mises_pa"],
                           "safety_factor": (y / corner["max_von_mises_pa"]) if y and corner["max_von_mises_pa"] > 0

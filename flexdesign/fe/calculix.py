@@ -30,6 +30,34 @@ def _write_set(f, keyword, name, ids):
         f.write(", ".join(str(v) for v in ids[i:i + 16]) + "\n")
 
 
+def write_mesh(path, mesh, regions: dict, material=None):
+    """A mesh deck (``.inp``): nodes, elements, an NSET per named region and an ELSET per volume region; with
+    ``material`` also its *MATERIAL and *SOLID SECTION.  Read back by ``kind = "mesh"`` (sets -> regions)."""
+    path = Path(path)
+    with path.open("w") as f:
+        f.write("*HEADING\nflexdesign mesh export (coordinates in m)\n*NODE, NSET=NALL\n")
+        for i, p in enumerate(mesh.points):
+            f.write(f"{i + 1}, {p[0]:.12e}, {p[1]:.12e}, {p[2]:.12e}\n")
+        _write_elements(f, mesh)
+        for name, region in regions.items():
+            safe = re.sub(r"[^A-Za-z0-9_]", "_", name)
+            if len(region.nodes):
+                _write_set(f, "N", safe, region.nodes)
+            if region.elements is not None and len(region.elements):
+                _write_set(f, "EL", safe, region.elements)
+        if material is not None:
+            f.write(f"*MATERIAL, NAME=MAT\n*ELASTIC\n{material.youngs_modulus:.12e}, {material.poisson_ratio:.12e}\n"
+                    f"*DENSITY\n{material.density:.12e}\n*SOLID SECTION, ELSET=EALL, MATERIAL=MAT\n")
+
+
+def _write_elements(f, mesh):
+    f.write(f"*ELEMENT, TYPE={CCX_TYPE[mesh.element_type]}, ELSET=EALL\n")
+    for i, e in enumerate(mesh.elements):
+        ids = [str(i + 1)] + [str(v + 1) for v in e]
+        # ccx reads at most 16 entries a line; a trailing comma continues the element
+        f.write(",\n".join(", ".join(ids[k:k + 16]) for k in range(0, len(ids), 16)) + "\n")
+
+
 def write_deck(path, problem, n_modes: int = 0, static: bool = False):
     """Write an .inp deck of ``problem`` (a :class:`flexdesign.fe.problem.Problem`)."""
     mesh = problem.mesh
@@ -46,11 +74,7 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False):
             for k in range(2):
                 f.write(f"{next_node + k}, {ref.position[0]:.12e}, {ref.position[1]:.12e}, {ref.position[2]:.12e}\n")
             next_node += 2
-        f.write(f"*ELEMENT, TYPE={CCX_TYPE[mesh.element_type]}, ELSET=EALL\n")
-        for i, e in enumerate(mesh.elements):
-            ids = [str(i + 1)] + [str(v + 1) for v in e]
-            # ccx reads at most 16 entries a line; a trailing comma continues the element
-            f.write(",\n".join(", ".join(ids[k:k + 16]) for k in range(0, len(ids), 16)) + "\n")
+        _write_elements(f, mesh)
         f.write(f"*MATERIAL, NAME=MAT\n*ELASTIC\n{mat.youngs_modulus:.12e}, {mat.poisson_ratio:.12e}\n"
                 f"*DENSITY\n{mat.density:.12e}\n*SOLID SECTION, ELSET=EALL, MATERIAL=MAT\n")
         for ref in problem.references:

@@ -26,8 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError
-
-DOF_NAMES = ["x", "y", "z", "rx", "ry", "rz"]
+from ..spec import DOF_NAMES
 
 
 @dataclass
@@ -76,6 +75,20 @@ def rigid_motion_rows(points: np.ndarray, about: np.ndarray) -> np.ndarray:
     G[:, :, :3] = np.eye(3)
     G[:, :, 3:] = -skew(d)
     return G
+
+
+def rigid_vectors(dofmap, points: np.ndarray, references: list, about: np.ndarray) -> np.ndarray:
+    """(n_full, 6) unit rigid motions about ``about``, zero on prescribed DOFs (they do not move)."""
+    nd = dofmap.n_node_dofs
+    R = np.zeros((dofmap.n_full, 6))
+    R[:nd] = rigid_motion_rows(points, about).reshape(-1, 6)
+    for ref in references:
+        rd = ref.dofs(nd)
+        R[rd[:3]] = rigid_motion_rows(ref.position[None], about)[0]
+        R[rd[3:], 3:] = np.eye(3)
+        R[rd] = ref.to_local @ R[rd]
+    R[dofmap.prescribed] = 0.0
+    return R
 
 
 def averaging_weights(ref_nodes, points, position, weights, name):
@@ -139,6 +152,7 @@ class DofMap:
 
 
 def build_dofmap(n_nodes: int, points: np.ndarray, references: list[Reference],
+                 # long: the map's passes (fixes, rigid then averaging couplings, the substitution) share their arrays
                  node_fixes: list[tuple[np.ndarray, tuple, tuple | None, str]],
                  reference_fixes: list[tuple[Reference, tuple, tuple | None]]) -> DofMap:
     """Assemble ``T`` and ``g`` from fixes and couplings.

@@ -97,6 +97,14 @@ class Problem:
             self._unit_load_responses.update({r.name: Q[:, 6 * i: 6 * i + 6] for i, r in enumerate(self.references)})
         return self._unit_load_responses[reference.name]
 
+    def load_states(self, reference) -> np.ndarray:
+        """(n_full, 6): the full displacement under a unit force / moment on each of the reference's DOFs."""
+        return self.dofmap.expand_homogeneous(self.unit_load_response(reference))
+
+    def release(self):
+        """Free the factor now (MKL keeps it until told)."""
+        self.factor.free()
+
     def compliance(self, reference) -> np.ndarray:
         """6x6 compliance at a reference point: displacement per unit load, prescribed values excluded."""
         rd = reference.dofs(self.dofmap.n_node_dofs)
@@ -170,111 +178,66 @@ class Problem:
             S[i, ref.dofs(self.dofmap.n_node_dofs)] = np.array(s.direction) @ g @ ref.to_local.T
         return S
 
+    # -- what analysis reads of any linear system (this one, or a stage assembled from superelements) -----
+    def reference_dofs(self, ref) -> np.ndarray:
+        """The six DOFs of reference ``ref`` in the state vector (here: the full DOF vector)."""
+        return ref.dofs(self.dofmap.n_node_dofs)
+
+    @property
+    def prescribed(self) -> np.ndarray:
+        return self.dofmap.prescribed
+
+    @property
+    def loaded(self) -> bool:
+        return bool(np.any(self.f) or np.any(self.dofmap.g))
+
+    def fields(self, u_full: np.ndarray) -> list:
+        """The displacement field of a state vector, per part (one part here)."""
+        return [PartField("part", self.mesh, self.node_displacements(u_full))]
+
+    def part_stresses(self, u_full: np.ndarray) -> list:
+        """Nodal stress (Pa) of a state vector, per part (one part here)."""
+        from .stress import nodal_stress
+
+        return [nodal_stress(self.mesh, self.material, self.node_displacements(u_full))]
+
+    def stresses(self, states: list) -> list:
+        """[state][part] nodal stress of several states: one pass of the shape gradients for all of them."""
+        from .stress import nodal_stresses
+
+        return [[s] for s in nodal_stresses(self.mesh, self.material, [self.node_displacements(u) for u in states])]
+
+    def effective_mass_fractions(self, shapes: np.ndarray, about: np.ndarray) -> np.ndarray:
+        """(n_modes, 6): each mode's effective mass / the moving DOFs' mass (or inertia about ``about``)."""
+        R = constraints.rigid_vectors(self.dofmap, self.mesh.points, self.references, about)
+        MR = self.M @ R
+        gamma = shapes.T @ MR  # participation factors (shapes are M-normalised)
+        total = np.einsum("ij,ij->j", R, MR)
+        return gamma**2 / np.where(total > 0, total, np.inf)
+
+    def mesh_summary(self) -> dict:
+        mesh = self.mesh
+        return {"nodes": int(mesh.n_nodes), "elements": int(len(mesh.elements)), "dofs": int(self.dofmap.n_free),
+                "element": mesh.element_type}
+
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def build(cls, model, spec, timing: dict | None = None, refine: int = 0) -> "Problem":
         """``refine``: iterative refinement of the reference and port solves (a reduced model needs them
-        exact to the last digits: ``REFINE_FOR_REDUCTION``)."""
+        exact to the last digits: ``REFINE_FOR_REDUCTION``).  The steps: what is attached where
+        (:func:`_attachments`), the DOF map and the rigid-body check, K and M, the loads, one factorisation."""
         timing = {} if timing is None else timing
-        mesh = model.mesh
-        limit = spec.mesh.max_dofs
-        if limit is not None and mesh.n_dofs > limit:
-            size = model.mesh_info.get("size_m")
-            raise InputError(f"mesh.max_dofs: the mesh has {mesh.n_dofs} DOFs ({len(mesh.elements)} {mesh.etype.name} "
-                             f"elements{f', size {size:.3g} m' if size else ''}), more than max_dofs = {limit}; "
-                             "coarsen mesh.size (or thicken the thinnest feature) or raise mesh.max_dofs")
+        _check_size(model, spec)
         t0 = time.perf_counter()
-        face_type = mesh.etype.face_type
-
-        references = resolve_references(model, spec)
-        fix_specs = list(spec.fixes) if spec.fixes else list(model.default_fixes)
-        by_name = {r.name: r for r in references}
-        sensors = _merged(spec.sensors, model.default_sensors)
-        ports = _merged(spec.ports, model.default_ports)
-        def resolved(matrices, what):  # a kind may give a matrix as a function of the material
-            for name in matrices:
-                if name not in by_name:
-                    raise InputError(f"{what}: reference {name!r} is not defined")
-            return {name: np.asarray(m6(spec.material) if callable(m6) else m6, float)
-                    for name, m6 in matrices.items()}
-
-        lumped_masses = resolved(model.lumped_masses, "lumped mass")
-        lumped_springs = resolved(model.lumped_springs, "lumped spring")
-        for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs),
-                            ("sensor", sensors), ("port", ports)):
-            for item in items:
-                if getattr(item, "reference", None) and item.reference not in by_name:
-                    raise InputError(f"{what}.reference: unknown reference {item.reference!r}; "
-                                     f"defined: {list(by_name) or '(none)'}")
-
-        node_fixes, ref_fixes = [], []
-        for fx in fix_specs:
-            if fx.region:
-                region = model.region(fx.region, "fix")
-                node_fixes.append((region.nodes, fx.dofs, fx.values, fx.region))
-            else:
-                ref_fixes.append((by_name[fx.reference], fx.dofs, fx.values))
-        dofmap = constraints.build_dofmap(mesh.n_nodes, mesh.points, references, node_fixes, ref_fixes)
-
-        grounded = {}
-        for s in spec.springs:
-            ref = by_name[s.reference]
-            grounded.setdefault(ref.index, []).extend(d for d in range(6) if s.stiffness[d] > 0)
-        for name, k6 in lumped_springs.items():
-            grounded.setdefault(by_name[name].index, []).extend(d for d in range(6) if k6[d, d] > 0)
-        constraints.check_constrained(mesh.points, mesh.elements, references, dofmap, grounded)
+        a = _attachments(model, spec)
+        dofmap = constraints.build_dofmap(model.mesh.n_nodes, model.mesh.points, a.references, a.node_fixes,
+                                          a.reference_fixes)
+        constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
         timing["constraints_s"] = time.perf_counter() - t0
-
         t0 = time.perf_counter()
-        K_nodes, M_nodes = assembly.assemble(mesh, spec.material)
-        n_full = dofmap.n_full
-        pad = n_full - mesh.n_dofs
-        K = sp.block_diag([K_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else K_nodes
-        M = sp.block_diag([M_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else M_nodes
-        del K_nodes, M_nodes  # (each is K or M, or a copy of it: not kept in this frame through the factorisation)
-        if spec.springs:
-            diag = np.zeros(n_full)
-            for s in spec.springs:
-                ref = by_name[s.reference]
-                diag[ref.dofs(dofmap.n_node_dofs)] += s.stiffness
-            K = (K + sp.diags(diag)).tocsr()
-        def lumped(matrices):  # every 6x6 block in one sparse matrix: one addition to the big one
-            rows, cols, vals = [], [], []
-            for name, m6 in matrices.items():
-                rd = by_name[name].dofs(dofmap.n_node_dofs)
-                r, c = np.meshgrid(rd, rd, indexing="ij")
-                rows.append(r.ravel()), cols.append(c.ravel()), vals.append(m6.ravel())
-            return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                                 shape=(n_full, n_full))
-
-        if lumped_springs:
-            K = (K + lumped(lumped_springs)).tocsr()
-        if lumped_masses:
-            M = (M + lumped(lumped_masses)).tocsr()
+        K, M = _matrices(model.mesh, spec, a, dofmap.n_full)
         timing["assembly_s"] = time.perf_counter() - t0
-
-        f = np.zeros(n_full)
-        for ld in spec.loads:
-            if ld.reference:
-                ref = by_name[ld.reference]
-                rd = ref.dofs(dofmap.n_node_dofs)
-                if ld.force is not None:
-                    f[rd[:3]] += ld.force
-                if ld.moment is not None:
-                    f[rd[3:]] += ld.moment
-                continue
-            region = model.region(ld.region, "load")
-            faces = region.faces(mesh)
-            if len(faces) == 0:
-                if ld.pressure is not None:
-                    raise InputError(f"load: region {ld.region!r} has no boundary faces to carry a pressure")
-                f[: mesh.n_dofs] += _nodal_share(mesh.n_dofs, region.nodes, ld.force)
-            elif ld.pressure is not None:
-                f[: mesh.n_dofs] += loads.pressure_load(mesh.n_dofs, mesh.points, faces, face_type, ld.pressure)
-            else:
-                f[: mesh.n_dofs] += loads.distributed_force(mesh.n_dofs, mesh.points, faces, face_type, ld.force,
-                                                            ld.region)
-
+        f = _load_vector(model, spec, a.by_name, dofmap)
         t0 = time.perf_counter()
         T = dofmap.T
         # only the upper triangle of T^T K T is kept (the full one is freed before the factorisation);
@@ -290,8 +253,146 @@ class Problem:
         timing["solver"] = factor.backend
         if getattr(factor, "predicted_bytes", None):
             timing["factor_memory_predicted_gb"] = factor.predicted_bytes / 1e9  # PARDISO's analysis phase
-        return cls(model, spec.material, references, dofmap, K, M, f, factor, timing, sensors, ports,
-                   lumped_masses, refine)
+        return cls(model, spec.material, a.references, dofmap, K, M, f, factor, timing, a.sensors, a.ports,
+                   a.lumped_masses, refine)
+
+
+@dataclass
+class PartField:
+    """A displacement field on one part's mesh (m): what stress recovery, probes and VTU files read."""
+
+    name: str
+    mesh: object
+    displacement: np.ndarray  # (n_nodes, 3)
+
+
+@dataclass
+class _Attachments:
+    """What a model's description attaches where: references (placed), fixes, springs, lumped parts."""
+
+    references: list
+    by_name: dict
+    node_fixes: list
+    reference_fixes: list
+    sensors: list
+    ports: list
+    lumped_masses: dict
+    lumped_springs: dict
+    springs: tuple
+
+    def grounded(self) -> dict:
+        """Reference DOFs held by a spring to ground (for the rigid-body check)."""
+        out = {}
+        for s in self.springs:
+            out.setdefault(self.by_name[s.reference].index, []).extend(d for d in range(6) if s.stiffness[d] > 0)
+        for name, k6 in self.lumped_springs.items():
+            out.setdefault(self.by_name[name].index, []).extend(d for d in range(6) if k6[d, d] > 0)
+        return out
+
+
+def check_attachments(model, spec):
+    """What :meth:`Problem.build` checks before any assembly: the mesh's size against ``max_dofs``, every
+    reference, fix, load, spring, sensor and port against the model's regions and references (``flexdesign
+    mesh`` refuses what ``analyze`` would)."""
+    _check_size(model, spec)
+    a = _attachments(model, spec)
+    for ld in spec.loads:
+        if ld.region:
+            model.region(ld.region, "load")
+    return a
+
+
+def _check_size(model, spec):
+    mesh, limit = model.mesh, spec.mesh.max_dofs
+    if limit is not None and mesh.n_dofs > limit:
+        size = model.mesh_info.get("size_m")
+        raise InputError(f"mesh.max_dofs: the mesh has {mesh.n_dofs} DOFs ({len(mesh.elements)} {mesh.etype.name} "
+                         f"elements{f', size {size:.3g} m' if size else ''}), more than max_dofs = {limit}; "
+                         "coarsen mesh.size (or thicken the thinnest feature) or raise mesh.max_dofs")
+
+
+def _attachments(model, spec) -> _Attachments:
+    references = resolve_references(model, spec)
+    by_name = {r.name: r for r in references}
+    fix_specs = list(spec.fixes) if spec.fixes else list(model.default_fixes)
+    sensors = _merged(spec.sensors, model.default_sensors)
+    ports = _merged(spec.ports, model.default_ports)
+
+    def resolved(matrices, what):  # a kind may give a matrix as a function of the material
+        for name in matrices:
+            if name not in by_name:
+                raise InputError(f"{what}: reference {name!r} is not defined")
+        return {name: np.asarray(m6(spec.material) if callable(m6) else m6, float) for name, m6 in matrices.items()}
+
+    for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs),
+                        ("sensor", sensors), ("port", ports)):
+        for item in items:
+            if getattr(item, "reference", None) and item.reference not in by_name:
+                raise InputError(f"{what}.reference: unknown reference {item.reference!r} (allowed "
+                                 f"{', '.join(by_name) or 'none defined'})")
+    node_fixes, ref_fixes = [], []
+    for fx in fix_specs:
+        if fx.region:
+            node_fixes.append((model.region(fx.region, "fix").nodes, fx.dofs, fx.values, fx.region))
+        else:
+            ref_fixes.append((by_name[fx.reference], fx.dofs, fx.values))
+    return _Attachments(references, by_name, node_fixes, ref_fixes, sensors, ports,
+                        resolved(model.lumped_masses, "lumped mass"), resolved(model.lumped_springs, "lumped spring"),
+                        tuple(spec.springs))
+
+
+def _matrices(mesh, spec, a: _Attachments, n_full: int):
+    """K and M over the full DOFs (nodes, then six per reference): the mesh's, the springs, the lumped parts."""
+    K_nodes, M_nodes = assembly.assemble(mesh, spec.material)
+    pad = n_full - mesh.n_dofs
+    K = sp.block_diag([K_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else K_nodes
+    M = sp.block_diag([M_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else M_nodes
+    del K_nodes, M_nodes  # (each is K or M, or a copy of it: not kept in this frame through the factorisation)
+    nd = mesh.n_dofs
+    if spec.springs:
+        diag = np.zeros(n_full)
+        for s in spec.springs:
+            diag[a.by_name[s.reference].dofs(nd)] += s.stiffness
+        K = (K + sp.diags(diag)).tocsr()
+
+    def lumped(matrices):  # every 6x6 block in one sparse matrix: one addition to the big one
+        rows, cols, vals = [], [], []
+        for name, m6 in matrices.items():
+            rd = a.by_name[name].dofs(nd)
+            r, c = np.meshgrid(rd, rd, indexing="ij")
+            rows.append(r.ravel()), cols.append(c.ravel()), vals.append(m6.ravel())
+        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_full, n_full))
+
+    if a.lumped_springs:
+        K = (K + lumped(a.lumped_springs)).tocsr()
+    if a.lumped_masses:
+        M = (M + lumped(a.lumped_masses)).tocsr()
+    return K, M
+
+
+def _load_vector(model, spec, by_name: dict, dofmap) -> np.ndarray:
+    mesh = model.mesh
+    f = np.zeros(dofmap.n_full)
+    for ld in spec.loads:
+        if ld.reference:
+            rd = by_name[ld.reference].dofs(dofmap.n_node_dofs)
+            if ld.force is not None:
+                f[rd[:3]] += ld.force
+            if ld.moment is not None:
+                f[rd[3:]] += ld.moment
+            continue
+        region = model.region(ld.region, "load")
+        faces = region.faces(mesh)
+        face_type = mesh.etype.face_type
+        if len(faces) == 0:
+            if ld.pressure is not None:
+                raise InputError(f"load: region {ld.region!r} has no boundary faces to carry a pressure")
+            f[: mesh.n_dofs] += _nodal_share(mesh.n_dofs, region.nodes, ld.force)
+        elif ld.pressure is not None:
+            f[: mesh.n_dofs] += loads.pressure_load(mesh.n_dofs, mesh.points, faces, face_type, ld.pressure)
+        else:
+            f[: mesh.n_dofs] += loads.distributed_force(mesh.n_dofs, mesh.points, faces, face_type, ld.force, ld.region)
+    return f
 
 
 def resolve_references(model, spec) -> list:

@@ -14,19 +14,25 @@ from .assembly import CHUNK_ELEMENTS, gradients, lame
 
 def nodal_stress(mesh, material, u_nodes: np.ndarray) -> np.ndarray:
     """Averaged nodal stress (N, 6) in Pa from nodal displacements (N, 3) in m."""
+    return nodal_stresses(mesh, material, [u_nodes])[0]
+
+
+def nodal_stresses(mesh, material, fields: list) -> list:
+    """:func:`nodal_stress` of several displacement fields on one mesh: the shape gradients at the element
+    nodes (most of the work) computed once for all of them."""
     et = mesh.etype
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xi = et.natural_nodes
-    total = np.zeros((mesh.n_nodes, 6))
-    count = np.zeros(mesh.n_nodes)
+    totals = [np.zeros((mesh.n_nodes, 6)) for _ in fields]
+    count = np.bincount(mesh.elements.ravel(), minlength=mesh.n_nodes).astype(float)
     for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
         elems = mesh.elements[start:start + CHUNK_ELEMENTS]
         G, _ = gradients(mesh.points, elems, et.name, xi)  # (ne, nq=nn, nn, 3)
-        grad = np.einsum("eqni,enj->eqji", G, u_nodes[elems])  # du_j/dx_i -> [e, q, j, i]
-        s = _stress_from_gradient(grad, lam, mu)  # (ne, nn, 6)
-        np.add.at(total, elems, s)
-        np.add.at(count, elems, 1)
-    return total / count[:, None]
+        Gt = G.transpose(0, 1, 3, 2)  # [e, q, i, n]
+        for total, u_nodes in zip(totals, fields):
+            grad = np.matmul(Gt, u_nodes[elems][:, None]).transpose(0, 1, 3, 2)  # du_j/dx_i -> [e, q, j, i]
+            np.add.at(total, elems, _stress_from_gradient(grad, lam, mu))  # (ne, nn, 6)
+    return [total / count[:, None] for total in totals]
 
 
 def _stress_from_gradient(grad, lam, mu):

@@ -1,9 +1,14 @@
-"""Geometry kinds: a description's ``kind`` -> a meshed :class:`~flexdesign.geometry.model.Model`."""
+"""Geometry kinds: a description's ``kind`` -> a meshed :class:`~flexdesign.geometry.model.Model`.
+
+One line registers a kind (:data:`KINDS`: its builder, and :data:`PARAMETERS`: its declared parameters);
+a stage kind also registers its layout (:data:`LAYOUTS`: its parts, for the superelement analysis).
+"""
 
 from __future__ import annotations
 
 from ..errors import InputError
 from . import box, bridge_lever, diaphragm, imported, notch_guider, notch_hinge, parallelogram, puu, z_tilt_stage
+from .layout import Part, StageLayout, merged
 from .model import Mesh, Model, Region
 
 KINDS = {
@@ -19,17 +24,27 @@ KINDS = {
     "step": imported.build_step,
     "z_tilt_stage": z_tilt_stage.build,
 }
+PARAMETERS = {
+    "box": box.PARAMETERS, "bridge_lever": bridge_lever.PARAMETERS, "diaphragm_guider": diaphragm.PARAMETERS,
+    "mesh": imported.MESH_FILE, "notch_guider": notch_guider.PARAMETERS, "notch_hinge": notch_hinge.PARAMETERS,
+    "parallelogram": parallelogram.PARAMETERS, "puu_limb": puu.LIMB, "puu3_stage": puu.STAGE,
+    "step": imported.STEP_FILE, "z_tilt_stage": z_tilt_stage.PARAMETERS,
+}
+LAYOUTS = {"puu3_stage": puu.stage_layout, "z_tilt_stage": z_tilt_stage.layout}
 
 
-def build(spec) -> Model:
-    """Mesh the part a :class:`~flexdesign.spec.PartSpec` describes."""
+def _check_kind(spec):
     if spec.kind not in KINDS:
-        raise InputError(f"kind: unknown kind {spec.kind!r}; known kinds are {', '.join(sorted(KINDS))}")
+        raise InputError(f"kind: unknown kind {spec.kind!r} (allowed {', '.join(sorted(KINDS))})")
+
+
+def _gmsh_errors(spec, run):
+    """gmsh / OpenCASCADE raise bare Exceptions with their log text: one line naming the kind."""
     try:
-        return KINDS[spec.kind](spec.params, spec.mesh, spec.source_dir)
+        return run()
     except InputError:
         raise
-    except Exception as exc:  # gmsh / OpenCASCADE raise bare Exceptions with their log text
+    except Exception as exc:
         if type(exc) is not Exception:
             raise
         text = str(exc).strip().splitlines()[0] if str(exc).strip() else "no message"
@@ -37,4 +52,24 @@ def build(spec) -> Model:
                          "check that its dimensions are consistent") from None
 
 
-__all__ = ["KINDS", "build", "Mesh", "Model", "Region"]
+def build(spec) -> Model:
+    """Mesh the part a :class:`~flexdesign.spec.PartSpec` describes (a stage: all its parts, merged)."""
+    _check_kind(spec)
+    return _gmsh_errors(spec, lambda: KINDS[spec.kind](spec.params, spec.mesh, spec.source_dir))
+
+
+def layout(spec) -> StageLayout | None:
+    """A stage's parts (nothing is meshed yet), or None for a kind that is not a stage."""
+    _check_kind(spec)
+    if spec.kind not in LAYOUTS:
+        return None
+    return _gmsh_errors(spec, lambda: LAYOUTS[spec.kind](spec.params, spec.mesh, spec.source_dir))
+
+
+def build_part(spec, part: Part) -> Model:
+    """One part of a stage's layout, meshed in its own frame."""
+    return _gmsh_errors(spec, part.build)
+
+
+__all__ = ["KINDS", "LAYOUTS", "PARAMETERS", "Mesh", "Model", "Part", "Region", "StageLayout", "build",
+           "build_part", "layout", "merged"]

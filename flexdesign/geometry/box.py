@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import math
 
+from ..spec.schema import Table
 from . import gmsh_mesh
-from .params import Params
+from .params import Params, length
 
 MM = gmsh_mesh.MM
+PARAMETERS = Table("box", "a block from the origin (the verification part)", [
+    length("length", doc="along x"), length("width", doc="along y"), length("height", doc="along z")])
 
 
 def default_size(length, width, height):
@@ -21,10 +24,8 @@ def default_size(length, width, height):
 
 
 def build(raw: dict, mesh_settings, source_dir):
-    p = Params("box", raw)
-    L = p.length("length")
-    W = p.length("width")
-    H = p.length("height")
+    p = Params(PARAMETERS, raw)
+    L, W, H = p.get("length"), p.get("width"), p.get("height")
     p.done()
     size = mesh_settings.size or default_size(L, W, H)
     dims = [L / MM, W / MM, H / MM]
@@ -46,7 +47,7 @@ def build(raw: dict, mesh_settings, source_dir):
             _transfinite(gmsh, dims, size / MM)
         gmsh_mesh.generate(gmsh, size / MM, mesh_settings.order, mesh_settings.element or "tet",
                            optimize_high_order=mesh_settings.optimize_high_order)
-        model = gmsh_mesh.extract_valid(gmsh, description=f"box {L:g} x {W:g} x {H:g} m")
+        model = gmsh_mesh.extract_valid(gmsh, description=f"box {L * 1e3:g} x {W * 1e3:g} x {H * 1e3:g} mm")
     model.mesh_info |= {"size_m": size, "default_size_m": default_size(L, W, H)}
     return model
 

@@ -33,14 +33,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.analytic import ClosedForm
 from ..errors import InputError
+from ..formulas import ClosedForm
 from ..spec import FixSpec, PortSpec, ReferenceSpec
+from ..spec.schema import Table
 from . import gmsh_mesh
 from . import planar
 from .extrude import Segment, extrude
 from .model import Region
-from .params import Params
+from .params import Params, angle, choice, length
 
 
 @dataclass(frozen=True)
@@ -92,24 +93,51 @@ class Bridge:
         return self.hinge_thickness if self.hinge == "notch" else self.limb_thickness
 
 
-def read(raw: dict, kind: str = "bridge_lever") -> Bridge:
-    p = Params(kind, raw)
-    L = p.length("limb_length")
-    theta = p.angle("limb_angle", minimum=math.radians(1.0), maximum=math.radians(80.0))
-    h = p.length("limb_thickness", maximum=L / 3)
-    b = p.length("width")
-    hinge = p.choice("hinge", ("leaf", "notch"), "leaf")
+FIELDS = [
+    length("limb_length", doc="L, each limb's length"),
+    angle("limb_angle", doc="theta, the limbs' angle to the x axis", minimum=math.radians(1.0),
+          maximum=math.radians(80.0)),
+    length("limb_thickness", doc="h, measured square to the limb (<= limb_length / 3)"),
+    length("width", doc="the extrusion, along z"),
+    choice("hinge", ("leaf", "notch"), "leaf", "uniform leaf limbs, or bars with a circular notch at each end"),
+    length("hinge_radius", None, "hinge = notch: the notch radius"),
+    length("hinge_thickness", None, "hinge = notch: the notch's minimum thickness (<= 0.9 limb_thickness)"),
+    choice("drive", ("both_ends", "one_end"), "both_ends",
+           "a stack between the end blocks, or one end block against an abutment"),
+    length("output_length", None, "the output blocks' x extent", default_doc="max(L/3, 3h)"),
+    length("block_length", None, "the end blocks' x extent", default_doc="max(L/2, 3h)"),
+    length("output_leaf_length", None, "a decoupling leaf on the top output block: its length",
+           default_doc="no leaf"),
+    length("output_leaf_thickness", None, "the decoupling leaf's thickness (<= output_length)"),
+]
+PARAMETERS = Table("bridge_lever", "a bridge-type displacement amplifier (hex20 extruded)", FIELDS)
+STAGE_LEVER = Table("lever", "a stage's bridge lever: bridge_lever's parameters (driven at one end)", FIELDS)
+
+
+def read(raw: dict, kind: str | None = None, table: Table = PARAMETERS) -> Bridge:
+    p = Params(table, raw, kind)
+    kind = p.kind
+    L = p.get("limb_length")
+    theta = p.get("limb_angle")
+    h = p.get("limb_thickness", maximum=L / 3, because="limb_length / 3")
+    b = p.get("width")
+    hinge = p.get("hinge")
     R = t = 0.0
     if hinge == "notch":
-        R = p.length("hinge_radius")
-        t = p.length("hinge_thickness", maximum=h * 0.9)
-    drive = p.choice("drive", ("both_ends", "one_end"), "both_ends")
-    out_len = p.length("output_length", max(L / 3, 3 * h))
-    block = p.length("block_length", max(L / 2, 3 * h))
-    leaf_len = p.length("output_leaf_length", 0.0, inclusive=True) if "output_leaf_length" in raw else 0.0
+        for key in ("hinge_radius", "hinge_thickness"):
+            if not p.given(key):
+                raise InputError(f"{kind}.{key}: missing (required by hinge = \"notch\")")
+        R = p.get("hinge_radius")
+        t = p.get("hinge_thickness", maximum=h * 0.9, because="0.9 limb_thickness")
+    drive = p.get("drive")
+    out_len = p.get("output_length", max(L / 3, 3 * h))
+    block = p.get("block_length", max(L / 2, 3 * h))
+    leaf_len = p.get("output_leaf_length") or 0.0
     leaf_t = 0.0
     if leaf_len:
-        leaf_t = p.length("output_leaf_thickness", maximum=out_len)
+        if not p.given("output_leaf_thickness"):
+            raise InputError(f"{kind}.output_leaf_thickness: missing (required with output_leaf_length)")
+        leaf_t = p.get("output_leaf_thickness", maximum=out_len, because="output_length")
     p.done()
     g = Bridge(L, theta, h, b, hinge, R, t, drive, out_len, block, leaf_len, leaf_t)
     if 2 * L * math.sin(theta) < h:

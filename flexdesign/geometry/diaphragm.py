@@ -50,9 +50,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..spec import FixSpec, ReferenceSpec
+from ..spec.schema import Field, Quantity, Table, Vector
 from . import gmsh_mesh, params
 from .model import Region
-from .params import Params
+from .params import Params, angle, choice, integer, length, stroke_field
 
 MM = gmsh_mesh.MM
 # layers through the membrane, graded towards both faces: the membrane's junctions with boss and rim are
@@ -100,27 +101,50 @@ class Diaphragm:
         return (self.outer_radius - self.boss_radius) / (self.rings + 1) - self.slot_width
 
 
-def read(raw: dict) -> Diaphragm:
-    p = Params("diaphragm_guider", raw)
-    a = p.length("outer_radius")
-    b = p.length("boss_radius", maximum=a)
+FIELDS = [
+    length("outer_radius", doc="the membrane's clamped edge (the rim's inner radius)"),
+    length("boss_radius", doc="the central boss (< outer_radius)"),
+    length("thickness", doc="the membrane's thickness (< outer_radius - boss_radius)"),
+    length("boss_thickness", None, "the boss's thickness (>= thickness)", default_doc="10 thickness"),
+    length("rim_thickness", None, "the rim's thickness (>= thickness)", default_doc="10 thickness"),
+    length("rim_width", None, "the rim's radial width", default_doc="outer_radius / 8"),
+    choice("pattern", ("arc", "spiral", "none"), "arc", "the slots: concentric arcs, spirals, or none (a plain plate)"),
+    integer("beams", 3, "slots per ring (arc) or spirals", minimum=3, maximum=64),
+    length("slot_width", None, "the slots' width", default_doc="(outer_radius - boss_radius) / 20"),
+    integer("rings", 2, "arc: rings of slots", minimum=1, maximum=12),
+    length("bridge_width", None, "arc: the land between two slots of a ring", default_doc="the strip width"),
+    angle("spiral_sweep", 270.0, "spiral: the angle each slot sweeps", minimum=math.radians(30),
+          maximum=math.radians(1080)),
+    Field("thickness_wedge", Vector(Quantity("length"), 2), None,
+          "a tilted membrane floor: the thickness change at (outer_radius, 0) and (0, outer_radius) (tolerance "
+          "studies; within +-thickness / 4)", default_doc="no wedge"),
+]
+PARAMETERS = Table("diaphragm_guider", "boss + slotted membrane + clamped rim (the Li et al. guider)",
+                   FIELDS + [stroke_field()])
+GEOMETRY = Table("diaphragm", "the stage's diaphragm guider: diaphragm_guider's parameters", FIELDS)
+
+
+def read(raw: dict, table: Table = GEOMETRY, p: Params | None = None) -> Diaphragm:
+    p = p or Params(table, raw)
+    a = p.get("outer_radius")
+    b = p.get("boss_radius", maximum=a, because="outer_radius")
     if b >= a:
-        raise InputError(f"diaphragm_guider.boss_radius: must be < outer_radius ({a:g} m), got {b:g} m")
-    t = p.length("thickness", maximum=(a - b))
-    pattern = p.choice("pattern", ("arc", "spiral", "none"), "arc")
-    beams = p.integer("beams", 3, minimum=3, maximum=64)
-    slot = p.length("slot_width", (a - b) / 20 if pattern != "none" else 1.0)
-    rings = p.integer("rings", 2, minimum=1, maximum=12)
+        raise InputError(f"{p.kind}.boss_radius: got {b:g} m (allowed < outer_radius = {a:g} m)")
+    t = p.get("thickness", maximum=(a - b), because="outer_radius - boss_radius")
+    pattern = p.get("pattern")
+    beams = p.get("beams")
+    slot = p.get("slot_width", (a - b) / 20 if pattern != "none" else 1.0)
+    rings = p.get("rings")
     g0 = dict(outer_radius=a, boss_radius=b, thickness=t,
-              boss_thickness=p.length("boss_thickness", 10 * t, minimum=t, inclusive=True),
-              rim_thickness=p.length("rim_thickness", 10 * t, minimum=t, inclusive=True),
-              rim_width=p.length("rim_width", a / 8), pattern=pattern, beams=beams, slot_width=slot,
-              rings=rings, bridge_width=0.0, spiral_sweep=p.angle("spiral_sweep", 270.0, minimum=math.radians(30),
-                                                                   maximum=math.radians(1080)))
+              boss_thickness=p.get("boss_thickness", 10 * t, minimum=t, because="thickness"),
+              rim_thickness=p.get("rim_thickness", 10 * t, minimum=t, because="thickness"),
+              rim_width=p.get("rim_width", a / 8), pattern=pattern, beams=beams, slot_width=slot,
+              rings=rings, bridge_width=0.0, spiral_sweep=p.get("spiral_sweep"))
     strip = (a - b) / (rings + 1) - slot
-    bridge = p.length("bridge_width", max(strip, slot)) if pattern == "arc" else 0.0
+    bridge = p.get("bridge_width", max(strip, slot)) if pattern == "arc" else 0.0
     wedge = p.signed_lengths("thickness_wedge", 2, limit=0.25 * t)
-    p.done()
+    if p.table is GEOMETRY:
+        p.done()
     g = Diaphragm(**{**g0, "bridge_width": bridge, "thickness_wedge": wedge})
     validate(g)
     return g
@@ -178,8 +202,10 @@ def default_sizes(g: Diaphragm, requested: float | None) -> tuple[float, float, 
 
 
 def build(raw: dict, mesh_settings, source_dir):
-    raw, guide = params.guide(raw, "diaphragm_guider")
-    g = read(raw)
+    p = Params(PARAMETERS, raw)
+    g = read(raw, PARAMETERS, p)
+    guide = params.guide(p)
+    p.done()
     element = mesh_settings.element or "hex"
     if element == "hex":
         model = build_hex(g, mesh_settings)
@@ -239,6 +265,7 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
 
 
 def build_hex(g: Diaphragm, mesh_settings):
+    # long: one gmsh session: plan faces, size fields, the quad mesh, then the extrusion and its face regions
     from .extrude import Segment, extrude, mesh_plan_quads, nodes_where, plan_mesh
 
     sizes = hex_sizes(g, mesh_settings.size)
@@ -454,7 +481,8 @@ def analytic_values(g: Diaphragm) -> dict:
     """Kirchhoff's annular plate (pattern none): outer edge clamped, inner edge guided by the boss."""
     if g.pattern != "none":
         return {}
-    from ..analysis.analytic import ClosedForm, annular_plate_guided_coefficient, annular_plate_guided_stiffness
+    from ..formulas import ClosedForm
+    from ..formulas.elastic import annular_plate_guided_coefficient, annular_plate_guided_stiffness
 
     c = annular_plate_guided_coefficient(g.boss_radius / g.outer_radius)
     return {"annular_plate_z_stiffness": ClosedForm(

@@ -16,17 +16,32 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..units import length_scale, vector_to_si
+from ..spec.schema import REQUIRED, Field, Nested, Quantity, Table, Text, Vector
+from ..units import length_scale
 from . import gmsh_mesh
 from .model import Mesh, Model, Region
-from .params import Params
+from .params import Params, text
+
+MESH_FILE = Table("mesh", "a mesh file with named groups (gmsh .msh, Abaqus/CalculiX .inp, .vtu)", [
+    text("file", doc="the mesh file, relative to the description"),
+    text("length_unit", "m", "the unit of its coordinates (mm, m, in ...)"),
+])
+STEP_REGION = Table("region", "a named region: the CAD faces inside a box", [
+    Field("name", Text(), REQUIRED, "its name"),
+    Field("box", Vector(Quantity("length"), 6,
+                        ("x0", "y0", "z0", "x1", "y1", "z1")), REQUIRED, "the box's corners"),
+])
+STEP_FILE = Table("step", "a STEP (CAD) file meshed by gmsh; regions picked by boxes", [
+    text("file", doc="the .step / .stp file, relative to the description"),
+    Field("region", Nested(STEP_REGION, many=True), None, "named face regions"),
+])
 
 # meshio cell type -> ours
 _MESHIO_VOLUME = {"tetra10": "tet10", "tetra": "tet4", "hexahedron20": "hex20"}
 
 
 def _file(p: Params, source_dir, suffixes):
-    path = Path(p.string("file"))
+    path = Path(p.get("file"))
     if not path.is_absolute():
         path = Path(source_dir) / path
     if not path.is_file():
@@ -39,9 +54,9 @@ def _file(p: Params, source_dir, suffixes):
 def build_mesh(raw: dict, mesh_settings, source_dir) -> Model:
     import meshio
 
-    p = Params("mesh", raw)
+    p = Params(MESH_FILE, raw)
     path = _file(p, source_dir, {".msh", ".inp", ".vtu"})
-    scale = length_scale(p.string("length_unit", "m"), "mesh.length_unit")
+    scale = length_scale(p.get("length_unit"), "mesh.length_unit")
     p.done()
     if mesh_settings.size is not None:
         raise InputError("mesh.size: kind = \"mesh\" uses the file's mesh as it is; remove [mesh] size "
@@ -107,19 +122,16 @@ def _cell_sets(m) -> dict:
 
 
 def build_step(raw: dict, mesh_settings, source_dir) -> Model:
-    p = Params("step", raw)
+    p = Params(STEP_FILE, raw)
     path = _file(p, source_dir, {".step", ".stp"})
-    regions = p.raw_value("region", [])
+    regions = p.get("region") or []
     p.done()
     if mesh_settings.size is None:
         raise InputError("mesh.size: kind = \"step\" needs a [mesh] size (a length), since the CAD carries no "
                          "feature sizes flexdesign can trust")
     boxes = {}
-    for i, r in enumerate(regions if isinstance(regions, list) else [regions]):
-        if not isinstance(r, dict) or "name" not in r or "box" not in r:
-            raise InputError(f"step.region[{i}]: expected name = \"...\" and box = [x0, y0, z0, x1, y1, z1]")
-        b = vector_to_si(r["box"], "length", f"step.region[{i}].box", 6)
-        boxes[r["name"]] = tuple(v / gmsh_mesh.MM for v in b)
+    for r in regions:
+        boxes[r["name"]] = tuple(v / gmsh_mesh.MM for v in r["box"])
     with gmsh_mesh.session("step") as gmsh:
         # OpenCASCADE converts the file's own unit to the target unit (our model unit, mm)
         gmsh.option.setString("Geometry.OCCTargetUnit", "MM")

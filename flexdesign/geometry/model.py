@@ -4,66 +4,44 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from ..errors import InputError
-from ..fe.elements import ELEMENTS
+from ..fe.mesh import Mesh, Region
 
 
-@dataclass
-class Mesh:
-    """Volume mesh. ``points`` (N, 3) in m; ``elements`` (ne, nn) node indices in VTK order."""
+@dataclass(frozen=True)
+class Motion:
+    """Which of a reference's six DOFs (x y z rx ry rz = 0..5) a mechanism lets move (``working``: the
+    pose it is driven in) and which it must hold (``constraint``)."""
 
-    points: np.ndarray
-    elements: np.ndarray
-    element_type: str  # key of flexdesign.fe.elements.ELEMENTS
-
-    @property
-    def etype(self):
-        return ELEMENTS[self.element_type]
-
-    @property
-    def n_nodes(self) -> int:
-        return len(self.points)
-
-    @property
-    def n_dofs(self) -> int:
-        return 3 * len(self.points)
-
-    def boundary_faces(self) -> tuple[np.ndarray, np.ndarray]:
-        """All faces on the boundary, outward, as (faces (nf, nfn), owning element (nf,))."""
-        if not hasattr(self, "_boundary"):
-            et = self.etype
-            local = np.array(et.faces)  # (nfe, nfn)
-            ne = len(self.elements)
-            faces = self.elements[:, local].reshape(-1, local.shape[1])  # (ne*nfe, nfn)
-            owner = np.repeat(np.arange(ne), len(local))
-            n_face_corners = 3 if et.face_type.startswith("tri") else 4
-            key = np.sort(faces[:, :n_face_corners], axis=1)
-            _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-            boundary = counts[inverse.ravel()] == 1
-            self._boundary = (faces[boundary], owner[boundary])
-        return self._boundary
+    working: tuple
+    constraint: tuple
 
 
-@dataclass
-class Region:
-    """A named set of nodes (and, for volume regions, elements)."""
+Z_TILT = Motion(working=(2, 3, 4), constraint=(0, 1, 5))  # z, theta_x, theta_y free; x, y, theta_z held
+XYZ = Motion(working=(0, 1, 2), constraint=(3, 4, 5))  # a translational stage
 
-    name: str
-    nodes: np.ndarray
-    elements: np.ndarray | None = None
 
-    def face_mask(self, mesh: Mesh) -> np.ndarray:
-        """Which of ``mesh.boundary_faces()`` have all their nodes in this region."""
-        faces, _ = mesh.boundary_faces()
-        inside = np.zeros(mesh.n_nodes, bool)
-        inside[self.nodes] = True
-        return inside[faces].all(axis=1)
+@dataclass(frozen=True)
+class Stage:
+    """A stage's characterisation (:mod:`flexdesign.analysis.stage`): its platform reference, the
+    motion, the pose range (+- per working DOF, SI) and the published numbers to set beside the FE
+    (:data:`flexdesign.reference_data.PAPERS`), or None."""
 
-    def faces(self, mesh: Mesh) -> np.ndarray:
-        """Boundary faces whose nodes all lie in this region (outward orientation)."""
-        return mesh.boundary_faces()[0][self.face_mask(mesh)]
+    platform: str
+    motion: Motion
+    pose_range: tuple
+    paper: dict | None = None
+
+
+@dataclass(frozen=True)
+class Guide:
+    """A guider's characterisation (:mod:`flexdesign.analysis.guidance`): the guided reference, its
+    working range (+- z m, theta_x, theta_y rad)."""
+
+    reference: str
+    stroke: tuple
+    motion: Motion = Z_TILT
 
 
 @dataclass
@@ -87,12 +65,8 @@ class Model:
     # sensors and actuator ports the kind lays out (spec dataclasses; a file's own of the same name wins)
     default_sensors: list = field(default_factory=list)
     default_ports: list = field(default_factory=list)
-    # a stage's characterisation (flexdesign.analysis.stage): platform reference, working and
-    # constraint DOFs, pose range, published reference numbers; None for a part
-    stage: dict | None = None
-    # a guider's characterisation (flexdesign.analysis.guidance): guided reference, working and
-    # constraint DOFs, working range; None for anything else
-    guide: dict | None = None
+    stage: Stage | None = None  # a stage's characterisation; None for a part
+    guide: Guide | None = None  # a guider's; None for anything else
     # closed-form values for the same part, printed beside the FE: name -> {value, unit, source}
     analytic: dict = field(default_factory=dict)
 

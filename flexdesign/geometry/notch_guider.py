@@ -33,15 +33,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.analytic import ClosedForm
-from ..analysis.hinges import Profile, compliance_exact
 from ..errors import InputError
+from ..formulas import ClosedForm
+from ..formulas.hinges import Profile, compliance_exact
 from ..spec import FixSpec, ReferenceSpec
 from . import gmsh_mesh, params, planar
 from .compose import place, radial_frames
 from .extrude import Segment, extrude, nodes_where
 from .model import Model, Region
-from .params import Params
+from .params import Params, integer, length, stroke_field
+from ..spec.schema import Field, ListOf, Quantity, Table
 
 
 @dataclass(frozen=True)
@@ -62,19 +63,40 @@ class Guider:
         return self.outer_radius - self.boss_radius - 2 * self.hinge_offset
 
 
-def read(raw: dict) -> Guider:
-    p = Params("notch_guider", raw)
-    a = p.length("outer_radius")
-    b = p.length("boss_radius", maximum=a * 0.9)
-    n = p.integer("struts", 4, minimum=3, maximum=12)
-    w = p.length("strut_width")
-    H = p.length("strut_height")
-    R = p.length("hinge_radius")
-    t = p.length("hinge_thickness", maximum=0.9 * H)
-    off = p.length("hinge_offset", 1.5 * R, minimum=R * 1.05, inclusive=True)
-    T = p.length("boss_thickness", H)
+FIELDS = [
+    length("outer_radius", doc="the struts' outer (clamped) ends"),
+    length("boss_radius", doc="the struts' inner ends, on the rigid boss (<= 0.9 outer_radius)"),
+    integer("struts", 4, "radial two-hinge struts, equally spaced", minimum=3, maximum=12),
+    length("strut_width", doc="tangential"),
+    length("strut_height", doc="along z"),
+    length("hinge_radius", doc="the notches' radius"),
+    length("hinge_thickness", doc="the notches' minimum thickness (<= 0.9 strut_height)"),
+    length("hinge_offset", None, "notch centre from each strut end (>= 1.05 hinge_radius)",
+           default_doc="1.5 hinge_radius"),
+    length("boss_thickness", None, "the rigid boss disc's thickness (its lumped mass)", default_doc="strut_height"),
+    Field("hinge_thickness_errors", ListOf(Quantity("length")), None,
+          "2 x struts deviations from hinge_thickness (inner then outer notch of strut 1, 2, ...; within "
+          "+-hinge_thickness / 2): a wire-cut part's scatter", default_doc="zeros"),
+]
+PARAMETERS = Table("notch_guider", "radial two-hinge struts around a rigid boss (the diaphragm's alternative)",
+                   FIELDS + [stroke_field()])
+GEOMETRY = Table("notch_guider", "the stage's notch guider: notch_guider's parameters", FIELDS)
+
+
+def read(raw: dict, table: Table = GEOMETRY, p: Params | None = None) -> Guider:
+    p = p or Params(table, raw)
+    a = p.get("outer_radius")
+    b = p.get("boss_radius", maximum=a * 0.9, because="0.9 outer_radius")
+    n = p.get("struts")
+    w = p.get("strut_width")
+    H = p.get("strut_height")
+    R = p.get("hinge_radius")
+    t = p.get("hinge_thickness", maximum=0.9 * H, because="0.9 strut_height")
+    off = p.get("hinge_offset", 1.5 * R, minimum=R * 1.05, because="1.05 hinge_radius")
+    T = p.get("boss_thickness", H)
     errors = p.signed_lengths("hinge_thickness_errors", 2 * n, limit=0.5 * t)
-    p.done()
+    if table is GEOMETRY:
+        p.done()
     g = Guider(a, b, n, w, H, R, t, off, T, errors)
     if n * w > 0.8 * 2 * math.pi * b:
         raise InputError(f"notch_guider.strut_width: {n} struts of {w:g} m crowd the boss (radius {b:g} m); "
@@ -154,8 +176,10 @@ def boss_mass(g: Guider, density: float) -> np.ndarray:
 
 
 def build(raw: dict, mesh_settings, source_dir):
-    raw, guide = params.guide(raw, "notch_guider")
-    g = read(raw)
+    p = Params(PARAMETERS, raw)
+    g = read(raw, PARAMETERS, p)
+    guide = params.guide(p)
+    p.done()
     if mesh_settings.element == "tet":
         raise InputError("mesh.element: notch_guider is meshed with extruded hex20 only; remove element = \"tet\"")
     model = build_guider(g, mesh_settings.size)

@@ -32,45 +32,61 @@ import math
 
 import numpy as np
 
-from ..analysis.analytic import ClosedForm
-from ..analysis.hinges import Profile, compliance_exact, paros_weisbord_simplified
 from ..errors import InputError
+from ..formulas import ClosedForm
+from ..formulas.hinges import Profile, compliance_exact, paros_weisbord_simplified
 from ..spec import FixSpec, ReferenceSpec
+from ..spec.schema import Table
 from . import gmsh_mesh
 from .extrude import Segment, extrude, mesh_structured_plan, nodes_where
 from .model import Region
-from .params import Params
+from .params import Params, choice, length
 
 MM = gmsh_mesh.MM
 PROFILES = ("circular", "corner_filleted", "elliptical", "leaf")
+PARAMETERS = Table("notch_hinge", "one flexure hinge between two blocks, bending about z", [
+    choice("profile", PROFILES, doc="the notch's shape"),
+    length("thickness", doc="minimum thickness (along y)"),
+    length("width", doc="along z"),
+    length("radius", None, "circular: the notch radius (>= thickness / 4)"),
+    length("length", None, "corner_filleted, leaf: the hinge length"),
+    length("fillet_radius", None, "corner_filleted: the fillet radius (<= length / 2)"),
+    length("semi_axis_x", None, "elliptical: the semi-axis along the hinge"),
+    length("semi_axis_y", None, "elliptical: the semi-axis across it"),
+    length("block_length", None, "length of each end block", default_doc="block_height"),
+    length("block_height", None, "height of the end blocks", default_doc="the notch's end height, >= 4 thickness"),
+])
 
 
 def read(raw: dict) -> tuple[Profile, float, float, float]:
     """(profile, width, block_length, block_height), validated."""
-    p = Params("notch_hinge", raw)
-    kind = p.choice("profile", PROFILES)
-    t = p.length("thickness")
-    b = p.length("width")
+    p = Params(PARAMETERS, raw)
+    kind = p.get("profile")
+    t = p.get("thickness")
+    b = p.get("width")
+    needed = lambda key, **bounds: _required(p, key, kind, **bounds)  # noqa: E731
     if kind == "circular":
-        R = p.length("radius")
-        if R < t / 4:
-            raise InputError(f"notch_hinge.radius: must be >= thickness / 4 ({t / 4:g} m) for a notch, got {R:g} m")
-        profile = Profile("circular", R, t)
+        profile = Profile("circular", needed("radius", minimum=t / 4, because="thickness / 4"), t)
     elif kind == "corner_filleted":
-        L = p.length("length")
-        r = p.length("fillet_radius", maximum=L / 2)
-        profile = Profile("corner_filleted", r, t, L)
+        L = needed("length")
+        profile = Profile("corner_filleted", needed("fillet_radius", maximum=L / 2, because="length / 2"), t, L)
     elif kind == "elliptical":
-        ax = p.length("semi_axis_x")
-        ay = p.length("semi_axis_y")
-        profile = Profile("elliptical", ay, t, 2 * ax)
+        ax = needed("semi_axis_x")
+        profile = Profile("elliptical", needed("semi_axis_y"), t, 2 * ax)
     else:
-        profile = Profile("leaf", 0.0, t, p.length("length", minimum=t))
+        profile = Profile("leaf", 0.0, t, needed("length", minimum=t, because="thickness"))
     end_height = float(profile.h(profile.half_length))
-    block_height = p.length("block_height", max(end_height, 4 * t), minimum=end_height * (1 - 1e-9), inclusive=True)
-    block_length = p.length("block_length", block_height)
+    block_height = p.get("block_height", max(end_height, 4 * t), minimum=end_height * (1 - 1e-9),
+                         because="the notch's end height")
+    block_length = p.get("block_length", block_height)
     p.done()
     return profile, b, block_length, block_height
+
+
+def _required(p: Params, key: str, profile: str, **bounds) -> float:
+    if not p.given(key):
+        raise InputError(f"notch_hinge.{key}: missing (required by profile = {profile!r})")
+    return p.get(key, **bounds)
 
 
 def build(raw: dict, mesh_settings, source_dir):
@@ -113,6 +129,7 @@ GROWTH = 1.25  # element growth per element along the hinge, away from the neck
 
 def _structured_plan(profile: Profile, block_length, block_height, neck, coarse):
     """Fully structured quad8 plan: hinge halves graded to the neck, blocks as stacked rectangles."""
+    # long: one gmsh session building the transfinite blocks in order
     s = 1 / MM
     L2 = profile.half_length
     t = profile.thickness

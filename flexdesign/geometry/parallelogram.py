@@ -21,32 +21,46 @@ import math
 
 import numpy as np
 
-from ..analysis.analytic import ClosedForm
 from ..errors import InputError
+from ..formulas import ClosedForm
 from ..spec import FixSpec, ReferenceSpec
+from ..spec.schema import Table
 from . import gmsh_mesh
 from .extrude import Segment, extrude, mesh_structured_plan
-from .params import Params
+from .params import Params, choice, length
 
 MM = gmsh_mesh.MM
 ACROSS = 2  # quadratic elements across each leaf's thickness
+PARAMETERS = Table("parallelogram", "two parallel leaves (or four notch hinges) between two blocks", [
+    length("length", doc="leaf length, along x"),
+    length("thickness", doc="leaf (or link bar) thickness, along y (<= length / 5)"),
+    length("leaf_spacing", doc="between the leaves' mid-planes (> 2 thickness)"),
+    length("width", doc="along z"),
+    length("block_length", None, "the blocks' length", default_doc="length / 3"),
+    choice("links", ("leaf", "notch"), "leaf", "uniform leaves, or bars with two notch hinges each"),
+    length("hinge_radius", None, "links = notch: notch radius"),
+    length("hinge_thickness", None, "links = notch: notch minimum thickness (<= 0.9 thickness)"),
+])
 
 
 def read(raw):
-    p = Params("parallelogram", raw)
-    L = p.length("length")
-    t = p.length("thickness", maximum=L / 5)
-    d = p.length("leaf_spacing")
+    p = Params(PARAMETERS, raw)
+    L = p.get("length")
+    t = p.get("thickness", maximum=L / 5, because="length / 5")
+    d = p.get("leaf_spacing")
     if d <= 2 * t:
-        raise InputError(f"parallelogram.leaf_spacing: the leaves overlap; must be > 2 x thickness ({2 * t:g} m), "
-                         f"got {d:g} m")
-    b = p.length("width")
-    block = p.length("block_length", L / 3)
-    links = p.choice("links", ("leaf", "notch"), "leaf")
+        raise InputError(f"parallelogram.leaf_spacing: the leaves overlap; got {d:g} m (allowed > 2 x thickness "
+                         f"= {2 * t:g} m)")
+    b = p.get("width")
+    block = p.get("block_length", L / 3)
+    links = p.get("links")
     notch = None
     if links == "notch":
-        R = p.length("hinge_radius")
-        tn = p.length("hinge_thickness", maximum=0.9 * t)
+        for key in ("hinge_radius", "hinge_thickness"):
+            if not p.given(key):
+                raise InputError(f"parallelogram.{key}: missing (required by links = \"notch\")")
+        R = p.get("hinge_radius")
+        tn = p.get("hinge_thickness", maximum=0.9 * t, because="0.9 thickness")
         offset = 1.5 * R
         if L - 2 * offset < 2 * R:
             raise InputError(f"parallelogram.hinge_radius: the two notches of a link overlap; must be <= "
@@ -105,7 +119,7 @@ def build(raw: dict, mesh_settings, source_dir):
 
 
 def _build_notched(L, t, d, b, block, notch, mesh_settings):
-    from ..analysis.hinges import Profile, compliance_exact
+    from ..formulas.hinges import Profile, compliance_exact
     from . import planar
 
     R, tn, offset = notch

@@ -1,115 +1,105 @@
-"""Reading a kind's own parameters: names, units, ranges, defaults — one line of error each."""
+"""A kind's own parameters: declared once per kind (a :class:`~flexdesign.spec.schema.Table` of
+:func:`length`, :func:`angle` ... fields: key, unit, default, range, doc) and read through
+:class:`Params`, which adds the bounds one parameter sets on another (a thickness below a third of a
+length) and refuses keys the kind does not use.
+"""
 
 from __future__ import annotations
 
 from ..errors import InputError
-from ..units import to_si
+from ..reference_data import LI2021_POSE_RANGE
+from ..spec.schema import REQUIRED, Choice, Field, Integer, Quantity, Table, Text, Vector, refuse
+from ..units import pose_to_si
 
 MIN_FEATURE = 1e-6  # m: no machined flexure feature is smaller; far above OpenCASCADE's tolerance
+MAX_LENGTH = 1.0  # m: no flexure part (nor stage) is larger; a 1e30 m value must not reach OpenCASCADE
+
+
+def length(key, default=REQUIRED, doc="", minimum=MIN_FEATURE, maximum=MAX_LENGTH, **kw) -> Field:
+    """A length in m, by default within [1 um, 1 m]."""
+    return Field(key, Quantity("length"), default, doc, minimum=minimum, maximum=maximum, **kw)
+
+
+def angle(key, default=REQUIRED, doc="", minimum=None, maximum=None, **kw) -> Field:
+    """An angle; a bare number is in degrees (as in every CAD tool)."""
+    return Field(key, Quantity("angle", bare="deg"), default, doc, minimum=minimum, maximum=maximum, **kw)
+
+
+def quantity(key, dimension, default=REQUIRED, doc="", minimum=0.0, exclusive=True, **kw) -> Field:
+    return Field(key, Quantity(dimension), default, doc, minimum=minimum, exclusive=exclusive, **kw)
+
+
+def integer(key, default=REQUIRED, doc="", minimum=None, maximum=None) -> Field:
+    return Field(key, Integer(), default, doc, minimum=minimum, maximum=maximum)
+
+
+def choice(key, values, default=REQUIRED, doc="") -> Field:
+    return Field(key, Choice(tuple(values)), default, doc)
+
+
+def text(key, default=REQUIRED, doc="") -> Field:
+    return Field(key, Text(), default, doc)
 
 
 class Params:
-    """Typed access to a kind's raw parameter table; reports unknown keys at :meth:`done`."""
+    """Typed access to a kind's raw parameter table, as declared by ``table``; unknown keys are refused
+    at once, declared keys the kind did not read (a ``radius`` on a leaf hinge) at :meth:`done`."""
 
-    def __init__(self, kind: str, raw: dict):
-        self.kind = kind
-        self.raw = dict(raw)
+    def __init__(self, table: Table, raw: dict, where: str | None = None):
+        self.table, self.raw = table, dict(raw)
+        self.kind = where or table.name
         self.used: set[str] = set()
+        table.check_keys(self.raw, self.kind)
 
-    def _get(self, name, default):
-        self.used.add(name)
-        if name not in self.raw:
-            if default is _REQUIRED:
-                raise InputError(f"{self.kind}.{name}: missing (required parameter of kind {self.kind!r})")
-            return default
-        return self.raw[name]
+    def get(self, key, default=None, *, minimum=None, maximum=None, because: str = ""):
+        """``key``'s value in SI; ``default`` when the kind computes it from other parameters; ``minimum`` /
+        ``maximum`` when another parameter bounds it (``because`` names how), the declared bounds otherwise."""
+        self.used.add(key)
+        return self.table.value(self.raw, key, self.kind, default=default, minimum=minimum, maximum=maximum,
+                                because=because)
 
-    def length(self, name, default=None, *, minimum=0.0, maximum=None, inclusive=False):
-        """A length in m; must exceed ``minimum`` (or equal it when ``inclusive``)."""
-        value = self._get(name, _REQUIRED if default is None else default)
-        v = to_si(value, "length", f"{self.kind}.{name}")
-        v = self._range(name, value, v, minimum, maximum, inclusive, "m")
-        if v < MIN_FEATURE:
-            raise InputError(f"{self.kind}.{name}: must be >= {MIN_FEATURE:g} m (1 um), got {value!r}")
-        return v
+    def given(self, key) -> bool:
+        return key in self.raw
 
-    def signed_lengths(self, name, count: int, limit: float) -> tuple:
-        """``count`` lengths in m, each of either sign with |value| <= ``limit`` (manufacturing errors);
-        zeros when absent."""
-        value = self._get(name, None)
-        if value is None:
+    def signed_lengths(self, key, count: int, limit: float) -> tuple:
+        """``count`` lengths in m of either sign with |value| <= ``limit`` (manufacturing errors); zeros when
+        absent."""
+        self.used.add(key)
+        if key not in self.raw:
             return (0.0,) * count
-        if not isinstance(value, list) or len(value) != count:
-            raise InputError(f"{self.kind}.{name}: expected a list of {count} lengths, got {value!r}")
-        out = tuple(to_si(v, "length", f"{self.kind}.{name}[{k}]") for k, v in enumerate(value))
-        for k, v in enumerate(out):
+        field = Field(key, Vector(Quantity("length"), count))
+        values = field.read(self.raw[key], f"{self.kind}.{key}")
+        for k, v in enumerate(values):
             if abs(v) > limit:
-                raise InputError(f"{self.kind}.{name}[{k}]: must be within +-{limit:g} m, got {value[k]!r}")
-        return out
-
-    def quantity(self, name, dimension: str, default=None, *, minimum=0.0, inclusive=False):
-        """Any other physical quantity (``"mass"``, ``"stiffness"``, ...) in SI; must exceed ``minimum``."""
-        from ..units import DIMENSIONS
-
-        value = self._get(name, _REQUIRED if default is None else default)
-        v = to_si(value, dimension, f"{self.kind}.{name}")
-        return self._range(name, value, v, minimum, None, inclusive, DIMENSIONS[dimension][1])
-
-    def angle(self, name, default=None, *, minimum=None, maximum=None):
-        value = self._get(name, _REQUIRED if default is None else default)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            value = f"{value} deg"  # bare numbers for angles are degrees, as in every CAD tool
-        v = to_si(value, "angle", f"{self.kind}.{name}")
-        return self._range(name, value, v, minimum, maximum, False, "rad")
-
-    def integer(self, name, default=None, *, minimum=None, maximum=None):
-        value = self._get(name, _REQUIRED if default is None else default)
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise InputError(f"{self.kind}.{name}: expected a whole number, got {value!r}")
-        return self._range(name, value, value, minimum, maximum, True, "")
-
-    def choice(self, name, allowed, default=None):
-        value = self._get(name, _REQUIRED if default is None else default)
-        if value not in allowed:
-            raise InputError(f"{self.kind}.{name}: must be one of {list(allowed)}, got {value!r}")
-        return value
-
-    def string(self, name, default=None):
-        value = self._get(name, _REQUIRED if default is None else default)
-        if not isinstance(value, str):
-            raise InputError(f"{self.kind}.{name}: expected a string, got {value!r}")
-        return value
-
-    def raw_value(self, name, default=None):
-        return self._get(name, default)
-
-    def _range(self, name, value, v, minimum, maximum, inclusive, unit):
-        if minimum is not None and (v < minimum or (v == minimum and not inclusive)):
-            op = ">=" if inclusive else ">"
-            raise InputError(f"{self.kind}.{name}: must be {op} {minimum:g} {unit}, got {value!r}")
-        if maximum is not None and v > maximum:
-            raise InputError(f"{self.kind}.{name}: must be <= {maximum:g} {unit}, got {value!r}")
-        return v
+                refuse(f"{self.kind}.{key}[{k}]", f"got {self.raw[key][k]!r}", f"within +-{limit:g} m")
+        return values
 
     def done(self):
-        unknown = set(self.raw) - self.used
-        if unknown:
-            raise InputError(f"{self.kind}: unknown parameter(s) {sorted(unknown)}; "
-                             f"parameters of this kind are {sorted(self.used)}")
+        unused = sorted(k for k in self.raw if k not in self.used)
+        if unused:
+            raise InputError(f"{self.kind}: {', '.join(repr(k) for k in unused)} do{'es' if len(unused) == 1 else ''} "
+                             f"not apply to this {self.table.name} (its other parameters decide; used here: "
+                             f"{', '.join(sorted(self.used))})")
 
 
-_REQUIRED = object()
+def stroke_field() -> Field:
+    return Field("stroke", Vector((Quantity("length"), Quantity("angle"), Quantity("angle")), 3,
+                                  ("z", "theta_x", "theta_y")), None,
+                 "the working range +- (z, theta_x, theta_y) of the full-stroke stress check",
+                 default_doc="the Li et al. stage's +-80 um, 120 urad, 120 urad")
 
-GUIDER_STROKE = ["80 um", "120 urad", "120 urad"]  # the Li et al. stage's working range (+- z, theta_x, theta_y)
 
+def guide(p: Params, reference: str = "boss"):
+    """A guider's ``stroke`` (its working range, default the Li stage's) -> ``Model.guide``: z, theta_x,
+    theta_y free, x, y, theta_z constrained."""
+    from .model import Guide
 
-def guide(raw: dict, kind: str, reference: str = "boss") -> tuple[dict, dict]:
-    """A guider's ``stroke`` (its working range, default the Li stage's) taken out of its parameter table ->
-    (the other parameters, ``Model.guide``): z, theta_x, theta_y free, x, y, theta_z constrained."""
-    from ..units import pose_to_si
-
-    raw = dict(raw)
-    stroke = pose_to_si(raw.pop("stroke", GUIDER_STROKE), f"{kind}.stroke")
+    stroke = p.get("stroke")
+    stroke = tuple(LI2021_POSE_RANGE) if stroke is None else stroke
     if any(v <= 0 for v in stroke):
-        raise InputError(f"{kind}.stroke: every entry must be > 0 (the +- working range), got {stroke}")
-    return raw, {"reference": reference, "working": (2, 3, 4), "constraint": (0, 1, 5), "stroke": stroke}
+        refuse(f"{p.kind}.stroke", f"got {list(stroke)}", "every entry > 0 (the +- working range)")
+    return Guide(reference=reference, stroke=stroke)
+
+
+__all__ = ["MIN_FEATURE", "MAX_LENGTH", "Params", "angle", "choice", "guide", "integer", "length", "pose_to_si",
+           "quantity", "stroke_field", "text"]

@@ -26,15 +26,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from ..errors import InputError
 from ..spec import FixSpec, PortSpec, ReferenceSpec, SensorSpec
 from . import gmsh_mesh
-from .compose import merge, place, union
-from .model import Model, Region
-from .params import Params
+from .layout import Part, StageLayout, merged
+from ..reference_data import XIAO_HELIX
+from .model import XYZ, Model, Region, Stage
+from ..spec.schema import REQUIRED, Field, Nested, Table
+from .params import Params, angle, length, quantity
 from .rigid import mass_matrix
 
 MM = gmsh_mesh.MM
@@ -78,20 +81,42 @@ class Limb:
         return [e, e + gap, L - 1.5 * self.hinge_radius - gap, L - 1.5 * self.hinge_radius]
 
 
-def read_limb(raw: dict, kind: str = "puu_limb") -> Limb:
-    p = Params(kind, raw)
-    tp = p.length("leaf_thickness")
+LIMB_FIELDS = [
+    length("leaf_length", doc="the prismatic joint's leaves (>= 2 leaf_thickness)"),
+    length("leaf_thickness", doc="along x"),
+    length("leaf_width", doc="along y"),
+    length("leaf_spacing", doc="between the leaves' mid-planes (>= 3 leaf_thickness)"),
+    length("block_height", doc="the base block and the carriage"),
+    length("rod_length", doc="the U-U rod"),
+    length("rod_width", doc="its square section"),
+    angle("rod_angle", 45.0, "inclined inwards from vertical", minimum=0.0, maximum=math.radians(70)),
+    length("hinge_radius", doc="the universal joints' notch radius"),
+    length("hinge_thickness", doc="their minimum thickness (< 0.9 rod_width)"),
+]
+LIMB = Table("puu_limb", "a 3-PUU limb: leaf prismatic joint, rod with two notch universal joints", LIMB_FIELDS)
+STAGE_LIMB = Table("limb", "the 3-PUU stage's limbs: puu_limb's parameters", LIMB_FIELDS)
+STAGE = Table("puu3_stage", "the Xiao & Li 3-PUU stage: three puu limbs, a rigid platform", [
+    length("base_radius", doc="the limbs' bases"),
+    quantity("platform_mass", "mass", doc="the rigid platform (lumped)"),
+    Field("limb", Nested(STAGE_LIMB), REQUIRED, "the limbs' parameters"),
+])
+
+
+def read_limb(raw: dict, kind: str | None = None, table: Table = LIMB) -> Limb:
+    p = Params(table, raw, kind)
+    kind = p.kind
+    tp = p.get("leaf_thickness")
     limb = Limb(
-        leaf_length=p.length("leaf_length", minimum=2 * tp),
+        leaf_length=p.get("leaf_length", minimum=2 * tp, because="2 leaf_thickness"),
         leaf_thickness=tp,
-        leaf_width=p.length("leaf_width"),
-        leaf_spacing=p.length("leaf_spacing", minimum=3 * tp),
-        block_height=p.length("block_height"),
-        rod_length=p.length("rod_length"),
-        rod_width=p.length("rod_width"),
-        rod_angle=p.angle("rod_angle", 45.0, minimum=0.0, maximum=math.radians(70)),
-        hinge_radius=p.length("hinge_radius"),
-        hinge_thickness=p.length("hinge_thickness"),
+        leaf_width=p.get("leaf_width"),
+        leaf_spacing=p.get("leaf_spacing", minimum=3 * tp, because="3 leaf_thickness"),
+        block_height=p.get("block_height"),
+        rod_length=p.get("rod_length"),
+        rod_width=p.get("rod_width"),
+        rod_angle=p.get("rod_angle"),
+        hinge_radius=p.get("hinge_radius"),
+        hinge_thickness=p.get("hinge_thickness"),
     )
     p.done()
     if limb.hinge_thickness >= 0.9 * limb.rod_width:
@@ -118,6 +143,7 @@ LEAF_ELEMENTS = 1
 
 def limb_model(limb: Limb, mesh_settings) -> Model:
     """One limb, tet10, in its own frame; regions ``base_bottom``, ``carriage``, ``rod_end``."""
+    # long: one gmsh session: the OCC solid, its size fields, the mesh, the regions
     s = 1 / MM
     L, tp, w, d, hb = limb.leaf_length, limb.leaf_thickness, limb.leaf_width, limb.leaf_spacing, limb.block_height
     bl = limb.block_length
@@ -198,61 +224,76 @@ def build_limb(raw: dict, mesh_settings, source_dir):
         raise InputError("mesh.element: puu_limb is meshed with tet10 only; remove element = \"hex\"")
     model = limb_model(limb, mesh_settings)
     model.description = _describe(limb, "3-PUU limb")
-    carriage_centre = (0.0, 0.0, limb.leaf_length + limb.block_height / 2)
-    model.default_references = [ReferenceSpec("actuator", "carriage", "rigid", carriage_centre),
+    model.default_references = [ReferenceSpec("actuator", "carriage", "rigid", _carriage_centre(limb)),
                                 ReferenceSpec("tip", "rod_end", "rigid", tuple(limb.rod_end))]
     model.default_ports = [PortSpec("actuator", "actuator")]
     model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="base_bottom"), FixSpec(dofs=(0,), reference="actuator")]
     return model
 
 
-def build_stage(raw: dict, mesh_settings, source_dir):
-    p = Params("puu3_stage", raw)
-    table = p.raw_value("limb", None)
+def stage_layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
+    """Three identical limbs (one reduction) at 0, 120, 240 deg, their rod ends tied to the platform,
+    their carriages to the actuators."""
+    p = Params(STAGE, raw)
+    table = raw.get("limb")
     if not isinstance(table, dict):
-        raise InputError("puu3_stage.limb: missing [limb] table of puu_limb parameters")
-    limb = read_limb(table, kind="puu3_stage.limb")
-    base_radius = p.length("base_radius")
-    mass = p.quantity("platform_mass", "mass")
+        raise InputError("puu3_stage.limb: missing (allowed a [limb] table of puu_limb parameters)")
+    p.used.add("limb")
+    limb = read_limb(table, "puu3_stage.limb", STAGE_LIMB)
+    base_radius = p.get("base_radius")
+    mass = p.get("platform_mass")
     p.done()
     top_radius = base_radius - limb.rod_length * math.sin(limb.rod_angle)
     if top_radius < limb.rod_width:
-        raise InputError(f"puu3_stage.base_radius: the rods would cross at the centre; must be >= "
-                         f"{limb.rod_length * math.sin(limb.rod_angle) + limb.rod_width:.4g} m, got {base_radius:g} m")
+        raise InputError(f"puu3_stage.base_radius: the rods would cross at the centre; got {base_radius:g} m "
+                         f"(allowed >= {limb.rod_length * math.sin(limb.rod_angle) + limb.rod_width:.4g} m)")
     if mesh_settings.element == "hex":
         raise InputError("mesh.element: puu3_stage is meshed with tet10 only; remove element = \"hex\"")
-    one = limb_model(limb, mesh_settings)
-    parts, refs, ports, fixes = [], [], [], []
+    key = f"puu_limb {limb!r} at {mesh_settings.size!r} m, order {mesh_settings.order}"
+    parts, ports, fixes = [], [], []
+    centre = (0.0, 0.0, float(limb.rod_end[2]))
+    references = [ReferenceSpec("platform", "", "rigid", centre)]
     for i in range(3):
         phi = 2 * math.pi * i / 3
         radial = np.array([math.cos(phi), math.sin(phi), 0.0])
         tangential = np.array([-math.sin(phi), math.cos(phi), 0.0])
-        F = np.column_stack([radial, tangential, [0.0, 0.0, 1.0]])
-        o = base_radius * radial
-        parts.append((f"limb{i + 1}", place(one, [F], [o])))
         name = f"actuator{i + 1}"
-        centre = F @ np.array([0.0, 0.0, limb.leaf_length + limb.block_height / 2]) + o
-        refs.append(ReferenceSpec(name, f"limb{i + 1}.carriage", "rigid", tuple(centre),
-                                  (tuple(radial), tuple(tangential), (0.0, 0.0, 1.0))))
+        part = Part(f"limb{i + 1}", key, partial(_limb_part, limb, mesh_settings),
+                    np.column_stack([radial, tangential, [0.0, 0.0, 1.0]]), base_radius * radial,
+                    {"rod_end": "platform", "carriage": name})
+        parts.append(part)
+        references.append(ReferenceSpec(name, "", "rigid", tuple(part.placed_point(_carriage_centre(limb))),
+                                        (tuple(radial), tuple(tangential), (0.0, 0.0, 1.0))))
         ports.append(PortSpec(name, name))
-        fixes += [FixSpec(dofs=(0, 1, 2), region=f"limb{i + 1}.base_bottom"), FixSpec(dofs=(0,), reference=name)]
-    model = merge(parts, description=_describe(limb, f"3-PUU stage, bases at {base_radius * 1e3:g} mm, "
-                                                     f"platform {mass:g} kg"))
-    union(model, "platform_seat", [f"limb{i}.rod_end" for i in (1, 2, 3)])
-    centre = (0.0, 0.0, float(limb.rod_end[2]))
-    model.default_references = [ReferenceSpec("platform", "platform_seat", "rigid", centre)] + refs
-    model.default_ports = ports
-    model.default_fixes = fixes
-    model.default_sensors = [SensorSpec(n, "platform", centre, tuple(np.eye(3)[k])) for k, n in enumerate("XYZ")]
+        fixes.append(FixSpec(dofs=(0,), reference=name))
+    sensors = [SensorSpec(n, "platform", centre, tuple(np.eye(3)[k])) for k, n in enumerate("XYZ")]
     # the platform: a lumped rigid body (mass, and a disc's inertia at the rod ends' radius)
     r = top_radius
-    model.lumped_masses = {"platform": mass_matrix(mass, np.diag([mass * r**2 / 4] * 2 + [mass * r**2 / 2]),
-                                                   np.zeros(3))}
-    # the Xiao & Li helix: radius 500 um, height 400 um -> +-500 um in x, y and z
-    model.stage = {"platform": "platform", "working": (0, 1, 2), "constraint": (3, 4, 5),
-                   "pose_range": (500e-6, 500e-6, 400e-6), "paper": None}
-    model.mesh_info = {"size_m": one.mesh_info["size_m"], "parts": model.mesh_info,
-                       "element_choice": one.mesh_info["element_choice"] + "; platform rigid"}
+    masses = {"platform": mass_matrix(mass, np.diag([mass * r**2 / 4] * 2 + [mass * r**2 / 2]), np.zeros(3))}
+    # the Xiao & Li helix: radius 500 um, height 400 um -> +-500 um in x and y, 400 um in z
+    stage = Stage(platform="platform", motion=XYZ, pose_range=(XIAO_HELIX["radius_m"], XIAO_HELIX["radius_m"],
+                                                               XIAO_HELIX["height_m"]))
+    description = _describe(limb, f"3-PUU stage, bases at {base_radius * 1e3:g} mm, platform {mass:g} kg")
+    size = mesh_settings.size or limb.hinge_thickness / NECK_ELEMENTS
+    return StageLayout(parts, references, fixes, masses, {}, sensors, ports, stage, description,
+                       {"size_m": size, "element_choice": "tet10 (notches cut in two directions); platform rigid"})
+
+
+def build_stage(raw: dict, mesh_settings, source_dir):
+    return merged(stage_layout(raw, mesh_settings, source_dir))
+
+
+def _carriage_centre(limb: Limb) -> tuple:
+    return (0.0, 0.0, limb.leaf_length + limb.block_height / 2)
+
+
+def _limb_part(limb: Limb, mesh_settings) -> Model:
+    """A stage limb in its own frame: interfaces ``carriage`` (the actuator's) and ``rod_end`` (the
+    platform's), the base clamped."""
+    model = limb_model(limb, mesh_settings)
+    model.default_references = [ReferenceSpec("carriage", "carriage", "rigid", _carriage_centre(limb)),
+                                ReferenceSpec("rod_end", "rod_end", "rigid", tuple(limb.rod_end))]
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="base_bottom")]
     return model
 
 

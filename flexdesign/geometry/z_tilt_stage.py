@@ -24,78 +24,96 @@ Parts (one material), all hanging below the movable part's underside, the plane 
   150 deg: the layout eq. (1) of the paper implies (S1 on -y, S2 and S3 at +-sqrt(3)/2 r), each
   diametrically opposite its lever.
 
-Defaults (``geometry/li2021_stage.toml``): sensors at r = 173.75 mm (what the paper's M_S2P
-implies), lever outputs at 179.06 mm (0.9704 of it: the rigid-platform J of the paper), 431
-stainless steel.  A ``[mesh] size`` scales every part's default mesh by the same factor (size = the
+``geometry/li2021_stage.toml`` gives the paper's layout: sensors at r = 173.75 mm (what the paper's
+M_S2P implies), lever outputs at 179.06 mm (0.9704 of it: the rigid-platform J of the paper), 431
+stainless steel, and ``paper = "li2021"`` to set the paper's figures beside the FE.  A ``[mesh] size`` scales every part's default mesh by the same factor (size = the
 finest element, at the lever's notch necks).
 """
 
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 
 from ..errors import InputError
 from ..fe.constraints import rigid_motion_rows
+from ..reference_data import LI2021_POSE_RANGE, papers
 from ..spec import FixSpec, MeshSettings, PortSpec, ReferenceSpec, SensorSpec
-from ..units import pose_to_si, to_si
+from ..spec.schema import REQUIRED, Choice, Field, Nested, Quantity, Table, Vector
 from . import bridge_lever, diaphragm, notch_guider
-from .compose import merge, place, union
-from .params import Params
-from ..reference_data import LI2021_COUPLING_RATIO, LI2021_MODES_HZ, LI2021_POSE_RANGE, LI2021_SENSOR_RADIUS, li2021_j, m_s2p
+from .layout import Part, StageLayout, merged
+from .model import Model, Stage, Z_TILT
+from .params import Params, choice, length, quantity
 from .rigid import disc_mass_matrix, mass_matrix
 
 LEVER_ANGLES = (90.0, 210.0, 330.0)  # deg: lever i opposite sensor i
 SENSOR_ANGLES = (-90.0, 30.0, 150.0)
 CLEARANCE = 2e-3  # m between parts that must not touch
 
+PARAMETERS = Table("z_tilt_stage", "the Li et al. Z-theta_x-theta_y stage: guider, rigid movable part, three "
+                   "bridge levers at 120 deg, sensors, gravity springs", [
+    choice("guider", ("diaphragm", "notch"), "diaphragm", "the guider under the movable part"),
+    Field("diaphragm", Nested(diaphragm.GEOMETRY), None, "guider = diaphragm: its parameters"),
+    Field("notch_guider", Nested(notch_guider.GEOMETRY), None, "guider = notch: its parameters"),
+    Field("lever", Nested(bridge_lever.STAGE_LEVER), REQUIRED, "the three levers' parameters (drive = one_end)"),
+    *[Field(f"lever{i}", Nested(bridge_lever.STAGE_LEVER), None, f"lever {i}'s own values overriding [lever] "
+            "(manufacturing scatter)") for i in (1, 2, 3)],
+    length("lever_radius", doc="the lever outputs' centres"),
+    length("sensor_radius", doc="the capacitive sensors (<= movable_radius)"),
+    quantity("movable_mass", "mass", doc="the rigid movable part (lumped)"),
+    length("movable_radius", 0.19, "its radius (inertia)"),
+    length("movable_thickness", 0.03, "its thickness (inertia)"),
+    choice("movable_shape", ("disc", "ring"), "disc", "its inertia: a solid disc, or a thin ring of movable_radius"),
+    Field("movable_inertia", Vector(Quantity("moment_of_inertia"), 3, ("Ixx", "Iyy", "Izz")), None,
+          "its inertia about its centre (instead of the shape's)", minimum=0.0, exclusive=True),
+    quantity("spring_stiffness", "stiffness", 0.0, "each of six gravity springs, along z", exclusive=False),
+    length("spring_radius", 0.1, "the springs' radius"),
+    Field("pose_range", Vector((Quantity("length"), Quantity("angle"), Quantity("angle")), 3,
+                               ("z", "theta_x", "theta_y")), None, "the full-stroke check's range +-",
+          default_doc="the Li et al. stage's +-80 um, 120 urad, 120 urad"),
+    Field("paper", Choice(tuple(papers())), None, "a paper whose published figures are set beside the FE"),
+])
+
 
 def read(raw: dict):
-    p = Params("z_tilt_stage", raw)
-    guider = p.choice("guider", ("diaphragm", "notch"), "diaphragm")
-    table = p.raw_value("diaphragm" if guider == "diaphragm" else "notch_guider", None)
+    p = Params(PARAMETERS, raw)
+    guider = p.get("guider")
+    key = "diaphragm" if guider == "diaphragm" else "notch_guider"
+    table = raw.get(key)
     if not isinstance(table, dict):
-        raise InputError(f"z_tilt_stage.{'diaphragm' if guider == 'diaphragm' else 'notch_guider'}: missing "
-                         f"table of the guider's parameters (guider = {guider!r})")
-    g = diaphragm.read(table) if guider == "diaphragm" else notch_guider.read(table)
-    lever_table = p.raw_value("lever", None)
+        raise InputError(f"z_tilt_stage.{key}: missing (allowed a [{key}] table of the guider's parameters, "
+                         f"needed by guider = {guider!r})")
+    p.used.add(key)
+    g = (diaphragm.read(table, p=Params(diaphragm.GEOMETRY, table, "z_tilt_stage.diaphragm"))
+         if guider == "diaphragm" else
+         notch_guider.read(table, p=Params(notch_guider.GEOMETRY, table, "z_tilt_stage.notch_guider")))
+    lever_table = raw.get("lever")
     if not isinstance(lever_table, dict):
-        raise InputError("z_tilt_stage.lever: missing [lever] table of bridge_lever parameters")
+        raise InputError("z_tilt_stage.lever: missing (allowed a [lever] table of bridge_lever parameters)")
+    p.used.add("lever")
     if lever_table.get("drive", "one_end") != "one_end":
-        raise InputError("z_tilt_stage.lever.drive: a stage lever is driven at one end (one walking piezo actuator "
-                         f"against an abutment); must be \"one_end\", got {lever_table['drive']!r}")
-    lever = bridge_lever.read({**lever_table, "drive": "one_end"}, kind="z_tilt_stage.lever")
+        raise InputError(f"z_tilt_stage.lever.drive: got {lever_table['drive']!r} (allowed \"one_end\": a stage "
+                         "lever is driven at one end, one walking piezo actuator against an abutment)")
+    lever = bridge_lever.read({**lever_table, "drive": "one_end"}, "z_tilt_stage.lever", bridge_lever.STAGE_LEVER)
     # per-lever overrides ([lever1] ... [lever3]): manufacturing scatter, one lever at a time
     levers = []
     for i in (1, 2, 3):
-        own = p.raw_value(f"lever{i}", {})
+        own = raw.get(f"lever{i}", {})
+        p.used.add(f"lever{i}")
         if not isinstance(own, dict):
             raise InputError(f"z_tilt_stage.lever{i}: expected a table of bridge_lever parameters overriding [lever]")
-        levers.append(bridge_lever.read({**lever_table, **own, "drive": "one_end"}, kind=f"z_tilt_stage.lever{i}")
-                      if own else lever)
-    d = dict(
-        guider=guider, guider_geometry=g, lever=lever, levers=levers,
-        lever_radius=p.length("lever_radius", 179.06e-3),
-        sensor_radius=p.length("sensor_radius", 173.75e-3),
-        movable_mass=p.quantity("movable_mass", "mass"),
-        movable_radius=p.length("movable_radius", 0.19),
-        movable_thickness=p.length("movable_thickness", 0.03),
-        movable_shape=p.choice("movable_shape", ("disc", "ring"), "disc"),
-        spring_stiffness=p.quantity("spring_stiffness", "stiffness", "0 N/m", inclusive=True),
-        spring_radius=p.length("spring_radius", 0.1),
-    )
-    pose_range = p.raw_value("pose_range", None)  # +- z, theta_x, theta_y
-    d["pose_range"] = (LI2021_POSE_RANGE if pose_range is None
-                       else tuple(pose_to_si(pose_range, "z_tilt_stage.pose_range")))
-    inertia = p.raw_value("movable_inertia", None)
-    if inertia is not None:
-        if not isinstance(inertia, list) or len(inertia) != 3:
-            raise InputError("z_tilt_stage.movable_inertia: expected [Ixx, Iyy, Izz] (kg*m^2, about the centre)")
-        values = [to_si(v, "moment_of_inertia", f"z_tilt_stage.movable_inertia[{k}]") for k, v in enumerate(inertia)]
-        if min(values) <= 0:
-            raise InputError(f"z_tilt_stage.movable_inertia: must be > 0, got {inertia!r}")
-        d["movable_inertia"] = values
+        levers.append(bridge_lever.read({**lever_table, **own, "drive": "one_end"}, f"z_tilt_stage.lever{i}",
+                                        bridge_lever.STAGE_LEVER) if own else lever)
+    d = dict(guider=guider, guider_geometry=g, lever=lever, levers=levers,
+             **{k: p.get(k) for k in ("lever_radius", "sensor_radius", "movable_mass", "movable_radius",
+                                      "movable_thickness", "movable_shape", "spring_stiffness", "spring_radius",
+                                      "movable_inertia", "paper")})
+    pose_range = p.get("pose_range")
+    d["pose_range"] = tuple(LI2021_POSE_RANGE) if pose_range is None else tuple(pose_range)
+    if d["movable_inertia"] is None:
+        del d["movable_inertia"]
     p.done()
     _check_layout(d)
     return d
@@ -134,71 +152,97 @@ def mesh_sizes(d, requested):
     return lever_fine * scale, guider_fine * scale, finest * scale
 
 
-def build(raw: dict, mesh_settings, source_dir):
+def layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
+    """The stage as parts: the guider, three levers (one reduction where they are equal), their ties to the
+    platform and the actuators; the movable part, springs, sensors and ports at the stage's points."""
     d = read(raw)
     if mesh_settings.element == "tet":
         raise InputError("mesh.element: z_tilt_stage is meshed with extruded hex20 only; remove element = \"tet\"")
     lever_size, guider_size, finest = mesh_sizes(d, mesh_settings.size)
-    g, lever = d["guider_geometry"], d["lever"]
-
-    # guider, boss top at z = 0
-    if d["guider"] == "diaphragm":
-        guider = diaphragm.build_hex(g, MeshSettings(size=guider_size))
-        top = g.thickness / 2 + g.boss_thickness / 2
-        guider = place(guider, [np.eye(3)], [np.array([0.0, 0.0, -top])])
-        seat, clamp = "guider.boss_top", "guider.rim_outer"
-    else:
-        guider = notch_guider.build_guider(g, guider_size, z0=-(g.strut_height / 2 + g.boss_thickness / 2))
-        seat, clamp = "guider.strut_inner_ends", "guider.strut_outer_ends"
-
-    # levers: local x tangential, local y up, local z (width) radial outwards; output top at z = 0
-    meshed = {}  # identical levers are meshed once
-    for lv in d["levers"]:
-        if lv not in meshed:
-            meshed[lv] = bridge_lever.extruded(lv, lever_size, "")
-    parts = [("guider", guider)]
-    refs, ports, fixes = [], [], []
-    out_face = "output_leaf_top" if lever.output_leaf_length else "output_top_face"
+    parts = [_guider_part(d, guider_size)]
+    references = [ReferenceSpec("platform", "", "rigid", (0.0, 0.0, 0.0))]
+    fixes, ports = [], []
     for i, (phi_deg, lever) in enumerate(zip(LEVER_ANGLES, d["levers"]), start=1):
+        # levers: local x tangential, local y up, local z (width) radial outwards; output top at z = 0
         phi = math.radians(phi_deg)
         radial = np.array([math.cos(phi), math.sin(phi), 0.0])
         e1 = np.array([-math.sin(phi), math.cos(phi), 0.0])
         up = np.array([0.0, 0.0, 1.0])
         F = np.column_stack([e1, up, radial])
         o = d["lever_radius"] * radial - lever.height * up - lever.width / 2 * radial
-        parts.append((f"lever{i}", place(meshed[lever], [F], [o])))
-        end = F @ np.array([lever.half_span, 0.0, lever.width / 2]) + o
         name = f"actuator{i}"
-        refs.append(ReferenceSpec(name, f"lever{i}.input_right_end", "rigid", tuple(end),
-                                  (tuple(-e1), tuple(-up), tuple(radial))))
+        part = Part(f"lever{i}", f"bridge_lever {lever!r} at {lever_size!r} m", partial(_lever_part, lever, lever_size),
+                    F, o, {"output": "platform", "input_right": name})
+        parts.append(part)
+        end = part.placed_point(_input_point(lever))
+        references.append(ReferenceSpec(name, "", "rigid", tuple(end), tuple(map(tuple, part.placed_axes(LEVER_AXES)))))
         ports.append(PortSpec(name, name))
-        fixes += [FixSpec(dofs=(0,), reference=name), FixSpec(dofs=(0, 1, 2), region=f"lever{i}.input_left_end")]
-    model = merge(parts, description=_describe(d))
-    union(model, "platform_seat", [seat] + [f"lever{i}.{out_face}" for i in range(1, 4)])
-    refs.insert(0, ReferenceSpec("platform", "platform_seat", "rigid", (0.0, 0.0, 0.0)))
-    model.default_references = refs
-    model.default_ports = ports
-    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region=clamp)] + fixes
+        fixes.append(FixSpec(dofs=(0,), reference=name))
     r = d["sensor_radius"]
-    model.default_sensors = [
-        SensorSpec(f"S{k}", "platform", (r * math.cos(math.radians(a)), r * math.sin(math.radians(a)), 0.0),
-                   (0.0, 0.0, 1.0)) for k, a in enumerate(SENSOR_ANGLES, start=1)]
-    model.lumped_masses = {"platform": _movable_mass(d)}
-    if d["spring_stiffness"] > 0:
-        model.lumped_springs = {"platform": spring_matrix(d["spring_stiffness"], d["spring_radius"])}
+    sensors = [SensorSpec(f"S{k}", "platform", (r * math.cos(math.radians(a)), r * math.sin(math.radians(a)), 0.0),
+                          (0.0, 0.0, 1.0)) for k, a in enumerate(SENSOR_ANGLES, start=1)]
+    masses = {"platform": _movable_mass(d)}
     if d["guider"] == "notch":
-        model.lumped_masses["platform"] = lambda m, base=model.lumped_masses["platform"]: (
-            base + notch_guider.boss_mass(g, m.density))
-    paper = None
-    if d["sensor_radius"] == LI2021_SENSOR_RADIUS:
-        paper = {"source": "Li et al. 2021, section 4.1 and 2.1", "J": li2021_j().tolist(),
-                 "M_S2P": m_s2p(LI2021_SENSOR_RADIUS).tolist(), "modes_hz": LI2021_MODES_HZ,
-                 "coupling_ratio": LI2021_COUPLING_RATIO}
-    model.stage = {"platform": "platform", "working": (2, 3, 4), "constraint": (0, 1, 5),
-                   "pose_range": d["pose_range"], "paper": paper}
-    model.mesh_info = {"size_m": finest, "lever_neck_size_m": lever_size, "guider_size_m": guider_size,
-                       "parts": model.mesh_info,
-                       "element_choice": "hex20 extruded per part (plan quad8 x layers); movable part rigid"}
+        g = d["guider_geometry"]
+        masses["platform"] = lambda m, base=masses["platform"]: base + notch_guider.boss_mass(g, m.density)
+    springs = ({"platform": spring_matrix(d["spring_stiffness"], d["spring_radius"])}
+               if d["spring_stiffness"] > 0 else {})
+    stage = Stage(platform="platform", motion=Z_TILT, pose_range=d["pose_range"],
+                  paper=papers()[d["paper"]] if d["paper"] else None)
+    return StageLayout(parts, references, fixes, masses, springs, sensors, ports, stage, _describe(d),
+                       {"size_m": finest, "lever_neck_size_m": lever_size, "guider_size_m": guider_size,
+                        "element_choice": "hex20 extruded per part (plan quad8 x layers); movable part rigid"})
+
+
+def build(raw: dict, mesh_settings, source_dir):
+    return merged(layout(raw, mesh_settings, source_dir))
+
+
+LEVER_AXES = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))  # the driven end's: pushing inwards
+
+
+def _input_point(lever) -> tuple:
+    """The driven end's reference point, in the lever's frame: the end face's centre."""
+    return (lever.half_span, 0.0, lever.width / 2)
+
+
+def _lever_part(lever, size) -> Model:
+    """A stage lever in its own frame: interfaces ``output`` (its top face) and ``input_right`` (the driven
+    end, axes pushing inwards), the abutment end clamped."""
+    model = bridge_lever.extruded(lever, size, "")
+    out_face = "output_leaf_top" if lever.output_leaf_length else "output_top_face"
+    model.default_references = [ReferenceSpec("output", out_face, "rigid", (0.0, lever.height, lever.width / 2)),
+                                ReferenceSpec("input_right", "input_right_end", "rigid", _input_point(lever),
+                                              LEVER_AXES)]
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="input_left_end")]
+    return model
+
+
+def _guider_part(d, size) -> Part:
+    """The guider in its own frame, its boss (interface ``boss``) tied to the platform, boss top at z = 0."""
+    g = d["guider_geometry"]
+    if d["guider"] == "diaphragm":
+        top = g.thickness / 2 + g.boss_thickness / 2
+        return Part("guider", f"diaphragm {g!r} at {size!r} m", partial(_diaphragm_part, g, size), np.eye(3),
+                    np.array([0.0, 0.0, -top]), {"boss": "platform"})
+    top = g.strut_height / 2 + g.boss_thickness / 2
+    return Part("guider", f"notch_guider {g!r} at {size!r} m", partial(_notch_guider_part, g, size), np.eye(3),
+                np.array([0.0, 0.0, -top]), {"boss": "platform"})
+
+
+def _diaphragm_part(g, size) -> Model:
+    model = diaphragm.build_hex(g, MeshSettings(size=size))
+    model.default_references = [ReferenceSpec("boss", "boss_top", "rigid",
+                                              (0.0, 0.0, g.thickness / 2 + g.boss_thickness / 2))]
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="rim_outer")]
+    return model
+
+
+def _notch_guider_part(g, size) -> Model:
+    model = notch_guider.build_guider(g, size)
+    model.default_references = [ReferenceSpec("boss", "strut_inner_ends", "rigid",
+                                              (0.0, 0.0, g.strut_height / 2 + g.boss_thickness / 2))]
+    model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="strut_outer_ends")]
     return model
 
 

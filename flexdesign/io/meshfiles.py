@@ -13,7 +13,7 @@ from ..fe.quality import check_elements
 from .output import MESHIO_CELL
 
 FACE_CELL = {"tri6": "triangle6", "tri3": "triangle", "quad8": "quad8"}
-FORMATS = (".vtu", ".msh", ".stl")
+FORMATS = (".vtu", ".msh", ".inp", ".stl")
 
 
 def quality(model) -> dict:
@@ -41,27 +41,22 @@ def boundary_triangles(mesh) -> np.ndarray:
     return np.vstack([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]])
 
 
-def write(model, path):
+def write(model, path, spec=None):
+    """Write the model's mesh; the format by the suffix (``.inp`` with the description's material, if given)."""
     import meshio
 
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in FORMATS:
-        raise InputError(f"--out: unknown mesh format {path.suffix!r}; allowed {', '.join(FORMATS)}")
+        raise InputError(f"mesh.out: unknown mesh format {path.suffix!r} (allowed {', '.join(FORMATS)})")
     mesh = model.mesh
-    if suffix == ".stl":
-        import trimesh
+    if suffix == ".inp":
+        from ..fe.calculix import write_mesh
 
-        tri = boundary_triangles(mesh)
-        used = np.unique(tri)
-        index = np.full(mesh.n_nodes, -1)
-        index[used] = np.arange(len(used))
-        surface = trimesh.Trimesh(vertices=mesh.points[used] * 1e3, faces=index[tri], process=True)
-        if not surface.is_watertight:
-            raise InputError("mesh: the boundary surface is not watertight (the mesh has holes or "
-                             "non-manifold edges); the STL was not written")
-        surface.export(path)  # STL has no units: written in millimetres, the CAD convention
-        return {"watertight": True, "triangles": int(len(surface.faces)), "stl_unit": "mm"}
+        write_mesh(path, mesh, model.regions, spec.material if spec is not None else None)
+        return {}
+    if suffix == ".stl":
+        return _stl(mesh, path)
     if suffix == ".vtu":
         point_data = {}
         for name, region in model.regions.items():
@@ -71,7 +66,30 @@ def write(model, path):
         meshio.write(path, meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], mesh.elements)],
                                        point_data=point_data), binary=True)
         return {}
-    # gmsh .msh: volume cells tagged 1 ("body" unless volume regions partition the part), faces per region
+    return _msh(model, path)
+
+
+def _stl(mesh, path) -> dict:
+    """The boundary triangles (in mm: STL has no units), checked watertight."""
+    import trimesh
+
+    tri = boundary_triangles(mesh)
+    used = np.unique(tri)
+    index = np.full(mesh.n_nodes, -1)
+    index[used] = np.arange(len(used))
+    surface = trimesh.Trimesh(vertices=mesh.points[used] * 1e3, faces=index[tri], process=True)
+    if not surface.is_watertight:
+        raise InputError("mesh: the boundary surface is not watertight (the mesh has holes or "
+                         "non-manifold edges); the STL was not written")
+    surface.export(path)  # STL has no units: written in millimetres, the CAD convention
+    return {"watertight": True, "triangles": int(len(surface.faces)), "stl_unit": "mm"}
+
+
+def _msh(model, path) -> dict:
+    """gmsh .msh: volume cells tagged 1 ("body" unless volume regions partition the part), faces per region."""
+    import meshio
+
+    mesh = model.mesh
     cells, physical, field_data = [], [], {}
     tag = 1
     volume_regions = {n: r for n, r in model.regions.items() if r.elements is not None and len(r.elements)}

@@ -35,7 +35,7 @@ def sweep_lines(comp, result, names) -> list[str]:
     head = [comp.sweep["parameter"]] + [f"{d.name}.{d.match_parameter}" for d in matched]
     head += [f"{o}: winner" for o in comp.verdict]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for pair in result["pairs"]:
+    for pair in result.pairs:
         cells = [_fmt(pair["sweep"])]
         for d in matched:
             r = pair["rows"][d.name]
@@ -59,19 +59,19 @@ def sweep_plots(comp, result, names, folder: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if not comp.sweep or len(result["pairs"]) < 2:
+    if not comp.sweep or len(result.pairs) < 2:
         return []
-    x = _numeric([p["sweep"] for p in result["pairs"]])
-    unit = str(result["pairs"][0]["sweep"]).split(None, 1)[1] if " " in str(result["pairs"][0]["sweep"]) else ""
+    x = _numeric([p["sweep"] for p in result.pairs])
+    unit = str(result.pairs[0]["sweep"]).split(None, 1)[1] if " " in str(result.pairs[0]["sweep"]) else ""
     files = []
     for o in comp.verdict:
         fig, ax = plt.subplots(figsize=(4.5, 3.3), dpi=100)
         for d in names:
-            y = _numeric([p["rows"][d].get(o) for p in result["pairs"]])
+            y = _numeric([p["rows"][d].get(o) for p in result.pairs])
             ax.plot(x, y, "o-", ms=4, label=d)
         ax.set_xlabel(f"{comp.designs[0].name}.{comp.sweep['parameter']}" + (f" ({unit})" if unit else ""))
         ax.set_ylabel(o)
-        if np.nanmin(_numeric([p["rows"][d].get(o) for p in result["pairs"] for d in names])) > 0:
+        if np.nanmin(_numeric([p["rows"][d].get(o) for p in result.pairs for d in names])) > 0:
             ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
@@ -80,7 +80,7 @@ def sweep_plots(comp, result, names, folder: Path) -> list[str]:
 
 
 def tolerance_lines(comp, result, names) -> list[str]:
-    if not result["tolerance"]:
+    if not result.tolerance:
         return []
     specs = "; ".join(f"{d.name}: " + ", ".join(f"`{k}` {n} entries each uniform within ±{w * 1e6:g} um"
                                                for k, (n, w) in d.tolerance.items()) for d in comp.designs if d.tolerance)
@@ -88,7 +88,7 @@ def tolerance_lines(comp, result, names) -> list[str]:
            "| output | design | median | 5 % | 95 % | min | max | samples |", "|---|---|---|---|---|---|---|---|"]
     for o in comp.tolerance_outputs:
         for d in names:
-            s = result["tolerance"].get(d, {}).get(o)
+            s = result.tolerance.get(d, {}).get(o)
             if s:
                 out.append(f"| `{o}` | {d} | {_fmt(s['median'])} | {_fmt(s['p5'])} | {_fmt(s['p95'])} | "
                            f"{_fmt(s['min'])} | {_fmt(s['max'])} | {s['samples']} |")
@@ -98,7 +98,7 @@ def tolerance_lines(comp, result, names) -> list[str]:
 def convergence_lines(result, names, folder: Path) -> list[str]:
     import json
 
-    pair = next(p for p in result["pairs"] if p["sweep"] == result["nominal"])
+    pair = next(p for p in result.pairs if p["sweep"] == result.nominal)
     out = []
     for d in names:
         r = pair["rows"][d]
@@ -124,33 +124,32 @@ def pair_mode_shapes(comp, pair, names, folder: Path) -> list[str]:
     out = []
     for d in names:
         npz = folder / "points" / pair["rows"][d]["key"] / "modes.npz"
-        if comp.pipeline.get("mode_shapes") and npz.is_file():
+        if comp.pipeline.mode_shapes and npz.is_file():
             render(npz, folder / f"modes_{d}.png", title=d)
             out += [f"![{d} mode shapes](modes_{d}.png)", ""]
     return out
 
 
 def write_comparison_reports(comp, result, folder: Path, seconds: float):
-    from ..studies.compare import verdict
-
+    """``result``: a :class:`~flexdesign.studies.compare.ComparisonResult` (its verdict computed by the study)."""
     folder = Path(folder)
     names = [d.name for d in comp.designs]
-    write_csv(result["rows"], folder / "results.csv")
+    write_csv(result.rows, folder / "results.csv")
     images = sweep_plots(comp, result, names, folder)
-    n_ok = sum(r["status"] == "ok" for r in result["rows"])
-    pair = next(p for p in result["pairs"] if p["sweep"] == result["nominal"])
+    n_ok = sum(r["status"] == "ok" for r in result.rows)
+    pair = next(p for p in result.pairs if p["sweep"] == result.nominal)
     md = [f"# Comparison {comp.path.stem}", "", comp.description, "",
           "Designs: " + ", ".join(f"{d.name} (`{d.study.base_path.name}`)" for d in comp.designs)
           + (f"; matched on `{comp.match_output}` to {100 * comp.match_tolerance:g} % by tuning "
              + ", ".join(f"{d.name}.{d.match_parameter}" for d in comp.designs if d.match_parameter)
              if comp.match_output else "")
-          + f"; {len(result['rows'])} points ({n_ok} ok); {seconds:.0f} s.", ""]
+          + f"; {len(result.rows)} points ({n_ok} ok); {seconds:.0f} s.", ""]
     md += ["## Verdict" + (f" at {comp.sweep['parameter']} = {comp.sweep['nominal']}" if comp.sweep else ""), "",
            "Matched pair: " + ", ".join(f"{d} " + ", ".join(f"{k.removeprefix('param.')} = {_fmt(v)}" for k, v in
                                                              pair["rows"][d].items() if k.startswith("param."))
                                         for d in names) + ". Mesh-convergence estimates in brackets "
            "(Richardson over three meshes; see the end).", ""]
-    md += verdict_lines(comp, verdict(comp, result), names) + [""]
+    md += verdict_lines(comp, result.verdict, names) + [""]
     note = comp.report.get("note")
     if note:
         md += [note, ""]
@@ -160,11 +159,11 @@ def write_comparison_reports(comp, result, folder: Path, seconds: float):
                "Each row is a matched pair (the match redone at every value); winner (values of "
                + ", ".join(names) + ").", ""]
         md += sweep_lines(comp, result, names) + [""] + [f"![{i}]({i})" for i in images] + [""]
-    if result["tolerance"]:
+    if result.tolerance:
         md += ["## Under manufacturing tolerances", ""] + tolerance_lines(comp, result, names) + [""]
     md += ["## All points", "", "| design | role | sweep | " + " | ".join(comp.outputs) + " | status |",
            "|---|---|---|" + "---|" * len(comp.outputs) + "---|"]
-    for r in result["rows"]:
+    for r in result.rows:
         md.append(f"| {r['design']} | {r['role']} | {_fmt(r['sweep'])} | "
                   + " | ".join(_fmt(r.get(o)) for o in comp.outputs)
                   + f" | {r['status']}{': ' + r['error'] if r.get('error') else ''} |")

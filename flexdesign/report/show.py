@@ -10,7 +10,8 @@ import numpy as np
 MAX_LEGEND = 14
 
 
-def render(model, path, references=(), title=""):
+def render(model, path, references=(), title="", spec=None):
+    """``spec``: the description, whose fixes (or the kind's) and loads are marked too."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -40,16 +41,15 @@ def render(model, path, references=(), title=""):
     pts = mesh.points * 1e3
     ax.add_collection3d(Poly3DCollection(pts[corners], facecolors=colours, edgecolors=(0, 0, 0, 0.15),
                                          linewidths=0.2))
-    for ref in references:
-        ax.scatter(*(ref.position * 1e3), color="k", s=40, marker="^", depthshade=False)
-        ax.text(*(ref.position * 1e3), f"  {ref.name}", fontsize=8)
+    _markers(ax, model, mesh, pts, references, spec)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
         setter(a, b)
     ax.set_box_aspect(np.maximum(hi - lo, 0.05 * (hi - lo).max()))  # true proportions
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_zlabel("z (mm)")
+    ax.set_xlabel("x (mm)", labelpad=6)
+    ax.set_ylabel("y (mm)", labelpad=6)
+    ax.set_zlabel("z (mm)", labelpad=6)
+    ax.tick_params(labelsize=7)
     handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(k % 20)) for k, n in enumerate(order) if (label == k).any()]
     names = [n for k, n in enumerate(order) if (label == k).any()]
     ax.legend(handles, names, loc="upper left", fontsize=7)
@@ -57,3 +57,27 @@ def render(model, path, references=(), title=""):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _markers(ax, model, mesh, pts, references, spec):
+    """The fixed nodes (a sample), the force loads (arrows), the reference points, drawn over the surface."""
+    ax.computed_zorder = False  # markers drawn over the surface, not sorted behind it
+    fixes = list(spec.fixes) if spec is not None and spec.fixes else list(model.default_fixes)
+    held = [model.regions[f.region].nodes for f in fixes if f.region and f.region in model.regions]
+    if held:
+        nodes = np.unique(np.concatenate(held))
+        step = max(1, len(nodes) // 400)
+        ax.scatter(*(mesh.points[nodes[::step]].T * 1e3), color="red", s=4, marker="s", depthshade=False, zorder=5,
+                   label="fixed")
+    by_name = {r.name: r for r in references}
+    size = float(np.ptp(pts, axis=0).max())
+    for ld in (spec.loads if spec is not None else ()):
+        ref = by_name.get(ld.reference)
+        if ref is not None and ld.force is not None and np.any(ld.force):
+            d = np.array(ld.force) / np.linalg.norm(ld.force) * 0.15 * size
+            ax.quiver(*(ref.position * 1e3 - d), *d, color="darkorange", linewidth=2, zorder=6)
+            ax.text(*(ref.position * 1e3 - d), f"  {np.linalg.norm(ld.force):.3g} N", fontsize=7, color="darkorange",
+                    zorder=7)
+    for ref in references:
+        ax.scatter(*(ref.position * 1e3), color="k", s=40, marker="^", depthshade=False, zorder=8)
+        ax.text(*(ref.position * 1e3), f"  {ref.name}", fontsize=8, zorder=9)

@@ -61,19 +61,19 @@ def write_simulation(folder, name: str, trace, m: dict):
     from pathlib import Path
 
     from ..io.output import write_json
-    from ..sim.metrics import AXES
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / "metrics.json", m)
     data = np.column_stack([trace.t, trace.reference, trace.pose, trace.pose_measured, trace.actuator,
                             trace.actuator_speed, trace.command])
-    xyz = m.get("simulation", {}).get("plant") == "xiao_3puu"
+    axes = m.get("simulation", {}).get("coordinates", ["z", "rx", "ry"])
+    xyz = axes == ["x", "y", "z"]
     np.savetxt(folder / "trace.csv", data, delimiter=",", header=TRACE_HEADER_XYZ if xyz else TRACE_HEADER,
                comments="", fmt="%.9e")
     labels = LABELS_XYZ if xyz else LABELS
     if "band" in m:
-        bands = [m["band"][a] for a in AXES]
+        bands = [m["band"][a] for a in axes]
         pose_plot(trace, folder / "pose.png", target=np.asarray(m["target"]), band=bands, title=f"{name}: pose")
     else:
         pose_plot(trace, folder / "pose.png", title=f"{name}: pose", labels=labels)

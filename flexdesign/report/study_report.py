@@ -108,18 +108,17 @@ def paper_table(study, rows) -> list[str]:
     return lines + ([""] + [note] if note else []) + [""]
 
 
-def optimisation_lines(study, rows) -> list[str]:
-    o = study.report.get("optimisation")
+def optimisation_lines(study, rows, o: dict | None) -> list[str]:
     if not o:
         return []
     lines = ["## Optimisation", "", f"{o['sense']} `{o['objective']}` with scipy.optimize.minimize "
-             f"({o['method']}) over {', '.join(study.parameters)}; {o['evaluations']} evaluations; scipy: "
-             f"{o['scipy_message']}"]
+             f"({o['method']}) over {', '.join(study.parameters)}; {o['evaluations']} evaluations from "
+             f"{o.get('starts', 1)} start(s); scipy: {o['scipy_message']}"]
     if study.constraints:
-        lines.append("subject to " + ", ".join(f"`{a} {op} {b}`" for a, op, b in study.constraints))
+        lines.append("subject to " + ", ".join(f"`{c}`" for c in study.constraints))
     best = next((r for r in rows if r.get("best")), None)
     if best:
-        lines += ["", "Best feasible point (evaluation " + str(best["evaluation"]) + "): " + ", ".join(
+        lines += ["", f"Best feasible point (start {best.get('start', 1)}, evaluation {best['evaluation']}): " + ", ".join(
             f"{p} = {_fmt(best[f'param.{p}'])}" for p in study.parameters) + "; " + ", ".join(
             f"{o_} = {_fmt(best.get(o_))}" for o_ in study.outputs), ""]
     else:
@@ -160,12 +159,14 @@ def point_sections(results: dict, rel: str) -> list[str]:
     return lines
 
 
-def write_reports(study, rows, folder: Path, seconds: float):
+def write_reports(study, result, folder: Path, seconds: float):
+    """``result``: a :class:`~flexdesign.studies.sweep.StudyResult`."""
+    rows = result.rows
     params = list(study.parameters)
     outputs = list(study.outputs)
     images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto")) if params else []
     n_ok = sum(r["status"] == "ok" for r in rows)
-    extra = [c for c in ("evaluation", "feasible", "best") if any(c in r for r in rows)]
+    extra = [c for c in ("start", "evaluation", "feasible", "best") if any(c in r for r in rows)]
     head = ["point"] + extra + params + outputs + ["status", "s"]
     table = [[r["key"][:8]] + [_fmt(r.get(c)) for c in extra] + [_fmt(r[f"param.{p}"]) for p in params]
              + [_fmt(r.get(o)) for o in outputs]
@@ -174,10 +175,10 @@ def write_reports(study, rows, folder: Path, seconds: float):
           f"{len(rows)} points ({n_ok} ok, {len(rows) - n_ok} failed); {seconds:.1f} s.", "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(row) + " |" for row in table]
-    md += [""] + paper_table(study, rows) + optimisation_lines(study, rows)
+    md += [""] + paper_table(study, rows) + optimisation_lines(study, rows, result.optimisation)
     md += [f"![{i}]({i})" for i in images]
     md += best_mode_shapes(study, rows, folder)
-    if study.pipeline.get("rom") or study.pipeline.get("convergence"):
+    if study.pipeline.rom or study.pipeline.analysis.convergence:
         import json
         for r in [r for r in rows if r["status"] == "ok"][: study.report.get("points_in_full", 1)]:
             results = json.loads((folder / "points" / r["key"] / "results.json").read_text())
@@ -191,7 +192,7 @@ def best_mode_shapes(study, rows, folder: Path) -> list[str]:
     """``[report] mode_shapes = n``: the best point's (the optimum, else the first that solved) first modes."""
     from .mode_shapes import render
 
-    if not study.pipeline.get("mode_shapes"):
+    if not study.pipeline.mode_shapes:
         return []
     ok = [r for r in rows if r["status"] == "ok"]
     best = next((r for r in ok if r.get("best")), ok[0] if ok else None)
@@ -246,3 +247,30 @@ def markdown_to_html(lines: list[str], title: str) -> str:
     if table:
         out.append("</table>")
     return "\n".join(out + ["</body></html>"])
+
+
+def study_lines(spec, result, out: Path) -> list[str]:
+    """What ``flexdesign study`` prints: every point's parameters and outputs (a comparison: its verdict)."""
+    if hasattr(result, "pairs"):
+        names = [d.name for d in spec.designs]
+        lines = [f"{'output':>24} {'':>16} " + " ".join(f"{n:>14}" for n in names) + "  winner"]
+        for line in result.verdict:
+            vals = [line["values"].get(n) for n in names]
+            lines.append(f"{line['output']:>24} {line['what']:>16} "
+                         + " ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals)
+                         + f"  {line['winner'] or '-'}" + (f" ({line['by']:.3g}x)" if line["by"] else ""))
+        failed = [r for r in result.rows if r["status"] != "ok" or r.get("error")]
+        lines += [f"{r['design']} {r['role']} {r['sweep']}: {r['status']} {r.get('error', '')}" for r in failed]
+        lines.append(f"{len(result.rows)} points, {len(failed)} with errors; wrote {out / 'results.csv'} and "
+                     f"{out / 'report.md'}")
+        return lines
+    names = list(spec.parameters) + list(spec.outputs)
+    lines = ["  ".join(f"{n:>14}" for n in names) + "  status"]
+    for r in result.rows:
+        vals = [r[f"param.{p}"] for p in spec.parameters] + [r.get(o) for o in spec.outputs]
+        lines.append("  ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals)
+                     + f"  {r['status']}" + (f" ({r['error']})" if r.get("error") else ""))
+    n_ok = len(result.rows) - result.failed
+    lines.append(f"{len(result.rows)} points, {n_ok} ok, {result.failed} failed; wrote {out / 'results.csv'} and "
+                 f"{out / 'report.md'}")
+    return lines

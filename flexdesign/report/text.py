@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..fe.constraints import DOF_NAMES
+from ..spec import DOF_NAMES
 
 STIFFNESS_UNITS = ["N/m", "N/m", "N/m", "N*m/rad", "N*m/rad", "N*m/rad"]
 
@@ -16,10 +16,32 @@ def summary(r: dict) -> str:
              f"mesh: {m['elements']} {m['element']} elements, {m['nodes']} nodes, {m['dofs']} DOFs, "
              f"worst Jacobian ratio {m['worst_jacobian_ratio']:.3f}",
              f"material: {r['material']['name']}, mass {r['mass_kg']:.6g} kg"]
+    lines += reference_lines(r)
+    lines += stage_lines(r)
+    lines += stress_lines(r)
+    lines += mode_lines(r)
+    t = r["timing"]
+    lines.append("timing: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items() if k.endswith("_s"))
+                 + f" (solver {t.get('solver', 'dense (superelements)')}"
+                 + (f", factor {t['factor_memory_predicted_gb']:.2f} GB" if t.get("factor_memory_predicted_gb") else "")
+                 + ")")
+    return "\n".join(lines)
+
+
+def reference_lines(r: dict) -> list[str]:
+    """Each reference's stiffness and displacement, each port's unit-stroke response, J."""
+    lines = []
     for name, ref in r.get("references", {}).items():
-        diag = [row[i] for i, row in enumerate(ref["stiffness"])]
-        parts = [f"{d} {v:.6g} {u}" for d, v, u in zip(DOF_NAMES, diag, STIFFNESS_UNITS) if v is not None]
-        lines.append(f"reference {name} ({ref['coupling']}): stiffness diagonal " + ", ".join(parts))
+        # what a designer means by "the stiffness along x": force per displacement with the other DOFs free
+        # (1 / C_xx); the stiffness matrix's diagonal K_xx holds the others still, and is far stiffer
+        along = [(1 / row[i] if row[i] else None) for i, row in enumerate(ref["compliance"])]
+        held = [row[i] for i, row in enumerate(ref["stiffness"])]
+        parts = [f"{d} {v:.6g} {u}" for d, v, u in zip(DOF_NAMES, along, STIFFNESS_UNITS) if v is not None]
+        lines.append(f"reference {name} ({ref['coupling']}): stiffness along each DOF (others free, 1/C_ii) "
+                     + (", ".join(parts) or "none (every DOF held)"))
+        parts = [f"{d} {v:.6g}" for d, v in zip(DOF_NAMES, held) if v is not None]
+        if parts:
+            lines.append("  stiffness matrix diagonal (others held, K_ii): " + ", ".join(parts))
         disp = ref["displacement"]
         lines.append("  displacement under the loads: " + ", ".join(
             f"{d} {v:.6g} {'m' if i < 3 else 'rad'}" for i, (d, v) in enumerate(zip(DOF_NAMES, disp))))
@@ -32,7 +54,12 @@ def summary(r: dict) -> str:
         lines.append("J (sensor reading per unit actuator displacement, m/m; rows " + ", ".join(r["J_rows"])
                      + "; columns " + ", ".join(r["J_columns"]) + "):")
         lines += ["  " + "  ".join(f"{v:+.6f}" for v in row) for row in r["J"]]
-    lines += stage_lines(r)
+    return lines
+
+
+def stress_lines(r: dict) -> list[str]:
+    """Probes, the peak stress under the loads, a guider's figures, the closed forms."""
+    lines = []
     for name, p in r.get("probes", {}).items():
         s = p["stress"]
         lines.append(f"probe {name}: displacement {[f'{v:.6g}' for v in p['displacement']]} m, "
@@ -55,6 +82,12 @@ def summary(r: dict) -> str:
     for name, a in r.get("analytic", {}).items():
         fe = f", FE {a['fe']:.6g} {a['unit']} (FE/analytic {a['fe_over_analytic']:.4f})" if a.get("fe") else ""
         lines.append(f"closed form {name}: {a['analytic']:.6g} {a['unit']}{fe}; {a['formula']}")
+    return lines
+
+
+def mode_lines(r: dict) -> list[str]:
+    """The modes, their convergence estimates, a stage's superelements."""
+    lines = []
     if r.get("modes"):
         lines.append("mode  frequency (Hz)  label  effective mass fraction (x y z rx ry rz)")
         for md in r["modes"]:
@@ -64,12 +97,15 @@ def summary(r: dict) -> str:
         flag = "converged" if c["converged"] else "NOT converged"
         lines.append(f"convergence {name}: {c['values'][-1]:.6g} {c['unit']}, estimated error "
                      f"{100 * c['estimated_relative_error']:.2f} % ({flag}, observed order {c['observed_order']})")
-    t = r["timing"]
-    lines.append("timing: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items() if k.endswith("_s"))
-                 + f" (solver {t.get('solver')}"
-                 + (f", factor {t['factor_memory_predicted_gb']:.2f} GB" if t.get("factor_memory_predicted_gb") else "")
-                 + ")")
-    return "\n".join(lines)
+    se = r.get("superelements")
+    if se:
+        parts = "; ".join(f"{p['name']} {p['dofs']} DOFs -> {p['interface_dofs']} + {p['modes_kept']} modes"
+                          + (f" (as {p['same_as']})" if p["same_as"] else " (cache)" if p["cache_hit"] else
+                             f" ({p['seconds_to_reduce']:.1f} s)") for p in se["parts"])
+        tr = se.get("truncation") or {}
+        lines.append(f"superelements: {parts}" + (f"; first {tr['modes_checked']} modes move "
+                     f"{100 * tr['change_with_half_the_part_modes']:.2g} % with half the part modes" if tr else ""))
+    return lines
 
 
 def markdown(r: dict, source) -> str:
@@ -129,4 +165,46 @@ def stage_lines(r: dict) -> list[str]:
                      f"{fs['actuator_force_needed_n']:.4g} N")
     if paper.get("modes_hz"):
         lines.append("paper's modes (Hz): " + ", ".join(f"{k} {v}" for k, v in paper["modes_hz"].items()))
+    return lines
+
+
+def rom_lines(name: str, rom) -> list[str]:
+    """What ``flexdesign rom`` prints: the coordinates, inputs, outputs, and its checks against the FE."""
+    checks = rom.info["checks"]
+    lines = [f"{name}: {rom.info['method']} ROM, {len(rom.interface_names)} interface DOFs + {rom.info['modes_kept']} "
+             f"fixed-interface modes = {rom.n} coordinates (full model {rom.info['full_dofs']} DOFs)",
+             "inputs: " + ", ".join(rom.input_names),
+             f"outputs: {len(rom.output_names)} (" + ", ".join(rom.output_names[:8])
+             + (", ..." if len(rom.output_names) > 8 else "") + ")",
+             f"static gain vs {checks.get('against', 'the full FE')}: max relative difference "
+             f"{checks['static_gain_relative_error']:.2e}",
+             "mode  full FE (Hz)  ROM (Hz)  difference"]
+    lines += [f"{row['mode']:>4}  {row['full_hz']:>12.6g}  {row['rom_hz']:>8.6g}  {100 * row['relative_error']:+.3f} %"
+              for row in checks["frequencies"]]
+    missed = checks["first_mode_outside_tolerance"]
+    lines.append(f"first mode outside {100 * checks['frequency_tolerance']:.1f} %: "
+                 + (f"mode {missed}" if missed else "none of those checked"))
+    if rom.info.get("sample_time_s"):
+        lines.append(f"discrete time: zero-order hold at {rom.info['sample_time_s']:g} s")
+    return lines
+
+
+def simulation_lines(m: dict, band_given: bool = False) -> list[str]:
+    """What ``flexdesign simulate`` prints: tracking errors or settling times, commands, claims."""
+    lines = []
+    for window, peak in (m["max_tracking_error"] if "settling_time_s" not in m else {}).items():
+        lines.append(f"tracking error {window}: max {peak:.4g} m, RMS {m['rms_tracking_error'][window]:.4g} m")
+    for name, value in m.get("claim_values", {}).items():
+        lines.append(f"claim {name}: {value:.4g} m")
+    for axis, st in (m.get("settling_time_s") or {}).items():
+        when = (f"{st * 1e3:.1f} ms" if st is not None else
+                "never" if axis in m["stepped_axes"] or band_given else "(not stepped)")
+        unit = "rad" if axis.startswith("r") else "m"
+        lines.append(f"{axis}: settling time {when}, steady-state peak error {m['steady_state_peak_error'][axis]:.3g} "
+                     f"{unit} (measured {m['steady_state_peak_error_measured'][axis]:.3g})")
+    lines.append(f"peak command {m['peak_command']:.4g}, chattering {m['chattering']:.3g}")
+    for claim, ok in m.get("claim_met", {}).items():
+        lines.append(f"claim {claim}: {'met' if ok else 'NOT met'}")
+    for claim, ok in m.get("claim_met_measured", {}).items():
+        lines.append(f"claim {claim} as the sensors see it: {'met' if ok else 'NOT met'}")
     return lines

@@ -1,6 +1,7 @@
 """``flexdesign rom``: a description file -> a Guyan or Craig-Bampton reduced model, checked.
 
-``--cutoff-hz F`` keeps the fixed-interface modes below 2 F (see ``MODE_BAND``).
+``cutoff = F`` (``--cutoff-hz F``) keeps the fixed-interface modes below 2 F (see ``MODE_BAND``).  A stage
+solved from superelements is reduced from its assembled parts (:func:`reduce_stage`).
 
 The reduction runs on the model exactly as ``analyze`` solves it - actuator ports held - so one
 factorisation serves both (:func:`reduce_problem` takes ``analyze``'s problem).  Coordinates:
@@ -31,37 +32,59 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .. import geometry
 from ..errors import InputError
-from ..fe.constraints import DOF_NAMES
-from ..fe.problem import REFINE_FOR_REDUCTION, Problem
+from ..fe.problem import REFINE_FOR_REDUCTION
+from ..fe.reduction import craig_bampton
+from ..fe.substructure import AssembledStage
+from ..spec import DOF_NAMES
+from ..spec.rom import RomOptions
+from ..spec.rom import options as rom_options
 from .model import ReducedModel
-from .reduction import craig_bampton
 
 FREQUENCY_TOLERANCE = 0.005  # CB frequencies below the cutoff within 0.5 % of the full model's
-# --cutoff-hz F keeps the fixed-interface modes below MODE_BAND x F: modes of the assembled model near F
+# cutoff F keeps the fixed-interface modes below MODE_BAND x F: modes of the assembled model near F
 # draw on fixed-interface modes above it (measured: a 200 x 10 x 2 mm strip, cutoff 3 kHz, modes kept
 # only below 3 kHz: its 1.49 kHz mode 9.7 % high; kept below 6 kHz: every mode below 3 kHz within 0.5 %)
 MODE_BAND = 2.0
 
 
-def build_rom(spec, **options) -> ReducedModel:
-    """Mesh and factorise ``spec`` (ports held, as ``analyze`` does) and reduce it: :func:`reduce_problem`."""
+def build_rom(spec, options: RomOptions | dict | None = None, full: bool = False, cache=None,
+              **keywords) -> ReducedModel:
+    """The ROM of a description: its system (a stage: from superelements unless ``full``; else meshed and
+    factorised with the ports held, as ``analyze`` does) reduced by :func:`reduce`.  ``options``:
+    :class:`~flexdesign.spec.rom.RomOptions`, or its keys as a dict or keywords (``cutoff = "600 Hz"``)."""
+    from ..analysis.system import build_system
+
     t0 = time.perf_counter()
-    model = geometry.build(spec)
-    problem = Problem.build(model, spec, refine=REFINE_FOR_REDUCTION)
-    rom = reduce_problem(problem, name=spec.name, **options)
+    options = _options(options, keywords)
+    system, facts = build_system(spec, {}, REFINE_FOR_REDUCTION, "full" if full else None, 6, cache=cache)
+    try:
+        rom = reduce(system, options, facts.stage, name=spec.name)
+    finally:
+        system.release()
     rom.info["seconds"] = time.perf_counter() - t0
     return rom
 
 
-def reduce_problem(problem, method: str = "cb", n_modes: int | None = None, cutoff_hz: float | None = None,
-                   damping: float = 0.02, inputs: str = "force", actuator_stiffness: float | None = None,
-                   rayleigh: tuple[float, float] | None = None, name: str = "rom") -> ReducedModel:
-    """``damping``: modal damping ratio of every ROM mode; ``rayleigh`` = (alpha 1/s, beta s) instead:
-    D = alpha M + beta K, which the reduction carries over exactly (T^T D T = alpha M_r + beta K_r)."""
+def _options(options, keywords) -> RomOptions:
+    if isinstance(options, RomOptions) and not keywords:
+        return options
+    return rom_options({**(options or {}), **keywords})
+
+
+def reduce(system, options: RomOptions, stage=None, name: str = "rom") -> ReducedModel:
+    """The ROM of an analysed system: a monolithic model (:func:`reduce_problem`) or a stage assembled from
+    superelements (:func:`reduce_stage`); ``stage`` (a :class:`~flexdesign.geometry.model.Stage`) adds the
+    sensor layout a controller decouples with."""
+    if isinstance(system, AssembledStage):
+        return reduce_stage(system, options, stage, name)
+    return reduce_problem(system, options, stage, name)
+
+
+def reduce_problem(problem, options: RomOptions | None = None, stage=None, name: str = "rom") -> ReducedModel:
+    """The monolithic model's ROM (see the module text); ``problem`` built with REFINE_FOR_REDUCTION."""
     t0 = time.perf_counter()
-    n_modes, cutoff_hz = _checked_options(method, n_modes, cutoff_hz, damping, inputs, actuator_stiffness)
+    o = options or RomOptions(modes=10)
     if problem.refine < REFINE_FOR_REDUCTION:
         raise InputError("rom: the problem was solved without the refinement a reduced model needs; build it "
                          "with Problem.build(..., refine=REFINE_FOR_REDUCTION) (analyze(..., refine=...))")
@@ -85,15 +108,14 @@ def reduce_problem(problem, method: str = "cb", n_modes: int | None = None, cuto
     C_interface = sp.vstack(rows).toarray()
     KinvCt = np.column_stack(responses)
 
-    cutoff_w2 = None if cutoff_hz is None else (2 * np.pi * MODE_BAND * cutoff_hz) ** 2
-    red = craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=n_modes or 0, cutoff_omega2=cutoff_w2,
+    cutoff_w2 = None if o.cutoff is None else (2 * np.pi * MODE_BAND * o.cutoff) ** 2
+    red = craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=o.modes or 0, cutoff_omega2=cutoff_w2,
                         solve=problem.factor.solve, KinvCt=KinvCt)
-    if cutoff_hz is not None and method == "cb" and (
-            len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * cutoff_hz) ** 2):
+    if o.cutoff is not None and o.method == "cb" and (
+            len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * o.cutoff) ** 2):
         first = np.sqrt(craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=1,
                                       solve=problem.factor.solve, KinvCt=KinvCt).mode_omega2[0]) / (2 * np.pi)
-        raise InputError(f"--cutoff-hz: {cutoff_hz:g} Hz is below the first fixed-interface mode ({first:.6g} Hz); "
-                         "raise it or use --method guyan")
+        _below_first_mode(o.cutoff, first)
 
     # the ports' static modes (every reference DOF held): full fields h_p = g_p + T q_p
     ports_part = _PortModes(problem, red, C_interface) if ports else None
@@ -103,83 +125,147 @@ def reduce_problem(problem, method: str = "cb", n_modes: int | None = None, cuto
         names = [f"{p.reference}.x" for p in ports] + names
     else:
         K_r, M_r, C = red.K.copy(), red.M.copy(), np.asarray((O_full @ T) @ red.T)
-    nr = K_r.shape[0]
-
-    # inputs
-    if ports:
-        input_names = [f"{p.name}.{'force' if inputs == 'force' else 'displacement'}" for p in ports]
-        B = np.zeros((nr, len(ports)))
-        for j in range(len(ports)):
-            if inputs == "force":
-                B[j, j] = 1.0
-            else:
-                K_r[j, j] += actuator_stiffness
-                B[j, j] = actuator_stiffness
-    else:
-        if inputs == "displacement":
-            raise InputError("--inputs displacement: the model has no [[port]] to drive")
-        input_names = [f"{n}.{'force' if n.split('.')[-1] in ('x', 'y', 'z') else 'moment'}" for n in names]
-        B = np.eye(nr)[:, : len(names)]
-    output_names = [f"{ref.name}.{d}" for ref in problem.references for d in DOF_NAMES]
-    output_names += [s.name for s in problem.sensors]
-
-    if rayleigh is not None:
-        alpha, beta = rayleigh
-        if alpha < 0 or beta < 0:
-            raise InputError(f"--rayleigh: alpha and beta must be >= 0, got {alpha:g}, {beta:g}")
-        Dm = alpha * M_r + beta * K_r
-    else:  # modal damping on the ROM's own modes
-        w2, V = sla.eigh(K_r, M_r)
-        MV = M_r @ V
-        Dm = MV @ np.diag(2 * damping * np.sqrt(np.clip(w2, 0, None))) @ MV.T
-
-    frames = problem.references
-    units = {"inputs": "N (force), N*m (moment), m (displacement)", "outputs": "m (x y z, sensors), rad (rx ry rz)",
-             "time": "s", "M": "kg, kg*m^2 (interface), 1 (modal)", "K": "N/m, N*m/rad", "frequency": "Hz"}
-    info = {"name": name, "method": method,
-            "modes_kept": int(len(red.mode_omega2)),
-            "fixed_interface_frequencies_hz": (np.sqrt(red.mode_omega2) / (2 * np.pi)).tolist(),
-            "damping_ratio": None if rayleigh else damping, "rayleigh_alpha_beta": rayleigh, "inputs": inputs,
-            "actuator_stiffness_n_per_m": actuator_stiffness, "full_dofs": int(dm.n_free + len(ports)),
-            "cutoff_hz": cutoff_hz}
-    stage_info = getattr(problem.model, "stage", None)
-    if stage_info and len(problem.sensors) >= len(stage_info["working"]):
-        from ..analysis.stage import sensor_to_pose
-        info["M_S2P"] = sensor_to_pose(problem, stage_info).tolist()
-        info["pose_outputs"] = [f"{stage_info['platform']}.{DOF_NAMES[d]}" for d in stage_info["working"]]
-        info["sensor_outputs"] = [s.name for s in problem.sensors]
-    rom = ReducedModel(
-        M=M_r, K=K_r, Dm=Dm, B_force=B, C_disp=C, input_names=input_names, output_names=output_names,
-        interface_names=names, origins=np.array([r.position for r in frames]),
-        axes=np.array([r.to_local[:3, :3] for r in frames]), frame_names=[r.name for r in frames], units=units,
-        info=info)
-    rom.info["checks"] = _checks(problem, rom, KinvCt, ports_part, B, K_r, inputs, actuator_stiffness, cutoff_hz,
-                                 O_full)
+    B, input_names = _inputs(K_r, names, ports, o)
+    rom = _model(K_r, M_r, B, C, input_names, names, problem, o, stage, name,
+                 red_info={"modes_kept": int(len(red.mode_omega2)), "full_dofs": int(dm.n_free + len(ports)),
+                           "fixed_interface_frequencies_hz": (np.sqrt(red.mode_omega2) / (2 * np.pi)).tolist()})
+    rom.info["checks"] = _checks(problem, rom, KinvCt, ports_part, B, K_r, o, O_full)
     rom.info["seconds"] = time.perf_counter() - t0
     rom.expansion = (problem, red)
     return rom
 
 
-def _checked_options(method, n_modes, cutoff_hz, damping, inputs, actuator_stiffness):
-    if method not in ("cb", "guyan"):
-        raise InputError(f"--method: must be cb or guyan, got {method!r}")
-    if not 0 <= damping < 1:
-        raise InputError(f"--damping: modal damping ratio must be in [0, 1), got {damping:g}")
-    if n_modes is not None and cutoff_hz is not None:
-        raise InputError("--modes and --cutoff-hz: give one of them")
-    if n_modes is not None and n_modes < 0:
-        raise InputError(f"--modes: must be >= 0, got {n_modes}")
-    if cutoff_hz is not None and cutoff_hz <= 0:
-        raise InputError(f"--cutoff-hz: must be > 0 Hz, got {cutoff_hz:g}")
-    if method == "guyan":
-        n_modes, cutoff_hz = 0, None
-    elif n_modes is None and cutoff_hz is None:
-        n_modes = 10
-    if inputs not in ("force", "displacement"):
-        raise InputError(f"--inputs: must be force or displacement, got {inputs!r}")
-    if inputs == "displacement" and not (actuator_stiffness and actuator_stiffness > 0):
-        raise InputError("--actuator-stiffness: displacement inputs need the actuator's stiffness (N/m, > 0)")
-    return n_modes, cutoff_hz
+def reduce_stage(stage_system, options: RomOptions | None = None, stage=None, name: str = "rom") -> ReducedModel:
+    """A stage assembled from superelements is already in Craig-Bampton form over [its points' DOFs, the parts'
+    fixed-interface modes] (with every point held, the parts' interiors vibrate on their own: the stage's
+    fixed-interface modes are the parts'); its ROM keeps the points' free DOFs and ports and the part modes
+    the options ask for, and is checked against the assembled system with every part mode."""
+    t0 = time.perf_counter()
+    o = options or RomOptions(modes=10)
+    s = stage_system
+    n_points = 6 * len(s.references)
+    ports = s.ports
+    port_dofs = [s.port_dof(p) for p in ports]
+    interface = port_dofs + [d for d in range(n_points) if not s.prescribed[d]]
+    names = [f"{p.reference}.x" for p in ports] + [f"{s.references[d // 6].name}.{DOF_NAMES[d % 6]}"
+                                                    for d in range(n_points) if not s.prescribed[d]]
+    modal = np.arange(n_points, s.n)
+    w2 = np.diag(s.K)[modal]
+    order = modal[np.argsort(w2)]
+    if o.method == "guyan":
+        keep = order[:0]
+    elif o.cutoff is not None:
+        keep = order[np.sort(w2)[:len(order)] <= (2 * np.pi * MODE_BAND * o.cutoff) ** 2]
+        if len(order) and np.sort(w2)[0] > (2 * np.pi * o.cutoff) ** 2:
+            _below_first_mode(o.cutoff, float(np.sqrt(np.sort(w2)[0]) / (2 * np.pi)))
+    else:
+        if o.modes > len(order):
+            raise InputError(f"rom.modes: the stage's parts keep {len(order)} fixed-interface modes; ask for at most "
+                             f"{len(order)} (or keep more per part)")
+        keep = order[:o.modes]
+    coords = np.array(interface + sorted(keep.tolist()), int)
+    K_r, M_r = s.K[np.ix_(coords, coords)].copy(), s.M[np.ix_(coords, coords)].copy()
+    outputs = _stage_outputs(s)
+    C = outputs[:, coords]
+    B, input_names = _inputs(K_r, names, ports, o)
+    rom = _model(K_r, M_r, B, C, input_names, names, s, o, stage, name,
+                 red_info={"modes_kept": int(len(keep)), "full_dofs": int(len(s.free) + len(ports)),
+                           "fixed_interface_frequencies_hz": sorted((np.sqrt(np.diag(s.K)[keep]) / (2 * np.pi)).tolist()),
+                           "from": "the stage's superelements (every part mode, ports released)"})
+    rom.info["checks"] = _stage_checks(s, rom, coords, port_dofs, B, K_r, o, outputs)
+    rom.info["seconds"] = time.perf_counter() - t0
+    return rom
+
+
+def _below_first_mode(cutoff, first):
+    raise InputError(f"rom.cutoff: {cutoff:g} Hz is below the first fixed-interface mode ({first:.6g} Hz); "
+                     "raise it or use method guyan")
+
+
+def _stage_outputs(s) -> np.ndarray:
+    """Every point's six DOFs and every sensor, as rows over the assembled stage's coordinates."""
+    rows = np.zeros((6 * len(s.references), s.n))
+    rows[np.arange(6 * len(s.references)), np.arange(6 * len(s.references))] = 1.0
+    S = s.sensor_rows()
+    return np.vstack([rows, S]) if len(S) else rows
+
+
+def _inputs(K_r, names, ports, o: RomOptions):
+    """(B, input names): the ports' forces, or their actuators' displacements through a spring in series
+    (added to K_r here); with no ports, a force or moment at every interface DOF."""
+    nr = K_r.shape[0]
+    if ports:
+        B = np.zeros((nr, len(ports)))
+        for j in range(len(ports)):
+            if o.inputs == "force":
+                B[j, j] = 1.0
+            else:
+                K_r[j, j] += o.actuator_stiffness
+                B[j, j] = o.actuator_stiffness
+        return B, [f"{p.name}.{'force' if o.inputs == 'force' else 'displacement'}" for p in ports]
+    if o.inputs == "displacement":
+        raise InputError("rom.inputs: displacement inputs drive [[port]]s, and the model has none")
+    return np.eye(nr)[:, :len(names)], [f"{n}.{'force' if n.split('.')[-1] in ('x', 'y', 'z') else 'moment'}"
+                                         for n in names]
+
+
+def _model(K_r, M_r, B, C, input_names, names, system, o: RomOptions, stage, name, red_info) -> ReducedModel:
+    if o.rayleigh is not None:
+        alpha, beta = o.rayleigh
+        Dm = alpha * M_r + beta * K_r
+    else:  # modal damping on the ROM's own modes
+        w2, V = sla.eigh(K_r, M_r)
+        MV = M_r @ V
+        Dm = MV @ np.diag(2 * o.damping * np.sqrt(np.clip(w2, 0, None))) @ MV.T
+    frames = system.references
+    output_names = [f"{ref.name}.{d}" for ref in frames for d in DOF_NAMES] + [s.name for s in system.sensors]
+    units = {"inputs": "N (force), N*m (moment), m (displacement)", "outputs": "m (x y z, sensors), rad (rx ry rz)",
+             "time": "s", "M": "kg, kg*m^2 (interface), 1 (modal)", "K": "N/m, N*m/rad", "frequency": "Hz"}
+    info = {"name": name, "method": o.method, **red_info,
+            "damping_ratio": None if o.rayleigh else o.damping, "rayleigh_alpha_beta": o.rayleigh, "inputs": o.inputs,
+            "actuator_stiffness_n_per_m": o.actuator_stiffness, "cutoff_hz": o.cutoff}
+    if stage is not None and len(system.sensors) >= len(stage.motion.working):
+        from ..analysis.stage import sensor_to_pose
+        info["M_S2P"] = sensor_to_pose(system, stage).tolist()
+        info["pose_outputs"] = [f"{stage.platform}.{DOF_NAMES[d]}" for d in stage.motion.working]
+        info["sensor_outputs"] = [s.name for s in system.sensors]
+    return ReducedModel(M=M_r, K=K_r, Dm=Dm, B_force=B, C_disp=C, input_names=input_names, output_names=output_names,
+                        interface_names=names, origins=np.array([np.asarray(r.position) for r in frames]),
+                        axes=np.array([r.to_local[:3, :3] for r in frames]), frame_names=[r.name for r in frames],
+                        units=units, info=info)
+
+
+def _stage_checks(s, rom, coords, port_dofs, B, K_r, o: RomOptions, outputs) -> dict:
+    """Static gain and frequencies of the ROM against the assembled stage with every part mode (ports
+    released, the actuators' springs on them)."""
+    n_p = len(port_dofs)
+    springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+    free = np.union1d(s.free, port_dofs).astype(int)
+    K = s.K[np.ix_(free, free)].copy()
+    M = s.M[np.ix_(free, free)]
+    where = [int(np.flatnonzero(free == d)[0]) for d in port_dofs]
+    K[where, where] += springs
+    if n_p:
+        loads = np.zeros((len(free), n_p))
+        loads[where, np.arange(n_p)] = B[:n_p].diagonal() if o.inputs == "force" else springs
+    else:
+        loads = np.zeros((len(free), B.shape[1]))
+        loads[[int(np.flatnonzero(free == d)[0]) for d in coords[:B.shape[1]]], np.arange(B.shape[1])] = 1.0
+    G_full = outputs[:, free] @ np.linalg.solve(K, loads)
+    G_rom = rom.C_disp @ np.linalg.solve(K_r, B)
+    scale = np.abs(G_full).max() or 1.0
+    f_rom = np.sqrt(np.clip(sla.eigh(K_r, rom.M, eigvals_only=True), 0, None)) / (2 * np.pi)
+    f_full = np.sqrt(np.clip(sla.eigh(K, M, eigvals_only=True), 0, None)) / (2 * np.pi)
+    kept = rom.info["fixed_interface_frequencies_hz"]
+    limit = o.cutoff or (kept[-1] / MODE_BAND if kept else None)
+    n_check = int(np.count_nonzero(f_rom <= limit)) if limit else 3
+    n_check = max(1, min(n_check, len(f_rom), len(f_full), 40))
+    table = [{"mode": k + 1, "full_hz": float(f_full[k]), "rom_hz": float(f_rom[k]),
+              "relative_error": float(f_rom[k] / f_full[k] - 1)} for k in range(n_check)]
+    missed = next((row["mode"] for row in table if row["relative_error"] > FREQUENCY_TOLERANCE), None)
+    return {"static_gain_relative_error": float(np.abs(G_rom - G_full).max() / scale), "frequencies": table,
+            "first_mode_outside_tolerance": missed, "frequency_tolerance": FREQUENCY_TOLERANCE,
+            "against": "the stage assembled from superelements with every part mode"}
 
 
 class _PortModes:
@@ -242,18 +328,18 @@ class _PortModes:
         return K, M, spla.LinearOperator((n_q + n_p,) * 2, matvec=inverse, dtype=float)
 
 
-def _checks(problem, rom, KinvCt, ports_part, B, K_r, inputs, actuator_stiffness, cutoff_hz, O_full):
+def _checks(problem, rom, KinvCt, ports_part, B, K_r, o: RomOptions, O_full):
     """Static gain and frequencies of the ROM against the full model (ports released, springs on)."""
     from ..fe.solvers import modes
     T = problem.dofmap.T
     n_p = len(problem.ports)
     G_rom = rom.C_disp @ np.linalg.solve(K_r, B)
     if ports_part:
-        springs = np.full(n_p, actuator_stiffness if inputs == "displacement" else 0.0)
+        springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
         # full static response to port loads: ports free, references free (the analyze model's port stiffness)
         U_ports = ports_part.G - T @ ports_part.W  # unit port displacement, everything else free
         K_ports = ports_part.port_stiffness(springs)
-        loads = B[:n_p] if inputs == "force" else np.diag(springs)
+        loads = B[:n_p] if o.inputs == "force" else np.diag(springs)
         G_full = O_full @ (U_ports @ np.linalg.solve(K_ports, loads))
         K_check, M_check, inverse = ports_part.released(problem, springs)
     else:  # a load on each interface DOF: the interface's own unit-load responses K^-1 C^T
@@ -264,7 +350,7 @@ def _checks(problem, rom, KinvCt, ports_part, B, K_r, inputs, actuator_stiffness
     f_rom = np.sqrt(np.clip(sla.eigh(K_r, rom.M, eigvals_only=True), 0, None)) / (2 * np.pi)
     # below the cutoff (or the highest kept fixed-interface mode / MODE_BAND; Guyan: the first three)
     kept = rom.info["fixed_interface_frequencies_hz"]
-    limit = cutoff_hz or (kept[-1] / MODE_BAND if kept else None)
+    limit = o.cutoff or (kept[-1] / MODE_BAND if kept else None)
     n_check = int(np.count_nonzero(f_rom <= limit)) if limit else 3
     n_check = max(1, min(n_check, len(f_rom), K_check.shape[0] - 2, 40))
     w2, _ = modes(K_check, M_check, n_check + 1, inverse)
@@ -273,7 +359,8 @@ def _checks(problem, rom, KinvCt, ports_part, B, K_r, inputs, actuator_stiffness
               "relative_error": float(f_rom[k] / f_full[k] - 1)} for k in range(n_check)]
     missed = next((row["mode"] for row in table if row["relative_error"] > FREQUENCY_TOLERANCE), None)
     return {"static_gain_relative_error": static_error, "frequencies": table,
-            "first_mode_outside_tolerance": missed, "frequency_tolerance": FREQUENCY_TOLERANCE}
+            "first_mode_outside_tolerance": missed, "frequency_tolerance": FREQUENCY_TOLERANCE,
+            "against": "the full FE model (ports released)"}
 
 
 def _output_rows_full(problem):

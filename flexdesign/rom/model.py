@@ -22,7 +22,18 @@ import numpy as np
 
 from ..errors import InputError
 
-FORMATS = (".npz", ".mat", ".json")
+FORMATS = (".npz", ".mat", ".json", ".fmu")
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float):
+    """Exact zero-order-hold discretisation: (Ad, Bd) with x_{k+1} = Ad x_k + Bd u_k."""
+    import scipy.linalg as sla
+
+    n, m = B.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n], big[:n, n:] = A, B
+    E = sla.expm(big * dt)
+    return E[:n, :n], E[:n, n:]
 
 
 @dataclass
@@ -40,6 +51,7 @@ class ReducedModel:
     frame_names: list
     units: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    sample_time: float | None = None  # s: a discrete-time model (zero-order hold), or None (continuous)
     # (problem, reduction) of a model just built, to expand kept modes onto the mesh; not saved
     expansion: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -65,6 +77,23 @@ class ReducedModel:
     def D(self) -> np.ndarray:
         return np.zeros((self.C_disp.shape[0], self.B_force.shape[1]))
 
+    def discrete_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Ad, Bd): the zero-order-hold update over the sample time."""
+        if self.sample_time is None:
+            raise ValueError("a continuous model has no discrete matrices")
+        return zoh(self.A, self.B, self.sample_time)
+
+    def discretised(self, sample_time: float) -> "ReducedModel":
+        """The same model at a servo rate: x_{k+1} = Ad x_k + Bd u_k (zero-order hold), y = C x + D u."""
+        from dataclasses import replace
+
+        if not sample_time > 0:
+            raise InputError(f"rom.discrete: got {sample_time!r} s (allowed a sample time > 0 s)")
+        fastest = float(self.frequencies_hz().max())
+        info = {**self.info, "sample_time_s": sample_time, "discretisation": "zero-order hold",
+                "nyquist_hz": 0.5 / sample_time, "fastest_mode_hz": fastest}
+        return replace(self, sample_time=float(sample_time), info=info, expansion=self.expansion)
+
     def dc_gain(self) -> np.ndarray:
         """Static output per unit input: C_u K^-1 B_f."""
         return self.C_disp @ np.linalg.solve(self.K, self.B_force)
@@ -84,23 +113,32 @@ class ReducedModel:
 
         states = plain(self.interface_names) + [f"q{k + 1}" for k in range(self.n - len(self.interface_names))]
         states = states + [f"{s}_rate" for s in states]
-        return control.ss(self.A, self.B, self.C, self.D, inputs=plain(self.input_names),
-                          outputs=plain(self.output_names), states=states, name=self.info.get("name") or "rom")
+        A, B = self.discrete_matrices() if self.sample_time else (self.A, self.B)
+        return control.ss(A, B, self.C, self.D, *([self.sample_time] if self.sample_time else []),
+                          inputs=plain(self.input_names), outputs=plain(self.output_names), states=states,
+                          name=self.info.get("name") or "rom")
 
     # -- files ---------------------------------------------------------------------------------
     def arrays(self) -> dict:
-        return {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "M": self.M, "K": self.K, "Dm": self.Dm,
-                "B_force": self.B_force, "C_disp": self.C_disp, "origins": self.origins, "axes": self.axes}
+        out = {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "M": self.M, "K": self.K, "Dm": self.Dm,
+               "B_force": self.B_force, "C_disp": self.C_disp, "origins": self.origins, "axes": self.axes}
+        if self.sample_time:
+            Ad, Bd = self.discrete_matrices()
+            out |= {"Ad": Ad, "Bd": Bd, "Cd": self.C, "Dd": self.D, "sample_time": np.array(self.sample_time)}
+        return out
 
     def save(self, path):
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix not in FORMATS:
-            raise InputError(f"--out: ROM format must be one of {list(FORMATS)}, got {path.name!r}")
+            raise InputError(f"rom.out: ROM format must be one of {list(FORMATS)}, got {path.name!r}")
         meta = {"input_names": list(self.input_names), "output_names": list(self.output_names),
                 "interface_names": list(self.interface_names), "frame_names": list(self.frame_names),
                 "units": self.units, "info": self.info}
         path.parent.mkdir(parents=True, exist_ok=True)
+        if suffix == ".fmu":
+            from .fmu import export
+            return export(self, path)
         tmp = path.with_name(f".{path.name}.tmp{suffix}")
         try:
             if suffix == ".npz":
@@ -146,6 +184,9 @@ def load(path) -> ReducedModel:
             names = {k: [str(np.squeeze(v)) for v in np.ravel(d[k])] for k in
                      ("input_names", "output_names", "interface_names", "frame_names")}
             units, info = json.loads(str(np.squeeze(d["units"]))), json.loads(str(np.squeeze(d["info"])))
+        elif suffix == ".fmu":
+            raise InputError(f"ROM file {str(path)!r}: an FMU is for other tools (fmpy, Simulink, OpenModelica); "
+                             "load the .npz, .mat or .json written beside it")
         elif suffix == ".json":
             raw = json.loads(path.read_text())
             d = {k: np.array(raw[k], float) for k in ("M", "K", "Dm", "B_force", "C_disp", "origins", "axes")}
@@ -156,7 +197,7 @@ def load(path) -> ReducedModel:
         return ReducedModel(M=np.atleast_2d(d["M"]), K=np.atleast_2d(d["K"]), Dm=np.atleast_2d(d["Dm"]),
                             B_force=np.atleast_2d(d["B_force"]), C_disp=np.atleast_2d(d["C_disp"]),
                             origins=np.atleast_2d(d["origins"]), axes=np.asarray(d["axes"]).reshape(-1, 3, 3),
-                            units=units, info=info, **names)
+                            units=units, info=info, sample_time=info.get("sample_time_s"), **names)
     except InputError:
         raise
     except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:

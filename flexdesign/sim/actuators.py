@@ -18,18 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..reference_data import LI2021_K_A, LI2021_T_A
-
-
-def zoh(A: np.ndarray, B: np.ndarray, dt: float):
-    """Exact zero-order-hold discretisation: (Ad, Bd) with x_{k+1} = Ad x_k + Bd u_k."""
-    n, m = B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n], big[:n, n:] = A, B
-    E = sla.expm(big * dt)
-    return E[:n, :n], E[:n, n:]
+from ..rom.model import zoh
 
 
 @dataclass

@@ -33,7 +33,7 @@ class SlidingMode:
     eta: float = LI2021_SMC["eta"]
     lam: float = LI2021_SMC["lam"]
     delta: float = LI2021_SMC["delta"]
-    k_a: float = LI2021_K_A  # m/s per unit input, the controller's model of the actuator
+    k_a: float = LI2021_K_A  # m/s per unit input: the controller's model of the actuator (built from the plant's)
     T_a: float = LI2021_T_A  # s
 
     def command(self, x_d, v_d, a_d, x, v) -> np.ndarray:
@@ -190,3 +190,106 @@ class TerminalSlidingMode:
         m, act = self.model, self.model.actuators
         di = np.linalg.solve(m.B * act.k_f, m.M @ jerk + m.D @ a + m.K @ v)
         return act.inductance * di + act.resistance * i + act.k_f * m.B.T @ v
+
+
+class Truth:
+    """What a controller may read of the plant beyond its sensors, at one sample: the noise-free readings
+    and rates (an idealised velocity estimate), and, for a task-space controller, the coil currents."""
+
+    def __init__(self, plant, x):
+        self.plant, self.x = plant, x
+
+    def sensors(self):
+        return self.plant.sensors(self.x)
+
+    def sensor_rates(self):
+        return self.plant.sensor_rates(self.x)
+
+    def pose(self):
+        return self.plant.pose(self.x)
+
+    def acceleration(self):
+        return self.plant.acceleration(self.x)
+
+    def currents(self):
+        return self.plant.currents(self.x)
+
+
+class ActuatorSpace:
+    """The digital controller of Li et al.'s fig. 7: sensor readings -> J_c^-1 (actuator coordinates) ->
+    velocity estimate -> a law per actuator (:class:`SlidingMode` or :class:`PID`); the reference through
+    M_c^-1 and J_c^-1.  ``J_c``, ``M_c``: the controller's own model of the plant."""
+
+    def __init__(self, law, estimator, J_c: np.ndarray, M_c: np.ndarray):
+        self.law, self.estimator, self.J_c, self.M_c = law, estimator, J_c, M_c
+        self.J_c_inv = np.linalg.inv(J_c)
+        self.to_actuators = self.J_c_inv @ np.linalg.inv(M_c)  # pose -> actuator displacements
+        self.u_prev = np.zeros(3)
+
+    def command(self, t, reference, readings, truth: Truth) -> np.ndarray:
+        x_meas = self.J_c_inv @ readings
+        true_state = None
+        if self.estimator.method == "true":  # the controller's coordinates, noise- and lag-free
+            true_state = np.column_stack([self.J_c_inv @ truth.sensors(), self.J_c_inv @ truth.sensor_rates()])
+        x_hat, v_hat = self.estimator.update(x_meas, self.u_prev, true_state=true_state)
+        P, V, A = reference[0], reference[1], reference[2]
+        return self.law.command(self.to_actuators @ P, self.to_actuators @ V, self.to_actuators @ A, x_hat, v_hat)
+
+    def applied(self, u: np.ndarray):
+        self.u_prev = u
+
+    def measured_pose(self, readings: np.ndarray) -> np.ndarray:
+        return self.M_c @ readings
+
+    def describe(self) -> dict:
+        return {"controller": type(self.law).__name__, "velocity_estimation": self.estimator.method,
+                "controller_J": self.J_c.tolist()}
+
+
+class TaskSpace:
+    """Xiao & Li's loop: the sensors read the platform's x, y, z; an observer (or the true state) gives q,
+    q', q''; the :class:`TerminalSlidingMode` law commands the coils."""
+
+    def __init__(self, law: "TerminalSlidingMode", observer, velocity: str):
+        self.law, self.observer, self.velocity = law, observer, velocity
+        m = law.model
+        self.force_per_amp = m.B * m.actuators.k_f
+
+    def command(self, t, reference, readings, truth: Truth) -> np.ndarray:
+        i = truth.currents()  # the coils' current sensors
+        if self.velocity == "true":
+            q, v, a = truth.pose(), truth.sensor_rates(), truth.acceleration()
+        else:
+            q, v, a = self.observer.update(readings, self.force_per_amp @ i)
+        return self.law.command(t, reference, q, v, a, i)
+
+    def applied(self, u):
+        pass
+
+    def measured_pose(self, readings: np.ndarray) -> np.ndarray:
+        return readings
+
+    def describe(self) -> dict:
+        law = self.law
+        return {"controller": "TerminalSlidingMode", "velocity_estimation": self.velocity,
+                "tsmc": {"T_s": law.T, "bandwidth_hz": law.bandwidth_hz, "zeta": law.zeta, "rho_m_per_s3": law.rho,
+                         "boundary_m_per_s2": law.boundary}}
+
+
+class OpenLoop:
+    """No feedback: the voltages of the nominal inverse model of the plant (``model.feedforward``)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def command(self, t, reference, readings, truth) -> np.ndarray:
+        return self.model.feedforward(*reference)
+
+    def applied(self, u):
+        pass
+
+    def measured_pose(self, readings):
+        return readings
+
+    def describe(self) -> dict:
+        return {"controller": "open loop (nominal inverse model)", "velocity_estimation": "none (open loop)"}

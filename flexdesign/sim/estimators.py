@@ -72,7 +72,7 @@ class DisturbanceObserver:
     ``force_noise`` (N/sqrt(s)): how fast d may wander; with the sensor noise it sets the bandwidth."""
 
     def __init__(self, model, dt: float, noise_rms: float, force_noise: float = 1.0):
-        from .actuators import zoh
+        from ..rom.model import zoh
 
         self.model, self.dt = model, dt
         self.gains, self.Ad, self.Bd = [], [], []

@@ -36,6 +36,7 @@ def _matvec(A, x, out):
 
 @njit(cache=True)
 def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise, quantum, sensor_alpha, sensor_gain,
+            # long: one compiled loop: every stage of a sample inline, so numba keeps the state in registers
             method, velocity_alpha, dt, kal_Ad, kal_Bd, kal_K, gains, delay, u_limit, dead_zone,
             out_pose, out_meas, out_act, out_speed, out_cmd):
     """One run; ``refs`` (n, 3, 3): the actuator-coordinate references (position, velocity, acceleration);

@@ -19,13 +19,13 @@ def settling_time(t, y, target, band, after):
     return float(t[last] - after)
 
 
-def step_metrics(trace, step_time: float, start, target, stepped, band=None, claims=None) -> dict:
+def step_metrics(trace, step_time: float, start, target, stepped, band=None, claims=None, axes=AXES) -> dict:
     t, P, Pm = trace.t, trace.pose, trace.pose_measured
     start, target = np.asarray(start, float), np.asarray(target, float)
     size = np.abs(target - start)
     bands = np.where(stepped, 0.02 * size, np.nan) if band is None else np.asarray(band, float)
     settle = {}
-    for i, axis in enumerate(AXES):
+    for i, axis in enumerate(axes):
         if stepped[i] or band is not None:
             settle[axis] = settling_time(t, P[:, i], target[i], bands[i], step_time)
         else:
@@ -39,10 +39,10 @@ def step_metrics(trace, step_time: float, start, target, stepped, band=None, cla
     du = np.diff(trace.command, axis=0)
     metrics = {
         "settling_time_s": settle,
-        "stepped_axes": [a for a, st in zip(AXES, stepped) if st],
-        "band": {a: (None if np.isnan(b) else float(b)) for a, b in zip(AXES, bands)},
-        "steady_state_peak_error": {a: float(v) for a, v in zip(AXES, err.max(axis=0))},
-        "steady_state_peak_error_measured": {a: float(v) for a, v in zip(AXES, err_m.max(axis=0))},
+        "stepped_axes": [a for a, st in zip(axes, stepped) if st],
+        "band": {a: (None if np.isnan(b) else float(b)) for a, b in zip(axes, bands)},
+        "steady_state_peak_error": {a: float(v) for a, v in zip(axes, err.max(axis=0))},
+        "steady_state_peak_error_measured": {a: float(v) for a, v in zip(axes, err_m.max(axis=0))},
         "steady_state_window_s": [float(t[window][0]), float(t[-1])],
         "peak_command": float(np.abs(trace.command).max()),
         "chattering": float(np.sqrt(np.mean(du**2))) if len(du) else 0.0,
@@ -52,10 +52,10 @@ def step_metrics(trace, step_time: float, start, target, stepped, band=None, cla
         met = {}
         if "settling_time" in claims:
             met["settling_time"] = all(settle[a] is not None and settle[a] <= claims["settling_time"]
-                                       for a, s in zip(AXES, stepped) if s)
+                                       for a, s in zip(axes, stepped) if s)
         if "accuracy" in claims:
             met["accuracy"] = all(metrics["steady_state_peak_error"][a] <= acc
-                                  for a, acc in zip(AXES, claims["accuracy"]))
+                                  for a, acc in zip(axes, claims["accuracy"]))
         metrics["claim_met"] = met
     return metrics
 

@@ -1,64 +1,96 @@
 """Plants for the closed-loop simulator, advanced exactly over a servo period (zero-order hold).
 
-Every plant offers the same small interface to :func:`flexdesign.sim.loop.run`: ``discretise(dt)``
-(state-space matrices of the whole plant for commands u and actuator disturbances d),
-``initial_state(pose)`` (at rest on a pose), ``sensors(x)`` and ``sensor_rates(x)``, ``pose(x)`` (the true platform pose),
-``actuator_states(x)`` (position and speed of each actuator), plus ``J`` and ``M_S2P`` (what a
-controller decouples with) and ``actuators`` (the controller's actuator model).
+Every plant offers the one small protocol :func:`flexdesign.sim.loop.run` uses, whatever paper it comes
+from: ``discretise(dt)`` (before a run), ``initial_state(reference)`` (``reference``: the trajectory's
+value and derivatives at t = 0, or None for at rest at the origin), ``step(x, u, d)`` (one servo period
+under the held command u and disturbance d), ``sensors(x)`` and ``sensor_rates(x)``, ``pose(x)`` (the true
+platform pose), ``actuator_states(x)`` (position and rate of each actuator: rods, or coil currents), plus
+``J`` and ``M_S2P`` (what a controller decouples with), ``actuators`` (the actuators' model),
+``coordinates`` (the pose's names and dimensions), ``controllers`` (the controller types it takes, the
+first its default) and ``describe()`` (what ``metrics.json`` records of it).
 
 * ``Li2021Nominal`` — the Li et al. (2021) stage as the paper models it: three walking piezo
-  actuators x_i / u_i = k_a / (s (T_a s + 1)) (eq. 5, k_a = 1810 um/s per unit input, T_a = 0.00049
-  s, section 4.1), sensors S = J x (eq. 3) and pose P = M_S2P S (eq. 2) with the paper's printed J
-  and M_S2P.  The disturbance d(t) of eq. (6) enters each actuator's acceleration.
-* ``FEPlant`` — the same actuators driving a reduced FE model (``flexdesign rom --inputs
-  displacement``) through its ports: each actuator's rod position is the free end of the series
-  spring the ROM carries (a stiff actuator is a spring in series, not an ideal displacement).  The
-  sensors and the true pose are the ROM's outputs; J is the ROM's static gain (what a user would
+  actuators x_i / u_i = k_a / (s (T_a s + 1)) (eq. 5, section 4.1), sensors S = J x (eq. 3) and pose
+  P = M_S2P S (eq. 2) with the paper's printed J and M_S2P.  The disturbance d(t) of eq. (6) enters each
+  actuator's acceleration.
+* ``FEPlant`` — the same actuators driving a reduced FE model (``flexdesign rom --inputs displacement``)
+  through its ports: each actuator's rod position is the free end of the series spring the ROM carries.
+  The sensors and the true pose are the ROM's outputs; J is the ROM's static gain (what a user would
   identify on the real stage) and M_S2P the stage's sensor layout.
+* ``FEPiezoPlant`` — piezo stacks (with hysteresis) at an FE plant's ports.
+* ``Xiao3PUUNominal`` — the Xiao & Li 3-PUU stage's M q'' + K q = Q_F + f_D with voice coils.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError
-from ..reference_data import LI2021_SENSOR_RADIUS, li2021_j, m_s2p
-from .actuators import PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators, zoh  # noqa: F401
+from ..reference_data import LI2021_SENSOR_RADIUS, XIAO_3PUU, li2021_j, m_s2p
+from ..rom.model import zoh
+from .actuators import PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators
+
+POSE = (("z", "length", "m"), ("rx", "angle", "rad"), ("ry", "angle", "rad"))  # a z-tilt stage's pose
+XYZ = (("x", "length", "m"), ("y", "length", "m"), ("z", "length", "m"))
+DIMENSION_OF = {"x": ("length", "m"), "y": ("length", "m"), "z": ("length", "m"), "rx": ("angle", "rad"),
+                "ry": ("angle", "rad"), "rz": ("angle", "rad")}
 
 
-class _ActuatorStates:
+def pose_of(reference):
+    """The pose at t = 0 of a reference (a trajectory's (value, derivatives...) tuple, or a plain pose)."""
+    if reference is None:
+        return None
+    return np.asarray(reference[0] if isinstance(reference, tuple) else reference, float)
+
+
+class _LinearPlant:
+    """x_{k+1} = Ad x_k + Bu u_k + Bd d_k, the matrices from :meth:`discretise`."""
+
     n_actuators = 3
+    stepped = False  # a nonlinear plant steps itself (and is never run by the compiled loop)
+    actuator_units = ("m", "m_s")
+    command_unit = "amplifier input (1 = k_a of speed)"
+    controllers = ("smc", "pid")
+    disturbance_unit = "acceleration"
+
+    def step(self, x, u, d):
+        Ad, Bu, Bd = self._discrete
+        return Ad @ x + Bu @ u + Bd @ d
 
     def actuator_states(self, x: np.ndarray):
         a = x[: 2 * self.n_actuators].reshape(-1, 2)
         return a[:, 0], a[:, 1]
 
+    @property
+    def linear(self) -> bool:  # the gait's ripple makes the read-out nonlinear
+        return not self.actuators.ripple and not self.stepped
+
 
 @dataclass
-class Li2021Nominal(_ActuatorStates):
+class Li2021Nominal(_LinearPlant):
     J: np.ndarray
     M_S2P: np.ndarray
     actuators: WalkingPiezoActuators
+    coordinates: tuple = POSE
 
     @classmethod
-    def paper(cls, **actuator_options):
-        return cls(J=li2021_j(), M_S2P=m_s2p(LI2021_SENSOR_RADIUS), actuators=WalkingPiezoActuators(**actuator_options))
+    def paper(cls, actuators: WalkingPiezoActuators | None = None):
+        return cls(J=li2021_j(), M_S2P=m_s2p(LI2021_SENSOR_RADIUS), actuators=actuators or WalkingPiezoActuators())
 
     def discretise(self, dt: float):
         A, Bu, Bd = self.actuators.all_continuous()
         Ad, B = zoh(A, np.hstack([Bu, Bd]), dt)
-        return Ad, B[:, :3], B[:, 3:]
+        self._discrete = Ad, B[:, :3], B[:, 3:]
+        return self._discrete
 
-    def initial_state(self, pose) -> np.ndarray:
+    def initial_state(self, reference) -> np.ndarray:
+        """At rest on the reference's pose (the actuators' model starts at rest)."""
         x = np.zeros(6)
-        x[0::2] = np.linalg.solve(self.M_S2P @ self.J, pose)
+        if reference is not None:
+            x[0::2] = np.linalg.solve(self.M_S2P @ self.J, pose_of(reference))
         return x
-
-    @property
-    def linear(self) -> bool:  # the gait's ripple makes the read-out nonlinear
-        return not self.actuators.ripple
 
     def sensors(self, x: np.ndarray) -> np.ndarray:
         """Sensor readings (m) from the state (the rods, with the gait's ripple)."""
@@ -70,11 +102,15 @@ class Li2021Nominal(_ActuatorStates):
     def pose(self, x: np.ndarray) -> np.ndarray:
         return self.M_S2P @ self.sensors(x)
 
+    def describe(self) -> dict:
+        return {"plant_J": self.J.tolist()}
 
-class FEPlant(_ActuatorStates):
+
+class FEPlant(_LinearPlant):
     """Walking piezo actuators -> a reduced FE model's displacement inputs; state [actuators; r; r']."""
 
-    def __init__(self, rom, actuators: WalkingPiezoActuators, source: str = "ROM", disturbance_input: str = "acceleration"):
+    def __init__(self, rom, actuators: WalkingPiezoActuators, source: str = "ROM",
+                 disturbance_input: str = "acceleration"):
         info = rom.info
         if not all(name.endswith(".displacement") for name in rom.input_names) or len(rom.input_names) != 3:
             raise InputError(f"plant: {source} must have three actuator displacement inputs (flexdesign rom "
@@ -87,6 +123,7 @@ class FEPlant(_ActuatorStates):
         if missing:
             raise InputError(f"plant: {source} has no output(s) {missing}")
         self.rom, self.actuators, self.M_S2P = rom, actuators, np.asarray(info["M_S2P"], float)
+        self.coordinates = tuple((n.split(".")[-1], *DIMENSION_OF[n.split(".")[-1]]) for n in info["pose_outputs"])
         sensors = [rom.output_names.index(n) for n in info["sensor_outputs"]]
         self.sensor_rows = rom.C[sensors]
         self.pose_rows = rom.C[[rom.output_names.index(n) for n in info["pose_outputs"]]]
@@ -96,7 +133,9 @@ class FEPlant(_ActuatorStates):
         # d of eq. (6) on each actuator's acceleration (m/s^2), or a force on the structure at each port (N):
         # through the series spring k_a a port force f is the rod displaced by f / k_a
         self.disturbance_input = disturbance_input
+        self.disturbance_unit = "force" if disturbance_input == "port_force" else "acceleration"
         self.k_a = info.get("actuator_stiffness_n_per_m")
+        self.source = source
         if disturbance_input == "port_force" and not self.k_a:
             raise InputError(f"disturbance.input: {source} records no actuator stiffness for port forces")
 
@@ -116,25 +155,29 @@ class FEPlant(_ActuatorStates):
         na = 2 * self.n_actuators
         ripple = np.vstack([np.zeros((na, 3)), self.rom.B])  # the gait's ripple: an extra rod displacement
         Ad, B = zoh(A, np.hstack([Bu, Bd, ripple]), dt)
-        self._discrete = Ad, B[:, :3], B[:, 3:6], B[:, 6:]
-        return Ad, B[:, :3], B[:, 3:6]
+        self._discrete = Ad, B[:, :3], B[:, 3:6]
+        self._ripple = B[:, 6:]
+        return self._discrete
 
     @property
-    def stepped(self) -> bool:  # the ripple makes the plant nonlinear: stepped, not a matrix update
+    def stepped(self) -> bool:  # the ripple makes the plant nonlinear
         return bool(self.actuators.ripple)
 
     def step(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """One servo period, the ripple of the rods' positions now held over it."""
-        Ad, Bu, Bd, Br = self._discrete
+        """One servo period, the ripple of the rods' positions held over it."""
+        Ad, Bu, Bd = self._discrete
+        if not self.actuators.ripple:
+            return Ad @ x + Bu @ u + Bd @ d
         smooth = x[0:2 * self.n_actuators:2]
-        return Ad @ x + Bu @ u + Bd @ d + Br @ (self.actuators.rod(smooth) - smooth)
+        return Ad @ x + Bu @ u + Bd @ d + self._ripple @ (self.actuators.rod(smooth) - smooth)
 
-    def initial_state(self, pose) -> np.ndarray:
-        """At rest on ``pose`` (z m, rx, ry rad as the sensors measure it): rods placed by the static J."""
-        rods = np.linalg.solve(self.M_S2P @ self.J, pose)
+    def initial_state(self, reference) -> np.ndarray:
+        """At rest on the reference's pose (as the sensors measure it): rods placed by the static J."""
         x = np.zeros(6 + 2 * self.rom.n)
-        x[0:6:2] = rods
-        x[6:6 + self.rom.n] = np.linalg.solve(self.rom.K, self.rom.B_force @ rods)
+        if reference is not None:
+            rods = np.linalg.solve(self.M_S2P @ self.J, pose_of(reference))
+            x[0:6:2] = rods
+            x[6:6 + self.rom.n] = np.linalg.solve(self.rom.K, self.rom.B_force @ rods)
         return x
 
     def sensors(self, x: np.ndarray) -> np.ndarray:
@@ -144,25 +187,32 @@ class FEPlant(_ActuatorStates):
         return self.sensor_rows[:, : self.rom.n] @ x[6 + self.rom.n:]
 
     def pose(self, x: np.ndarray) -> np.ndarray:
-        """The platform's true pose (its reference point's z, rx, ry)."""
+        """The platform's true pose (its reference point's working DOFs)."""
         return self.pose_rows @ x[6:]
+
+    def describe(self) -> dict:
+        return {"plant_J": self.J.tolist()}
 
 
 class FEPiezoPlant(FEPlant):
     """Piezo stacks -> a reduced FE model's displacement inputs: each port's rod is the stack's free
     stroke gain (V - h), its series spring the stack's own stiffness (the ROM's actuator stiffness).
-    Nonlinear with the hysteresis, so stepped (``step``); state [h; r; r'] (V, ROM coordinates)."""
+    Nonlinear with the hysteresis, so stepped; state [h; r; r'] (V, ROM coordinates)."""
 
-    n_actuators = 3
     stepped = True
+    controllers = ("pid",)
+    command_unit = "stack voltage (V)"
+    disturbance_unit = "force"
 
-    def __init__(self, rom, actuators: PiezoStackActuators, source: str = "ROM", disturbance_input: str = "port_force"):
-        if disturbance_input != "port_force":
-            raise InputError("disturbance.input: a piezo-stack FE plant takes port forces (N), not actuator accelerations")
+    def __init__(self, rom, actuators: PiezoStackActuators, source: str = "ROM"):
         # port forces need the series (stack) stiffness: FEPlant refuses a ROM without one
         super().__init__(rom, WalkingPiezoActuators(), source, disturbance_input="port_force")
         self.actuators = actuators
         self._rods, self._speeds, self._V = np.zeros(3), np.zeros(3), np.zeros(3)
+
+    @property
+    def linear(self) -> bool:
+        return False
 
     def discretise(self, dt: float):
         rom = self.rom
@@ -181,8 +231,8 @@ class FEPiezoPlant(FEPlant):
         r = self._Ad @ x[3:] + self._Bu @ rods + self._Bf @ f
         return np.concatenate([h, r])
 
-    def initial_state(self, pose) -> np.ndarray:
-        rods = np.linalg.solve(self.M_S2P @ self.J, pose)
+    def initial_state(self, reference) -> np.ndarray:
+        rods = np.zeros(3) if reference is None else np.linalg.solve(self.M_S2P @ self.J, pose_of(reference))
         self._rods, self._V = rods.copy(), rods / self.actuators.gain
         x = np.zeros(3 + 2 * self.rom.n)
         x[3:3 + self.rom.n] = np.linalg.solve(self.rom.K, self.rom.B_force @ rods)
@@ -200,25 +250,20 @@ class FEPiezoPlant(FEPlant):
     def pose(self, x: np.ndarray) -> np.ndarray:
         return self.pose_rows @ x[3:]
 
-# The Xiao & Li 3-PUU stage (001_467ba3f119a90a0c.txt) prints no masses or stiffnesses; these are
-# plausible for its build (a 0.2 kg platform, three 45-deg limbs on 120-deg centres, voice coils with a
-# +-500 um range) and are what ``plant = "xiao_3puu"`` uses:
-XIAO_3PUU = {
-    "mass_kg": 0.35,  # eq. (13): M + 3/4 m_l (0.2 kg + 3/4 x 0.05 kg) plus the P joints' coils, 0.1 kg
-    "stiffness_n_per_m": (2.0e4, 2.0e4, 4.0e4),  # x, y, z: 10 N for 500 um laterally
-    "damping_ratio": 0.01,  # structural, per axis
-    "limb_angle_rad": np.radians(45.0),  # of each limb's c_3 to the base plane
-    "limb_azimuths_rad": np.radians([0.0, 120.0, 240.0]),
-}
+    def describe(self) -> dict:
+        act = self.actuators
+        return {"plant_J": self.J.tolist(),
+                "piezo_stack": {"gain_m_per_v": act.gain, "max_voltage_v": act.max_voltage, "stiffness_n_per_m": self.k_a,
+                                "blocked_force_n": act.blocked_force(self.k_a)}}
 
 
 @dataclass
 class Xiao3PUUNominal:
     """M q'' + D q' + K q = B F + f_D (eq. 22; q = platform x, y, z in m): F the voice coils' forces
     along the limbs (Q_F = sum F_i c_3^i, eq. 23: B's columns are the limb directions c_3^i), f_D a
-    force disturbance (N).  Nonlinear with the coils' hysteresis, so it is stepped (``step``), not
-    discretised: the linear part [q, q', i] exactly over ``substeps`` sub-intervals of the servo
-    period, the hysteresis state between them.  State [q, q', i, h] (m, m/s, A, A)."""
+    force disturbance (N).  Nonlinear with the coils' hysteresis, so it is stepped, not discretised: the
+    linear part [q, q', i] exactly over ``substeps`` sub-intervals of the servo period, the hysteresis
+    state between them.  State [q, q', i, h] (m, m/s, A, A).  The numbers: ``reference_data.XIAO_3PUU``."""
 
     M: np.ndarray
     D: np.ndarray
@@ -226,6 +271,14 @@ class Xiao3PUUNominal:
     B: np.ndarray
     actuators: VoiceCoilActuators
     substeps: int = 4
+    coordinates: tuple = XYZ
+    stepped = True
+    linear = False
+    controllers = ("tsmc", "open_loop")
+    actuator_units = ("A", "A_s")
+    command_unit = "coil voltage (V)"
+    disturbance_unit = "force"
+    _previous: np.ndarray = field(default=None, repr=False)
 
     @classmethod
     def paper(cls, actuators: VoiceCoilActuators | None = None):
@@ -261,6 +314,7 @@ class Xiao3PUUNominal:
 
     def discretise(self, dt: float):
         self._Ad, self._Bd = zoh(*self.continuous(), dt / self.substeps)
+        self._dt = dt
         return self._Ad, self._Bd
 
     def step(self, x: np.ndarray, V: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -274,11 +328,19 @@ class Xiao3PUUNominal:
                 h = bw.step(h, lin[6:9] - i_before)
         return np.concatenate([lin, h])
 
-    def initial_state(self, q, v=None, a=None) -> np.ndarray:
-        """On q (m) moving at v (m/s), accelerating at a, with the nominal currents for it, h = 0."""
+    def initial_state(self, reference=None, v=None, a=None) -> np.ndarray:
+        """On the reference (q, q', q'' at t = 0: moving with it), with the nominal currents for it, h = 0;
+        None: at rest at the origin.  A plain q (and v, a) is accepted too."""
+        if reference is None:
+            q = np.zeros(3)
+        elif isinstance(reference, tuple):
+            q, v, a = reference[0], reference[1], reference[2]
+        else:
+            q = reference
         v = np.zeros(3) if v is None else np.asarray(v, float)
         a = np.zeros(3) if a is None else np.asarray(a, float)
         i = np.linalg.solve(self.B * self.actuators.k_f, self.M @ a + self.D @ v + self.K @ np.asarray(q, float))
+        self._previous = i.copy()
         return np.concatenate([q, v, i, np.zeros(3)])
 
     def feedforward(self, q, v, a, jerk) -> np.ndarray:
@@ -301,7 +363,18 @@ class Xiao3PUUNominal:
     def currents(self, x: np.ndarray) -> np.ndarray:
         return x[6:9].copy()
 
+    def actuator_states(self, x: np.ndarray):
+        """The coil currents and their change over the last servo period (A, A/s)."""
+        i = self.currents(x)
+        previous = i if self._previous is None else self._previous
+        self._previous = i
+        return i, (i - previous) / self._dt
+
     def acceleration(self, x: np.ndarray) -> np.ndarray:
         """q'' (m/s^2) from eq. (22) with the coils' true forces k_f (i - h)."""
         force = self.B * self.actuators.k_f @ (x[6:9] - x[9:])
         return np.linalg.solve(self.M, force - self.K @ x[0:3] - self.D @ x[3:6])
+
+    def describe(self) -> dict:
+        bw = self.actuators.hysteresis
+        return {"hysteresis": {"A": bw.A, "beta_per_a": bw.beta, "gamma_per_a": bw.gamma}}

@@ -5,115 +5,139 @@
     [optimize]
     maximize = "R"                                       # or minimize = "peak_stress"
     method = "COBYLA"                                    # COBYLA | COBYQA | Nelder-Mead | Powell
-    max_evaluations = 20
+    max_evaluations = 20                                 # per start
+    starts = 4                                           # independent searches (the first from start)
     constraints = ...                                    # the study's top-level constraints = ["f1 >= 2000"]
 
-The search runs in the unit cube (each range scaled to [0, 1]) from ``start`` (default: the middle).
-Every evaluation is an ordinary design point - hashed, written atomically under ``points/`` - so a
-re-run or ``--resume`` replays the (deterministic) search from the finished points without solving
-them again.  A failed point (infeasible geometry) counts as a bad objective, not as an error.  The
-rows come back in evaluation order, with ``evaluation`` and the best feasible point marked.
+The search runs in the unit cube (each range scaled to [0, 1]) from ``start`` (default: the middle); further
+starts from a scrambled Sobol spread of the cube (seeded by ``[sample] seed``), run side by side on the
+workers.  Every evaluation is an ordinary design point - hashed, written atomically under ``points/`` - so a
+re-run or ``--resume`` replays the (deterministic) searches from the finished points without solving them
+again.  A failed point (infeasible geometry) counts as a bad objective, not as an error.  The rows come back
+in evaluation order per start, with ``start``, ``evaluation`` and the best feasible point marked.
 """
 
 from __future__ import annotations
 
-import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from ..errors import InputError
-from . import spec as studyspec
+from ..spec.study import split_unit
+from . import outputs as outs
+from . import plan
+from .jobs import prepare, row
+from .sweep import StudyResult, batch, run_batch
 
 PENALTY = 1e3  # per unit of constraint violation, in units of the objective's first value (COBYLA takes
 # the constraints itself; Nelder-Mead and Powell see them only through this penalty)
 
 
-def optimise(study, out, workers: int = 1, scheduler: str | None = None, resume: bool = False,
-             progress: bool = True) -> list[dict]:
-    from scipy.optimize import minimize
+class _Search:
+    """One start's search: its evaluations (rows), a memo of the points it has seen, the objective's scale."""
 
-    from .run import Executor, attach_convergence, finished, job, level_jobs, prepare, row
+    def __init__(self, study, constraints, out, executor, cache, index, x0, progress, lock):
+        self.study, self.constraints, self.out, self.executor, self.cache = study, constraints, out, executor, cache
+        self.index, self.x0, self.progress, self.lock = index, x0, progress, lock
+        self.evaluations: list[dict] = []
+        self.memo: dict[tuple, dict] = {}
+        self.scale = None
+        self.message = ""
 
-    opt = study.optimize
-    names = list(study.parameters)
-    lows, highs, units = study.ranges()
-    x0 = np.array([_unit(opt["start"].get(n), lo, hi, u, n) for n, lo, hi, u in zip(names, lows, highs, units)])
-    prepare(study, out, [], resume)
-    evaluations: list[dict] = []
-    cache: dict[tuple, dict] = {}
-    scale = {}
-    t0 = time.perf_counter()
-
-    def evaluate(x) -> dict:
+    def evaluate(self, x) -> dict:
         x = np.clip(np.asarray(x, float), 0.0, 1.0)
         key = tuple(np.round(x, 12))
-        if key in cache:
-            return cache[key]
-        j = job(study, study.values_at(x), out)
-        levels = level_jobs(study, j, out) if study.pipeline.get("convergence") else []
-        todo = [k for k in [j] + levels if finished(k["folder"]) is None]
-        for _ in executor.map(study, todo):
-            pass
-        if levels:
-            attach_convergence(j, levels)
-        r = row(study, j)
-        r["evaluation"] = len(evaluations) + 1
-        value = r.get(opt["objective"])
+        if key in self.memo:
+            return self.memo[key]
+        b = batch(self.study, [plan.values_at(self.study, x)], self.out, self.cache)
+        run_batch(self.executor, b, None)
+        r = row(self.study, b.jobs[0], self.constraints)
+        r["start"], r["evaluation"] = self.index + 1, len(self.evaluations) + 1
+        opt = self.study.optimize
+        value = r.get(opt.objective)
         ok = r["status"] == "ok" and isinstance(value, (int, float))
-        if ok and not scale:
-            scale["objective"] = max(abs(value), 1e-300)
-        margins = studyspec.constraint_margins(study.constraints, r) if ok else [None] * len(study.constraints)
-        r["_objective"] = opt["sense"] * value if ok else None
-        r["_margins"] = margins
-        cache[key] = r
-        evaluations.append(r)
-        if progress:
-            best = _best(evaluations, opt)
-            print(f"\revaluation {len(evaluations)}/{opt['max_evaluations']}, best {opt['objective']} = "
-                  f"{best[opt['objective']] if best else '—'}, {time.perf_counter() - t0:.0f} s   ",
-                  end="", file=sys.stderr, flush=True)
+        if ok and self.scale is None:
+            self.scale = max(abs(value), 1e-300)
+        margins = outs.constraint_margins(self.constraints, r) if ok else [None] * len(self.constraints)
+        r["_objective"], r["_margins"] = (opt.sense * value if ok else None), margins
+        self.memo[key] = r
+        self.evaluations.append(r)
+        if self.progress:
+            with self.lock:
+                self.progress.advance(r["status"] != "ok", note=f"start {self.index + 1}")
         return r
 
-    def objective(x):
-        r = evaluate(x)
-        ref = scale.get("objective", 1.0)
+    def objective(self, x) -> float:
+        r = self.evaluate(x)
+        ref = self.scale or 1.0
         if r["_objective"] is None:  # a failed point: worse than anything seen
-            seen = [e["_objective"] for e in evaluations if e["_objective"] is not None]
+            seen = [e["_objective"] for e in self.evaluations if e["_objective"] is not None]
             return (max(seen) / ref if seen else 0.0) + PENALTY
         f = r["_objective"] / ref
-        if opt["method"] in ("Nelder-Mead", "Powell"):
+        if self.study.optimize.method in ("Nelder-Mead", "Powell"):
             f += PENALTY * sum(max(0.0, -(m or 0.0)) / ref for m in r["_margins"])
         return f
 
-    def margin(k):
+    def margin(self, k):
         def g(x):
-            m = evaluate(x)["_margins"][k]
-            return -1.0 if m is None else m / scale.get("objective", 1.0)
+            m = self.evaluate(x)["_margins"][k]
+            return -1.0 if m is None else m / (self.scale or 1.0)
         return g
 
-    constraints = ([{"type": "ineq", "fun": margin(k)} for k in range(len(study.constraints))]
-                   if opt["method"] in ("COBYLA", "COBYQA") else [])
-    n = opt["max_evaluations"]  # each method's names for its evaluation budget and first step (unit cube)
-    options = {"COBYLA": {"maxiter": n, "rhobeg": 0.25}, "COBYQA": {"maxfev": n, "initial_tr_radius": 0.25},
-               "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}}[opt["method"]]
-    with Executor(workers, scheduler, study.pipeline.get("threads", 1)) as executor:
-        result = minimize(objective, x0, method=opt["method"], bounds=[(0.0, 1.0)] * len(names),
+    def run(self):
+        from scipy.optimize import minimize
+
+        opt = self.study.optimize
+        constraints = ([{"type": "ineq", "fun": self.margin(k)} for k in range(len(self.constraints))]
+                       if opt.method in ("COBYLA", "COBYQA") else [])
+        n = opt.max_evaluations  # each method's names for its evaluation budget and first step (unit cube)
+        options = {"COBYLA": {"maxiter": n, "rhobeg": 0.25}, "COBYQA": {"maxfev": n, "initial_tr_radius": 0.25},
+                   "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}}[opt.method]
+        result = minimize(self.objective, self.x0, method=opt.method, bounds=[(0.0, 1.0)] * len(self.x0),
                           constraints=constraints, options=options)
+        self.message = str(result.message)
+        return self
+
+
+def optimise(study, constraints: list, out, executor, resume: bool, cache: str | None, progress=None) -> StudyResult:
+    opt = study.optimize
+    names = list(study.parameters)
+    lows, highs, units = plan.ranges(study)
+    first = np.array([_unit(opt.start.get(n), lo, hi, u, n) for n, lo, hi, u in zip(names, lows, highs, units)])
+    starts = [first] + list(_spread(len(names), opt.starts - 1, study.seed))
+    prepare(study, out, [], resume)
     if progress:
-        print(file=sys.stderr)
-    best = _best(evaluations, opt)
+        progress.start(opt.max_evaluations * len(starts), 0, unit="evaluations")
+    t0 = time.perf_counter()
+    lock = threading.Lock()
+    searches = [_Search(study, constraints, out, executor, cache, k, x0, progress, lock) for k, x0 in enumerate(starts)]
+    with ThreadPoolExecutor(max_workers=max(1, min(len(searches), executor.workers))) as threads:
+        searches = list(threads.map(lambda s: s.run(), searches))
+    evaluations = [r for s in searches for r in s.evaluations]
+    best = _best(evaluations)
     for r in evaluations:
         r["best"] = r is best
         r.pop("_objective"), r.pop("_margins")
-    study.report = {**study.report, "optimisation": {
-        "objective": opt["objective"], "sense": "minimise" if opt["sense"] > 0 else "maximise",
-        "method": opt["method"], "evaluations": len(evaluations), "scipy_message": str(result.message),
-        "best_key": best["key"] if best else None}}
-    return evaluations
+    summary = {"objective": opt.objective, "sense": "minimise" if opt.sense > 0 else "maximise", "method": opt.method,
+               "evaluations": len(evaluations), "starts": len(searches),
+               "scipy_message": "; ".join(f"start {s.index + 1}: {s.message}" for s in searches),
+               "best_key": best["key"] if best else None, "seconds": time.perf_counter() - t0}
+    return StudyResult(evaluations, optimisation=summary)
 
 
-def _best(evaluations, opt):
+def _spread(d: int, n: int, seed: int) -> np.ndarray:
+    """n start points spread over the unit cube (scrambled Sobol), away from its faces."""
+    if n <= 0:
+        return np.zeros((0, d))
+    from scipy.stats import qmc
+
+    return 0.1 + 0.8 * qmc.Sobol(d=d, scramble=True, seed=seed).random(n)
+
+
+def _best(evaluations):
     ok = [e for e in evaluations if e["_objective"] is not None and all(m is not None and m >= 0 for m in e["_margins"])]
     return min(ok, key=lambda e: e["_objective"]) if ok else None
 
@@ -121,9 +145,9 @@ def _best(evaluations, opt):
 def _unit(value, lo, hi, unit, name) -> float:
     if value is None:
         return 0.5
-    v, u = studyspec._split(value, name)
+    v, u = split_unit(value, f"optimize.start.{name}")
     if u != unit:
-        raise InputError(f"optimize.start.{name}: write it in the range's unit ({unit or 'none'}), got {value!r}")
+        raise InputError(f"optimize.start.{name}: got {value!r} (allowed a value in the range's unit, {unit or 'none'})")
     if not lo <= v <= hi:
-        raise InputError(f"optimize.start.{name}: {value!r} is outside the range {lo:g} .. {hi:g}")
+        raise InputError(f"optimize.start.{name}: got {value!r} (allowed {lo:g} .. {hi:g})")
     return (v - lo) / (hi - lo)

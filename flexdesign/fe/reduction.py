@@ -116,7 +116,7 @@ def _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense):
         rng = np.random.default_rng(12345)
         while True:
             if count >= free - 1:
-                raise InputError(f"--modes: the interior has only {free} DOFs; ask for fewer modes")
+                raise InputError(f"rom.modes: the interior has only {free} DOFs; ask for fewer modes")
             v0 = rng.standard_normal(n)
             v0 -= Psi @ (C @ v0)
             w, vecs = spla.eigsh(K, k=count, M=M, sigma=0.0, which="LM", OPinv=operator, v0=v0, tol=1e-9,
@@ -128,7 +128,7 @@ def _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense):
             count *= 2
     wanted = n_modes if cutoff_omega2 is None else int(np.count_nonzero(w <= cutoff_omega2))
     if wanted > len(w):
-        raise InputError(f"--modes: the interior has only {len(w)} modes; asked for {wanted}")
+        raise InputError(f"rom.modes: the interior has only {len(w)} modes; asked for {wanted}")
     Phi = vecs[:, :wanted]
     Phi = Phi - Psi @ (C @ Phi)  # exactly on the constrained space
     k = np.argmax(np.abs(Phi), axis=0)  # sign convention: each mode's largest entry positive

@@ -28,13 +28,13 @@ def parse_tolerances(items: list[str]) -> dict:
     tol = dict(DEFAULT_TOLERANCES)
     for item in items or []:
         if "=" not in item:
-            raise InputError(f"--tolerance: expected name=value (e.g. hinge_thickness=\"5 um\"), got {item!r}")
+            raise InputError(f"tolerance.tolerances: got {item!r} (allowed name=value, e.g. hinge_thickness=\"5 um\")")
         name, value = item.split("=", 1)
         if name not in tol:
-            raise InputError(f"--tolerance: unknown name {name!r}; known: {sorted(tol)}")
-        v = to_si(value, "angle" if name == "limb_angle" else "length", f"--tolerance {name}")
+            raise InputError(f"tolerance.tolerances: unknown name {name!r} (allowed {', '.join(sorted(tol))})")
+        v = to_si(value, "angle" if name == "limb_angle" else "length", f"tolerance.{name}")
         if v < 0:
-            raise InputError(f"--tolerance {name}: must be >= 0, got {value!r}")
+            raise InputError(f"tolerance.{name}: got {value!r} (allowed >= 0)")
         tol[name] = v
     return tol
 
@@ -44,7 +44,7 @@ def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict
     if base.get("kind") != "z_tilt_stage":
         raise InputError(f"tolerance: supports z_tilt_stage descriptions (got kind {base.get('kind')!r})")
     if samples < 2:
-        raise InputError(f"--samples: need at least 2 samples for a distribution, got {samples}")
+        raise InputError(f"tolerance.samples: got {samples} (allowed >= 2 samples for a distribution)")
     rng = np.random.default_rng(seed)
     lever = base.get("lever", {})
     keys = {}
@@ -87,3 +87,16 @@ def summarise(rows: list[dict], names=OUTPUTS) -> dict:
                            "p95": float(np.percentile(v, 95)), "min": float(v.min()), "max": float(v.max()),
                            "samples": int(len(v))}
     return stats
+
+
+def study(path, base: dict, tolerances: dict, samples: int, seed: int, method: str | None = None):
+    """The samples as a study of ``list`` points (process pool, hashed points, resumable)."""
+    from pathlib import Path
+
+    from ..spec.study import AnalysisOptions, Pipeline, StudySpec
+
+    values = perturbations(base, tolerances, samples, seed)
+    path = Path(path).resolve()
+    return StudySpec(path=path, base_path=path, base=base, parameters=values, method="list", n=samples, seed=seed,
+                     outputs=dict(OUTPUTS), text=f"# flexdesign tolerance {path.name} --samples {samples} --seed {seed}\n",
+                     pipeline=Pipeline(analysis=AnalysisOptions(modes=3, method=method)))

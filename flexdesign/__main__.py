@@ -1,0 +1,7 @@
+"""``python -m flexdesign``: the ``flexdesign`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

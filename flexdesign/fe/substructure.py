@@ -1,0 +1,458 @@
+"""Component mode synthesis: parts reduced to superelements, and a stage assembled from them.
+
+A :class:`Superelement` is one part (a :class:`~flexdesign.fe.problem.Problem` whose references are its
+interfaces, each a rigid 6-DOF point, all free) reduced by Craig-Bampton: its interface DOFs (the static
+constraint modes K^-1 C^T S^-1: exact for any load at the interfaces) and its lowest fixed-interface
+modes (block Lanczos on the part's one factorisation).  It keeps what the stage needs later without the
+part's matrices: K and M over its coordinates, the displacement fields of every coordinate (stress, VTU,
+probes) and its mass against rigid motion (effective masses).
+
+:class:`AssembledStage` joins superelements placed by rotations and offsets through the stage's own
+reference points (each interface moves rigidly with one: :func:`tie_matrix`), adds the lumped bodies and
+springs, the fixes and loads at those points, and solves the result as one small dense system.  It
+answers what ``analyze`` asks of a :class:`~flexdesign.fe.problem.Problem` (compliances, port responses,
+sensors, modes, fields), so the stage analysis runs unchanged on either.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..errors import InputError
+from . import constraints, solvers
+from .mesh import Mesh
+from .problem import PartField
+
+ARRAYS = ("K", "M", "mode_omega2", "interface_points", "interface_axes", "interface_nodes", "constraint_fields",
+          "constraint_stress", "mode_fields", "mass_rigid", "rigid_mass", "points", "elements", "poor_nodes")
+
+
+@dataclass
+class Superelement:
+    """A part reduced to its interfaces and fixed-interface modes, in the part's own frame.
+
+    Coordinates: six per interface (in its own axes), then the modal amplitudes (M-normalised modes)."""
+
+    interfaces: list  # names of the interface points
+    interface_points: np.ndarray  # (n_i, 3) m
+    interface_axes: np.ndarray  # (n_i, 3, 3): rows = each point's local axes
+    interface_nodes: np.ndarray  # (n_i,) nodes tied to each
+    K: np.ndarray  # (n_r, n_r) N/m ...: diag(S^-1, omega^2)
+    M: np.ndarray
+    mode_omega2: np.ndarray  # (n_m,) (rad/s)^2
+    constraint_fields: np.ndarray  # (6 n_i, n_nodes, 3) m per unit interface DOF
+    constraint_stress: np.ndarray  # (6 n_i, n_nodes, 6) Pa per unit interface DOF (float32; a static state's
+    # stress is theirs alone: its modal amplitudes are zero)
+    mode_fields: np.ndarray  # (n_m, n_nodes, 3) per unit modal amplitude (float32: pictures, probes)
+    mass_rigid: np.ndarray  # (n_r, 6): T^T M R, R = rigid motions about the part's origin in its axes
+    rigid_mass: np.ndarray  # (6, 6): R^T M R
+    points: np.ndarray  # the part's mesh in its own frame
+    elements: np.ndarray
+    element_type: str
+    poor_nodes: np.ndarray  # nodes of elements whose Jacobian ratio is poor (stress flags)
+    info: dict = field(default_factory=dict)  # dofs, mass, mesh quality, seconds, solver
+
+    @property
+    def n_interface(self) -> int:
+        return 6 * len(self.interfaces)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.mode_omega2)
+
+    def fields(self, r: np.ndarray) -> np.ndarray:
+        """(n_nodes, 3) node displacements (part frame) of the reduced coordinates r."""
+        nb = self.n_interface
+        u = np.tensordot(r[:nb], self.constraint_fields, axes=1)
+        if self.n_modes:
+            u = u + np.tensordot(r[nb:], self.mode_fields.astype(float), axes=1)
+        return u
+
+    def stress(self, r: np.ndarray, material) -> np.ndarray:
+        """(n_nodes, 6) nodal stress (part frame, Pa) of the reduced coordinates r: the constraint modes'
+        stored fields, and the modes' recovered from their displacement where r excites them."""
+        nb = self.n_interface
+        s = np.tensordot(r[:nb], self.constraint_stress.astype(float), axes=1)
+        if self.n_modes and np.any(r[nb:]):
+            from .stress import nodal_stress
+
+            modal = np.tensordot(r[nb:], self.mode_fields.astype(float), axes=1)
+            s = s + nodal_stress(Mesh(self.points, self.elements, self.element_type), material, modal)
+        return s
+
+    def arrays(self) -> dict:
+        return {k: getattr(self, k) for k in ARRAYS}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, meta: dict) -> "Superelement":
+        return cls(interfaces=list(meta["interfaces"]), element_type=meta["element_type"], info=dict(meta["info"]),
+                   **{k: arrays[k] for k in ARRAYS})
+
+    def meta(self) -> dict:
+        return {"interfaces": list(self.interfaces), "element_type": self.element_type, "info": self.info}
+
+
+def reduce(problem, n_modes: int, block: int = 12) -> Superelement:
+    """Craig-Bampton reduction of ``problem`` on all its references (each rigid, all six DOFs free): its
+    interfaces.  ``problem`` must be built with ``refine=REFINE_FOR_REDUCTION`` (the constraint modes are
+    the static answer to the last digits)."""
+    t0 = time.perf_counter()
+    dm = problem.dofmap
+    T = dm.T.tocsr()
+    nd = dm.n_node_dofs
+    refs = problem.references
+    rows = np.concatenate([ref.dofs(nd) for ref in refs])
+    if np.any(dm.prescribed[rows]) or any(r.coupling != "rigid" for r in refs):
+        raise InputError("superelement: every interface must be a rigid reference with its six DOFs free")
+    sub = T[rows]
+    if not (np.all(np.diff(sub.indptr) == 1) and np.allclose(sub.data, 1.0)):
+        raise InputError("superelement: an interface DOF depends on another (two interfaces share nodes)")
+    idx = sub.indices  # each interface DOF is one DOF of q
+    KinvCt = np.column_stack([problem.unit_load_response(r) for r in refs])  # refined, shared with analyze
+    S = KinvCt[idx]
+    S = 0.5 * (S + S.T)
+    if np.linalg.cond(S) > 1e14:
+        raise InputError("superelement: the interfaces' motions are dependent (two interfaces tie the same motion)")
+    Psi = KinvCt @ np.linalg.inv(S)
+    Psi[idx] = np.eye(len(idx))  # exactly (the solve leaves ~1e-16)
+    Mop = problem.reduced_mass_operator()
+    omega2, Phi = np.zeros(0), np.zeros((T.shape[1], 0))
+    t_modes = time.perf_counter()
+    if n_modes:
+        free = T.shape[1] - len(idx)
+        if n_modes >= free:
+            raise InputError(f"analysis.part_modes: the part has {free} interior DOFs; ask for fewer modes")
+        omega2, Phi = solvers.block_lanczos(problem.factor.solve, Mop, T.shape[1], n_modes, block=block,
+                                            project=lambda X: X - Psi @ X[idx])
+        Phi = Phi - Psi @ Phi[idx]
+        k = np.argmax(np.abs(Phi), axis=0)  # sign convention: each mode's largest entry positive
+        Phi = Phi * np.sign(Phi[k, np.arange(Phi.shape[1])])
+        Phi = Phi / np.sqrt(np.einsum("ij,ij->j", Phi, np.asarray(Mop @ Phi)))
+    t_modes = time.perf_counter() - t_modes
+    basis = np.hstack([Psi, Phi])
+    M_r = basis.T @ np.asarray(Mop @ basis)
+    K_r = sla.block_diag(np.linalg.inv(S), np.diag(omega2))
+    full = T @ basis  # (n_full, n_r): every coordinate's field
+    fields = full[:nd].T.reshape(basis.shape[1], -1, 3)
+    from .stress import nodal_stresses
+
+    constraint_stress = np.array(nodal_stresses(problem.mesh, problem.material, list(fields[:len(idx)])), np.float32)
+    R = constraints.rigid_vectors(dm, problem.mesh.points, refs, np.zeros(3))
+    MR = problem.M @ R
+    mesh = problem.mesh
+    info = {"dofs": int(dm.n_free), "nodes": int(mesh.n_nodes), "elements": int(len(mesh.elements)),
+            "mass_kg": float(problem.total_mass), "modes_kept": int(len(omega2)),
+            "highest_mode_hz": float(np.sqrt(omega2[-1]) / (2 * np.pi)) if len(omega2) else None,
+            **problem.timing, "modal_solve_s": t_modes, "craig_bampton_s": time.perf_counter() - t0}
+    return Superelement(
+        interfaces=[r.name for r in refs], interface_points=np.array([r.position for r in refs]),
+        interface_axes=np.array([r.to_local[:3, :3] for r in refs]),
+        interface_nodes=np.array([len(r.nodes) for r in refs]), K=0.5 * (K_r + K_r.T), M=0.5 * (M_r + M_r.T),
+        mode_omega2=omega2, constraint_fields=fields[:len(idx)].copy(), constraint_stress=constraint_stress,
+        mode_fields=fields[len(idx):].astype(np.float32), mass_rigid=full.T @ MR, rigid_mass=R.T @ MR,
+        points=mesh.points.copy(), elements=mesh.elements.copy(), element_type=mesh.element_type,
+        poor_nodes=np.zeros(0, np.int64), info=info)
+
+
+def tie_matrix(stage_point, stage_axes, point, axes) -> np.ndarray:
+    """6 x 6: an interface point's DOFs (in its own axes, rows of ``axes``) from a stage point's (in its
+    axes) when the two move as one rigid body: u = A (t + theta x (x - x_s)), theta_local = A theta, with
+    t and theta in global axes from the stage point's local ones (A_s^T)."""
+    A_s = np.eye(3) if stage_axes is None else np.asarray(stage_axes, float)
+    A = np.eye(3) if axes is None else np.asarray(axes, float)
+    G = np.eye(6)
+    G[:3, 3:] = -constraints.skew(np.asarray(point, float) - np.asarray(stage_point, float))[0]
+    return np.kron(np.eye(2), A) @ G @ np.kron(np.eye(2), A_s.T)
+
+
+@dataclass
+class PlacedPart:
+    """A superelement where the stage puts it: global = rotation @ local + offset; ``ties`` interface name ->
+    stage reference name."""
+
+    name: str
+    element: Superelement
+    rotation: np.ndarray
+    offset: np.ndarray
+    ties: dict
+
+
+@dataclass
+class StagePoint:
+    """One of the stage's reference points, as :class:`~flexdesign.fe.constraints.Reference` reads for
+    analysis: name, position, axes, the nodes tied to it."""
+
+    name: str
+    position: np.ndarray
+    axes: np.ndarray | None
+    index: int
+    n_nodes: int = 0
+    coupling: str = "rigid"
+
+    @property
+    def to_local(self) -> np.ndarray:
+        L = np.eye(6)
+        if self.axes is not None:
+            L[:3, :3] = L[3:, 3:] = self.axes
+        return L
+
+    @property
+    def nodes(self) -> np.ndarray:  # only their number is reported
+        return np.zeros(self.n_nodes, np.int64)
+
+
+class AssembledStage:
+    """Superelements joined at the stage's points: a dense system over [six DOFs per stage point, every
+    part's modal amplitudes], with the lumped bodies, springs, fixes and loads at the points."""
+
+    def __init__(self, points: list[StagePoint], parts: list[PlacedPart], material, lumped_masses: dict,
+                 lumped_springs: dict, springs: list, fixes: list, loads: list, sensors: list, ports: list):
+        self.references, self.material = points, material
+        self.sensors, self.ports, self.parts = list(sensors), list(ports), parts
+        self.timing: dict = {}
+        by_name = {p.name: p for p in points}
+        n_points = 6 * len(points)
+        offsets, n = [], n_points
+        for part in parts:
+            offsets.append(n)
+            n += part.element.n_modes
+        self.n = n
+        self._maps = [self._coordinate_map(part, off, by_name) for part, off in zip(parts, offsets)]
+        K, M = np.zeros((n, n)), np.zeros((n, n))
+        for part, E in zip(parts, self._maps):
+            K += E.T @ part.element.K @ E
+            M += E.T @ part.element.M @ E
+        for name, k6 in lumped_springs.items():
+            d = self.reference_dofs(by_name[name])
+            K[np.ix_(d, d)] += k6
+        for s in springs:
+            d = self.reference_dofs(by_name[s.reference])
+            K[d, d] += s.stiffness
+        for name, m6 in lumped_masses.items():
+            d = self.reference_dofs(by_name[name])
+            M[np.ix_(d, d)] += m6
+        self.lumped_masses = lumped_masses
+        self.K, self.M = 0.5 * (K + K.T), 0.5 * (M + M.T)
+        self.prescribed = np.zeros(n, bool)
+        self.g = np.zeros(n)
+        for f in fixes:
+            d = self.reference_dofs(by_name[f.reference])[list(f.dofs)]
+            self.prescribed[d] = True
+            self.g[d] = 0.0 if f.values is None else f.values
+        self.f = np.zeros(n)
+        for ld in loads:
+            d = self.reference_dofs(by_name[ld.reference])
+            if ld.force is not None:
+                self.f[d[:3]] += ld.force
+            if ld.moment is not None:
+                self.f[d[3:]] += ld.moment
+        self.free = np.flatnonzero(~self.prescribed)
+        self._check_constrained()
+        K_ff = self.K[np.ix_(self.free, self.free)]
+        try:
+            self._cho = sla.cho_factor(K_ff)
+        except np.linalg.LinAlgError:
+            raise InputError("model: the assembled stage's stiffness is not positive definite (a mechanism "
+                             "is left)") from None
+
+    def _coordinate_map(self, part: PlacedPart, offset: int, by_name: dict) -> np.ndarray:
+        """E (n_r, n): the part's coordinates from the stage's (interfaces by their ties, modes as they are)."""
+        se = part.element
+        E = np.zeros((se.n_interface + se.n_modes, self.n))
+        for i, name in enumerate(se.interfaces):
+            if name not in part.ties:
+                raise InputError(f"superelement {part.name!r}: interface {name!r} is tied to nothing in the stage")
+            point = by_name[part.ties[name]]
+            here = part.rotation @ se.interface_points[i] + part.offset
+            axes = se.interface_axes[i] @ part.rotation.T
+            E[6 * i:6 * i + 6, self.reference_dofs(point)] = tie_matrix(point.position, point.axes, here, axes)
+        E[se.n_interface:, offset:offset + se.n_modes] = np.eye(se.n_modes)
+        return E
+
+    def _check_constrained(self):
+        """A stage point whose DOFs nothing holds (no part, spring or fix) is a free rigid body."""
+        diag = np.diag(self.K)
+        loose = [i for i in self.free if diag[i] <= 0]
+        if loose:
+            point = self.references[loose[0] // 6]
+            raise InputError(f"model is not constrained: DOF {constraints.DOF_NAMES[loose[0] % 6]} of point "
+                             f"{point.name!r} is held by nothing; add [[fix]] DOFs or springs")
+
+    # -- what analysis reads ------------------------------------------------------------------------
+    def reference(self, name):
+        for r in self.references:
+            if r.name == name:
+                return r
+        raise InputError(f"reference {name!r} is not defined (allowed {', '.join(r.name for r in self.references)})")
+
+    def reference_dofs(self, ref) -> np.ndarray:
+        return 6 * ref.index + np.arange(6)
+
+    @property
+    def loaded(self) -> bool:
+        return bool(np.any(self.f) or np.any(self.g))
+
+    def _solve(self, rhs: np.ndarray) -> np.ndarray:
+        """K_ff^-1 rhs with one step of iterative refinement (interface stiffnesses span ~1e9)."""
+        K_ff = self.K[np.ix_(self.free, self.free)]
+        x = sla.cho_solve(self._cho, rhs)
+        return x + sla.cho_solve(self._cho, rhs - K_ff @ x)
+
+    def solve_static(self) -> np.ndarray:
+        u = self.g.copy()
+        u[self.free] = self._solve((self.f - self.K @ self.g)[self.free])
+        return u
+
+    def unit_load_response(self, ref) -> np.ndarray:
+        """(n, 6): the state under a unit force / moment on each of the point's DOFs (zero where held)."""
+        d = self.reference_dofs(ref)
+        E = np.zeros((self.n, 6))
+        E[d, np.arange(6)] = 1.0
+        U = np.zeros((self.n, 6))
+        U[self.free] = self._solve(E[self.free])
+        return U
+
+    load_states = unit_load_response
+
+    def compliance(self, ref) -> np.ndarray:
+        C = self.unit_load_response(ref)[self.reference_dofs(ref)]
+        return 0.5 * (C + C.T)
+
+    def port_dof(self, port) -> int:
+        dof = int(self.reference_dofs(self.reference(port.reference))[0])
+        if not self.prescribed[dof]:
+            raise InputError(f"port {port.name!r}: the x DOF of reference {port.reference!r} is not held; "
+                             "an actuator port is a fixed (prescribed) DOF: add a [[fix]] on it")
+        return dof
+
+    def port_response(self, port) -> tuple[np.ndarray, np.ndarray]:
+        """(state, actuator forces at every port, N per m) for a unit displacement of ``port``, others held."""
+        g = np.zeros(self.n)
+        g[self.port_dof(port)] = 1.0
+        u = g.copy()
+        u[self.free] = self._solve(-self.K[np.ix_(self.free, np.arange(self.n))] @ g)
+        Ku = self.K @ u
+        return u, np.array([Ku[self.port_dof(p)] for p in self.ports])
+
+    def sensor_rows(self) -> np.ndarray:
+        S = np.zeros((len(self.sensors), self.n))
+        for i, s in enumerate(self.sensors):
+            ref = self.reference(s.reference)
+            g = constraints.rigid_motion_rows(np.array([s.point]), ref.position)[0]
+            S[i, self.reference_dofs(ref)] = np.array(s.direction) @ g @ ref.to_local.T
+        return S
+
+    def modes(self, n_modes: int, keep=None):
+        """(frequencies Hz, M-normalised shapes over the state); ``keep`` (per part, how many of its modes)
+        solves the system with fewer of them (the truncation check)."""
+        t0 = time.perf_counter()
+        free = self.free if keep is None else self._kept(keep)
+        Kf, Mf = self.K[np.ix_(free, free)], self.M[np.ix_(free, free)]
+        if n_modes >= len(free):
+            raise InputError(f"analysis.modes: the assembled stage has {len(free)} free coordinates; ask for "
+                             f"fewer than {len(free)} modes")
+        try:
+            w2, V = sla.eigh(Kf, Mf, subset_by_index=[0, n_modes - 1])
+        except np.linalg.LinAlgError:
+            raise InputError("model: the assembled stage's mass matrix is not positive definite") from None
+        if np.any(w2 < -1e-6 * abs(w2).max()):
+            raise InputError("model: negative eigenvalue in the modal solve (a mechanism)")
+        shapes = np.zeros((self.n, n_modes))
+        shapes[free] = V
+        self.timing["modal_solve_s"] = self.timing.get("modal_solve_s", 0.0) + time.perf_counter() - t0
+        return np.sqrt(np.clip(w2, 0, None)) / (2 * np.pi), shapes
+
+    def _kept(self, keep: list) -> np.ndarray:
+        """The free coordinates with only the first ``keep[k]`` modes of part k."""
+        drop = []
+        start = 6 * len(self.references)
+        for part, k in zip(self.parts, keep):
+            drop += list(range(start + k, start + part.element.n_modes))
+            start += part.element.n_modes
+        return np.setdiff1d(self.free, drop)
+
+    def effective_mass_fractions(self, shapes: np.ndarray, about: np.ndarray) -> np.ndarray:
+        """As the monolithic model's: each part's mass against rigid motion about ``about``, carried by its
+        reduction, and the lumped bodies'."""
+        gamma = np.zeros((shapes.shape[1], 6))
+        total = np.zeros(6)
+        for part, E in zip(self.parts, self._maps):
+            X = _rigid_transform(part, about)
+            gamma += (E @ shapes).T @ part.element.mass_rigid @ X
+            total += np.einsum("ij,ij->j", X, part.element.rigid_mass @ X)
+        for name, m6 in self.lumped_masses.items():
+            ref = self.reference(name)
+            G = np.zeros((6, 6))
+            G[:3] = constraints.rigid_motion_rows(ref.position[None], about)[0]
+            G[3:, 3:] = np.eye(3)
+            G = ref.to_local @ G
+            G[self.prescribed[self.reference_dofs(ref)]] = 0.0
+            m6 = np.asarray(m6, float)
+            gamma += shapes[self.reference_dofs(ref)].T @ m6 @ G
+            total += np.einsum("ij,ij->j", G, m6 @ G)
+        return gamma**2 / np.where(total > 0, total, np.inf)
+
+    def fields(self, u: np.ndarray) -> list[PartField]:
+        """Each part's displacement field (global axes) on its placed mesh."""
+        out = []
+        for part, E in zip(self.parts, self._maps):
+            local = part.element.fields(E @ u)
+            out.append(PartField(part.name, self.placed_mesh(part), local @ part.rotation.T))
+        return out
+
+    def part_stresses(self, u: np.ndarray) -> list:
+        """Each part's nodal stress (global axes, Pa) in state ``u``."""
+        out = []
+        for part, E in zip(self.parts, self._maps):
+            local = _tensor(part.element.stress(E @ u, self.material))
+            R = part.rotation
+            out.append(_voigt(np.einsum("ij,njk,lk->nil", R, local, R)))
+        return out
+
+    def stresses(self, states: list) -> list:
+        return [self.part_stresses(u) for u in states]
+
+    def placed_mesh(self, part: PlacedPart) -> Mesh:
+        return Mesh(part.element.points @ part.rotation.T + part.offset, part.element.elements,
+                    part.element.element_type)
+
+    @property
+    def total_mass(self) -> float:
+        lumped = sum(float(np.asarray(m6)[0, 0]) for m6 in self.lumped_masses.values())
+        return sum(p.element.info["mass_kg"] for p in self.parts) + lumped
+
+    def mesh_summary(self) -> dict:
+        """Sizes of the FE model the parts make up (the DOFs a monolithic model would solve)."""
+        seen = self.parts
+        nodes = sum(p.element.info["nodes"] for p in seen)
+        elements = sum(p.element.info["elements"] for p in seen)
+        dofs = sum(p.element.info["dofs"] - p.element.n_interface for p in seen) + int(len(self.free) - sum(
+            p.element.n_modes for p in seen))
+        types = {p.element.element_type for p in seen}
+        return {"nodes": int(nodes), "elements": int(elements), "dofs": int(dofs), "element": types.pop(),
+                "reduced_coordinates": int(self.n)}
+
+    def release(self):
+        """Nothing to free: the parts' factors were released when they were reduced."""
+
+
+def _tensor(s: np.ndarray) -> np.ndarray:
+    """Voigt (n, 6: xx yy zz yz xz xy) -> (n, 3, 3)."""
+    xx, yy, zz, yz, xz, xy = s.T
+    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], 1)
+
+
+def _voigt(t: np.ndarray) -> np.ndarray:
+    return np.stack([t[:, 0, 0], t[:, 1, 1], t[:, 2, 2], t[:, 1, 2], t[:, 0, 2], t[:, 0, 1]], -1)
+
+
+def _rigid_transform(part: PlacedPart, about: np.ndarray) -> np.ndarray:
+    """6 x 6: a global rigid motion (t, theta) about ``about`` as the part-frame rigid motion about its origin."""
+    Rt = part.rotation.T
+    G = np.eye(6)
+    G[:3, 3:] = -constraints.skew(part.offset - np.asarray(about, float))[0]
+    return np.kron(np.eye(2), Rt) @ G

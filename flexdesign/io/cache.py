@@ -1,0 +1,72 @@
+"""An on-disk cache of arrays keyed by a hash: each entry one ``.npz`` written atomically (a temporary file
+in the same folder, then a rename), so readers never see half an entry and concurrent writers (study
+points, dask workers on a shared folder) at worst write the same entry twice.
+
+The folder: ``--cache DIR``, else ``$FLEXDESIGN_CACHE``, else the user's cache folder
+(``$XDG_CACHE_HOME/flexdesign`` or ``~/.cache/flexdesign``).  An entry that cannot be read (corrupt,
+truncated, another program's, another version's) is ignored; the caller rebuilds it and says so.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = 1  # of an entry's layout; a different one is a foreign entry
+
+
+def default_folder() -> Path:
+    if os.environ.get("FLEXDESIGN_CACHE"):
+        return Path(os.environ["FLEXDESIGN_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "flexdesign"
+
+
+class Cache:
+    """``get(key)`` -> (arrays, meta) or None; ``put(key, arrays, meta)``; ``folder=None``: off."""
+
+    def __init__(self, folder=None, enabled: bool = True):
+        self.folder = Path(folder) if folder is not None else default_folder()
+        self.enabled = enabled
+        self.notes: list[str] = []  # what the cache did that a user should hear (a rebuilt entry)
+
+    def path(self, key: str, kind: str = "superelement") -> Path:
+        return self.folder / f"{kind}-{key}.npz"
+
+    def get(self, key: str, kind: str = "superelement"):
+        if not self.enabled:
+            return None
+        path = self.path(key, kind)
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["__meta__"]))
+                if meta.get("format") != FORMAT or meta.get("key") != key:
+                    raise ValueError("a foreign entry")
+                arrays = {k: z[k] for k in z.files if k != "__meta__"}
+            return arrays, meta["meta"]
+        except Exception as exc:  # corrupt, truncated, foreign: rebuilt by the caller
+            self.notes.append(f"cache: ignored unreadable entry {path.name} ({type(exc).__name__}); rebuilt it")
+            return None
+
+    def put(self, key: str, arrays: dict, meta: dict, kind: str = "superelement"):
+        if not self.enabled:
+            return
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{kind}-{key}.", suffix=".tmp", dir=self.folder)
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, __meta__=json.dumps({"format": FORMAT, "key": key, "meta": meta}), **arrays)
+            os.replace(tmp, self.path(key, kind))
+        except OSError as exc:  # a read-only or full cache folder costs time, not the run
+            self.notes.append(f"cache: could not write to {self.folder} ({exc.strerror}); continuing without it")
+            self.enabled = False
+            try:
+                os.unlink(tmp)
+            except (OSError, UnboundLocalError):
+                pass

@@ -1,0 +1,93 @@
+"""The files ``analyze`` writes beside results.json: ``static.vtu`` (displacement, stress, von Mises, a 0/1
+array per named region or part), ``mode_NN.vtu`` (each mode's shape, its frequency and label as field
+data) collected by ``modes.pvd`` for ParaView, and ``pictures/`` (PNG: the deformed shape coloured by von
+Mises stress, the first modes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..fe.mesh import Mesh
+from ..fe.stress import von_mises
+from ..io.output import write_pvd, write_vtu
+
+
+def merged(fields: list, arrays: list | None = None):
+    """One mesh of every part's (placed) mesh; each field's displacement (and per-part ``arrays``) stacked."""
+    points, elements, offset = [], [], 0
+    for f in fields:
+        points.append(f.mesh.points)
+        elements.append(f.mesh.elements + offset)
+        offset += f.mesh.n_nodes
+    mesh = Mesh(np.vstack(points), np.vstack(elements), fields[0].mesh.element_type)
+    displacement = np.vstack([f.displacement for f in fields])
+    stacked = [np.vstack(a) for a in zip(*arrays)] if arrays else []
+    return mesh, displacement, stacked
+
+
+def _region_arrays(analysis, fields) -> dict:
+    """A 0/1 point array per named region of a monolithic model, or per part of a stage from superelements."""
+    system = analysis.system
+    n = sum(f.mesh.n_nodes for f in fields)
+    out = {}
+    model = getattr(system, "model", None)
+    if model is not None and len(fields) == 1:
+        for name, region in model.regions.items():
+            flag = np.zeros(n, np.int8)
+            flag[region.nodes] = 1
+            out[f"region:{name}"] = flag
+        return out
+    start = 0
+    for f in fields:
+        flag = np.zeros(n, np.int8)
+        flag[start:start + f.mesh.n_nodes] = 1
+        out[f"part:{f.name}"] = flag
+        start += f.mesh.n_nodes
+    return out
+
+
+def write_analysis_files(folder: Path, analysis, pictures: bool = True):
+    folder = Path(folder)
+    static = analysis.static
+    mesh, u, (s,) = merged(static.fields, [static.stress])
+    vm = von_mises(s)
+    write_vtu(folder / "static.vtu", mesh, {"displacement_m": u, "stress_pa": s, "von_mises_pa": vm,
+                                            **_region_arrays(analysis, static.fields)})
+    modes = analysis.modes
+    entries = []
+    if modes is not None:
+        for k in range(modes.shapes.shape[1]):
+            _, shape, _ = merged(analysis.system.fields(modes.shapes[:, k]))
+            m = analysis.results["modes"][k]
+            name = f"mode_{k + 1:02d}.vtu"
+            write_vtu(folder / name, mesh, {"mode_shape": shape},
+                      field_data={"frequency_hz": np.array([m["frequency_hz"]]),
+                                  "mode": np.array([k + 1])})
+            entries.append((m["frequency_hz"], name, f"mode {k + 1}: {m['frequency_hz']:.6g} Hz ({m['label']})"))
+        write_pvd(folder / "modes.pvd", entries)
+    if pictures:
+        from .pictures import deformed, mode_pictures
+
+        (folder / "pictures").mkdir(exist_ok=True)
+        if static.loaded:
+            deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
+                     f"{analysis.spec.name}: deformed under the loads, von Mises stress (Pa)")
+        if modes is not None:
+            shapes = [merged(analysis.system.fields(modes.shapes[:, k]))[1] for k in range(min(4, modes.shapes.shape[1]))]
+            mode_pictures(mesh, shapes, analysis.results["modes"], folder / "pictures" / "modes.png",
+                          f"{analysis.spec.name}: first modes")
+
+
+def write_rom_modes(rom, folder: Path) -> str:
+    """The kept fixed-interface modes of a monolithic model's ROM, expanded to its mesh (VTU)."""
+    if rom.expansion is None:
+        return "--vtu: this ROM was reduced from superelements; its parts' modes are in the cache, not expanded here"
+    problem, red = rom.expansion
+    folder.mkdir(parents=True, exist_ok=True)
+    nb = red.n_boundary
+    for k in range(red.T.shape[1] - nb):
+        u = problem.node_displacements(problem.dofmap.T @ red.T[:, nb + k])
+        write_vtu(folder / f"rom_mode_{k + 1:02d}.vtu", problem.mesh, {"mode_shape": u})
+    return f"wrote {red.T.shape[1] - nb} kept mode shapes to {folder}"

@@ -1,0 +1,84 @@
+"""Pictures of a solved part: its outer surface deformed (the largest displacement drawn at 8 % of the part's
+size) and coloured by a nodal value (von Mises stress, or |u| of a mode), with a colour bar in its unit and
+the axes in mm.  matplotlib's 3-D axes sort faces by their centres, which is enough for an outer surface
+seen from outside."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+
+DEFORMATION = 0.08  # of the part's size
+
+
+def _surface(mesh):
+    faces, _ = mesh.boundary_faces()
+    return faces[:, : (3 if mesh.etype.face_type.startswith("tri") else 4)]
+
+
+def _draw(ax, points_mm, faces, colour_values, vmin, vmax, cmap):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    span = max(vmax - vmin, 1e-300)
+    colours = cmap(np.clip((colour_values[faces].mean(axis=1) - vmin) / span, 0, 1))
+    ax.add_collection3d(Poly3DCollection(points_mm[faces], facecolors=colours, edgecolors="none"))
+    lo, hi = points_mm.min(axis=0), points_mm.max(axis=0)
+    for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
+        setter(a, b)
+    ax.set_box_aspect(np.maximum(hi - lo, 0.05 * (hi - lo).max()))
+    ax.set_xlabel("x (mm)", fontsize=7, labelpad=-2)
+    ax.set_ylabel("y (mm)", fontsize=7, labelpad=-2)
+    ax.set_zlabel("z (mm)", fontsize=7, labelpad=-2)
+    ax.tick_params(labelsize=6, pad=-2)
+
+
+def _deformed_points(mesh, u):
+    size = float(np.ptp(mesh.points, axis=0).max())
+    mag = np.linalg.norm(u, axis=1).max()
+    scale = DEFORMATION * size / mag if mag > 0 else 0.0
+    return (mesh.points + scale * u) * 1e3, scale
+
+
+def deformed(mesh, u, values, path, title: str, unit: str = "Pa"):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    faces = _surface(mesh)
+    pts, scale = _deformed_points(mesh, u)
+    fig = plt.figure(figsize=(7, 5.5), dpi=110)
+    ax = fig.add_subplot(projection="3d")
+    cmap = plt.get_cmap("turbo")
+    vmax = float(np.percentile(values, 99.9)) or float(values.max()) or 1.0
+    _draw(ax, pts, faces, values, 0.0, vmax, cmap)
+    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0.0, vmax))
+    fig.colorbar(mappable, ax=ax, shrink=0.6, label=f"von Mises ({unit}; scale capped at the 99.9th percentile)")
+    ax.set_title("\n".join(textwrap.wrap(f"{title}; displacement x {scale:.3g}", 80)), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def mode_pictures(mesh, shapes: list, modes: list, path, title: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    faces = _surface(mesh)
+    n = len(shapes)
+    fig = plt.figure(figsize=(3.6 * n, 3.8), dpi=100)
+    cmap = plt.get_cmap("viridis")
+    for k, u in enumerate(shapes):
+        pts, _ = _deformed_points(mesh, u)
+        mag = np.linalg.norm(u, axis=1)
+        ax = fig.add_subplot(1, n, k + 1, projection="3d")
+        _draw(ax, pts, faces, mag, 0.0, float(mag.max()) or 1.0, cmap)
+        m = modes[k]
+        ax.set_title(f"mode {k + 1}: {m['frequency_hz']:.5g} Hz ({m['label']})", fontsize=8)
+    fig.suptitle(title + " (colour: |u|, shapes scaled)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

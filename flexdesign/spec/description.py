@@ -1,0 +1,331 @@
+"""Part description files (TOML) -> plain dataclasses, validated, SI units.
+
+The keys every kind shares are declared here (:data:`DESCRIPTION` and its sub-tables); the rest of the
+top level are the kind's own parameters, declared by the kind's module in :mod:`flexdesign.geometry`
+and checked when the kind reads them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from ..materials import LIBRARY, Material, get_material
+from .files import read_toml
+from .schema import (REQUIRED, Anything, Boolean, Choice, Direction, Field, Integer, ListOf, Nested, Quantity, Table,
+                     Text, Vector, refuse)
+
+DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")  # a reference's six DOFs, in this order everywhere
+TRANSLATIONS = DOF_NAMES[:3]
+
+
+@dataclass(frozen=True)
+class MeshSettings:
+    size: float | None = None  # m; None = the kind's default from its smallest features
+    order: int = 2
+    element: str | None = None  # "tet" or "hex" (hex where the kind can extrude); None = the kind's default
+    optimize_high_order: bool = False
+    max_dofs: int | None = None  # refuse a finer mesh before assembling it; None = only the memory check
+
+
+@dataclass(frozen=True)
+class FixSpec:
+    dofs: tuple[int, ...]  # 0..2 for a region, 0..5 for a reference
+    region: str | None = None
+    reference: str | None = None
+    values: tuple[float, ...] | None = None  # prescribed displacement (m / rad) per dof; None = 0
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    name: str
+    region: str
+    coupling: str  # "rigid" (RBE2) or "averaging" (RBE3)
+    point: tuple[float, float, float] | None = None  # m; None = centroid of the region's nodes
+    # the point's local x, y, z axes (rows, unit vectors in global coordinates); its six DOFs, fixes,
+    # springs and compliance are along them.  None = global axes
+    axes: tuple[tuple[float, float, float], ...] | None = None
+
+
+@dataclass(frozen=True)
+class LoadSpec:
+    region: str | None = None
+    reference: str | None = None
+    pressure: float | None = None  # Pa, positive into the surface
+    force: tuple[float, float, float] | None = None  # N
+    moment: tuple[float, float, float] | None = None  # N*m (references only)
+
+
+@dataclass(frozen=True)
+class SpringSpec:
+    """Lumped springs from a reference point to ground, per DOF (N/m, N*m/rad)."""
+    reference: str
+    stiffness: tuple[float, ...]  # six values x, y, z, rx, ry, rz
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A displacement sensor reading the motion of a reference's rigid body at ``point`` along
+    ``direction`` (a capacitive probe's target on a platform): reading = n . (u + theta x (p - x_ref))."""
+    name: str
+    reference: str
+    point: tuple[float, float, float]  # m
+    direction: tuple[float, float, float]  # unit vector
+
+
+@dataclass(frozen=True)
+class PortSpec:
+    """An actuator port: the local x DOF of a reference point (the actuator's axis).  The actuator
+    holds it (a walking piezo or a stiff stack: a prescribed displacement, zero at rest)."""
+    name: str
+    reference: str
+
+
+@dataclass(frozen=True)
+class ProbeSpec:
+    name: str
+    point: tuple[float, float, float]  # m
+
+
+@dataclass(frozen=True)
+class AnalysisSpec:
+    """``[analysis]``: how a stage is solved (``superelements``: each part reduced once, the stage
+    assembled from them; ``full``: one monolithic model, the verification path)."""
+    method: str = "superelements"
+
+
+@dataclass(frozen=True)
+class PartSpec:
+    kind: str
+    material: Material
+    params: dict  # the kind's own parameters, raw (units parsed by the kind)
+    mesh: MeshSettings = MeshSettings()
+    fixes: tuple[FixSpec, ...] = ()
+    references: tuple[ReferenceSpec, ...] = ()
+    loads: tuple[LoadSpec, ...] = ()
+    springs: tuple[SpringSpec, ...] = ()
+    probes: tuple[ProbeSpec, ...] = ()
+    sensors: tuple[SensorSpec, ...] = ()
+    ports: tuple[PortSpec, ...] = ()
+    source_dir: Path = field(default_factory=Path.cwd)
+    name: str = ""
+    analysis: AnalysisSpec = AnalysisSpec()
+
+    def with_mesh_size(self, size: float) -> "PartSpec":
+        return replace(self, mesh=replace(self.mesh, size=size))
+
+    def with_params(self, **params) -> "PartSpec":
+        return replace(self, params={**self.params, **params})
+
+
+# -- the tables --------------------------------------------------------------------------------
+LENGTH = Quantity("length")
+POINT = Vector(LENGTH, 3, ("x", "y", "z"))
+
+MATERIAL = Table("material", "an isotropic linear-elastic material of your own (or a library name as "
+                 f"`material = \"...\"`: {', '.join(sorted(LIBRARY))})", [
+    Field("name", Text(), "inline", "a name for the reports"),
+    Field("E", Quantity("pressure"), REQUIRED, "Young's modulus", minimum=0.0, exclusive=True),
+    Field("nu", Quantity("dimensionless"), REQUIRED, "Poisson's ratio", minimum=-1.0, maximum=0.4999,
+          exclusive=True),
+    Field("density", Quantity("density"), REQUIRED, "density", minimum=0.0, exclusive=True),
+    Field("yield_strength", Quantity("pressure"), None, "yield strength (safety factors)", minimum=0.0,
+          exclusive=True),
+])
+
+MESH = Table("mesh", "meshing controls", [
+    Field("size", LENGTH, None, "the finest element size; scales the kind's whole default mesh",
+          minimum=0.0, exclusive=True, default_doc="the kind's, from its smallest feature"),
+    Field("order", Choice((1, 2)), 2, "element order: 1 linear, 2 quadratic (tet10 / hex20)"),
+    Field("element", Choice(("tet", "hex")), None, "tet10, or hex20 where the kind extrudes",
+          default_doc="the kind's"),
+    Field("optimize_high_order", Boolean(), False, "run gmsh's high-order optimiser on curved elements"),
+    Field("max_dofs", Integer(), None, "refuse a finer mesh before assembling it", minimum=1,
+          default_doc="only the memory check"),
+], build=MeshSettings)
+
+DOF_LIST = ListOf(Choice(DOF_NAMES), min_items=1)
+FIX = Table("fix", "a held (or prescribed) set of DOFs: on a region's nodes (x y z) or a reference's (x .. rz); "
+            "a file's own [[fix]] replace the kind's defaults", [
+    Field("region", Text("a region name"), None, "the region held (exactly one of region, reference)"),
+    Field("reference", Text("a reference name"), None, "the reference point held"),
+    Field("dofs", Anything('a list of "x" "y" "z" ("rx" "ry" "rz" on a reference), or "all"'), "all",
+          "which DOFs"),
+    Field("displacement", ListOf(Anything("a length or an angle")), None,
+          "prescribed values, one per DOF (m for x y z, rad for rx ry rz)", default_doc="zero"),
+])
+
+REFERENCE = Table("reference", "a 6-DOF point tied to a region (the point loads, springs, ports and "
+                  "sensors act on, and whose stiffness is reported)", [
+    Field("name", Text(), REQUIRED, "its name"),
+    Field("region", Text("a region name"), REQUIRED, "the region it is tied to"),
+    Field("coupling", Choice(("rigid", "averaging")), "rigid", "rigid (RBE2) or averaging (RBE3)"),
+    Field("point", POINT, None, "where it is", default_doc="the centroid of the region's nodes"),
+    Field("axes", ListOf(Direction(), min_items=2), None,
+          "its local [x axis, y axis] (z = x cross y): its DOFs, fixes and springs are along them",
+          default_doc="global axes"),
+])
+
+LOAD = Table("load", "a dead load: a pressure or force on a region, a force or moment on a reference", [
+    Field("region", Text("a region name"), None, "the loaded region (exactly one of region, reference)"),
+    Field("reference", Text("a reference name"), None, "the loaded reference point"),
+    Field("pressure", Quantity("pressure"), None, "normal pressure, positive into the surface"),
+    Field("force", Vector(Quantity("force"), 3, ("x", "y", "z")), None, "total force"),
+    Field("moment", Vector(Quantity("moment"), 3, ("x", "y", "z")), None, "moment (references only)"),
+])
+
+STIFFNESS6 = Vector(tuple([Quantity("stiffness")] * 3 + [Quantity("rotational_stiffness")] * 3), 6, DOF_NAMES)
+SPRING = Table("spring", "springs from a reference point to ground, per DOF (in the point's axes)", [
+    Field("reference", Text("a reference name"), REQUIRED, "the point"),
+    Field("stiffness", STIFFNESS6, REQUIRED, "x y z (N/m), rx ry rz (N*m/rad); each >= 0"),
+])
+
+PROBE = Table("probe", "a point where displacement and stress are reported", [
+    Field("name", Text(), REQUIRED, "its name"),
+    Field("point", POINT, REQUIRED, "where"),
+])
+
+SENSOR = Table("sensor", "a displacement sensor reading a reference's rigid-body motion at a point", [
+    Field("name", Text(), REQUIRED, "its name"),
+    Field("reference", Text("a reference name"), REQUIRED, "the body it reads"),
+    Field("point", POINT, REQUIRED, "the target point"),
+    Field("direction", Direction(), REQUIRED, "the measuring direction"),
+])
+
+PORT = Table("port", "an actuator port: the local x DOF of a reference (held by a [[fix]])", [
+    Field("name", Text(), REQUIRED, "its name"),
+    Field("reference", Text("a reference name"), REQUIRED, "the reference whose local x the actuator drives"),
+])
+
+ANALYSIS = Table("analysis", "how the part is solved", [
+    Field("method", Choice(("superelements", "full")), "superelements",
+          "a stage: each part reduced once and the stage assembled from them, or one monolithic model "
+          "(`flexdesign analyze --full`; the verification path). Other kinds are always solved whole"),
+], build=AnalysisSpec)
+
+DESCRIPTION = Table("description", "a part or stage description: `kind`, `material`, the kind's own "
+                    "parameters (see the kind's table below) and these common tables", [
+    Field("kind", Text("a kind name"), REQUIRED, "what the part is (a table per kind below)"),
+    Field("material", Anything("a library name or a [material] table"), REQUIRED,
+          f"a built-in material ({', '.join(sorted(LIBRARY))}) or an inline [material] table"),
+    Field("name", Text(), None, "a name for the reports", default_doc="the file's stem"),
+    Field("description", Text(), None, "a line for the reports"),
+    Field("mesh", Nested(MESH), None, "meshing controls"),
+    Field("analysis", Nested(ANALYSIS), None, "how a stage is solved"),
+    Field("fix", Nested(FIX, many=True), None, "held DOFs", default_doc="the kind's"),
+    Field("reference", Nested(REFERENCE, many=True), None, "reference points (added to the kind's)"),
+    Field("load", Nested(LOAD, many=True), None, "loads"),
+    Field("spring", Nested(SPRING, many=True), None, "springs to ground"),
+    Field("probe", Nested(PROBE, many=True), None, "stress probes"),
+    Field("sensor", Nested(SENSOR, many=True), None, "displacement sensors (added to the kind's)"),
+    Field("port", Nested(PORT, many=True), None, "actuator ports (added to the kind's)"),
+], open=True)
+COMMON_KEYS = set(DESCRIPTION.keys())
+
+
+def load(path) -> PartSpec:
+    """Read and validate a description file."""
+    data, _ = read_toml(path)
+    path = Path(path)
+    return parse(data, source_dir=path.parent.resolve(), name=path.stem)
+
+
+def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpec:
+    if not isinstance(data, dict):
+        refuse("description", f"expected a table, got {data!r}")
+    top = DESCRIPTION.read(data, "")
+    kind = top["kind"]
+    material = _material(data["material"])
+    references = [_reference(r, f"reference[{i}]") for i, r in enumerate(top["reference"] or [])]
+    names = [r.name for r in references]
+    if len(set(names)) != len(names):
+        refuse("reference", f"names must be unique, got {names}")
+    fixes = [_fix(f, f"fix[{i}]") for i, f in enumerate(top["fix"] or [])]
+    loads = [_load(ld, f"load[{i}]") for i, ld in enumerate(top["load"] or [])]
+    springs = [_spring(s, f"spring[{i}]") for i, s in enumerate(top["spring"] or [])]
+    probes = [ProbeSpec(p["name"], p["point"]) for p in top["probe"] or []]
+    sensors = [SensorSpec(s["name"], s["reference"], s["point"], s["direction"]) for s in top["sensor"] or []]
+    ports = [PortSpec(p["name"], p["reference"]) for p in top["port"] or []]
+    params = {k: v for k, v in data.items() if k not in COMMON_KEYS}
+    return PartSpec(kind=kind, material=material, params=params, mesh=top["mesh"] or MeshSettings(),
+                    fixes=tuple(fixes), references=tuple(references), loads=tuple(loads), springs=tuple(springs),
+                    probes=tuple(probes), sensors=tuple(sensors), ports=tuple(ports),
+                    source_dir=source_dir or Path.cwd(), name=str(top["name"] or name),
+                    analysis=top["analysis"] or AnalysisSpec())
+
+
+def _material(value) -> Material:
+    if isinstance(value, dict):
+        m = MATERIAL.read(value)
+        return Material(name=m["name"], youngs_modulus=m["E"], poisson_ratio=m["nu"], density=m["density"],
+                        yield_strength=m["yield_strength"], source="inline")
+    return get_material(value)
+
+
+def _target(table: dict, where: str) -> tuple[str | None, str | None]:
+    # reference names are checked when the model is built: kinds add references of their own
+    if (table["region"] is None) == (table["reference"] is None):
+        refuse(where, "give exactly one of region = \"...\" or reference = \"...\"")
+    return table["region"], table["reference"]
+
+
+def _dofs(values, allowed, where) -> tuple[int, ...]:
+    if values == "all":
+        values = list(allowed)
+    if not isinstance(values, list) or not values or any(v not in allowed for v in values):
+        refuse(f"{where}.dofs", f"got {values!r}", f"a list of {', '.join(allowed)}, or \"all\"")
+    if len(set(values)) != len(values):
+        refuse(f"{where}.dofs", f"repeated DOF in {values!r}")
+    return tuple(allowed.index(v) for v in values)
+
+
+def _fix(f: dict, where: str) -> FixSpec:
+    region, reference = _target(f, where)
+    dofs = _dofs(f["dofs"], TRANSLATIONS if region else DOF_NAMES, where)
+    values = None
+    if f["displacement"] is not None:
+        disp = f["displacement"]
+        if len(disp) != len(dofs):
+            refuse(f"{where}.displacement", f"expected one value per DOF ({len(dofs)}), got {disp!r}")
+        values = tuple(Field("displacement", Quantity("length" if d < 3 else "angle")).read(v, f"{where}.displacement[{k}]")
+                       for k, (v, d) in enumerate(zip(disp, dofs)))
+    return FixSpec(dofs=dofs, region=region, reference=reference, values=values)
+
+
+def _reference(r: dict, where: str) -> ReferenceSpec:
+    axes = None
+    if r["axes"] is not None:
+        axes = _axes(r["axes"], f"{where}.axes")
+    return ReferenceSpec(r["name"], r["region"], r["coupling"], r["point"], axes)
+
+
+def _axes(value: list, where: str):
+    """Local axes from [x_axis, y_axis] (z = x cross y) or [x, y, z]: orthogonal and right-handed."""
+    if len(value) not in (2, 3):
+        refuse(where, f"expected [[x axis], [y axis]] (z follows), got {value!r}")
+    x, y = value[:2]
+    if abs(sum(a * b for a, b in zip(x, y))) > 1e-6:
+        refuse(where, "the x and y axes must be perpendicular", "two perpendicular directions")
+    z = (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+    if len(value) == 3 and sum(a * b for a, b in zip(z, value[2])) < 1 - 1e-6:
+        refuse(where, "the z axis must be x cross y (a right-handed frame)")
+    return (x, y, z)
+
+
+def _load(ld: dict, where: str) -> LoadSpec:
+    region, reference = _target(ld, where)
+    given = [k for k in ("pressure", "force", "moment") if ld[k] is not None]
+    if len(given) != 1:
+        refuse(where, f"give exactly one of pressure, force, moment; got {given or 'none'}")
+    if ld["pressure"] is not None and not region:
+        refuse(f"{where}.pressure", "a pressure acts on a region, not a reference")
+    if ld["moment"] is not None and not reference:
+        refuse(f"{where}.moment", "a moment acts on a reference point; add a [[reference]] for the region")
+    return LoadSpec(region=region, reference=reference, pressure=ld["pressure"], force=ld["force"], moment=ld["moment"])
+
+
+def _spring(s: dict, where: str) -> SpringSpec:
+    if any(v < 0 for v in s["stiffness"]) or not all(math.isfinite(v) for v in s["stiffness"]):
+        refuse(f"{where}.stiffness", f"got {list(s['stiffness'])}", "six values >= 0")
+    return SpringSpec(s["reference"], s["stiffness"])

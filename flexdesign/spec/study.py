@@ -1,0 +1,370 @@
+"""Study files (TOML) -> :class:`StudySpec` (a sweep, sample or optimisation over one description) or
+:class:`ComparisonSpec` (designs matched on one output and compared), each table declared once.
+
+The outputs' expressions and the constraints are checked by :mod:`flexdesign.studies.outputs` when the
+study is loaded (:func:`flexdesign.studies.run.load`), before any point runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .files import read_toml
+from .rom import ROM, RomOptions
+from .rom import options as rom_options
+from .schema import (REQUIRED, Anything, Boolean, Choice, Field, Integer, ListOf, Mapping, Nested, Number, Quantity,
+                     Table, Text, refuse)
+
+SAMPLERS = ("grid", "list", "lhs", "sobol")
+OPTIMIZERS = ("COBYLA", "COBYQA", "Nelder-Mead", "Powell")  # scipy.optimize.minimize methods with bounds
+
+SAMPLE = Table("sample", "how the points are chosen", [
+    Field("method", Choice(SAMPLERS), "grid", "every combination of the lists (grid), the lists zipped (list), "
+          "or n points of the ranges (lhs, sobol)"),
+    Field("n", Integer(), 8, "lhs, sobol: the number of points", minimum=1, maximum=100000),
+    Field("seed", Integer(), 1, "lhs, sobol: the random seed"),
+])
+
+ANALYSIS = Table("analysis", "what each point computes", [
+    Field("modes", Integer(), 6, "modes per point", minimum=0, maximum=500),
+    Field("convergence", Boolean(), False, "every point's mesh-convergence check (two coarser meshes, run as points "
+          "of their own)"),
+    Field("threads", Integer(), 1, "threads per point (a study of one big point: the machine's cores)", minimum=1,
+          maximum=256),
+    Field("method", Choice(("superelements", "full")), None, "a stage's: from superelements, or monolithic",
+          default_doc="the description's [analysis] method"),
+])
+
+REPORT = Table("report", "what the report adds", [
+    Field("paper", Mapping(Number(), "output", identifiers=False), None, "output = a published value to print beside"),
+    Field("paper_note", Text(), None, "a paragraph under that table"),
+    Field("note", Text(), None, "a paragraph under the verdict (comparisons)"),
+    Field("mode_shapes", Integer(), None, "draw the best point's first n modes (1 .. min(6, analysis.modes))",
+          minimum=1, maximum=6),
+    Field("points_in_full", Integer(), 1, "points whose analysis, ROM and simulations are printed in full",
+          minimum=0, maximum=100),
+    Field("pareto", ListOf(Text(), min_items=2), None, "two outputs (both minimised) to plot as a Pareto front"),
+])
+
+OPTIMIZE = Table("optimize", "minimise or maximise one output over the range parameters (scipy.optimize)", [
+    Field("minimize", Text("an output"), None, "the output to minimise (or maximize)"),
+    Field("maximize", Text("an output"), None, "the output to maximise"),
+    Field("method", Choice(OPTIMIZERS), "COBYLA", "the scipy.optimize.minimize method"),
+    Field("max_evaluations", Integer(), 30, "the evaluation budget", minimum=2, maximum=100000),
+    Field("start", Mapping(Anything("a value in the range's unit"), "parameter", identifiers=False), None,
+          "where the search starts", default_doc="the middle of every range"),
+    Field("starts", Integer(), 1, "independent searches from spread start points (the first from start)",
+          minimum=1, maximum=64),
+])
+
+STUDY = Table("study", "a study: design points of one description, their outputs, constraints, optionally an "
+              "optimisation, ROMs and simulations", [
+    Field("base", Text("a description file"), REQUIRED, "the description every point starts from (relative to the "
+          "study file)"),
+    Field("description", Text(), None, "a line for the report"),
+    Field("parameters", Mapping(Anything("a list of values, or {low, high}"), "parameter", identifiers=False), None,
+          "a dotted key of the description (lever.limb_angle, mesh.size) -> a list of values or a range"),
+    Field("sample", Nested(SAMPLE), None, "how the points are chosen"),
+    Field("outputs", Mapping(Text("a results.json key path or an expression"), "output"), REQUIRED,
+          "name -> a key path of results.json (modes.0.frequency_hz) or an expression over earlier outputs"),
+    Field("constraints", ListOf(Text("e.g. \"f1 >= 150\"")), None, "each point marked feasible when all hold"),
+    Field("optimize", Nested(OPTIMIZE), None, "an optimisation instead of a sample"),
+    Field("analysis", Nested(ANALYSIS), None, "what each point computes"),
+    Field("rom", Nested(ROM), None, "each point's reduced model (flexdesign rom's options)"),
+    Field("simulate", Mapping(Text("a simulation file"), "simulation"), None,
+          "name -> a simulation file run on each point's ROM (its plant replaced by the ROM)"),
+    Field("report", Nested(REPORT), None, "what the report adds"),
+])
+
+DESIGN = Table("design", "one design of a comparison", [
+    Field("base", Text("a description file"), REQUIRED, "its description"),
+])
+RANGE = Table("range", "a search range", [
+    Field("low", Anything("a number with an optional unit"), REQUIRED, "its low end"),
+    Field("high", Anything("a number with an optional unit"), REQUIRED, "its high end"),
+])
+MATCH = Table("match", "every design but the first tuned until one output equals the first's", [
+    Field("output", Text("an output"), REQUIRED, "the output matched"),
+    Field("parameter", Mapping(Text("a dotted key"), "design"), None, "design -> the parameter tuned"),
+    Field("range", Mapping(Nested(RANGE), "design"), None, "design -> its search range"),
+    Field("exponent", Mapping(Number(), "design"), None, "design -> the first step's guess: output ~ parameter^p"),
+    Field("tolerance", Number(), 0.005, "relative", minimum=0.0, maximum=0.5, exclusive=True),
+])
+SWEEP = Table("sweep", "the first design's parameter swept, the match redone at every value", [
+    Field("parameter", Text("a dotted key"), REQUIRED, "the first design's parameter"),
+    Field("values", ListOf(Anything("a value"), min_items=1), REQUIRED, "its values"),
+    Field("nominal", Anything("one of values"), None, "the verdict's point", default_doc="the base's own value"),
+])
+SCATTER = Table("scatter", "a list parameter's manufacturing errors, each entry uniform within +-within", [
+    Field("count", Integer(), REQUIRED, "entries", minimum=1, maximum=10000),
+    Field("within", Quantity("length"), REQUIRED, "the tolerance", minimum=0.0),
+])
+TOLERANCE = Table("tolerance", "manufacturing scatter on the nominal pair: samples, seed, outputs, differences, and "
+                  "per design a table of its scattered list parameters", [
+    Field("samples", Integer(), 0, "samples per design (0: none)", minimum=0, maximum=10000),
+    Field("seed", Integer(), 1, "the random seed"),
+    Field("outputs", ListOf(Text("an output")), None, "summarised over the samples"),
+    Field("differences", ListOf(Text("an output")), None, "taken as the sample's change from the nominal part"),
+], open=True)
+COMPARISON = Table("comparison", "designs of different kinds, matched on one output, compared on the others", [
+    Field("description", Text(), None, "a line for the report"),
+    Field("designs", Mapping(Nested(DESIGN), "design"), REQUIRED, "two or more designs; the first is the reference"),
+    Field("match", Nested(MATCH), None, "the match"),
+    Field("sweep", Nested(SWEEP), None, "a sweep of the first design"),
+    Field("tolerance", Nested(TOLERANCE), None, "manufacturing scatter"),
+    Field("outputs", Mapping(Text("a results.json key path or an expression"), "output"), REQUIRED,
+          "as a study's, read from every design's results.json"),
+    Field("verdict", Mapping(Choice(("higher", "lower")), "output"), None, "output -> which way is better"),
+    Field("analysis", Nested(ANALYSIS), None, "what each point computes"),
+    Field("report", Nested(REPORT), None, "what the report adds"),
+    Field("rom", Nested(ROM), None, "each point's reduced model"),
+    Field("simulate", Mapping(Text("a simulation file"), "simulation"), None, "simulations on each point's ROM"),
+])
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    modes: int = 6
+    convergence: bool = False
+    threads: int = 1
+    method: str | None = None
+
+
+@dataclass
+class Pipeline:
+    """What every point of a study computes after its analysis (hashed with the point)."""
+
+    analysis: AnalysisOptions = AnalysisOptions()
+    rom: RomOptions | None = None
+    simulations: dict = field(default_factory=dict)  # name -> the simulation file's TOML
+    mode_shapes: int = 0
+
+
+@dataclass
+class Optimisation:
+    objective: str
+    sense: float  # +1 minimise, -1 maximise
+    method: str
+    max_evaluations: int
+    start: dict
+    starts: int = 1
+
+
+@dataclass
+class StudySpec:
+    path: Path
+    base_path: Path
+    base: dict  # the description file's TOML
+    parameters: dict
+    method: str
+    n: int
+    seed: int
+    outputs: dict  # name -> key path or expression
+    text: str
+    pipeline: Pipeline = field(default_factory=Pipeline)
+    report: dict = field(default_factory=dict)
+    constraints: list = field(default_factory=list)  # the raw strings; parsed by studies.outputs
+    optimize: Optimisation | None = None
+    description: str = ""
+
+    @property
+    def modes(self) -> int:
+        return self.pipeline.analysis.modes
+
+
+@dataclass
+class DesignSpec:
+    name: str
+    study: StudySpec  # this design's one-point study: base, outputs, pipeline
+    match_parameter: str | None = None
+    match_range: tuple | None = None  # (low, high, unit) in the written unit
+    exponent: float = 1.0
+    tolerance: dict = field(default_factory=dict)  # dotted parameter -> (count, within m)
+
+
+@dataclass
+class ComparisonSpec:
+    path: Path
+    text: str
+    description: str
+    designs: list
+    outputs: dict
+    verdict: dict  # output -> +1 (higher is better) or -1
+    match_output: str | None
+    match_tolerance: float
+    sweep: dict | None  # {"parameter", "values", "nominal"} of the first design
+    samples: int
+    seed: int
+    tolerance_outputs: list
+    differences: list
+    pipeline: Pipeline
+    report: dict = field(default_factory=dict)
+
+    @property
+    def modes(self) -> int:
+        return self.pipeline.analysis.modes
+
+
+def load(path) -> StudySpec | ComparisonSpec:
+    path = Path(path)
+    data, text = read_toml(path, "study file")
+    if "designs" in data:
+        return parse_comparison(data, path, text)
+    return parse_study(data, path, text)
+
+
+def split_unit(value, where: str) -> tuple[float, str]:
+    """A range bound as written: (number, its unit) - ``"0.5 mm"`` -> (0.5, "mm"), 3 -> (3.0, "")."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value), ""
+    if isinstance(value, str):
+        parts = value.strip().split(None, 1)
+        try:
+            return float(parts[0]), (parts[1] if len(parts) > 1 else "")
+        except (ValueError, IndexError):
+            pass
+    refuse(where, f"got {value!r}", "a number with an optional unit")
+
+
+def join_unit(v: float, unit: str):
+    """The inverse of :func:`split_unit`: a value as a description would hold it."""
+    return f"{float(v):.12g} {unit}".strip() if unit else float(v)
+
+
+def _base(path: Path, name: str, where: str) -> tuple[Path, dict]:
+    base_path = (path.parent / name).resolve()
+    if not base_path.is_file():
+        refuse(where, f"{str(base_path)!r} does not exist", "a description file, relative to the study file")
+    base, _ = read_toml(base_path, where)
+    return base_path, base
+
+
+def pipeline(v: dict, folder: Path) -> Pipeline:
+    """[analysis], [rom], [simulate], [report] mode_shapes -> the points' pipeline (simulation files read now,
+    every key checked before any point runs)."""
+    from . import simulation
+
+    a = v["analysis"] or ANALYSIS.read({})
+    analysis = AnalysisOptions(a["modes"], a["convergence"], a["threads"], a["method"])
+    rom = rom_options(v["rom"]) if v["rom"] is not None else None
+    sims = {}
+    for name, file in (v["simulate"] or {}).items():
+        sim, _ = read_toml(folder / file, f"simulate.{name}")
+        simulation.parse({**sim, "plant": "rom.npz"}, name=name)  # every key checked now
+        sims[name] = sim
+    if sims and rom is None:
+        refuse("simulate", "the simulations run on each point's reduced model; add a [rom] table")
+    shapes = (v["report"] or {}).get("mode_shapes") or 0
+    if shapes and shapes > min(analysis.modes, 6):
+        refuse("report.mode_shapes", f"got {shapes}", f"1 .. min(6, analysis.modes = {analysis.modes})")
+    return Pipeline(analysis, rom, sims, shapes)
+
+
+def parse_study(data: dict, path: Path, text: str) -> StudySpec:
+    v = STUDY.read(data, "")
+    base_path, base = _base(path, v["base"], "study.base")
+    sample = v["sample"] or SAMPLE.read({})
+    optimize = None
+    parameters = v["parameters"] or {}
+    if v["optimize"] is not None:
+        o = v["optimize"]
+        if (o["minimize"] is None) == (o["maximize"] is None):
+            refuse("optimize", "give one of minimize = \"output\" or maximize = \"output\"")
+        objective = o["minimize"] or o["maximize"]
+        if objective not in v["outputs"]:
+            refuse("optimize.minimize" if o["minimize"] else "optimize.maximize", f"got {objective!r}",
+                   f"one of the outputs {sorted(v['outputs'])}")
+        for name, r in parameters.items():
+            if not isinstance(r, dict) or set(r) != {"low", "high"}:
+                refuse(f"parameters.{name}", "an optimisation needs a range {low = ..., high = ...} (its bounds)")
+        unknown = set(o["start"] or {}) - set(parameters)
+        if unknown:
+            refuse("optimize.start", f"unknown parameter(s) {sorted(unknown)}", ", ".join(parameters))
+        optimize = Optimisation(objective, 1.0 if o["minimize"] else -1.0, o["method"], o["max_evaluations"],
+                                o["start"] or {}, o["starts"])
+    return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],
+                     n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
+                     pipeline=pipeline(v, path.parent), report=v["report"] or {}, constraints=v["constraints"] or [],
+                     optimize=optimize, description=v["description"] or "")
+
+
+def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
+    v = COMPARISON.read(data, "")
+    if len(v["designs"]) < 2:
+        refuse("designs", f"got {len(v['designs'])}", "at least two [designs.<name>] tables with a base")
+    outputs, pipe = v["outputs"], pipeline(v, path.parent)
+    designs = []
+    for name, table in v["designs"].items():
+        base_path, base = _base(path, table["base"], f"designs.{name}.base")
+        study = StudySpec(path=path, base_path=base_path, base=base, parameters={}, method="list", n=1, seed=1,
+                          outputs=outputs, text=text, pipeline=pipe)
+        designs.append(DesignSpec(name=name, study=study))
+    names = [d.name for d in designs]
+    match_output, match_tolerance = None, 0.0
+    if v["match"] is not None:
+        _match(v["match"], designs, outputs)
+        match_output, match_tolerance = v["match"]["output"], v["match"]["tolerance"]
+    sweep = None
+    if v["sweep"] is not None:
+        s = v["sweep"]
+        nominal = s["nominal"] if s["nominal"] is not None else _lookup(designs[0].study.base, s["parameter"])
+        if nominal not in s["values"]:
+            refuse("sweep.nominal", f"got {nominal!r}", f"one of sweep.values {s['values']}")
+        sweep = {"parameter": s["parameter"], "values": s["values"], "nominal": nominal}
+    tol = v["tolerance"] or TOLERANCE.read({})
+    unknown = set(k for k in (data.get("tolerance") or {}) if k not in TOLERANCE.keys()) - set(names)
+    if unknown:
+        refuse("tolerance", f"unknown key(s) {sorted(unknown)}", f"samples, seed, outputs, differences and the "
+               f"designs {names}")
+    for d in designs:
+        for key, entry in ((data.get("tolerance") or {}).get(d.name) or {}).items():
+            e = SCATTER.read(entry, f"tolerance.{d.name}.{key}")
+            d.tolerance[key] = (e["count"], e["within"])
+    if tol["samples"] == 1:
+        refuse("tolerance.samples", "got 1", "0 (none) or >= 2 samples for a distribution")
+    for key in ("outputs", "differences"):
+        for o in tol[key] or []:
+            if o not in outputs:
+                refuse(f"tolerance.{key}", f"{o!r} is not an output", ", ".join(sorted(outputs)))
+    verdict = {}
+    for name, sense in (v["verdict"] or {}).items():
+        if name not in outputs:
+            refuse(f"verdict.{name}", "not an output", ", ".join(sorted(outputs)))
+        verdict[name] = 1.0 if sense == "higher" else -1.0
+    return ComparisonSpec(path=path, text=text, description=v["description"] or "", designs=designs, outputs=outputs,
+                          verdict=verdict, match_output=match_output, match_tolerance=match_tolerance, sweep=sweep,
+                          samples=tol["samples"], seed=tol["seed"], tolerance_outputs=tol["outputs"] or [],
+                          differences=tol["differences"] or [], pipeline=pipe, report=v["report"] or {})
+
+
+def _match(m: dict, designs: list, outputs: dict):
+    if m["output"] not in outputs:
+        refuse("match.output", f"got {m['output']!r}", f"one of the outputs {sorted(outputs)}")
+    for d in designs[1:]:
+        parameter = (m["parameter"] or {}).get(d.name)
+        r = (m["range"] or {}).get(d.name)
+        if parameter is None or r is None:
+            refuse("match", f"design {d.name!r} needs parameter = {{{d.name} = \"...\"}} and range = "
+                   f"{{{d.name} = {{low = ..., high = ...}}}}")
+        lo, unit = split_unit(r["low"], f"match.range.{d.name}.low")
+        hi, unit_hi = split_unit(r["high"], f"match.range.{d.name}.high")
+        if unit != unit_hi or not 0 < lo < hi:
+            refuse(f"match.range.{d.name}", f"got {r['low']!r} .. {r['high']!r}", "0 < low < high in one unit")
+        d.match_parameter, d.match_range = parameter, (lo, hi, unit)
+        d.exponent = float((m["exponent"] or {}).get(d.name, 1.0))
+        if d.exponent == 0:
+            refuse(f"match.exponent.{d.name}", "got 0", "a non-zero number")
+
+
+def _lookup(table: dict, dotted: str):
+    node = table
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+__all__ = ["ANALYSIS", "COMPARISON", "STUDY", "AnalysisOptions", "ComparisonSpec", "DesignSpec", "Optimisation",
+           "Pipeline", "StudySpec", "join_unit", "load", "parse_comparison", "parse_study", "split_unit"]

@@ -1,0 +1,232 @@
+"""A study's points as independent jobs; every finished point is on disk before it counts.
+
+Each point is keyed by a hash of its full input (the description with the parameters set, the pipeline,
+the flexdesign version): ``DIR/points/<hash>/results.json`` (or ``error.json`` for a point that failed,
+with its one-line error) is written atomically by the worker, so a study killed at any moment (SIGKILL
+included) and run again with ``--resume`` recomputes only what is missing, and never reads a half-written
+file.  :func:`run_point` is the one function every executor runs, so results are identical bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import traceback
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from .. import __version__
+from ..errors import InputError
+from ..spec.study import Pipeline
+from . import outputs as outs
+from . import plan
+
+
+@dataclass(frozen=True)
+class Job:
+    """One point: its parameter values, its description, where it lives, what it computes."""
+
+    values: dict
+    description: dict
+    key: str
+    folder: Path
+    pipeline: Pipeline
+    source: str  # the base description's folder (relative paths in it)
+    level: int | None = None  # a coarser mesh of a point's convergence check (0 coarsest)
+    cache: str | None = None  # the superelement cache folder
+
+
+@dataclass
+class Outcome:
+    """What a worker reports of a point it ran."""
+
+    status: str  # "ok" or "failed"
+    seconds: float
+    error: str = ""
+
+
+def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
+    payload = {"description": description, "pipeline": asdict(pipeline), "level": level, "version": __version__}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def job(study, values: dict, out: Path, cache: str | None = None) -> Job:
+    """One design point of ``study``: its description, hash key and folder."""
+    description = plan.with_parameters(study.base, values)
+    key = point_key(description, study.pipeline)
+    return Job(values, description, key, Path(out) / "points" / key, study.pipeline, str(study.base_path.parent),
+               cache=cache)
+
+
+def level_jobs(main: Job, out: Path) -> list[Job]:
+    """The two coarser meshes of a point's convergence check, as points of their own (they run beside the
+    point itself, on other workers); only the analysis is repeated there."""
+    pipeline = Pipeline(analysis=main.pipeline.analysis)
+    jobs = []
+    for level in (0, 1):
+        key = point_key(main.description, pipeline, level)
+        jobs.append(replace(main, key=key, folder=Path(out) / "points" / key, pipeline=pipeline, level=level))
+    return jobs
+
+
+# every point runs with a fixed thread count (the study's [analysis] threads, default 1) in a fresh worker
+# with MKL's reproducible mode: the same numbers bit for bit under any executor (threaded MKL sums in a
+# thread-count-dependent order: 1e-12 differences in eigenvalues); parallelism comes from the workers, or
+# for a study of one big point (the main job) from its threads
+POINT_ENVIRONMENT = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_CBWR": "COMPATIBLE"}
+
+
+def point_environment(threads: int = 1):
+    os.environ.update({**POINT_ENVIRONMENT, "MKL_NUM_THREADS": str(threads), "OMP_NUM_THREADS": str(threads)})
+
+
+def run_point(j: Job) -> Outcome:
+    """Analyse one design point (and, as the study asks, reduce it and run the simulations on its ROM), or
+    one coarser level of its convergence check; write its results (or its error) atomically."""
+    point_environment(j.pipeline.analysis.threads)  # before MKL loads (a dask worker's first point)
+    from ..io.output import write_json
+
+    j.folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    try:
+        results = _compute(j)
+        results["study_point"] = {"seconds": time.perf_counter() - t0, **results.pop("_steps")}
+        write_json(j.folder / "results.json", results)  # atomic: a temporary file, then a rename
+        return Outcome("ok", time.perf_counter() - t0)
+    except InputError as exc:
+        error = str(exc)
+    except Exception as exc:  # anything else is a failed point too, with what it was: the study goes on
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} (in {Path(where.filename).name}:{where.lineno})"
+    write_json(j.folder / "error.json", {"status": "failed", "error": error, "seconds": time.perf_counter() - t0})
+    return Outcome("failed", time.perf_counter() - t0, error)
+
+
+def _compute(j: Job) -> dict:
+    from .. import spec as partspec
+    from ..analysis.analyze import analyze
+    from ..fe.problem import REFINE_FOR_REDUCTION
+    from ..io.cache import Cache
+
+    t0 = time.perf_counter()
+    a = j.pipeline.analysis
+    cache = Cache(j.cache) if j.cache else Cache()
+    spec = partspec.parse(j.description, source_dir=Path(j.source), name=j.description.get("name", "point"))
+    if j.level is not None:  # a coarser mesh of a point's convergence check
+        from ..analysis.convergence import coarser_levels
+        from ..analysis.system import method_of
+        from .. import geometry
+
+        model = geometry.build(spec)
+        # level 0 is the coarsest (it needs the medium one meshed first), level 1 the medium
+        level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes,
+                                                 depth=2 - j.level)[0]
+        del model
+        full = method_of(level_spec, a.method) == "full"
+        results = analyze(level_spec, n_modes=a.modes, model=level_model if full else None, method=a.method,
+                          cache=cache).results
+        results["_steps"] = {"analyze_s": time.perf_counter() - t0}
+        return results
+    analysis = analyze(spec, n_modes=a.modes, refine=REFINE_FOR_REDUCTION if j.pipeline.rom else 0, method=a.method,
+                       cache=cache)
+    results = analysis.results
+    steps = {"analyze_s": time.perf_counter() - t0}
+    try:
+        if j.pipeline.rom is not None:
+            t1 = time.perf_counter()
+            results["rom"], results["metrics"] = _reduce_and_simulate(analysis, spec, j.pipeline, j.folder)
+            steps["rom_and_simulations_s"] = time.perf_counter() - t1
+        if j.pipeline.mode_shapes and analysis.mode_shapes is not None:
+            from ..report.mode_shapes import save
+            save(analysis, j.folder / "modes.npz", j.pipeline.mode_shapes)
+    finally:
+        analysis.system.release()
+    results["_steps"] = steps
+    return results
+
+
+def _reduce_and_simulate(analysis, spec, pipeline: Pipeline, folder: Path) -> tuple[dict, dict]:
+    """The point's ROM from the analysis' own system, saved as ``rom.npz``; each simulation run on it
+    (``sims/<name>/``); returns (the ROM's summary, name -> the simulation's metrics)."""
+    from ..report.sim_plots import write_simulation
+    from ..rom.build import reduce
+    from ..sim.experiment import simulate
+    from ..spec import simulation
+
+    rom = reduce(analysis.system, pipeline.rom, analysis.facts.stage, name=spec.name)
+    rom.save(folder / "rom.npz")
+    summary = {"file": "rom.npz", "coordinates": rom.n, "inputs": rom.input_names,
+               "frequencies_hz": rom.frequencies_hz()[:12].tolist(),
+               **{k: rom.info[k] for k in ("method", "modes_kept", "cutoff_hz", "actuator_stiffness_n_per_m",
+                                           "damping_ratio", "checks", "seconds")}}
+    metrics = {}
+    for name, data in pipeline.simulations.items():
+        s = simulation.parse({**data, "plant": str(folder / "rom.npz")}, name=name)
+        trace, m = simulate(s)
+        m["simulation"]["plant"] = "rom.npz"  # the point's own; an absolute path would change with the folder
+        write_simulation(folder / "sims" / name, name, trace, m)
+        metrics[name] = m
+    return summary, metrics
+
+
+def finished(folder: Path):
+    """(status, results or error) of a finished point, or None."""
+    for name, status in (("results.json", "ok"), ("error.json", "failed")):
+        f = folder / name
+        if f.is_file():
+            try:
+                return status, json.loads(f.read_text())
+            except json.JSONDecodeError:
+                return None  # cannot happen with atomic writes; recompute if it does
+    return None
+
+
+def attach_convergence(main: Job, levels: list[Job]):
+    """Write the point's convergence table (from its two level points) into its results.json."""
+    from ..analysis.convergence import assemble
+    from ..io.output import write_json
+
+    state = finished(main.folder)
+    if not state or state[0] != "ok" or "convergence" in state[1]:
+        return
+    results = state[1]
+    level_states = [finished(j.folder) for j in levels]
+    if all(st and st[0] == "ok" for st in level_states):
+        results["convergence"] = assemble([st[1] for st in level_states] + [results])
+    else:
+        errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
+                  if not st or st[0] != "ok"]
+        results["convergence"] = {"error": "; ".join(errors)}
+    write_json(main.folder / "results.json", results)
+
+
+def row(study, j: Job, constraints: list) -> dict:
+    """A point's line of results.csv: parameters, outputs, feasibility, status, seconds, error."""
+    state = finished(j.folder)
+    status, data = state if state else ("missing", {})
+    out = {"key": j.key, **{f"param.{k}": v for k, v in j.values.items()}, "status": status}
+    if status == "ok":
+        out.update(outs.collect(study.outputs, data))
+        if constraints:
+            out["feasible"] = outs.feasible(constraints, out)
+        out["seconds"] = data.get("study_point", {}).get("seconds")
+        out["error"] = ""
+    else:
+        out.update({name: None for name in study.outputs})
+        if constraints:
+            out["feasible"] = False
+        out["seconds"] = data.get("seconds")
+        out["error"] = data.get("error", "")
+    return out
+
+
+def prepare(study, out: Path, jobs: list[Job], resume: bool):
+    """Refuse to mix with another study's points unless resuming; echo the study file."""
+    out = Path(out)
+    if out.exists() and not resume and any(j.folder.exists() for j in jobs):
+        raise InputError(f"study.out: {str(out)!r} already holds points of a study; use --resume to continue it "
+                         "or choose another folder")
+    (out / "points").mkdir(parents=True, exist_ok=True)
+    (out / "study.toml").write_text(study.text)
