@@ -160,7 +160,9 @@ def _rom(args):
     rom = build_rom(spec, options, full=args.full, cache=_cache(args))
     if options_dt is not None:
         rom = rom.discretised(options_dt)
-    rom.save(out)
+    built = rom.save(out)
+    if isinstance(built, dict) and not built.get("binary"):
+        print(f"note: no C compiler found: {out.name} holds the sources only (compile sources/*.c for your platform)")
     from .report.text import rom_lines
     print("\n".join(rom_lines(spec.name, rom)))
     if args.vtu:
@@ -168,7 +170,7 @@ def _rom(args):
         print(write_rom_modes(rom, Path(args.vtu)))
     if args.bode:
         from .report.frf import write_bode
-        print(write_bode(rom, Path(args.bode), spec=spec, method="full" if args.full else None))
+        print(write_bode(rom, Path(args.bode)))
     print(f"wrote {out}")
 
 

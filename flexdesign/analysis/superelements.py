@@ -93,7 +93,8 @@ def check_description(spec, layout):
     for what, items in (("fix", spec.fixes), ("load", spec.loads)):
         for k, item in enumerate(items):
             if item.region is not None:
-                raise InputError(f"{what}[{k}].region: a stage solved from superelements takes {what}s on its "
+                plural = {"fix": "fixes", "load": "loads"}[what]
+                raise InputError(f"{what}[{k}].region: a stage solved from superelements takes {plural} on its "
                                  f"points only ({', '.join(sorted(points))}); solve the whole mesh with --full "
                                  "([analysis] method = \"full\")")
     for k, r in enumerate(spec.references):

@@ -132,6 +132,7 @@ def reduce_problem(problem, options: RomOptions | None = None, stage=None, name:
     rom.info["checks"] = _checks(problem, rom, KinvCt, ports_part, B, K_r, o, O_full)
     rom.info["seconds"] = time.perf_counter() - t0
     rom.expansion = (problem, red)
+    rom.reference = _ProblemReference(problem, ports_part, C_interface, O_full, B, o)
     return rom
 
 
@@ -174,7 +175,70 @@ def reduce_stage(stage_system, options: RomOptions | None = None, stage=None, na
                            "from": "the stage's superelements (every part mode, ports released)"})
     rom.info["checks"] = _stage_checks(s, rom, coords, port_dofs, B, K_r, o, outputs)
     rom.info["seconds"] = time.perf_counter() - t0
+    rom.reference = _StageReference(s, port_dofs, coords, B, o, outputs)
     return rom
+
+
+def _damped(K, M, omega: float, o: RomOptions):
+    """The dynamic stiffness of the model a ROM is checked against: with the ROM's Rayleigh damping exactly;
+    with modal damping (which the full model has no matrix for) undamped, compared away from resonances."""
+    if o.rayleigh is not None:
+        alpha, beta = o.rayleigh
+        return K * (1 + 1j * omega * beta) + M * (1j * omega * alpha - omega**2)
+    return K - omega**2 * M
+
+
+class _ProblemReference:
+    """The full FE model's harmonic response at the ROM's inputs and outputs (ports released, the actuators'
+    springs on them), one complex sparse factorisation per frequency."""
+
+    def __init__(self, problem, ports_part, C_interface, O_full, B, o):
+        self.problem, self.ports_part, self.C_interface, self.O_full, self.B, self.o = \
+            problem, ports_part, C_interface, O_full, B, o
+        self.label = "the full FE model (ports released" + ("" if o.rayleigh else ", undamped") + ")"
+
+    def __call__(self, omegas) -> np.ndarray:
+        p, o = self.problem, self.o
+        T = p.dofmap.T
+        if self.ports_part:
+            n_p = self.ports_part.G.shape[1]
+            springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+            K, M, _ = self.ports_part.released(p, springs)
+            loads = np.zeros((K.shape[0], n_p))
+            loads[p.K_red.shape[0] + np.arange(n_p), np.arange(n_p)] = self.B[:n_p].diagonal() if o.inputs == "force" \
+                else springs
+            rows = sp.hstack([self.O_full @ T, sp.csr_matrix(self.O_full @ self.ports_part.G)]).tocsr()
+        else:
+            K, M = p.K_red, p.M_red
+            loads, rows = self.C_interface.T[:, :self.B.shape[1]], (self.O_full @ T).tocsr()
+        out = []
+        for w in omegas:
+            lu = spla.splu(sp.csc_matrix(_damped(K, M, w, o), dtype=complex))
+            out.append(rows @ lu.solve(loads.astype(complex)))
+        return np.stack(out, axis=-1)
+
+
+class _StageReference:
+    """The assembled superelement stage with every part mode (ports released, springs on), dense."""
+
+    def __init__(self, s, port_dofs, coords, B, o, outputs):
+        self.o = o
+        self.label = "the stage from superelements, every part mode" + ("" if o.rayleigh else ", undamped")
+        n_p = len(port_dofs)
+        self.springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+        self.free = np.union1d(s.free, port_dofs).astype(int)
+        where = [int(np.flatnonzero(self.free == d)[0]) for d in port_dofs]
+        self.K = s.K[np.ix_(self.free, self.free)].copy()
+        self.K[where, where] += self.springs
+        self.M = s.M[np.ix_(self.free, self.free)]
+        self.loads = np.zeros((len(self.free), max(n_p, 1)))
+        if n_p:
+            self.loads[where, np.arange(n_p)] = B[:n_p].diagonal() if o.inputs == "force" else self.springs
+        self.rows = outputs[:, self.free]
+
+    def __call__(self, omegas) -> np.ndarray:
+        return np.stack([self.rows @ np.linalg.solve(_damped(self.K, self.M, w, self.o), self.loads.astype(complex))
+                         for w in omegas], axis=-1)
 
 
 def _below_first_mode(cutoff, first):

@@ -62,7 +62,7 @@ def export(rom, path) -> dict:
     if discrete:
         A, B = rom.discrete_matrices()
     step = rom.sample_time if discrete else DEFAULT_STEP
-    from .model import zoh
+    from .discrete import zoh
     Phi, Gam = (A, B) if discrete else zoh(A, B, step)
     model_id = identifier(rom.info.get("name") or "rom")
     digest = hashlib.sha256(b"".join(np.ascontiguousarray(m).tobytes() for m in (A, B, C, D))).hexdigest()

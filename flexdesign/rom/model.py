@@ -21,19 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .discrete import zoh
 
 FORMATS = (".npz", ".mat", ".json", ".fmu")
-
-
-def zoh(A: np.ndarray, B: np.ndarray, dt: float):
-    """Exact zero-order-hold discretisation: (Ad, Bd) with x_{k+1} = Ad x_k + Bd u_k."""
-    import scipy.linalg as sla
-
-    n, m = B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n], big[:n, n:] = A, B
-    E = sla.expm(big * dt)
-    return E[:n, :n], E[:n, n:]
 
 
 @dataclass
@@ -54,6 +44,8 @@ class ReducedModel:
     sample_time: float | None = None  # s: a discrete-time model (zero-order hold), or None (continuous)
     # (problem, reduction) of a model just built, to expand kept modes onto the mesh; not saved
     expansion: tuple | None = field(default=None, repr=False, compare=False)
+    # the model it was reduced from, as a harmonic response: omegas -> (outputs, inputs, frequencies); not saved
+    reference: object = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -92,7 +84,12 @@ class ReducedModel:
         fastest = float(self.frequencies_hz().max())
         info = {**self.info, "sample_time_s": sample_time, "discretisation": "zero-order hold",
                 "nyquist_hz": 0.5 / sample_time, "fastest_mode_hz": fastest}
-        return replace(self, sample_time=float(sample_time), info=info, expansion=self.expansion)
+        return replace(self, sample_time=float(sample_time), info=info, expansion=self.expansion, reference=self.reference)
+
+    def frequency_response(self, omegas) -> np.ndarray:
+        """(outputs, inputs, frequencies) complex: C_u (K - w^2 M + i w Dm)^-1 B_f at each omega (rad/s)."""
+        return np.stack([self.C_disp @ np.linalg.solve(self.K - w**2 * self.M + 1j * w * self.Dm, self.B_force)
+                         for w in np.atleast_1d(omegas)], axis=-1)
 
     def dc_gain(self) -> np.ndarray:
         """Static output per unit input: C_u K^-1 B_f."""

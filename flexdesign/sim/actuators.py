@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..reference_data import LI2021_K_A, LI2021_T_A
-from ..rom.model import zoh
+from ..rom.discrete import zoh
 
 
 @dataclass

@@ -175,10 +175,14 @@ def make_controller(s, plant, kind: str, sensors: CapacitiveSensors):
     if velocity == "kalman" and not isinstance(act, WalkingPiezoActuators):
         refuse("controller.velocity", "the Kalman observer models the walking piezo actuator; use \"lowpass\" or "
                "\"backward_difference\" with piezo stacks")
+    # the Kalman estimate's noises: the sensors' in actuator coordinates (J_c^-1 of them), and a random
+    # acceleration the size of the disturbance bound the sliding mode is designed for (delta, um/s^2 -> m/s^2)
+    channel_noise = sensors.noise_rms * np.linalg.norm(np.linalg.inv(J_c), axis=1)
+    delta = (law.delta if isinstance(law, SlidingMode) else LI2021_SMC["delta"]) * 1e-6
     estimator = VelocityEstimator(velocity, s.servo_period, 3, cutoff_hz=c["cutoff"],
                                   plant_matrices=act.discretise(s.servo_period) if velocity == "kalman" else None,
-                                  noise_rms=sensors.noise_rms,
-                                  process_noise=c["process_noise"] if c["process_noise"] is not None else 1.0)
+                                  noise_rms=channel_noise,
+                                  process_noise=c["process_noise"] if c["process_noise"] is not None else delta)
     return ActuatorSpace(law, estimator, J_c, M_c)
 
 

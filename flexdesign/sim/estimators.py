@@ -6,8 +6,13 @@ these are offered:
 
 * ``backward_difference`` — (x_k - x_{k-1}) / dt;
 * ``lowpass`` — that difference through a first-order low-pass (``cutoff_hz``);
-* ``kalman`` — a steady-state Kalman filter on the actuator model itself (states x, x'; the
-  commanded speed is a known input; process noise on the acceleration, ``process_noise`` m/s^2 RMS);
+* ``kalman`` — a steady-state Kalman filter per actuator on its own model (states x, x'; the commanded
+  speed a known input).  Process noise: a random acceleration held over each servo period, of RMS
+  ``process_noise`` (m/s^2), by default the disturbance bound the sliding mode is designed for (its delta,
+  eq. 9: 0.02 m/s^2 for the paper's gains); measurement noise: each actuator coordinate's, J_c^-1 of the
+  sensors' (for the paper's J about 2.55 x the sensor sigma, the rows' norms of J^-1).  The old default,
+  a white acceleration of unit intensity, was 3 500 x delta per sample and made the estimate worse than a
+  backward difference;
 * ``true`` — the plant's own velocity (an idealised loop, for comparison).
 """
 
@@ -23,7 +28,8 @@ METHODS = ("backward_difference", "lowpass", "kalman", "true")
 
 class VelocityEstimator:
     def __init__(self, method: str, dt: float, n: int, cutoff_hz: float = 500.0, plant_matrices=None,
-                 noise_rms: float = 0.0, process_noise: float = 1.0):
+                 noise_rms=0.0, process_noise: float = 0.02):
+        """``noise_rms``: the measurement noise per channel (m; a number for all of them)."""
         if method not in METHODS:
             raise InputError(f"controller.velocity: must be one of {list(METHODS)}, got {method!r}")
         if method == "lowpass" and not cutoff_hz > 0:
@@ -35,11 +41,14 @@ class VelocityEstimator:
         if method == "kalman":
             Ad, Bd, Ed = plant_matrices
             self.Ad, self.Bd = Ad, Bd
-            Q = np.outer(Ed[:, 0], Ed[:, 0]) * process_noise**2 / dt  # white acceleration noise
-            R = np.array([[max(noise_rms, 1e-12) ** 2]])
+            Q = np.outer(Ed[:, 0], Ed[:, 0]) * process_noise**2  # an acceleration held over the period
             C = np.array([[1.0, 0.0]])
-            P = sla.solve_discrete_are(Ad.T, C.T, Q + 1e-30 * np.eye(2), R)
-            self.K = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)  # (2, 1) steady-state gain
+            gains = []
+            for sigma in np.broadcast_to(np.asarray(noise_rms, float), (n,)):
+                R = np.array([[max(float(sigma), 1e-12) ** 2]])
+                P = sla.solve_discrete_are(Ad.T, C.T, Q + 1e-30 * np.eye(2), R)
+                gains.append((P @ C.T @ np.linalg.inv(C @ P @ C.T + R))[:, 0])
+            self.K = np.array(gains)  # (n, 2) steady-state gains
             self.state = None
 
     def update(self, x_measured: np.ndarray, u_previous: np.ndarray, true_state=None):
@@ -51,7 +60,7 @@ class VelocityEstimator:
                 self.state = np.column_stack([x_measured, np.zeros(self.n)])
             predicted = self.state @ self.Ad.T + np.outer(u_previous, self.Bd[:, 0])
             innovation = x_measured - predicted[:, 0]
-            self.state = predicted + np.outer(innovation, self.K[:, 0])
+            self.state = predicted + innovation[:, None] * self.K
             return self.state[:, 0].copy(), self.state[:, 1].copy()
         if self.prev is None:
             self.prev = x_measured.copy()
@@ -72,7 +81,7 @@ class DisturbanceObserver:
     ``force_noise`` (N/sqrt(s)): how fast d may wander; with the sensor noise it sets the bandwidth."""
 
     def __init__(self, model, dt: float, noise_rms: float, force_noise: float = 1.0):
-        from ..rom.model import zoh
+        from ..rom.discrete import zoh
 
         self.model, self.dt = model, dt
         self.gains, self.Ad, self.Bd = [], [], []

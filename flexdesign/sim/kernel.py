@@ -72,7 +72,7 @@ def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise,
                 p0 = kal_Ad[0, 0] * kal[i, 0] + kal_Ad[0, 1] * kal[i, 1] + kal_Bd[0] * u_prev[i]
                 p1 = kal_Ad[1, 0] * kal[i, 0] + kal_Ad[1, 1] * kal[i, 1] + kal_Bd[1] * u_prev[i]
                 innovation = x_meas[i] - p0
-                kal[i, 0], kal[i, 1] = p0 + kal_K[0] * innovation, p1 + kal_K[1] * innovation
+                kal[i, 0], kal[i, 1] = p0 + kal_K[i, 0] * innovation, p1 + kal_K[i, 1] * innovation
                 x_hat[i], v_hat[i] = kal[i, 0], kal[i, 1]
         else:  # backward difference, optionally low-pass filtered
             for i in range(3):

@@ -102,7 +102,7 @@ def _compiled(plant, controller: ActuatorSpace, trajectory, duration, dt, sensor
     li_loop(c(Ad), c(Bu), c(Bd), *map(c, rows), c(x0), c(controller.J_c_inv), c(controller.M_c), c(refs), c(dist),
             c(noise), float(sensors.quantum), float(sensors.alpha), float(sensors.gain), METHOD_CODES[est.method],
             float(est.alpha), float(dt), c(est.Ad) if kalman else np.zeros((2, 2)),
-            c(est.Bd[:, 0]) if kalman else np.zeros(2), c(est.K[:, 0]) if kalman else np.zeros(2),
+            c(est.Bd[:, 0]) if kalman else np.zeros(2), c(est.K) if kalman else np.zeros((3, 2)),
             c(controller.law.gains), int(delay_samples), float(act.speed_limit), float(act.dead_zone), *out)
     pose, meas, rods, speeds, command = out
     return Trace(t=t, reference=P, pose=pose, pose_measured=meas, actuator=rods, actuator_speed=speeds,

@@ -48,16 +48,25 @@ def step_metrics(trace, step_time: float, start, target, stepped, band=None, cla
         "chattering": float(np.sqrt(np.mean(du**2))) if len(du) else 0.0,
         "peak_actuator_speed_m_per_s": float(np.abs(trace.actuator_speed).max()),
     }
-    if claims:
-        met = {}
-        if "settling_time" in claims:
-            met["settling_time"] = all(settle[a] is not None and settle[a] <= claims["settling_time"]
-                                       for a, s in zip(axes, stepped) if s)
-        if "accuracy" in claims:
-            met["accuracy"] = all(metrics["steady_state_peak_error"][a] <= acc
-                                  for a, acc in zip(axes, claims["accuracy"]))
-        metrics["claim_met"] = met
+    if claims and ("settling_time" in claims or "accuracy" in claims):
+        metrics["claim_met"] = _claims(claims, settle, metrics["steady_state_peak_error"], stepped, axes)
+        # what an experimenter with only the sensors would conclude: the same claims on the measured pose
+        settle_m = {a: settling_time(t, Pm[:, i], target[i], bands[i], step_time) if (stepped[i] or band is not None)
+                    else None for i, a in enumerate(axes)}
+        metrics["settling_time_measured_s"] = settle_m
+        metrics["claim_met_measured"] = _claims(claims, settle_m, metrics["steady_state_peak_error_measured"],
+                                                stepped, axes)
     return metrics
+
+
+def _claims(claims: dict, settle: dict, errors: dict, stepped, axes) -> dict:
+    met = {}
+    if "settling_time" in claims:
+        met["settling_time"] = all(settle[a] is not None and settle[a] <= claims["settling_time"]
+                                   for a, s in zip(axes, stepped) if s)
+    if "accuracy" in claims:
+        met["accuracy"] = all(errors[a] <= acc for a, acc in zip(axes, claims["accuracy"]))
+    return met
 
 
 def tracking_metrics(trace, windows, claims=None, axes=("x", "y", "z")) -> dict:
@@ -77,10 +86,12 @@ def tracking_metrics(trace, windows, claims=None, axes=("x", "y", "z")) -> dict:
            "max_tracking_error_per_axis": {a: float(v) for a, v in zip(
                axes, np.abs(trace.pose - trace.reference).max(axis=0))}}
     if claims is not None:
-        met, values = {}, {}
-        for c in claims:
-            m = (trace.t >= c["window"][0]) & (trace.t < c["window"][1])
-            values[c["name"]] = float(e[m].max()) if m.any() else None
-            met[c["name"]] = values[c["name"]] is not None and values[c["name"]] <= c["max"]
-        out["claim_met"], out["claim_values"] = met, values
+        e_m = np.linalg.norm(trace.pose_measured - trace.reference, axis=1)
+        for suffix, err in (("", e), ("_measured", e_m)):
+            met, values = {}, {}
+            for c in claims:
+                m = (trace.t >= c["window"][0]) & (trace.t < c["window"][1])
+                values[c["name"]] = float(err[m].max()) if m.any() else None
+                met[c["name"]] = values[c["name"]] is not None and values[c["name"]] <= c["max"]
+            out[f"claim_met{suffix}"], out[f"claim_values{suffix}"] = met, values
     return out

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..reference_data import LI2021_SENSOR_RADIUS, XIAO_3PUU, li2021_j, m_s2p
-from ..rom.model import zoh
+from ..rom.discrete import zoh
 from .actuators import PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators
 
 POSE = (("z", "length", "m"), ("rx", "angle", "rad"), ("ry", "angle", "rad"))  # a z-tilt stage's pose

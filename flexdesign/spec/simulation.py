@@ -47,7 +47,8 @@ CONTROLLER = Table("controller", "the digital controller: its law, gains and sta
     gain("gamma", "SMC reaching gain (1/s)", None), gain("beta", "SMC switching gain (um/s^2)", None),
     gain("eta", "SMC boundary layer (um/s)", None), gain("lambda", "SMC sliding-surface slope (1/s)", None),
     gain("delta", "SMC robustness gain (um/s^2): the disturbance bound", None),
-    gain("process_noise", "Kalman velocity estimate: acceleration noise (m/s^2 RMS)", None),
+    Field("process_noise", Number(), None, "Kalman velocity estimate: the random acceleration's RMS per servo "
+          "period (m/s^2)", minimum=0.0, exclusive=True, default_doc="the SMC's delta (0.02 m/s^2 for the paper's)"),
     Field("kp", Number(), None, "PID proportional gain (1/m)"),
     Field("ki", Number(), 0.0, "PID integral gain (1/(m s))"),
     Field("kd", Number(), 0.0, "PID derivative gain (s/m)"),

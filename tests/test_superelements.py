@@ -1,0 +1,109 @@
+"""Stages from superelements against the monolithic model on the same part meshes, a part's condensed
+stiffness against the part analysed alone, the cache, and what a superelement stage refuses."""
+
+import json
+
+import numpy as np
+import pytest
+
+from flexdesign import spec
+from flexdesign.analysis.analyze import analyze
+from flexdesign.errors import InputError
+from flexdesign.io.cache import Cache
+
+from test_stage_kinds import SMALL_STAGE
+
+STAGE = {**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    s = spec.parse(STAGE)
+    cache = Cache(tmp_path_factory.mktemp("cache"))
+    se = analyze(s, n_modes=6, cache=cache)
+    full = analyze(s, n_modes=6, method="full")
+    return se, full, cache, s
+
+
+def test_superelements_match_the_monolithic_model(both):
+    se, full, _, _ = both
+    a, b = se.results, full.results
+    fa = np.array([m["frequency_hz"] for m in a["modes"]])
+    fb = np.array([m["frequency_hz"] for m in b["modes"]])
+    assert np.abs(fa / fb - 1).max() < 1e-3  # first six modes within 0.1 %
+    for key in ("J", "M_S2P", "platform_stiffness"):
+        x, y = np.array(a[key], float), np.array(b[key], float)
+        assert np.abs(x - y).max() < 1e-7 * np.abs(y).max(), key  # statics: constraint modes are exact
+    fs_a, fs_b = a["full_stroke"]["max_von_mises_pa"], b["full_stroke"]["max_von_mises_pa"]
+    assert fs_a == pytest.approx(fs_b, rel=5e-3)
+    assert a["full_stroke"]["worst_corner"]["location_m"] == pytest.approx(b["full_stroke"]["worst_corner"]["location_m"],
+                                                                           abs=1e-9)
+    assert a["mesh"]["dofs"] == b["mesh"]["dofs"] and a["mass_kg"] == pytest.approx(b["mass_kg"], rel=1e-12)
+    # effective masses: the z mode's (not degenerate) agree
+    z = next(k for k, m in enumerate(b["modes"]) if m["label"] == "z")
+    assert a["modes"][z]["effective_mass_fraction"]["z"] == pytest.approx(b["modes"][z]["effective_mass_fraction"]["z"],
+                                                                          rel=1e-4)
+
+
+def test_superelements_are_reported_and_shared(both):
+    se, _, _, _ = both
+    parts = {p["name"]: p for p in se.results["superelements"]["parts"]}
+    assert set(parts) == {"guider", "lever1", "lever2", "lever3"}
+    assert parts["lever2"]["same_as"] == "lever1" and parts["lever3"]["same_as"] == "lever1"  # one reduction
+    assert parts["lever1"]["interface_dofs"] == 12 and parts["guider"]["interface_dofs"] == 6
+    assert parts["lever1"]["modes_kept"] >= 20 and parts["lever1"]["cutoff_hz"] > 0
+    assert se.results["superelements"]["truncation"]["change_with_half_the_part_modes"] < 1e-3
+
+
+def test_a_parts_condensed_stiffness_is_the_part_analysed_alone(both):
+    """The lever's superelement, its driven end held: the stiffness left at its output is the lever
+    analysed alone with the same clamp, the driven end held in all six DOFs, the output free."""
+    se, _, _, s = both
+    lever = next(p for p in se.system.parts if p.name == "lever1").element
+    K_oo = lever.K[:6, :6]  # interfaces: output, input_right
+    alone = {"kind": "bridge_lever", "material": STAGE["material"], **STAGE["lever"], "drive": "one_end",
+             "mesh": {"size": STAGE["mesh"]["size"]},
+             "fix": [{"region": "input_left_end"}, {"reference": "input_right"}]}
+    from flexdesign.geometry.z_tilt_stage import mesh_sizes, read
+
+    lever_size, _, _ = mesh_sizes(read(s.params), s.mesh.size)
+    alone["mesh"]["size"] = lever_size
+    r = analyze(spec.parse(alone), n_modes=0).results
+    C = np.array(r["references"]["output"]["compliance"])
+    np.testing.assert_allclose(np.linalg.inv(K_oo), C, rtol=1e-8, atol=1e-8 * np.abs(C).max())
+
+
+def test_the_cache_is_used_and_a_corrupt_entry_rebuilt(both, tmp_path):
+    se, _, cache, s = both
+    again = analyze(s, n_modes=6, cache=cache)
+    assert all(p["cache_hit"] or p["same_as"] for p in again.results["superelements"]["parts"])
+    assert [m["frequency_hz"] for m in again.results["modes"]] == [m["frequency_hz"] for m in se.results["modes"]]
+    entry = next(cache.folder.glob("superelement-*.npz"))
+    entry.write_bytes(b"not an archive")
+    fresh = Cache(cache.folder)
+    third = analyze(s, n_modes=6, cache=fresh)
+    assert any("ignored unreadable entry" in note for note in fresh.notes)
+    np.testing.assert_allclose(third.results["J"], se.results["J"], rtol=1e-7)  # MKL threads: last digits
+
+
+@pytest.mark.parametrize("extra,message", [
+    ({"fix": [{"region": "lever1.input_left_end"}]}, "fix[0].region: a stage solved from superelements takes fixes"),
+    ({"reference": [{"name": "extra", "region": "guider.rim_top"}]}, "reference[0]: a stage solved from superelements"),
+    ({"load": [{"region": "lever1.output_top_face", "force": [0, 0, 1]}]}, "load[0].region"),
+])
+def test_what_a_superelement_stage_refuses(extra, message):
+    with pytest.raises(InputError, match=message.replace("[", r"\[").replace("]", r"\]").replace(".", r"\.")):
+        analyze(spec.parse({**STAGE, **extra}), n_modes=0, cache=Cache(enabled=False))
+
+
+def test_stage_rom_from_superelements_matches_the_monolithic_rom():
+    from flexdesign.rom.build import build_rom
+
+    s = spec.parse(STAGE)
+    options = {"modes": 6, "inputs": "displacement", "actuator_stiffness": "20 N/um"}
+    a, b = build_rom(s, options), build_rom(s, options, full=True)
+    assert a.info["checks"]["static_gain_relative_error"] < 1e-9
+    G_a, G_b = a.dc_gain(), b.dc_gain()
+    assert np.abs(G_a - G_b).max() < 1e-6 * np.abs(G_b).max()
+    np.testing.assert_allclose(a.frequencies_hz()[:6], b.frequencies_hz()[:6], rtol=1e-3)
+    assert json.dumps(a.info["M_S2P"]) == json.dumps(b.info["M_S2P"])
