@@ -60,7 +60,7 @@ def reduce_part(spec, part, n_modes: int) -> substructure.Superelement:
     worst = quality.check_elements(model.mesh, ratios)
     part_spec = PartSpec(kind=spec.kind, material=spec.material, params={}, mesh=spec.mesh, name=part.name)
     timing = {"mesh_s": time.perf_counter() - t0}
-    problem = Problem.build(model, part_spec, timing, refine=REFINE_FOR_REDUCTION)
+    problem = Problem.build(model, part_spec, timing, refine=REFINE_FOR_REDUCTION, keep_stiffness=False)
     try:
         se = substructure.reduce(problem, n_modes)
     finally:

@@ -222,9 +222,11 @@ class Problem:
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
-    def build(cls, model, spec, timing: dict | None = None, refine: int = 0) -> "Problem":
+    def build(cls, model, spec, timing: dict | None = None, refine: int = 0, keep_stiffness: bool = True) -> "Problem":
         """``refine``: iterative refinement of the reference and port solves (a reduced model needs them
-        exact to the last digits: ``REFINE_FOR_REDUCTION``).  The steps: what is attached where
+        exact to the last digits: ``REFINE_FOR_REDUCTION``); ``keep_stiffness = False``: the full K is not
+        kept beside the factor (a part reduced to a superelement needs only the factor and M: 0.8 GB of the
+        Li stage guider's peak).  The steps: what is attached where
         (:func:`_attachments`), the DOF map and the rigid-body check, K and M, the loads, one factorisation."""
         timing = {} if timing is None else timing
         _check_size(model, spec)
@@ -239,11 +241,12 @@ class Problem:
         timing["assembly_s"] = time.perf_counter() - t0
         f = _load_vector(model, spec, a.by_name, dofmap)
         t0 = time.perf_counter()
-        T = dofmap.T
         # only the upper triangle of T^T K T is kept (the full one is freed before the factorisation);
         # Problem.K_red remakes it for a reduced model
+        T = dofmap.T
         upper = upper_triangle(T.T @ K @ T)
-        K, M = SymmetricMatrix.from_full(K), SymmetricMatrix.from_full(M)  # each triangle kept once
+        K = SymmetricMatrix.from_full(K) if keep_stiffness else None  # each triangle kept once
+        M = SymmetricMatrix.from_full(M)
         timing["reduction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         release_freed_memory()  # the full K, M and T^T K T, freed, off the heap before the factor is allocated
@@ -343,11 +346,7 @@ def _attachments(model, spec) -> _Attachments:
 
 def _matrices(mesh, spec, a: _Attachments, n_full: int):
     """K and M over the full DOFs (nodes, then six per reference): the mesh's, the springs, the lumped parts."""
-    K_nodes, M_nodes = assembly.assemble(mesh, spec.material)
-    pad = n_full - mesh.n_dofs
-    K = sp.block_diag([K_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else K_nodes
-    M = sp.block_diag([M_nodes, sp.csr_matrix((pad, pad))], format="csr") if pad else M_nodes
-    del K_nodes, M_nodes  # (each is K or M, or a copy of it: not kept in this frame through the factorisation)
+    K, M = (_padded(X, n_full) for X in assembly.assemble(mesh, spec.material))
     nd = mesh.n_dofs
     if spec.springs:
         diag = np.zeros(n_full)
@@ -368,6 +367,14 @@ def _matrices(mesh, spec, a: _Attachments, n_full: int):
     if a.lumped_masses:
         M = (M + lumped(a.lumped_masses)).tocsr()
     return K, M
+
+
+def _padded(A: sp.csr_matrix, n: int) -> sp.csr_matrix:
+    """``A`` as the top-left block of an n x n matrix (the reference DOFs' empty rows), sharing its arrays."""
+    if A.shape[0] == n:
+        return A
+    indptr = np.concatenate([A.indptr, np.full(n - A.shape[0], A.indptr[-1], A.indptr.dtype)])
+    return sp.csr_matrix((A.data, A.indices, indptr), shape=(n, n))
 
 
 def _load_vector(model, spec, by_name: dict, dofmap) -> np.ndarray:

@@ -251,25 +251,36 @@ def block_lanczos(apply_inverse, M, n: int, n_modes: int, block: int = 8, tol: f
         return W @ scale, MW @ scale, (Z[:, keep] * np.sqrt(w[keep])).T
 
     V, MV, _ = orthonormal(proj(rng.standard_normal((n, block))), np.zeros((n, 0)), np.zeros((n, 0)))
-    basis, Mbasis = V, MV
+    # the basis and M times it (keeping M V saves a product with M per pass: 7 s of a 550 k-DOF part's modes,
+    # for 0.7 GB), in arrays grown by doubling when full (stacking them anew each block copied the whole
+    # basis every time: 14 s of that part's 46 s)
+    capacity = 6 * n_modes + 4 * block
+    basis, Mbasis = np.empty((n, capacity)), np.empty((n, capacity))
+    m = V.shape[1]
+    basis[:, :m], Mbasis[:, :m] = V, MV
     H = np.zeros((0, 0))
     while True:
         W = proj(np.asarray(apply_inverse(MV)).reshape(n, -1))  # K^-1 M of the newest block
         m_old, k = H.shape[0], W.shape[1]
-        column = Mbasis.T @ W  # V^T M K^-1 M V_new: the projection's new columns (rows by symmetry)
+        column = Mbasis[:, :m].T @ W  # V^T M K^-1 M V_new: the projection's new columns (rows by symmetry)
         H = np.block([[H, column[:m_old]], [column[:m_old].T, 0.5 * (column[m_old:] + column[m_old:].T)]]) \
             if m_old else 0.5 * (column + column.T)
         theta, S = np.linalg.eigh(H)
         order = np.argsort(theta)[::-1]  # largest theta = lowest omega^2
         theta, S = theta[order], S[:, order]
-        V, MV, B = orthonormal(W - basis @ column, basis, Mbasis)
+        V, MV, B = orthonormal(W - basis[:, :m] @ column, basis[:, :m], Mbasis[:, :m])
         if len(theta) >= n_modes:
             residual = np.linalg.norm(B @ S[m_old:m_old + k, :n_modes], axis=0) if V.shape[1] else np.zeros(n_modes)
-            if np.all(residual <= tol * np.abs(theta[:n_modes])) or basis.shape[1] > max_basis:
+            if np.all(residual <= tol * np.abs(theta[:n_modes])) or m > max_basis:
                 break
         if V.shape[1] == 0:
             break
-        basis, Mbasis = np.hstack([basis, V]), np.hstack([Mbasis, MV])
+        if m + V.shape[1] > capacity:
+            capacity = 2 * capacity + V.shape[1]
+            basis, Mbasis = (np.concatenate([X[:, :m], np.empty((n, capacity - m))], axis=1) for X in (basis, Mbasis))
+        basis[:, m:m + V.shape[1]], Mbasis[:, m:m + V.shape[1]] = V, MV
+        m += V.shape[1]
+    basis = basis[:, :m]
     if len(theta) < n_modes or np.any(theta[:n_modes] <= 0):
         raise InputError(f"analysis.modes: the model has too few independent DOFs with mass for {n_modes} modes")
     vecs = basis @ S[:, :n_modes]

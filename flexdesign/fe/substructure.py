@@ -96,7 +96,13 @@ class Superelement:
         return {"interfaces": list(self.interfaces), "element_type": self.element_type, "info": self.info}
 
 
-def reduce(problem, n_modes: int, block: int = 12) -> Superelement:
+# the fixed-interface modes: block Lanczos, 8 vectors a block, each Ritz pair's residual below 1e-6 of its
+# eigenvalue (the frequencies are then exact to ~1e-12; 1e-9 took 1.5x longer for the same digits).  Measured
+# on the Li stage's guider (550 k DOFs, 20 modes): ARPACK 55 s, block Lanczos 23 s (benchmarks/superelements.py)
+MODE_BLOCK, MODE_TOLERANCE = 8, 1e-6
+
+
+def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     """Craig-Bampton reduction of ``problem`` on all its references (each rigid, all six DOFs free): its
     interfaces.  ``problem`` must be built with ``refine=REFINE_FOR_REDUCTION`` (the constraint modes are
     the static answer to the last digits)."""
@@ -127,7 +133,7 @@ def reduce(problem, n_modes: int, block: int = 12) -> Superelement:
         if n_modes >= free:
             raise InputError(f"analysis.part_modes: the part has {free} interior DOFs; ask for fewer modes")
         omega2, Phi = solvers.block_lanczos(problem.factor.solve, Mop, T.shape[1], n_modes, block=block,
-                                            project=lambda X: X - Psi @ X[idx])
+                                            tol=MODE_TOLERANCE, project=lambda X: X - Psi @ X[idx])
         Phi = Phi - Psi @ Phi[idx]
         k = np.argmax(np.abs(Phi), axis=0)  # sign convention: each mode's largest entry positive
         Phi = Phi * np.sign(Phi[k, np.arange(Phi.shape[1])])

@@ -14,12 +14,19 @@ import scipy.sparse as sp
 
 
 def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
-    """The upper triangle of a symmetric ``A`` (CSR, sorted, int32 indices): all a symmetric solver keeps."""
-    upper = sp.triu(sp.csr_matrix(A), format="csr")
-    upper.sort_indices()
-    if upper.indices.dtype != np.int32:  # MKL's 32-bit interface (fits below 2^31 non-zeros)
-        upper.indices, upper.indptr = upper.indices.astype(np.int32), upper.indptr.astype(np.int32)
-    return upper
+    """The upper triangle of a symmetric ``A`` (CSR, sorted, int32 indices): all a symmetric solver keeps.
+
+    Masked straight out of A's CSR arrays (scipy's ``triu`` goes through COO and sorts again: 2 s of a
+    550 k-DOF model's 20 s of assembly)."""
+    A = sp.csr_matrix(A)
+    A.sum_duplicates()  # canonical: sorted, no repeats
+    n = A.shape[0]
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
+    keep = A.indices >= rows
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(rows[keep], minlength=n), out=indptr[1:])
+    index_type = np.int32 if indptr[-1] < 2**31 else np.int64  # MKL's 32-bit interface where it fits
+    return sp.csr_matrix((A.data[keep], A.indices[keep].astype(index_type), indptr.astype(index_type)), shape=A.shape)
 
 
 def full_from_upper(upper: sp.spmatrix) -> sp.csr_matrix:
