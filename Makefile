@@ -1,22 +1,33 @@
-# The two commands of the README: `make run` (main job) and `make test`; both install what they need.
+# The two commands of the README: `make run` (main job) and `make test`; both install what they need into a
+# virtual environment of their own (.venv: a bare Debian/Ubuntu python3 refuses pip installs, PEP 668).
+# Afterwards `. .venv/bin/activate` puts `flexdesign` on the PATH.
 PYTHON ?= python3
-APT_PACKAGES = calculix-ccx libglu1-mesa libxcursor1 libxinerama1 libxft2 libxrender1 libgl1 time
+VENV = .venv
+BIN = $(VENV)/bin
+# CalculiX (verification), the X/GL libraries the gmsh wheel links against, python3-venv (ensurepip), time,
+# gcc (the FMU export compiles its binary)
+APT_PACKAGES = calculix-ccx libglu1-mesa libxcursor1 libxinerama1 libxft2 libxrender1 libgl1 time python3-venv gcc
 
 .PHONY: system install run test benchmark
 
-system:  # CalculiX (verification) and the X/GL libraries the gmsh wheel links against
+system:
 	@if command -v apt-get >/dev/null; then \
 	  (dpkg -s $(APT_PACKAGES) >/dev/null 2>&1) || \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES) >/dev/null); fi
+	  ( (command -v sudo >/dev/null && [ "$$(id -u)" != 0 ] && SUDO=sudo || SUDO=); \
+	    $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(APT_PACKAGES) >/dev/null); fi
 
-install: system
-	$(PYTHON) -m pip install -q -e ".[test]"
+$(BIN)/python: | system
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+install: system $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test]"
 
 run: install  # the main job: studies/li2021.toml (a finished point is reused; delete reports/li2021 to redo it)
-	flexdesign study studies/li2021.toml --out reports/li2021 --workers 2 --resume
+	$(BIN)/flexdesign study studies/li2021.toml --out reports/li2021 --workers 2 --resume
 
 test: install
-	$(PYTHON) -m pytest -q
+	$(BIN)/python -m pytest -q
 
 benchmark: install
-	$(PYTHON) benchmarks/vs_calculix.py
+	$(BIN)/python benchmarks/vs_calculix.py

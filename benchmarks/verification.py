@@ -12,6 +12,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import meshes  # noqa: E402  (the tests' benchmark geometries)
@@ -93,6 +95,59 @@ def main():
             a = r["analytic"]["working_stiffness_two_leaves"]
             line(f"parallelogram L20 t0.4 b {width}{'' if size is None else ', fine'}: k_y (N/m)", a["analytic"],
                  a["fe"], r["mesh"]["dofs"])
+    large_deflection()
+
+
+def large_deflection():
+    """Issue 19's checks: the elastica (Bisshopp & Drucker), a parallelogram's parasitic motion, the linear limit."""
+    from flexdesign.analysis import nonlinear
+
+    E, h, L = 200e9, 5e-3, 0.1
+    P = E * h**4 / 12 / L**2  # PL^2/EI = 1
+    for size in ("2.5 mm", "1.25 mm"):
+        s = spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+                        "mesh": {"size": size, "element": "hex"}, "fix": [{"region": "xmin"}],
+                        "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
+                        "load": [{"reference": "tip", "force": [0, 0, -P]}], "analysis": {"nonlinear": True, "steps": 8}})
+        r = nonlinear.run(s).results["nonlinear"]
+        tip = r["references"]["tip"]["displacement"][-1]
+        line(f"elastica PL^2/EI = 1, hex20 {size}: tip deflection / L", 0.30172, -tip[2] / L, r["dofs"])
+        line(f"elastica PL^2/EI = 1, hex20 {size}: axial shortening / L", 0.05643, -tip[0] / L, r["dofs"])
+    for size in (None, "0.25 mm"):
+        d = {"kind": "parallelogram", "material": "al_7075_t6", "length": "30 mm", "thickness": "0.5 mm",
+             "leaf_spacing": "20 mm", "width": "10 mm",
+             "analysis": {"stroke": {"reference": "stage", "dof": "y", "range": ["0 mm", "0.3 mm"], "steps": 3}}}
+        if size:
+            d["mesh"] = {"size": size}
+        a = nonlinear.run(spec.parse(d))
+        st = a.results["stroke"]
+        line(f"parallelogram L30 t0.5, delta 0.3 mm{', fine' if size else ''}: parasitic x (m)",
+             -0.6 * 0.3e-3**2 / 0.03, st["stage"]["x"][-1], a.results["nonlinear"]["dofs"])
+    s = spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+                    "mesh": {"size": "2.5 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
+                    "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
+                    "load": [{"reference": "tip", "force": [0, 0, -1e-6 * P]}], "analysis": {"nonlinear": True, "steps": 1}})
+    ref = nonlinear.run(s).results["nonlinear"]["references"]["tip"]
+    line("linear limit, 1e-6 of the elastica's load: tip z (m)", ref["linear_displacement"][-1][2],
+         ref["displacement"][-1][2], "")
+    from flexdesign.fe import calculix
+
+    if calculix.ccx_executable() is None:
+        print("CalculiX NLGEOM comparison skipped: ccx not on PATH")
+        return
+    s = spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+                    "mesh": {"size": "2.5 mm"}, "fix": [{"region": "xmin"}],
+                    "load": [{"region": "xmax", "force": [0, 0, -0.5 * P]}], "analysis": {"nonlinear": True, "steps": 5}})
+    a = nonlinear.run(s)
+    with tempfile.TemporaryDirectory() as d:
+        calculix.write_deck(Path(d) / "job.inp", a.problem, nlgeom_steps=5)
+        calculix.run(Path(d) / "job.inp")
+        history = calculix.read_displacement_history(Path(d) / "job.dat", a.problem.mesh.n_nodes)
+    for step, (t, theirs) in zip(a.path.steps, history):
+        ours = a.problem.node_displacements(step.u)
+        print(f"{'CalculiX NLGEOM, tet10 cantilever PL^2/EI = 0.5, load factor ' + format(t, '.1f'):<58} "
+              f"largest |u| difference {np.abs(ours - theirs).max() / np.abs(theirs).max():.2e} of max |u| "
+              f"({a.results['nonlinear']['dofs']} DOFs)", flush=True)
 
 
 if __name__ == "__main__":

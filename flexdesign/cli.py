@@ -15,15 +15,17 @@ from pathlib import Path
 
 from .errors import InputError
 
-EXIT_INPUT, EXIT_FAILED_POINTS = 2, 3
+EXIT_INPUT, EXIT_FAILED_POINTS, EXIT_NOT_CONVERGED = 2, 3, 4
 
 # the library names the input key of a bad value; where the value came from a flag, say the flag
 FLAGS = {
-    "analyze": {"analysis.modes": "--modes", "analysis.convergence": "--convergence"},
+    "analyze": {"analysis.modes": "--modes", "analysis.convergence": "--convergence", "analysis.steps": "--steps"},
     "rom": {"rom.modes": "--modes", "rom.cutoff": "--cutoff-hz", "rom.method": "--method", "rom.damping": "--damping",
             "rom.rayleigh": "--rayleigh", "rom.inputs": "--inputs", "rom.actuator_stiffness": "--actuator-stiffness"},
-    "study": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler"},
+    "study": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler",
+              "study.point_timeout": "--point-timeout"},
     "tolerance": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler",
+                  "study.point_timeout": "--point-timeout",
                   "tolerance.samples": "--samples", "tolerance.tolerances": "--tolerance"},
     "mesh": {"mesh.out": "--out"}, "show": {"show.out": "--out"}, "simulate": {}, "schema": {},
 }
@@ -82,12 +84,30 @@ def _analyze(args):
     progress = _progress(args, "steps")
     method = "full" if args.full else None
     cache = _cache(args)
+    if args.steps is not None and args.steps < 1:
+        raise InputError(f"analysis.steps: got {args.steps} (allowed a whole number >= 1)")
+    nonlinear = args.nonlinear or spec.analysis.nonlinear or args.steps is not None
     result = analyze(spec, n_modes=args.modes, method=method, cache=cache, progress=progress.note)
     if args.convergence:
         progress.note("convergence: two coarser meshes")
         result.results["convergence"] = convergence_study(spec, result, n_modes=args.modes, method=method, cache=cache)
+    large = None
+    if nonlinear:
+        from . import geometry
+        from .analysis import nonlinear as nonlinear_statics
+
+        progress.note("nonlinear statics" + (" (the stage's monolithic model)" if spec.kind in geometry.LAYOUTS else ""))
+        own = result.system if hasattr(result.system, "dofmap") else None
+        large = nonlinear_statics.run(spec, steps=args.steps, problem=own)
+        result.results.update(large.results)
     with replaced_directory(out) as tmp:
         write_analysis_files(tmp, result, pictures=not args.no_pictures)
+        if large is not None:
+            from .report import nonlinear as nonlinear_report
+
+            nonlinear_report.write_steps(tmp, large)
+            if not args.no_pictures:
+                nonlinear_report.plot(result.results, tmp / "nonlinear.png", f"{spec.name}: large-deflection statics")
         write_json(tmp / "results.json", result.results)
         (tmp / "report.md").write_text(report_text.markdown(result.results, args.file))
     progress.close()
@@ -95,6 +115,9 @@ def _analyze(args):
         print(note, file=sys.stderr)
     print(report_text.summary(result.results))
     print(f"wrote {out / 'results.json'}")
+    if large is not None and not large.path.converged:
+        print(f"flexdesign: nonlinear statics stopped short: {large.path.message}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
 
 
 def _mesh(args):
@@ -202,7 +225,8 @@ def _study(args):
     t0 = time.perf_counter()
     progress = _progress(args)
     result = studies.run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                         cache=args.cache, progress=progress)
+                         cache=args.cache, progress=progress, point_timeout=args.point_timeout,
+                         retry_failed=args.retry_failed)
     progress.close()
     if hasattr(result, "pairs"):  # a comparison of designs
         write_comparison_reports(spec, result, out, time.perf_counter() - t0)
@@ -226,7 +250,8 @@ def _tolerance(args):
                             method="full" if args.full else None)
     progress = _progress(args)
     result = studies.run(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                         cache=args.cache, progress=progress)
+                         cache=args.cache, progress=progress, point_timeout=args.point_timeout,
+                         retry_failed=args.retry_failed)
     progress.close()
     write_csv(result.rows, out / "samples.csv")
     stats = tolerance.summarise(result.rows)
@@ -255,6 +280,10 @@ def _executor_options(parser):
     parser.add_argument("--scheduler", default=None, help="a dask.distributed scheduler, e.g. tcp://host:8786 "
                         "(tls://... with dask's TLS configuration)")
     parser.add_argument("--resume", action="store_true", help="continue in --out: finished points are kept")
+    parser.add_argument("--retry-failed", action="store_true", help="with --resume: compute the failed points "
+                        "again (a memory refusal or a timeout that depended on the machine at the time)")
+    parser.add_argument("--point-timeout", type=float, default=None, help="seconds a point may take; each point then "
+                        "runs in a process of its own, killed past it (a failed point saying so)")
     parser.add_argument("--cache", default=None, help="superelement cache folder (default $FLEXDESIGN_CACHE or "
                         "~/.cache/flexdesign)")
 
@@ -300,6 +329,11 @@ def _analysis_verbs(sub):
     a.add_argument("--cache", default=None, help="superelement cache folder (default $FLEXDESIGN_CACHE or "
                    "~/.cache/flexdesign)")
     a.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures (deformed shape, stress, modes)")
+    a.add_argument("--nonlinear", action="store_true", help="also geometrically nonlinear statics (the loads ramped; "
+                   "with [analysis] stroke the stroke curve); a stage runs it on its monolithic model. Exit code 4 "
+                   "when the path stops short (a step that does not converge, or a buckling load)")
+    a.add_argument("--steps", type=int, default=None, help="load steps of the nonlinear statics (default [analysis] "
+                   "steps, 10)")
     _command(sub, "mesh", "mesh a description and write it with a quality line", _mesh,
              "part.vtu | part.msh | part.inp (CalculiX / Abaqus) | part.stl")
     _command(sub, "show", "render the part: named regions coloured, fixes, loads and reference points marked", _show,
@@ -341,8 +375,20 @@ def _run_verbs(sub):
     _executor_options(tl)
 
 
+def _own_files_only():
+    """matplotlib keeps its font cache in ~/.cache and ~/.config unless told: in flexdesign's cache instead (the
+    one folder besides --out that flexdesign writes)."""
+    import os
+
+    if not os.environ.get("MPLCONFIGDIR"):
+        from .io.cache import default_folder
+
+        os.environ["MPLCONFIGDIR"] = str(default_folder() / "matplotlib")
+
+
 def main(argv=None):
     args = parser().parse_args(argv)
+    _own_files_only()
     try:
         return args.run(args) or 0
     except InputError as exc:

@@ -16,15 +16,26 @@ ASSEMBLY_BYTES_PER_NODE_PAIR = 170
 
 
 def available_memory_bytes() -> int | None:
-    """MemAvailable from /proc/meminfo (Linux); None where it cannot be read."""
+    """MemAvailable from /proc/meminfo (Linux), capped by ``FLEXDESIGN_MEMORY_LIMIT_GB`` where set (a share of
+    a machine others use too); None where neither is known."""
+    import os
+
+    limit = None
+    text = os.environ.get("FLEXDESIGN_MEMORY_LIMIT_GB")
+    if text:
+        try:
+            limit = int(float(text) * 1e9)
+        except ValueError:
+            raise InputError(f"FLEXDESIGN_MEMORY_LIMIT_GB: got {text!r} (allowed a number of GB)") from None
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    free = int(line.split()[1]) * 1024
+                    return free if limit is None else min(free, limit)
     except OSError:
         pass
-    return None
+    return limit
 
 
 def release_freed_memory():

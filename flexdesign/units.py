@@ -55,27 +55,33 @@ def registry() -> pint.UnitRegistry:
     return pint.UnitRegistry()
 
 
+def article(noun: str) -> str:
+    """``noun`` with its indefinite article ("an angle", "a length"), for messages."""
+    name = noun.replace("_", " ")
+    return ("an " if name[:1] in "aeiou" else "a ") + name
+
+
 def quantity(value, dimension: str) -> float:
     """``value`` (a number = SI, or ``"<number> <unit>"``) as an SI float; ValueError with a message that
     does not name the parameter (the caller does).  A unit alone (``"mm"``) is not a quantity."""
     dim, si_unit = DIMENSIONS[dimension]
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise ValueError(f"expected a {dimension} (a number in {si_unit} or a string with a unit), got {value!r}")
+        raise ValueError(f"expected {article(dimension)} (a number in {si_unit} or a string with a unit), got {value!r}")
     if isinstance(value, str):
         text = value.strip()
         if not NUMBER_FIRST.match(text):  # pint reads "mm" as 1 mm: a unit without its number is a typo
-            raise ValueError(f"cannot read {value!r} as a {dimension}: it must start with a number, e.g. \"1.5 {si_unit}\"")
+            raise ValueError(f"cannot read {value!r} as {article(dimension)}: it must start with a number, e.g. \"1.5 {si_unit}\"")
         try:
             q = registry().Quantity(text)
         except Exception:
-            raise ValueError(f"cannot read {value!r} as a {dimension}; write e.g. \"1.5 {si_unit}\"") from None
+            raise ValueError(f"cannot read {value!r} as {article(dimension)}; write e.g. \"1.5 {si_unit}\"") from None
         if dim == "":
             if not q.dimensionless:
-                raise ValueError(f"{value!r} is not a {dimension} (its unit is {q.units:~}); use {si_unit}")
+                raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use {si_unit}")
             result = float(q.to("radian" if dimension == "angle" else "dimensionless").magnitude)
         else:
             if not q.check(dim):
-                raise ValueError(f"{value!r} is not a {dimension} (its unit is {q.units:~}); use a unit of {si_unit}")
+                raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use a unit of {si_unit}")
             # pint's base-unit conversion leaves round-off like 7799.999999999999
             result = float(f"{float(q.to_base_units().magnitude):.15g}")
     else:

@@ -33,6 +33,7 @@ def test_study_file_is_valid(path):
     """Every shipped study parses, names outputs, and its points are well-formed descriptions (solving
     them is the benchmarks' and `make run`'s job)."""
     from flexdesign.spec.study import ComparisonSpec
+    from flexdesign.spec.study import with_parameters
     from flexdesign.studies import plan
     from flexdesign.studies.run import load
 
@@ -40,13 +41,14 @@ def test_study_file_is_valid(path):
     if isinstance(study, ComparisonSpec):  # a comparison: every design, the sweep on the first
         first = study.designs[0].study
         for value in study.sweep["values"] if study.sweep else []:
-            spec.parse(plan.with_parameters(first.base, {study.sweep["parameter"]: value}),
+            spec.parse(with_parameters(first.base, {study.sweep["parameter"]: value}),
                        source_dir=first.base_path.parent)
         for d in study.designs:
             spec.parse(d.study.base, source_dir=d.study.base_path.parent)
         assert study.verdict and set(study.verdict) <= set(study.outputs)
         return
-    points = plan.points(study)
+    # an optimisation's first point is the middle of its ranges; a sample's are its own
+    points = [plan.values_at(study, [0.5] * len(study.parameters))] if study.optimize else plan.points(study)
     assert points and study.outputs
     for values in points[:2]:
-        spec.parse(plan.with_parameters(study.base, values), source_dir=study.base_path.parent)
+        spec.parse(with_parameters(study.base, values), source_dir=study.base_path.parent)

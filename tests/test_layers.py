@@ -9,7 +9,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent / "flexdesign"
 LAYERS = [
     {"flexdesign", "errors", "units", "memory", "reference_data", "progress"},
-    {"materials"},
+    {"materials", "drives"},
     {"spec"},
     {"fe"},
     {"io"},
@@ -113,3 +113,11 @@ def test_long_functions_say_why(name, path):
             if length > LONG and "# long:" not in body:
                 bad.append(f"{node.name} ({length} lines)")
     assert not bad, f"{name}: " + ", ".join(bad)
+
+
+def test_the_key_reference_is_current():
+    """docs/reference.md is `flexdesign schema --markdown` (regenerate it after changing a declaration)."""
+    from flexdesign.schemas import reference_markdown
+
+    shipped = (ROOT.parent / "docs" / "reference.md").read_text()
+    assert shipped.strip() == reference_markdown().strip(), "regenerate: flexdesign schema --markdown > docs/reference.md"

@@ -16,6 +16,7 @@ from ..fe import stress
 from ..spec import DOF_NAMES
 from . import analytic, guidance
 from . import modes as modal
+from ..fe.ports import describe as describe_drive
 from .system import poor
 
 UNITS = {
@@ -64,6 +65,10 @@ def write(a, timing: dict) -> dict:
                          "effective_mass_fraction": {d: float(v) for d, v in zip(DOF_NAMES, fr)}}
                         for k, (f, fr) in enumerate(zip(a.modes.frequencies, a.modes.fractions))]
         out["modal_reference"] = {"name": a.modes.about_name, "point_m": a.modes.about.tolist()}
+        # the first mode of each label (Hz): what a study constrains ("modes_by_label.z")
+        out["modes_by_label"] = {}
+        for mode in out["modes"]:
+            out["modes_by_label"].setdefault(mode["label"], mode["frequency_hz"])
         if facts.guide:
             out["guidance"]["first_parasitic_mode"] = guidance.first_parasitic_mode(
                 out["modes"], out["guidance"]["constraint_dofs"])
@@ -91,6 +96,8 @@ def ports_and_sensors(system, u: np.ndarray, ports: list) -> dict:
             "reference": port.reference, "point_m": np.asarray(ref.position).tolist(),
             "axis": ref.to_local[0, :3].tolist(),
             "force_per_stroke_n_per_m": float(forces[k]),
+            "actuator": describe_drive(system.drives.get(port.name)) if hasattr(system, "drives") else None,
+            "port_displacement_per_stroke": float(state[system.port_dof(port)]),
             "forces_at_ports_n_per_m": {p.name: float(f) for p, f in zip(system.ports, forces)},
             "response": {r.name: state[system.reference_dofs(r)].tolist() for r in system.references},
             "sensors": {s.name: float(row @ state) for s, row in zip(system.sensors, S)}}

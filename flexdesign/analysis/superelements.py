@@ -157,19 +157,22 @@ def _assemble(spec, layout, n_modes: int, cache: Cache, progress):
                                 for p in layout.parts for i, target in p.ties.items() if target == point.name))
     placed = [substructure.PlacedPart(p.name, reduced[p.key][0], p.rotation, p.offset, p.ties) for p in layout.parts]
     masses = {name: np.asarray(m(material) if callable(m) else m, float) for name, m in layout.lumped_masses.items()}
-    springs = {name: np.asarray(k, float) for name, k in layout.lumped_springs.items()}
-    fixes = list(spec.fixes) if spec.fixes else list(layout.fixes)
+    lumped = {name: np.asarray(k, float) for name, k in layout.lumped_springs.items()}
+    from ..fe.ports import drive_ports
+
     sensors = _merged(spec.sensors, layout.sensors)
     ports = _merged(spec.ports, layout.ports)
+    driven = drive_ports(ports, spec.drive, list(spec.fixes) if spec.fixes else list(layout.fixes))
+    fixes, springs = driven.fixes, list(spec.springs) + list(driven.springs)
     names = {p.name for p in points}
-    for what, items in (("fix", fixes), ("load", spec.loads), ("spring", spec.springs), ("sensor", sensors),
+    for what, items in (("fix", fixes), ("load", spec.loads), ("spring", springs), ("sensor", sensors),
                         ("port", ports)):
         for item in items:
             if getattr(item, "reference", None) and item.reference not in names:
                 raise InputError(f"{what}.reference: unknown reference {item.reference!r} (allowed "
                                  f"{', '.join(sorted(names))})")
-    stage = substructure.AssembledStage(points, placed, material, masses, springs, list(spec.springs), fixes,
-                                        list(spec.loads), sensors, ports)
+    stage = substructure.AssembledStage(points, placed, material, masses, lumped, springs, fixes, list(spec.loads),
+                                        sensors, ports, driven.series, driven.drives)
     return stage, facts
 
 

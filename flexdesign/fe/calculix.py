@@ -58,8 +58,10 @@ def _write_elements(f, mesh):
         f.write(",\n".join(", ".join(ids[k:k + 16]) for k in range(0, len(ids), 16)) + "\n")
 
 
-def write_deck(path, problem, n_modes: int = 0, static: bool = False):
-    """Write an .inp deck of ``problem`` (a :class:`flexdesign.fe.problem.Problem`)."""
+def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_steps: int = 0):
+    """Write an .inp deck of ``problem`` (a :class:`flexdesign.fe.problem.Problem`): a modal step, a linear
+    static step, or with ``nlgeom_steps`` a geometrically nonlinear static step (``*STEP, NLGEOM``) in that many
+    fixed, equal increments, the loads and prescribed values ramped, every increment's displacements printed."""
     mesh = problem.mesh
     mat = problem.material
     path = Path(path)
@@ -92,8 +94,12 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False):
             f.write(f"{node}, {dof}, {dof}, {value:.12e}\n")
         if n_modes:
             f.write(f"*STEP\n*FREQUENCY\n{n_modes}\n*NODE FILE\nU\n*END STEP\n")
-        if static:
-            f.write("*STEP\n*STATIC\n*CLOAD\n")
+        if static or nlgeom_steps:
+            if nlgeom_steps:
+                dt = 1.0 / nlgeom_steps
+                f.write(f"*STEP, NLGEOM, INC={10 * nlgeom_steps}\n*STATIC, DIRECT\n{dt:.12e}, 1.0\n*CLOAD\n")
+            else:
+                f.write("*STEP\n*STATIC\n*CLOAD\n")
             for node, dof, value in _entries(problem, ref_nodes, problem.f != 0, problem.f):
                 f.write(f"{node}, {dof}, {value:.12e}\n")
             f.write("*NODE PRINT, NSET=NALL\nU\n*END STEP\n")
@@ -166,3 +172,22 @@ def read_node_displacements(dat_path, n_nodes: int) -> np.ndarray:
         elif parts:
             break
     return u
+
+
+def read_displacement_history(dat_path, n_nodes: int) -> list[tuple[float, np.ndarray]]:
+    """(step time, nodal displacements (n_nodes, 3)) of every *NODE PRINT U block of a .dat file, in order."""
+    out = []
+    for block in Path(dat_path).read_text().split("displacements (vx,vy,vz)")[1:]:
+        lines = block.splitlines()
+        time_value = float(lines[0].split("time")[-1])
+        u = np.zeros((n_nodes, 3))
+        for line in lines[1:]:
+            parts = line.split()
+            if len(parts) == 4:
+                node = int(parts[0]) - 1
+                if node < n_nodes:
+                    u[node] = [float(v) for v in parts[1:]]
+            elif parts:
+                break
+        out.append((time_value, u))
+    return out

@@ -19,6 +19,7 @@ import scipy.sparse.linalg as spla
 from ..errors import InputError
 from ..memory import release_freed_memory
 from . import assembly, constraints, loads, solvers
+from .ports import drive_ports
 from .symmetric import SymmetricMatrix, upper_triangle
 
 # iterative refinement steps for the solves a reduced model reuses (``Problem.refine``): a thin strip's K
@@ -42,6 +43,9 @@ class Problem:
     lumped_masses: dict = field(default_factory=dict)  # reference name -> 6x6, resolved for the material
     # solves made once and shared by analyze and the reduced model (same factorisation)
     refine: int = 0  # refinement steps of those shared solves (REFINE_FOR_REDUCTION when a ROM follows)
+    series: dict = field(default_factory=dict)  # port name -> its drive's series spring (N/m): its push axis free
+    drives: dict = field(default_factory=dict)  # port name -> its Drive (None: held on its push axis)
+    attached: object = None  # the springs' and lumped springs' share of K (sparse, full DOFs), or None
     _unit_load_responses: dict = field(default_factory=dict, repr=False)
     _port_responses: dict = field(default_factory=dict, repr=False)
 
@@ -115,37 +119,52 @@ class Problem:
     def port_dof(self, port) -> int:
         """The full DOF index of an actuator port (its reference's local x)."""
         dof = int(self.reference(port.reference).dofs(self.dofmap.n_node_dofs)[0])
-        if not self.dofmap.prescribed[dof]:
+        if not self.dofmap.prescribed[dof] and port.name not in self.series:
             raise InputError(f"port {port.name!r}: the x DOF of reference {port.reference!r} is not held; "
                              "an actuator port is a fixed (prescribed) DOF: add a [[fix]] on it")
         return dof
 
     def port_response(self, port) -> tuple[np.ndarray, np.ndarray]:
-        """(full displacement, actuator forces) for a unit displacement of ``port``, every other fix held.
+        """(full displacement, actuator forces) for a unit stroke of ``port``'s actuator, every other held.
 
-        Forces (N per m of stroke) at every port, in ``self.ports`` order: the work-conjugate reactions
-        g_k^T K u of the ports' DOFs (the driven port's own is its actuator's force; the others' are what
-        the held actuators must resist).
-        """
-        fields = self.port_unit_fields
-        g = fields[port.name]
-        u = self.dofmap.T @ self.port_interior_response(port) + g
-        Ku = self.K @ u
-        forces = np.array([fields[p.name] @ Ku for p in self.ports])
-        return u, forces
+        A port held on its push axis: a unit displacement of it.  A port driven through its drive's series
+        spring k: a unit stroke of the rod, a force k on the port (the spring grounds it in K).  Forces (N per
+        m of stroke) in every actuator, in ``self.ports`` order: a held port's work-conjugate reaction
+        g_k^T K u, a sprung one's k (stroke - u_port)."""
+        if port.name in self.series:
+            rhs = np.zeros(self.dofmap.n_full)
+            rhs[self.port_dof(port)] = self.series[port.name]
+            u = self.dofmap.expand_homogeneous(self.factor.solve(self.dofmap.T.T @ rhs, refine=self.refine))
+        else:
+            u = self.dofmap.T @ self.port_interior_response(port) + self.port_unit_fields[port.name]
+        Ku = None
+        forces = []
+        for p in self.ports:
+            if p.name in self.series:
+                forces.append(self.series[p.name] * ((p.name == port.name) - u[self.port_dof(p)]))
+            else:
+                Ku = self.K @ u if Ku is None else Ku
+                forces.append(self.port_unit_fields[p.name] @ Ku)
+        return u, np.array(forces)
 
     def port_interior_response(self, port) -> np.ndarray:
-        """q of a unit displacement of ``port``, every other fix held (all ports solved at once, refined)."""
+        """q of a unit displacement of a held ``port``, every other fix held (all solved at once, refined)."""
         if not self._port_responses:
-            G = np.column_stack([self.port_unit_fields[p.name] for p in self.ports])
+            held = self.held_ports
+            G = np.column_stack([self.port_unit_fields[p.name] for p in held])
             Q = self.factor.solve(-np.asarray(self.dofmap.T.T @ (self.K @ G)), refine=self.refine).reshape(-1, G.shape[1])
-            self._port_responses.update({p.name: Q[:, k] for k, p in enumerate(self.ports)})
+            self._port_responses.update({p.name: Q[:, k] for k, p in enumerate(held)})
         return self._port_responses[port.name]
 
     @cached_property
     def port_unit_fields(self) -> dict:
-        """Each port's unit prescribed field (itself and the nodes that follow it), made once."""
-        return {p.name: self.dofmap.unit_prescribed(self.port_dof(p)) for p in self.ports}
+        """Each held port's unit prescribed field (itself and the nodes that follow it), made once."""
+        return {p.name: self.dofmap.unit_prescribed(self.port_dof(p)) for p in self.held_ports}
+
+    @property
+    def held_ports(self) -> list:
+        """The ports held on their push axis (the ones a reduced model releases as static modes)."""
+        return [p for p in self.ports if p.name not in self.series]
 
     def modes(self, n_modes: int):
         """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""
@@ -237,7 +256,7 @@ class Problem:
         constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
         timing["constraints_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        K, M = _matrices(model.mesh, spec, a, dofmap.n_full)
+        K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full)
         timing["assembly_s"] = time.perf_counter() - t0
         f = _load_vector(model, spec, a.by_name, dofmap)
         t0 = time.perf_counter()
@@ -257,7 +276,7 @@ class Problem:
         if getattr(factor, "predicted_bytes", None):
             timing["factor_memory_predicted_gb"] = factor.predicted_bytes / 1e9  # PARDISO's analysis phase
         return cls(model, spec.material, a.references, dofmap, K, M, f, factor, timing, a.sensors, a.ports,
-                   a.lumped_masses, refine)
+                   a.lumped_masses, refine, series=a.series, drives=a.drives, attached=attached)
 
 
 @dataclass
@@ -281,7 +300,9 @@ class _Attachments:
     ports: list
     lumped_masses: dict
     lumped_springs: dict
-    springs: tuple
+    springs: tuple  # the file's and the drives'
+    series: dict = field(default_factory=dict)
+    drives: dict = field(default_factory=dict)
 
     def grounded(self) -> dict:
         """Reference DOFs held by a spring to ground (for the rigid-body check)."""
@@ -317,9 +338,10 @@ def _check_size(model, spec):
 def _attachments(model, spec) -> _Attachments:
     references = resolve_references(model, spec)
     by_name = {r.name: r for r in references}
-    fix_specs = list(spec.fixes) if spec.fixes else list(model.default_fixes)
     sensors = _merged(spec.sensors, model.default_sensors)
     ports = _merged(spec.ports, model.default_ports)
+    driven = drive_ports(ports, spec.drive, list(spec.fixes) if spec.fixes else list(model.default_fixes))
+    fix_specs, springs = driven.fixes, tuple(spec.springs) + tuple(driven.springs)
 
     def resolved(matrices, what):  # a kind may give a matrix as a function of the material
         for name in matrices:
@@ -327,7 +349,7 @@ def _attachments(model, spec) -> _Attachments:
                 raise InputError(f"{what}: reference {name!r} is not defined")
         return {name: np.asarray(m6(spec.material) if callable(m6) else m6, float) for name, m6 in matrices.items()}
 
-    for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", spec.springs),
+    for what, items in (("fix", fix_specs), ("load", spec.loads), ("spring", springs),
                         ("sensor", sensors), ("port", ports)):
         for item in items:
             if getattr(item, "reference", None) and item.reference not in by_name:
@@ -341,32 +363,42 @@ def _attachments(model, spec) -> _Attachments:
             ref_fixes.append((by_name[fx.reference], fx.dofs, fx.values))
     return _Attachments(references, by_name, node_fixes, ref_fixes, sensors, ports,
                         resolved(model.lumped_masses, "lumped mass"), resolved(model.lumped_springs, "lumped spring"),
-                        tuple(spec.springs))
+                        springs, driven.series, driven.drives)
 
 
 def _matrices(mesh, spec, a: _Attachments, n_full: int):
     """K and M over the full DOFs (nodes, then six per reference): the mesh's, the springs, the lumped parts."""
     K, M = (_padded(X, n_full) for X in assembly.assemble(mesh, spec.material))
-    nd = mesh.n_dofs
-    if spec.springs:
-        diag = np.zeros(n_full)
-        for s in spec.springs:
-            diag[a.by_name[s.reference].dofs(nd)] += s.stiffness
-        K = (K + sp.diags(diag)).tocsr()
-
-    def lumped(matrices):  # every 6x6 block in one sparse matrix: one addition to the big one
-        rows, cols, vals = [], [], []
-        for name, m6 in matrices.items():
-            rd = a.by_name[name].dofs(nd)
-            r, c = np.meshgrid(rd, rd, indexing="ij")
-            rows.append(r.ravel()), cols.append(c.ravel()), vals.append(m6.ravel())
-        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_full, n_full))
-
-    if a.lumped_springs:
-        K = (K + lumped(a.lumped_springs)).tocsr()
+    attached = attached_stiffness(a, n_full, mesh.n_dofs)
+    if attached is not None:
+        K = (K + attached).tocsr()
     if a.lumped_masses:
-        M = (M + lumped(a.lumped_masses)).tocsr()
-    return K, M
+        M = (M + _lumped(a.lumped_masses, a.by_name, n_full, mesh.n_dofs)).tocsr()
+    return K, M, attached
+
+
+def attached_stiffness(a: _Attachments, n_full: int, nd: int):
+    """The springs to ground and the lumped springs over the full DOFs (None when there are none): what a
+    model adds to its mesh's stiffness, linear in any analysis (the nonlinear one too)."""
+    parts = []
+    if a.springs:
+        diag = np.zeros(n_full)
+        for s in a.springs:
+            diag[a.by_name[s.reference].dofs(nd)] += s.stiffness
+        parts.append(sp.diags(diag, format="csr"))
+    if a.lumped_springs:
+        parts.append(_lumped(a.lumped_springs, a.by_name, n_full, nd))
+    return sum(parts[1:], parts[0]).tocsr() if parts else None
+
+
+def _lumped(matrices, by_name, n_full, nd):
+    """Every 6x6 block in one sparse matrix: one addition to the big one."""
+    rows, cols, vals = [], [], []
+    for name, m6 in matrices.items():
+        rd = by_name[name].dofs(nd)
+        r, c = np.meshgrid(rd, rd, indexing="ij")
+        rows.append(r.ravel()), cols.append(c.ravel()), vals.append(m6.ravel())
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_full, n_full))
 
 
 def _padded(A: sp.csr_matrix, n: int) -> sp.csr_matrix:

@@ -232,6 +232,7 @@ def block_lanczos(apply_inverse, M, n: int, n_modes: int, block: int = 8, tol: f
     subspace, e.g. a held interface) follows every solve.  Returns (omega^2 ascending, M-normalised
     vectors), as :func:`modes` does.
     """
+    # long: one recurrence - its preallocated basis, re-orthogonalisation and Ritz checks share the arrays
     rng = np.random.default_rng(seed)
     proj = (lambda x: x) if project is None else project
     max_basis = n - 1 - block  # converged blocks stop it long before (about 3 n_modes vectors)

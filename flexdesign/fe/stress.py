@@ -17,9 +17,10 @@ def nodal_stress(mesh, material, u_nodes: np.ndarray) -> np.ndarray:
     return nodal_stresses(mesh, material, [u_nodes])[0]
 
 
-def nodal_stresses(mesh, material, fields: list) -> list:
+def nodal_stresses(mesh, material, fields: list, large: bool = False) -> list:
     """:func:`nodal_stress` of several displacement fields on one mesh: the shape gradients at the element
-    nodes (most of the work) computed once for all of them."""
+    nodes (most of the work) computed once for all of them.  ``large``: the Cauchy stress of the St Venant-
+    Kirchhoff solid (:mod:`flexdesign.fe.hyperelastic`) on the deformed configuration, not the linear one."""
     et = mesh.etype
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xi = et.natural_nodes
@@ -31,7 +32,8 @@ def nodal_stresses(mesh, material, fields: list) -> list:
         Gt = G.transpose(0, 1, 3, 2)  # [e, q, i, n]
         for total, u_nodes in zip(totals, fields):
             grad = np.matmul(Gt, u_nodes[elems][:, None]).transpose(0, 1, 3, 2)  # du_j/dx_i -> [e, q, j, i]
-            np.add.at(total, elems, _stress_from_gradient(grad, lam, mu))  # (ne, nn, 6)
+            recover = _cauchy_from_gradient if large else _stress_from_gradient
+            np.add.at(total, elems, recover(grad, lam, mu))  # (ne, nn, 6)
     return [total / count[:, None] for total in totals]
 
 
@@ -41,6 +43,17 @@ def _stress_from_gradient(grad, lam, mu):
     sig = 2 * mu * eps
     for i in range(3):
         sig[..., i, i] += lam * tr
+    return np.stack([sig[..., 0, 0], sig[..., 1, 1], sig[..., 2, 2], sig[..., 1, 2], sig[..., 0, 2], sig[..., 0, 1]],
+                    axis=-1)
+
+
+def _cauchy_from_gradient(grad, lam, mu):
+    """sigma = F S F^T / det F, S = lambda tr(E) I + 2 mu E, E the Green-Lagrange strain of H = du/dX."""
+    H = grad
+    F = H + np.eye(3)
+    E = 0.5 * (H + np.swapaxes(H, -1, -2) + np.matmul(np.swapaxes(H, -1, -2), H))
+    S = 2 * mu * E + (lam * np.trace(E, axis1=-2, axis2=-1))[..., None, None] * np.eye(3)
+    sig = np.matmul(np.matmul(F, S), np.swapaxes(F, -1, -2)) / np.linalg.det(F)[..., None, None]
     return np.stack([sig[..., 0, 0], sig[..., 1, 1], sig[..., 2, 2], sig[..., 1, 2], sig[..., 0, 2], sig[..., 0, 1]],
                     axis=-1)
 

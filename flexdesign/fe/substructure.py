@@ -216,9 +216,12 @@ class AssembledStage:
     part's modal amplitudes], with the lumped bodies, springs, fixes and loads at the points."""
 
     def __init__(self, points: list[StagePoint], parts: list[PlacedPart], material, lumped_masses: dict,
-                 lumped_springs: dict, springs: list, fixes: list, loads: list, sensors: list, ports: list):
+                 lumped_springs: dict, springs: list, fixes: list, loads: list, sensors: list, ports: list,
+                 series: dict | None = None, drives: dict | None = None):
+        """``series``: port name -> its drive's series spring (N/m; its push axis then free, in ``springs``)."""
         self.references, self.material = points, material
         self.sensors, self.ports, self.parts = list(sensors), list(ports), parts
+        self.series, self.drives = dict(series or {}), dict(drives or {})
         self.timing: dict = {}
         by_name = {p.name: p for p in points}
         n_points = 6 * len(points)
@@ -328,21 +331,34 @@ class AssembledStage:
         C = self.unit_load_response(ref)[self.reference_dofs(ref)]
         return 0.5 * (C + C.T)
 
+    @property
+    def held_ports(self) -> list:
+        return [p for p in self.ports if p.name not in self.series]
+
     def port_dof(self, port) -> int:
         dof = int(self.reference_dofs(self.reference(port.reference))[0])
-        if not self.prescribed[dof]:
+        if not self.prescribed[dof] and port.name not in self.series:
             raise InputError(f"port {port.name!r}: the x DOF of reference {port.reference!r} is not held; "
                              "an actuator port is a fixed (prescribed) DOF: add a [[fix]] on it")
         return dof
 
     def port_response(self, port) -> tuple[np.ndarray, np.ndarray]:
-        """(state, actuator forces at every port, N per m) for a unit displacement of ``port``, others held."""
-        g = np.zeros(self.n)
-        g[self.port_dof(port)] = 1.0
-        u = g.copy()
-        u[self.free] = self._solve(-self.K[np.ix_(self.free, np.arange(self.n))] @ g)
+        """(state, actuator forces at every port, N per m) for a unit stroke of ``port``'s actuator, the others
+        held: a held port displaced by one, a sprung one pushed through its series spring (as the monolithic
+        model's :meth:`~flexdesign.fe.problem.Problem.port_response`)."""
+        if port.name in self.series:
+            rhs = np.zeros(self.n)
+            rhs[self.port_dof(port)] = self.series[port.name]
+            u = np.zeros(self.n)
+            u[self.free] = self._solve(rhs[self.free])
+        else:
+            g = np.zeros(self.n)
+            g[self.port_dof(port)] = 1.0
+            u = g.copy()
+            u[self.free] = self._solve(-self.K[np.ix_(self.free, np.arange(self.n))] @ g)
         Ku = self.K @ u
-        return u, np.array([Ku[self.port_dof(p)] for p in self.ports])
+        return u, np.array([self.series[p.name] * ((p.name == port.name) - u[self.port_dof(p)]) if p.name in self.series
+                            else Ku[self.port_dof(p)] for p in self.ports])
 
     def sensor_rows(self) -> np.ndarray:
         S = np.zeros((len(self.sensors), self.n))

@@ -7,7 +7,7 @@ a stage kind also registers its layout (:data:`LAYOUTS`: its parts, for the supe
 from __future__ import annotations
 
 from ..errors import InputError
-from . import box, bridge_lever, diaphragm, imported, notch_guider, notch_hinge, parallelogram, puu, z_tilt_stage
+from . import box, bridge_lever, diaphragm, imported, notch_guider, notch_hinge, parallelogram, puu, watchdog, z_tilt_stage
 from .layout import Part, StageLayout, merged
 from .model import Mesh, Model, Region
 
@@ -38,10 +38,12 @@ def _check_kind(spec):
         raise InputError(f"kind: unknown kind {spec.kind!r} (allowed {', '.join(sorted(KINDS))})")
 
 
-def _gmsh_errors(spec, run):
-    """gmsh / OpenCASCADE raise bare Exceptions with their log text: one line naming the kind."""
+def _gmsh_errors(spec, run, what: str | None = None):
+    """gmsh / OpenCASCADE raise bare Exceptions with their log text: one line naming the kind; the build runs
+    under the time limit of :mod:`.watchdog`."""
     try:
-        return run()
+        with watchdog.deadline(what or spec.kind, spec.params):
+            return run()
     except InputError:
         raise
     except Exception as exc:
@@ -68,7 +70,7 @@ def layout(spec) -> StageLayout | None:
 
 def build_part(spec, part: Part) -> Model:
     """One part of a stage's layout, meshed in its own frame."""
-    return _gmsh_errors(spec, part.build)
+    return _gmsh_errors(spec, part.build, f"{spec.kind} part {part.name!r}")
 
 
 __all__ = ["KINDS", "LAYOUTS", "PARAMETERS", "Mesh", "Model", "Part", "Region", "StageLayout", "build",

@@ -49,9 +49,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..memory import assembly_bytes, check_memory
 from ..spec import FixSpec, ReferenceSpec
 from ..spec.schema import Field, Quantity, Table, Vector
-from . import gmsh_mesh, params
+from . import gmsh_mesh, params, watchdog
 from .model import Region
 from .params import Params, angle, choice, integer, length, stroke_field
 
@@ -319,6 +320,14 @@ def build_hex(g: Diaphragm, mesh_settings):
         both = f.add("Min")
         f.setNumbers(both, "FieldsList", fields)
         f.setAsBackgroundMesh(both)
+        # a lower bound of the plan's quads (membrane at the plan size, boss and rim at the coarse one, no
+        # grading), two hex layers each: refused before gmsh meshes when even that cannot be assembled
+        quads = (np.pi * (g.outer_radius**2 - g.boss_radius**2) / fine**2
+                 + np.pi * (g.boss_radius**2 + (g.outer_radius + g.rim_width)**2 - g.outer_radius**2) / coarse**2)
+        check_memory(assembly_bytes(int(2 * quads), 20), f"meshing the diaphragm plan at {fine:.3g} m (set by "
+                     f"{'mesh.size' if mesh_settings.size else 'diaphragm_guider.thickness'}) into >= {2 * quads:.3g} hex20",
+                     "a lower bound from the plan's areas and sizes", key="mesh.size" if mesh_settings.size else "model")
+        watchdog.allow(2 * quads)
         plan_mesher = mesh_plan_quads(gmsh, coarse * s, fine * s / 4, "the diaphragm plan")
         points2d, quads, names = plan_mesh(gmsh, MM)
     t, zc = g.thickness, g.thickness / 2

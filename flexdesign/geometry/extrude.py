@@ -158,11 +158,13 @@ def _all_quads(gmsh) -> bool:
     return all(t == 3 for t in types)  # 4-node quadrangles only (before raising the order)
 
 
-def mesh_structured_plan(gmsh, groups: dict, what: str):
-    """Mesh transfinite plan surfaces (``groups``: name -> surface tags) as quad8 and return :func:`plan_mesh`."""
+def mesh_structured_plan(gmsh, groups: dict, what: str, corners: dict | None = None):
+    """Mesh transfinite plan surfaces (``groups``: name -> surface tags) as quad8 and return :func:`plan_mesh`;
+    ``corners``: surface -> its four corner points, for a patch bounded by more than four curves."""
+    corners = corners or {}
     for name, tags in groups.items():
         for tag in tags:
-            gmsh.model.mesh.setTransfiniteSurface(tag)
+            gmsh.model.mesh.setTransfiniteSurface(tag, cornerTags=corners.get(tag, []))
             gmsh.model.mesh.setRecombine(2, tag)
         gmsh.model.addPhysicalGroup(2, tags, name=name)
     gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..memory import assembly_bytes, check_memory, release_freed_memory
+from . import watchdog
 from .model import Mesh, Model, Region
 
 MM = 1e-3  # metres per model unit
@@ -34,8 +35,11 @@ def session(name: str = "flexdesign"):
 
     if gmsh.isInitialized():
         gmsh.finalize()
-    # interruptible=False: gmsh must not install a SIGINT handler (breaks worker processes)
-    gmsh.initialize(interruptible=False)
+    # interruptible=False: gmsh must not install a SIGINT handler (breaks worker processes); no config files
+    # read; the FLTK layer compiled into gmsh writes ~/.fltk/fltk.org/fltk.prefs at initialisation, so HOME
+    # points at a scratch folder meanwhile (FLTK's system file, /etc/fltk, is written only where the user may)
+    with _scratch_home():
+        gmsh.initialize(readConfigFiles=False, interruptible=False)
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("General.Verbosity", 1)
@@ -44,6 +48,25 @@ def session(name: str = "flexdesign"):
     finally:
         gmsh.finalize()
         release_freed_memory()  # gmsh's freed model and mesh would otherwise stay resident beside the FE
+
+
+@contextlib.contextmanager
+def _scratch_home():
+    import os
+    import shutil
+    import tempfile
+
+    scratch = tempfile.mkdtemp(prefix="flexdesign-gmsh-home-")
+    before = os.environ.get("HOME")
+    os.environ["HOME"] = scratch
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("HOME", None)
+        else:
+            os.environ["HOME"] = before
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def generate(gmsh, size_mm: float, order: int, element: str = "tet", size_min_mm: float | None = None,
@@ -58,6 +81,7 @@ def generate(gmsh, size_mm: float, order: int, element: str = "tet", size_min_mm
     nodes = {("tet", 1): 4, ("tet", 2): 10, ("hex", 1): 8, ("hex", 2): 20}[(element, order)]
     check_memory(assembly_bytes(int(count), nodes), f"meshing into at least ~{count:.3g} elements (sizes set by "
                  f"{size_from})", "a lower bound from the volumes and sizes")
+    watchdog.allow(count)
     gmsh.option.setNumber("Mesh.MeshSizeMax", size_mm)
     gmsh.option.setNumber("Mesh.MeshSizeMin", size_min_mm if size_min_mm else size_mm / 100)
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 12)  # elements per 2*pi of curvature

@@ -89,7 +89,7 @@ def read(raw: dict, table: Table = GEOMETRY, p: Params | None = None) -> Guider:
     b = p.get("boss_radius", maximum=a * 0.9, because="0.9 outer_radius")
     n = p.get("struts")
     w = p.get("strut_width")
-    H = p.get("strut_height")
+    H = p.get("strut_height", maximum=a - b, because="outer_radius - boss_radius: a strut no taller than it is long")
     R = p.get("hinge_radius")
     t = p.get("hinge_thickness", maximum=0.9 * H, because="0.9 strut_height")
     off = p.get("hinge_offset", 1.5 * R, minimum=R * 1.05, because="1.05 hinge_radius")

@@ -105,16 +105,28 @@ def build(raw: dict, mesh_settings, source_dir):
             coarse = max(neck, mesh_settings.size)
         else:
             neck = mesh_settings.size
-    points2d, quads, names = _structured_plan(profile, block_length, block_height, neck, coarse)
     layers = int(np.clip(math.ceil(width / (2 * t)), 2, 8))
-    model = extrude(points2d, quads, names, [Segment(0.0, width, layers, ("base", "hinge", "tip"))],
+    plan = _structured_plan(profile, block_length, block_height, neck, coarse)
+    element_choice = "hex20 extruded (structured plan quad8 x width layers)"
+    split = False
+    if profile.kind == "circular" and _folded(plan):
+        # where the notch's arc meets the blocks it is tangent to their faces: the hinge half's last quads
+        # (a cusp) fold at some R/t; then the hinge half ends at the arc's 45-degree point and the blocks
+        # take the steep rest of the arc (the regions still split at x = +-L/2, from the nodes' positions)
+        plan = _structured_plan(profile, block_length, block_height, neck, coarse, split=True)
+        element_choice = "hex20 extruded (structured plan quad8 x width layers, the arc's steep ends in the blocks)"
+        split = True
+    points2d, quads, names = plan
+    model = extrude(points2d, quads, names, [Segment(0.0, width, layers, tuple(sorted(set(names))))],
                     description=_describe(profile, width))
+    if split:
+        _regions_by_x(model, profile.half_length)
     x0, x1 = -L2 - block_length, L2 + block_length
     eps = 1e-9 + 1e-6 * block_length
     model.regions["base_end"] = Region("base_end", nodes_where(model, lambda x, y, z: np.abs(x - x0) < eps))
     model.regions["tip_end"] = Region("tip_end", nodes_where(model, lambda x, y, z: np.abs(x - x1) < eps))
     model.mesh_info |= {"size_m": neck, "neck_size_m": neck, "coarse_size_m": coarse, "width_layers": layers,
-                        "element_choice": "hex20 extruded (plan quad8 x width layers)"}
+                        "element_choice": element_choice}
     if note:
         model.mesh_info["note"] = note
     model.default_fixes = [FixSpec(dofs=(0, 1, 2), region="base")]
@@ -127,22 +139,27 @@ ACROSS = 4  # elements across the hinge at the default size: two quadratic eleme
 GROWTH = 1.25  # element growth per element along the hinge, away from the neck
 
 
-def _structured_plan(profile: Profile, block_length, block_height, neck, coarse):
-    """Fully structured quad8 plan: hinge halves graded to the neck, blocks as stacked rectangles."""
+def _structured_plan(profile: Profile, block_length, block_height, neck, coarse, split: bool = False):
+    """Fully structured quad8 plan: hinge halves graded to the neck, blocks as stacked rectangles.  ``split``:
+    each hinge half ends where the profile's slope is 45 degrees, the block beside it takes the rest of the
+    arc as part of its top and bottom sides (a transfinite patch of six curves, four corners)."""
     # long: one gmsh session building the transfinite blocks in order
     s = 1 / MM
     L2 = profile.half_length
     t = profile.thickness
+    x_e = _steep_point(profile) if split else L2  # where each hinge half ends
     # elements across the hinge (4 at the default neck size t/2), and per hinge half along it
     across = max(ACROSS, round(2 * t / neck))
     first = min(neck, t / 2)
     graded = profile.kind in ("circular", "elliptical")  # a point-like neck: grade towards it
     if graded:
-        n_half = max(2, math.ceil(math.log(1 + L2 * (GROWTH - 1) / first) / math.log(GROWTH)))
+        n_half = max(2, math.ceil(math.log(1 + x_e * (GROWTH - 1) / first) / math.log(GROWTH)))
     else:  # the neck is the whole flat: uniform, and fine enough to follow the fillets
         step = min(2 * t, 2 * neck, profile.size / 2 if profile.kind == "corner_filleted" else np.inf)
         n_half = max(4, math.ceil(L2 / max(step, first)))
     h_end = float(profile.h(L2))
+    h_e = float(profile.h(x_e))
+    n_arc = max(2, math.ceil(_arc_length(profile, x_e, L2) / (h_e / across))) if split else 0
     H = block_height / 2
     n_block = max(2, math.ceil(block_length / max(coarse, h_end / across)))
     extra = H - h_end / 2
@@ -153,21 +170,23 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
             return geo.addPoint(x * s, y * s, 0)
 
         groups = {"base": [], "hinge": [], "tip": []}
+        corners = []  # (surface, its four corner points) of the split blocks' six-curve patches
         # corner points at the hinge ends and the neck
-        ends = {}
+        ends, cuts = {}, {}  # the blocks' corners at x = +-L/2, and the hinge halves' ends (x_e; = ends unsplit)
         for side in (-1, 1):
             ends[side] = (pt(side * L2, -h_end / 2), pt(side * L2, h_end / 2))
+            cuts[side] = (pt(side * x_e, -h_e / 2), pt(side * x_e, h_e / 2)) if split else ends[side]
         neck_b, neck_t = pt(0, -t / 2), pt(0, t / 2)
         neck_line = geo.addLine(neck_b, neck_t)
-        end_lines = {side: geo.addLine(*ends[side]) for side in (-1, 1)}
+        end_lines = {side: geo.addLine(*cuts[side]) for side in (-1, 1)}
         for side in (-1, 1):
-            xs = np.linspace(side * L2, 0, 41)
+            xs = np.linspace(side * x_e, 0, 41)
             if profile.kind == "leaf":
-                bottom = geo.addLine(ends[side][0], neck_b)
-                top = geo.addLine(ends[side][1], neck_t)
+                bottom = geo.addLine(cuts[side][0], neck_b)
+                top = geo.addLine(cuts[side][1], neck_t)
             else:
-                bottom_pts = [ends[side][0]] + [pt(x, -float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_b]
-                top_pts = [ends[side][1]] + [pt(x, float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_t]
+                bottom_pts = [cuts[side][0]] + [pt(x, -float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_b]
+                top_pts = [cuts[side][1]] + [pt(x, float(profile.h(x)) / 2) for x in xs[1:-1]] + [neck_t]
                 bottom, top = geo.addSpline(bottom_pts), geo.addSpline(top_pts)
             for c in (bottom, top):  # oriented end -> neck: sizes shrink towards the neck
                 geo.mesh.setTransfiniteCurve(c, n_half + 1, "Progression", 1 / GROWTH if graded else 1.0)
@@ -182,7 +201,21 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
                 geo.mesh.setTransfiniteCurve(c, n_block + 1)
             geo.mesh.setTransfiniteCurve(outer, across + 1)
             name = "tip" if side > 0 else "base"
-            groups[name].append(geo.addPlaneSurface([geo.addCurveLoop([lb, outer, -lt, -end_lines[side]])]))
+            if split:  # the steep rest of the arc on the block's top and bottom, the block's corners at x_e
+                arcs = []
+                for sign in (-1, 1):
+                    xs_arc = _arc_points(profile, x_e, L2)
+                    pts = [cuts[side][(sign + 1) // 2]] + [pt(side * x, sign * float(profile.h(x)) / 2)
+                                                             for x in xs_arc[1:-1]] + [ends[side][(sign + 1) // 2]]
+                    arc = geo.addSpline(pts)
+                    geo.mesh.setTransfiniteCurve(arc, n_arc + 1)
+                    arcs.append(arc)
+                loop = geo.addCurveLoop([arcs[0], lb, outer, -lt, -arcs[1], -end_lines[side]])
+                surface = geo.addPlaneSurface([loop])
+                groups[name].append(surface)
+                corners.append((surface, [cuts[side][0], m_b, m_t, cuts[side][1]]))
+            else:
+                groups[name].append(geo.addPlaneSurface([geo.addCurveLoop([lb, outer, -lt, -end_lines[side]])]))
             if n_extra:
                 for sign, inner_pt, inner_line, outer_pt in ((1, ends[side][1], lt, m_t), (-1, ends[side][0], lb, m_b)):
                     a = pt(side * L2, sign * H)
@@ -195,7 +228,52 @@ def _structured_plan(profile: Profile, block_length, block_height, neck, coarse)
         for c in (neck_line, *end_lines.values()):
             geo.mesh.setTransfiniteCurve(c, across + 1)
         geo.synchronize()
-        return mesh_structured_plan(gmsh, groups, "the hinge plan")
+        return mesh_structured_plan(gmsh, groups, "the hinge plan", dict(corners))
+
+
+def _steep_point(profile: Profile) -> float:
+    """x > 0 where the notch's half-height first rises at 45 degrees (dh/dx = 2), or L/2."""
+    L2 = profile.half_length
+    x = np.linspace(0.0, L2, 2001)
+    slope = np.gradient(np.asarray(profile.h(x), float) / 2, x)
+    steep = np.flatnonzero(np.abs(slope) >= 1.0)
+    return float(x[steep[0]]) if len(steep) else L2
+
+
+def _arc_points(profile: Profile, x0: float, x1: float, n: int = 21) -> np.ndarray:
+    """x of ``n`` points spaced evenly along the half-profile's arc from x0 to x1 (its steep end resolved)."""
+    x = x0 + (x1 - x0) * (1 - np.cos(np.linspace(0, np.pi / 2, 400)))  # dense towards the vertical end
+    y = np.asarray(profile.h(x), float) / 2
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    return np.interp(np.linspace(0, s[-1], n), s, x)
+
+
+def _arc_length(profile: Profile, x0: float, x1: float) -> float:
+    x = x0 + (x1 - x0) * (1 - np.cos(np.linspace(0, np.pi / 2, 400)))
+    y = np.asarray(profile.h(x), float) / 2
+    return float(np.hypot(np.diff(x), np.diff(y)).sum())
+
+
+def _folded(plan) -> bool:
+    """Does any quad8 of the plan have a non-positive Jacobian (at its nodes or its 3x3 Gauss points)?"""
+    from ..fe.elements import ELEMENTS
+
+    points2d, quads, _ = plan
+    et = ELEMENTS["quad8"]
+    xi = np.vstack([et.natural_nodes, et.quadrature(4)[0]])
+    _, dN = et.shape(xi)  # (nq, 8, 2)
+    J = np.einsum("eni,qnj->eqij", np.asarray(points2d)[np.asarray(quads)], dN)
+    det = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
+    return bool((det.min(axis=1) <= 1e-12 * np.abs(det).max()).any())
+
+
+def _regions_by_x(model, L2: float):
+    """base: x <= -L/2, tip: x >= L/2, hinge: between (nodes on x = +-L/2 in both): the split plan's mesh has a
+    node line there (its transfinite blocks interpolate straight between the arcs' ends)."""
+    eps = 1e-9 + 1e-9 * L2
+    for name, test in (("base", lambda x, y, z: x <= -L2 + eps), ("tip", lambda x, y, z: x >= L2 - eps),
+                       ("hinge", lambda x, y, z: np.abs(x) <= L2 + eps)):
+        model.regions[name] = Region(name, nodes_where(model, test))
 
 
 def closed_forms(profile: Profile, width: float) -> dict:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..memory import assembly_bytes, check_memory
+from . import watchdog
 from .extrude import mesh_plan_quads, plan_mesh
 from .gmsh_mesh import MM
 
@@ -91,6 +92,7 @@ class Shapes:
         check_memory(assembly_bytes(int(quads * hex_per_quad), 20),
                      f"meshing {what} at {neck_size:.3g} m (set by {size_from}) into ~{quads * hex_per_quad:.3g} hex20",
                      "estimated from the plan's areas and sizes")
+        watchdog.allow(2 * quads * hex_per_quad)
         f = gmsh.model.mesh.field
         fields = []
         for name, size in fine_pieces.items():

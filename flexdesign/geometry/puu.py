@@ -202,8 +202,10 @@ def limb_model(limb: Limb, mesh_settings) -> Model:
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
         # at least each neck's minimum-thickness slab (t x min(a, 2R) x 2R) at the neck size
         neck_tets = 4 * 6 * t * min(a, 2 * R) * 2 * R / fine**3
+        leaf_tets = 2 * 6 * tp * w * L / leaf_size**3  # and both leaves at the leaf size (the Box field)
         gmsh_mesh.generate(gmsh, coarse * s, mesh_settings.order, "tet", size_min_mm=fine * s / 2,
-                           optimize_high_order=mesh_settings.optimize_high_order, elements_at_least=neck_tets,
+                           optimize_high_order=mesh_settings.optimize_high_order,
+                           elements_at_least=neck_tets + leaf_tets,
                            size_from="mesh.size" if mesh_settings.size else f"puu_limb.hinge_thickness / {NECK_ELEMENTS}")
         model = gmsh_mesh.extract_valid(gmsh)
     P = model.mesh.points

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..fe.elements import HEX_EDGES, TET_EDGES
-from ..fe.quality import check_elements
+from ..fe.quality import POOR_ELEMENT, check_elements, jacobian_ratio
 from .output import MESHIO_CELL
 
 FACE_CELL = {"tri6": "triangle6", "tri3": "triangle", "quad8": "quad8"}
@@ -23,15 +23,23 @@ def quality(model) -> dict:
     corners = mesh.points[mesh.elements[:, : mesh.etype.n_corners]]
     lengths = np.stack([np.linalg.norm(corners[:, a] - corners[:, b], axis=1) for a, b in edges], axis=1)
     aspect = lengths.max(axis=1) / lengths.min(axis=1)
+    ratios = jacobian_ratio(mesh)
+    poor = np.flatnonzero(ratios < POOR_ELEMENT)
     return {"elements": int(len(mesh.elements)), "nodes": int(mesh.n_nodes), "element": mesh.element_type,
-            "worst_scaled_jacobian": check_elements(mesh), "max_aspect_ratio": float(aspect.max()),
-            "median_aspect_ratio": float(np.median(aspect))}
+            "worst_scaled_jacobian": check_elements(mesh, ratios), "max_aspect_ratio": float(aspect.max()),
+            "median_aspect_ratio": float(np.median(aspect)), "poor_elements": int(len(poor)),
+            "worst_element_centre_m": mesh.points[mesh.elements[int(np.argmin(ratios))]].mean(axis=0).tolist()}
 
 
 def quality_line(q: dict) -> str:
-    return (f"mesh quality: {q['elements']} {q['element']} elements, {q['nodes']} nodes, worst scaled Jacobian "
+    line = (f"mesh quality: {q['elements']} {q['element']} elements, {q['nodes']} nodes, worst scaled Jacobian "
             f"{q['worst_scaled_jacobian']:.3f}, aspect ratio max {q['max_aspect_ratio']:.2f} "
             f"(median {q['median_aspect_ratio']:.2f})")
+    if q.get("poor_elements"):
+        where = [round(v * 1e3, 3) for v in q["worst_element_centre_m"]]
+        line += (f"\nnote: {q['poor_elements']} element(s) below a scaled Jacobian of {POOR_ELEMENT} (the worst near "
+                 f"{where} mm): valid, but their stresses are left out of the reported peaks (analyze says where)")
+    return line
 
 
 def boundary_triangles(mesh) -> np.ndarray:

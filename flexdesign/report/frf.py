@@ -45,6 +45,7 @@ def _away_from_modes(f: np.ndarray, modes: np.ndarray, gap: float = 0.1) -> np.n
 
 
 def write_bode(rom, folder: Path) -> str:
+    # long: the figure's panels, frf.csv and the reference points are written from the same arrays in one pass
     import matplotlib
 
     matplotlib.use("Agg")

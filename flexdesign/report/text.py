@@ -20,6 +20,9 @@ def summary(r: dict) -> str:
     lines += stage_lines(r)
     lines += stress_lines(r)
     lines += mode_lines(r)
+    from .nonlinear import lines as nonlinear_lines
+
+    lines += nonlinear_lines(r)
     t = r["timing"]
     lines.append("timing: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items() if k.endswith("_s"))
                  + f" (solver {t.get('solver', 'dense (superelements)')}"

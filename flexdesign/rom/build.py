@@ -39,6 +39,7 @@ from ..fe.substructure import AssembledStage
 from ..spec import DOF_NAMES
 from ..spec.rom import RomOptions
 from ..spec.rom import options as rom_options
+from ..spec.schema import refuse
 from .model import ReducedModel
 
 FREQUENCY_TOLERANCE = 0.005  # CB frequencies below the cutoff within 0.5 % of the full model's
@@ -117,18 +118,25 @@ def reduce_problem(problem, options: RomOptions | None = None, stage=None, name:
                                       solve=problem.factor.solve, KinvCt=KinvCt).mode_omega2[0]) / (2 * np.pi)
         _below_first_mode(o.cutoff, first)
 
-    # the ports' static modes (every reference DOF held): full fields h_p = g_p + T q_p
-    ports_part = _PortModes(problem, red, C_interface) if ports else None
+    # the held ports' static modes (every reference DOF held): full fields h_p = g_p + T q_p; a port driven
+    # through its drive's series spring is already an interface DOF (its reference's x, the spring in K)
+    held = problem.held_ports
+    if held and problem.series:
+        raise InputError(f"rom: ports {', '.join(p.name for p in held)} are held on their push axis and "
+                         f"{', '.join(problem.series)} driven through a series spring; give every port a drive "
+                         "([actuator] type) or none")
+    ports_part = _PortModes(problem, red, C_interface) if held else None
     O_full = _output_rows_full(problem)
     if ports_part:
         K_r, M_r, C = ports_part.blocks(red, O_full)
-        names = [f"{p.reference}.x" for p in ports] + names
+        names = [f"{p.reference}.x" for p in held] + names
     else:
         K_r, M_r, C = red.K.copy(), red.M.copy(), np.asarray((O_full @ T) @ red.T)
-    B, input_names = _inputs(K_r, names, ports, o)
+    B, input_names = _inputs(K_r, names, ports, o, problem.series)
     rom = _model(K_r, M_r, B, C, input_names, names, problem, o, stage, name,
-                 red_info={"modes_kept": int(len(red.mode_omega2)), "full_dofs": int(dm.n_free + len(ports)),
-                           "fixed_interface_frequencies_hz": (np.sqrt(red.mode_omega2) / (2 * np.pi)).tolist()})
+                 red_info={"modes_kept": int(len(red.mode_omega2)), "full_dofs": int(dm.n_free + len(held)),
+                           "fixed_interface_frequencies_hz": (np.sqrt(red.mode_omega2) / (2 * np.pi)).tolist()},
+                 series=problem.series)
     rom.info["checks"] = _checks(problem, rom, KinvCt, ports_part, B, K_r, o, O_full)
     rom.info["seconds"] = time.perf_counter() - t0
     rom.expansion = (problem, red)
@@ -146,10 +154,11 @@ def reduce_stage(stage_system, options: RomOptions | None = None, stage=None, na
     s = stage_system
     n_points = 6 * len(s.references)
     ports = s.ports
-    port_dofs = [s.port_dof(p) for p in ports]
+    # held ports' DOFs in front (released here); a sprung port's x is already a free point DOF
+    port_dofs = [s.port_dof(p) for p in s.held_ports]
     interface = port_dofs + [d for d in range(n_points) if not s.prescribed[d]]
-    names = [f"{p.reference}.x" for p in ports] + [f"{s.references[d // 6].name}.{DOF_NAMES[d % 6]}"
-                                                    for d in range(n_points) if not s.prescribed[d]]
+    names = [f"{p.reference}.x" for p in s.held_ports] + [f"{s.references[d // 6].name}.{DOF_NAMES[d % 6]}"
+                                                           for d in range(n_points) if not s.prescribed[d]]
     modal = np.arange(n_points, s.n)
     w2 = np.diag(s.K)[modal]
     order = modal[np.argsort(w2)]
@@ -168,11 +177,12 @@ def reduce_stage(stage_system, options: RomOptions | None = None, stage=None, na
     K_r, M_r = s.K[np.ix_(coords, coords)].copy(), s.M[np.ix_(coords, coords)].copy()
     outputs = _stage_outputs(s)
     C = outputs[:, coords]
-    B, input_names = _inputs(K_r, names, ports, o)
+    B, input_names = _inputs(K_r, names, ports, o, s.series)
     rom = _model(K_r, M_r, B, C, input_names, names, s, o, stage, name,
-                 red_info={"modes_kept": int(len(keep)), "full_dofs": int(len(s.free) + len(ports)),
+                 red_info={"modes_kept": int(len(keep)), "full_dofs": int(len(s.free) + len(port_dofs)),
                            "fixed_interface_frequencies_hz": sorted((np.sqrt(np.diag(s.K)[keep]) / (2 * np.pi)).tolist()),
-                           "from": "the stage's superelements (every part mode, ports released)"})
+                           "from": "the stage's superelements (every part mode, ports released)"},
+                 series=s.series)
     rom.info["checks"] = _stage_checks(s, rom, coords, port_dofs, B, K_r, o, outputs)
     rom.info["seconds"] = time.perf_counter() - t0
     rom.reference = _StageReference(s, port_dofs, coords, B, o, outputs)
@@ -202,15 +212,16 @@ class _ProblemReference:
         T = p.dofmap.T
         if self.ports_part:
             n_p = self.ports_part.G.shape[1]
-            springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+            springs = np.full(n_p, (o.actuator_stiffness or 0.0) if o.inputs == "displacement" else 0.0)
             K, M, _ = self.ports_part.released(p, springs)
             loads = np.zeros((K.shape[0], n_p))
             loads[p.K_red.shape[0] + np.arange(n_p), np.arange(n_p)] = self.B[:n_p].diagonal() if o.inputs == "force" \
                 else springs
             rows = sp.hstack([self.O_full @ T, sp.csr_matrix(self.O_full @ self.ports_part.G)]).tocsr()
-        else:
+        else:  # loads at the interface DOFs (B's rows over the interface; ports driven through their springs)
             K, M = p.K_red, p.M_red
-            loads, rows = self.C_interface.T[:, :self.B.shape[1]], (self.O_full @ T).tocsr()
+            n_b = self.C_interface.shape[0]
+            loads, rows = self.C_interface.T @ self.B[:n_b], (self.O_full @ T).tocsr()
         out = []
         for w in omegas:
             lu = spla.splu(sp.csc_matrix(_damped(K, M, w, o), dtype=complex))
@@ -225,15 +236,13 @@ class _StageReference:
         self.o = o
         self.label = "the stage from superelements, every part mode" + ("" if o.rayleigh else ", undamped")
         n_p = len(port_dofs)
-        self.springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+        self.springs = np.full(n_p, (o.actuator_stiffness or 0.0) if o.inputs == "displacement" else 0.0)
         self.free = np.union1d(s.free, port_dofs).astype(int)
         where = [int(np.flatnonzero(self.free == d)[0]) for d in port_dofs]
         self.K = s.K[np.ix_(self.free, self.free)].copy()
         self.K[where, where] += self.springs
         self.M = s.M[np.ix_(self.free, self.free)]
-        self.loads = np.zeros((len(self.free), max(n_p, 1)))
-        if n_p:
-            self.loads[where, np.arange(n_p)] = B[:n_p].diagonal() if o.inputs == "force" else self.springs
+        self.loads = _stage_loads(self.free, coords, B)
         self.rows = outputs[:, self.free]
 
     def __call__(self, omegas) -> np.ndarray:
@@ -246,6 +255,17 @@ def _below_first_mode(cutoff, first):
                      "raise it or use method guyan")
 
 
+def _stage_loads(free, coords, B) -> np.ndarray:
+    """The ROM's inputs as loads on the assembled stage's free DOFs (``free`` includes the held ports'): B's
+    rows are over the ROM's coordinates ``coords`` (stage DOFs), zero on the modal ones."""
+    position = {int(d): k for k, d in enumerate(free)}
+    loads = np.zeros((len(free), B.shape[1]))
+    for i, d in enumerate(coords):
+        if int(d) in position:
+            loads[position[int(d)]] += B[i]
+    return loads
+
+
 def _stage_outputs(s) -> np.ndarray:
     """Every point's six DOFs and every sensor, as rows over the assembled stage's coordinates."""
     rows = np.zeros((6 * len(s.references), s.n))
@@ -254,18 +274,30 @@ def _stage_outputs(s) -> np.ndarray:
     return np.vstack([rows, S]) if len(S) else rows
 
 
-def _inputs(K_r, names, ports, o: RomOptions):
-    """(B, input names): the ports' forces, or their actuators' displacements through a spring in series
-    (added to K_r here); with no ports, a force or moment at every interface DOF."""
-    nr = K_r.shape[0]
+def _inputs(K_r, names, ports, o: RomOptions, series: dict | None = None):
+    """(B, input names): the ports' forces, or their actuators' displacements through a spring in series;
+    with no ports, a force or moment at every interface DOF.  A held port (the first coordinates, in order)
+    takes ``rom.actuator_stiffness`` as its series spring (added to K_r here); a port whose drive gives the
+    series spring (``series``: port name -> N/m, already in K) is driven at its reference's x."""
+    nr, series = K_r.shape[0], series or {}
     if ports:
-        B = np.zeros((nr, len(ports)))
-        for j in range(len(ports)):
+        if series and o.actuator_stiffness:
+            refuse("rom.actuator_stiffness", "the description's drives give each port its series stiffness "
+                   "([actuator] or [[port]].actuator); leave it out", "no value with drives")
+        if not series and o.inputs == "displacement" and not o.actuator_stiffness:
+            refuse("rom.actuator_stiffness", "missing (displacement inputs drive the ports through the actuator's "
+                   "stiffness; or declare the drive: [actuator] type)", "a stiffness > 0 N/m")
+        B, held = np.zeros((nr, len(ports))), 0
+        for j, p in enumerate(ports):
+            if p.name in series:
+                B[names.index(f"{p.reference}.x"), j] = 1.0 if o.inputs == "force" else series[p.name]
+                continue
             if o.inputs == "force":
-                B[j, j] = 1.0
+                B[held, j] = 1.0
             else:
-                K_r[j, j] += o.actuator_stiffness
-                B[j, j] = o.actuator_stiffness
+                K_r[held, held] += o.actuator_stiffness
+                B[held, j] = o.actuator_stiffness
+            held += 1
         return B, [f"{p.name}.{'force' if o.inputs == 'force' else 'displacement'}" for p in ports]
     if o.inputs == "displacement":
         raise InputError("rom.inputs: displacement inputs drive [[port]]s, and the model has none")
@@ -273,7 +305,8 @@ def _inputs(K_r, names, ports, o: RomOptions):
                                          for n in names]
 
 
-def _model(K_r, M_r, B, C, input_names, names, system, o: RomOptions, stage, name, red_info) -> ReducedModel:
+def _model(K_r, M_r, B, C, input_names, names, system, o: RomOptions, stage, name, red_info,
+           series=None) -> ReducedModel:
     if o.rayleigh is not None:
         alpha, beta = o.rayleigh
         Dm = alpha * M_r + beta * K_r
@@ -287,7 +320,10 @@ def _model(K_r, M_r, B, C, input_names, names, system, o: RomOptions, stage, nam
              "time": "s", "M": "kg, kg*m^2 (interface), 1 (modal)", "K": "N/m, N*m/rad", "frequency": "Hz"}
     info = {"name": name, "method": o.method, **red_info,
             "damping_ratio": None if o.rayleigh else o.damping, "rayleigh_alpha_beta": o.rayleigh, "inputs": o.inputs,
-            "actuator_stiffness_n_per_m": o.actuator_stiffness, "cutoff_hz": o.cutoff}
+            "actuator_stiffness_n_per_m": _series_stiffness(system, series) or o.actuator_stiffness, "cutoff_hz": o.cutoff}
+    if series:
+        from ..fe.ports import describe
+        info["drives"] = {p: describe(system.drives.get(p)) for p in series}
     if stage is not None and len(system.sensors) >= len(stage.motion.working):
         from ..analysis.stage import sensor_to_pose
         info["M_S2P"] = sensor_to_pose(system, stage).tolist()
@@ -299,22 +335,25 @@ def _model(K_r, M_r, B, C, input_names, names, system, o: RomOptions, stage, nam
                         units=units, info=info)
 
 
+def _series_stiffness(system, series):
+    """The ports' series springs from their drives (N/m): one number when they are equal, else per port."""
+    if not series:
+        return None
+    values = [float(series[p.name]) for p in system.ports if p.name in series]
+    return values[0] if len(set(values)) == 1 else values
+
+
 def _stage_checks(s, rom, coords, port_dofs, B, K_r, o: RomOptions, outputs) -> dict:
     """Static gain and frequencies of the ROM against the assembled stage with every part mode (ports
     released, the actuators' springs on them)."""
     n_p = len(port_dofs)
-    springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+    springs = np.full(n_p, (o.actuator_stiffness or 0.0) if o.inputs == "displacement" else 0.0)
     free = np.union1d(s.free, port_dofs).astype(int)
     K = s.K[np.ix_(free, free)].copy()
     M = s.M[np.ix_(free, free)]
     where = [int(np.flatnonzero(free == d)[0]) for d in port_dofs]
     K[where, where] += springs
-    if n_p:
-        loads = np.zeros((len(free), n_p))
-        loads[where, np.arange(n_p)] = B[:n_p].diagonal() if o.inputs == "force" else springs
-    else:
-        loads = np.zeros((len(free), B.shape[1]))
-        loads[[int(np.flatnonzero(free == d)[0]) for d in coords[:B.shape[1]]], np.arange(B.shape[1])] = 1.0
+    loads = _stage_loads(free, coords, B)
     G_full = outputs[:, free] @ np.linalg.solve(K, loads)
     G_rom = rom.C_disp @ np.linalg.solve(K_r, B)
     scale = np.abs(G_full).max() or 1.0
@@ -340,11 +379,11 @@ class _PortModes:
         self.K_red, self.M_red = problem.K_red, problem.M_red
         self.T = dm.T.tocsr()
         fields = problem.port_unit_fields
-        self.G = np.column_stack([fields[p.name] for p in problem.ports])  # (n_full, n_p)
+        self.G = np.column_stack([fields[p.name] for p in problem.held_ports])  # (n_full, n_p)
         self.KG, self.MG = np.asarray(K @ self.G), np.asarray(M @ self.G)
         self.TKG, self.TMG = np.asarray(self.T.T @ self.KG), np.asarray(self.T.T @ self.MG)
         # K_red^-1 T^T K g: minus each port's response with the references free (shared with analyze)
-        self.W = -np.column_stack([problem.port_interior_response(p) for p in problem.ports])
+        self.W = -np.column_stack([problem.port_interior_response(p) for p in problem.held_ports])
         self.GKG, self.GMG = self.G.T @ self.KG, self.G.T @ self.MG
         # with every reference DOF held too: q_p = -W + Psi (C W)
         self.Q = -self.W + red.T[:, : red.n_boundary] @ (C_interface @ self.W)
@@ -396,10 +435,10 @@ def _checks(problem, rom, KinvCt, ports_part, B, K_r, o: RomOptions, O_full):
     """Static gain and frequencies of the ROM against the full model (ports released, springs on)."""
     from ..fe.solvers import modes
     T = problem.dofmap.T
-    n_p = len(problem.ports)
+    n_p = len(problem.held_ports)
     G_rom = rom.C_disp @ np.linalg.solve(K_r, B)
     if ports_part:
-        springs = np.full(n_p, o.actuator_stiffness if o.inputs == "displacement" else 0.0)
+        springs = np.full(n_p, (o.actuator_stiffness or 0.0) if o.inputs == "displacement" else 0.0)
         # full static response to port loads: ports free, references free (the analyze model's port stiffness)
         U_ports = ports_part.G - T @ ports_part.W  # unit port displacement, everything else free
         K_ports = ports_part.port_stiffness(springs)

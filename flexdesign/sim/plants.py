@@ -134,9 +134,10 @@ class FEPlant(_LinearPlant):
         # through the series spring k_a a port force f is the rod displaced by f / k_a
         self.disturbance_input = disturbance_input
         self.disturbance_unit = "force" if disturbance_input == "port_force" else "acceleration"
-        self.k_a = info.get("actuator_stiffness_n_per_m")
+        k_a = info.get("actuator_stiffness_n_per_m")  # one N/m, or one per port (drives of different stiffness)
+        self.k_a = None if k_a is None else np.asarray(k_a, float)
         self.source = source
-        if disturbance_input == "port_force" and not self.k_a:
+        if disturbance_input == "port_force" and self.k_a is None:
             raise InputError(f"disturbance.input: {source} records no actuator stiffness for port forces")
 
     def _continuous(self):
@@ -253,8 +254,8 @@ class FEPiezoPlant(FEPlant):
     def describe(self) -> dict:
         act = self.actuators
         return {"plant_J": self.J.tolist(),
-                "piezo_stack": {"gain_m_per_v": act.gain, "max_voltage_v": act.max_voltage, "stiffness_n_per_m": self.k_a,
-                                "blocked_force_n": act.blocked_force(self.k_a)}}
+                "piezo_stack": {"gain_m_per_v": act.gain, "max_voltage_v": act.max_voltage, "stiffness_n_per_m": self.k_a.tolist(),
+                                "blocked_force_n": np.asarray(act.blocked_force(self.k_a)).tolist()}}
 
 
 @dataclass

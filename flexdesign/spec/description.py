@@ -11,10 +11,12 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from ..drives import DRIVES, Drive
 from ..materials import LIBRARY, Material, get_material
+from ..units import article
 from .files import read_toml
-from .schema import (REQUIRED, Anything, Boolean, Choice, Direction, Field, Integer, ListOf, Nested, Quantity, Table,
-                     Text, Vector, refuse)
+from .schema import (REQUIRED, Anything, Boolean, Choice, Direction, Field, Integer, Invalid, ListOf, Nested, Quantity,
+                     Table, Text, Vector, refuse)
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")  # a reference's six DOFs, in this order everywhere
 TRANSLATIONS = DOF_NAMES[:3]
@@ -76,10 +78,12 @@ class SensorSpec:
 
 @dataclass(frozen=True)
 class PortSpec:
-    """An actuator port: the local x DOF of a reference point (the actuator's axis).  The actuator
-    holds it (a walking piezo or a stiff stack: a prescribed displacement, zero at rest)."""
+    """An actuator port: the local x DOF of a reference point (the actuator's push axis), driven by
+    ``drive`` (:mod:`flexdesign.drives`: a spring in series on the push axis, the drive's guidance on the
+    other DOFs); None: the description's ``[actuator]``, else held rigidly on its push axis (a pusher)."""
     name: str
     reference: str
+    drive: Drive | None = None
 
 
 @dataclass(frozen=True)
@@ -89,10 +93,41 @@ class ProbeSpec:
 
 
 @dataclass(frozen=True)
+class StrokeSpec:
+    """``[analysis] stroke``: one driver swept over ``range`` (m, or rad for a rotation) in ``steps`` points, both
+    ends included: a reference's DOF (held and prescribed), an actuator port's stroke, or a stage's pose DOF
+    through its ports."""
+    range: tuple
+    steps: int = 17
+    reference: str | None = None
+    dof: int | None = None  # 0..5, in the reference's axes
+    port: str | None = None
+    pose: int | None = None  # 0..5: a stage's platform DOF
+
+    @property
+    def values(self):
+        import numpy as np
+
+        return np.linspace(self.range[0], self.range[1], self.steps)
+
+    @property
+    def label(self) -> str:
+        if self.port:
+            return f"port {self.port}"
+        if self.pose is not None:
+            return f"pose {DOF_NAMES[self.pose]}"
+        return f"{self.reference}.{DOF_NAMES[self.dof]}"
+
+
+@dataclass(frozen=True)
 class AnalysisSpec:
     """``[analysis]``: how a stage is solved (``superelements``: each part reduced once, the stage
-    assembled from them; ``full``: one monolithic model, the verification path)."""
+    assembled from them; ``full``: one monolithic model, the verification path), and the nonlinear statics
+    (``nonlinear``, its load ``steps``, a ``stroke`` curve)."""
     method: str = "superelements"
+    nonlinear: bool = False
+    steps: int = 10
+    stroke: StrokeSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -111,6 +146,7 @@ class PartSpec:
     source_dir: Path = field(default_factory=Path.cwd)
     name: str = ""
     analysis: AnalysisSpec = AnalysisSpec()
+    drive: Drive | None = None  # [actuator]: the drive at every port without its own
 
     def with_mesh_size(self, size: float) -> "PartSpec":
         return replace(self, mesh=replace(self.mesh, size=size))
@@ -193,16 +229,48 @@ SENSOR = Table("sensor", "a displacement sensor reading a reference's rigid-body
     Field("direction", Direction(), REQUIRED, "the measuring direction"),
 ])
 
-PORT = Table("port", "an actuator port: the local x DOF of a reference (held by a [[fix]])", [
+ACTUATOR = Table("actuator", "the drive at the actuator ports (flexdesign/drives.py): a spring in series on the "
+                 "push axis (the port's local x), the drive's guidance of its rod on the other DOFs", [
+    Field("type", Choice(tuple(DRIVES)), REQUIRED, "walking_piezo (PI N-216 class), piezo_stack, pusher "
+          "(push axis held, the rest free), rigid (every port DOF held); its numbers are the defaults below"),
+    Field("axial_stiffness", Quantity("stiffness"), None, "in series with the rod, along the push axis",
+          minimum=0.0, exclusive=True, default_doc="the type's (walking_piezo 100 N/um)"),
+    Field("lateral_stiffness", Quantity("stiffness"), None, "to ground along the port's local y and z",
+          minimum=0.0, default_doc="the type's (walking_piezo 50 N/um)"),
+    Field("tilt_stiffness", Quantity("rotational_stiffness"), None, "to ground about the port's local y and z",
+          minimum=0.0, default_doc="the type's (walking_piezo 1500 N*m/rad)"),
+    Field("roll_stiffness", Quantity("rotational_stiffness"), None, "to ground about the push axis", minimum=0.0,
+          default_doc="the type's (walking_piezo 20 N*m/rad)"),
+])
+
+PORT = Table("port", "an actuator port: the local x DOF of a reference, driven by its actuator", [
     Field("name", Text(), REQUIRED, "its name"),
     Field("reference", Text("a reference name"), REQUIRED, "the reference whose local x the actuator drives"),
+    Field("actuator", Nested(ACTUATOR), None, "this port's drive", default_doc="the description's [actuator]"),
+])
+
+STROKE = Table("stroke", "a stroke curve (geometrically nonlinear): one driver swept over a range by prescribed "
+                "displacement, every reference, sensor and the peak stress recorded per point", [
+    Field("reference", Text("a reference name"), None, "the reference whose DOF is driven (held, then prescribed)"),
+    Field("dof", Choice(DOF_NAMES), None, "that reference's DOF, in its own axes"),
+    Field("port", Text("a port name"), None, "or an actuator port: its actuator's stroke (through its drive)"),
+    Field("pose", Choice(DOF_NAMES), None, "or a stage's platform DOF, through every port (the linear J^-1 M_S2P^-1 "
+          "map of the pose to the strokes)"),
+    Field("range", Vector(Anything("a length (or an angle for rx ry rz)"), 2, ("from", "to")), REQUIRED,
+          "the driver's range, e.g. [\"-80 um\", \"80 um\"]"),
+    Field("steps", Integer(), 17, "points of the curve, both ends included", minimum=2, maximum=1000),
 ])
 
 ANALYSIS = Table("analysis", "how the part is solved", [
     Field("method", Choice(("superelements", "full")), "superelements",
           "a stage: each part reduced once and the stage assembled from them, or one monolithic model "
           "(`flexdesign analyze --full`; the verification path). Other kinds are always solved whole"),
-], build=AnalysisSpec)
+    Field("nonlinear", Boolean(), False, "geometrically nonlinear statics as well (total Lagrangian, St Venant-"
+          "Kirchhoff; `flexdesign analyze --nonlinear`); a stage runs it on its monolithic model"),
+    Field("steps", Integer(), 10, "load steps of the nonlinear statics (the file's loads ramped)", minimum=1,
+          maximum=1000),
+    Field("stroke", Nested(STROKE), None, "a stroke curve (implies nonlinear)"),
+])
 
 DESCRIPTION = Table("description", "a part or stage description: `kind`, `material`, the kind's own "
                     "parameters (see the kind's table below) and these common tables", [
@@ -213,6 +281,8 @@ DESCRIPTION = Table("description", "a part or stage description: `kind`, `materi
     Field("description", Text(), None, "a line for the reports"),
     Field("mesh", Nested(MESH), None, "meshing controls"),
     Field("analysis", Nested(ANALYSIS), None, "how a stage is solved"),
+    Field("actuator", Nested(ACTUATOR), None, "the drive at every actuator port (a kind's or a [[port]]'s)",
+          default_doc="ports held on their push axis"),
     Field("fix", Nested(FIX, many=True), None, "held DOFs", default_doc="the kind's"),
     Field("reference", Nested(REFERENCE, many=True), None, "reference points (added to the kind's)"),
     Field("load", Nested(LOAD, many=True), None, "loads"),
@@ -246,13 +316,62 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
     springs = [_spring(s, f"spring[{i}]") for i, s in enumerate(top["spring"] or [])]
     probes = [ProbeSpec(p["name"], p["point"]) for p in top["probe"] or []]
     sensors = [SensorSpec(s["name"], s["reference"], s["point"], s["direction"]) for s in top["sensor"] or []]
-    ports = [PortSpec(p["name"], p["reference"]) for p in top["port"] or []]
+    ports = [PortSpec(p["name"], p["reference"], drive(p["actuator"])) for p in top["port"] or []]
     params = {k: v for k, v in data.items() if k not in COMMON_KEYS}
     return PartSpec(kind=kind, material=material, params=params, mesh=top["mesh"] or MeshSettings(),
                     fixes=tuple(fixes), references=tuple(references), loads=tuple(loads), springs=tuple(springs),
                     probes=tuple(probes), sensors=tuple(sensors), ports=tuple(ports),
                     source_dir=source_dir or Path.cwd(), name=str(top["name"] or name),
-                    analysis=top["analysis"] or AnalysisSpec())
+                    analysis=_analysis(top["analysis"]), drive=drive(top["actuator"]))
+
+
+def _analysis(table: dict | None) -> AnalysisSpec:
+    if table is None:
+        return AnalysisSpec()
+    stroke = None
+    if table["stroke"] is not None:
+        stroke = _stroke(table["stroke"], "analysis.stroke")
+    return AnalysisSpec(table["method"], bool(table["nonlinear"] or stroke is not None), table["steps"], stroke)
+
+
+def _stroke(t: dict, where: str) -> StrokeSpec:
+    chosen = [k for k in ("reference", "port", "pose") if t[k] is not None]
+    if len(chosen) != 1:
+        refuse(where, f"got {chosen or 'none'}", "one of reference (with dof), port or pose")
+    if (t["reference"] is None) != (t["dof"] is None):
+        refuse(f"{where}.dof" if t["dof"] is None else f"{where}.reference", "a reference and its dof go together",
+               "reference = \"name\", dof = \"z\"")
+    dof = DOF_NAMES.index(t["dof"]) if t["dof"] else None
+    pose = DOF_NAMES.index(t["pose"]) if t["pose"] else None
+    rotation = (dof if dof is not None else pose if pose is not None else 0) >= 3
+    dimension = "angle" if rotation else "length"
+    values = []
+    for k, v in enumerate(t["range"]):
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            refuse(f"{where}.range[{k}]", f"got {v!r} without a unit", f"{article(dimension)} with its unit, e.g. "
+                   + ("\"1 mrad\"" if rotation else "\"80 um\""))
+        try:
+            values.append(Quantity(dimension).convert(v, f"{where}.range[{k}]"))
+        except Invalid as exc:
+            refuse(f"{where}.range[{k}]", str(exc), f"{article(dimension)} with its unit")
+    if values[0] == values[1]:
+        refuse(f"{where}.range", f"got {list(t['range'])}", "two different ends")
+    if max(abs(x) for x in values) > (1.0 if rotation else 0.1):
+        refuse(f"{where}.range", f"got {list(t['range'])}", "|value| <= 100 mm (1 rad): a flexure's stroke")
+    return StrokeSpec(tuple(values), t["steps"], t["reference"], dof, t["port"], pose)
+
+
+def drive(table: dict | None) -> Drive | None:
+    """An [actuator] table (as read) -> the :class:`~flexdesign.drives.Drive`, its type's numbers where it
+    gives none."""
+    if table is None:
+        return None
+    base = DRIVES[table["type"]]
+    lateral = base.lateral if table["lateral_stiffness"] is None else (table["lateral_stiffness"],) * 2
+    roll = base.rotational[0] if table["roll_stiffness"] is None else table["roll_stiffness"]
+    tilt = base.rotational[1:] if table["tilt_stiffness"] is None else (table["tilt_stiffness"],) * 2
+    axial = base.axial if table["axial_stiffness"] is None else table["axial_stiffness"]
+    return Drive(base.name, axial, tuple(lateral), (roll, *tilt), base.source)
 
 
 def _material(value) -> Material:

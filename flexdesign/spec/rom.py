@@ -40,9 +40,6 @@ def options(raw: dict, where: str = "rom") -> RomOptions:
     v = ROM.read({k: x for k, x in raw.items() if x is not None}, where)
     if v["modes"] is not None and v["cutoff"] is not None:
         refuse(f"{where}.modes", "give modes or cutoff, not both")
-    if v["inputs"] == "displacement" and not v["actuator_stiffness"]:
-        refuse(f"{where}.actuator_stiffness", "missing (displacement inputs drive the ports through the actuator's "
-               "stiffness)", "a stiffness > 0 N/m")
     if v["rayleigh"] is not None and any(x < 0 for x in v["rayleigh"]):
         refuse(f"{where}.rayleigh", f"got {list(v['rayleigh'])}", "alpha, beta >= 0")
     if v["method"] == "guyan":

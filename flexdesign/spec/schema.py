@@ -309,7 +309,8 @@ class Nested(ValueType):
         return self.table.read(value, where)
 
     def text(self):
-        return (f"[[{self.table.name}]] tables" if self.many else f"a [{self.table.name}] table")
+        article = "an" if self.table.name[:1] in "aeiou" else "a"
+        return (f"[[{self.table.name}]] tables" if self.many else f"{article} [{self.table.name}] table")
 
     def schema(self):
         one = self.table.json_schema()

@@ -7,6 +7,7 @@ study is loaded (:func:`flexdesign.studies.run.load`), before any point runs.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -65,6 +66,8 @@ STUDY = Table("study", "a study: design points of one description, their outputs
     Field("description", Text(), None, "a line for the report"),
     Field("parameters", Mapping(Anything("a list of values, or {low, high}"), "parameter", identifiers=False), None,
           "a dotted key of the description (lever.limb_angle, mesh.size) -> a list of values or a range"),
+    Field("set", Mapping(Anything("a value"), "parameter", identifiers=False), None,
+          "a dotted key -> the value every point takes (the base's changes held fixed through the study)"),
     Field("sample", Nested(SAMPLE), None, "how the points are chosen"),
     Field("outputs", Mapping(Text("a results.json key path or an expression"), "output"), REQUIRED,
           "name -> a key path of results.json (modes.0.frequency_hz) or an expression over earlier outputs"),
@@ -261,9 +264,28 @@ def pipeline(v: dict, folder: Path) -> Pipeline:
     return Pipeline(analysis, rom, sims, shapes)
 
 
+def with_parameters(base: dict, values: dict, where: str = "parameters") -> dict:
+    """A copy of the description with dotted keys set (``lever.limb_angle``, ``mesh.size``)."""
+    out = copy.deepcopy(base)
+    for key, value in values.items():
+        table = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            table = table.setdefault(part, {})
+            if not isinstance(table, dict):
+                refuse(f"{where}.{key}", f"{part!r} is not a table of the description")
+        table[parts[-1]] = value
+    return out
+
+
 def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     v = STUDY.read(data, "")
     base_path, base = _base(path, v["base"], "study.base")
+    if v["set"]:
+        both = sorted(set(v["set"]) & set(v["parameters"] or {}))
+        if both:
+            refuse("set", f"{both} also in [parameters]", "a key either held (set) or varied (parameters)")
+        base = with_parameters(base, v["set"], "set")
     sample = v["sample"] or SAMPLE.read({})
     optimize = None
     parameters = v["parameters"] or {}

@@ -9,33 +9,45 @@ environment variables naming the CA, certificate and key): ``--scheduler tls://h
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import connection, get_context
 
 from ..errors import InputError
-from .jobs import Job, point_environment, run_point
+from .jobs import Job, Outcome, finished, point_environment, record_failure, run_point
 
 CONNECT_TIMEOUT_S = 10
 
 
 class Executor:
-    def __init__(self, workers: int = 1, scheduler: str | None = None, threads: int = 1):
+    """``point_timeout`` (s): each point in a process of its own, killed past it (a failed point saying so);
+    otherwise a pool of long-lived workers.  Either way a worker that dies (killed for memory) fails its points,
+    never the study."""
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None, threads: int = 1,
+                 point_timeout: float | None = None):
         if workers < 1:
             raise InputError(f"study.workers: got {workers} (allowed a whole number >= 1)")
-        self.workers, self.scheduler, self.threads = workers, scheduler, threads
+        if point_timeout is not None and not point_timeout > 0:
+            raise InputError(f"study.point_timeout: got {point_timeout} (allowed a time > 0 s)")
+        self.workers, self.scheduler, self.threads, self.point_timeout = workers, scheduler, threads, point_timeout
 
     def __enter__(self):
         if self.scheduler:
             self._client = connect(self.scheduler)
-        else:  # spawn: a fresh interpreter per worker (gmsh and MKL do not survive fork safely)
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
-                                             initializer=point_environment, initargs=(self.threads,))
+        elif self.point_timeout is None:  # spawn: a fresh interpreter per worker (gmsh and MKL do not survive fork)
+            self._pool = self._new_pool()
         return self
+
+    def _new_pool(self):
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
+                                   initializer=point_environment, initargs=(self.threads,))
 
     def __exit__(self, *exc):
         if self.scheduler:
             self._client.close()
-        else:
+        elif self.point_timeout is None:
             self._pool.shutdown()
 
     def map(self, jobs: list[Job]):
@@ -47,10 +59,70 @@ class Executor:
             futures = {self._client.submit(run_point, j, pure=False): j for j in jobs}
             for future in dask_completed(list(futures)):
                 yield futures[future], future.result()
+        elif self.point_timeout is not None:
+            yield from _one_process_each(jobs, self.workers, self.threads, self.point_timeout)
         else:
             futures = {self._pool.submit(run_point, j): j for j in jobs}
+            broken = False
             for future in as_completed(futures):
-                yield futures[future], future.result()
+                j = futures[future]
+                try:
+                    yield j, future.result()
+                except BrokenProcessPool:  # a worker died (the kernel's OOM killer, a crash, the mesh watchdog)
+                    broken = True
+                    state = finished(j.folder)
+                    yield j, (Outcome("failed", state[1].get("seconds", 0.0), state[1].get("error", "")) if state and
+                              state[0] == "failed" else record_failure(
+                                  j, "the worker process died (killed by the system: out of memory?) while this "
+                                     "point ran or waited; rerun with --resume --retry-failed"))
+            if broken:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._new_pool()
+
+
+def _child(j: Job, threads: int, conn):
+    point_environment(threads)
+    conn.send(run_point(j))
+    conn.close()
+
+
+def _one_process_each(jobs: list[Job], workers: int, threads: int, timeout: float):
+    """Each job in a spawned process of its own, at most ``workers`` at once; one past ``timeout`` s is killed."""
+    ctx = get_context("spawn")
+    waiting, running = list(jobs), {}  # sentinel -> (job, process, pipe, start)
+    while waiting or running:
+        while waiting and len(running) < workers:
+            j = waiting.pop(0)
+            parent, child = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_child, args=(j, threads, child), daemon=True)
+            proc.start()
+            child.close()
+            running[proc.sentinel] = (j, proc, parent, time.perf_counter())
+        now = time.perf_counter()
+        wait = max(0.0, min(start + timeout - now for _, _, _, start in running.values()))
+        ready = connection.wait(list(running) + [r[2] for r in running.values()], timeout=wait)
+        now = time.perf_counter()
+        for key in list(running):
+            j, proc, pipe, start = running[key]
+            if pipe in ready or key in ready or now - start >= timeout:
+                outcome = None
+                if pipe.poll():
+                    try:
+                        outcome = pipe.recv()
+                    except EOFError:
+                        outcome = None
+                if outcome is None and now - start >= timeout:
+                    proc.kill()
+                    outcome = record_failure(j, f"point-timeout: not finished within {timeout:g} s (--point-timeout)")
+                elif outcome is None and not proc.is_alive():
+                    outcome = record_failure(j, f"the point's process died (exit code {proc.exitcode}: killed by the "
+                                                "system, out of memory?)")
+                elif outcome is None:
+                    continue
+                proc.join(timeout=5)
+                pipe.close()
+                del running[key]
+                yield j, outcome
 
 
 def connect(address: str):

@@ -19,9 +19,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError
-from ..spec.study import Pipeline
+from ..spec.study import Pipeline, with_parameters
 from . import outputs as outs
-from . import plan
 
 
 @dataclass(frozen=True)
@@ -54,7 +53,7 @@ def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -
 
 def job(study, values: dict, out: Path, cache: str | None = None) -> Job:
     """One design point of ``study``: its description, hash key and folder."""
-    description = plan.with_parameters(study.base, values)
+    description = with_parameters(study.base, values)
     key = point_key(description, study.pipeline)
     return Job(values, description, key, Path(out) / "points" / key, study.pipeline, str(study.base_path.parent),
                cache=cache)
@@ -88,11 +87,17 @@ def run_point(j: Job) -> Outcome:
     point_environment(j.pipeline.analysis.threads)  # before MKL loads (a dask worker's first point)
     from ..io.output import write_json
 
+    from ..geometry import watchdog
+
     j.folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    # a part that gmsh cannot finish ends this process: the point is recorded as failed first
+    watchdog.ON_EXPIRY[:] = [lambda message: record_failure(j, message, time.perf_counter() - t0)]
     try:
         results = _compute(j)
-        results["study_point"] = {"seconds": time.perf_counter() - t0, **results.pop("_steps")}
+        results["study_point"] = {"seconds": time.perf_counter() - t0, "values": j.values, "key": j.key,
+                                  **({"convergence_level": j.level} if j.level is not None else {}),
+                                  **results.pop("_steps")}
         write_json(j.folder / "results.json", results)  # atomic: a temporary file, then a rename
         return Outcome("ok", time.perf_counter() - t0)
     except InputError as exc:
@@ -100,8 +105,16 @@ def run_point(j: Job) -> Outcome:
     except Exception as exc:  # anything else is a failed point too, with what it was: the study goes on
         where = traceback.extract_tb(exc.__traceback__)[-1]
         error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} (in {Path(where.filename).name}:{where.lineno})"
-    write_json(j.folder / "error.json", {"status": "failed", "error": error, "seconds": time.perf_counter() - t0})
-    return Outcome("failed", time.perf_counter() - t0, error)
+    return record_failure(j, error, time.perf_counter() - t0)
+
+
+def record_failure(j: Job, error: str, seconds: float = 0.0) -> Outcome:
+    """Write a failed point's error.json (atomically) and its outcome."""
+    from ..io.output import write_json
+
+    j.folder.mkdir(parents=True, exist_ok=True)
+    write_json(j.folder / "error.json", {"status": "failed", "error": error, "seconds": seconds})
+    return Outcome("failed", seconds, error)
 
 
 def _compute(j: Job) -> dict:
@@ -138,6 +151,13 @@ def _compute(j: Job) -> dict:
             t1 = time.perf_counter()
             results["rom"], results["metrics"] = _reduce_and_simulate(analysis, spec, j.pipeline, j.folder)
             steps["rom_and_simulations_s"] = time.perf_counter() - t1
+        if spec.analysis.nonlinear:  # the description's [analysis] nonlinear / stroke: outputs nonlinear.*, stroke.*
+            from ..analysis import nonlinear
+
+            t1 = time.perf_counter()
+            own = analysis.system if hasattr(analysis.system, "dofmap") else None
+            results.update(nonlinear.run(spec, problem=own).results)
+            steps["nonlinear_s"] = time.perf_counter() - t1
         if j.pipeline.mode_shapes and analysis.mode_shapes is not None:
             from ..report.mode_shapes import save
             save(analysis, j.folder / "modes.npz", j.pipeline.mode_shapes)

@@ -7,7 +7,6 @@ value is written back with it, as the description would hold it.
 
 from __future__ import annotations
 
-import copy
 import itertools
 
 from ..errors import InputError
@@ -61,15 +60,3 @@ def points(study) -> list[dict]:
     return [values_at(study, row) for row in sampler.random(study.n)]
 
 
-def with_parameters(base: dict, values: dict) -> dict:
-    """A copy of the description with dotted keys set (``lever.limb_angle``, ``mesh.size``)."""
-    out = copy.deepcopy(base)
-    for key, value in values.items():
-        table = out
-        parts = key.split(".")
-        for part in parts[:-1]:
-            table = table.setdefault(part, {})
-            if not isinstance(table, dict):
-                raise InputError(f"parameters.{key}: {part!r} is not a table of the description")
-        table[parts[-1]] = value
-    return out

@@ -20,11 +20,16 @@ def load(path):
 
 
 def run(spec, out, workers: int = 1, scheduler: str | None = None, resume: bool = False, cache: str | None = None,
-        progress=None):
+        progress=None, point_timeout: float | None = None, retry_failed: bool = False):
     """-> :class:`~flexdesign.studies.sweep.StudyResult` (a study, or an optimisation: with its summary) or
-    :class:`~flexdesign.studies.compare.ComparisonResult`."""
+    :class:`~flexdesign.studies.compare.ComparisonResult`.  ``retry_failed``: the folder's failed points are
+    computed again (a memory refusal or a timeout that depended on the machine at the time), as with resume."""
     out = Path(out)
-    with Executor(workers, scheduler, spec.pipeline.analysis.threads) as executor:
+    if retry_failed:
+        resume = True
+        for error in (out / "points").glob("*/error.json"):
+            error.unlink()
+    with Executor(workers, scheduler, spec.pipeline.analysis.threads, point_timeout) as executor:
         if isinstance(spec, studyspec.ComparisonSpec):
             return compare.run(spec, out, executor, resume, cache, progress)
         constraints = outputs.check(spec.outputs, spec.constraints)

@@ -1,0 +1,128 @@
+"""Total Lagrangian St Venant-Kirchhoff solid: internal forces and the consistent tangent stiffness.
+
+Green-Lagrange strain E = (H + H^T + H^T H) / 2 of the displacement gradient H = du/dX, second Piola-Kirchhoff
+stress S = lambda tr(E) I + 2 mu E (the linear material of :mod:`flexdesign.fe.assembly`, on the exact strain
+measure: what CalculiX's ``*ELASTIC`` is under ``NLGEOM``), first Piola-Kirchhoff P = F S with F = I + H.
+
+    internal force  f_ai = int P_iJ dN_a/dX_J dV
+    tangent         K_aibk = int lambda (F G_a)_i (F G_b)_k + mu [(F F^T)_ik G_a.G_b + (F G_b)_i (F G_a)_k]
+                             + delta_ik G_a.S.G_b dV                     (G_a = dN_a/dX)
+
+At u = 0 the tangent is :func:`flexdesign.fe.assembly.assemble`'s K (tested to 1e-12).  The same vectorised,
+chunked kernel style: all elements of a chunk at once, summed into the node-pair pattern.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..memory import assembly_bytes, check_memory
+from .assembly import CHUNK_PAIRS, gradients, lame, node_pattern
+
+GRADIENT_CACHE_BYTES = 1.5e9  # shape gradients kept between evaluations up to this size (the Li guider's: 0.6 GB)
+
+
+class StVenantKirchhoff:
+    """A mesh's TL kernel: shape gradients recomputed per chunk (they would be 0.5 GB on the Li guider), the
+    node-pair pattern made once."""
+
+    def __init__(self, mesh, material):
+        self.mesh, self.material = mesh, material
+        self.lam, self.mu = lame(material.youngs_modulus, material.poisson_ratio)
+        et = mesh.etype
+        self.xi, self.w = et.quadrature(et.stiffness_order)
+        ne, nn = mesh.elements.shape
+        check_memory(assembly_bytes(ne, nn), f"the nonlinear tangent of {ne} {et.name} elements",
+                     "the node pattern and the element blocks")
+        self.indptr, self.indices, self.position = node_pattern(mesh.elements, mesh.n_nodes)
+        self.chunk = max(1, CHUNK_PAIRS // nn**2)
+        # the shape gradients are the same at every evaluation: kept when they fit (a third of a residual's time)
+        nq = len(self.w)
+        self._gradients = {} if ne * nq * (3 * nn + 1) * 8 <= GRADIENT_CACHE_BYTES else None
+
+    def gradients(self, start: int, elems):
+        """dN/dX (ne, nq, nn, 3) and det J * w (ne, nq) of the chunk at ``start``."""
+        if self._gradients is not None and start in self._gradients:
+            return self._gradients[start]
+        G, det = gradients(self.mesh.points, elems, self.mesh.etype.name, self.xi)
+        out = (G, det * self.w)
+        if self._gradients is not None:
+            self._gradients[start] = out
+        return out
+
+    def _chunks(self, u_nodes):
+        mesh = self.mesh
+        for start in range(0, len(mesh.elements), self.chunk):
+            elems = mesh.elements[start:start + self.chunk]
+            G, wdet = self.gradients(start, elems)  # (ne, nq, nn, 3), dN/dX
+            H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G)  # du_i/dX_j
+            F = H + np.eye(3)
+            E = 0.5 * (H + H.transpose(0, 1, 3, 2) + np.matmul(H.transpose(0, 1, 3, 2), H))
+            S = 2 * self.mu * E
+            S += (self.lam * np.trace(E, axis1=2, axis2=3))[..., None, None] * np.eye(3)
+            yield start, elems, G, wdet, F, S
+
+    def internal_force(self, u_nodes: np.ndarray) -> np.ndarray:
+        """f_int (3 n_nodes,) N of nodal displacements (n_nodes, 3) m."""
+        f = np.zeros(self.mesh.n_dofs)
+        for _, elems, G, wdet, F, S in self._chunks(u_nodes):
+            P = np.matmul(F, S) * wdet[..., None, None]
+            fe = np.matmul(G.transpose(0, 2, 1, 3).reshape(len(elems), -1, 3 * len(self.w)),
+                           P.transpose(0, 1, 3, 2).reshape(len(elems), 3 * len(self.w), 3))  # sum_qJ G_aJ P_iJ
+            f += np.bincount((3 * elems[..., None] + np.arange(3)).ravel(), fe.ravel(), minlength=len(f))
+        return f
+
+    def tangent(self, u_nodes: np.ndarray) -> sp.csr_matrix:
+        """The consistent tangent (3 n_nodes square, CSR) N/m at nodal displacements (n_nodes, 3) m."""
+        blocks = np.zeros(9 * len(self.indices))
+        for start, elems, G, wdet, F, S in self._chunks(u_nodes):
+            where = self.position[start:start + len(elems)].ravel()
+            blocks += np.bincount((9 * where[:, None] + np.arange(9)).ravel(), self._blocks(G, wdet, F, S).ravel(),
+                                  minlength=len(blocks))
+        n = self.mesh.n_dofs
+        return sp.bsr_matrix((blocks.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n)).tocsr()
+
+    def stress_stiffness(self, u_nodes: np.ndarray) -> sp.csr_matrix:
+        """The geometric (initial-stress) stiffness of the linear stress state of ``u_nodes``: K_sigma_ab =
+        delta_ik int G_a.sigma.G_b dV with sigma = C : eps(u) - what a linear buckling analysis scales
+        (K + mu K_sigma singular at the buckling load factor mu)."""
+        blocks = np.zeros(9 * len(self.indices))
+        mesh = self.mesh
+        for start in range(0, len(mesh.elements), self.chunk):
+            elems = mesh.elements[start:start + self.chunk]
+            G, wdet = self.gradients(start, elems)
+            H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G)
+            eps = 0.5 * (H + H.transpose(0, 1, 3, 2))
+            sigma = 2 * self.mu * eps + (self.lam * np.trace(eps, axis1=2, axis2=3))[..., None, None] * np.eye(3)
+            geo = _geometric(G, np.sqrt(wdet)[..., None, None], sigma)
+            where = self.position[start:start + len(elems)].ravel()
+            blocks += np.bincount((9 * where[:, None] + np.arange(9)).ravel(), (geo[..., None, None] * np.eye(3)).ravel(),
+                                  minlength=len(blocks))
+        n = mesh.n_dofs
+        return sp.bsr_matrix((blocks.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n)).tocsr()
+
+    def _blocks(self, G, wdet, F, S):
+        """Element tangents as 3x3 blocks (ne, nn, nn, 3, 3): every sum over the quadrature points a batched
+        matrix product, as the linear kernel's."""
+        ne, nq, nn, _ = G.shape
+        root = np.sqrt(wdet)[..., None, None]
+        Q = np.matmul(G, F.transpose(0, 1, 3, 2)) * root  # (F G_a)_i sqrt(w): [e, q, a, i]
+        Qf = Q.reshape(ne, nq, 3 * nn)
+        PQ = np.matmul(Qf.transpose(0, 2, 1), Qf).reshape(ne, nn, 3, nn, 3).transpose(0, 1, 3, 2, 4)  # [a, b, i, k]
+        K = self.lam * PQ + self.mu * PQ.transpose(0, 1, 2, 4, 3)
+        Gw = G * root  # G_a sqrt(w)
+        # mu (F F^T)_ik G_a.G_b: the per-point G_a.G_b weighted by C_ik, summed over the points
+        GG = np.matmul(Gw, Gw.transpose(0, 1, 3, 2)).reshape(ne, nq, nn * nn)  # [e, q, ab]
+        C = np.matmul(F, F.transpose(0, 1, 3, 2)).reshape(ne, nq, 9)
+        K += self.mu * np.matmul(C.transpose(0, 2, 1), GG).reshape(ne, 3, 3, nn, nn).transpose(0, 3, 4, 1, 2)
+        K += _geometric(G, root, S)[..., None, None] * np.eye(3)
+        return K
+
+
+def _geometric(G, root, S):
+    """int G_a.S.G_b dV per element (ne, nn, nn): summed over the points and S's second index in one product."""
+    ne, nq, nn, _ = G.shape
+    Gw = G * root
+    GS = np.matmul(Gw, S).transpose(0, 2, 1, 3).reshape(ne, nn, 3 * nq)  # [e, a, (q, L)]
+    return np.matmul(GS, Gw.transpose(0, 2, 1, 3).reshape(ne, nn, 3 * nq).transpose(0, 2, 1))
