@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import InputError
 
-EXIT_INPUT, EXIT_FAILED_POINTS, EXIT_NOT_CONVERGED = 2, 3, 4
+EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED_POINTS, EXIT_NOT_CONVERGED = 1, 2, 3, 4
 
 # the library names the input key of a bad value; where the value came from a flag, say the flag
 FLAGS = {
@@ -101,6 +101,9 @@ def _analyze(args):
         large = nonlinear_statics.run(spec, steps=args.steps, problem=own)
         result.results.update(large.results)
     with replaced_directory(out) as tmp:
+        # the numbers first: a failure drawing the fields must not cost the figures
+        write_json(tmp / "results.json", result.results)
+        (tmp / "report.md").write_text(report_text.markdown(result.results, args.file))
         write_analysis_files(tmp, result, pictures=not args.no_pictures)
         if large is not None:
             from .report import nonlinear as nonlinear_report
@@ -108,8 +111,6 @@ def _analyze(args):
             nonlinear_report.write_steps(tmp, large)
             if not args.no_pictures:
                 nonlinear_report.plot(result.results, tmp / "nonlinear.png", f"{spec.name}: large-deflection statics")
-        write_json(tmp / "results.json", result.results)
-        (tmp / "report.md").write_text(report_text.markdown(result.results, args.file))
     progress.close()
     for note in cache.notes:
         print(note, file=sys.stderr)
@@ -397,6 +398,21 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("flexdesign: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print("flexdesign: error: out of memory; a coarser [mesh] size, fewer modes or fewer --workers need less",
+              file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:  # a bug, not the user's input: one line, the traceback on request
+        import os
+
+        if os.environ.get("FLEXDESIGN_DEBUG"):
+            raise
+        where = exc.__traceback__
+        while where.tb_next is not None:
+            where = where.tb_next
+        print(f"flexdesign: internal error: {type(exc).__name__}: {exc} (at {Path(where.tb_frame.f_code.co_filename).name}:"
+              f"{where.tb_lineno}; FLEXDESIGN_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

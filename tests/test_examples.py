@@ -52,3 +52,19 @@ def test_study_file_is_valid(path):
     assert points and study.outputs
     for values in points[:2]:
         spec.parse(with_parameters(study.base, values), source_dir=study.base_path.parent)
+
+
+def test_main_job_points_are_the_shipped_stages():
+    """The main job's two points are geometry/li2021_stage.toml and geometry/li2021_design.toml, value by value:
+    editing one file without the other would report a stage nobody ships."""
+    from flexdesign.spec.study import with_parameters
+    from flexdesign.studies import plan
+    from flexdesign.studies.run import load
+
+    root = Path(__file__).parent.parent
+    study = load(root / "studies" / "li2021.toml")
+    calibrated, designed = plan.points(study)
+    for values, name in ((calibrated, "li2021_stage.toml"), (designed, "li2021_design.toml")):
+        ours = spec.parse(with_parameters(study.base, values), source_dir=study.base_path.parent)
+        shipped = spec.load(root / "geometry" / name)
+        assert ours.params == shipped.params, name

@@ -55,6 +55,21 @@ def test_superelements_are_reported_and_shared(both):
     assert se.results["superelements"]["truncation"]["change_with_half_the_part_modes"] < 1e-3
 
 
+def test_a_stage_from_superelements_writes_its_fields(both, tmp_path):
+    """static.vtu holds every part's displacement and stress, one block per part, on the merged mesh."""
+    import meshio
+
+    from flexdesign.report.files import write_analysis_files
+
+    se = both[0]
+    write_analysis_files(tmp_path, se, pictures=False)
+    m = meshio.read(tmp_path / "static.vtu")
+    n = sum(p["nodes"] for p in se.results["superelements"]["parts"])
+    assert len(m.points) == n
+    assert m.point_data["stress_pa"].shape == (n, 6)
+    assert {k for k in m.point_data if k.startswith("part:")} == {"part:guider", "part:lever1", "part:lever2", "part:lever3"}
+
+
 def test_a_parts_condensed_stiffness_is_the_part_analysed_alone(both):
     """The lever's superelement, its driven end held: the stiffness left at its output is the lever
     analysed alone with the same clamp, the driven end held in all six DOFs, the output free."""

@@ -105,9 +105,41 @@ def convergence_study(spec, finest, n_modes: int, method: str | None = None, cac
 
     size = finest.results["mesh"].get("size_m")
     full = method_of(spec, method) == "full"
+    try:
+        others, reported_first = coarser_levels(spec, size, finest.results["mesh"]["nodes"]), False
+    except NoCoarserMesh:
+        # a mesh that cannot coarsen (the mesher's floor: elements across a notch) is checked against
+        # two finer ones instead, the reported value's error estimated against the finer extrapolation
+        others, reported_first = finer_levels(spec, size, finest.results["mesh"]["nodes"]), True
     levels = [analyze(s, n_modes=n_modes, model=m if full else None, method=method, cache=cache).results
-              for s, m in coarser_levels(spec, size, finest.results["mesh"]["nodes"])]
+              for s, m in others]
+    if reported_first:
+        return assemble([finest.results] + levels, reported=0)
     return assemble(levels + [finest.results])
+
+
+class NoCoarserMesh(InputError):
+    """The mesher's floor: a larger size gives no coarser mesh."""
+
+
+def finer_levels(spec, size: float, reported_nodes: int) -> list:
+    """Two finer levels' (spec, model), coarser first: element size /1.5 and /2.25, each shrunk until its
+    mesh has MIN_NODE_RATIO times more nodes than the next coarser one."""
+    finer, coarser_nodes, factor = [], reported_nodes, 1.0
+    for start, ratio in zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO[::-1]):
+        factor = max(start, factor * 1.2)
+        for _ in range(8):
+            level_spec = spec.with_mesh_size(size / factor)
+            model = geometry.build(level_spec)
+            if model.mesh.n_nodes >= ratio * coarser_nodes:
+                break
+            factor *= 1.2
+        else:
+            raise InputError(f"analysis.convergence: no mesh finer than {coarser_nodes} nodes down to mesh "
+                             f"size {size / factor:.3g} m; this part's mesh does not change with the size")
+        finer.append((level_spec, model))
+        coarser_nodes = model.mesh.n_nodes
+    return finer
 
 
 def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len(LEVEL_FACTORS)) -> list:
@@ -128,7 +160,7 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
                 break
             factor *= 1.2
         else:
-            raise InputError(f"analysis.convergence: no mesh coarser than {finer_nodes} nodes up to mesh size "
+            raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {finer_nodes} nodes up to mesh size "
                              f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
         coarse.append((level_spec, model))
         finer_nodes = model.mesh.n_nodes
@@ -136,20 +168,36 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
     return coarse[::-1]
 
 
-def assemble(levels: list[dict]) -> dict:
-    """The convergence table from three levels' results (coarsest first, the reported mesh last)."""
+def _error_of_coarsest(est: dict, values: list[float]) -> dict:
+    """Richardson's estimate restated for the coarsest of the three values (the reported one)."""
+    est = dict(est)
+    if est.get("extrapolated") is not None:
+        est["estimated_relative_error"] = float(abs(values[0] - est["extrapolated"])
+                                                / max(abs(est["extrapolated"]), 1e-300))
+    else:
+        scale = max(abs(values[-1]), 1e-300)
+        est["estimated_relative_error"] = float(max(abs(values[0] - v) for v in values[1:]) / scale)
+    return est
+
+
+def assemble(levels: list[dict], reported: int = -1) -> dict:
+    """The convergence table from three levels' results, coarsest first; the reported mesh is the last
+    (or, with ``reported=0``, the first: checked against two finer ones)."""
     dofs = [lv["mesh"]["dofs"] for lv in levels]
     h = [float(d) ** (-1 / 3) for d in dofs]
     per_level = [headline_quantities(lv) for lv in levels]
     out = {}
-    for name, (value, unit) in per_level[-1].items():
+    for name, (value, unit) in per_level[reported].items():
         if not all(name in q for q in per_level):
             continue
         values = [q[name][0] for q in per_level]
         est = richardson(h, values)
+        if reported == 0:
+            est = _error_of_coarsest(est, values)
         out[name] = {"values": values, "unit": unit, **est,
                      "converged": bool(est["estimated_relative_error"] < CONVERGED_BELOW)}
-    return {"levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d, "nodes": lv["mesh"]["nodes"]}
+    return {"reported_level": reported % len(levels),
+            "levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d, "nodes": lv["mesh"]["nodes"]}
                        for lv, d in zip(levels, dofs)],
             "criterion": f"estimated relative error < {CONVERGED_BELOW:.0%}",
             "method": "Richardson extrapolation over three meshes, h = DOFs^(-1/3)",

@@ -23,7 +23,7 @@ def merged(fields: list, arrays: list | None = None):
         offset += f.mesh.n_nodes
     mesh = Mesh(np.vstack(points), np.vstack(elements), fields[0].mesh.element_type)
     displacement = np.vstack([f.displacement for f in fields])
-    stacked = [np.vstack(a) for a in zip(*arrays)] if arrays else []
+    stacked = [np.vstack(parts) for parts in arrays] if arrays else []  # each array: one block per part
     return mesh, displacement, stacked
 
 

@@ -45,20 +45,22 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
     files = []
     if not ok:
         return files
+    units = {p: _unit(ok, p) for p in parameters}
     for out in outputs:
         y = _numeric([r.get(out) for r in ok])
         if np.all(np.isnan(y)):
             continue
-        fig, axes = plt.subplots(1, len(parameters), figsize=(4 * len(parameters), 3.2), dpi=100, squeeze=False)
-        for ax, p in zip(axes[0], parameters):
-            x = _numeric([r[f"param.{p}"] for r in ok])
-            order = np.argsort(x)
-            ax.plot(x[order], y[order], "o-" if len(parameters) == 1 else "o", ms=4)
-            unit = next((str(r[f"param.{p}"]).split(None, 1)[1] for r in ok
-                         if isinstance(r[f"param.{p}"], str) and " " in str(r[f"param.{p}"])), "")
-            ax.set_xlabel(f"{p} ({unit})" if unit else p)
-            ax.set_ylabel(out)
-            ax.grid(alpha=0.3)
+        if len(parameters) == 2:
+            fig = _two_parameter_plot(ok, parameters, units, out, y)
+        else:
+            fig, axes = plt.subplots(1, len(parameters), figsize=(4 * len(parameters), 3.2), dpi=100, squeeze=False)
+            for ax, p in zip(axes[0], parameters):
+                x = _numeric([r[f"param.{p}"] for r in ok])
+                order = np.argsort(x)
+                ax.plot(x[order], y[order], "o-" if len(parameters) == 1 else "o", ms=4)
+                ax.set_xlabel(_axis_label(p, units[p]))
+                ax.set_ylabel(out)
+                ax.grid(alpha=0.3)
         save_figure(fig, folder, f"{out}.png", files)
     if pareto and len(pareto) == 2:
         a, b = (_numeric([r.get(k) for r in ok]) for k in pareto)
@@ -71,6 +73,56 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
         ax.set_xlabel(pareto[0]), ax.set_ylabel(pareto[1]), ax.legend(fontsize=7)
         save_figure(fig, folder, "pareto.png", files)
     return files
+
+
+
+def _unit(rows, parameter) -> str:
+    """The unit a parameter's values were written in ("mm" for "1.5 mm"), or ""."""
+    return next((str(r[f"param.{parameter}"]).split(None, 1)[1] for r in rows
+                 if isinstance(r[f"param.{parameter}"], str) and " " in str(r[f"param.{parameter}"])), "")
+
+
+def _axis_label(parameter, unit) -> str:
+    return f"{parameter} ({unit})" if unit else parameter
+
+
+def _two_parameter_plot(rows, parameters, units, out, y):
+    """A full two-parameter grid as a heatmap; scattered points as one series per level of the
+    parameter with fewer levels (marginal scatters would hide the interaction)."""
+    import matplotlib.pyplot as plt
+
+    a, b = (_numeric([r[f"param.{p}"] for r in rows]) for p in parameters)
+    levels_a, levels_b = np.unique(a), np.unique(b)
+    fig, ax = plt.subplots(figsize=(5.2, 3.8), dpi=100)
+    if len(levels_a) * len(levels_b) == len(rows) and len(levels_a) > 1 and len(levels_b) > 1:
+        grid = np.full((len(levels_b), len(levels_a)), np.nan)
+        grid[np.searchsorted(levels_b, b), np.searchsorted(levels_a, a)] = y
+        mesh = ax.pcolormesh(levels_a, levels_b, grid, shading="nearest", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=out)
+        for i, vb in enumerate(levels_b):
+            for j, va in enumerate(levels_a):
+                if np.isfinite(grid[i, j]):
+                    ax.text(va, vb, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=6, color="w")
+        ax.set_xlabel(_axis_label(parameters[0], units[parameters[0]]))
+        ax.set_ylabel(_axis_label(parameters[1], units[parameters[1]]))
+        return fig
+    # the parameter with fewer levels labels the series
+    (x, px), (s, ps) = ((a, 0), (b, 1)) if len(levels_b) <= len(levels_a) else ((b, 1), (a, 0))
+    series = np.unique(s)
+    if len(series) > 8:
+        sc = ax.scatter(x, y, c=s, s=14, cmap="viridis")
+        fig.colorbar(sc, ax=ax, label=_axis_label(parameters[ps], units[parameters[ps]]))
+    else:
+        for level in series:
+            pick = s == level
+            order = np.argsort(x[pick])
+            ax.plot(x[pick][order], y[pick][order], "o-", ms=4,
+                    label=f"{parameters[ps]} = {level:.4g} {units[parameters[ps]]}".rstrip())
+        ax.legend(fontsize=7)
+    ax.set_xlabel(_axis_label(parameters[px], units[parameters[px]]))
+    ax.set_ylabel(out)
+    ax.grid(alpha=0.3)
+    return fig
 
 
 def save_figure(fig, folder: Path, name: str, files: list):
@@ -92,20 +144,51 @@ def _fmt(v):
 
 
 def paper_table(study, rows) -> list[str]:
-    """``[report] paper = {output = value}``: each output beside the published number (markdown lines)."""
+    """``[report] paper = {output = value}``: each output beside the published number (markdown lines), one
+    column per point that solved (up to four)."""
     paper = study.report.get("paper") or {}
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] == "ok"][:4]
     if not paper or not ok:
         return []
+    names = [f"`{r['key'][:8]}`" + (f" {r['stage']}" if isinstance(r.get("stage"), str) else "") for r in ok]
     lines = ["## flexdesign beside the paper", "",
-             "| output | key | flexdesign | paper | flexdesign / paper - 1 |", "|---|---|---|---|---|"]
+             "| output | key | " + " | ".join(f"{n} | / paper - 1" for n in names) + " | paper |",
+             "|---|---|" + "---|---|" * len(ok) + "---|"]
     for name, ref in paper.items():
-        ours = ok[0].get(name)
-        diff = (f"{100 * (ours / ref - 1):+.1f} %" if isinstance(ours, (int, float)) and isinstance(ref, (int, float))
-                and ref else "—")
-        lines.append(f"| {name} | `{study.outputs.get(name, '')}` | {_fmt(ours)} | {_fmt(ref)} | {diff} |")
+        cells = []
+        for r in ok:
+            ours = r.get(name)
+            cells += [_fmt(ours), f"{100 * (ours / ref - 1):+.1f} %" if isinstance(ours, (int, float))
+                      and isinstance(ref, (int, float)) and ref else "—"]
+        lines.append(f"| {name} | `{study.outputs.get(name, '')}` | " + " | ".join(cells) + f" | {_fmt(ref)} |")
     note = study.report.get("paper_note")
     return lines + ([""] + [note] if note else []) + [""]
+
+
+def history_plot(rows, o: dict, folder: Path) -> list[str]:
+    """An optimisation's objective per evaluation, one series per start, feasible points filled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    fig, ax = plt.subplots(figsize=(6, 3.4), dpi=100)
+    for start in sorted({r.get("start", 1) for r in rows}):
+        mine = [r for r in rows if r.get("start", 1) == start and r["status"] == "ok"]
+        x = np.array([r["evaluation"] for r in mine], float)
+        y = _numeric([r.get(o["objective"]) for r in mine])
+        feasible = np.array([bool(r.get("feasible")) for r in mine])
+        line, = ax.plot(x, y, "-", lw=0.8, label=f"start {start}")
+        ax.plot(x[~feasible], y[~feasible], "o", mfc="none", color=line.get_color(), ms=4)
+        ax.plot(x[feasible], y[feasible], "o", color=line.get_color(), ms=5)
+    ax.set_xlabel("evaluation")
+    ax.set_ylabel(o["objective"])
+    ax.set_title(f"{o['sense']} {o['objective']} (filled: feasible)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    save_figure(fig, folder, "history.png", files)
+    return files
 
 
 def optimisation_lines(study, rows, o: dict | None) -> list[str]:
@@ -164,18 +247,25 @@ def write_reports(study, result, folder: Path, seconds: float):
     rows = result.rows
     params = list(study.parameters)
     outputs = list(study.outputs)
-    images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto")) if params else []
+    o = result.optimisation
+    if o:  # an optimisation's points follow its search: its history says more than one scatter per output
+        images = history_plot(rows, o, folder) + plots(rows, params, [o["objective"]], folder)
+    else:
+        images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto")) if params else []
     n_ok = sum(r["status"] == "ok" for r in rows)
+    compute = sum(r.get("seconds") or 0.0 for r in rows)
+    how = (f"optimisation ({o['method']}, {o.get('starts', 1)} start(s))" if o else f"sample: {study.method}")
     extra = [c for c in ("start", "evaluation", "feasible", "best") if any(c in r for r in rows)]
     head = ["point"] + extra + params + outputs + ["status", "s"]
     table = [[r["key"][:8]] + [_fmt(r.get(c)) for c in extra] + [_fmt(r[f"param.{p}"]) for p in params]
              + [_fmt(r.get(o)) for o in outputs]
              + [r["status"] + (f": {r['error']}" if r.get("error") else ""), _fmt(r.get("seconds"))] for r in rows]
-    md = [f"# Study {study.path.stem}", "", f"Base description: `{study.base_path.name}`; sample: {study.method}, "
-          f"{len(rows)} points ({n_ok} ok, {len(rows) - n_ok} failed); {seconds:.1f} s.", "",
+    md = [f"# Study {study.path.stem}", "", f"Base description: `{study.base_path.name}`; {how}, "
+          f"{len(rows)} points ({n_ok} ok, {len(rows) - n_ok} failed); this run {seconds:.1f} s, the points' "
+          f"compute time {compute:.0f} s (a resumed run reuses finished points).", "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(row) + " |" for row in table]
-    md += [""] + paper_table(study, rows) + optimisation_lines(study, rows, result.optimisation)
+    md += [""] + paper_table(study, rows) + optimisation_lines(study, rows, o)
     md += [f"![{i}]({i})" for i in images]
     md += best_mode_shapes(study, rows, folder)
     if study.pipeline.rom or study.pipeline.analysis.convergence:
