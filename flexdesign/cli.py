@@ -370,8 +370,10 @@ def _run_verbs(sub):
     tl.add_argument("--samples", type=int, default=8, help="scattered stages (default 8)")
     tl.add_argument("--seed", type=int, default=1, help="the scatter's random seed (default 1)")
     tl.add_argument("--tolerance", action="append", default=[],
-                    help="name=value, e.g. hinge_thickness=\"5 um\" (names: hinge_thickness, limb_angle, "
-                         "membrane_thickness, slot_width); repeatable")
+                    help="name=value, e.g. hinge_thickness=\"5 um\" (names and defaults: hinge_thickness 10 um, "
+                         "limb_angle 0.05 deg, membrane_thickness 10 um, slot_width 10 um, actuator_misalignment "
+                         "0 rad (each push axis, about two axes), drive_guidance 0 (relative scatter of each "
+                         "drive's guidance stiffness)); repeatable")
     tl.add_argument("--full", action="store_true", help="each sample as one monolithic model")
     _executor_options(tl)
 

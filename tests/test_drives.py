@@ -92,3 +92,34 @@ def test_the_rom_drives_its_ports_through_the_drives_springs(port_models):
         build_rom(s, {"inputs": "displacement", "actuator_stiffness": "100 N/um", "cutoff": "10 kHz"})
     with pytest.raises(InputError, match=r"rom.actuator_stiffness: missing"):
         build_rom(spec.parse(STAGE), {"inputs": "displacement", "cutoff": "10 kHz"})
+
+
+def test_a_misaligned_actuator_pushes_along_its_own_axis():
+    """A drive holding every port DOF moves the port by one unit along its (turned) push axis, so the J column
+    at +a and -a averages to cos(a) times the aligned one exactly - and the other columns do not change."""
+    a = 0.05
+    rigid = {"type": "rigid"}
+    J0, Jp, Jm = (np.array(results(rigid, n_modes=0, actuator1={"misalignment": [f"{s * a} rad", "0 rad"]})["J"])
+                  for s in (0, 1, -1))
+    np.testing.assert_allclose((Jp[:, 0] + Jm[:, 0]) / 2, np.cos(a) * J0[:, 0], rtol=1e-7, atol=1e-10)
+    assert np.abs(Jp[:, 0] - J0[:, 0]).max() > 1e-3 * np.abs(J0).max()  # the turn is seen
+    np.testing.assert_allclose(Jp[:, 1:], J0[:, 1:], rtol=1e-7, atol=1e-10)
+
+
+def test_misalignment_and_guidance_scatter_agree_between_superelements_and_the_full_model():
+    extra = {"actuator1": {"misalignment": ["0.02 rad", "-0.01 rad"], "guidance_scale": 0.5},
+             "actuator2": {"guidance_scale": 2.0}}
+    se = results({"type": "walking_piezo"}, n_modes=0, **extra)
+    full = results({"type": "walking_piezo"}, method="full", n_modes=0, **extra)
+    J, Jf = np.array(se["J"]), np.array(full["J"])
+    np.testing.assert_allclose(J, Jf, rtol=1e-6, atol=1e-9 * np.abs(Jf).max())
+    # scaling every drive's guidance by 2 is the [actuator] table with doubled guidance numbers
+    doubled = results({"type": "walking_piezo", "lateral_stiffness": "100 N/um", "tilt_stiffness": "3000 N*m/rad",
+                       "roll_stiffness": "40 N*m/rad"}, n_modes=0)
+    scaled = results({"type": "walking_piezo"}, n_modes=0,
+                     **{f"actuator{i}": {"guidance_scale": 2.0} for i in (1, 2, 3)})
+    np.testing.assert_allclose(np.array(scaled["J"]), np.array(doubled["J"]), rtol=1e-10)
+    from flexdesign import geometry
+
+    with pytest.raises(InputError, match=r"actuator1.misalignment: .*<= 0.1"):
+        geometry.layout(spec.parse({**STAGE, "actuator1": {"misalignment": ["1 rad", "0 rad"]}}))

@@ -85,6 +85,8 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
         a.guidance = guidance.characterise(system, facts.guide, K6, C)
     a.probes = probe_figures(spec, a.static)
     if n_modes > 0:
+        if progress and not facts.superelements:
+            progress(f"modal solve ({n_modes} modes)")
         a.modes = modal_figures(system, n_modes)
     timing["total_s"] = sum(v for k, v in timing.items() if k.endswith("_s") and k != "total_s")
     a.results = results.write(a, timing)

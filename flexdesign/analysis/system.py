@@ -50,11 +50,13 @@ def build_system(spec, timing: dict, refine: int = 0, method: str | None = None,
         info = {**layout.mesh_info, "parts": {p["name"]: p for p in parts.parts}}
         return stage, Facts(layout.description, info, layout.stage, None, {}, parts.worst_jacobian,
                             parts.poor_elements, parts.poor_nodes, parts)
+    if model is None and progress:
+        progress("meshing")
     model = geometry.build(spec) if model is None else model
     timing["mesh_s"] = time.perf_counter() - t0
     ratios = quality.jacobian_ratio(model.mesh)
     worst = quality.check_elements(model.mesh, ratios)
-    problem = Problem.build(model, spec, timing, refine=refine)
+    problem = Problem.build(model, spec, timing, refine=refine, progress=progress)
     return problem, Facts(model.description, model.mesh_info, model.stage, model.guide, model.analytic, worst,
                           int((ratios < quality.POOR_ELEMENT).sum()),
                           {"part": quality.poor_element_nodes(model.mesh, ratios)})

@@ -34,7 +34,7 @@ def drive_ports(ports: list, default_drive, fixes: list) -> DrivenPorts:
             series[port.name] = float(drive.axial)
             fixes = [_without(f, port.reference, 0) for f in fixes]
             fixes = [f for f in fixes if f is not None]
-        stiffness = list(drive.springs())
+        stiffness = [v * port.guidance_scale for v in drive.springs()]
         stiffness[0] = float(drive.axial) if drive.axial is not None else 0.0
         springs.append(SpringSpec(port.reference, tuple(stiffness)))
         extra = sorted(held - {d for f in fixes if f.reference == port.reference for d in f.dofs})

@@ -241,7 +241,8 @@ class Problem:
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
-    def build(cls, model, spec, timing: dict | None = None, refine: int = 0, keep_stiffness: bool = True) -> "Problem":
+    def build(cls, model, spec, timing: dict | None = None, refine: int = 0, keep_stiffness: bool = True,
+              progress=None) -> "Problem":
         """``refine``: iterative refinement of the reference and port solves (a reduced model needs them
         exact to the last digits: ``REFINE_FOR_REDUCTION``); ``keep_stiffness = False``: the full K is not
         kept beside the factor (a part reduced to a superelement needs only the factor and M: 0.8 GB of the
@@ -255,6 +256,8 @@ class Problem:
                                           a.reference_fixes)
         constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
         timing["constraints_s"] = time.perf_counter() - t0
+        if progress:
+            progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
         t0 = time.perf_counter()
         K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full)
         timing["assembly_s"] = time.perf_counter() - t0
@@ -269,7 +272,7 @@ class Problem:
         timing["reduction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         release_freed_memory()  # the full K, M and T^T K T, freed, off the heap before the factor is allocated
-        factor = solvers.Factorization(upper, upper=True)
+        factor = solvers.Factorization(upper, upper=True, progress=progress)
         del upper
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend

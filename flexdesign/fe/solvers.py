@@ -116,9 +116,10 @@ class Factorization:
     Keeps A's upper triangle only (PARDISO's input, and the residuals of iterative refinement), so the
     caller can drop A itself: at 100 k DOFs that is 94 MB of a 1 GB job."""
 
-    def __init__(self, A: sp.spmatrix, backend: str | None = None, upper: bool = False):
+    def __init__(self, A: sp.spmatrix, backend: str | None = None, upper: bool = False, progress=None):
         """``upper``: ``A`` is already the upper triangle (:func:`upper_triangle`), so that the caller never
-        holds the full matrix and the factor at once."""
+        holds the full matrix and the factor at once.  ``progress``: a callable given a line before the
+        (long) numerical factorisation."""
         self.backend = backend or available_backend()
         self.n = A.shape[0]
         if self.n == 0:
@@ -138,6 +139,8 @@ class Factorization:
                 # machine has free before the numerical factorisation
                 self._solver, self.predicted_bytes = _pardiso_analysis(self.upper)
                 check_memory(self.predicted_bytes, f"factorising {self.n} DOFs", "PARDISO's estimate")
+                if progress:
+                    progress(f"factorising {self.n} DOFs (PARDISO predicts {self.predicted_bytes / 1e9:.2f} GB)")
                 self._solver.set_phase(22)
                 _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:

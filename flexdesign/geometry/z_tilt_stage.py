@@ -41,7 +41,7 @@ from ..errors import InputError
 from ..fe.constraints import rigid_motion_rows
 from ..reference_data import LI2021_POSE_RANGE, papers
 from ..spec import FixSpec, MeshSettings, PortSpec, ReferenceSpec, SensorSpec
-from ..spec.schema import REQUIRED, Choice, Field, Nested, Quantity, Table, Vector
+from ..spec.schema import REQUIRED, Choice, Field, Nested, Number, Quantity, Table, Vector
 from . import bridge_lever, diaphragm, notch_guider
 from .layout import Part, StageLayout, merged
 from .model import Model, Stage, Z_TILT
@@ -52,6 +52,15 @@ LEVER_ANGLES = (90.0, 210.0, 330.0)  # deg: lever i opposite sensor i
 SENSOR_ANGLES = (-90.0, 30.0, 150.0)
 CLEARANCE = 2e-3  # m between parts that must not touch
 
+ACTUATOR_SCATTER = Table("actuator_scatter", "one actuator's departure from the drawing (manufacturing and "
+                         "assembly scatter)", [
+    Field("misalignment", Vector(Quantity("angle"), 2, ("about_vertical", "about_radial")), (0.0, 0.0),
+          "the push axis turned about the stage's vertical and about the lever's radial axis", minimum=-0.1,
+          maximum=0.1),
+    Field("guidance_scale", Number(), 1.0, "its drive's guidance stiffnesses (lateral, roll, tilt) times this",
+          minimum=0.0, maximum=100.0),
+])
+
 PARAMETERS = Table("z_tilt_stage", "the Li et al. Z-theta_x-theta_y stage: guider, rigid movable part, three "
                    "bridge levers at 120 deg, sensors, gravity springs", [
     choice("guider", ("diaphragm", "notch"), "diaphragm", "the guider under the movable part"),
@@ -60,6 +69,8 @@ PARAMETERS = Table("z_tilt_stage", "the Li et al. Z-theta_x-theta_y stage: guide
     Field("lever", Nested(bridge_lever.STAGE_LEVER), REQUIRED, "the three levers' parameters (drive = one_end)"),
     *[Field(f"lever{i}", Nested(bridge_lever.STAGE_LEVER), None, f"lever {i}'s own values overriding [lever] "
             "(manufacturing scatter)") for i in (1, 2, 3)],
+    *[Field(f"actuator{i}", Nested(ACTUATOR_SCATTER), None, f"actuator {i}'s misalignment and guidance scatter")
+      for i in (1, 2, 3)],
     length("lever_radius", doc="the lever outputs' centres"),
     length("sensor_radius", doc="the capacitive sensors (<= movable_radius)"),
     quantity("movable_mass", "mass", doc="the rigid movable part (lumped)"),
@@ -106,7 +117,12 @@ def read(raw: dict):
             raise InputError(f"z_tilt_stage.lever{i}: expected a table of bridge_lever parameters overriding [lever]")
         levers.append(bridge_lever.read({**lever_table, **own, "drive": "one_end"}, f"z_tilt_stage.lever{i}",
                                         bridge_lever.STAGE_LEVER) if own else lever)
-    d = dict(guider=guider, guider_geometry=g, lever=lever, levers=levers,
+    actuators = []
+    for i in (1, 2, 3):
+        own = raw.get(f"actuator{i}")
+        p.used.add(f"actuator{i}")
+        actuators.append(ACTUATOR_SCATTER.read(own or {}, f"z_tilt_stage.actuator{i}"))
+    d = dict(guider=guider, guider_geometry=g, lever=lever, levers=levers, actuators=actuators,
              **{k: p.get(k) for k in ("lever_radius", "sensor_radius", "movable_mass", "movable_radius",
                                       "movable_thickness", "movable_shape", "spring_stiffness", "spring_radius",
                                       "movable_inertia", "paper")})
@@ -162,7 +178,7 @@ def layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
     parts = [_guider_part(d, guider_size)]
     references = [ReferenceSpec("platform", "", "rigid", (0.0, 0.0, 0.0))]
     fixes, ports = [], []
-    for i, (phi_deg, lever) in enumerate(zip(LEVER_ANGLES, d["levers"]), start=1):
+    for i, (phi_deg, lever, scatter) in enumerate(zip(LEVER_ANGLES, d["levers"], d["actuators"]), start=1):
         # levers: local x tangential, local y up, local z (width) radial outwards; output top at z = 0
         phi = math.radians(phi_deg)
         radial = np.array([math.cos(phi), math.sin(phi), 0.0])
@@ -175,8 +191,9 @@ def layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
                     F, o, {"output": "platform", "input_right": name})
         parts.append(part)
         end = part.placed_point(_input_point(lever))
-        references.append(ReferenceSpec(name, "", "rigid", tuple(end), tuple(map(tuple, part.placed_axes(LEVER_AXES)))))
-        ports.append(PortSpec(name, name))
+        axes = part.placed_axes(_misaligned(LEVER_AXES, scatter["misalignment"]))
+        references.append(ReferenceSpec(name, "", "rigid", tuple(end), tuple(map(tuple, axes))))
+        ports.append(PortSpec(name, name, guidance_scale=scatter["guidance_scale"]))
         fixes.append(FixSpec(dofs=(0,), reference=name))
     r = d["sensor_radius"]
     sensors = [SensorSpec(f"S{k}", "platform", (r * math.cos(math.radians(a)), r * math.sin(math.radians(a)), 0.0),
@@ -199,6 +216,18 @@ def build(raw: dict, mesh_settings, source_dir):
 
 
 LEVER_AXES = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))  # the driven end's: pushing inwards
+
+
+def _misaligned(axes, angles) -> tuple:
+    """The port's axes (rows, in the lever's frame: x push, y up, z radial) turned by ``angles`` about the
+    lever's y (the stage's vertical) and z (radial): an actuator mounted off its drawn axis."""
+    about_y, about_z = angles
+    if about_y == 0.0 and about_z == 0.0:
+        return axes
+    cy, sy, cz, sz = math.cos(about_y), math.sin(about_y), math.cos(about_z), math.sin(about_z)
+    R = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]]) @ np.array([[cz, -sz, 0.0], [sz, cz, 0.0],
+                                                                              [0.0, 0.0, 1.0]])
+    return tuple(tuple(R @ np.array(a)) for a in axes)
 
 
 def _input_point(lever) -> tuple:

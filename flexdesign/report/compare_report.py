@@ -84,6 +84,13 @@ def tolerance_lines(comp, result, names) -> list[str]:
         return []
     specs = "; ".join(f"{d.name}: " + ", ".join(f"`{k}` {n} entries each uniform within ±{w * 1e6:g} um"
                                                for k, (n, w) in d.tolerance.items()) for d in comp.designs if d.tolerance)
+    staged = [d for d in comp.designs if d.stage_scatter]
+    if staged:
+        specs += ("; " if specs else "") + "; ".join(
+            f"{d.name}: the stage scatter of `flexdesign tolerance` (each lever's hinge thickness and limb angle, the "
+            "guider's thickness and slots, each actuator's axis and guidance; each uniform within ±), "
+            + ", ".join(f"{k} {v}" for k, v in d.stage_scatter.items()) + ", the rest at that command's defaults"
+            for d in staged)
     out = [f"{comp.samples} samples per design (seed {comp.seed}) around the nominal pair; {specs}.", "",
            "| output | design | median | 5 % | 95 % | min | max | samples |", "|---|---|---|---|---|---|---|---|"]
     for o in comp.tolerance_outputs:

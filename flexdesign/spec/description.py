@@ -80,10 +80,12 @@ class SensorSpec:
 class PortSpec:
     """An actuator port: the local x DOF of a reference point (the actuator's push axis), driven by
     ``drive`` (:mod:`flexdesign.drives`: a spring in series on the push axis, the drive's guidance on the
-    other DOFs); None: the description's ``[actuator]``, else held rigidly on its push axis (a pusher)."""
+    other DOFs); None: the description's ``[actuator]``, else held rigidly on its push axis (a pusher).
+    ``guidance_scale``: the drive's guidance springs times this (one drive's scatter)."""
     name: str
     reference: str
     drive: Drive | None = None
+    guidance_scale: float = 1.0
 
 
 @dataclass(frozen=True)

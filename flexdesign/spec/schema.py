@@ -352,11 +352,13 @@ class Field:
             refuse(where, str(exc), self.allowed(minimum, maximum, because))
         lo = self.minimum if minimum is None else minimum
         hi = self.maximum if maximum is None else maximum
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            if lo is not None and (v < lo or (self.exclusive and v == lo)):
-                refuse(where, f"got {value!r}", self.allowed(minimum, maximum, because))
-            if hi is not None and v > hi:
-                refuse(where, f"got {value!r}", self.allowed(minimum, maximum, because))
+        # a number, or each component of a vector of numbers
+        for x in (v if isinstance(v, (tuple, list)) else (v,)):
+            if isinstance(x, (int, float)) and not isinstance(x, bool):
+                if lo is not None and (x < lo or (self.exclusive and x == lo)):
+                    refuse(where, f"got {value!r}", self.allowed(minimum, maximum, because))
+                if hi is not None and x > hi:
+                    refuse(where, f"got {value!r}", self.allowed(minimum, maximum, because))
         return v
 
     def markdown_row(self) -> str:

@@ -184,6 +184,7 @@ class DesignSpec:
     match_range: tuple | None = None  # (low, high, unit) in the written unit
     exponent: float = 1.0
     tolerance: dict = field(default_factory=dict)  # dotted parameter -> (count, within m)
+    stage_scatter: dict = field(default_factory=dict)  # a stage's: `flexdesign tolerance` name -> value
 
 
 @dataclass
@@ -341,6 +342,13 @@ def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
                f"designs {names}")
     for d in designs:
         for key, entry in ((data.get("tolerance") or {}).get(d.name) or {}).items():
+            if key == "stage":  # a stage's scatter, as `flexdesign tolerance` draws it (studies/tolerance.py)
+                if not isinstance(entry, dict) or d.study.base.get("kind") != "z_tilt_stage":
+                    refuse(f"tolerance.{d.name}.stage", f"got {entry!r}", "a table of `flexdesign tolerance` names "
+                           "(hinge_thickness, limb_angle, membrane_thickness, slot_width, actuator_misalignment, "
+                           "drive_guidance) for a z_tilt_stage design")
+                d.stage_scatter = {k: str(v) for k, v in entry.items()}
+                continue
             e = SCATTER.read(entry, f"tolerance.{d.name}.{key}")
             d.tolerance[key] = (e["count"], e["within"])
     if tol["samples"] == 1:

@@ -197,9 +197,17 @@ def _tolerance_jobs(comp, nominal: Chain, out, cache) -> list:
     rng = np.random.default_rng(comp.seed)
     jobs = []
     for d in comp.designs:
+        base_values = dict(nominal.final[d.name].values)
+        if d.stage_scatter:
+            from .tolerance import parse_tolerances, perturbations
+
+            drawn = perturbations(d.study.base, parse_tolerances([f"{k}={v}" for k, v in d.stage_scatter.items()]),
+                                  comp.samples, comp.seed)
+            for k in range(comp.samples):
+                jobs.append((d, job(d.study, {**base_values, **{key: v[k] for key, v in drawn.items()}}, out, cache)))
+            continue
         if not d.tolerance:
             continue
-        base_values = dict(nominal.final[d.name].values)
         for _ in range(comp.samples):
             values = dict(base_values)
             for key, (count, within) in d.tolerance.items():

@@ -4,8 +4,10 @@ The ideal stage is symmetric and barely couples; real ones couple because their 
 their membrane are not the drawing. Each sample perturbs, independently and uniformly within +-
 its tolerance: every lever's notch thickness and limb angle (each lever on its own, through the
 stage's ``[lever1]`` .. ``[lever3]`` overrides), the membrane thickness and the slot width (or the
-notch guider's hinge thickness). The samples run as a study (process pool, hashed points, resumable).
-Reproducible for a given seed.
+notch guider's hinge thickness); and, where asked (zero by default), each actuator's misalignment (its push
+axis turned about the vertical and the radial axis, ``actuator_misalignment``) and its drive's guidance
+stiffness (times 1 + U(-s, s), ``drive_guidance``: the ``[actuator1]`` .. ``[actuator3]`` overrides).  The
+samples run as a study (process pool, hashed points, resumable).  Reproducible for a given seed.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from ..errors import InputError
 from ..units import to_si
 
 DEFAULT_TOLERANCES = {"hinge_thickness": 10e-6, "limb_angle": math.radians(0.05), "membrane_thickness": 10e-6,
-                      "slot_width": 10e-6}  # m, rad
+                      "slot_width": 10e-6, "actuator_misalignment": 0.0, "drive_guidance": 0.0}  # m, rad, 1
+KINDS = {"limb_angle": "angle", "actuator_misalignment": "angle", "drive_guidance": None}  # the rest: lengths
 OUTPUTS = {"f1": "modes.0.frequency_hz", "f2": "modes.1.frequency_hz", "f3": "modes.2.frequency_hz",
            "z_to_x": "coupling.z.ratio.x", "z_to_y": "coupling.z.ratio.y",
            "rz_per_z": "coupling.z.parasitic.rz", "rx_to_x": "coupling.rx.parasitic.x"}
@@ -32,9 +35,16 @@ def parse_tolerances(items: list[str]) -> dict:
         name, value = item.split("=", 1)
         if name not in tol:
             raise InputError(f"tolerance.tolerances: unknown name {name!r} (allowed {', '.join(sorted(tol))})")
-        v = to_si(value, "angle" if name == "limb_angle" else "length", f"tolerance.{name}")
-        if v < 0:
-            raise InputError(f"tolerance.{name}: got {value!r} (allowed >= 0)")
+        kind = KINDS.get(name, "length")
+        if kind is None:
+            try:
+                v = float(value)
+            except ValueError:
+                raise InputError(f"tolerance.{name}: got {value!r} (allowed a relative scatter, a number in [0, 1))")
+        else:
+            v = to_si(value, kind, f"tolerance.{name}")
+        if v < 0 or (kind is None and v >= 1):
+            raise InputError(f"tolerance.{name}: got {value!r} (allowed >= 0{', < 1' if kind is None else ''})")
         tol[name] = v
     return tol
 
@@ -74,6 +84,15 @@ def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict
         values = nominal + rng.uniform(-tol, tol, samples)
         # angles: the description reads bare numbers as degrees
         out[key] = [f"{math.degrees(v):.9g} deg" if key.endswith("limb_angle") else float(v) for v in values]
+    # the actuators: drawn from the same generator after the parts, so that a run without them keeps its samples
+    for i in (1, 2, 3):
+        if tolerances.get("actuator_misalignment"):
+            a = tolerances["actuator_misalignment"]
+            out[f"actuator{i}.misalignment"] = [[f"{x:.9g} rad", f"{y:.9g} rad"]
+                                                for x, y in rng.uniform(-a, a, (samples, 2))]
+        if tolerances.get("drive_guidance"):
+            g = tolerances["drive_guidance"]
+            out[f"actuator{i}.guidance_scale"] = [float(v) for v in 1.0 + rng.uniform(-g, g, samples)]
     return out
 
 
