@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..fe.problem import LONG_WORK_DOFS
 from ..fe import stress
 from . import guidance, results, stage
 from . import modes as modal
@@ -85,7 +86,7 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
         a.guidance = guidance.characterise(system, facts.guide, K6, C)
     a.probes = probe_figures(spec, a.static)
     if n_modes > 0:
-        if progress and not facts.superelements:
+        if progress and not facts.superelements and len(system.prescribed) >= LONG_WORK_DOFS:
             progress(f"modal solve ({n_modes} modes)")
         a.modes = modal_figures(system, n_modes)
     timing["total_s"] = sum(v for k, v in timing.items() if k.endswith("_s") and k != "total_s")

@@ -50,8 +50,6 @@ def build_system(spec, timing: dict, refine: int = 0, method: str | None = None,
         info = {**layout.mesh_info, "parts": {p["name"]: p for p in parts.parts}}
         return stage, Facts(layout.description, info, layout.stage, None, {}, parts.worst_jacobian,
                             parts.poor_elements, parts.poor_nodes, parts)
-    if model is None and progress:
-        progress("meshing")
     model = geometry.build(spec) if model is None else model
     timing["mesh_s"] = time.perf_counter() - t0
     ratios = quality.jacobian_ratio(model.mesh)

@@ -25,6 +25,7 @@ from .symmetric import SymmetricMatrix, upper_triangle
 # iterative refinement steps for the solves a reduced model reuses (``Problem.refine``): a thin strip's K
 # (condition ~1e9) keeps ~8 digits in one direct solve; one step gave a ROM static gain 5.5e-8 off, two 1e-9
 REFINE_FOR_REDUCTION = 2
+LONG_WORK_DOFS = 100_000  # a model this large takes seconds per step: progress lines for it
 
 
 @dataclass
@@ -256,7 +257,7 @@ class Problem:
                                           a.reference_fixes)
         constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
         timing["constraints_s"] = time.perf_counter() - t0
-        if progress:
+        if progress and dofmap.n_full >= LONG_WORK_DOFS:
             progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
         t0 = time.perf_counter()
         K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full)
@@ -272,7 +273,8 @@ class Problem:
         timing["reduction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         release_freed_memory()  # the full K, M and T^T K T, freed, off the heap before the factor is allocated
-        factor = solvers.Factorization(upper, upper=True, progress=progress)
+        factor = solvers.Factorization(upper, upper=True,
+                                       progress=progress if dofmap.n_full >= LONG_WORK_DOFS else None)
         del upper
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend

@@ -49,6 +49,8 @@ def _region_arrays(analysis, fields) -> dict:
 
 
 def write_analysis_files(folder: Path, analysis, pictures: bool = True):
+    """static.vtu (with the region or part arrays), mode_NN.vtu + modes.pvd, a stage's full_stroke.vtu (its
+    worst corner), and with ``pictures`` the PNGs of OUT/pictures/."""
     folder = Path(folder)
     static = analysis.static
     mesh, u, (s,) = merged(static.fields, [static.stress])
@@ -67,17 +69,51 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
                                   "mode": np.array([k + 1])})
             entries.append((m["frequency_hz"], name, f"mode {k + 1}: {m['frequency_hz']:.6g} Hz ({m['label']})"))
         write_pvd(folder / "modes.pvd", entries)
+    corner = _full_stroke_corner(analysis)
+    if corner is not None:
+        write_vtu(folder / "full_stroke.vtu", corner[0], {"displacement_m": corner[1], "von_mises_pa": corner[2]})
     if pictures:
-        from .pictures import deformed, mode_pictures
+        write_pictures(folder, analysis, (mesh, u, vm), corner)
 
-        (folder / "pictures").mkdir(exist_ok=True)
-        if static.loaded:
-            deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
-                     f"{analysis.spec.name}: deformed under the loads, von Mises stress (Pa)")
-        if modes is not None:
-            shapes = [merged(analysis.system.fields(modes.shapes[:, k]))[1] for k in range(min(4, modes.shapes.shape[1]))]
-            mode_pictures(mesh, shapes, analysis.results["modes"], folder / "pictures" / "modes.png",
-                          f"{analysis.spec.name}: first modes")
+
+def write_pictures(folder: Path, analysis, static_field=None, corner=None):
+    """OUT/pictures/: the deformed shape under the loads, a stage's worst full-stroke corner and its parts in
+    plan, the first modes."""
+    from .pictures import deformed, mode_pictures, plan_views
+
+    folder = Path(folder)
+    static, modes = analysis.static, analysis.modes
+    if static_field is None:
+        mesh, u, (s,) = merged(static.fields, [static.stress])
+        static_field = (mesh, u, von_mises(s))
+        corner = _full_stroke_corner(analysis)
+    mesh, u, vm = static_field
+    (folder / "pictures").mkdir(exist_ok=True)
+    if static.loaded:
+        deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
+                 f"{analysis.spec.name}: deformed under the loads, von Mises stress (Pa)")
+    if corner is not None:
+        deformed(*corner[:3], folder / "pictures" / "full_stroke_von_mises.png", corner[3])
+    if len(static.fields) > 1:
+        plan_views(static.fields, folder / "pictures" / "plan.png", f"{analysis.spec.name}: parts in plan")
+    if modes is not None:
+        shapes = [merged(analysis.system.fields(modes.shapes[:, k]))[1] for k in range(min(4, modes.shapes.shape[1]))]
+        mode_pictures(mesh, shapes, analysis.results["modes"], folder / "pictures" / "modes.png",
+                      f"{analysis.spec.name}: first modes")
+
+
+def _full_stroke_corner(analysis):
+    """A stage's worst corner of the pose range, each port's unit-stroke state times its stroke there:
+    (mesh, displacement, von Mises, title), or None."""
+    full_stroke = analysis.results.get("full_stroke")
+    if not full_stroke or not analysis.ports:
+        return None
+    worst = full_stroke["worst_corner"]
+    state = sum(a * u for a, (u, _) in zip(worst["strokes_m"], analysis.ports))
+    mesh, u, (s,) = merged(analysis.system.fields(state), [analysis.system.part_stresses(state)])
+    pose = ", ".join(f"{d} {v:+.3g}" for d, v in zip(full_stroke["pose_dofs"], worst["pose"]))
+    return (mesh, u, von_mises(s), f"{analysis.spec.name}: the full stroke's worst corner ({pose}; m, rad), von Mises "
+            f"stress (Pa), peak {full_stroke['max_von_mises_pa']:.4g} Pa")
 
 
 def write_rom_modes(rom, folder: Path) -> str:

@@ -82,3 +82,37 @@ def mode_pictures(mesh, shapes: list, modes: list, path, title: str):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def plan_views(fields: list, path, title: str):
+    """A stage in plan (seen from above, coloured by part) and its first lever in its own plane (seen along its
+    radial axis): the drawing a designer checks before the numbers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cmap = plt.get_cmap("tab10")
+    fig = plt.figure(figsize=(11, 5), dpi=100)
+    views = [(fields, 90, -90, "the stage from above (colour: part)")]
+    lever = next((f for f in fields if f.name.startswith("lever")), None)
+    if lever is not None:
+        centre = lever.mesh.points.mean(axis=0)
+        azimuth = float(np.degrees(np.arctan2(centre[1], centre[0])))
+        views.append(([lever], 0, azimuth, f"{lever.name} in its plane, seen from outside"))
+    for k, (parts, elevation, azimuth, what) in enumerate(views):
+        ax = fig.add_subplot(1, len(views), k + 1, projection="3d")
+        points = np.vstack([f.mesh.points for f in parts]) * 1e3
+        faces, colours, start = [], [], 0
+        for f in parts:
+            surface = _surface(f.mesh) + start
+            faces.append(surface)
+            colours.append(np.full(len(f.mesh.points), float(fields.index(f))))
+            start += len(f.mesh.points)
+        _draw(ax, points, np.vstack(faces), np.concatenate(colours), 0.0, 9.0, cmap)
+        ax.view_init(elev=elevation, azim=azimuth)
+        ax.set_title(what, fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

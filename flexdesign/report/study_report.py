@@ -209,11 +209,15 @@ def optimisation_lines(study, rows, o: dict | None) -> list[str]:
     return lines
 
 
-def point_sections(results: dict, rel: str) -> list[str]:
-    """One point in full: the analysis summary, its mesh convergence, the ROM's checks, the simulations."""
+def point_sections(results: dict, rel: str, folder: Path | None = None) -> list[str]:
+    """One point in full: the analysis summary, its pictures, its mesh convergence, the ROM's checks, the
+    simulations."""
     from . import text
 
-    lines = [f"## Point `{rel}`", "", "```", text.summary(results), "```", ""]
+    lines = [f"## Point `{rel}`" + (f": {results['description']}" if results.get("description") else ""), "",
+             "```", text.summary(results), "```", ""]
+    pictures = sorted((folder / rel / "pictures").glob("*.png")) if folder is not None else []
+    lines += [f"![{p.stem}]({rel}/pictures/{p.name})" for p in pictures] + ([""] if pictures else [])
     conv = text.markdown(results, results.get("name")).split("## Mesh convergence", 1)
     if len(conv) == 2:
         lines += ["### Mesh convergence" + conv[1].rstrip(), ""]
@@ -272,7 +276,7 @@ def write_reports(study, result, folder: Path, seconds: float):
         import json
         for r in [r for r in rows if r["status"] == "ok"][: study.report.get("points_in_full", 1)]:
             results = json.loads((folder / "points" / r["key"] / "results.json").read_text())
-            md += point_sections(results, f"points/{r['key']}")
+            md += point_sections(results, f"points/{r['key']}", folder)
     md += ["", "## Study file", "", "```toml", study.text.rstrip(), "```", ""]
     (folder / "report.md").write_text("\n".join(md))
     (folder / "report.html").write_text(markdown_to_html(md, f"Study {study.path.stem}"))

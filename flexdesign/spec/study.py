@@ -45,6 +45,8 @@ REPORT = Table("report", "what the report adds", [
           minimum=1, maximum=6),
     Field("points_in_full", Integer(), 1, "points whose analysis, ROM and simulations are printed in full",
           minimum=0, maximum=100),
+    Field("pictures", Boolean(), False, "each point draws its pictures (plan, first modes, the full stroke's "
+          "stress field; points/<key>/pictures/), shown with the points printed in full"),
     Field("pareto", ListOf(Text(), min_items=2), None, "two outputs (both minimised) to plot as a Pareto front"),
 ])
 
@@ -142,6 +144,7 @@ class Pipeline:
     rom: RomOptions | None = None
     simulations: dict = field(default_factory=dict)  # name -> the simulation file's TOML
     mode_shapes: int = 0
+    pictures: bool = False
 
 
 @dataclass
@@ -262,7 +265,7 @@ def pipeline(v: dict, folder: Path) -> Pipeline:
     shapes = (v["report"] or {}).get("mode_shapes") or 0
     if shapes and shapes > min(analysis.modes, 6):
         refuse("report.mode_shapes", f"got {shapes}", f"1 .. min(6, analysis.modes = {analysis.modes})")
-    return Pipeline(analysis, rom, sims, shapes)
+    return Pipeline(analysis, rom, sims, shapes, bool((v["report"] or {}).get("pictures")))
 
 
 def with_parameters(base: dict, values: dict, where: str = "parameters") -> dict:

@@ -47,7 +47,10 @@ class Outcome:
 
 
 def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
-    payload = {"description": description, "pipeline": asdict(pipeline), "level": level, "version": __version__}
+    options = asdict(pipeline)
+    if not options.get("pictures"):  # pictures off: the key of a study written before they existed
+        options.pop("pictures", None)
+    payload = {"description": description, "pipeline": options, "level": level, "version": __version__}
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -158,6 +161,9 @@ def _compute(j: Job) -> dict:
             own = analysis.system if hasattr(analysis.system, "dofmap") else None
             results.update(nonlinear.run(spec, problem=own).results)
             steps["nonlinear_s"] = time.perf_counter() - t1
+        if j.pipeline.pictures:
+            from ..report.files import write_pictures
+            write_pictures(j.folder, analysis)
         if j.pipeline.mode_shapes and analysis.mode_shapes is not None:
             from ..report.mode_shapes import save
             save(analysis, j.folder / "modes.npz", j.pipeline.mode_shapes)
