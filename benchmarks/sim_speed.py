@@ -26,7 +26,7 @@ def main():
     parser.add_argument("--modes", type=int, default=2, help="fixed-interface modes of the built ROM")
     args = parser.parse_args()
     from flexdesign.rom.model import load
-    from flexdesign.sim import spec as simspec
+    from flexdesign.spec import simulation as simspec
     from flexdesign.sim.experiment import simulate
 
     if args.rom:

@@ -2,7 +2,7 @@
 dask LocalCluster; prints points per minute and the speed-up.  Goal (issue 8): >= 1.8x on 2 cores.
 
 Each point is the bridge lever of geometry/bridge_lever.toml at a different limb angle (~28 k DOFs,
-1 mode); points run single-threaded (flexdesign.studies.run.POINT_ENVIRONMENT) so that every executor
+1 mode); points run single-threaded (flexdesign.studies.jobs.POINT_ENVIRONMENT) so that every executor
 gives the same numbers, which is also what makes two workers scale on two cores.
 
     python benchmarks/study_scaling.py [--points 16]
@@ -34,11 +34,11 @@ modes = 1
 
 
 def timed(path: Path, out: Path, **options) -> float:
-    from flexdesign.studies import run, spec
+    from flexdesign.studies import run
 
     t0 = time.perf_counter()
-    rows = run.run_study(spec.load(path), out, progress=False, **options)
-    assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
+    rows = run.run(run.load(path), out, **options).rows
+    assert all(r["status"] == "ok" for r in rows), [r.get("error") for r in rows if r["status"] != "ok"]
     return time.perf_counter() - t0
 
 

@@ -12,7 +12,7 @@ import json
 import tomllib
 from pathlib import Path
 
-from flexdesign.sim import spec as simspec
+from flexdesign.spec import simulation as simspec
 from flexdesign.sim.experiment import simulate
 
 HERE = Path(__file__).parent

@@ -4,7 +4,8 @@ Describe a part or a stage in a TOML file (``flexdesign schema description`` lis
 analyse it (stiffness, modes, stress, a stage's J and coupling), reduce it for controller tests, simulate
 the closed loop, or run design studies over it.  Bad input: one line naming the key and what is allowed,
 exit code 2, nothing written.  Exit code 3: a study or tolerance run finished with failed points (each
-named in its results).
+named in its results); 4: large-deflection statics stopped short of the load (results up to the last
+converged step written); 1: an internal error (one line; FLEXDESIGN_DEBUG=1 shows the traceback).
 """
 
 from __future__ import annotations

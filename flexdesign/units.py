@@ -80,6 +80,8 @@ def quantity(value, dimension: str) -> float:
                 raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use {si_unit}")
             result = float(q.to("radian" if dimension == "angle" else "dimensionless").magnitude)
         else:
+            if q.dimensionless:
+                raise ValueError(f"{value!r} has no unit; write {article(dimension)} with one, e.g. \"{text} {si_unit}\"")
             if not q.check(dim):
                 raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use a unit of {si_unit}")
             # pint's base-unit conversion leaves round-off like 7799.999999999999

@@ -170,3 +170,21 @@ def test_walking_gait_ripple_and_dead_zone():
     np.testing.assert_allclose(plant.sensors(x) - x[0::2], 20e-9 * np.sin(2 * np.pi * x[0::2] / 3e-6), atol=1e-18)
     assert plant.linear is False
     np.testing.assert_array_equal(act.saturate(np.array([0.04, -0.04, 0.3])), [0.0, 0.0, 0.25])
+
+
+def test_a_duration_beyond_the_memory_is_refused_before_it_runs(tmp_path, capsys):
+    """duration = 1e9 s at 0.2 ms: 5e12 servo periods would need ~0.8 PB of trace - one line naming the
+    duration and both memory figures, nothing allocated, nothing written."""
+    import re
+    import time
+    from pathlib import Path
+
+    text = (Path(__file__).parent.parent / "examples" / "li2021_step_1.toml").read_text()
+    path = tmp_path / "long.toml"
+    path.write_text(re.sub(r'duration = "[^"]*"', 'duration = "1e9 s"', text))
+    t0 = time.perf_counter()
+    code = main(["simulate", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and time.perf_counter() - t0 < 10
+    assert len(err.splitlines()) == 1 and re.match(r"flexdesign: error: duration: .*needs about .* GB.* free", err), err
+    assert not (tmp_path / "out").exists()

@@ -84,6 +84,8 @@ STUDY = Table("study", "a study: design points of one description, their outputs
 
 DESIGN = Table("design", "one design of a comparison", [
     Field("base", Text("a description file"), REQUIRED, "its description"),
+    Field("set", Mapping(Anything("a value"), "parameter", identifiers=False), None,
+          "a dotted key -> the value this design takes throughout (e.g. mesh.size)"),
 ])
 RANGE = Table("range", "a search range", [
     Field("low", Anything("a number with an optional unit"), REQUIRED, "its low end"),
@@ -323,6 +325,8 @@ def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
     designs = []
     for name, table in v["designs"].items():
         base_path, base = _base(path, table["base"], f"designs.{name}.base")
+        if table["set"]:
+            base = with_parameters(base, table["set"], f"designs.{name}.set")
         study = StudySpec(path=path, base_path=base_path, base=base, parameters={}, method="list", n=1, seed=1,
                           outputs=outputs, text=text, pipeline=pipe)
         designs.append(DesignSpec(name=name, study=study))

@@ -41,8 +41,11 @@ def parse_tolerances(items: list[str]) -> dict:
                 v = float(value)
             except ValueError:
                 raise InputError(f"tolerance.{name}: got {value!r} (allowed a relative scatter, a number in [0, 1))")
-        else:
-            v = to_si(value, kind, f"tolerance.{name}")
+        else:  # a bare number is SI, as in a description file
+            try:
+                v = float(value)
+            except ValueError:
+                v = to_si(value, kind, f"tolerance.{name}")
         if v < 0 or (kind is None and v >= 1):
             raise InputError(f"tolerance.{name}: got {value!r} (allowed >= 0{', < 1' if kind is None else ''})")
         tol[name] = v
