@@ -65,6 +65,24 @@ def test_convergence_reports_error_estimates(write_toml, tmp_path):
     assert len(f1["values"]) == 3 and f1["estimated_relative_error"] < 0.01 and f1["converged"]
 
 
+def test_a_mesh_that_cannot_coarsen_is_checked_against_finer_ones(tmp_path):
+    """The README's circular hinge: its mesher's floor (elements across the neck) gives no coarser mesh, so
+    --convergence refines instead and estimates the reported (coarsest) value's error against those."""
+    from pathlib import Path
+
+    out = tmp_path / "hinge"
+    hinge = Path(__file__).parent.parent / "geometry" / "circular_hinge.toml"
+    assert main(["analyze", str(hinge), "--out", str(out), "--modes", "1", "--convergence", "--no-pictures"]) == 0
+    r = json.loads((out / "results.json").read_text())
+    conv = r["convergence"]
+    assert conv["reported_level"] == 0
+    nodes = [lv["nodes"] for lv in conv["levels"]]
+    assert nodes[0] == r["mesh"]["nodes"] and nodes[0] * 1.25 <= nodes[1] and nodes[1] * 1.4 <= nodes[2]
+    k = conv["quantities"]["tip_stiffness_rz"]
+    assert k["values"][0] == pytest.approx(r["references"]["tip"]["stiffness"][5][5], rel=1e-12)
+    assert k["converged"] and k["estimated_relative_error"] < 0.01
+
+
 def _bad(text_or_path, tmp_path, capsys, write_toml, *extra):
     out = tmp_path / "out"
     out.mkdir(exist_ok=True)

@@ -125,21 +125,7 @@ class NoCoarserMesh(InputError):
 def finer_levels(spec, size: float, reported_nodes: int) -> list:
     """Two finer levels' (spec, model), coarser first: element size /1.5 and /2.25, each shrunk until its
     mesh has MIN_NODE_RATIO times more nodes than the next coarser one."""
-    finer, coarser_nodes, factor = [], reported_nodes, 1.0
-    for start, ratio in zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO[::-1]):
-        factor = max(start, factor * 1.2)
-        for _ in range(8):
-            level_spec = spec.with_mesh_size(size / factor)
-            model = geometry.build(level_spec)
-            if model.mesh.n_nodes >= ratio * coarser_nodes:
-                break
-            factor *= 1.2
-        else:
-            raise InputError(f"analysis.convergence: no mesh finer than {coarser_nodes} nodes down to mesh "
-                             f"size {size / factor:.3g} m; this part's mesh does not change with the size")
-        finer.append((level_spec, model))
-        coarser_nodes = model.mesh.n_nodes
-    return finer
+    return _levels(spec, size, reported_nodes, finer=True, depth=len(LEVEL_FACTORS))
 
 
 def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len(LEVEL_FACTORS)) -> list:
@@ -149,23 +135,32 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
     if size is None or spec.kind == "mesh":
         raise InputError("analysis.convergence: this part's mesh comes from a file and cannot be remeshed; "
                          "use a kind that meshes itself (box, step, the flexure kinds)")
+    return _levels(spec, size, finest_nodes, finer=False, depth=depth)[::-1]
 
-    coarse, factors, finer_nodes = [], [], finest_nodes
-    for factor, ratio in list(zip(sorted(LEVEL_FACTORS), MIN_NODE_RATIO))[:depth]:
-        factor = max(factor, factors[-1] * 1.2 if factors else factor)
+
+def _levels(spec, size: float, nodes: int, finer: bool, depth: int) -> list:
+    """Levels away from the reported mesh, nearest first; each level's size factor starts at LEVEL_FACTORS'
+    (and >= 1.2x the previous one's) and grows by 1.2 until its node count differs by MIN_NODE_RATIO."""
+    ratios = MIN_NODE_RATIO[::-1] if finer else MIN_NODE_RATIO
+    levels, previous, factor = [], nodes, 1.0
+    for start, ratio in list(zip(sorted(LEVEL_FACTORS), ratios))[:depth]:
+        factor = max(start, factor * 1.2) if levels else start
         for _ in range(8):
-            level_spec = spec.with_mesh_size(size * factor)
+            level_spec = spec.with_mesh_size(size / factor if finer else size * factor)
             model = geometry.build(level_spec)
-            if model.mesh.n_nodes * ratio <= finer_nodes:
+            n = model.mesh.n_nodes
+            if (n >= ratio * previous) if finer else (n * ratio <= previous):
                 break
             factor *= 1.2
         else:
-            raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {finer_nodes} nodes up to mesh size "
-                             f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
-        coarse.append((level_spec, model))
-        finer_nodes = model.mesh.n_nodes
-        factors.append(factor)
-    return coarse[::-1]
+            if finer:
+                raise InputError(f"analysis.convergence: no mesh finer than {previous} nodes down to mesh size "
+                                 f"{size / factor:.3g} m; this part's mesh does not change with the size")
+            raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {previous} nodes up to mesh size "
+                                f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
+        levels.append((level_spec, model))
+        previous = model.mesh.n_nodes
+    return levels
 
 
 def _error_of_coarsest(est: dict, values: list[float]) -> dict:

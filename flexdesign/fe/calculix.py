@@ -159,19 +159,8 @@ def read_frequencies(dat_path) -> np.ndarray:
 
 
 def read_node_displacements(dat_path, n_nodes: int) -> np.ndarray:
-    """Nodal displacements (n_nodes, 3) from a *NODE PRINT U block of a .dat file."""
-    text = Path(dat_path).read_text()
-    u = np.zeros((n_nodes, 3))
-    block = text.split("displacements (vx,vy,vz)")[-1]
-    for line in block.splitlines()[1:]:
-        parts = line.split()
-        if len(parts) == 4:
-            node = int(parts[0]) - 1
-            if node < n_nodes:
-                u[node] = [float(v) for v in parts[1:]]
-        elif parts:
-            break
-    return u
+    """Nodal displacements (n_nodes, 3) from the last *NODE PRINT U block of a .dat file."""
+    return read_displacement_history(dat_path, n_nodes)[-1][1]
 
 
 def read_displacement_history(dat_path, n_nodes: int) -> list[tuple[float, np.ndarray]]:
@@ -190,4 +179,6 @@ def read_displacement_history(dat_path, n_nodes: int) -> list[tuple[float, np.nd
             elif parts:
                 break
         out.append((time_value, u))
+    if not out:
+        raise ValueError(f"{dat_path}: no displacement block (*NODE PRINT U) in CalculiX's output")
     return out
