@@ -68,6 +68,11 @@ def test_a_stage_from_superelements_writes_its_fields(both, tmp_path):
     assert len(m.points) == n
     assert m.point_data["stress_pa"].shape == (n, 6)
     assert {k for k in m.point_data if k.startswith("part:")} == {"part:guider", "part:lever1", "part:lever2", "part:lever3"}
+    from flexdesign.report.mode_shapes import save  # a study's saved surface modes, the same merged mesh
+
+    save(se, tmp_path / "modes.npz", 2)
+    saved = np.load(tmp_path / "modes.npz")
+    assert saved["shapes"].shape == (2, len(saved["points"]), 3) and np.all(np.isfinite(saved["shapes"]))
 
 
 def test_a_parts_condensed_stiffness_is_the_part_analysed_alone(both):

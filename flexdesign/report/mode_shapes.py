@@ -11,13 +11,17 @@ import numpy as np
 
 
 def save(analysis, path, n_modes: int = 4):
-    """The outer surface (face corners) and the first ``n_modes`` shapes at its nodes, to ``path`` (.npz)."""
-    mesh = analysis.problem.mesh
+    """The outer surface (face corners) and the first ``n_modes`` shapes at its nodes, to ``path`` (.npz); a
+    stage from superelements: every part's placed mesh and its recovered shape."""
+    from .files import merged
+
+    shapes = analysis.mode_shapes[:, :n_modes]
+    fields = [merged(analysis.system.fields(shapes[:, k])) for k in range(shapes.shape[1])]
+    mesh = fields[0][0]
     faces, _ = mesh.boundary_faces()
     corners = faces[:, : (3 if mesh.etype.face_type.startswith("tri") else 4)]
     nodes, local = np.unique(corners, return_inverse=True)
-    shapes = analysis.mode_shapes[:, :n_modes]
-    u = np.stack([analysis.problem.node_displacements(shapes[:, k])[nodes] for k in range(shapes.shape[1])])
+    u = np.stack([displacement[nodes] for _, displacement, _ in fields])
     modes = analysis.results["modes"][: shapes.shape[1]]
     np.savez_compressed(path, points=mesh.points[nodes].astype(np.float32), faces=local.reshape(corners.shape),
                         shapes=u.astype(np.float32), frequencies_hz=[m["frequency_hz"] for m in modes],

@@ -150,7 +150,7 @@ def paper_table(study, rows) -> list[str]:
     ok = [r for r in rows if r["status"] == "ok"][:4]
     if not paper or not ok:
         return []
-    names = [f"`{r['key'][:8]}`" + (f" {r['stage']}" if isinstance(r.get("stage"), str) else "") for r in ok]
+    names = [f"{r['label']} (`{r['key'][:8]}`)" if r.get("label") else f"`{r['key'][:8]}`" for r in ok]
     lines = ["## flexdesign beside the paper", "",
              "| output | key | " + " | ".join(f"{n} | / paper - 1" for n in names) + " | paper |",
              "|---|---|" + "---|---|" * len(ok) + "---|"]
@@ -205,7 +205,15 @@ def optimisation_lines(study, rows, o: dict | None) -> list[str]:
             f"{p} = {_fmt(best[f'param.{p}'])}" for p in study.parameters) + "; " + ", ".join(
             f"{o_} = {_fmt(best.get(o_))}" for o_ in study.outputs), ""]
     else:
-        lines += ["", "**No feasible point was found.**", ""]
+        lines += ["", "**No feasible point was found.** The closest (the largest shortfall smallest; each missed "
+                  "constraint by how much, relative to its bound):", ""]
+        by_key = {r["key"]: r for r in rows}
+        for c in o.get("closest", []):
+            r = by_key.get(c["key"], {})
+            lines.append(f"- `{c['key'][:8]}` (start {c['start']}, evaluation {c['evaluation']}): " + ", ".join(
+                f"`{t}` by {100 * x:.1f} %" for t, x in c["missed"].items()) + "; " + ", ".join(
+                f"{p} = {_fmt(r.get(f'param.{p}'))}" for p in study.parameters))
+        lines.append("")
     return lines
 
 
@@ -252,14 +260,18 @@ def write_reports(study, result, folder: Path, seconds: float):
     params = list(study.parameters)
     outputs = list(study.outputs)
     o = result.optimisation
-    if o:  # an optimisation's points follow its search: its history says more than one scatter per output
+    for r, label in zip(rows, study.labels):  # a list sample's rows come in its points' order
+        r["label"] = label
+    if study.labels:
+        images = []  # a few named points: the table is the picture
+    elif o:  # an optimisation's points follow its search: its history says more than one scatter per output
         images = history_plot(rows, o, folder) + plots(rows, params, [o["objective"]], folder)
     else:
         images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto")) if params else []
     n_ok = sum(r["status"] == "ok" for r in rows)
     compute = sum(r.get("seconds") or 0.0 for r in rows)
     how = (f"optimisation ({o['method']}, {o.get('starts', 1)} start(s))" if o else f"sample: {study.method}")
-    extra = [c for c in ("start", "evaluation", "feasible", "best") if any(c in r for r in rows)]
+    extra = [c for c in ("label", "start", "evaluation", "feasible", "best") if any(c in r for r in rows)]
     head = ["point"] + extra + params + outputs + ["status", "s"]
     table = [[r["key"][:8]] + [_fmt(r.get(c)) for c in extra] + [_fmt(r[f"param.{p}"]) for p in params]
              + [_fmt(r.get(o)) for o in outputs]

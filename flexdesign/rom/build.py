@@ -113,7 +113,7 @@ def reduce_problem(problem, options: RomOptions | None = None, stage=None, name:
     red = craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=o.modes or 0, cutoff_omega2=cutoff_w2,
                         solve=problem.factor.solve, KinvCt=KinvCt)
     if o.cutoff is not None and o.method == "cb" and (
-            len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * o.cutoff) ** 2):
+            len(red.mode_omega2) == 0 or red.mode_omega2[0] > (2 * np.pi * MODE_BAND * o.cutoff) ** 2):
         first = np.sqrt(craig_bampton(problem.K_red, problem.M_red, C_interface, n_modes=1,
                                       solve=problem.factor.solve, KinvCt=KinvCt).mode_omega2[0]) / (2 * np.pi)
         _below_first_mode(o.cutoff, first)
@@ -166,7 +166,7 @@ def reduce_stage(stage_system, options: RomOptions | None = None, stage=None, na
         keep = order[:0]
     elif o.cutoff is not None:
         keep = order[np.sort(w2)[:len(order)] <= (2 * np.pi * MODE_BAND * o.cutoff) ** 2]
-        if len(order) and np.sort(w2)[0] > (2 * np.pi * o.cutoff) ** 2:
+        if len(order) and np.sort(w2)[0] > (2 * np.pi * MODE_BAND * o.cutoff) ** 2:
             _below_first_mode(o.cutoff, float(np.sqrt(np.sort(w2)[0]) / (2 * np.pi)))
     else:
         if o.modes > len(order):
@@ -251,7 +251,8 @@ class _StageReference:
 
 
 def _below_first_mode(cutoff, first):
-    raise InputError(f"rom.cutoff: {cutoff:g} Hz is below the first fixed-interface mode ({first:.6g} Hz); "
+    raise InputError(f"rom.cutoff: {cutoff:g} Hz is below the first fixed-interface mode ({first:.6g} Hz) by more "
+                     f"than the band a Craig-Bampton ROM keeps ({MODE_BAND:g}x the cutoff): no mode would be kept; "
                      "raise it or use method guyan")
 
 

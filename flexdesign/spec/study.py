@@ -25,6 +25,7 @@ SAMPLE = Table("sample", "how the points are chosen", [
           "or n points of the ranges (lhs, sobol)"),
     Field("n", Integer(), 8, "lhs, sobol: the number of points", minimum=1, maximum=100000),
     Field("seed", Integer(), 1, "lhs, sobol: the random seed"),
+    Field("labels", ListOf(Text("a name")), None, "list: a short name per point, for the report's columns"),
 ])
 
 ANALYSIS = Table("analysis", "what each point computes", [
@@ -175,6 +176,7 @@ class StudySpec:
     constraints: list = field(default_factory=list)  # the raw strings; parsed by studies.outputs
     optimize: Optimisation | None = None
     description: str = ""
+    labels: list = field(default_factory=list)  # list samples: one name per point
 
     @property
     def modes(self) -> int:
@@ -314,7 +316,17 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],
                      n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
                      pipeline=pipeline(v, path.parent), report=v["report"] or {}, constraints=v["constraints"] or [],
-                     optimize=optimize, description=v["description"] or "")
+                     optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters))
+
+
+def _labels(sample: dict, parameters: dict) -> list:
+    labels = sample["labels"] or []
+    if labels:
+        lengths = {len(v) for v in parameters.values() if isinstance(v, list)}
+        if sample["method"] != "list" or lengths != {len(labels)}:
+            refuse("sample.labels", f"got {len(labels)} labels", "a list sample's, one per point "
+                   f"(its parameters' lists have {', '.join(map(str, sorted(lengths))) or 'no'} values)")
+    return list(labels)
 
 
 def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:

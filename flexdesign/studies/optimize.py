@@ -102,6 +102,22 @@ class _Search:
         return self
 
 
+def _closest(constraints: list, evaluations: list, texts: list, n: int = 3) -> list[dict]:
+    """With no feasible point: the n points whose largest relative shortfall is smallest, each with the
+    constraints it misses and by how much (relative to the bound)."""
+    ranked = []
+    for r in evaluations:
+        if r["status"] != "ok":
+            continue
+        v = outs.relative_violations(constraints, r)
+        if any(x is None for x in v):
+            continue
+        ranked.append((max(v), r, v))
+    ranked.sort(key=lambda t: t[0])
+    return [{"key": r["key"], "start": r["start"], "evaluation": r["evaluation"], "worst": worst,
+             "missed": {t: x for t, x in zip(texts, v) if x > 0}} for worst, r, v in ranked[:n]]
+
+
 def optimise(study, constraints: list, out, executor, resume: bool, cache: str | None, progress=None) -> StudyResult:
     opt = study.optimize
     names = list(study.parameters)
@@ -125,6 +141,8 @@ def optimise(study, constraints: list, out, executor, resume: bool, cache: str |
                "evaluations": len(evaluations), "starts": len(searches),
                "scipy_message": "; ".join(f"start {s.index + 1}: {s.message}" for s in searches),
                "best_key": best["key"] if best else None, "seconds": time.perf_counter() - t0}
+    if best is None and constraints:
+        summary["closest"] = _closest(constraints, evaluations, study.constraints)
     return StudyResult(evaluations, optimisation=summary)
 
 

@@ -142,6 +142,19 @@ def constraint_margins(constraints: list, values: dict) -> list:
     return out
 
 
+def relative_violations(constraints: list, values: dict) -> list:
+    """Each constraint's shortfall relative to its bound (0 where it holds; None if an output is missing):
+    how far a design is from feasible, comparable across constraints of different units."""
+    out = []
+    for (left, op, right), m in zip(constraints, constraint_margins(constraints, values)):
+        if m is None:
+            out.append(None)
+            continue
+        bound = evaluate(right, values, "constraints")
+        out.append(max(0.0, -m) / max(abs(float(bound)), 1e-300))
+    return out
+
+
 def feasible(constraints: list, values: dict) -> bool:
     return all(m is not None and m >= 0 for m in constraint_margins(constraints, values))
 
