@@ -29,5 +29,6 @@ run: install  # the main job: studies/li2021.toml (a finished point is reused; d
 test: install
 	$(BIN)/python -m pytest -q
 
-benchmark: install
+benchmark: install  # the slow convergence tests, then flexdesign against CalculiX
+	$(BIN)/python -m pytest -q -m slow
 	$(BIN)/python benchmarks/vs_calculix.py

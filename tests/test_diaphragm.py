@@ -15,6 +15,7 @@ def _run(n_modes=0, **params):
     return analyze(spec.parse({**SMALL, **params}), n_modes=n_modes).results
 
 
+@pytest.mark.slow  # a convergence series (~40 s): make benchmark runs it
 def test_annular_plate_gap_to_kirchhoff_closes_with_thickness():
     """3-D softer than Kirchhoff (shear, compliant boss and rim junctions), gap ~ t / (a - b)."""
     gaps = []
@@ -39,6 +40,7 @@ def test_slotted_guider_is_a_z_theta_guider(pattern):
     assert kz < 0.5 * plain["references"]["boss"]["stiffness"][2][2]  # slots make it compliant
 
 
+@pytest.mark.slow  # a convergence series (~40 s): make benchmark runs it
 def test_hex_and_tet_meshes_agree():
     k = {}
     for element in ("hex", "tet"):

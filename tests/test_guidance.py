@@ -103,6 +103,7 @@ def test_a_notch_centred_microns_inside_the_strut_edge_meshes_cleanly():
     assert quality.jacobian_ratio(geometry.build(spec.parse(data)).mesh).min() > 0.2
 
 
+@pytest.mark.slow  # a convergence series (~40 s): make benchmark runs it
 def test_diaphragm_wedge_thickens_one_side():
     """A +20 um wedge along x: the membrane is 1.02 mm thick at the clamped edge on +x, 0.98 mm on -x,
     and the boss tilts away from the stiffer side; the opposite wedge tilts it back."""

@@ -168,7 +168,7 @@ def test_stage_layout_errors(change, message):
 
 
 def test_guider_and_lever_errors():
-    with pytest.raises(InputError, match=r"notch_guider\.strut_width: 4 struts of 0.01 m crowd the boss"):
+    with pytest.raises(InputError, match=r"notch_guider\.strut_width / boss_radius: 4 struts of 0.01 m crowd a boss"):
         geometry.build(spec.parse({**GUIDER, "strut_width": "10 mm"}))
     with pytest.raises(InputError, match=r"bridge_lever\.limb_angle: the output blocks would touch"):
         geometry.build(spec.parse({**LEVER, "limb_angle": "1.5 deg", "limb_thickness": "1 mm"}))

@@ -99,8 +99,9 @@ def read(raw: dict, table: Table = GEOMETRY, p: Params | None = None) -> Guider:
         p.done()
     g = Guider(a, b, n, w, H, R, t, off, T, errors)
     if n * w > 0.8 * 2 * math.pi * b:
-        raise InputError(f"notch_guider.strut_width: {n} struts of {w:g} m crowd the boss (radius {b:g} m); "
-                         f"must be <= {0.8 * 2 * math.pi * b / n:.4g} m")
+        raise InputError(f"notch_guider.strut_width / boss_radius: {n} struts of {w:g} m crowd a boss of radius "
+                         f"{b:g} m; need strut_width <= {0.8 * 2 * math.pi * b / n:.4g} m or boss_radius >= "
+                         f"{n * w / (0.8 * 2 * math.pi):.4g} m")
     if g.hinge_distance < 2 * R:
         raise InputError(f"notch_guider.hinge_radius: the two notches of a strut overlap; need outer_radius - "
                          f"boss_radius >= 2 hinge_offset + 2 hinge_radius ({2 * off + 2 * R:g} m), got {a - b:g} m")

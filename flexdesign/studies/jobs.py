@@ -131,19 +131,26 @@ def _compute(j: Job) -> dict:
     cache = Cache(j.cache) if j.cache else Cache()
     spec = partspec.parse(j.description, source_dir=Path(j.source), name=j.description.get("name", "point"))
     if j.level is not None:  # a coarser mesh of a point's convergence check
-        from ..analysis.convergence import coarser_levels
+        from ..analysis.convergence import NoCoarserMesh, coarser_levels, finer_levels
         from ..analysis.system import method_of
         from .. import geometry
 
         model = geometry.build(spec)
-        # level 0 is the coarsest (it needs the medium one meshed first), level 1 the medium
-        level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes,
-                                                 depth=2 - j.level)[0]
+        # level 0 is the coarsest (it needs the medium one meshed first), level 1 the medium; a mesh at its
+        # mesher's floor is checked against finer ones instead (level 1 the nearer, level 0 the finest)
+        direction = "coarser"
+        try:
+            level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes,
+                                                     depth=2 - j.level)[0]
+        except NoCoarserMesh:
+            direction = "finer"
+            level_spec, level_model = finer_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes)[1 - j.level]
         del model
         full = method_of(level_spec, a.method) == "full"
         results = analyze(level_spec, n_modes=a.modes, model=level_model if full else None, method=a.method,
                           cache=cache).results
         results["_steps"] = {"analyze_s": time.perf_counter() - t0}
+        results["convergence_direction"] = direction
         return results
     analysis = analyze(spec, n_modes=a.modes, refine=REFINE_FOR_REDUCTION if j.pipeline.rom else 0, method=a.method,
                        cache=cache)
@@ -220,7 +227,11 @@ def attach_convergence(main: Job, levels: list[Job]):
     results = state[1]
     level_states = [finished(j.folder) for j in levels]
     if all(st and st[0] == "ok" for st in level_states):
-        results["convergence"] = assemble([st[1] for st in level_states] + [results])
+        if all(st[1].get("convergence_direction") == "finer" for st in level_states):
+            # reported, the nearer finer level (1), the finest (0)
+            results["convergence"] = assemble([results, level_states[1][1], level_states[0][1]], reported=0)
+        else:
+            results["convergence"] = assemble([st[1] for st in level_states] + [results])
     else:
         errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
                   if not st or st[0] != "ok"]
