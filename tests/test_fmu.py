@@ -10,6 +10,7 @@ from flexdesign.rom.build import build_rom
 from flexdesign.rom.model import load
 
 fmpy = pytest.importorskip("fmpy")
+validate_fmu = pytest.importorskip("fmpy.validation").validate_fmu  # a submodule fmpy does not import itself
 
 BEAM = {"kind": "box", "material": "steel", "length": "200 mm", "width": "10 mm", "height": "2 mm",
         "mesh": {"size": "4 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
@@ -45,7 +46,7 @@ def test_fmu_validates_and_matches_python_control(rom, tmp_path):
     path = tmp_path / "beam.fmu"
     built = rom.save(path)
     assert built["binary"] and built["fmi_types"] == ["ModelExchange", "CoSimulation"]
-    assert fmpy.validation.validate_fmu(str(path)) == []
+    assert validate_fmu(str(path)) == []
     md = fmpy.read_model_description(str(path))
     inputs = {v.name: v for v in md.modelVariables if v.causality == "input"}
     assert set(inputs) == set(rom.input_names) and inputs["tip.z.force"].unit == "N"
@@ -73,7 +74,7 @@ def test_discrete_rom_at_the_servo_rate(rom, tmp_path):
     assert sys.dt == pytest.approx(DT)
     path = tmp_path / "d.fmu"
     assert d.save(path)["fmi_types"] == ["CoSimulation"]
-    assert fmpy.validation.validate_fmu(str(path)) == []
+    assert validate_fmu(str(path)) == []
     t, reference = _step(d)
     result = _fmu_step(path)
     y = np.interp(t, result["time"], result["S"])

@@ -60,6 +60,7 @@ def test_linear_limit():
     assert np.abs(ours - linear).max() < 1e-6 * np.abs(linear).max()
 
 
+@pytest.mark.slow  # ~15-30 s: make benchmark runs it
 def test_parallelogram_parasitic_motion():
     """A leaf parallelogram driven sideways by delta moves back along its leaves by 0.6 delta^2 / L (each leaf
     an S-curve, fixed-guided), within 3 % for delta = 1 % of L; the driving force stays linear to 0.1 %."""
@@ -139,6 +140,7 @@ force = ["0 N", "0 N", "-{2 * EI / LENGTH**2} N"]
     assert (tmp_path / "out" / "steps.pvd").exists()
 
 
+@pytest.mark.slow  # ~15-30 s: make benchmark runs it
 def test_stroke_through_a_stage_pose(tmp_path):
     """A small stage's z pose driven through its three ports (walking piezo drives: the rods' strokes through
     their series springs): at +-20 um the nonlinear answer is the linear one within 1 %, and the sensors read

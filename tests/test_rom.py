@@ -55,6 +55,7 @@ def test_cb_frequencies_below_cutoff_and_files(tmp_path):
     assert "tip_z" in sys.output_labels and "tip_z_force" in sys.input_labels
 
 
+@pytest.mark.slow  # ~15-30 s: make benchmark runs it
 def test_step_response_matches_full_newmark():
     """Step force on the tip: python-control on the exported ROM vs Newmark (average acceleration)
     on the full FE matrices, same Rayleigh damping, sensor S over the first 50 ms."""

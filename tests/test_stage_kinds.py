@@ -256,6 +256,7 @@ def test_collinear_sensors_are_refused_before_solving():
         analyze(spec.parse({**SMALL_STAGE, "sensor": sensors}), n_modes=0)
 
 
+@pytest.mark.slow  # ~15-30 s: make benchmark runs it
 def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
     """Each lever and the guider perturbed within +-10 um / +-0.05 deg: reproducible for a seed, and the
     ideal stage's vanishing z -> x coupling becomes finite."""
