@@ -154,3 +154,38 @@ def test_report_draws_the_best_points_mode_shapes(tmp_path):
     assert "best_point_modes.png" in (tmp_path / "out" / "report.md").read_text()
     bad = _study(tmp_path, ["30 mm"], extra="[report]\nmode_shapes = 3\n")
     assert main(["study", str(bad), "--out", str(tmp_path / "bad")]) == 2  # more shapes than modes
+
+
+def test_a_comparison_without_a_match_computes_every_design(tmp_path):
+    """No [match]: each design is its own nominal point (it ran only the first's before: the others were
+    missing from the verdict); the stiffer box is the stiffer design, its ratio the closed form's (t^3)."""
+    for name, height in (("thin", "4 mm"), ("thick", "5 mm")):
+        (tmp_path / f"{name}.toml").write_text(f'''kind = "box"
+material = "steel_431"
+length = "40 mm"
+width = "4 mm"
+height = "{height}"
+[mesh]
+size = "2 mm"
+[[fix]]
+region = "xmin"
+[[reference]]
+name = "tip"
+region = "xmax"
+''')
+    (tmp_path / "cmp.toml").write_text('''description = "two boxes"
+[designs.thin]
+base = "thin.toml"
+[designs.thick]
+base = "thick.toml"
+[outputs]
+k_z = "references.tip.stiffness.2.2"
+[verdict]
+k_z = "higher"
+[analysis]
+modes = 0
+''')
+    result = studies.run(studies.load(tmp_path / "cmp.toml"), tmp_path / "out")
+    k = {r["design"]: r["k_z"] for r in result.rows if r.get("role") == "final"}
+    assert set(k) == {"thin", "thick"} and not result.failed
+    assert k["thick"] / k["thin"] == pytest.approx((5 / 4) ** 3, rel=0.1)

@@ -97,8 +97,9 @@ def run(comp, out, executor, resume: bool, cache: str | None, progress=None) -> 
         unique = list({j.key: j for j in jobs}.values())  # the searches of several sweep values may meet
         run_batch(executor, Batch(unique), progress)
 
-    # round 0: every first-design point and every search's start; then one secant step per round
-    run_round([c.final[first.name] for c in chains] + [s.jobs[-1] for c in chains for s in c.search.values()])
+    # round 0: every design's own point (the first's, and the others' not matched) and every search's start;
+    # then one secant step per round
+    run_round([j for c in chains for j in c.final.values()] + [s.jobs[-1] for c in chains for s in c.search.values()])
     for _ in range(MAX_MATCH_STEPS):
         pending = _advance(comp, chains, out, cache)
         if not pending:
