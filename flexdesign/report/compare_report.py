@@ -152,10 +152,12 @@ def write_comparison_reports(comp, result, folder: Path, seconds: float):
              if comp.match_output else "")
           + f"; {len(result.rows)} points ({n_ok} ok); {seconds:.0f} s.", ""]
     md += ["## Verdict" + (f" at {comp.sweep['parameter']} = {comp.sweep['nominal']}" if comp.sweep else ""), "",
-           "Matched pair: " + ", ".join(f"{d} " + ", ".join(f"{k.removeprefix('param.')} = {_fmt(v)}" for k, v in
-                                                             pair["rows"][d].items() if k.startswith("param."))
-                                        for d in names) + ". Mesh-convergence estimates in brackets "
-           "(Richardson over three meshes; see the end).", ""]
+           ("Matched pair: " + ", ".join(f"{d} " + ", ".join(f"{k.removeprefix('param.')} = {_fmt(v)}" for k, v in
+                                                              pair["rows"][d].items() if k.startswith("param."))
+                                         for d in names) + "." if comp.match_output else
+            "Each design as its description gives it (no match).")
+           + (" Mesh-convergence estimates in brackets (Richardson over three meshes; see the end)."
+              if comp.pipeline.analysis.convergence else " No mesh-convergence levels in this comparison."), ""]
     md += verdict_lines(comp, result.verdict, names) + [""]
     note = comp.report.get("note")
     if note:
