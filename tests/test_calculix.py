@@ -39,6 +39,7 @@ def test_curved_mesh_with_rigid_coupling_matches_calculix(tmp_path):
     assert np.abs(ours - uc[: problem.mesh.n_nodes]).max() < 1e-5 * np.abs(uc).max()
 
 
+@pytest.mark.slow  # ~15-25 s: make benchmark runs it
 def test_hex20_diaphragm_matches_calculix(tmp_path):
     """Extruded hex20 (C3D20) with a rigid boss: modal solve on the same mesh in both codes."""
     s = spec.parse({"kind": "diaphragm_guider", "material": "steel_431", "outer_radius": "15 mm",

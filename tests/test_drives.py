@@ -106,6 +106,7 @@ def test_a_misaligned_actuator_pushes_along_its_own_axis():
     np.testing.assert_allclose(Jp[:, 1:], J0[:, 1:], rtol=1e-7, atol=1e-10)
 
 
+@pytest.mark.slow  # ~15-25 s: make benchmark runs it
 def test_misalignment_and_guidance_scatter_agree_between_superelements_and_the_full_model():
     extra = {"actuator1": {"misalignment": ["0.02 rad", "-0.01 rad"], "guidance_scale": 0.5},
              "actuator2": {"guidance_scale": 2.0}}

@@ -179,6 +179,7 @@ modes = 0
 """
 
 
+@pytest.mark.slow  # ~15-25 s: make benchmark runs it
 def test_comparison_matches_a_leaf_parallelogram_to_the_closed_form(tmp_path):
     """The matched leaf thickness against k = 2 E b t^3 / L^3 solved for t; a re-run with --resume
     solves nothing again."""
