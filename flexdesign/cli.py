@@ -410,11 +410,11 @@ def main(argv=None):
 
         if os.environ.get("FLEXDESIGN_DEBUG"):
             raise
-        where = exc.__traceback__
-        while where.tb_next is not None:
-            where = where.tb_next
-        print(f"flexdesign: internal error: {type(exc).__name__}: {exc} (at {Path(where.tb_frame.f_code.co_filename).name}:"
-              f"{where.tb_lineno}; FLEXDESIGN_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]  # as a study's failed point names it
+        print(f"flexdesign: internal error: {type(exc).__name__}: {exc} (at {Path(where.filename).name}:"
+              f"{where.lineno}; FLEXDESIGN_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
         return EXIT_INTERNAL
 
 
