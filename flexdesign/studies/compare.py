@@ -200,10 +200,9 @@ def _tolerance_jobs(comp, nominal: Chain, out, cache) -> list:
     for d in comp.designs:
         base_values = dict(nominal.final[d.name].values)
         if d.stage_scatter:
-            from .tolerance import parse_tolerances, perturbations
+            from .tolerance import perturbations, tolerances
 
-            drawn = perturbations(d.study.base, parse_tolerances([f"{k}={v}" for k, v in d.stage_scatter.items()]),
-                                  comp.samples, comp.seed)
+            drawn = perturbations(d.study.base, tolerances(d.stage_scatter), comp.samples, comp.seed)
             for k in range(comp.samples):
                 jobs.append((d, job(d.study, {**base_values, **{key: v[k] for key, v in drawn.items()}}, out, cache)))
             continue

@@ -28,24 +28,29 @@ OUTPUTS = {"f1": "modes.0.frequency_hz", "f2": "modes.1.frequency_hz", "f3": "mo
 
 
 def parse_tolerances(items: list[str]) -> dict:
-    tol = dict(DEFAULT_TOLERANCES)
+    """``--tolerance name=value`` items -> the tolerances (SI), the defaults where not given."""
+    given = {}
     for item in items or []:
         if "=" not in item:
             raise InputError(f"tolerance.tolerances: got {item!r} (allowed name=value, e.g. hinge_thickness=\"5 um\")")
         name, value = item.split("=", 1)
+        given[name] = value
+    return tolerances(given)
+
+
+def tolerances(given: dict) -> dict:
+    """name -> value (a bare number SI, as in a description file, or a string with a unit) -> the tolerances."""
+    tol = dict(DEFAULT_TOLERANCES)
+    for name, value in given.items():
         if name not in tol:
             raise InputError(f"tolerance.tolerances: unknown name {name!r} (allowed {', '.join(sorted(tol))})")
         kind = KINDS.get(name, "length")
-        if kind is None:
-            try:
-                v = float(value)
-            except ValueError:
+        try:
+            v = float(value)
+        except ValueError:
+            if kind is None:
                 raise InputError(f"tolerance.{name}: got {value!r} (allowed a relative scatter, a number in [0, 1))")
-        else:  # a bare number is SI, as in a description file
-            try:
-                v = float(value)
-            except ValueError:
-                v = to_si(value, kind, f"tolerance.{name}")
+            v = to_si(value, kind, f"tolerance.{name}")
         if v < 0 or (kind is None and v >= 1):
             raise InputError(f"tolerance.{name}: got {value!r} (allowed >= 0{', < 1' if kind is None else ''})")
         tol[name] = v
