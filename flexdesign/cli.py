@@ -39,13 +39,19 @@ def _flagged(verb: str, message: str) -> str:
     return message
 
 
-def _out_folder(path) -> Path:
-    """``--out`` must be a folder (or not exist yet): checked before any work."""
-    out = Path(path)
-    for parent in [out, *out.parents]:
-        if parent.exists() and not parent.is_dir():
-            raise InputError(f"--out: {str(parent)!r} is a file, not a folder (allowed a folder to write into)")
-    return out
+def _out_folder(path, verb: str, flag: str = "--out") -> Path:
+    """``--out`` must be a folder flexdesign may write (new, empty, or an earlier result of its own holding
+    nothing else), checked before any work."""
+    from .io.output import check_output_folder
+
+    legacy, in_place = OUTPUT_FOLDERS[verb]
+    return check_output_folder(path, flag, legacy=legacy, in_place=in_place)
+
+
+# verb -> (the file that marks a result folder written before the marker existed, added to in place)
+OUTPUT_FOLDERS = {"analyze": (("results.json",), False), "simulate": (("metrics.json",), False),
+                  "study": (("study.toml",), True), "tolerance": (("tolerance.json", "study.toml"), True),
+                  "rom.vtu": (("rom_mode_01.vtu",), False), "rom.bode": (("frf.csv",), False)}
 
 
 def _out_file(path, suffixes, verb) -> Path:
@@ -57,6 +63,12 @@ def _out_file(path, suffixes, verb) -> Path:
     for parent in out.parents:
         if parent.exists() and not parent.is_dir():
             raise InputError(f"--out: {str(parent)!r} is a file, not a folder")
+    import os
+
+    existing = next(p for p in out.parents if p.exists())
+    if not os.access(existing, os.W_OK | os.X_OK) or (out.exists() and not os.access(out, os.W_OK)):
+        raise InputError(f"--out: {str(out if out.exists() else existing)!r} is not writable "
+                         "(allowed a file in a folder you may write into)")
     return out
 
 
@@ -80,7 +92,7 @@ def _analyze(args):
     from .report import text as report_text
     from .report.files import write_analysis_files
 
-    out = _out_folder(args.out)
+    out = _out_folder(args.out, "analyze")
     spec = specmod.load(args.file)
     progress = _progress(args, "steps")
     method = "full" if args.full else None
@@ -101,7 +113,7 @@ def _analyze(args):
         own = result.system if hasattr(result.system, "dofmap") else None
         large = nonlinear_statics.run(spec, steps=args.steps, problem=own)
         result.results.update(large.results)
-    with replaced_directory(out) as tmp:
+    with replaced_directory(out, "analyze") as tmp:
         # the numbers first: a failure drawing the fields must not cost the figures
         write_json(tmp / "results.json", result.results)
         (tmp / "report.md").write_text(report_text.markdown(result.results, args.file))
@@ -176,12 +188,15 @@ def _rom(args):
                              ("actuator_stiffness", args.actuator_stiffness),
                              ("rayleigh", list(args.rayleigh) if args.rayleigh else None)) if v is not None}
     options = rom_options(raw)
-    spec = specmod.load(args.file)
-    if args.discrete is not None:
+    options_dt = None
+    if args.discrete is not None:  # checked before the FE, as every option
         from .units import to_si
         options_dt = to_si(args.discrete, "time", "rom.discrete")
-    else:
-        options_dt = None
+        if not options_dt > 0:
+            raise InputError(f"--discrete: got {args.discrete!r} (allowed a sample time > 0 s, e.g. \"0.2 ms\")")
+    vtu = _out_folder(args.vtu, "rom.vtu", "--vtu") if args.vtu else None
+    bode = _out_folder(args.bode, "rom.bode", "--bode") if args.bode else None
+    spec = specmod.load(args.file)
     rom = build_rom(spec, options, full=args.full, cache=_cache(args))
     if options_dt is not None:
         rom = rom.discretised(options_dt)
@@ -190,12 +205,15 @@ def _rom(args):
         print(f"note: no C compiler found: {out.name} holds the sources only (compile sources/*.c for your platform)")
     from .report.text import rom_lines
     print("\n".join(rom_lines(spec.name, rom)))
-    if args.vtu:
-        from .report.files import write_rom_modes
-        print(write_rom_modes(rom, Path(args.vtu)))
-    if args.bode:
-        from .report.frf import write_bode
-        print(write_bode(rom, Path(args.bode)))
+    from .io.output import replaced_directory
+    from .report.files import write_rom_modes
+    from .report.frf import write_bode
+
+    for folder, verb, write in ((vtu, "rom --vtu", write_rom_modes), (bode, "rom --bode", write_bode)):
+        if folder is not None:
+            with replaced_directory(folder, verb) as tmp:
+                line = write(rom, tmp)
+            print(line.replace(str(tmp), str(folder)))
     print(f"wrote {out}")
 
 
@@ -206,10 +224,10 @@ def _simulate(args):
     from .sim.experiment import simulate
     from .spec import simulation
 
-    out = _out_folder(args.out)
+    out = _out_folder(args.out, "simulate")
     s = simulation.load(args.file)
     trace, m = simulate(s)
-    with replaced_directory(out) as tmp:
+    with replaced_directory(out, "simulate") as tmp:
         write_simulation(tmp, s.name, trace, m)
     print("\n".join(simulation_lines(m, band_given=s.band is not None)))
     print(f"wrote {out / 'metrics.json'}")
@@ -222,7 +240,7 @@ def _study(args):
     from .report.study_report import study_lines, write_csv, write_reports
     from .studies import run as studies
 
-    out = _out_folder(args.out)
+    out = _out_folder(args.out, "study")
     spec = studies.load(args.file)
     t0 = time.perf_counter()
     progress = _progress(args)
@@ -246,7 +264,7 @@ def _tolerance(args):
     from .studies import run as studies
     from .studies import tolerance
 
-    out = _out_folder(args.out)
+    out = _out_folder(args.out, "tolerance")
     base, _ = read_toml(args.file)
     study = tolerance.study(args.file, base, tolerance.parse_tolerances(args.tolerance), args.samples, args.seed,
                             method="full" if args.full else None)
@@ -401,6 +419,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("flexdesign: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `flexdesign schema | head`: the reader has gone; nothing to say to it
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 0
     except MemoryError:
         print("flexdesign: error: out of memory; a coarser [mesh] size, fewer modes or fewer --workers need less",
               file=sys.stderr)

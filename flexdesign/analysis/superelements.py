@@ -74,15 +74,16 @@ def reduce_part(spec, part, n_modes: int) -> substructure.Superelement:
 def superelement(spec, part, n_modes: int, cache: Cache) -> tuple[substructure.Superelement, bool]:
     """(the part's superelement, whether it came from the cache)."""
     key = part_key(spec, part, n_modes)
-    hit = cache.get(key)
-    if hit is not None:
-        arrays, meta = hit
-        try:
-            return substructure.Superelement.from_arrays(arrays, meta), True
-        except (KeyError, TypeError, ValueError):
-            cache.notes.append(f"cache: ignored an incomplete entry for part {part.name!r}; rebuilt it")
-    se = reduce_part(spec, part, n_modes)
-    cache.put(key, se.arrays(), se.meta())
+    with cache.computing(key):  # a second process needing this part waits here, then reads it
+        hit = cache.get(key)
+        if hit is not None:
+            arrays, meta = hit
+            try:
+                return substructure.Superelement.from_arrays(arrays, meta), True
+            except (KeyError, TypeError, ValueError):
+                cache.notes.append(f"cache: ignored an incomplete entry for part {part.name!r}; rebuilt it")
+        se = reduce_part(spec, part, n_modes)
+        cache.put(key, se.arrays(), se.meta())
     return se, False
 
 
@@ -135,7 +136,8 @@ def _assemble(spec, layout, n_modes: int, cache: Cache, progress):
             same_as = next(p.name for p in layout.parts if p.key == part.key)
         else:
             if progress:
-                progress(f"part {part.name}: reducing ({n_modes} fixed-interface modes)")
+                cached = cache.contains(part_key(spec, part, n_modes))
+                progress(f"part {part.name}: {'cached' if cached else 'reducing'} ({n_modes} fixed-interface modes)")
             se, hit = superelement(spec, part, n_modes, cache)
             reduced[part.key] = (se, hit)
             same_as = None

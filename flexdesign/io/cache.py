@@ -9,6 +9,7 @@ truncated, another program's, another version's) is ignored; the caller rebuilds
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -54,12 +55,52 @@ class Cache:
             self.notes.append(f"cache: ignored unreadable entry {path.name} ({type(exc).__name__}); rebuilt it")
             return None
 
+    def contains(self, key: str, kind: str = "superelement") -> bool:
+        return self.enabled and self.path(key, kind).is_file()
+
+    @contextlib.contextmanager
+    def computing(self, key: str, kind: str = "superelement"):
+        """Hold ``key``'s lock while it is computed and put (another process wanting it waits, then reads it)."""
+        if not self.enabled:
+            yield
+            return
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            handle = open(self.folder / f".{kind}-{key}.lock", "a")
+        except OSError:  # a read-only cache folder: no lock, and put() will say so
+            yield
+            return
+        import fcntl
+
+        with handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
+    def _remove_stale(self):
+        """Temporary files of writers that were killed (their process is gone)."""
+        import time
+
+        from .output import _pid_alive
+
+        for tmp in self.folder.glob(".*.tmp"):
+            pid = tmp.name.rsplit(".", 2)[-2].rsplit("-", 1)[-1] if tmp.name.count(".") >= 2 else ""
+            try:
+                stale = (not _pid_alive(int(pid))) if pid.isdigit() else time.time() - tmp.stat().st_mtime > 86400
+                if stale:  # (a name without a process id: an older flexdesign's, a day old)
+                    tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+
     def put(self, key: str, arrays: dict, meta: dict, kind: str = "superelement"):
         if not self.enabled:
             return
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{kind}-{key}.", suffix=".tmp", dir=self.folder)
+            self._remove_stale()
+            fd, tmp = tempfile.mkstemp(prefix=f".{kind}-{key}.", suffix=f"-{os.getpid()}.tmp", dir=self.folder)
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, __meta__=json.dumps({"format": FORMAT, "key": key, "meta": meta}), **arrays)
             os.replace(tmp, self.path(key, kind))

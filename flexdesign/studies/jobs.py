@@ -82,6 +82,26 @@ POINT_ENVIRONMENT = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_CBWR":
 
 def point_environment(threads: int = 1):
     os.environ.update({**POINT_ENVIRONMENT, "MKL_NUM_THREADS": str(threads), "OMP_NUM_THREADS": str(threads)})
+    _die_with_parent()
+
+
+def _die_with_parent(every_s: float = 0.5):
+    """A worker ends when the study that started it is gone (SIGKILLed: no one would read its points, and it
+    must not write more of them into the folder).  A thread watches the parent's process id; once per worker."""
+    import threading
+
+    if getattr(_die_with_parent, "watching", False):
+        return
+    parent = os.getppid()
+
+    def watch():
+        while True:
+            time.sleep(every_s)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="flexdesign-parent-watch", daemon=True).start()
+    _die_with_parent.watching = True
 
 
 def run_point(j: Job) -> Outcome:
@@ -267,3 +287,6 @@ def prepare(study, out: Path, jobs: list[Job], resume: bool):
                          "or choose another folder")
     (out / "points").mkdir(parents=True, exist_ok=True)
     (out / "study.toml").write_text(study.text)
+    from ..io.output import mark
+
+    mark(out, "study")

@@ -1,11 +1,19 @@
 """A study's outputs: key paths into ``results.json`` and safe arithmetic over earlier outputs (never
-``eval``), and its constraints.  Everything here is checked when the study loads (:func:`check`), before any
-point runs; a value an expression cannot give (1/0, sqrt(-1), an overflow) is None for that point.
+``eval``), and its constraints.  Everything that can be checked is checked when the study loads
+(:func:`check`), before any point runs: a key path that no results.json has (an unknown top-level key, a
+mode past the study's ``[analysis] modes``), an expression the engine refuses, arithmetic on constants that
+has no finite value.  A value that cannot be computed at a point (a division by zero, an overflow, a key the
+point does not have) is ``nan`` (or ``inf``) with the reason (:func:`collect_with_reasons`); the study then
+counts that point as failed unless it says ``allow_missing``.
 
 >>> evaluate("a * 2 + max(b, 1)", {"a": 1.5, "b": 3.0})
 6.0
->>> evaluate("9 ** 9 ** 9", {}) is None  # an overflow gives no value (and returns at once)
-True
+>>> evaluate_with_reason("a / (b - b)", {"a": 1.0, "b": 2.0})
+(nan, 'division by zero')
+>>> check({"x": "9 ** 9 ** 9"}, [])
+Traceback (most recent call last):
+...
+flexdesign.errors.InputError: outputs.x: '9 ** 9 ** 9' has no finite value (overflow)
 """
 
 from __future__ import annotations
@@ -27,20 +35,46 @@ _FUNCTIONS = {"abs": abs, "min": min, "max": max, "sqrt": math.sqrt, "log": math
 
 def lookup(results: dict, path: str):
     """``modes.0.frequency_hz`` -> results["modes"][0]["frequency_hz"] (None when absent)."""
-    node = results
+    return lookup_with_reason(results, path)[0]
+
+
+def lookup_with_reason(results: dict, path: str):
+    """(value, "") or (None, why it is absent: the first part of the path this point does not have)."""
+    node, walked = results, []
     for part in path.split("."):
         if isinstance(node, list):
             try:
                 node = node[int(part)]
-            except (ValueError, IndexError):
-                return None
+            except ValueError:
+                return None, f"{'.'.join(walked)} is a list; {part!r} is not an index"
+            except IndexError:
+                return None, f"{'.'.join(walked)} has {len(node)} entries at this point (no index {part})"
         elif isinstance(node, dict):
             if part not in node:
-                return None
+                return None, f"this point's results have no {'.'.join(walked + [part])}"
             node = node[part]
         else:
-            return None
-    return node
+            return None, f"{'.'.join(walked)} is a value, not a table"
+        walked.append(part)
+    return node, ""
+
+
+def check_key_path(path: str, top_level, modes: int | None, where: str):
+    """Refuse a key path that no point's results.json can have: its first part not a results.json key (the
+    allowed ones named), a private or malformed part, a mode index at or past the points' ``modes``."""
+    parts = path.split(".")
+    if any(not p or p.startswith("_") for p in parts):
+        raise InputError(f"{where}: {path!r} is not a key path of results.json (allowed dotted names such as "
+                         "modes.0.frequency_hz)")
+    if top_level is not None and parts[0] not in top_level:
+        import difflib
+
+        near = difflib.get_close_matches(parts[0], sorted(top_level), n=1)
+        raise InputError(f"{where}: {path!r}: results.json has no key {parts[0]!r}"
+                         f"{f' (did you mean {near[0]!r}?)' if near else ''} (allowed {', '.join(sorted(top_level))})")
+    if parts[0] == "modes" and modes is not None and len(parts) > 1 and parts[1].isdigit() and int(parts[1]) >= modes:
+        raise InputError(f"{where}: {path!r} asks for mode index {parts[1]}, but each point computes {modes} modes "
+                         f"(allowed modes.0 .. modes.{modes - 1}; or raise [analysis] modes)")
 
 
 def is_expression(text: str) -> bool:
@@ -83,7 +117,15 @@ def parse(expression: str, names, where: str = "outputs") -> ast.Expression:
 def evaluate(expression: str, names: dict, where: str = "outputs"):
     """The value of an expression (floats throughout, so a power cannot grow without bound), or None when
     an operand is missing or the arithmetic has no finite value."""
+    value, reason = evaluate_with_reason(expression, names, where)
+    return None if reason or value is None else value
+
+
+def evaluate_with_reason(expression: str, names: dict, where: str = "outputs"):
+    """(value, "") for a finite value; (nan or inf, why) when the arithmetic has none (a division by zero, an
+    overflow, a math domain error, an operand that is itself nan); (None, why) when an operand is missing."""
     tree = parse(expression, names, where)
+    missing = []
 
     def walk(node):
         if isinstance(node, ast.Expression):
@@ -92,7 +134,12 @@ def evaluate(expression: str, names: dict, where: str = "outputs"):
             return float(node.value)
         if isinstance(node, ast.Name):
             v = names[node.id]
-            return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                if not math.isfinite(v):
+                    raise _NotFinite(f"{node.id} is {v}")
+                return float(v)
+            missing.append(node.id)
+            return None
         if isinstance(node, ast.BinOp):
             a, b = walk(node.left), walk(node.right)
             return None if a is None or b is None else _BINARY[type(node.op)](a, b)
@@ -104,22 +151,70 @@ def evaluate(expression: str, names: dict, where: str = "outputs"):
 
     try:
         value = walk(tree)
-    except (ZeroDivisionError, ValueError, OverflowError, TypeError):  # 1/0, sqrt(-1), 9.0 ** 1e9
-        return None
-    if isinstance(value, complex) or value is None or not math.isfinite(value):
-        return None
-    return value
+    except ZeroDivisionError:
+        return math.nan, "division by zero"
+    except OverflowError:  # 9.0 ** 1e9: the float range
+        return math.inf, "overflow"
+    except ValueError as exc:  # sqrt(-1), log(0)
+        return math.nan, f"math domain error ({exc})"
+    except _NotFinite as exc:
+        return math.nan, str(exc)
+    if value is None:
+        return None, f"no value for {', '.join(sorted(set(missing)))}"
+    if isinstance(value, complex):  # (-8) ** (1/3)
+        return math.nan, "a complex result"
+    if not math.isfinite(value):
+        return value, "overflow" if math.isinf(value) else "not a number"
+    return value, ""
 
 
-def check(outputs: dict, constraints: list, where: str = "outputs") -> list:
-    """Check every output (names, syntax: each expression over outputs defined before it) and parse the
-    constraints; returns the constraints as (left, ">=" or "<=", right)."""
+class _NotFinite(ArithmeticError):
+    """An operand that is itself nan or inf (a failed output earlier in the list)."""
+
+
+def _constant_subexpressions(tree):
+    """The largest subtrees that use no output name (evaluated when the study loads)."""
+    def uses_names(node):
+        return any(isinstance(n, ast.Name) and n.id not in _FUNCTIONS for n in ast.walk(node))
+
+    todo, found = [tree.body], []
+    while todo:
+        node = todo.pop()
+        if not uses_names(node):
+            found.append(node)
+        else:
+            todo.extend(ast.iter_child_nodes(node))
+    return [n for n in found if isinstance(n, (ast.BinOp, ast.UnaryOp, ast.Call))]
+
+
+def check(outputs: dict, constraints: list, where: str = "outputs", top_level=None, modes: int | None = None) -> list:
+    """Check every output (names, syntax: each expression over outputs defined before it; constant arithmetic
+    that has no finite value; each key path against ``top_level``, the keys a results.json can have, and the
+    points' ``modes``) and parse the constraints; returns the constraints as (left, ">=" or "<=", right)."""
     seen = []
     for name, what in outputs.items():
         if is_expression(what):
-            parse(what, seen, f"{where}.{name}")
+            _check_constants(parse(what, seen, f"{where}.{name}"), what, f"{where}.{name}")
+        else:
+            check_key_path(what, top_level, modes, f"{where}.{name}")
         seen.append(name)
     return [parse_constraint(c, outputs) for c in constraints]
+
+
+def _check_constants(tree, expression: str, where: str):
+    """Arithmetic on constants alone is done now: one without a finite value, or a division by a constant
+    zero, is refused when the study loads, not found at every point."""
+    for node in _constant_subexpressions(tree):
+        value, reason = evaluate_with_reason(ast.unparse(node), {}, where)
+        if reason:
+            whole = ast.unparse(node) == ast.unparse(tree.body)
+            raise InputError(f"{where}: {expression!r} has no finite value ({reason})" if whole else
+                             f"{where}: {ast.unparse(node)} in {expression!r} has no finite value ({reason})")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and not any(
+                isinstance(n, ast.Name) and n.id not in _FUNCTIONS for n in ast.walk(node.right)):
+            if evaluate_with_reason(ast.unparse(node.right), {}, where)[0] == 0:
+                raise InputError(f"{where}: {expression!r} divides by {ast.unparse(node.right)}, which is zero")
 
 
 def parse_constraint(text: str, outputs) -> tuple:
@@ -161,13 +256,30 @@ def feasible(constraints: list, values: dict) -> bool:
 
 def collect(outputs: dict, results: dict) -> dict:
     """Output values of one point, in the order the study defines them."""
-    values = {}
+    return collect_with_reasons(outputs, results)[0]
+
+
+def collect_with_reasons(outputs: dict, results: dict) -> tuple[dict, dict]:
+    """(output values of one point, in the order the study defines them; name -> why an output has no finite
+    value).  A key path the point lacks is nan, as is an expression over it; a value of the wrong kind (a
+    label where a number is used) is kept as it is."""
+    values, reasons = {}, {}
     for name, what in outputs.items():
         if is_expression(what):
-            values[name] = evaluate(what, values, f"outputs.{name}")
+            v, reason = evaluate_with_reason(what, values, f"outputs.{name}")
+            if v is None:
+                v = math.nan
         else:
-            v = lookup(results, what)
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                v = float(v) if math.isfinite(float(v)) else None
-            values[name] = v
-    return values
+            v, reason = lookup_with_reason(results, what)
+            if v is None and not reason:
+                reason = f"{what} is null at this point"
+            if v is None:
+                v = math.nan
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                v = float(v)
+                if not math.isfinite(v):
+                    reason = f"{what} is {v}"
+        values[name] = v
+        if reason:
+            reasons[name] = reason
+    return values, reasons
