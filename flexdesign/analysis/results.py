@@ -26,6 +26,16 @@ UNITS = {
 }
 
 
+# every top-level key a results.json of an analysis can hold (a study checks its outputs' key paths
+# against these when it loads); tests/test_trust.py checks a real analysis writes no other
+KEYS = frozenset({
+    "flexdesign_version", "name", "kind", "description", "units", "material", "mesh", "mass_kg", "references",
+    "sensors", "ports", "J", "J_rows", "J_columns", "M_S2P", "M_S2P_rows", "M_S2P_columns", "platform_stiffness",
+    "working_stiffness", "constraint_stiffness", "stiffness_ratios", "coupling", "full_stroke", "paper", "guidance",
+    "probes", "stress", "max_displacement_m", "analytic", "modes", "modal_reference", "modes_by_label",
+    "superelements", "timing", "convergence", "nonlinear", "stroke"})
+
+
 def matrix(a) -> list:
     return [[None if not np.isfinite(v) else float(v) for v in row] for row in np.asarray(a)]
 

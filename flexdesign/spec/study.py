@@ -81,6 +81,8 @@ STUDY = Table("study", "a study: design points of one description, their outputs
     Field("simulate", Mapping(Text("a simulation file"), "simulation"), None,
           "name -> a simulation file run on each point's ROM (its plant replaced by the ROM)"),
     Field("report", Nested(REPORT), None, "what the report adds"),
+    Field("allow_missing", Boolean(), False, "a point whose outputs have no finite value (a division by zero, a "
+          "key it lacks) is kept as ok with nan and its reason, not counted as failed"),
 ])
 
 DESIGN = Table("design", "one design of a comparison", [
@@ -128,6 +130,8 @@ COMPARISON = Table("comparison", "designs of different kinds, matched on one out
     Field("report", Nested(REPORT), None, "what the report adds"),
     Field("rom", Nested(ROM), None, "each point's reduced model"),
     Field("simulate", Mapping(Text("a simulation file"), "simulation"), None, "simulations on each point's ROM"),
+    Field("allow_missing", Boolean(), False, "a point whose outputs have no finite value is kept as ok with nan "
+          "and its reason, not counted as failed"),
 ])
 
 
@@ -177,6 +181,8 @@ class StudySpec:
     optimize: Optimisation | None = None
     description: str = ""
     labels: list = field(default_factory=list)  # list samples: one name per point
+    allow_missing: bool = False  # outputs without a finite value leave a point ok (nan, with the reason)
+    held: dict = field(default_factory=dict)  # the study's `set` (already in base), for its keys' check
 
     @property
     def modes(self) -> int:
@@ -211,6 +217,7 @@ class ComparisonSpec:
     differences: list
     pipeline: Pipeline
     report: dict = field(default_factory=dict)
+    allow_missing: bool = False
 
     @property
     def modes(self) -> int:
@@ -298,6 +305,8 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     optimize = None
     parameters = v["parameters"] or {}
     if v["optimize"] is not None:
+        if v["sample"] is not None:
+            refuse("sample", "an [optimize] study chooses its own points", "[sample] or [optimize], not both")
         o = v["optimize"]
         if (o["minimize"] is None) == (o["maximize"] is None):
             refuse("optimize", "give one of minimize = \"output\" or maximize = \"output\"")
@@ -316,7 +325,8 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],
                      n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
                      pipeline=pipeline(v, path.parent), report=v["report"] or {}, constraints=v["constraints"] or [],
-                     optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters))
+                     optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters),
+                     allow_missing=v["allow_missing"], held=v["set"] or {})
 
 
 def _labels(sample: dict, parameters: dict) -> list:
@@ -340,7 +350,8 @@ def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
         if table["set"]:
             base = with_parameters(base, table["set"], f"designs.{name}.set")
         study = StudySpec(path=path, base_path=base_path, base=base, parameters={}, method="list", n=1, seed=1,
-                          outputs=outputs, text=text, pipeline=pipe)
+                          outputs=outputs, text=text, pipeline=pipe, allow_missing=v["allow_missing"],
+                          held=table["set"] or {})
         designs.append(DesignSpec(name=name, study=study))
     names = [d.name for d in designs]
     match_output, match_tolerance = None, 0.0
@@ -384,7 +395,8 @@ def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
     return ComparisonSpec(path=path, text=text, description=v["description"] or "", designs=designs, outputs=outputs,
                           verdict=verdict, match_output=match_output, match_tolerance=match_tolerance, sweep=sweep,
                           samples=tol["samples"], seed=tol["seed"], tolerance_outputs=tol["outputs"] or [],
-                          differences=tol["differences"] or [], pipeline=pipe, report=v["report"] or {})
+                          differences=tol["differences"] or [], pipeline=pipe, report=v["report"] or {},
+                          allow_missing=v["allow_missing"])
 
 
 def _match(m: dict, designs: list, outputs: dict):

@@ -23,6 +23,13 @@ from ..spec.study import Pipeline, with_parameters
 from . import outputs as outs
 
 
+def point_keys() -> frozenset:
+    """The top-level keys of a study point's results.json: the analysis' and what the pipeline adds."""
+    from ..analysis.results import KEYS
+
+    return KEYS | {"rom", "metrics", "study_point", "convergence_direction"}
+
+
 @dataclass(frozen=True)
 class Job:
     """One point: its parameter values, its description, where it lives, what it computes."""
@@ -260,16 +267,22 @@ def attach_convergence(main: Job, levels: list[Job]):
 
 
 def row(study, j: Job, constraints: list) -> dict:
-    """A point's line of results.csv: parameters, outputs, feasibility, status, seconds, error."""
+    """A point's line of results.csv: parameters, outputs, feasibility, status, seconds, error.  A computed
+    point whose outputs have no finite value somewhere is "failed" with the reasons (unless ``allow_missing``)."""
     state = finished(j.folder)
     status, data = state if state else ("missing", {})
     out = {"key": j.key, **{f"param.{k}": v for k, v in j.values.items()}, "status": status}
     if status == "ok":
-        out.update(outs.collect(study.outputs, data))
+        values, reasons = outs.collect_with_reasons(study.outputs, data)
+        out.update(values)
         if constraints:
             out["feasible"] = outs.feasible(constraints, out)
         out["seconds"] = data.get("study_point", {}).get("seconds")
-        out["error"] = ""
+        # an output without a finite value is never an empty cell without a word: nan (or inf) in the cell,
+        # the reason in the row, and a failed point unless the study allows it
+        out["error"] = "; ".join(f"outputs.{name}: {why}" for name, why in reasons.items())
+        if reasons and not getattr(study, "allow_missing", False):
+            out["status"] = "failed"
     else:
         out.update({name: None for name in study.outputs})
         if constraints:

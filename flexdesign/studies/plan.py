@@ -8,6 +8,8 @@ value is written back with it, as the description would hold it.
 from __future__ import annotations
 
 import itertools
+import math
+import warnings
 
 from ..errors import InputError
 from ..spec.study import join_unit, split_unit
@@ -34,15 +36,27 @@ def values_at(study, unit_point) -> dict:
             for n, x, lo, hi, u in zip(study.parameters, unit_point, lows, highs, units)}
 
 
-def points(study) -> list[dict]:
-    """Parameter values of every design point (as written in the description: strings with units)."""
+MAX_POINTS = 100_000  # every sample, checked before any point is made: a study is a queue of real FE runs
+
+
+def points(study, note=None) -> list[dict]:
+    """Parameter values of every design point (as written in the description: strings with units).
+    ``note``: a callable given the tool's own one-line remarks (a Sobol' sample of a size that is not a
+    power of two)."""
     names = list(study.parameters)
     if not names:
         return [{}]
     if study.method in ("grid", "list"):
         for name, values in study.parameters.items():
-            if not isinstance(values, list) or not values:
-                raise InputError(f"parameters.{name}: method {study.method!r} needs a list of values")
+            if isinstance(values, list) and not values:
+                raise InputError(f"parameters.{name}: got an empty list (allowed a list of one or more values)")
+            if not isinstance(values, list):
+                raise InputError(f"parameters.{name}: method {study.method!r} needs a list of values, got {values!r}")
+        count = math.prod(len(v) for v in study.parameters.values()) if study.method == "grid" else \
+            len(next(iter(study.parameters.values())))
+        if count > MAX_POINTS:
+            raise InputError(f"parameters: the grid has {count} points (allowed at most {MAX_POINTS}; "
+                             "use method = \"lhs\" or \"sobol\" with n points)")
         if study.method == "grid":
             combos = itertools.product(*(study.parameters[n] for n in names))
         else:
@@ -57,6 +71,11 @@ def points(study) -> list[dict]:
     ranges(study)  # checked before sampling
     sampler = (qmc.LatinHypercube(d=len(names), seed=study.seed) if study.method == "lhs"
                else qmc.Sobol(d=len(names), scramble=True, seed=study.seed))
-    return [values_at(study, row) for row in sampler.random(study.n)]
+    if study.method == "sobol" and study.n & (study.n - 1) and note:
+        low = 1 << (study.n.bit_length() - 1)
+        note(f"note: sample.n = {study.n}: Sobol' points are balanced at a power of two ({low} or {2 * low})")
+    with warnings.catch_warnings():  # scipy's own words for what the note above says
+        warnings.simplefilter("ignore", UserWarning)
+        return [values_at(study, row) for row in sampler.random(study.n)]
 
 

@@ -7,15 +7,20 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..spec import study as studyspec
-from . import compare, optimize, outputs, sweep
+from . import compare, optimize, outputs, paths, plan, sweep
 from .executors import Executor
+from .jobs import point_keys
 
 
 def load(path):
-    """A :class:`~flexdesign.spec.study.StudySpec` or :class:`~flexdesign.spec.study.ComparisonSpec`, its
-    outputs and constraints checked now."""
+    """A :class:`~flexdesign.spec.study.StudySpec` or :class:`~flexdesign.spec.study.ComparisonSpec`, checked
+    now, before any point runs: its outputs (key paths against results.json's keys and the points' modes,
+    expressions) and constraints, its parameter paths, its sample's size."""
     spec = studyspec.load(path)
-    outputs.check(spec.outputs, getattr(spec, "constraints", []))
+    constraints_of(spec)
+    paths.check_study(spec)
+    if isinstance(spec, studyspec.StudySpec) and not spec.optimize:
+        plan.points(spec)
     return spec
 
 
@@ -32,11 +37,12 @@ def run(spec, out, workers: int = 1, scheduler: str | None = None, resume: bool 
     with Executor(workers, scheduler, spec.pipeline.analysis.threads, point_timeout) as executor:
         if isinstance(spec, studyspec.ComparisonSpec):
             return compare.run(spec, out, executor, resume, cache, progress)
-        constraints = outputs.check(spec.outputs, spec.constraints)
+        constraints = constraints_of(spec)
         if spec.optimize:
             return optimize.optimise(spec, constraints, out, executor, resume, cache, progress)
         return sweep.run(spec, constraints, out, executor, resume, cache, progress)
 
 
 def constraints_of(spec) -> list:
-    return outputs.check(spec.outputs, getattr(spec, "constraints", []))
+    """The study's constraints, parsed, with every output checked."""
+    return outputs.check(spec.outputs, getattr(spec, "constraints", []), top_level=point_keys(), modes=spec.modes)

@@ -58,7 +58,7 @@ def run_batch(executor: Executor, b: Batch, progress):
 
 def run(study, constraints: list, out: Path, executor: Executor, resume: bool, cache: str | None,
         progress=None) -> StudyResult:
-    b = batch(study, plan.points(study), out, cache)
+    b = batch(study, plan.points(study, progress.note if progress else None), out, cache)
     prepare(study, out, b.jobs, resume)
     run_batch(executor, b, progress)
     return StudyResult([row(study, j, constraints) for j in b.jobs])
