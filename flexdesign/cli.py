@@ -276,10 +276,12 @@ def _tolerance(args):
     write_csv(result.rows, out / "samples.csv")
     stats = tolerance.summarise(result.rows)
     write_json(out / "tolerance.json", {"seed": args.seed, "samples": args.samples, "statistics": stats,
-                                        "units": {"f": "Hz", "z_to_x": "m/m", "rz_per_z": "rad/m"}})
-    print(f"{'output':>10}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  (over {args.samples} samples, seed {args.seed})")
+                                        "units": tolerance.UNITS})
+    print(f"{'output':>14}  {'unit':>6}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  {'worst':>12}  worst sample  "
+          f"(over {args.samples} samples, seed {args.seed})")
     for name, st in stats.items():
-        print(f"{name:>10}  {st['median']:>12.5g}  {st['p5']:>12.5g}  {st['p95']:>12.5g}")
+        print(f"{name:>14}  {tolerance.UNITS.get(name, ''):>6}  {st['median']:>12.5g}  {st['p5']:>12.5g}  "
+              f"{st['p95']:>12.5g}  {st['worst']:>12.5g}  {st['worst_key']}")
     print(f"{result.failed} samples failed; wrote {out / 'tolerance.json'} and {out / 'samples.csv'}")
     return EXIT_FAILED_POINTS if result.failed else 0
 
@@ -403,9 +405,21 @@ def _own_files_only():
     import os
 
     if not os.environ.get("MPLCONFIGDIR"):
+        import tempfile
+
         from .io.cache import default_folder
 
-        os.environ["MPLCONFIGDIR"] = str(default_folder() / "matplotlib")
+        # an unwritable cache (a read-only home) would make matplotlib warn "mkdir -p failed" on stderr at every
+        # plot: then a folder of this user's under the system's temporary folder
+        for folder in (default_folder() / "matplotlib",
+                       Path(tempfile.gettempdir()) / f"flexdesign-{os.getuid()}-matplotlib"):
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                if os.access(folder, os.W_OK):
+                    os.environ["MPLCONFIGDIR"] = str(folder)
+                    break
+            except OSError:
+                continue
 
 
 def main(argv=None):

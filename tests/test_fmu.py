@@ -99,3 +99,47 @@ def test_rom_cli_writes_fmu_and_bode(write_toml, tmp_path, capsys):
     assert header.startswith("frequency_hz,tip.x/tip.x.force magnitude")
     reference = (tmp_path / "bode" / "frf_reference.csv").read_text().splitlines()
     assert len(reference) == 7  # a header and six frequencies
+
+
+def test_plain_fmpy_model_exchange_runs_on_a_stiff_rom(tmp_path):
+    """20 modes reach ~150 kHz: with no default experiment, fmpy's CVode gave up ("mxstep steps taken") at a
+    1 s stop time; the FMU's default experiment (stop time, tolerance) lets a plain simulate_fmu run, and its
+    Model Exchange answer is the exact Co-Simulation one."""
+    stiff = build_rom(spec.parse(BEAM), modes=20)
+    path = tmp_path / "stiff.fmu"
+    stiff.save(path)
+    experiment = fmpy.read_model_description(str(path)).defaultExperiment
+    assert float(experiment.tolerance) == pytest.approx(1e-6) and float(experiment.stopTime) > 0
+    signal = np.array([(0.0, 1.0), (10.0, 1.0)], dtype=[("time", float), ("tip.z.force", float)])
+    me = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", input=signal, output=["S"])
+    cs = fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", input=signal, output=["S"])
+    assert me["time"][-1] == pytest.approx(float(experiment.stopTime))
+    y = np.interp(cs["time"], me["time"], me["S"])
+    assert np.abs(y - cs["S"]).max() < 1e-3 * np.abs(cs["S"]).max()
+
+
+def test_a_nan_input_is_an_error_the_fmu_says(rom, tmp_path, capsys):
+    """A NaN input was taken (fmi2OK) and every later output was NaN: now fmi2Error with a logged message
+    (fmpy's default logger prints it), the FMU keeping its last value."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = tmp_path / "beam.fmu"
+    rom.save(path)
+    md = fmpy.read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="nan")
+    fmu.instantiate(loggingOn=True)
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([refs["tip.z.force"]], [1.0])
+    fmu.doStep(0.0, 1e-4)
+    with pytest.raises(FMICallException):
+        fmu.setReal([refs["tip.z.force"]], [float("nan")])
+    assert "fmi2SetReal: value nan" in capsys.readouterr().out
+    fmu.doStep(1e-4, 1e-4)
+    assert np.isfinite(fmu.getReal([refs["S"]])[0]) and fmu.getReal([refs["tip.z.force"]])[0] == 1.0
+    fmu.terminate()
+    fmu.freeInstance()

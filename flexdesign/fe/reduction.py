@@ -40,6 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import InputError
+from ..spec.rom import MAX_MODES as MAX_CUTOFF_MODES  # a cutoff of 1e12 Hz would ask for every interior DOF
 
 
 @dataclass
@@ -99,6 +100,7 @@ def craig_bampton(K, M, boundary, n_modes: int = 0, cutoff_omega2: float | None 
     return Reduction(K=K_r, M=np.asarray(M_r), T=T, n_boundary=nb, mode_omega2=omega2)
 
 
+
 def _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense):
     n, nb = K.shape[0], C.shape[0]
     free = n - nb
@@ -125,7 +127,16 @@ def _fixed_interface_modes(K, M, C, Psi, solve, n_modes, cutoff_omega2, dense):
             w, vecs = w[order], vecs[:, order]
             if cutoff_omega2 is None or w[-1] > cutoff_omega2:
                 break
-            count *= 2
+            # a cutoff far above the model's band would double on to every DOF.  Mode counts grow at least as
+            # the square root of frequency (a beam's bending; plates grow as f, solids as f^1.5), so
+            # count x (f_cutoff / f_last)^0.5 / 2 is a safe lower bound of the modes the cutoff needs.
+            needed = count * (cutoff_omega2 / max(w[-1], 1e-30)) ** 0.25 / 2
+            if count >= MAX_CUTOFF_MODES or needed > MAX_CUTOFF_MODES:
+                top = float(np.sqrt(max(w[-1], 0.0)) / (2 * np.pi))
+                raise InputError(f"rom.cutoff: the cutoff would keep more than the {MAX_CUTOFF_MODES} fixed-interface "
+                                 f"modes a ROM may hold (mode {count} is at {top:.6g} Hz, far below it); allowed a "
+                                 f"lower cutoff, or --modes N (N at most {MAX_CUTOFF_MODES})")
+            count = min(2 * count, MAX_CUTOFF_MODES)
     wanted = n_modes if cutoff_omega2 is None else int(np.count_nonzero(w <= cutoff_omega2))
     if wanted > len(w):
         raise InputError(f"rom.modes: the interior has only {len(w)} modes; asked for {wanted}")

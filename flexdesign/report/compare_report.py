@@ -92,13 +92,18 @@ def tolerance_lines(comp, result, names) -> list[str]:
             + ", ".join(f"{k} {v}" for k, v in d.stage_scatter.items()) + ", the rest at that command's defaults"
             for d in staged)
     out = [f"{comp.samples} samples per design (seed {comp.seed}) around the nominal pair; {specs}.", "",
-           "| output | design | median | 5 % | 95 % | min | max | samples |", "|---|---|---|---|---|---|---|---|"]
-    for o in comp.tolerance_outputs:
+           "The worst sample is the lowest where the verdict says higher is better, the highest where lower is, "
+           "else the farthest from the median; the table lists the tolerance outputs, then the verdict's.", "",
+           "| output | design | median | 5 % | 95 % | min | max | worst | worst sample | samples |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    shown = list(comp.tolerance_outputs) + [o for o in comp.verdict if o not in comp.tolerance_outputs]
+    for o in shown:
         for d in names:
             s = result.tolerance.get(d, {}).get(o)
             if s:
                 out.append(f"| `{o}` | {d} | {_fmt(s['median'])} | {_fmt(s['p5'])} | {_fmt(s['p95'])} | "
-                           f"{_fmt(s['min'])} | {_fmt(s['max'])} | {s['samples']} |")
+                           f"{_fmt(s['min'])} | {_fmt(s['max'])} | {_fmt(s.get('worst'))} | "
+                           f"`{s.get('worst_key')}` | {s['samples']} |")
     return out
 
 

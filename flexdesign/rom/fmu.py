@@ -10,7 +10,14 @@ export for this platform (``binaries/linux64/<id>.so``; recompile ``sources/`` e
   time (every communication step a whole number of them), the sample time in the DefaultExperiment.
 
 Inputs and outputs carry the ROM's names and units (N, N.m, m, rad) and start at 0; the states are
-``x[k]`` (the ROM's coordinates, then their rates).
+``x[k]`` (the ROM's coordinates, then their rates).  A non-finite input or state is refused (``fmi2Error``,
+logged through the importer's logger); the FMU keeps its last value.
+
+Model Exchange is stiff: the ROM's top modes (often 100 kHz and more, 2 % damped) are resolved by a
+variable-step solver, and CVode (fmpy's default) stops after 500 steps between communication points.  The
+default experiment therefore sets a tolerance of 1e-6 and a stop time whose fmpy sampling interval stays
+below :func:`me_interval` (18 periods of the top mode), so a plain ``fmpy.simulate_fmu(path)`` runs; for a
+longer run pass ``output_interval`` at most that interval, or use Co-Simulation (exact for held inputs).
 """
 
 from __future__ import annotations
@@ -146,10 +153,35 @@ def model_description(rom, model_id: str, guid: str, discrete: bool, step: float
             f'description={quoteattr("flexdesign reduced model (" + str(rom.info.get("method")) + ", " + str(rom.n) + " coordinates)" + (", discrete time" if discrete else ""))} '
             f'generationTool="flexdesign {__version__}" variableNamingConvention="flat" numberOfEventIndicators="0">\n'
             f"{me}{cs}  <UnitDefinitions>\n{units}\n  </UnitDefinitions>\n"
-            f'  <DefaultExperiment startTime="0" stepSize="{step:.17g}"/>\n'
+            f'  <DefaultExperiment startTime="0"{_stop_and_tolerance(rom, discrete)} stepSize="{step:.17g}"/>\n'
             f"  <ModelVariables>\n" + "\n".join(rows) + "\n  </ModelVariables>\n"
             f"  <ModelStructure>\n    <Outputs>\n{outputs}\n    </Outputs>\n{derivative_block}"
             f"    <InitialUnknowns>\n{initial}\n    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n")
+
+
+# Model Exchange under a variable-step BDF solver (fmpy's CVode): the ROM's lightly damped top modes are resolved,
+# about 14 steps a period (measured: the bridge lever's 137 kHz top mode, steps of 5e-7 s), and CVode gives up
+# after 500 steps between two communication points ("mxstep steps taken before reaching tout").  A
+# communication interval below ME_INTERVAL_PERIODS / f_top (about 250 steps) keeps it inside that budget.
+ME_INTERVAL_PERIODS = 18.0
+ME_TOLERANCE = 1e-6  # the states are metres and radians of 1e-6: CVode's default 1e-5 (x nominal 1) is loose
+
+
+def me_interval(rom) -> float:
+    """s: the longest communication interval at which CVode integrates the continuous ROM within its default
+    500 steps (the ROM's top mode resolved)."""
+    top_hz = float(np.abs(np.linalg.eigvals(np.asarray(rom.A, float))).max()) / (2 * np.pi) if rom.n else 0.0
+    return ME_INTERVAL_PERIODS / top_hz if top_hz > 0 else 1.0
+
+
+def _stop_and_tolerance(rom, discrete: bool) -> str:
+    """The default experiment's stopTime and tolerance for a continuous ROM, so that a plain
+    ``fmpy.simulate_fmu(path)`` works in Model Exchange: fmpy samples ME every 10^(round(log10 stop) - 3) s, so
+    the stop time is the longest power of ten whose interval stays below :func:`me_interval`."""
+    if discrete:
+        return ""
+    stop = min(10.0 ** (np.floor(np.log10(me_interval(rom))) + 3), 10.0)
+    return f' stopTime="{stop:.6g}" tolerance="{ME_TOLERANCE:g}"'
 
 
 def _array(name: str, M: np.ndarray) -> str:
@@ -169,6 +201,7 @@ def c_source(A, B, C, D, Phi, Gam, step, guid, discrete) -> str:
 
 C_BODY = r"""
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -215,7 +248,18 @@ typedef struct {
     double time, x[NX > 0 ? NX : 1], u[NU > 0 ? NU : 1];
     double h, phi[NX * NX > 0 ? NX * NX : 1], gam[NX * NU > 0 ? NX * NU : 1]; /* the last step's update */
     fmi2Type type;
+    fmi2CallbackLogger logger; /* the importer's, to say why a call failed */
+    fmi2ComponentEnvironment env;
+    char name[128];
 } Instance;
+
+/* an input or state that is not a number would poison every later output: refused, and said */
+static fmi2Status not_finite(Instance *m, const char *call, unsigned vr, double value) {
+    if (m->logger) m->logger(m->env, m->name, fmi2Error, "logStatusError",
+                             "%s: value %g for valueReference %u is not finite; the FMU keeps its last value", call,
+                             value, vr);
+    return fmi2Error;
+}
 
 static void matmul(const double *a, const double *b, double *c, int n, int m, int p) {
     for (int i = 0; i < n; i++)
@@ -319,6 +363,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     Instance *m = calloc(1, sizeof(Instance));
     if (!m) return NULL;
     m->type = type;
+    if (functions) { m->logger = functions->logger; m->env = functions->componentEnvironment; }
+    snprintf(m->name, sizeof(m->name), "%s", name ? name : "flexdesign");
     m->h = STEP;
     memcpy(m->phi, PHI0, sizeof(double) * NX * NX);
     memcpy(m->gam, GAM0, sizeof(double) * NX * NU);
@@ -354,6 +400,8 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     Instance *m = c;
     for (size_t i = 0; i < n; i++) {
         unsigned r = vr[i];
+        if (!isfinite(value[i]) && (r < NU || (r >= NU + NY && r < NU + NY + NX)))
+            return not_finite(m, "fmi2SetReal", r, value[i]);
         if (r < NU) m->u[r] = value[i];
         else if (r >= NU + NY && r < NU + NY + NX) m->x[r - NU - NY] = value[i];
         else return fmi2Error;
@@ -393,6 +441,7 @@ EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noPri
 EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((Instance *)c)->time = t; return fmi2OK; }
 EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) {
     if (DISCRETE || n != NX) return fmi2Error;
+    for (int k = 0; k < NX; k++) if (!isfinite(x[k])) return not_finite(c, "fmi2SetContinuousStates", NU + NY + k, x[k]);
     memcpy(((Instance *)c)->x, x, sizeof(double) * NX); return fmi2OK;
 }
 EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {

@@ -191,14 +191,45 @@ def load(path) -> ReducedModel:
             units, info = raw["units"], raw["info"]
         else:
             raise InputError(f"ROM file {str(path)!r}: unknown format; expected one of {list(FORMATS)}")
-        return ReducedModel(M=np.atleast_2d(d["M"]), K=np.atleast_2d(d["K"]), Dm=np.atleast_2d(d["Dm"]),
-                            B_force=np.atleast_2d(d["B_force"]), C_disp=np.atleast_2d(d["C_disp"]),
-                            origins=np.atleast_2d(d["origins"]), axes=np.asarray(d["axes"]).reshape(-1, 3, 3),
-                            units=units, info=info, sample_time=info.get("sample_time_s"), **names)
+        model = ReducedModel(M=np.atleast_2d(d["M"]), K=np.atleast_2d(d["K"]), Dm=np.atleast_2d(d["Dm"]),
+                             B_force=np.atleast_2d(d["B_force"]), C_disp=np.atleast_2d(d["C_disp"]),
+                             origins=np.atleast_2d(d["origins"]), axes=np.asarray(d["axes"]).reshape(-1, 3, 3),
+                             units=units, info=info, sample_time=info.get("sample_time_s"), **names)
+        _check_consistent(model)
+        return model
     except InputError:
         raise
-    except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"ROM file {str(path)!r} is not a flexdesign ROM ({type(exc).__name__}: {exc})") from None
+    except Exception as exc:  # a truncated zip, random bytes, a foreign .mat: all bad input, never a traceback
+        raise InputError(f"ROM file {str(path)!r} is not a flexdesign ROM file ({_why_unreadable(exc)}; "
+                         f"write one with `flexdesign rom FILE --out {path.name}`)") from None
+
+
+def _check_consistent(m: ReducedModel):
+    """A file edited or damaged by hand: matrices of one size, finite, names matching them."""
+    n = m.M.shape[0]
+    shapes = {"M": (m.M.shape, (n, n)), "K": (m.K.shape, (n, n)), "Dm": (m.Dm.shape, (n, n)),
+              "B_force": (m.B_force.shape, (n, len(m.input_names))),
+              "C_disp": (m.C_disp.shape, (len(m.output_names), n))}
+    for name, (got, want) in shapes.items():
+        if got != want:
+            raise ValueError(f"{name} has shape {got}, expected {want}")
+    for name in ("M", "K", "Dm", "B_force", "C_disp", "origins", "axes"):
+        if not np.all(np.isfinite(getattr(m, name))):
+            raise ValueError(f"{name} holds nan or inf")
+
+
+def _why_unreadable(exc: Exception) -> str:
+    """A short reason for a file that is not a ROM.  numpy's own message for a non-zip .npz suggests
+    ``allow_pickle=True``, which would execute the file: never repeat that advice."""
+    import zipfile
+
+    if isinstance(exc, (zipfile.BadZipFile, EOFError)):
+        return "truncated or not a zip archive"
+    if isinstance(exc, ValueError) and "pickle" in str(exc):
+        return "not an .npz archive"
+    if isinstance(exc, KeyError):
+        return f"no entry {exc}"
+    return f"{type(exc).__name__}: {str(exc)[:120]}"
 
 
 def _plain(obj):

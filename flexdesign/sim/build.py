@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -247,13 +248,20 @@ def _table(s) -> Table:
                "coordinates, SI)")
     path = Path(traj["file"]) if s.source_dir is None or Path(traj["file"]).is_absolute() else s.source_dir / traj["file"]
     try:
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        with warnings.catch_warnings():  # an empty file: numpy's own warning; the refusal below says it
+            warnings.simplefilter("ignore", UserWarning)
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except (OSError, ValueError) as exc:
         raise InputError(f"trajectory.file: cannot read {str(path)!r} as CSV (t, three coordinates): "
                          f"{str(exc).splitlines()[0]}") from None
     if table.shape[1] != 4 or len(table) < 2 or np.any(np.diff(table[:, 0]) <= 0) or not np.all(np.isfinite(table)):
         refuse("trajectory.file", f"{str(path)!r} is not t and three coordinates",
                "4 columns, >= 2 rows, increasing times, finite values")
+    # a table that does not span the run would hold its end values without a word: refused instead
+    t0, t1 = float(table[0, 0]), float(table[-1, 0])
+    if t0 > 0 or t1 < s.duration:
+        refuse("trajectory.file", f"{str(path)!r} spans {t0:g} .. {t1:g} s but the run lasts 0 .. {s.duration:g} s",
+               f"a table from t <= 0 s to t >= {s.duration:g} s, or a duration <= {t1:g} s")
     return Table(table[:, 0], table[:, 1:])
 
 

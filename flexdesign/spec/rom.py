@@ -19,9 +19,13 @@ class RomOptions:
     actuator_stiffness: float | None = None  # N/m in series with each port (inputs = displacement)
 
 
+# the most fixed-interface modes a ROM keeps (by --modes or a cutoff): past it the model is no longer reduced
+# and the Lanczos runs grow without bound
+MAX_MODES = 400
+
 ROM = Table("rom", "a reduced model of the analysed part (flexdesign rom's options)", [
     Field("method", Choice(("cb", "guyan")), "cb", "Craig-Bampton, or Guyan (static condensation)"),
-    Field("modes", Integer(), None, "fixed-interface modes kept (cb)", minimum=0, default_doc="10"),
+    Field("modes", Integer(), None, "fixed-interface modes kept (cb)", minimum=0, maximum=MAX_MODES, default_doc="10"),
     Field("cutoff", Quantity("frequency"), None, "keep every fixed-interface mode below 2 x cutoff: every mode "
           "below it within 0.5 %", minimum=0.0, exclusive=True),
     Field("damping", Number(), 0.02, "modal damping ratio of every ROM mode", minimum=0.0, maximum=0.999999),

@@ -92,7 +92,8 @@ TRAJECTORY = Table("trajectory", "the reference: three coordinates of the plant'
     positive("radius", "length", "500 um", "helix: radius (Xiao & Li: 500 um)"),
     Field("height", Quantity("length"), "400 um", "helix: rise over the run (Xiao & Li: 400 um)"),
     gain("turns", "helix: turns over the run", 2),
-    Field("file", Text("a CSV file"), None, "csv: t and three coordinates (SI), one header line"),
+    Field("file", Text("a CSV file"), None, "csv: t and three coordinates (SI), one header line; the "
+          "times must span the run (from <= 0 s to >= duration: a shorter table is refused, not held)"),
     Field("start_on", Choice(("rest", "reference")), None, "rest: at rest at the origin; reference: on the "
           "reference at t = 0 (moving with it where the plant can)", default_doc="reference; tsmc: rest"),
 ])

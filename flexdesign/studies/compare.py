@@ -241,7 +241,10 @@ def _collect(comp, chains: list[Chain], nominal: Chain, samples: list) -> Compar
             _relative_to(comp, r, nominal_pair["rows"][d.name])
         rows.append(r)
         tolerance_rows[d.name].append(r)
-    return ComparisonResult(rows, pairs, nominal.sweep, {name: summarise(rs, comp.tolerance_outputs)
+    # every output is summarised over the samples (a verdict figure's worst sample is the one to see: a safety
+    # factor below 1 hides in a band of the others), the verdict giving each its sense
+    senses = dict(comp.verdict)
+    return ComparisonResult(rows, pairs, nominal.sweep, {name: summarise(rs, list(comp.outputs), senses)
                                                          for name, rs in tolerance_rows.items() if rs})
 
 
@@ -258,7 +261,7 @@ def _relative_to(comp, r: dict, nominal: dict):
     for name, what in comp.outputs.items():
         if name in comp.differences:
             a, b = r.get(name), nominal.get(name)
-            values[name] = a - b if isinstance(a, float) and isinstance(b, float) else None
+            values[name] = a - b if isinstance(a, (int, float)) and isinstance(b, (int, float)) else None
         elif outs.is_expression(what):
             values[name] = outs.evaluate(what, values, f"outputs.{name}")
         else:
@@ -278,7 +281,8 @@ def verdict(comp, result: ComparisonResult) -> list[dict]:
             entries.append(("tolerance median", {d: result.tolerance.get(d, {}).get(name, {}).get("median")
                                                  for d in pair["rows"]}))
         for what, values in entries:
-            known = {d: v for d, v in values.items() if isinstance(v, (int, float))}
+            # a nan or inf value judges nothing: the line names no winner (the value itself is shown as it is)
+            known = {d: v for d, v in values.items() if isinstance(v, (int, float)) and math.isfinite(v)}
             line = {"output": name, "what": what, "better_is": "higher" if sense > 0 else "lower", "values": values,
                     "errors": {d: pair["rows"][d].get(f"{name}_error") for d in pair["rows"]}
                     if what.startswith("nominal") else {}, "winner": None, "by": None}

@@ -20,15 +20,53 @@ from .jobs import Job, Outcome, finished, point_environment, record_failure, run
 CONNECT_TIMEOUT_S = 10
 
 
+# a spawned worker's own footprint before its point's FE (an interpreter with numpy, scipy, gmsh and
+# scikit-fem imported; measured ~0.25 GB): a pool that cannot hold even that is refused before it starts
+WORKER_BASE_BYTES = 0.4e9
+
+
+def local_workers(requested: int, threads: int = 1, note=None) -> int:
+    """The local pool's size: at most one worker per core (``threads`` cores each) — more only compete for
+    the cores and multiply the memory — said in a line of its own when it is fewer than asked; refused when
+    even the workers' own footprint would not fit in the memory available now."""
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    usable = max(1, cores // max(threads, 1))
+    workers = min(requested, usable)
+    if workers < requested and note:
+        note(f"--workers {requested}: this machine has {cores} cores ({threads} thread(s) a point); running "
+             f"{workers} worker(s)")
+    available = _available_memory_bytes()
+    if available is not None and workers * WORKER_BASE_BYTES > available:
+        fits = int(available // WORKER_BASE_BYTES)
+        raise InputError(f"study.workers: {workers} workers need at least {workers * WORKER_BASE_BYTES / 1e9:.1f} GB "
+                         f"before any FE and {available / 1e9:.1f} GB is available (allowed at most {max(fits, 0)})")
+    return workers
+
+
+def _available_memory_bytes() -> float | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
 class Executor:
     """``point_timeout`` (s): each point in a process of its own, killed past it (a failed point saying so);
     otherwise a pool of long-lived workers.  Either way a worker that dies (killed for memory) fails its points,
     never the study."""
 
     def __init__(self, workers: int = 1, scheduler: str | None = None, threads: int = 1,
-                 point_timeout: float | None = None):
+                 point_timeout: float | None = None, note=None):
         if workers < 1:
             raise InputError(f"study.workers: got {workers} (allowed a whole number >= 1)")
+        if not scheduler:  # a cluster's workers are the cluster's; the local pool is capped at this machine
+            workers = local_workers(workers, threads, note)
         if point_timeout is not None and not point_timeout > 0:
             raise InputError(f"study.point_timeout: got {point_timeout} (allowed a time > 0 s)")
         self.workers, self.scheduler, self.threads, self.point_timeout = workers, scheduler, threads, point_timeout

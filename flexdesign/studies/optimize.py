@@ -19,6 +19,8 @@ in evaluation order per start, with ``start``, ``evaluation`` and the best feasi
 
 from __future__ import annotations
 
+import math
+
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -58,7 +60,9 @@ class _Search:
         r["start"], r["evaluation"] = self.index + 1, len(self.evaluations) + 1
         opt = self.study.optimize
         value = r.get(opt.objective)
-        ok = r["status"] == "ok" and isinstance(value, (int, float))
+        # a nan or inf objective (an output that could not be computed here, allowed by allow_missing) is a
+        # failed point to the search, never a number COBYLA compares
+        ok = r["status"] == "ok" and isinstance(value, (int, float)) and math.isfinite(value)
         if ok and self.scale is None:
             self.scale = max(abs(value), 1e-300)
         margins = outs.constraint_margins(self.constraints, r) if ok else [None] * len(self.constraints)
@@ -78,13 +82,14 @@ class _Search:
             return (max(seen) / ref if seen else 0.0) + PENALTY
         f = r["_objective"] / ref
         if self.study.optimize.method in ("Nelder-Mead", "Powell"):
-            f += PENALTY * sum(max(0.0, -(m or 0.0)) / ref for m in r["_margins"])
+            f += PENALTY * sum(max(0.0, -(m or 0.0)) / ref if m is None or math.isfinite(m) else 1.0
+                               for m in r["_margins"])
         return f
 
     def margin(self, k):
         def g(x):
             m = self.evaluate(x)["_margins"][k]
-            return -1.0 if m is None else m / (self.scale or 1.0)
+            return -1.0 if m is None or not math.isfinite(m) else m / (self.scale or 1.0)
         return g
 
     def run(self):

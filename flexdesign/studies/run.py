@@ -34,7 +34,8 @@ def run(spec, out, workers: int = 1, scheduler: str | None = None, resume: bool 
         resume = True
         for error in (out / "points").glob("*/error.json"):
             error.unlink()
-    with Executor(workers, scheduler, spec.pipeline.analysis.threads, point_timeout) as executor:
+    with Executor(workers, scheduler, spec.pipeline.analysis.threads, point_timeout,
+                  progress.note if progress else None) as executor:
         if isinstance(spec, studyspec.ComparisonSpec):
             return compare.run(spec, out, executor, resume, cache, progress)
         constraints = constraints_of(spec)

@@ -24,7 +24,13 @@ DEFAULT_TOLERANCES = {"hinge_thickness": 10e-6, "limb_angle": math.radians(0.05)
 KINDS = {"limb_angle": "angle", "actuator_misalignment": "angle", "drive_guidance": None}  # the rest: lengths
 OUTPUTS = {"f1": "modes.0.frequency_hz", "f2": "modes.1.frequency_hz", "f3": "modes.2.frequency_hz",
            "z_to_x": "coupling.z.ratio.x", "z_to_y": "coupling.z.ratio.y",
-           "rz_per_z": "coupling.z.parasitic.rz", "rx_to_x": "coupling.rx.parasitic.x"}
+           "rz_per_z": "coupling.z.parasitic.rz", "rx_to_x": "coupling.rx.parasitic.x",
+           "safety_factor": "full_stroke.safety_factor", "peak_stress_pa": "full_stroke.max_von_mises_pa"}
+UNITS = {"f1": "Hz", "f2": "Hz", "f3": "Hz", "z_to_x": "m/m", "z_to_y": "m/m", "rz_per_z": "rad/m", "rx_to_x": "m/rad",
+         "safety_factor": "1", "peak_stress_pa": "Pa"}
+# which way is worse: +1 higher is better (the worst sample is the lowest), -1 lower is better; an output
+# without a sense has as its worst sample the one farthest from the median
+SENSES = {"safety_factor": +1, "peak_stress_pa": -1, "z_to_x": +1, "z_to_y": +1}
 
 
 def parse_tolerances(items: list[str]) -> dict:
@@ -104,15 +110,35 @@ def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict
     return out
 
 
-def summarise(rows: list[dict], names=OUTPUTS) -> dict:
-    """Median and 5-95 % of every named output over the samples that solved."""
+def summarise(rows: list[dict], names=OUTPUTS, senses: dict | None = None) -> dict:
+    """Median, 5-95 %, min, max and the worst sample of every named output over the samples that solved.
+
+    The worst sample (``worst``, its row's ``worst_key``) is the lowest where higher is better (``senses``
+    +1), the highest where lower is better (-1), else the farthest from the median: a band hides the one
+    sample that fails, the worst names it.  Samples without a finite value are counted (``not_finite``).
+
+    >>> rows = [{"status": "ok", "key": k, "sf": v} for k, v in (("a", 2.0), ("b", 0.9), ("c", 1.8))]
+    >>> s = summarise(rows, ["sf"], {"sf": +1})["sf"]
+    >>> s["median"], s["worst"], s["worst_key"]
+    (1.8, 0.9, 'b')
+    """
+    senses = SENSES if senses is None else senses
     stats = {}
     for name in names:
-        v = np.array([r[name] for r in rows if r["status"] == "ok" and isinstance(r.get(name), float)])
-        if len(v):
-            stats[name] = {"median": float(np.median(v)), "p5": float(np.percentile(v, 5)),
-                           "p95": float(np.percentile(v, 95)), "min": float(v.min()), "max": float(v.max()),
-                           "samples": int(len(v))}
+        solved = [r for r in rows if r["status"] == "ok" and isinstance(r.get(name), (int, float))
+                  and not isinstance(r.get(name), bool)]
+        finite = [r for r in solved if math.isfinite(r[name])]
+        v = np.array([float(r[name]) for r in finite])
+        if not len(v):
+            continue
+        median = float(np.median(v))
+        sense = senses.get(name)
+        score = -sense * v if sense else np.abs(v - median)
+        worst = finite[int(np.argmax(score))]
+        stats[name] = {"median": median, "p5": float(np.percentile(v, 5)), "p95": float(np.percentile(v, 95)),
+                       "min": float(v.min()), "max": float(v.max()), "worst": float(worst[name]),
+                       "worst_key": worst.get("key"), "samples": int(len(v)),
+                       "not_finite": len(solved) - len(finite)}
     return stats
 
 
