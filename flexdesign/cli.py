@@ -44,6 +44,8 @@ def _out_folder(path, verb: str, flag: str = "--out") -> Path:
     nothing else), checked before any work."""
     from .io.output import check_output_folder
 
+    if path is None:
+        raise InputError(f"{flag}: missing (allowed a folder to write; or --check to stop after reading the file)")
     legacy, in_place = OUTPUT_FOLDERS[verb]
     return check_output_folder(path, flag, legacy=legacy, in_place=in_place)
 
@@ -81,7 +83,12 @@ def _progress(args, what="points"):
 def _cache(args):
     from .io.cache import Cache
 
-    return Cache(args.cache) if getattr(args, "cache", None) else Cache()
+    if getattr(args, "cache", None):
+        import os
+
+        os.environ["FLEXDESIGN_CACHE"] = str(args.cache)  # the plan meshes' cache too (geometry reads the default)
+        return Cache(args.cache)
+    return Cache()
 
 
 def _analyze(args):
@@ -224,8 +231,15 @@ def _simulate(args):
     from .sim.experiment import simulate
     from .spec import simulation
 
-    out = _out_folder(args.out, "simulate")
     s = simulation.load(args.file)
+    if args.check:
+        from .sim.build import build
+
+        e = build(s)  # the plant (a ROM file read and checked), controller, estimator, trajectory and claims
+        print(f"{args.file}: checked (plant {s.plant}, {e.controller.describe().get('controller', s.controller['type'])}"
+              f", {s.duration:g} s); nothing simulated")
+        return 0
+    out = _out_folder(args.out, "simulate")
     trace, m = simulate(s)
     with replaced_directory(out, "simulate") as tmp:
         write_simulation(tmp, s.name, trace, m)
@@ -240,8 +254,11 @@ def _study(args):
     from .report.study_report import study_lines, write_csv, write_reports
     from .studies import run as studies
 
+    spec = studies.load(args.file)  # every key, path, expression and the point list checked
+    if args.check:
+        print(f"{args.file}: checked ({studies.describe(spec)}); nothing computed")
+        return 0
     out = _out_folder(args.out, "study")
-    spec = studies.load(args.file)
     t0 = time.perf_counter()
     progress = _progress(args)
     result = studies.run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
@@ -310,11 +327,15 @@ def _executor_options(parser):
                         "~/.cache/flexdesign)")
 
 
-def _command(sub, name: str, help: str, run, out_help: str, file_help: str = "a description file (TOML)"):
-    """A verb: ``flexdesign NAME FILE --out OUT ...``."""
+def _command(sub, name: str, help: str, run, out_help: str, file_help: str = "a description file (TOML)",
+             check: str | None = None):
+    """A verb: ``flexdesign NAME FILE --out OUT ...`` (``check``: a ``--check`` that reads the file and stops,
+    --out then not needed)."""
     parser = sub.add_parser(name, help=help, description=help)
     parser.add_argument("file", help=file_help)
-    parser.add_argument("--out", required=True, help=out_help)
+    parser.add_argument("--out", required=check is None, help=out_help)
+    if check:
+        parser.add_argument("--check", action="store_true", help=check)
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run, verb=name)
     return parser
@@ -382,9 +403,12 @@ def _analysis_verbs(sub):
 
 def _run_verbs(sub):
     _command(sub, "simulate", "closed-loop simulation (plant, actuators, sensors, digital controller)", _simulate,
-             "output folder (metrics.json, trace.csv, PNG plots); replaced as a whole", "a simulation file (TOML)")
+             "output folder (metrics.json, trace.csv, PNG plots); replaced as a whole", "a simulation file (TOML)",
+             check="read the file and build the loop (plant, controller, trajectory), then stop: nothing simulated")
     st = _command(sub, "study", "run a design study (sweep, sample, optimisation or comparison) and write its report",
-                  _study, "study folder (results.csv, points/, report.md, report.html)", "a study file (TOML)")
+                  _study, "study folder (results.csv, points/, report.md, report.html)", "a study file (TOML)",
+                  check="read the file and check every key, parameter path, output expression and the point "
+                        "list, then stop: nothing computed")
     _executor_options(st)
     tl = _command(sub, "tolerance", "manufacturing scatter on a stage -> coupling and mode distributions", _tolerance,
                   "folder (tolerance.json, samples.csv, points/)", "a z_tilt_stage description (TOML)")

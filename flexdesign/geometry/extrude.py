@@ -176,6 +176,44 @@ def mesh_structured_plan(gmsh, groups: dict, what: str, corners: dict | None = N
     return plan_mesh(gmsh, MM)
 
 
+def same_plan_mesh(gmsh, inputs: dict, generate):
+    """``generate()``'s plan mesh (:func:`plan_mesh`'s arrays), the same one every time for the same plan.
+
+    gmsh's quasi-structured mesher is not repeatable: it orders vertices by their addresses in memory, so
+    the same plan meshes differently from run to run (the notch guider's nodes moved by up to 2e-8 m and its
+    quads were numbered two ways; no option of gmsh 4.15 fixes it, fixed threads, seeds and address-space
+    layout included).  The first mesh of a plan is therefore kept in flexdesign's cache, keyed by the plan's
+    exact geometry (OpenCASCADE's BREP of it), the sizes in ``inputs``, gmsh's and flexdesign's versions: an
+    ``analyze`` and a ``mesh`` of one file, and every rerun, see one mesh.  Without a writable cache the mesh
+    is generated each time (and may differ by that much)."""
+    import hashlib
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from .. import __version__
+    from ..io.cache import Cache
+
+    with tempfile.TemporaryDirectory(prefix="flexdesign-plan-") as scratch:
+        brep = Path(scratch) / "plan.brep"
+        gmsh.write(str(brep))
+        shape = brep.read_bytes()
+    groups = sorted((gmsh.model.getPhysicalName(d, t), sorted(int(e) for e in gmsh.model.getEntitiesForPhysicalGroup(d, t)))
+                    for d, t in gmsh.model.getPhysicalGroups(2))
+    key = hashlib.sha256(shape + json.dumps({"inputs": inputs, "groups": groups, "gmsh": gmsh.__version__,
+                                             "flexdesign": __version__}, sort_keys=True, default=str).encode()
+                         ).hexdigest()[:32]
+    cache = Cache()
+    with cache.computing(key, "plan"):
+        hit = cache.get(key, "plan")
+        if hit is not None:
+            arrays, _ = hit
+            return arrays["points"], arrays["quads"], arrays["regions"]
+        points, quads, regions = generate()
+        cache.put(key, {"points": points, "quads": quads, "regions": regions}, {"what": "plan mesh"}, "plan")
+    return points, quads, regions
+
+
 def plan_mesh(gmsh, scale: float):
     """The current gmsh 2-D quad8 mesh: points (n, 2) m, quads (nq, 8) VTK order, region name per quad."""
     node_tags, coords, _ = gmsh.model.mesh.getNodes()

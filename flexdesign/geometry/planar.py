@@ -12,7 +12,7 @@ import numpy as np
 
 from ..memory import assembly_bytes, check_memory
 from . import watchdog
-from .extrude import mesh_plan_quads, plan_mesh
+from .extrude import mesh_plan_quads, plan_mesh, same_plan_mesh
 from .gmsh_mesh import MM
 
 # notched profiles are meshed by the quasi-structured mesher (it grades necks well; measured in
@@ -120,8 +120,14 @@ class Shapes:
             both = f.add("Min")
             f.setNumbers(both, "FieldsList", fields)
             f.setAsBackgroundMesh(both)
-        mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
-        return plan_mesh(gmsh, MM)
+        inputs = {"fine": fine_pieces, "coarse": coarse, "neck_size": neck_size, "notch_radius": notch_radius,
+                  "notch_thickness": notch_thickness, "necks": [list(map(float, c)) for c in self.necks], "qqs": QQS}
+
+        def generate():
+            mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
+            return plan_mesh(gmsh, MM)
+
+        return same_plan_mesh(gmsh, inputs, generate)
 
     def estimated_quads(self, groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness) -> float:
         """Quads the plan will have: each piece's area / its size^2, plus each neck's graded disc

@@ -1,13 +1,19 @@
-"""Hostile variants of description files, and a runner that sorts what ``flexdesign mesh`` does with them.
+"""Hostile variants of the files flexdesign reads, and a runner that sorts what the CLI does with them.
 
-A variant changes one to three keys of a shipped file: a negative, zero, huge (1e30) or tiny (1e-30) value, a
-wrong unit, a bare unit (``"mm"``), garbage text, a wrong type, a missing key or an unknown one.  Each runs as
-``python -m flexdesign mesh VARIANT --out part.vtu`` in a child process under a time limit; its outcome is one of
+A TOML variant changes one to three keys of a shipped file: a negative, zero, huge (1e30) or tiny (1e-30) value,
+a wrong unit, a bare unit (``"mm"``), garbage text, a wrong type, a missing key or an unknown one.  Each file type
+runs through the verb that reads it (:data:`COMMANDS`): a description through ``mesh``, a study through
+``study --check`` (every key, path, expression and the point list, nothing computed), a simulation through
+``simulate``.  A ROM variant damages a ROM file (truncated, random bytes, flipped bytes, an array made nan,
+a matrix of the wrong shape, an entry missing) and reads it as a simulation's plant; an FMU variant runs
+``rom --out part.fmu`` with a hostile option (modes, cutoff, damping, sample time).  Each runs in a child
+process under a time limit; its outcome is one of
 
 * ``error``   - exit code 2 and a single stderr line naming the changed key (or its table);
 * ``ok``      - a mesh was written (a variant inside the kind's envelope);
 * ``traceback``, ``unclear`` (an error that does not name the key), ``hang`` (over the time limit), ``memory``
-  (peak RSS over the limit) - what must never happen.
+  (peak RSS over the limit), ``silent`` (a finished simulation whose metrics hold a nan or an empty figure
+  that no claim or message explains), ``noisy`` (a library's warning on stderr) - what must never happen.
 
 Used by ``tests/test_hostile_input.py`` (a seeded handful) and ``benchmarks/fuzz.py`` (a thousand).
 """
@@ -41,7 +47,7 @@ PEAK_TAG = "FLEXDESIGN_CHILD_PEAK_KB"
 class Outcome:
     variant: str
     what: str  # the change, e.g. "thickness: huge"
-    status: str  # error | ok | traceback | unclear | hang | memory
+    status: str  # error | ok | traceback | unclear | hang | memory | silent | noisy
     seconds: float
     peak_gb: float
     message: str
@@ -86,7 +92,7 @@ def _leaves(data: dict, prefix=()):
 
 
 def variants(files: list[Path], n: int, seed: int) -> list[tuple[str, dict, str]]:
-    """``n`` (name, description dict, what changed) variants of ``files``."""
+    """``n`` (name, file dict, what changed) variants of the TOML ``files``."""
     rng = random.Random(seed)
     out = []
     for i in range(n):
@@ -139,13 +145,104 @@ def toml_text(data: dict) -> str:
     return "\n".join(table(data, "")) + "\n"
 
 
-def run_one(name: str, data: dict, what: str, folder: Path, time_limit: float = 60.0,
-            memory_limit_gb: float = 4.0, source_dir: Path | None = None) -> Outcome:
-    """``flexdesign mesh`` on one variant in a child process: its outcome (see the module text)."""
+# file type -> the verb's arguments after the variant's path (the output named after the variant)
+COMMANDS = {"description": lambda out: ["mesh", "{path}", "--out", f"{out}.vtu"],
+            "study": lambda out: ["study", "{path}", "--check"],
+            "simulation": lambda out: ["simulate", "{path}", "--out", out, "-q"]}
+
+
+def file_type(path: Path) -> str:
+    """Which verb reads a shipped TOML file: by the table that only that type has."""
+    data = tomllib.loads(Path(path).read_text())
+    if "plant" in data:
+        return "simulation"
+    if any(k in data for k in ("parameters", "designs", "optimize", "outputs")):
+        return "study"
+    return "description"
+
+
+ROM_DAMAGES = ("truncated", "random bytes", "flipped bytes", "nan entry", "wrong shape", "missing entry", "empty")
+
+
+def rom_variants(rom: Path, n: int, seed: int, folder: Path) -> list[tuple[str, dict, str]]:
+    """``n`` damaged copies of a ROM file (.npz) in ``folder``, each the plant of a simulation variant."""
+    import io
+
+    import numpy as np
+
+    rng = random.Random(seed)
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.toml"
-    path.write_text(toml_text(data))
-    cmd = [sys.executable, "-m", "flexdesign", "mesh", str(path), "--out", str(folder / f"{name}.vtu")]
+    raw = Path(rom).read_bytes()
+    with np.load(rom, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    out = []
+    for i in range(n):
+        damage = ROM_DAMAGES[i % len(ROM_DAMAGES)]
+        path = folder / f"rom_{i:04d}.npz"
+        if damage == "truncated":
+            path.write_bytes(raw[:rng.randrange(1, len(raw))])
+        elif damage == "random bytes":
+            path.write_bytes(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 4096))))
+        elif damage == "flipped bytes":
+            b = bytearray(raw)
+            for _ in range(rng.randrange(1, 8)):
+                b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+            path.write_bytes(bytes(b))
+        elif damage == "empty":
+            path.write_bytes(b"")
+        else:
+            changed = dict(arrays)
+            name = rng.choice([k for k in ("M", "K", "Dm", "B_force", "C_disp") if k in changed])
+            if damage == "nan entry":
+                a = changed[name].astype(float).copy()
+                a.flat[rng.randrange(a.size)] = float("nan")
+                changed[name] = a
+            elif damage == "wrong shape":
+                changed[name] = changed[name][:-1]
+            else:
+                changed.pop(name)
+            buffer = io.BytesIO()
+            np.savez(buffer, **changed)
+            path.write_bytes(buffer.getvalue())
+        simulation = {"plant": str(path), "duration": "0.01 s",
+                      "trajectory": {"type": "step", "target": ["1 um", "0 urad", "0 urad"]}}
+        out.append((f"rom_{i:04d}", simulation, f"plant: {damage}"))
+    return out
+
+
+FMU_OPTIONS = (("--modes", ("-1", "0", "401", "1e9", "four", "2.5")),
+               ("--cutoff-hz", ("-5", "0", "1e12", "1e-9", "nan", "fast")),
+               ("--damping", ("-0.1", "1", "1e30", "nan")),
+               ("--discrete", ("0 s", "-1 ms", "1e9 s", "1e-12 s", "ten")))
+
+
+def fmu_variants(part: Path, n: int, seed: int) -> list[tuple[str, list, str]]:
+    """``n`` ``rom PART --out v.fmu`` runs, each with one or two hostile options."""
+    rng = random.Random(seed)
+    out = []
+    for i in range(n):
+        chosen = rng.sample(FMU_OPTIONS, rng.choice((1, 1, 2)))
+        args, what = [], []
+        for flag, values in chosen:
+            v = rng.choice(values)
+            args += [flag, v]
+            what.append(f"{flag}: {v}")
+        out.append((f"fmu_{i:04d}", ["rom", str(part), *args], "; ".join(what)))
+    return out
+
+
+def run_one(name: str, data, what: str, folder: Path, time_limit: float = 60.0,
+            memory_limit_gb: float = 4.0, source_dir: Path | None = None, kind: str = "description") -> Outcome:
+    """One variant in a child process: its outcome (see the module text).  ``data``: a TOML file's dict (run
+    through :data:`COMMANDS` [kind]), or the CLI's arguments (an FMU variant, ``kind = "fmu"``)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if kind == "fmu":
+        args = [*data, "--out", str(folder / f"{name}.fmu")]
+    else:
+        path = folder / f"{name}.toml"
+        path.write_text(toml_text(data))
+        args = [a.replace("{path}", str(path)) for a in COMMANDS[kind](str(folder / name))]
+    cmd = [sys.executable, "-m", "flexdesign", *args]
     timer = "/usr/bin/time"
     if os.path.exists(timer):  # the child's own peak resident memory
         cmd = [timer, "-f", f"{PEAK_TAG} %M"] + cmd
@@ -179,10 +276,43 @@ def run_one(name: str, data: dict, what: str, folder: Path, time_limit: float = 
         status, message = "traceback", err.strip().splitlines()[-1]
     elif proc.returncode == 0:
         status, message = "ok", out.strip().splitlines()[0] if out.strip() else ""
+        empty = _empty_figures(folder / name / "metrics.json") if kind == "simulation" else []
+        warned = [line for line in err_lines if "warning" in line.lower()]
+        if empty:
+            status, message = "silent", f"metrics.json: {', '.join(empty[:5])} not finite"
+        elif warned:
+            status, message = "noisy", warned[0]
     elif proc.returncode == 2 and len(err_lines) == 1:
         message = err_lines[0]
+        if "plant" in keys:  # a damaged ROM file is named as the file it is
+            keys.add("ROM file")
         named = any(k.split(".")[-1].replace("_typo", "") in message or k in message for k in keys)
         status = "error" if named or "description" in message or "toml" in message.lower() else "unclear"
     else:
         status, message = "unclear", " | ".join(err_lines[-3:])
     return Outcome(name, what, status, seconds, peak, message)
+
+
+def _empty_figures(path: Path) -> list[str]:
+    """The dotted keys of ``metrics.json`` whose number is nan or infinite (a null is a figure that does not
+    apply, e.g. the settling time of an axis that was not stepped, and says so in the printout)."""
+    import math
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return ["metrics.json (unreadable)"]
+    empty = []
+
+    def walk(v, key):
+        if isinstance(v, dict):
+            for k, x in v.items():
+                walk(x, f"{key}.{k}" if key else str(k))
+        elif isinstance(v, list):
+            for k, x in enumerate(v):
+                walk(x, f"{key}.{k}")
+        elif isinstance(v, float) and not math.isfinite(v):
+            empty.append(key)
+
+    walk(data, "")
+    return empty

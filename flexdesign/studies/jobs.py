@@ -155,6 +155,8 @@ def _compute(j: Job) -> dict:
 
     t0 = time.perf_counter()
     a = j.pipeline.analysis
+    if j.cache:
+        os.environ["FLEXDESIGN_CACHE"] = str(j.cache)  # the plan meshes' cache too (geometry reads the default)
     cache = Cache(j.cache) if j.cache else Cache()
     spec = partspec.parse(j.description, source_dir=Path(j.source), name=j.description.get("name", "point"))
     if j.level is not None:  # a coarser mesh of a point's convergence check

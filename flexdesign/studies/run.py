@@ -24,6 +24,17 @@ def load(path):
     return spec
 
 
+def describe(spec) -> str:
+    """What a loaded study will do, in a few words (``flexdesign study --check``)."""
+    if isinstance(spec, studyspec.ComparisonSpec):
+        return f"a comparison of {len(spec.designs)} designs, {len(spec.outputs)} outputs"
+    if spec.optimize:
+        o = spec.optimize
+        return (f"an optimisation ({o.method}, {'minimise' if o.sense > 0 else 'maximise'} {o.objective}, "
+                f"at most {o.max_evaluations} evaluations), {len(spec.outputs)} outputs")
+    return f"{len(plan.points(spec))} points, {len(spec.outputs)} outputs"
+
+
 def run(spec, out, workers: int = 1, scheduler: str | None = None, resume: bool = False, cache: str | None = None,
         progress=None, point_timeout: float | None = None, retry_failed: bool = False):
     """-> :class:`~flexdesign.studies.sweep.StudyResult` (a study, or an optimisation: with its summary) or
