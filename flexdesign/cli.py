@@ -341,11 +341,20 @@ def _command(sub, name: str, help: str, run, out_help: str, file_help: str = "a 
     return parser
 
 
+class _OneLineErrors(argparse.ArgumentParser):
+    """A bad option is bad input like any other: one line naming the option (exit 2), not argparse's usage
+    block (``--help`` still prints it)."""
+
+    def error(self, message):
+        verb = self.prog.removeprefix("flexdesign").strip()
+        sys.stderr.write(f"flexdesign: error: {verb + ': ' if verb else ''}{message} (see {self.prog} --help)\n")
+        sys.exit(EXIT_INPUT)
+
+
 def parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    p = argparse.ArgumentParser(prog="flexdesign", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _OneLineErrors(prog="flexdesign", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"flexdesign {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _analysis_verbs(sub)

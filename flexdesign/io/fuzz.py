@@ -286,7 +286,8 @@ def run_one(name: str, data, what: str, folder: Path, time_limit: float = 60.0,
         message = err_lines[0]
         if "plant" in keys:  # a damaged ROM file is named as the file it is
             keys.add("ROM file")
-        named = any(k.split(".")[-1].replace("_typo", "") in message or k in message for k in keys)
+        named = any(k.split(".")[-1].replace("_typo", "") in message or k in message
+                    or ("." in k and f"{k.split('.')[0]}.*" in message) for k in keys)  # a table named as a whole
         status = "error" if named or "description" in message or "toml" in message.lower() else "unclear"
     else:
         status, message = "unclear", " | ".join(err_lines[-3:])

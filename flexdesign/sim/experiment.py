@@ -10,12 +10,17 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from ..errors import InputError
 from . import build, loop, metrics
 
 def simulate(s):
     """(trace, metrics dict with the keys of ``metrics.json``)."""
     e = build.build(s)
-    trace = loop.run(e.plant, e.controller, e.trajectory, sensors=e.sensors, **e.run_options)
+    with np.errstate(all="ignore"):  # a diverging loop is said below in one line, not by numpy's warnings
+        trace = loop.run(e.plant, e.controller, e.trajectory, sensors=e.sensors, **e.run_options)
+    _check_finite(trace)
     axes = tuple(c[0] for c in e.plant.coordinates)
     if e.step is None:  # a contour: tracking errors per window
         m = metrics.tracking_metrics(trace, _windows(s), claims=e.claims["tracking"], axes=axes)
@@ -33,6 +38,18 @@ def simulate(s):
                        "coordinates": list(axes), "start": e.run_options["start"], "loop": trace.info["loop"],
                        **e.controller.describe(), **e.plant.describe()}
     return trace, m
+
+
+def _check_finite(trace):
+    """A loop driven out of its models' range (a nonlinear actuator's hysteresis state overflowing, gains that
+    destabilise it) ends in nan or inf: refused, naming when, never a metrics.json of nan."""
+    for name in ("pose", "actuator", "command"):
+        bad = ~np.all(np.isfinite(getattr(trace, name)), axis=1)
+        if bad.any():
+            t = float(trace.t[int(np.argmax(bad))])
+            raise InputError(f"simulation: the loop diverged at t = {t:.6g} s ({name} not finite): the trajectory, the "
+                             "controller's gains or the actuator model drive it out of range (allowed a loop that "
+                             "stays finite; check trajectory.*, controller.* and actuators.*)")
 
 
 def _windows(s) -> list[tuple]:
