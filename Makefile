@@ -8,7 +8,7 @@ BIN = $(VENV)/bin
 # gcc (the FMU export compiles its binary)
 APT_PACKAGES = calculix-ccx libglu1-mesa libxcursor1 libxinerama1 libxft2 libxrender1 libgl1 time python3-venv gcc
 
-.PHONY: system install run test benchmark
+.PHONY: system install run test benchmark check-readme
 
 system:
 	@if command -v apt-get >/dev/null; then \
@@ -32,3 +32,6 @@ test: install
 benchmark: install  # the slow convergence tests, then flexdesign against CalculiX
 	$(BIN)/python -m pytest -q -m slow
 	$(BIN)/python benchmarks/vs_calculix.py
+
+check-readme: install  # every figure the README prints after a command, re-derived (the suite runs the fast ones)
+	$(BIN)/python benchmarks/check_readme.py
