@@ -98,7 +98,7 @@ def test_rom_errors(write_toml, tmp_path, capsys):
     with pytest.raises(InputError, match="rom.modes: the interior has only"):
         # 10 hex20 (324 DOFs); at 20 mm its 3 elements have 4 spurious zero-energy modes of the 2x2x2 rule
         build_rom(spec.parse({**BEAM, "mesh": {"size": "10 mm", "element": "hex"}, "length": "40 mm"}),
-                  modes=500)
+                  modes=350)
     path = write_toml("\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in BEAM.items() if isinstance(v, str))
                       + '\n[mesh]\nsize = "2 mm"\nelement = "hex"\n[[fix]]\nregion = "xmin"\n[[reference]]\nname = "tip"\n'
                       'region = "xmax"\n')

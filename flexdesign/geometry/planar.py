@@ -93,6 +93,19 @@ class Shapes:
                      f"meshing {what} at {neck_size:.3g} m (set by {size_from}) into ~{quads * hex_per_quad:.3g} hex20",
                      "estimated from the plan's areas and sizes")
         watchdog.allow(2 * quads * hex_per_quad)
+        self._size_fields(groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness)
+        inputs = {"fine": fine_pieces, "coarse": coarse, "neck_size": neck_size, "notch_radius": notch_radius,
+                  "notch_thickness": notch_thickness, "necks": [list(map(float, c)) for c in self.necks], "qqs": QQS}
+
+        def generate():
+            mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
+            return plan_mesh(gmsh, MM)
+
+        return same_plan_mesh(gmsh, inputs, generate)
+
+    def _size_fields(self, groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness):
+        """The background size field: each fine piece at its size, the necks graded to ``neck_size``."""
+        gmsh, occ, s = self.gmsh, self.occ, self.s
         f = gmsh.model.mesh.field
         fields = []
         for name, size in fine_pieces.items():
@@ -120,14 +133,6 @@ class Shapes:
             both = f.add("Min")
             f.setNumbers(both, "FieldsList", fields)
             f.setAsBackgroundMesh(both)
-        inputs = {"fine": fine_pieces, "coarse": coarse, "neck_size": neck_size, "notch_radius": notch_radius,
-                  "notch_thickness": notch_thickness, "necks": [list(map(float, c)) for c in self.necks], "qqs": QQS}
-
-        def generate():
-            mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
-            return plan_mesh(gmsh, MM)
-
-        return same_plan_mesh(gmsh, inputs, generate)
 
     def estimated_quads(self, groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness) -> float:
         """Quads the plan will have: each piece's area / its size^2, plus each neck's graded disc

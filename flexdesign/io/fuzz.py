@@ -166,8 +166,6 @@ ROM_DAMAGES = ("truncated", "random bytes", "flipped bytes", "nan entry", "wrong
 
 def rom_variants(rom: Path, n: int, seed: int, folder: Path) -> list[tuple[str, dict, str]]:
     """``n`` damaged copies of a ROM file (.npz) in ``folder``, each the plant of a simulation variant."""
-    import io
-
     import numpy as np
 
     rng = random.Random(seed)
@@ -179,35 +177,43 @@ def rom_variants(rom: Path, n: int, seed: int, folder: Path) -> list[tuple[str, 
     for i in range(n):
         damage = ROM_DAMAGES[i % len(ROM_DAMAGES)]
         path = folder / f"rom_{i:04d}.npz"
-        if damage == "truncated":
-            path.write_bytes(raw[:rng.randrange(1, len(raw))])
-        elif damage == "random bytes":
-            path.write_bytes(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 4096))))
-        elif damage == "flipped bytes":
-            b = bytearray(raw)
-            for _ in range(rng.randrange(1, 8)):
-                b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
-            path.write_bytes(bytes(b))
-        elif damage == "empty":
-            path.write_bytes(b"")
-        else:
-            changed = dict(arrays)
-            name = rng.choice([k for k in ("M", "K", "Dm", "B_force", "C_disp") if k in changed])
-            if damage == "nan entry":
-                a = changed[name].astype(float).copy()
-                a.flat[rng.randrange(a.size)] = float("nan")
-                changed[name] = a
-            elif damage == "wrong shape":
-                changed[name] = changed[name][:-1]
-            else:
-                changed.pop(name)
-            buffer = io.BytesIO()
-            np.savez(buffer, **changed)
-            path.write_bytes(buffer.getvalue())
+        path.write_bytes(_damaged(raw, arrays, damage, rng))
         simulation = {"plant": str(path), "duration": "0.01 s",
                       "trajectory": {"type": "step", "target": ["1 um", "0 urad", "0 urad"]}}
         out.append((f"rom_{i:04d}", simulation, f"plant: {damage}"))
     return out
+
+
+def _damaged(raw: bytes, arrays: dict, damage: str, rng) -> bytes:
+    """A ROM file's bytes after one of :data:`ROM_DAMAGES`."""
+    import io
+
+    import numpy as np
+
+    if damage == "truncated":
+        return raw[:rng.randrange(1, len(raw))]
+    if damage == "random bytes":
+        return bytes(rng.randrange(256) for _ in range(rng.randrange(1, 4096)))
+    if damage == "flipped bytes":
+        b = bytearray(raw)
+        for _ in range(rng.randrange(1, 8)):
+            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+        return bytes(b)
+    if damage == "empty":
+        return b""
+    changed = dict(arrays)
+    name = rng.choice([k for k in ("M", "K", "Dm", "B_force", "C_disp") if k in changed])
+    if damage == "nan entry":
+        a = changed[name].astype(float).copy()
+        a.flat[rng.randrange(a.size)] = float("nan")
+        changed[name] = a
+    elif damage == "wrong shape":
+        changed[name] = changed[name][:-1]
+    else:
+        changed.pop(name)
+    buffer = io.BytesIO()
+    np.savez(buffer, **changed)
+    return buffer.getvalue()
 
 
 FMU_OPTIONS = (("--modes", ("-1", "0", "401", "1e9", "four", "2.5")),
@@ -231,18 +237,21 @@ def fmu_variants(part: Path, n: int, seed: int) -> list[tuple[str, list, str]]:
     return out
 
 
+def _arguments(name: str, data, folder: Path, kind: str) -> list[str]:
+    """The CLI's arguments for one variant (its file written into ``folder``)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if kind == "fmu":
+        return [*data, "--out", str(folder / f"{name}.fmu")]
+    path = folder / f"{name}.toml"
+    path.write_text(toml_text(data))
+    return [a.replace("{path}", str(path)) for a in COMMANDS[kind](str(folder / name))]
+
+
 def run_one(name: str, data, what: str, folder: Path, time_limit: float = 60.0,
             memory_limit_gb: float = 4.0, source_dir: Path | None = None, kind: str = "description") -> Outcome:
     """One variant in a child process: its outcome (see the module text).  ``data``: a TOML file's dict (run
     through :data:`COMMANDS` [kind]), or the CLI's arguments (an FMU variant, ``kind = "fmu"``)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    if kind == "fmu":
-        args = [*data, "--out", str(folder / f"{name}.fmu")]
-    else:
-        path = folder / f"{name}.toml"
-        path.write_text(toml_text(data))
-        args = [a.replace("{path}", str(path)) for a in COMMANDS[kind](str(folder / name))]
-    cmd = [sys.executable, "-m", "flexdesign", *args]
+    cmd = [sys.executable, "-m", "flexdesign", *_arguments(name, data, folder, kind)]
     timer = "/usr/bin/time"
     if os.path.exists(timer):  # the child's own peak resident memory
         cmd = [timer, "-f", f"{PEAK_TAG} %M"] + cmd
