@@ -92,9 +92,8 @@ def _cache(args):
 
 
 def _analyze(args):
+    from . import pipeline
     from . import spec as specmod
-    from .analysis.analyze import analyze
-    from .analysis.convergence import convergence_study
     from .io.output import replaced_directory, write_json
     from .report import text as report_text
     from .report.files import write_analysis_files
@@ -102,39 +101,29 @@ def _analyze(args):
     out = _out_folder(args.out, "analyze")
     spec = specmod.load(args.file)
     progress = _progress(args, "steps")
-    method = "full" if args.full else None
     cache = _cache(args)
     if args.steps is not None and args.steps < 1:
         raise InputError(f"analysis.steps: got {args.steps} (allowed a whole number >= 1)")
-    nonlinear = args.nonlinear or spec.analysis.nonlinear or args.steps is not None
-    result = analyze(spec, n_modes=args.modes, method=method, cache=cache, progress=progress.note)
-    if args.convergence:
-        progress.note("convergence: two coarser meshes")
-        result.results["convergence"] = convergence_study(spec, result, n_modes=args.modes, method=method, cache=cache)
-    large = None
-    if nonlinear:
-        from . import geometry
-        from .analysis import nonlinear as nonlinear_statics
-
-        progress.note("nonlinear statics" + (" (the stage's monolithic model)" if spec.kind in geometry.LAYOUTS else ""))
-        own = result.system if hasattr(result.system, "dofmap") else None
-        large = nonlinear_statics.run(spec, steps=args.steps, problem=own)
-        result.results.update(large.results)
+    request = pipeline.Request(modes=args.modes, method="full" if args.full else None, convergence=args.convergence,
+                               nonlinear=args.nonlinear or args.steps is not None, steps=args.steps)
+    point = pipeline.compute(spec, request, cache, progress.note)
+    results = pipeline.results(point)
+    large = point.large
     with replaced_directory(out, "analyze") as tmp:
         # the numbers first: a failure drawing the fields must not cost the figures
-        write_json(tmp / "results.json", result.results)
-        (tmp / "report.md").write_text(report_text.markdown(result.results, args.file))
-        write_analysis_files(tmp, result, pictures=not args.no_pictures)
+        write_json(tmp / "results.json", results)
+        (tmp / "report.md").write_text(report_text.markdown(results, args.file))
+        write_analysis_files(tmp, point.analysis, pictures=not args.no_pictures)
         if large is not None:
             from .report import nonlinear as nonlinear_report
 
             nonlinear_report.write_steps(tmp, large)
             if not args.no_pictures:
-                nonlinear_report.plot(result.results, tmp / "nonlinear.png", f"{spec.name}: large-deflection statics")
+                nonlinear_report.plot(results, tmp / "nonlinear.png", f"{spec.name}: large-deflection statics")
     progress.close()
     for note in cache.notes:
         print(note, file=sys.stderr)
-    print(report_text.summary(result.results))
+    print(report_text.summary(results))
     print(f"wrote {out / 'results.json'}")
     if large is not None and not large.path.converged:
         print(f"flexdesign: nonlinear statics stopped short: {large.path.message}", file=sys.stderr)
@@ -179,8 +168,8 @@ def _show(args):
 
 
 def _rom(args):
+    from . import pipeline
     from . import spec as specmod
-    from .rom.build import build_rom
     from .rom.model import FORMATS
     from .spec.rom import options as rom_options
 
@@ -204,7 +193,8 @@ def _rom(args):
     vtu = _out_folder(args.vtu, "rom.vtu", "--vtu") if args.vtu else None
     bode = _out_folder(args.bode, "rom.bode", "--bode") if args.bode else None
     spec = specmod.load(args.file)
-    rom = build_rom(spec, options, full=args.full, cache=_cache(args))
+    rom = pipeline.compute(spec, pipeline.Request(figures=False, method="full" if args.full else None, rom=options),
+                           _cache(args)).reduced
     if options_dt is not None:
         rom = rom.discretised(options_dt)
     built = rom.save(out)
@@ -250,8 +240,7 @@ def _simulate(args):
 def _study(args):
     import time
 
-    from .report.compare_report import write_comparison_reports
-    from .report.study_report import study_lines, write_csv, write_reports
+    from .report import study_output
     from .studies import run as studies
 
     spec = studies.load(args.file)  # every key, path, expression and the point list checked
@@ -265,12 +254,7 @@ def _study(args):
                          cache=args.cache, progress=progress, point_timeout=args.point_timeout,
                          retry_failed=args.retry_failed)
     progress.close()
-    if hasattr(result, "pairs"):  # a comparison of designs
-        write_comparison_reports(spec, result, out, time.perf_counter() - t0)
-    else:
-        write_csv(result.rows, out / "results.csv")
-        write_reports(spec, result, out, time.perf_counter() - t0)
-    print("\n".join(study_lines(spec, result, out)))
+    print("\n".join(study_output.write(spec, result, out, time.perf_counter() - t0)))
     return EXIT_FAILED_POINTS if result.failed else 0
 
 

@@ -18,6 +18,7 @@ LAYERS = [
     {"analysis"},
     {"rom"},
     {"sim"},
+    {"pipeline"},
     {"report"},
     {"studies"},
     {"schemas", "cli", "__main__"},

@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import InputError
 from ..fe.problem import LONG_WORK_DOFS
 from ..fe import stress
+from ..fe.system import LinearSystem
 from . import guidance, results, stage
 from . import modes as modal
 from .system import Facts, build_system
@@ -42,7 +43,7 @@ class Modes:
 @dataclass
 class Analysis:
     spec: object
-    system: object  # Problem, or a stage assembled from superelements
+    system: LinearSystem  # a Problem, or a stage assembled from superelements
     facts: Facts
     static: Static
     references: dict  # name -> (compliance 6x6, stiffness 6x6 with NaN where held)

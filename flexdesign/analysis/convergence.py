@@ -98,24 +98,37 @@ def richardson(h: list[float], f: list[float]) -> dict:
 
 
 def convergence_study(spec, finest, n_modes: int, method: str | None = None, cache=None) -> dict:
-    """Solve at two coarser meshes and estimate the error of every headline quantity of ``finest`` (a stage
+    """Solve at two further meshes and estimate the error of every headline quantity of ``finest`` (a stage
     solved from superelements: each level's parts reduced on their own, the stage assembled at each level)."""
     from .analyze import analyze  # local import: analyze is the caller
     from .system import method_of
 
-    size = finest.results["mesh"].get("size_m")
     full = method_of(spec, method) == "full"
+    found, direction = levels(spec, finest.results["mesh"].get("size_m"), finest.results["mesh"]["nodes"])
+    return table(finest.results, [analyze(s, n_modes=n_modes, model=m if full else None, method=method,
+                                          cache=cache).results for s, m in found], direction)
+
+
+def levels(spec, size: float | None, nodes: int, index: int | None = None) -> tuple[list, str]:
+    """A mesh's two convergence levels, ``([(spec, model) of level 0, of level 1], direction)``: two coarser
+    meshes, level 0 the coarsest (``"coarser"``), or — a mesh at its mesher's floor (elements across a notch),
+    which cannot coarsen — two finer ones, level 0 the finest (``"finer"``), the reported value's error then
+    estimated against the finer extrapolation.  ``index``: only that level (a study point computing one level
+    meshes no more than it needs).  The one place that decides between the two."""
     try:
-        others, reported_first = coarser_levels(spec, size, finest.results["mesh"]["nodes"]), False
+        found = coarser_levels(spec, size, nodes, depth=2 if index in (None, 0) else 1)
+        return (found if index is None else found[:1]), "coarser"
     except NoCoarserMesh:
-        # a mesh that cannot coarsen (the mesher's floor: elements across a notch) is checked against
-        # two finer ones instead, the reported value's error estimated against the finer extrapolation
-        others, reported_first = finer_levels(spec, size, finest.results["mesh"]["nodes"]), True
-    levels = [analyze(s, n_modes=n_modes, model=m if full else None, method=method, cache=cache).results
-              for s, m in others]
-    if reported_first:
-        return assemble([finest.results] + levels, reported=0)
-    return assemble(levels + [finest.results])
+        found = finer_levels(spec, size, nodes)[::-1]
+        return (found if index is None else [found[index]]), "finer"
+
+
+def table(reported: dict, level_results: list[dict], direction: str) -> dict:
+    """The convergence table of a reported mesh's results from its two levels' (level 0 first) as
+    :func:`levels` chose them."""
+    if direction == "finer":  # reported, the nearer finer level (1), the finest (0)
+        return assemble([reported, level_results[1], level_results[0]], reported=0)
+    return assemble(list(level_results) + [reported])
 
 
 class NoCoarserMesh(InputError):

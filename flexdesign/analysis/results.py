@@ -106,7 +106,7 @@ def ports_and_sensors(system, u: np.ndarray, ports: list) -> dict:
             "reference": port.reference, "point_m": np.asarray(ref.position).tolist(),
             "axis": ref.to_local[0, :3].tolist(),
             "force_per_stroke_n_per_m": float(forces[k]),
-            "actuator": describe_drive(system.drives.get(port.name)) if hasattr(system, "drives") else None,
+            "actuator": describe_drive(system.drives.get(port.name)),
             "port_displacement_per_stroke": float(state[system.port_dof(port)]),
             "forces_at_ports_n_per_m": {p.name: float(f) for p, f in zip(system.ports, forces)},
             "response": {r.name: state[system.reference_dofs(r)].tolist() for r in system.references},

@@ -49,10 +49,16 @@ class Reference:
     @property
     def to_local(self) -> np.ndarray:
         """6 x 6: global [t, theta] at the point -> the point's DOFs."""
-        L = np.eye(6)
-        if self.axes is not None:
-            L[:3, :3] = L[3:, 3:] = self.axes
-        return L
+        return frame_matrix(self.axes)
+
+
+def frame_matrix(axes: np.ndarray | None) -> np.ndarray:
+    """6 x 6: global [t, theta] at a point -> its DOFs along ``axes`` (rows: the local x, y, z axes in global
+    coordinates; None: the global axes).  A reference of a model and a stage point share it."""
+    L = np.eye(6)
+    if axes is not None:
+        L[:3, :3] = L[3:, 3:] = axes
+    return L
 
 
 def skew(d: np.ndarray) -> np.ndarray:

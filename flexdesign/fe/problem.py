@@ -30,6 +30,9 @@ LONG_WORK_DOFS = 100_000  # a model this large takes seconds per step: progress 
 
 @dataclass
 class Problem:
+    """One FE model over the mesh's DOFs and its references' (a :class:`~flexdesign.fe.system.LinearSystem`)."""
+
+    monolithic = True  # (a class attribute: not a field)
     model: object
     material: object
     references: list

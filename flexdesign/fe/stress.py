@@ -64,8 +64,20 @@ def von_mises(s: np.ndarray) -> np.ndarray:
 
 
 def voigt_to_tensor(s: np.ndarray) -> np.ndarray:
-    xx, yy, zz, yz, xz, xy = s
-    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    """Voigt (..., 6: xx yy zz yz xz xy) -> (..., 3, 3)."""
+    s = np.asarray(s)
+    xx, yy, zz, yz, xz, xy = (s[..., i] for i in range(6))
+    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], -2)
+
+
+def tensor_to_voigt(t: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> Voigt (..., 6: xx yy zz yz xz xy)."""
+    return np.stack([t[..., 0, 0], t[..., 1, 1], t[..., 2, 2], t[..., 1, 2], t[..., 0, 2], t[..., 0, 1]], -1)
+
+
+def rotated(s: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Voigt stresses (n, 6) in a frame whose axes are ``R``'s columns, in the global frame: R s R^T."""
+    return tensor_to_voigt(np.einsum("ij,njk,lk->nil", R, voigt_to_tensor(s), R))
 
 
 class PointLocator:

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InputError
-from . import constraints, solvers
+from . import constraints, solvers, stress
 from .mesh import Mesh
 from .problem import PartField
 
@@ -201,10 +201,7 @@ class StagePoint:
 
     @property
     def to_local(self) -> np.ndarray:
-        L = np.eye(6)
-        if self.axes is not None:
-            L[:3, :3] = L[3:, 3:] = self.axes
-        return L
+        return constraints.frame_matrix(self.axes)
 
     @property
     def nodes(self) -> np.ndarray:  # only their number is reported
@@ -213,7 +210,10 @@ class StagePoint:
 
 class AssembledStage:
     """Superelements joined at the stage's points: a dense system over [six DOFs per stage point, every
-    part's modal amplitudes], with the lumped bodies, springs, fixes and loads at the points."""
+    part's modal amplitudes], with the lumped bodies, springs, fixes and loads at the points (a
+    :class:`~flexdesign.fe.system.LinearSystem`)."""
+
+    monolithic = False
 
     def __init__(self, points: list[StagePoint], parts: list[PlacedPart], material, lumped_masses: dict,
                  lumped_springs: dict, springs: list, fixes: list, loads: list, sensors: list, ports: list,
@@ -430,9 +430,7 @@ class AssembledStage:
         """Each part's nodal stress (global axes, Pa) in state ``u``."""
         out = []
         for part, E in zip(self.parts, self._maps):
-            local = _tensor(part.element.stress(E @ u, self.material))
-            R = part.rotation
-            out.append(_voigt(np.einsum("ij,njk,lk->nil", R, local, R)))
+            out.append(stress.rotated(part.element.stress(E @ u, self.material), part.rotation))
         return out
 
     def stresses(self, states: list) -> list:
@@ -460,16 +458,6 @@ class AssembledStage:
 
     def release(self):
         """Nothing to free: the parts' factors were released when they were reduced."""
-
-
-def _tensor(s: np.ndarray) -> np.ndarray:
-    """Voigt (n, 6: xx yy zz yz xz xy) -> (n, 3, 3)."""
-    xx, yy, zz, yz, xz, xy = s.T
-    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], 1)
-
-
-def _voigt(t: np.ndarray) -> np.ndarray:
-    return np.stack([t[:, 0, 0], t[:, 1, 1], t[:, 2, 2], t[:, 1, 2], t[:, 0, 2], t[:, 0, 1]], -1)
 
 
 def _rigid_transform(part: PlacedPart, about: np.ndarray) -> np.ndarray:

@@ -185,3 +185,19 @@ def write_comparison_reports(comp, result, folder: Path, seconds: float):
     md += ["## Study file", "", "```toml", comp.text.rstrip(), "```", ""]
     (folder / "report.md").write_text("\n".join(md))
     (folder / "report.html").write_text(markdown_to_html(md, f"Comparison {comp.path.stem}"))
+
+
+def comparison_lines(spec, result, out: Path) -> list[str]:
+    """What ``flexdesign study`` prints of a comparison: its verdict, and the points with errors."""
+    names = [d.name for d in spec.designs]
+    lines = [f"{'output':>24} {'':>16} " + " ".join(f"{n:>14}" for n in names) + "  winner"]
+    for line in result.verdict:
+        vals = [line["values"].get(n) for n in names]
+        lines.append(f"{line['output']:>24} {line['what']:>16} "
+                     + " ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals)
+                     + f"  {line['winner'] or '-'}" + (f" ({line['by']:.3g}x)" if line["by"] else ""))
+    failed = [r for r in result.rows if r["status"] != "ok" or r.get("error")]
+    lines += [f"{r['design']} {r['role']} {r['sweep']}: {r['status']} {r.get('error', '')}" for r in failed]
+    lines.append(f"{len(result.rows)} points, {len(failed)} with errors; wrote {out / 'results.csv'} and "
+                 f"{out / 'report.md'}")
+    return lines

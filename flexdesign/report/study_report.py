@@ -356,20 +356,7 @@ def markdown_to_html(lines: list[str], title: str) -> str:
 
 
 def study_lines(spec, result, out: Path) -> list[str]:
-    """What ``flexdesign study`` prints: every point's parameters and outputs (a comparison: its verdict)."""
-    if hasattr(result, "pairs"):
-        names = [d.name for d in spec.designs]
-        lines = [f"{'output':>24} {'':>16} " + " ".join(f"{n:>14}" for n in names) + "  winner"]
-        for line in result.verdict:
-            vals = [line["values"].get(n) for n in names]
-            lines.append(f"{line['output']:>24} {line['what']:>16} "
-                         + " ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals)
-                         + f"  {line['winner'] or '-'}" + (f" ({line['by']:.3g}x)" if line["by"] else ""))
-        failed = [r for r in result.rows if r["status"] != "ok" or r.get("error")]
-        lines += [f"{r['design']} {r['role']} {r['sweep']}: {r['status']} {r.get('error', '')}" for r in failed]
-        lines.append(f"{len(result.rows)} points, {len(failed)} with errors; wrote {out / 'results.csv'} and "
-                     f"{out / 'report.md'}")
-        return lines
+    """What ``flexdesign study`` prints of a sweep, sample or optimisation: every point's parameters and outputs."""
     names = list(spec.parameters) + list(spec.outputs)
     lines = ["  ".join(f"{n:>14}" for n in names) + "  status"]
     for r in result.rows:

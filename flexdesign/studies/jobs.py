@@ -148,89 +148,52 @@ def record_failure(j: Job, error: str, seconds: float = 0.0) -> Outcome:
 
 
 def _compute(j: Job) -> dict:
+    """The point's results.json: one :func:`flexdesign.pipeline.compute` (a convergence level: the same
+    pipeline on that level's mesh, found by :func:`flexdesign.analysis.convergence.levels`)."""
+    from .. import pipeline
     from .. import spec as partspec
-    from ..analysis.analyze import analyze
-    from ..fe.problem import REFINE_FOR_REDUCTION
     from ..io.cache import Cache
 
-    t0 = time.perf_counter()
     a = j.pipeline.analysis
     if j.cache:
         os.environ["FLEXDESIGN_CACHE"] = str(j.cache)  # the plan meshes' cache too (geometry reads the default)
     cache = Cache(j.cache) if j.cache else Cache()
     spec = partspec.parse(j.description, source_dir=Path(j.source), name=j.description.get("name", "point"))
-    if j.level is not None:  # a coarser mesh of a point's convergence check
-        from ..analysis.convergence import NoCoarserMesh, coarser_levels, finer_levels
-        from ..analysis.system import method_of
+    if j.level is not None:  # a coarser (or finer) mesh of a point's convergence check
+        from ..analysis import convergence
         from .. import geometry
 
+        from ..analysis.system import method_of
+
         model = geometry.build(spec)
-        # level 0 is the coarsest (it needs the medium one meshed first), level 1 the medium; a mesh at its
-        # mesher's floor is checked against finer ones instead (level 1 the nearer, level 0 the finest)
-        direction = "coarser"
-        try:
-            level_spec, level_model = coarser_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes,
-                                                     depth=2 - j.level)[0]
-        except NoCoarserMesh:
-            direction = "finer"
-            level_spec, level_model = finer_levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes)[1 - j.level]
+        found, direction = convergence.levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes, j.level)
         del model
-        full = method_of(level_spec, a.method) == "full"
-        results = analyze(level_spec, n_modes=a.modes, model=level_model if full else None, method=a.method,
-                          cache=cache).results
-        results["_steps"] = {"analyze_s": time.perf_counter() - t0}
-        results["convergence_direction"] = direction
-        return results
-    analysis = analyze(spec, n_modes=a.modes, refine=REFINE_FOR_REDUCTION if j.pipeline.rom else 0, method=a.method,
-                       cache=cache)
-    results = analysis.results
-    steps = {"analyze_s": time.perf_counter() - t0}
+        (level_spec, level_model), = found
+        level = pipeline.compute(level_spec, pipeline.Request(modes=a.modes, method=a.method), cache,
+                                 model=level_model if method_of(level_spec, a.method) == "full" else None)
+        level.release()
+        return {**pipeline.results(level, convergence_direction=direction), "_steps": level.seconds}
+    request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations)
+    point = pipeline.compute(spec, request, cache, folder=j.folder)
     try:
-        if j.pipeline.rom is not None:
-            t1 = time.perf_counter()
-            results["rom"], results["metrics"] = _reduce_and_simulate(analysis, spec, j.pipeline, j.folder)
-            steps["rom_and_simulations_s"] = time.perf_counter() - t1
-        if spec.analysis.nonlinear:  # the description's [analysis] nonlinear / stroke: outputs nonlinear.*, stroke.*
-            from ..analysis import nonlinear
-
-            t1 = time.perf_counter()
-            own = analysis.system if hasattr(analysis.system, "dofmap") else None
-            results.update(nonlinear.run(spec, problem=own).results)
-            steps["nonlinear_s"] = time.perf_counter() - t1
-        if j.pipeline.pictures:
-            from ..report.files import write_pictures
-            write_pictures(j.folder, analysis)
-        if j.pipeline.mode_shapes and analysis.mode_shapes is not None:
-            from ..report.mode_shapes import save
-            save(analysis, j.folder / "modes.npz", j.pipeline.mode_shapes)
+        _write_point_files(j, point)
     finally:
-        analysis.system.release()
-    results["_steps"] = steps
-    return results
+        point.release()
+    return {**pipeline.results(point), "_steps": point.seconds}
 
 
-def _reduce_and_simulate(analysis, spec, pipeline: Pipeline, folder: Path) -> tuple[dict, dict]:
-    """The point's ROM from the analysis' own system, saved as ``rom.npz``; each simulation run on it
-    (``sims/<name>/``); returns (the ROM's summary, name -> the simulation's metrics)."""
+def _write_point_files(j: Job, point):
+    """A point's files beside its results.json: each simulation's, pictures and mode shapes as the study asks."""
     from ..report.sim_plots import write_simulation
-    from ..rom.build import reduce
-    from ..sim.experiment import simulate
-    from ..spec import simulation
 
-    rom = reduce(analysis.system, pipeline.rom, analysis.facts.stage, name=spec.name)
-    rom.save(folder / "rom.npz")
-    summary = {"file": "rom.npz", "coordinates": rom.n, "inputs": rom.input_names,
-               "frequencies_hz": rom.frequencies_hz()[:12].tolist(),
-               **{k: rom.info[k] for k in ("method", "modes_kept", "cutoff_hz", "actuator_stiffness_n_per_m",
-                                           "damping_ratio", "checks", "seconds")}}
-    metrics = {}
-    for name, data in pipeline.simulations.items():
-        s = simulation.parse({**data, "plant": str(folder / "rom.npz")}, name=name)
-        trace, m = simulate(s)
-        m["simulation"]["plant"] = "rom.npz"  # the point's own; an absolute path would change with the folder
-        write_simulation(folder / "sims" / name, name, trace, m)
-        metrics[name] = m
-    return summary, metrics
+    for name, (trace, m) in point.simulations.items():
+        write_simulation(j.folder / "sims" / name, name, trace, m)
+    if j.pipeline.pictures:
+        from ..report.files import write_pictures
+        write_pictures(j.folder, point.analysis)
+    if j.pipeline.mode_shapes and point.analysis.mode_shapes is not None:
+        from ..report.mode_shapes import save
+        save(point.analysis, j.folder / "modes.npz", j.pipeline.mode_shapes)
 
 
 def finished(folder: Path):
@@ -247,7 +210,7 @@ def finished(folder: Path):
 
 def attach_convergence(main: Job, levels: list[Job]):
     """Write the point's convergence table (from its two level points) into its results.json."""
-    from ..analysis.convergence import assemble
+    from ..analysis.convergence import table
     from ..io.output import write_json
 
     state = finished(main.folder)
@@ -256,11 +219,8 @@ def attach_convergence(main: Job, levels: list[Job]):
     results = state[1]
     level_states = [finished(j.folder) for j in levels]
     if all(st and st[0] == "ok" for st in level_states):
-        if all(st[1].get("convergence_direction") == "finer" for st in level_states):
-            # reported, the nearer finer level (1), the finest (0)
-            results["convergence"] = assemble([results, level_states[1][1], level_states[0][1]], reported=0)
-        else:
-            results["convergence"] = assemble([st[1] for st in level_states] + [results])
+        direction = "finer" if all(st[1].get("convergence_direction") == "finer" for st in level_states) else "coarser"
+        results["convergence"] = table(results, [st[1] for st in level_states], direction)
     else:
         errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
                   if not st or st[0] != "ok"]
