@@ -261,12 +261,12 @@ def _study(args):
 def _tolerance(args):
     from .io.output import write_json
     from .report.study_report import write_csv
-    from .spec import read_toml
+    from .spec import read_description
     from .studies import run as studies
     from .studies import tolerance
 
     out = _out_folder(args.out, "tolerance")
-    base, _ = read_toml(args.file)
+    base, _ = read_description(args.file)
     study = tolerance.study(args.file, base, tolerance.parse_tolerances(args.tolerance), args.samples, args.seed,
                             method="full" if args.full else None)
     progress = _progress(args)

@@ -22,6 +22,9 @@ def _kinds_schema(base: dict) -> dict:
                          "then": {"properties": props, "propertyNames": {"enum": sorted(set(props) | set(base["properties"]))}}})
     out["allOf"] = branches
     out["additionalProperties"] = True
+    required = out.pop("required", [])
+    if required:  # a file with a base may take its kind and material from it
+        out["anyOf"] = [{"required": ["base"]}, {"required": required}]
     return out
 
 

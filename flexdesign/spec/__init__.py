@@ -7,7 +7,7 @@ declared once (:mod:`.schema`), read into plain dataclasses in SI units.
 
 from .description import (DOF_NAMES, AnalysisSpec, FixSpec, LoadSpec, MeshSettings, PartSpec, PortSpec, ProbeSpec,
                           ReferenceSpec, SensorSpec, SpringSpec, load, parse)
-from .files import read_toml
+from .files import read_description, read_toml
 
 __all__ = ["DOF_NAMES", "AnalysisSpec", "FixSpec", "LoadSpec", "MeshSettings", "PartSpec", "PortSpec", "ProbeSpec",
-           "ReferenceSpec", "SensorSpec", "SpringSpec", "load", "parse", "read_toml"]
+           "ReferenceSpec", "SensorSpec", "SpringSpec", "load", "parse", "read_description", "read_toml"]

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..drives import DRIVES, Drive
 from ..materials import LIBRARY, Material, get_material
 from ..units import article
-from .files import read_toml
+from .files import read_description
 from .schema import (REQUIRED, Anything, Boolean, Choice, Direction, Field, Integer, Invalid, ListOf, Nested, Quantity,
                      Table, Text, Vector, refuse)
 
@@ -276,6 +276,9 @@ ANALYSIS = Table("analysis", "how the part is solved", [
 
 DESCRIPTION = Table("description", "a part or stage description: `kind`, `material`, the kind's own "
                     "parameters (see the kind's table below) and these common tables", [
+    Field("base", Text("a description file"), None, "the description this one starts from (relative to this "
+          "file): its keys, with this file's laid over them (tables merged key by key; values, lists and [[arrays]] "
+          "replaced)"),
     Field("kind", Text("a kind name"), REQUIRED, "what the part is (a table per kind below)"),
     Field("material", Anything("a library name or a [material] table"), REQUIRED,
           f"a built-in material ({', '.join(sorted(LIBRARY))}) or an inline [material] table"),
@@ -297,8 +300,8 @@ COMMON_KEYS = set(DESCRIPTION.keys())
 
 
 def load(path) -> PartSpec:
-    """Read and validate a description file."""
-    data, _ = read_toml(path)
+    """Read and validate a description file (its ``base`` first, see :func:`~flexdesign.spec.files.read_description`)."""
+    data, _ = read_description(path)
     path = Path(path)
     return parse(data, source_dir=path.parent.resolve(), name=path.stem)
 

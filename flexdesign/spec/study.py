@@ -11,7 +11,7 @@ import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .files import read_toml
+from .files import read_description, read_toml
 from .rom import ROM, RomOptions
 from .rom import options as rom_options
 from .schema import (REQUIRED, Anything, Boolean, Choice, Field, Integer, ListOf, Mapping, Nested, Number, Quantity,
@@ -64,8 +64,11 @@ OPTIMIZE = Table("optimize", "minimise or maximise one output over the range par
 
 STUDY = Table("study", "a study: design points of one description, their outputs, constraints, optionally an "
               "optimisation, ROMs and simulations", [
-    Field("base", Text("a description file"), REQUIRED, "the description every point starts from (relative to the "
-          "study file)"),
+    Field("base", Text("a description file"), None, "the description every point starts from (relative to the "
+          "study file)", default_doc="required unless bases"),
+    Field("bases", ListOf(Text("a description file")), None, "a list sample: each point's own description file "
+          "(relative to the study file), in the points' order, its [parameters] and [set] laid over it (a "
+          "param.base column names it)"),
     Field("description", Text(), None, "a line for the report"),
     Field("parameters", Mapping(Anything("a list of values, or {low, high}"), "parameter", identifiers=False), None,
           "a dotted key of the description (lever.limb_angle, mesh.size) -> a list of values or a range"),
@@ -183,6 +186,7 @@ class StudySpec:
     labels: list = field(default_factory=list)  # list samples: one name per point
     allow_missing: bool = False  # outputs without a finite value leave a point ok (nan, with the reason)
     held: dict = field(default_factory=dict)  # the study's `set` (already in base), for its keys' check
+    bases: dict = field(default_factory=dict)  # a list sample's description files: as written -> (path, TOML)
 
     @property
     def modes(self) -> int:
@@ -254,7 +258,7 @@ def _base(path: Path, name: str, where: str) -> tuple[Path, dict]:
     base_path = (path.parent / name).resolve()
     if not base_path.is_file():
         refuse(where, f"{str(base_path)!r} does not exist", "a description file, relative to the study file")
-    base, _ = read_toml(base_path, where)
+    base, _ = read_description(base_path, where)
     return base_path, base
 
 
@@ -295,7 +299,14 @@ def with_parameters(base: dict, values: dict, where: str = "parameters") -> dict
 
 def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     v = STUDY.read(data, "")
-    base_path, base = _base(path, v["base"], "study.base")
+    bases = _bases(v, path)
+    if (v["base"] is None) == (not bases):
+        refuse("base", "give base = \"part.toml\" (every point's description) or bases = [...] (a list sample's, "
+               "one per point), not both or neither")
+    base_path, base = next(iter(bases.values())) if bases else _base(path, v["base"], "study.base")
+    if bases:
+        v["parameters"] = {"base": list(v["bases"]), **(v["parameters"] or {})}
+        bases = {name: (p, with_parameters(b, v["set"] or {}, "set")) for name, (p, b) in bases.items()}
     if v["set"]:
         both = sorted(set(v["set"]) & set(v["parameters"] or {}))
         if both:
@@ -326,7 +337,21 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
                      n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
                      pipeline=pipeline(v, path.parent), report=v["report"] or {}, constraints=v["constraints"] or [],
                      optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters),
-                     allow_missing=v["allow_missing"], held=v["set"] or {})
+                     allow_missing=v["allow_missing"], held=v["set"] or {}, bases=bases)
+
+
+def _bases(v: dict, path: Path) -> dict:
+    """A list sample's description files, as written -> (resolved path, TOML)."""
+    if not v["bases"]:
+        return {}
+    method = (v["sample"] or {}).get("method")
+    if method != "list":
+        refuse("bases", f"a {method or 'grid'} sample", "bases with [sample] method = \"list\" (one file per point)")
+    lengths = {len(x) for x in (v["parameters"] or {}).values() if isinstance(x, list)}
+    if lengths - {len(v["bases"])}:
+        refuse("bases", f"{len(v['bases'])} files beside lists of {sorted(lengths)} values",
+               "one file per point: as many as each [parameters] list")
+    return {name: _base(path, name, f"bases[{k}]") for k, name in enumerate(v["bases"])}
 
 
 def _labels(sample: dict, parameters: dict) -> list:

@@ -63,9 +63,12 @@ def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -
 
 def job(study, values: dict, out: Path, cache: str | None = None) -> Job:
     """One design point of ``study``: its description, hash key and folder."""
-    description = with_parameters(study.base, values)
+    base_path, base = study.base_path, study.base
+    if "base" in values and getattr(study, "bases", None):  # a list sample naming each point's description file
+        base_path, base = study.bases[values["base"]]
+    description = with_parameters(base, {k: v for k, v in values.items() if k != "base"})
     key = point_key(description, study.pipeline)
-    return Job(values, description, key, Path(out) / "points" / key, study.pipeline, str(study.base_path.parent),
+    return Job(values, description, key, Path(out) / "points" / key, study.pipeline, str(base_path.parent),
                cache=cache)
 
 

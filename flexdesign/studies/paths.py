@@ -57,7 +57,9 @@ def check_study(spec):
         for key in spec.held:
             check(spec.base, key, f"set.{key}")
         for key in spec.parameters:
-            check(spec.base, key, f"parameters.{key}")
+            for _, base in (spec.bases.values() if spec.bases else [(None, spec.base)]):
+                if not (key == "base" and spec.bases):  # the points' own files (bases), not a description key
+                    check(base, key, f"parameters.{key}")
         return
     for d in spec.designs:
         for key in d.study.held:
