@@ -188,3 +188,18 @@ def test_a_duration_beyond_the_memory_is_refused_before_it_runs(tmp_path, capsys
     assert code == 2 and time.perf_counter() - t0 < 10
     assert len(err.splitlines()) == 1 and re.match(r"flexdesign: error: duration: .*needs about .* GB.* free", err), err
     assert not (tmp_path / "out").exists()
+
+
+def test_each_controller_is_one_entry_and_refuses_another_ones_keys():
+    """A controller type's keys (spec.simulation.CONTROLLER_KEYS) and its builder (sim.build.CONTROLLER_BUILDERS)
+    are one entry each; a gain of another type (a PID's kp on the SMC) was silently ignored, now refused."""
+    from flexdesign.errors import InputError
+    from flexdesign.sim.build import CONTROLLER_BUILDERS, build
+    from flexdesign.spec import simulation as simspec
+
+    assert set(CONTROLLER_BUILDERS) == set(simspec.CONTROLLER_KEYS) == set(simspec.CONTROLLERS)
+    data = {"plant": "li2021", "duration": "0.05 s", "controller": {"type": "smc", "kp": 3.0},
+            "trajectory": {"type": "step", "target": ["1 um", "0 urad", "0 urad"]}}
+    with pytest.raises(InputError, match=r"controller.kp: a key of pid, but this controller is smc"):
+        build(simspec.parse(data))
+    build(simspec.parse({**data, "controller": {"type": "smc", "gamma": 100.0}}))

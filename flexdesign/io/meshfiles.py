@@ -13,7 +13,6 @@ from ..fe.quality import POOR_ELEMENT, check_elements, jacobian_ratio
 from .output import MESHIO_CELL
 
 FACE_CELL = {"tri6": "triangle6", "tri3": "triangle", "quad8": "quad8"}
-FORMATS = (".vtu", ".msh", ".inp", ".stl")
 
 
 def quality(model) -> dict:
@@ -50,37 +49,42 @@ def boundary_triangles(mesh) -> np.ndarray:
 
 
 def write(model, path, spec=None):
-    """Write the model's mesh; the format by the suffix (``.inp`` with the description's material, if given)."""
+    """Write the model's mesh; the format by the suffix (:data:`WRITERS`; ``.inp`` with the description's
+    material, if given)."""
+    path = Path(path)
+    writer = WRITERS.get(path.suffix.lower())
+    if writer is None:
+        raise InputError(f"mesh.out: unknown mesh format {path.suffix!r} (allowed {', '.join(FORMATS)})")
+    return writer(model, path, spec)
+
+
+def _inp(model, path, spec) -> dict:
+    from ..fe.calculix import write_mesh
+
+    write_mesh(path, model.mesh, model.regions, spec.material if spec is not None else None)
+    return {}
+
+
+def _vtu(model, path, spec) -> dict:
+    """The mesh with each named region as a 0/1 point field (ParaView: threshold on it)."""
     import meshio
 
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in FORMATS:
-        raise InputError(f"mesh.out: unknown mesh format {path.suffix!r} (allowed {', '.join(FORMATS)})")
     mesh = model.mesh
-    if suffix == ".inp":
-        from ..fe.calculix import write_mesh
-
-        write_mesh(path, mesh, model.regions, spec.material if spec is not None else None)
-        return {}
-    if suffix == ".stl":
-        return _stl(mesh, path)
-    if suffix == ".vtu":
-        point_data = {}
-        for name, region in model.regions.items():
-            flag = np.zeros(mesh.n_nodes, dtype=np.int8)
-            flag[region.nodes] = 1
-            point_data[name] = flag
-        meshio.write(path, meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], mesh.elements)],
-                                       point_data=point_data), binary=True)
-        return {}
-    return _msh(model, path)
+    point_data = {}
+    for name, region in model.regions.items():
+        flag = np.zeros(mesh.n_nodes, dtype=np.int8)
+        flag[region.nodes] = 1
+        point_data[name] = flag
+    meshio.write(path, meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], mesh.elements)],
+                                   point_data=point_data), binary=True)
+    return {}
 
 
-def _stl(mesh, path) -> dict:
+def _stl(model, path, spec=None) -> dict:
     """The boundary triangles (in mm: STL has no units), checked watertight."""
     import trimesh
 
+    mesh = model.mesh
     tri = boundary_triangles(mesh)
     used = np.unique(tri)
     index = np.full(mesh.n_nodes, -1)
@@ -93,7 +97,7 @@ def _stl(mesh, path) -> dict:
     return {"watertight": True, "triangles": int(len(surface.faces)), "stl_unit": "mm"}
 
 
-def _msh(model, path) -> dict:
+def _msh(model, path, spec=None) -> dict:
     """gmsh .msh: volume cells tagged 1 ("body" unless volume regions partition the part), faces per region."""
     import meshio
 
@@ -127,3 +131,8 @@ def _msh(model, path) -> dict:
                                                                  "gmsh:geometrical": physical},
                                    field_data=field_data), file_format="gmsh22", binary=False)
     return {}
+
+
+# a mesh format: its suffix -> its writer (model, path, spec) -> what it adds to the printout; one entry each
+WRITERS = {".vtu": _vtu, ".msh": _msh, ".inp": _inp, ".stl": _stl}
+FORMATS = tuple(WRITERS)

@@ -1,6 +1,7 @@
 """A reduced-order model: second-order matrices, state space, names and units; save / load.
 
-Formats (one ``save`` / ``load`` pair, chosen by the suffix):
+Formats (one ``save`` / ``load`` pair, chosen by the suffix; each one entry of :data:`FORMATS`, added with
+:func:`register_format`):
 
 * ``.npz`` — arrays ``A B C D M K Dm`` plus ``input_names output_names units`` and the interface;
 * ``.mat`` — the same variables (``scipy.io.savemat``, MATLAB-readable) plus the fields Simscape's
@@ -22,8 +23,6 @@ import numpy as np
 
 from ..errors import InputError
 from .discrete import zoh
-
-FORMATS = (".npz", ".mat", ".json", ".fmu")
 
 
 @dataclass
@@ -125,72 +124,118 @@ class ReducedModel:
         return out
 
     def save(self, path):
+        """Write the model in the format its suffix names (:data:`FORMATS`); atomically (a temporary file,
+        then a rename).  Returns what the writer says it built (an FMU: binary, platform, FMI types)."""
         path = Path(path)
-        suffix = path.suffix.lower()
-        if suffix not in FORMATS:
+        fmt = FORMATS.get(path.suffix.lower())
+        if fmt is None or fmt.write is None:
             raise InputError(f"rom.out: ROM format must be one of {list(FORMATS)}, got {path.name!r}")
-        meta = {"input_names": list(self.input_names), "output_names": list(self.output_names),
-                "interface_names": list(self.interface_names), "frame_names": list(self.frame_names),
-                "units": self.units, "info": self.info}
         path.parent.mkdir(parents=True, exist_ok=True)
-        if suffix == ".fmu":
-            from .fmu import export
-            return export(self, path)
-        tmp = path.with_name(f".{path.name}.tmp{suffix}")
+        if not fmt.atomic:  # writes its own temporary file (an FMU's archive)
+            return fmt.write(self, path)
+        tmp = path.with_name(f".{path.name}.tmp{path.suffix.lower()}")
         try:
-            if suffix == ".npz":
-                with open(tmp, "wb") as f:
-                    np.savez(f, **self.arrays(), input_names=np.array(meta["input_names"]),
-                             output_names=np.array(meta["output_names"]),
-                             interface_names=np.array(meta["interface_names"]),
-                             frame_names=np.array(meta["frame_names"]), units=json.dumps(self.units),
-                             info=json.dumps(self.info, default=_plain))
-            elif suffix == ".mat":
-                from scipy.io import savemat
-                data = {**self.arrays(), "stiffness": self.K, "mass": self.M,
-                        "input_names": np.array(meta["input_names"], dtype=object),
-                        "output_names": np.array(meta["output_names"], dtype=object),
-                        "interface_names": np.array(meta["interface_names"], dtype=object),
-                        "frame_names": np.array(meta["frame_names"], dtype=object),
-                        "units": json.dumps(self.units), "info": json.dumps(self.info, default=_plain)}
-                savemat(tmp, data, do_compression=True)
-            else:
-                tmp.write_text(json.dumps({**{k: v.tolist() for k, v in self.arrays().items()}, **meta},
-                                          default=_plain, indent=1))
+            built = fmt.write(self, tmp)
             tmp.replace(path)
+            return built
         finally:
             tmp.unlink(missing_ok=True)
+
+    def _meta(self) -> dict:
+        return {"input_names": list(self.input_names), "output_names": list(self.output_names),
+                "interface_names": list(self.interface_names), "frame_names": list(self.frame_names),
+                "units": self.units, "info": self.info}
+
+
+NAMES = ("input_names", "output_names", "interface_names", "frame_names")
+
+
+@dataclass(frozen=True)
+class Format:
+    """One file format of a ROM: ``write(model, path)`` and ``read(path) -> (arrays, names, units, info)``
+    (either may be None: an FMU is written for other tools and not read back)."""
+
+    write: object = None
+    read: object = None
+    atomic: bool = True  # written to a temporary file by save() (else the writer makes its own)
+
+
+FORMATS: dict[str, Format] = {}
+
+
+def register_format(suffix: str, write=None, read=None, atomic: bool = True):
+    """A ROM format, by its suffix: one entry (as meshio's ``register_format``)."""
+    FORMATS[suffix] = Format(write, read, atomic)
+
+
+def _write_npz(m: ReducedModel, path: Path):
+    meta = m._meta()
+    with open(path, "wb") as f:
+        np.savez(f, **m.arrays(), **{k: np.array(meta[k]) for k in NAMES}, units=json.dumps(m.units),
+                 info=json.dumps(m.info, default=_plain))
+
+
+def _read_npz(path: Path):
+    with np.load(path, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    return d, {k: [str(v) for v in d[k]] for k in NAMES}, json.loads(str(d["units"])), json.loads(str(d["info"]))
+
+
+def _write_mat(m: ReducedModel, path: Path):
+    from scipy.io import savemat
+
+    meta = m._meta()
+    savemat(path, {**m.arrays(), "stiffness": m.K, "mass": m.M, **{k: np.array(meta[k], dtype=object) for k in NAMES},
+                   "units": json.dumps(m.units), "info": json.dumps(m.info, default=_plain)}, do_compression=True)
+
+
+def _read_mat(path: Path):
+    from scipy.io import loadmat
+
+    d = loadmat(path)
+    names = {k: [str(np.squeeze(v)) for v in np.ravel(d[k])] for k in NAMES}
+    return d, names, json.loads(str(np.squeeze(d["units"]))), json.loads(str(np.squeeze(d["info"])))
+
+
+def _write_json(m: ReducedModel, path: Path):
+    path.write_text(json.dumps({**{k: v.tolist() for k, v in m.arrays().items()}, **m._meta()}, default=_plain,
+                               indent=1))
+
+
+def _read_json(path: Path):
+    raw = json.loads(path.read_text())
+    d = {k: np.array(raw[k], float) for k in ("M", "K", "Dm", "B_force", "C_disp", "origins", "axes")}
+    return d, {k: raw[k] for k in NAMES}, raw["units"], raw["info"]
+
+
+def _write_fmu(m: ReducedModel, path: Path):
+    from .fmu import export
+
+    return export(m, path)
+
+
+def _read_fmu(path: Path):
+    raise InputError(f"ROM file {str(path)!r}: an FMU is for other tools (fmpy, Simulink, OpenModelica); "
+                     "load the .npz, .mat or .json written beside it")
+
+
+register_format(".npz", _write_npz, _read_npz)
+register_format(".mat", _write_mat, _read_mat)
+register_format(".json", _write_json, _read_json)
+register_format(".fmu", _write_fmu, _read_fmu, atomic=False)
 
 
 def load(path) -> ReducedModel:
     """Read a ROM written by ``flexdesign rom`` (.npz, .mat or .json)."""
     path = Path(path)
-    suffix = path.suffix.lower()
     if not path.is_file():
         raise InputError(f"ROM file {str(path)!r} does not exist")
+    fmt = FORMATS.get(path.suffix.lower())
+    if fmt is None or fmt.read is None:
+        raise InputError(f"ROM file {str(path)!r}: unknown format; expected one of "
+                         f"{[k for k, f in FORMATS.items() if f.read is not None]}")
     try:
-        if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                d = {k: z[k] for k in z.files}
-            names = {k: [str(v) for v in d[k]] for k in ("input_names", "output_names", "interface_names",
-                                                         "frame_names")}
-            units, info = json.loads(str(d["units"])), json.loads(str(d["info"]))
-        elif suffix == ".mat":
-            from scipy.io import loadmat
-            d = loadmat(path)
-            names = {k: [str(np.squeeze(v)) for v in np.ravel(d[k])] for k in
-                     ("input_names", "output_names", "interface_names", "frame_names")}
-            units, info = json.loads(str(np.squeeze(d["units"]))), json.loads(str(np.squeeze(d["info"])))
-        elif suffix == ".fmu":
-            raise InputError(f"ROM file {str(path)!r}: an FMU is for other tools (fmpy, Simulink, OpenModelica); "
-                             "load the .npz, .mat or .json written beside it")
-        elif suffix == ".json":
-            raw = json.loads(path.read_text())
-            d = {k: np.array(raw[k], float) for k in ("M", "K", "Dm", "B_force", "C_disp", "origins", "axes")}
-            names = {k: raw[k] for k in ("input_names", "output_names", "interface_names", "frame_names")}
-            units, info = raw["units"], raw["info"]
-        else:
-            raise InputError(f"ROM file {str(path)!r}: unknown format; expected one of {list(FORMATS)}")
+        d, names, units, info = fmt.read(path)
         model = ReducedModel(M=np.atleast_2d(d["M"]), K=np.atleast_2d(d["K"]), Dm=np.atleast_2d(d["Dm"]),
                              B_force=np.atleast_2d(d["B_force"]), C_disp=np.atleast_2d(d["C_disp"]),
                              origins=np.atleast_2d(d["origins"]), axes=np.asarray(d["axes"]).reshape(-1, 3, 3),

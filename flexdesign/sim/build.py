@@ -17,6 +17,7 @@ from ..errors import InputError
 from ..memory import check_memory
 from ..reference_data import LI2021_SENSOR_RADIUS, LI2021_SMC, li2021_j, m_s2p
 from ..spec.schema import Field, Quantity, refuse
+from ..spec.simulation import CONTROLLER_COMMON, CONTROLLER_KEYS
 from .actuators import BoucWen, PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators
 from .controllers import PID, ActuatorSpace, OpenLoop, SlidingMode, TaskSpace, TerminalSlidingMode
 from .estimators import DisturbanceObserver, VelocityEstimator
@@ -129,19 +130,64 @@ def _rom_cached(path: str, stamp):
 
 # -- controllers -------------------------------------------------------------------------------
 def make_controller(s, plant, kind: str, sensors: CapacitiveSensors):
-    c, me = s.controller, s.model_error
-    if kind == "open_loop":
-        return OpenLoop(Xiao3PUUNominal.paper(voice_coils(s.actuators, with_hysteresis=False)))
-    if kind == "tsmc":
-        model = Xiao3PUUNominal.paper(voice_coils(s.actuators, with_hysteresis=False))  # knows no hysteresis
-        gains = {name: c[key] for key, name in (("T", "T"), ("bandwidth", "bandwidth_hz"), ("rho", "rho"),
-                                                ("boundary", "boundary"), ("zeta", "zeta")) if c[key] is not None}
-        velocity = c["velocity"] or "observer"
-        if velocity not in ("observer", "true"):
-            refuse("controller.velocity", f"got {velocity!r}", "\"observer\" or \"true\" (the 3-PUU loop)")
-        observer = DisturbanceObserver(model, s.servo_period, sensors.noise_rms,
-                                       c["force_noise"] if c["force_noise"] is not None else 1.0)
-        return TaskSpace(TerminalSlidingMode(model, **gains), observer, velocity)
+    """The controller of type ``kind`` (its entry in :data:`CONTROLLER_BUILDERS`), its [controller] keys checked
+    against the type's own (``spec.simulation.CONTROLLER_KEYS``)."""
+    given = set(s.raw.get("controller") or {})
+    foreign = sorted(given - set(CONTROLLER_COMMON) - set(CONTROLLER_KEYS[kind]))
+    if foreign:
+        owners = {k: [t for t, keys in CONTROLLER_KEYS.items() if k in keys] for k in foreign}
+        refuse(f"controller.{foreign[0]}", f"a key of {' / '.join(owners[foreign[0]]) or 'no controller'}, but this "
+               f"controller is {kind}", f"for {kind}: {', '.join(CONTROLLER_COMMON + CONTROLLER_KEYS[kind])}")
+    return CONTROLLER_BUILDERS[kind](s, plant, sensors)
+
+
+def _open_loop(s, plant, sensors):
+    return OpenLoop(Xiao3PUUNominal.paper(voice_coils(s.actuators, with_hysteresis=False)))
+
+
+def _terminal_sliding_mode(s, plant, sensors):
+    c = s.controller
+    model = Xiao3PUUNominal.paper(voice_coils(s.actuators, with_hysteresis=False))  # knows no hysteresis
+    gains = {name: c[key] for key, name in (("T", "T"), ("bandwidth", "bandwidth_hz"), ("rho", "rho"),
+                                            ("boundary", "boundary"), ("zeta", "zeta")) if c[key] is not None}
+    velocity = c["velocity"] or "observer"
+    if velocity not in ("observer", "true"):
+        refuse("controller.velocity", f"got {velocity!r}", "\"observer\" or \"true\" (the 3-PUU loop)")
+    observer = DisturbanceObserver(model, s.servo_period, sensors.noise_rms,
+                                   c["force_noise"] if c["force_noise"] is not None else 1.0)
+    return TaskSpace(TerminalSlidingMode(model, **gains), observer, velocity)
+
+
+def _sliding_mode(s, plant, sensors):
+    c, me, act = s.controller, s.model_error, plant.actuators
+    if not isinstance(act, WalkingPiezoActuators):
+        refuse("controller.type", "the SMC's model is the walking piezo actuator; drive piezo stacks with "
+               "type = \"pid\" (kp in V/m)")
+    gains = {key: c[key] if c[key] is not None else LI2021_SMC[key] for key in ("gamma", "beta", "eta", "delta")}
+    gains["lam"] = c["lambda"] if c["lambda"] is not None else LI2021_SMC["lam"]
+    # the controller's model of the actuators: the plant's, as far off as [model_error] says
+    law = SlidingMode(**gains, k_a=act.k_a * me["k_a_scale"], T_a=act.T_a * me["T_a_scale"])
+    return _actuator_space(s, plant, sensors, law)
+
+
+def _pid(s, plant, sensors):
+    c = s.controller
+    if c["kp"] is None:
+        refuse("controller.kp", "missing (a PID needs kp, 1/m)")
+    notches = []
+    for k, n in enumerate(c["notches"] or []):
+        if not n["frequency"] < 0.5 / s.servo_period:
+            refuse(f"controller.notches[{k}].frequency", f"got {n['frequency']:g} Hz",
+                   f"< the Nyquist frequency {0.5 / s.servo_period:g} Hz")
+        notches.append((n["frequency"], n["q"]))
+    law = PID(kp=c["kp"], ki=c["ki"], kd=c["kd"], dt=s.servo_period, notches=tuple(notches))
+    return _actuator_space(s, plant, sensors, law)
+
+
+def _actuator_space(s, plant, sensors, law):
+    """A per-actuator law (smc, pid) in the paper's actuator coordinates: decoupled by the controller's J and
+    M_S2P, with its velocity estimator."""
+    c, me, act = s.controller, s.model_error, plant.actuators
     J_0, M_c = (plant.J, plant.M_S2P) if s.decoupling == "plant" else (li2021_j(), m_s2p(LI2021_SENSOR_RADIUS))
     J_c = J_0 * me["J_scale"]
     cond = np.linalg.cond(J_c)
@@ -154,25 +200,6 @@ def make_controller(s, plant, kind: str, sensors: CapacitiveSensors):
     velocity = c["velocity"] or "backward_difference"
     if velocity == "observer":
         refuse("controller.velocity", "got 'observer'", "backward_difference, lowpass, kalman or true")
-    act = plant.actuators
-    if kind == "smc":
-        if not isinstance(act, WalkingPiezoActuators):
-            refuse("controller.type", "the SMC's model is the walking piezo actuator; drive piezo stacks with "
-                   "type = \"pid\" (kp in V/m)")
-        gains = {key: c[key] if c[key] is not None else LI2021_SMC[key] for key in ("gamma", "beta", "eta", "delta")}
-        gains["lam"] = c["lambda"] if c["lambda"] is not None else LI2021_SMC["lam"]
-        # the controller's model of the actuators: the plant's, as far off as [model_error] says
-        law = SlidingMode(**gains, k_a=act.k_a * me["k_a_scale"], T_a=act.T_a * me["T_a_scale"])
-    else:
-        if c["kp"] is None:
-            refuse("controller.kp", "missing (a PID needs kp, 1/m)")
-        notches = []
-        for k, n in enumerate(c["notches"] or []):
-            if not n["frequency"] < 0.5 / s.servo_period:
-                refuse(f"controller.notches[{k}].frequency", f"got {n['frequency']:g} Hz",
-                       f"< the Nyquist frequency {0.5 / s.servo_period:g} Hz")
-            notches.append((n["frequency"], n["q"]))
-        law = PID(kp=c["kp"], ki=c["ki"], kd=c["kd"], dt=s.servo_period, notches=tuple(notches))
     if velocity == "kalman" and not isinstance(act, WalkingPiezoActuators):
         refuse("controller.velocity", "the Kalman observer models the walking piezo actuator; use \"lowpass\" or "
                "\"backward_difference\" with piezo stacks")
@@ -185,6 +212,10 @@ def make_controller(s, plant, kind: str, sensors: CapacitiveSensors):
                                   noise_rms=channel_noise,
                                   process_noise=c["process_noise"] if c["process_noise"] is not None else delta)
     return ActuatorSpace(law, estimator, J_c, M_c)
+
+
+# a controller type -> its builder (s, plant, sensors) -> controller; its keys: spec.simulation.CONTROLLER_KEYS
+CONTROLLER_BUILDERS = {"smc": _sliding_mode, "pid": _pid, "tsmc": _terminal_sliding_mode, "open_loop": _open_loop}
 
 
 def make_sensors(s) -> CapacitiveSensors:

@@ -17,8 +17,14 @@ from .schema import (REQUIRED, Anything, Choice, Field, Integer, ListOf, Nested,
                      refuse)
 
 BUILT_IN = ("li2021", "xiao_3puu")
-ROM_SUFFIXES = (".npz", ".mat", ".json")
-CONTROLLERS = ("smc", "pid", "tsmc", "open_loop")
+# each controller type and the [controller] keys it reads beyond CONTROLLER_COMMON (a key of another type is
+# refused, not ignored); its builder is flexdesign.sim.build.CONTROLLER_BUILDERS[type]
+CONTROLLER_KEYS = {"smc": ("gamma", "beta", "eta", "lambda", "delta", "process_noise"),
+                   "pid": ("kp", "ki", "kd", "notches", "process_noise"),
+                   "tsmc": ("T", "bandwidth", "zeta", "rho", "boundary", "force_noise"),
+                   "open_loop": ()}
+CONTROLLER_COMMON = ("type", "velocity", "cutoff", "delay_samples")
+CONTROLLERS = tuple(CONTROLLER_KEYS)
 VELOCITY = ("backward_difference", "lowpass", "kalman", "true", "observer")
 TRAJECTORIES = ("step", "multi_step", "sine", "helix", "csv")
 COORDINATES = ListOf(Anything("a length or an angle"), min_items=3)
@@ -191,7 +197,7 @@ def parse(data: dict, name: str = "sim", source_dir: Path | None = None) -> SimS
     v = SIMULATION.read(data, "")
     plant = v["plant"]
     if plant not in BUILT_IN:
-        if Path(plant).suffix.lower() not in ROM_SUFFIXES:
+        if not Path(plant).suffix:  # a misspelt built-in; a file's format is the ROM reader's to judge
             refuse("plant", f"got {plant!r}", f"a built-in plant {list(BUILT_IN)} or a ROM file (.npz, .mat, .json) "
                    "from flexdesign rom")
         path = Path(plant) if source_dir is None or Path(plant).is_absolute() else Path(source_dir) / plant
