@@ -42,12 +42,12 @@ def figures(results: dict) -> dict[str, tuple[float, str]]:
 
 def study(path: Path) -> list[str]:
     """Solve the default and the scaled meshes of ``path``; one line per figure, the failures returned."""
-    from flexdesign import spec
+    from flexdesign import inputs
     from flexdesign.analysis.analyze import analyze
     from flexdesign.analysis.convergence import CONVERGED_BELOW, coarser_levels, richardson
 
-    s = spec.load(path)
-    s = replace(s, mesh=spec.MeshSettings())
+    s = inputs.load(path)
+    s = replace(s, mesh=inputs.MeshSettings())
     t0 = time.perf_counter()
     default = analyze(s, n_modes=3).results
     size = default["mesh"]["size_m"]

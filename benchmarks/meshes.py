@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def plan_estimates():
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, inputs
     from flexdesign.geometry import planar
 
     counted = []
@@ -40,7 +40,7 @@ def plan_estimates():
     try:
         for path in sorted((ROOT / "geometry").glob("*.toml")):
             counted.clear()
-            geometry.build(spec.load(path))
+            geometry.build(inputs.load(path))
             for what, estimate, actual in counted:
                 print(f"{path.name:<26} {what:<24} estimated {estimate:>8.0f} quads, gmsh {actual:>6}: "
                       f"ratio {estimate / actual:.2f}", flush=True)
@@ -49,7 +49,7 @@ def plan_estimates():
 
 
 def assembly_peaks():
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, inputs
     from flexdesign.fe.assembly import assemble
     from flexdesign.memory import ASSEMBLY_BYTES_PER_NODE_PAIR
 
@@ -59,7 +59,7 @@ def assembly_peaks():
                                                    "limb_length": "15 mm", "limb_angle": "10 deg",
                                                    "limb_thickness": "0.2 mm", "width": "10 mm", "hinge": "leaf"}}
     for name, data in cases.items():
-        s = spec.parse(data)
+        s = inputs.parse(data)
         mesh = geometry.build(s).mesh
         assemble(mesh, s.material)  # warm: imports and first-call allocations are not the assembly's
         tracemalloc.start()
@@ -74,7 +74,7 @@ def assembly_peaks():
 def puu_necks(counts=(2, 3, 4, 6)):
     import numpy as np
 
-    from flexdesign import spec
+    from flexdesign import inputs
     from flexdesign.analysis.analyze import analyze
     from flexdesign.geometry import puu
 
@@ -83,7 +83,7 @@ def puu_necks(counts=(2, 3, 4, 6)):
         for n in counts:
             puu.NECK_ELEMENTS = n
             t0 = time.perf_counter()
-            r = analyze(spec.load(ROOT / "geometry" / "puu_limb.toml"), n_modes=1).results
+            r = analyze(inputs.load(ROOT / "geometry" / "puu_limb.toml"), n_modes=1).results
             K = np.diag(np.array(r["references"]["tip"]["stiffness"]))
             print(f"puu limb, {n} tets across the neck{' (default)' if n == default else ''}: {r['mesh']['dofs']} DOFs, "
                   f"tip k_rx {K[3]:.3f} N m/rad, k_ry {K[4]:.3f} N m/rad, f1 {r['modes'][0]['frequency_hz']:.2f} Hz "

@@ -21,11 +21,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from flexdesign import spec  # noqa: E402
+from flexdesign import inputs  # noqa: E402
 from flexdesign.analysis import nonlinear  # noqa: E402
 from flexdesign.fe import calculix  # noqa: E402
 from flexdesign.fe.problem import Problem  # noqa: E402
-from flexdesign.spec import FixSpec  # noqa: E402
+from flexdesign.inputs import FixSpec  # noqa: E402
 
 STROKE = 80e-6  # m
 STEPS = 17
@@ -59,7 +59,7 @@ def main():
     args = ap.parse_args()
     if calculix.ccx_executable() is None:
         sys.exit("CalculiX (ccx) not on PATH: apt-get install calculix-ccx")
-    s = spec.parse(guider(args.size), source_dir=ROOT / "geometry", name="li2021_guider")
+    s = inputs.parse(guider(args.size), source_dir=ROOT / "geometry", name="li2021_guider")
     t0 = time.perf_counter()
     ours = nonlinear.run(s)
     t_ours = time.perf_counter() - t0

@@ -26,17 +26,17 @@ def main():
     parser.add_argument("--modes", type=int, default=2, help="fixed-interface modes of the built ROM")
     args = parser.parse_args()
     from flexdesign.rom.model import load
-    from flexdesign.spec import simulation as simspec
+    from flexdesign.inputs import simulation as simspec
     from flexdesign.sim.experiment import simulate
 
     if args.rom:
         rom_path = Path(args.rom)
     else:
-        from flexdesign import spec
+        from flexdesign import inputs
         from flexdesign.rom.build import build_rom
         sys.path.insert(0, str(ROOT / "tests"))
         from test_stage_kinds import SMALL_STAGE
-        rom = build_rom(spec.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}), n_modes=args.modes,
+        rom = build_rom(inputs.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}), n_modes=args.modes,
                         inputs="displacement", actuator_stiffness=2e7)
         rom_path = Path("/tmp/flexdesign_sim_speed_rom.npz")
         rom.save(rom_path)

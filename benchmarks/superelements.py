@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 CHILD = r"""
 import json, resource, sys, time, tomllib
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.io.cache import Cache
 path, method, cache, changes = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
@@ -38,7 +38,7 @@ for key, value in changes.items():
     for h in head:
         table = table.setdefault(h, {})
     table[last] = value
-s = spec.parse(data, name="bench")
+s = inputs.parse(data, name="bench")
 t0 = time.perf_counter()
 a = analyze(s, n_modes=6, method=method, cache=Cache(cache))
 r = a.results
@@ -95,12 +95,12 @@ def stage(name, path, changes_warm, change_part, skip_full):
 
 def eigensolvers():
     """The Li guider's 20 fixed-interface modes, the boss held: ARPACK one solve at a time against blocks."""
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, inputs
     from flexdesign.fe import solvers, substructure
     from flexdesign.fe.problem import REFINE_FOR_REDUCTION, Problem
-    from flexdesign.spec import PartSpec
+    from flexdesign.inputs import PartSpec
 
-    s = spec.load(ROOT / "geometry" / "li2021_stage.toml")
+    s = inputs.load(ROOT / "geometry" / "li2021_stage.toml")
     part = geometry.layout(s).parts[0]
     model = geometry.build_part(s, part)
     p = Problem.build(model, PartSpec(kind="part", material=s.material, params={}, mesh=s.mesh), {},

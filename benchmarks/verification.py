@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import meshes  # noqa: E402  (the tests' benchmark geometries)
 
-from flexdesign import spec  # noqa: E402
+from flexdesign import inputs  # noqa: E402
 from flexdesign.formulas import elastic as analytic  # noqa: E402
 from flexdesign.analysis.analyze import analyze  # noqa: E402
 
@@ -34,7 +34,7 @@ def main():
     E, nu, rho = 210e9, 0.3, 7850.0
     for slender in (20, 30):
         side, length = 5e-3, 5e-3 * slender
-        s = spec.parse({"kind": "box", "material": "steel", "length": length, "width": side, "height": side,
+        s = inputs.parse({"kind": "box", "material": "steel", "length": length, "width": side, "height": side,
                         "fix": [{"region": "xmin"}],
                         "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
                         "load": [{"reference": "tip", "force": ["0 N", "0 N", "-10 N"]}]})
@@ -47,14 +47,14 @@ def main():
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         meshes.disc(d / "disc.msh", 20.0, 1.0, size=1.0)
-        r = analyze(spec.parse({"kind": "mesh", "material": "steel", "file": str(d / "disc.msh"), "length_unit": "mm",
+        r = analyze(inputs.parse({"kind": "mesh", "material": "steel", "file": str(d / "disc.msh"), "length_unit": "mm",
                                 "fix": [{"region": "rim"}]}), n_modes=5).results
         ref = analytic.clamped_plate_frequencies(20e-3, 1e-3, E, nu, rho)
         for k, f_ref in zip((0, 1, 3), ref):
             line(f"clamped plate a/t 20: mode {k + 1} (Hz)", f_ref, r["modes"][k]["frequency_hz"], r["mesh"]["dofs"])
         for size in (0.1, 0.05):
             meshes.nafems_le1(d / "le1.msh", 0.1, size)
-            r = analyze(spec.parse({"kind": "mesh", "material": {"E": "210 GPa", "nu": 0.3, "density": "7800 kg/m^3"},
+            r = analyze(inputs.parse({"kind": "mesh", "material": {"E": "210 GPa", "nu": 0.3, "density": "7800 kg/m^3"},
                                     "file": str(d / "le1.msh"), "length_unit": "m",
                                     "fix": [{"region": "xsym", "dofs": ["x"]}, {"region": "ysym", "dofs": ["y"]},
                                             {"region": "bottom", "dofs": ["z"]}],
@@ -67,17 +67,17 @@ def main():
         line("annular plate, face-clamped, rigid hole face: k_z (N/m)",
              analytic.annular_plate_guided_stiffness(40e-3, 10e-3, 1e-3, E, nu),
              r["references"]["boss"]["stiffness"][2][2], r["mesh"]["dofs"])
-    r = analyze(spec.load(ROOT / "geometry/annular_plate.toml"), n_modes=0).results
+    r = analyze(inputs.load(ROOT / "geometry/annular_plate.toml"), n_modes=0).results
     a = r["analytic"]["annular_plate_z_stiffness"]
     line("annular plate 40/10/1 mm, elastic boss and rim: k_z (N/m)", a["analytic"], a["fe"], r["mesh"]["dofs"])
     for t in (1.0, 0.5, 0.25):
-        s = spec.parse({"kind": "diaphragm_guider", "material": "steel", "outer_radius": "20 mm", "boss_radius": "5 mm",
+        s = inputs.parse({"kind": "diaphragm_guider", "material": "steel", "outer_radius": "20 mm", "boss_radius": "5 mm",
                         "thickness": f"{t} mm", "boss_thickness": "6 mm", "rim_thickness": "6 mm",
                         "rim_width": "4 mm", "pattern": "none"})
         r = analyze(s, n_modes=0).results
         a = r["analytic"]["annular_plate_z_stiffness"]
         line(f"annular plate 20/5 mm, t/(a-b) = 1/{15 / t:g}: k_z (N/m)", a["analytic"], a["fe"], r["mesh"]["dofs"])
-    hinge = spec.load(ROOT / "geometry/circular_hinge.toml")
+    hinge = inputs.load(ROOT / "geometry/circular_hinge.toml")
     for width in ("10 mm", "0.5 mm"):
         for size in (None, 0.0625e-3):
             s = hinge.with_params(width=width)
@@ -88,7 +88,7 @@ def main():
                  a["fe"], r["mesh"]["dofs"])
     for width in ("0.8 mm", "8 mm"):
         for size in (None, 0.2e-3):
-            s = spec.parse({"kind": "parallelogram", "material": "al_7075_t6", "length": "20 mm", "thickness": "0.4 mm",
+            s = inputs.parse({"kind": "parallelogram", "material": "al_7075_t6", "length": "20 mm", "thickness": "0.4 mm",
                             "leaf_spacing": "10 mm", "width": width})
             s = s if size is None else s.with_mesh_size(size)
             r = analyze(s, n_modes=0).results
@@ -105,7 +105,7 @@ def large_deflection():
     E, h, L = 200e9, 5e-3, 0.1
     P = E * h**4 / 12 / L**2  # PL^2/EI = 1
     for size in ("2.5 mm", "1.25 mm"):
-        s = spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+        s = inputs.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
                         "mesh": {"size": size, "element": "hex"}, "fix": [{"region": "xmin"}],
                         "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
                         "load": [{"reference": "tip", "force": [0, 0, -P]}], "analysis": {"nonlinear": True, "steps": 8}})
@@ -119,11 +119,11 @@ def large_deflection():
              "analysis": {"stroke": {"reference": "stage", "dof": "y", "range": ["0 mm", "0.3 mm"], "steps": 3}}}
         if size:
             d["mesh"] = {"size": size}
-        a = nonlinear.run(spec.parse(d))
+        a = nonlinear.run(inputs.parse(d))
         st = a.results["stroke"]
         line(f"parallelogram L30 t0.5, delta 0.3 mm{', fine' if size else ''}: parasitic x (m)",
              -0.6 * 0.3e-3**2 / 0.03, st["stage"]["x"][-1], a.results["nonlinear"]["dofs"])
-    s = spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+    s = inputs.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
                     "mesh": {"size": "2.5 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
                     "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
                     "load": [{"reference": "tip", "force": [0, 0, -1e-6 * P]}], "analysis": {"nonlinear": True, "steps": 1}})
@@ -135,7 +135,7 @@ def large_deflection():
     if calculix.ccx_executable() is None:
         print("CalculiX NLGEOM comparison skipped: ccx not on PATH")
         return
-    s = spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+    s = inputs.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
                     "mesh": {"size": "2.5 mm"}, "fix": [{"region": "xmin"}],
                     "load": [{"region": "xmax", "force": [0, 0, -0.5 * P]}], "analysis": {"nonlinear": True, "steps": 5}})
     a = nonlinear.run(s)

@@ -39,14 +39,14 @@ def size_for(dofs: int) -> float:
 
 
 def one(target_dofs: int, with_ccx: bool) -> dict:
-    from flexdesign import geometry, spec  # first: it sets OpenBLAS's threads before numpy loads it
+    from flexdesign import geometry, inputs  # first: it sets OpenBLAS's threads before numpy loads it
 
     import numpy as np
 
     from flexdesign.fe import calculix
     from flexdesign.fe.problem import Problem
 
-    s = spec.parse({"kind": "box", "material": "steel", **BAR, "mesh": {"size": size_for(target_dofs)},
+    s = inputs.parse({"kind": "box", "material": "steel", **BAR, "mesh": {"size": size_for(target_dofs)},
                     "fix": [{"region": "xmin"}]})
     t0 = time.perf_counter()
     model = geometry.build(s)
@@ -154,10 +154,10 @@ STAGE = Path(__file__).resolve().parents[1] / "geometry" / "li2021_stage.toml"
 def stage_solve(size_mm: float) -> dict:
     """The Li stage at ``size_mm``: mesh, assemble, factorise, 6 modes (in its own process, so that its
     peak memory is its own)."""
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, inputs
     from flexdesign.fe.problem import Problem
 
-    s = spec.load(STAGE).with_mesh_size(size_mm * 1e-3)
+    s = inputs.load(STAGE).with_mesh_size(size_mm * 1e-3)
     t0 = time.perf_counter()
     model = geometry.build(s)
     timing = {}
@@ -174,7 +174,7 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
     import numpy as np
     from scipy.optimize import brentq
 
-    from flexdesign import geometry, memory, spec
+    from flexdesign import geometry, memory, inputs
     from flexdesign.fe import solvers
     from flexdesign.fe.assembly import assemble
 
@@ -183,7 +183,7 @@ def largest_stage(sizes_mm=(0.25, 0.18, 0.13, 0.1)):
     budget = memory.MEMORY_HEADROOM * (available or total)
     points = []
     for size in sizes_mm:
-        s = spec.load(STAGE).with_mesh_size(size * 1e-3)
+        s = inputs.load(STAGE).with_mesh_size(size * 1e-3)
         t0 = time.perf_counter()
         model = geometry.build(s)
         K, _ = assemble(model.mesh, s.material)

@@ -12,7 +12,7 @@ import json
 import tomllib
 from pathlib import Path
 
-from flexdesign.spec import simulation as simspec
+from flexdesign.inputs import simulation as simspec
 from flexdesign.sim.experiment import simulate
 
 HERE = Path(__file__).parent

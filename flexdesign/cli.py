@@ -93,13 +93,13 @@ def _cache(args):
 
 def _analyze(args):
     from . import pipeline
-    from . import spec as specmod
+    from . import inputs
     from .io.output import replaced_directory, write_json
     from .report import text as report_text
     from .report.files import write_analysis_files
 
     out = _out_folder(args.out, "analyze")
-    spec = specmod.load(args.file)
+    spec = inputs.load(args.file)
     progress = _progress(args, "steps")
     cache = _cache(args)
     if args.steps is not None and args.steps < 1:
@@ -132,12 +132,12 @@ def _analyze(args):
 
 def _mesh(args):
     from . import geometry
-    from . import spec as specmod
+    from . import inputs
     from .fe.problem import check_attachments
     from .io import meshfiles
 
     out = _out_file(args.out, meshfiles.FORMATS, "mesh")
-    spec = specmod.load(args.file)
+    spec = inputs.load(args.file)
     model = geometry.build(spec)
     quality = meshfiles.quality(model)  # refuses an invalid mesh before anything is written
     check_attachments(model, spec)  # the regions and references analyze would use
@@ -155,12 +155,12 @@ def _mesh(args):
 
 def _show(args):
     from . import geometry
-    from . import spec as specmod
+    from . import inputs
     from .fe.problem import resolve_references
     from .report.show import render
 
     out = _out_file(args.out, (".png",), "show")
-    spec = specmod.load(args.file)
+    spec = inputs.load(args.file)
     model = geometry.build(spec)
     out.parent.mkdir(parents=True, exist_ok=True)
     render(model, out, resolve_references(model, spec), spec=spec, title=f"{spec.name}: {model.description}")
@@ -169,9 +169,9 @@ def _show(args):
 
 def _rom(args):
     from . import pipeline
-    from . import spec as specmod
+    from . import inputs
     from .rom.model import FORMATS
-    from .spec.rom import options as rom_options
+    from .inputs.rom import options as rom_options
 
     out = _out_file(args.out, FORMATS, "rom")
     cutoff = args.cutoff_hz
@@ -192,7 +192,7 @@ def _rom(args):
             raise InputError(f"--discrete: got {args.discrete!r} (allowed a sample time > 0 s, e.g. \"0.2 ms\")")
     vtu = _out_folder(args.vtu, "rom.vtu", "--vtu") if args.vtu else None
     bode = _out_folder(args.bode, "rom.bode", "--bode") if args.bode else None
-    spec = specmod.load(args.file)
+    spec = inputs.load(args.file)
     rom = pipeline.compute(spec, pipeline.Request(figures=False, method="full" if args.full else None, rom=options),
                            _cache(args)).reduced
     if options_dt is not None:
@@ -219,7 +219,7 @@ def _simulate(args):
     from .report.sim_plots import write_simulation
     from .report.text import simulation_lines
     from .sim.experiment import simulate
-    from .spec import simulation
+    from .inputs import simulation
 
     s = simulation.load(args.file)
     if args.check:
@@ -261,7 +261,7 @@ def _study(args):
 def _tolerance(args):
     from .io.output import write_json
     from .report.study_report import write_csv
-    from .spec import read_description
+    from .inputs import read_description
     from .studies import run as studies
     from .studies import tolerance
 

@@ -47,7 +47,7 @@ LIBRARY: dict[str, Material] = {
 
 
 def get_material(name) -> Material:
-    """A built-in material by name (an inline ``[material]`` table is read by :mod:`flexdesign.spec`)."""
+    """A built-in material by name (an inline ``[material]`` table is read by :mod:`flexdesign.inputs`)."""
     if not isinstance(name, str) or name not in LIBRARY:
         raise InputError(f"material: unknown material {name!r} (allowed {', '.join(sorted(LIBRARY))}, "
                          "or an inline [material] table with E, nu, density)")

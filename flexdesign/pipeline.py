@@ -7,8 +7,8 @@ that order, on one system (the analysis' own: a ROM is reduced from the factoris
 :class:`Point` holds what was computed, typed; :func:`results` is the one place that turns it into the
 ``results.json`` dict.  A figure added to the pipeline is added here, once, for every caller.
 
->>> from flexdesign import spec
->>> beam = spec.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm",
+>>> from flexdesign import inputs
+>>> beam = inputs.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm",
 ...                    "mesh": {"size": "4 mm"}, "fix": [{"region": "xmin"}],
 ...                    "reference": [{"name": "tip", "region": "xmax"}],
 ...                    "load": [{"reference": "tip", "force": ["0 N", "0 N", "-1 N"]}]})
@@ -26,7 +26,7 @@ from pathlib import Path
 from .analysis.analyze import Analysis, analyze
 from .analysis import convergence as mesh_convergence
 from .fe.problem import REFINE_FOR_REDUCTION
-from .spec.rom import RomOptions
+from .inputs.rom import RomOptions
 
 
 @dataclass
@@ -121,7 +121,7 @@ def _reduce(point: Point, request: Request, folder: Path | None):
 def _simulate(point: Point, request: Request, folder: Path | None):
     """Each simulation on the point's ROM, saved as ``folder/rom.npz`` (the simulation files name it)."""
     from .sim.experiment import simulate
-    from .spec import simulation
+    from .inputs import simulation
 
     if point.rom_file is None:
         raise ValueError("simulations need a ROM (Request.rom) saved in a folder (compute(..., folder=...))")

@@ -86,9 +86,9 @@ def nafems_le1(path, thickness, size):
 
 def annular_plate_spec(path, thickness_mm=1.0):
     """The a = 40 mm, b = 10 mm annular plate with a rigid (RBE2) boss and a 1 N axial load, as a spec."""
-    from flexdesign import spec
+    from flexdesign import inputs
 
-    return spec.parse({"kind": "mesh", "material": "steel", "file": str(path), "length_unit": "mm",
+    return inputs.parse({"kind": "mesh", "material": "steel", "file": str(path), "length_unit": "mm",
                        "fix": [{"region": "rim"}],
                        "reference": [{"name": "boss", "region": "hole", "coupling": "rigid",
                                       "point": ["0 mm", "0 mm", f"{thickness_mm / 2} mm"]}],

@@ -98,11 +98,11 @@ def test_a_factorised_model_keeps_each_matrix_once():
     import scipy.linalg
     import scipy.sparse as sp
 
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, inputs
     from flexdesign.fe.problem import Problem
     from flexdesign.fe.symmetric import SymmetricMatrix
 
-    s = spec.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm",
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm",
                     "fix": [{"region": "xmin"}], "reference": [{"name": "tip", "region": "xmax"}]})
     problem = Problem.build(geometry.build(s), s)
     assert isinstance(problem.K, SymmetricMatrix) and isinstance(problem.M, SymmetricMatrix)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import meshes
-from flexdesign import spec, geometry
+from flexdesign import inputs, geometry
 from flexdesign.fe import calculix
 from flexdesign.fe.problem import Problem
 
@@ -13,7 +13,7 @@ pytestmark = pytest.mark.skipif(calculix.ccx_executable() is None,
 
 
 def test_modal_frequencies_match_calculix(tmp_path):
-    s = spec.parse({"kind": "box", "material": "steel_431", "length": "60 mm", "width": "8 mm", "height": "4 mm",
+    s = inputs.parse({"kind": "box", "material": "steel_431", "length": "60 mm", "width": "8 mm", "height": "4 mm",
                     "mesh": {"size": "2 mm"}, "fix": [{"region": "xmin"}]})
     problem = Problem.build(geometry.build(s), s)
     ours, _ = problem.modes(6)
@@ -42,7 +42,7 @@ def test_curved_mesh_with_rigid_coupling_matches_calculix(tmp_path):
 @pytest.mark.slow  # ~15-25 s: make benchmark runs it
 def test_hex20_diaphragm_matches_calculix(tmp_path):
     """Extruded hex20 (C3D20) with a rigid boss: modal solve on the same mesh in both codes."""
-    s = spec.parse({"kind": "diaphragm_guider", "material": "steel_431", "outer_radius": "15 mm",
+    s = inputs.parse({"kind": "diaphragm_guider", "material": "steel_431", "outer_radius": "15 mm",
                     "boss_radius": "4 mm", "thickness": "1.5 mm", "boss_thickness": "4 mm", "rim_thickness": "4 mm",
                     "rim_width": "3 mm", "pattern": "arc", "beams": 3, "slot_width": "1.2 mm", "mesh": {"size": "2.5 mm"}})
     problem = Problem.build(geometry.build(s), s)

@@ -172,26 +172,26 @@ def test_abaqus_inp_import_with_node_sets(tmp_path):
     """A CalculiX/Abaqus .inp with NSETs (written by meshio) imports through kind = "mesh", length_unit mm."""
     import meshio
 
-    from flexdesign import geometry, spec
+    from flexdesign import geometry, inputs
     from flexdesign.analysis.analyze import analyze
 
-    s = spec.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm"})
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "4 mm"})
     model = geometry.build(s)
     m = model.mesh
     meshio.write(tmp_path / "bar.inp", meshio.Mesh(m.points * 1e3, [("tetra10", m.elements)],
                                                    point_sets={"ROOT": model.regions["xmin"].nodes}))
-    r_inp = analyze(spec.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "bar.inp"),
+    r_inp = analyze(inputs.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "bar.inp"),
                                 "length_unit": "mm", "fix": [{"region": "ROOT"}]}), n_modes=1).results
-    r_box = analyze(spec.parse({**{"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm",
+    r_box = analyze(inputs.parse({**{"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm",
                                    "height": "4 mm"}, "fix": [{"region": "xmin"}]}), n_modes=1).results
     assert r_inp["modes"][0]["frequency_hz"] == pytest.approx(r_box["modes"][0]["frequency_hz"], rel=1e-9)
 
 
 def test_superlu_fallback_gives_the_same_answers(monkeypatch):
-    from flexdesign import spec
+    from flexdesign import inputs
     from flexdesign.analysis.analyze import analyze
 
-    s = spec.parse({"kind": "box", "material": "steel", "length": "30 mm", "width": "3 mm", "height": "3 mm",
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "30 mm", "width": "3 mm", "height": "3 mm",
                     "fix": [{"region": "xmin"}], "reference": [{"name": "tip", "region": "xmax"}]})
     fast = analyze(s, n_modes=3).results
     monkeypatch.setenv("FLEXDESIGN_SOLVER", "superlu")

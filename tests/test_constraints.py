@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
 
@@ -11,7 +11,7 @@ BAR = {"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "
 
 
 def _parse(**extra):
-    return spec.parse({**BAR, **extra})
+    return inputs.parse({**BAR, **extra})
 
 
 @pytest.mark.parametrize("fixes,named", [

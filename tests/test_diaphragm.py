@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
 
@@ -12,7 +12,7 @@ SMALL = {"kind": "diaphragm_guider", "material": "steel", "outer_radius": "20 mm
 
 
 def _run(n_modes=0, **params):
-    return analyze(spec.parse({**SMALL, **params}), n_modes=n_modes).results
+    return analyze(inputs.parse({**SMALL, **params}), n_modes=n_modes).results
 
 
 @pytest.mark.slow  # a convergence series (~40 s): make benchmark runs it
@@ -63,7 +63,7 @@ def test_hex_and_tet_meshes_agree():
 ])
 def test_bad_parameters_are_refused_before_meshing(params, message):
     with pytest.raises(InputError) as err:
-        spec_ = spec.parse({**SMALL, "thickness": "1 mm", "pattern": "arc", **params})
+        spec_ = inputs.parse({**SMALL, "thickness": "1 mm", "pattern": "arc", **params})
         from flexdesign.geometry import diaphragm
         diaphragm.read(spec_.params, diaphragm.PARAMETERS)
     assert message in str(err.value)
@@ -75,7 +75,7 @@ def test_rim_clamp_holds_the_midside_nodes_of_the_outer_face():
     from flexdesign import geometry
     from flexdesign.fe.elements import HEX_EDGES
 
-    model = geometry.build(spec.parse({**SMALL, "pattern": "none", "thickness": "1 mm", "mesh": {"size": "2 mm"}}))
+    model = geometry.build(inputs.parse({**SMALL, "pattern": "none", "thickness": "1 mm", "mesh": {"size": "2 mm"}}))
     clamped = np.zeros(model.mesh.n_nodes, bool)
     clamped[model.regions["rim_outer"].nodes] = True
     E = model.mesh.elements
@@ -95,7 +95,7 @@ def test_curved_boundaries_are_meshed_on_the_circles():
     from flexdesign.fe.assembly import volume
     from flexdesign.geometry.model import Mesh
 
-    model = geometry.build(spec.parse({**SMALL, "pattern": "arc", "beams": 3, "slot_width": "1 mm", "thickness": "1 mm"}))
+    model = geometry.build(inputs.parse({**SMALL, "pattern": "arc", "beams": 3, "slot_width": "1 mm", "thickness": "1 mm"}))
     mesh = model.mesh
 
     def region_volume(name):
@@ -132,7 +132,7 @@ def test_plan_elements_do_not_overlap():
     an overlap runs one edge twice the same way."""
     from flexdesign import geometry
 
-    model = geometry.build(spec.parse({**SMALL, "pattern": "arc", "beams": 3, "slot_width": "1 mm", "thickness": "1 mm",
+    model = geometry.build(inputs.parse({**SMALL, "pattern": "arc", "beams": 3, "slot_width": "1 mm", "thickness": "1 mm",
                                        "mesh": {"size": "1 mm"}}))
     P, E = model.mesh.points, model.mesh.elements
     bottom = E[np.all(np.abs(P[E[:, :4], 2]) < 1e-12, axis=1), :4]

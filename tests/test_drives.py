@@ -4,7 +4,7 @@ must reach, the monolithic model against the superelements with the same drives,
 import numpy as np
 import pytest
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.drives import DRIVES
 from flexdesign.errors import InputError
@@ -17,21 +17,21 @@ STAGE = {**SMALL_STAGE, "mesh": {"size": "1.5 mm"}}
 
 def results(actuator=None, method=None, n_modes=3, **extra):
     data = {**STAGE, **extra, **({"actuator": actuator} if actuator else {})}
-    return analyze(spec.parse(data), n_modes=n_modes, method=method).results
+    return analyze(inputs.parse(data), n_modes=n_modes, method=method).results
 
 
 def test_the_actuator_table_takes_the_types_numbers_and_overrides():
-    d = spec.parse({**STAGE, "actuator": {"type": "walking_piezo"}}).drive
+    d = inputs.parse({**STAGE, "actuator": {"type": "walking_piezo"}}).drive
     assert d == DRIVES["walking_piezo"]
-    d = spec.parse({**STAGE, "actuator": {"type": "walking_piezo", "lateral_stiffness": "5 N/um",
+    d = inputs.parse({**STAGE, "actuator": {"type": "walking_piezo", "lateral_stiffness": "5 N/um",
                                           "roll_stiffness": "3 N*m/rad"}}).drive
     assert d.lateral == (5e6, 5e6) and d.rotational == (3.0, 1500.0, 1500.0) and d.axial == 100e6
     with pytest.raises(InputError, match=r"actuator.type: .*allowed.*walking_piezo"):
-        spec.parse({**STAGE, "actuator": {"type": "voice_coil"}})
+        inputs.parse({**STAGE, "actuator": {"type": "voice_coil"}})
     with pytest.raises(InputError, match=r"actuator.axial_stiffness: .*> 0"):
-        spec.parse({**STAGE, "actuator": {"type": "piezo_stack", "axial_stiffness": "-1 N/um"}})
+        inputs.parse({**STAGE, "actuator": {"type": "piezo_stack", "axial_stiffness": "-1 N/um"}})
     with pytest.raises(InputError, match=r"actuator.axial_stiffness: .*stiffness"):
-        spec.parse({**STAGE, "actuator": {"type": "piezo_stack", "axial_stiffness": "1 mm"}})
+        inputs.parse({**STAGE, "actuator": {"type": "piezo_stack", "axial_stiffness": "1 mm"}})
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,7 @@ def test_drives_from_superelements_match_the_monolithic_model(port_models):
 
 
 def test_the_rom_drives_its_ports_through_the_drives_springs(port_models):
-    s = spec.parse({**STAGE, "actuator": {"type": "walking_piezo"}})
+    s = inputs.parse({**STAGE, "actuator": {"type": "walking_piezo"}})
     rom = build_rom(s, {"inputs": "displacement", "cutoff": "10 kHz"})
     assert rom.info["actuator_stiffness_n_per_m"] == 100e6 and rom.info["drives"]["actuator1"]["type"] == "walking_piezo"
     sensors = [rom.output_names.index(n) for n in ("S1", "S2", "S3")]
@@ -91,7 +91,7 @@ def test_the_rom_drives_its_ports_through_the_drives_springs(port_models):
     with pytest.raises(InputError, match=r"rom.actuator_stiffness: .*drives"):
         build_rom(s, {"inputs": "displacement", "actuator_stiffness": "100 N/um", "cutoff": "10 kHz"})
     with pytest.raises(InputError, match=r"rom.actuator_stiffness: missing"):
-        build_rom(spec.parse(STAGE), {"inputs": "displacement", "cutoff": "10 kHz"})
+        build_rom(inputs.parse(STAGE), {"inputs": "displacement", "cutoff": "10 kHz"})
 
 
 def test_a_misaligned_actuator_pushes_along_its_own_axis():
@@ -123,4 +123,4 @@ def test_misalignment_and_guidance_scatter_agree_between_superelements_and_the_f
     from flexdesign import geometry
 
     with pytest.raises(InputError, match=r"actuator1.misalignment: .*<= 0.1"):
-        geometry.layout(spec.parse({**STAGE, "actuator1": {"misalignment": ["1 rad", "0 rad"]}}))
+        geometry.layout(inputs.parse({**STAGE, "actuator1": {"misalignment": ["1 rad", "0 rad"]}}))

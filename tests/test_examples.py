@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexdesign import geometry, spec
+from flexdesign import geometry, inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.fe.quality import check_elements
 
@@ -15,7 +15,7 @@ SOLVE_BELOW_DOFS = 60_000  # larger examples are meshed here and solved in the b
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
 def test_example(path):
-    s = spec.load(path)
+    s = inputs.load(path)
     model = geometry.build(s)
     assert check_elements(model.mesh) > 0  # raises on any inverted or degenerate element
     if model.mesh.n_dofs < SOLVE_BELOW_DOFS:
@@ -32,39 +32,42 @@ STUDIES = sorted((Path(__file__).parent.parent / "studies").glob("*.toml"))
 def test_study_file_is_valid(path):
     """Every shipped study parses, names outputs, and its points are well-formed descriptions (solving
     them is the benchmarks' and `make run`'s job)."""
-    from flexdesign.spec.study import ComparisonSpec
-    from flexdesign.spec.study import with_parameters
+    from flexdesign.inputs.study import ComparisonSpec
+    from flexdesign.inputs.study import with_parameters
     from flexdesign.studies import plan
+    from flexdesign.studies.jobs import job
     from flexdesign.studies.run import load
 
     study = load(path)
     if isinstance(study, ComparisonSpec):  # a comparison: every design, the sweep on the first
         first = study.designs[0].study
         for value in study.sweep["values"] if study.sweep else []:
-            spec.parse(with_parameters(first.base, {study.sweep["parameter"]: value}),
-                       source_dir=first.base_path.parent)
+            inputs.parse(with_parameters(first.base, {study.sweep["parameter"]: value}),
+                         source_dir=first.base_path.parent)
         for d in study.designs:
-            spec.parse(d.study.base, source_dir=d.study.base_path.parent)
+            inputs.parse(d.study.base, source_dir=d.study.base_path.parent)
         assert study.verdict and set(study.verdict) <= set(study.outputs)
         return
     # an optimisation's first point is the middle of its ranges; a sample's are its own
     points = [plan.values_at(study, [0.5] * len(study.parameters))] if study.optimize else plan.points(study)
     assert points and study.outputs
     for values in points[:2]:
-        spec.parse(with_parameters(study.base, values), source_dir=study.base_path.parent)
+        j = job(study, values, Path("/nonexistent"))
+        inputs.parse(j.description, source_dir=Path(j.source))
 
 
 def test_main_job_points_are_the_shipped_stages():
-    """The main job's two points are geometry/li2021_stage.toml and geometry/li2021_design.toml, value by value:
-    editing one file without the other would report a stage nobody ships."""
-    from flexdesign.spec.study import with_parameters
+    """The main job's two points are geometry/li2021_stage.toml and geometry/li2021_design.toml, value by value
+    (the study names the files, `bases = [...]`; it copied the designed stage's eleven values before)."""
     from flexdesign.studies import plan
+    from flexdesign.studies.jobs import job
     from flexdesign.studies.run import load
 
     root = Path(__file__).parent.parent
     study = load(root / "studies" / "li2021.toml")
     calibrated, designed = plan.points(study)
     for values, name in ((calibrated, "li2021_stage.toml"), (designed, "li2021_design.toml")):
-        ours = spec.parse(with_parameters(study.base, values), source_dir=study.base_path.parent)
-        shipped = spec.load(root / "geometry" / name)
+        j = job(study, values, Path("/nonexistent"))
+        ours = inputs.parse(j.description, source_dir=Path(j.source))
+        shipped = inputs.load(root / "geometry" / name)
         assert ours.params == shipped.params, name

@@ -4,7 +4,7 @@ python-control on the same ROM), discrete time at a servo rate, frequency respon
 import numpy as np
 import pytest
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.cli import main
 from flexdesign.rom.build import build_rom
 from flexdesign.rom.model import load
@@ -21,7 +21,7 @@ T, DT = 0.05, 1e-4
 
 @pytest.fixture(scope="module")
 def rom():
-    return build_rom(spec.parse(BEAM), modes=4)
+    return build_rom(inputs.parse(BEAM), modes=4)
 
 
 def _step(rom, discrete=False):
@@ -105,7 +105,7 @@ def test_plain_fmpy_model_exchange_runs_on_a_stiff_rom(tmp_path):
     """20 modes reach ~150 kHz: with no default experiment, fmpy's CVode gave up ("mxstep steps taken") at a
     1 s stop time; the FMU's default experiment (stop time, tolerance) lets a plain simulate_fmu run, and its
     Model Exchange answer is the exact Co-Simulation one."""
-    stiff = build_rom(spec.parse(BEAM), modes=20)
+    stiff = build_rom(inputs.parse(BEAM), modes=20)
     path = tmp_path / "stiff.fmu"
     stiff.save(path)
     experiment = fmpy.read_model_description(str(path)).defaultExperiment

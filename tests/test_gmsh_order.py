@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from flexdesign import geometry, spec
+from flexdesign import geometry, inputs
 from flexdesign.fe.elements import HEX_EDGES, TET_EDGES
 
 
 @pytest.mark.parametrize("element,edges,corners", [("tet", TET_EDGES, 4), ("hex", HEX_EDGES, 8)])
 def test_midside_nodes_at_edge_midpoints(element, edges, corners):
-    s = spec.parse({"kind": "box", "material": "steel", "length": "10 mm", "width": "4 mm", "height": "3 mm",
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "10 mm", "width": "4 mm", "height": "3 mm",
                     "mesh": {"size": "1.5 mm", "element": element}})
     mesh = geometry.build(s).mesh
     assert mesh.element_type == ("tet10" if element == "tet" else "hex20")
@@ -22,7 +22,7 @@ def test_midside_nodes_at_edge_midpoints(element, edges, corners):
 
 
 def test_box_faces_named():
-    s = spec.parse({"kind": "box", "material": "steel", "length": "10 mm", "width": "4 mm", "height": "3 mm"})
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "10 mm", "width": "4 mm", "height": "3 mm"})
     model = geometry.build(s)
     for name, axis, value in [("xmin", 0, 0), ("xmax", 0, 10e-3), ("ymax", 1, 4e-3), ("zmin", 2, 0)]:
         nodes = model.regions[name].nodes

@@ -4,7 +4,7 @@ comparison study that matches one design to another."""
 import numpy as np
 import pytest
 
-from flexdesign import geometry, spec
+from flexdesign import geometry, inputs
 from flexdesign.analysis import guidance
 from flexdesign.analysis.analyze import analyze
 from flexdesign.formulas.hinges import Profile, compliance_exact
@@ -20,7 +20,7 @@ DIAPHRAGM = {"kind": "diaphragm_guider", "material": "steel_431", "outer_radius"
 
 
 def _guidance(data, modes=0):
-    return analyze(spec.parse(data), n_modes=modes).results
+    return analyze(inputs.parse(data), n_modes=modes).results
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_a_notch_centred_microns_inside_the_strut_edge_meshes_cleanly():
     from flexdesign.fe import quality
 
     data = {k: v for k, v in NOTCH.items() if k != "mesh"} | {"hinge_thickness": "0.996 mm"}
-    assert quality.jacobian_ratio(geometry.build(spec.parse(data)).mesh).min() > 0.2
+    assert quality.jacobian_ratio(geometry.build(inputs.parse(data)).mesh).min() > 0.2
 
 
 @pytest.mark.slow  # a convergence series (~40 s): make benchmark runs it
@@ -108,7 +108,7 @@ def test_diaphragm_wedge_thickens_one_side():
     """A +20 um wedge along x: the membrane is 1.02 mm thick at the clamped edge on +x, 0.98 mm on -x,
     and the boss tilts away from the stiffer side; the opposite wedge tilts it back."""
     data = {**DIAPHRAGM, "thickness_wedge": ["20 um", "0 um"]}
-    model = geometry.build(spec.parse(data))
+    model = geometry.build(inputs.parse(data))
     pts = model.mesh.points
     on_edge = np.flatnonzero(np.abs(np.hypot(pts[:, 0], pts[:, 1]) - 20e-3) < 1e-7)
     for side in (1, -1):
@@ -138,7 +138,7 @@ def test_diaphragm_wedge_thickens_one_side():
 ])
 def test_bad_guider_errors_are_refused(data, message):
     with pytest.raises(InputError, match=message):
-        geometry.build(spec.parse(data))
+        geometry.build(inputs.parse(data))
 
 
 def test_first_parasitic_mode_skips_local_and_working_modes():

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from flexdesign import geometry, spec
+from flexdesign import geometry, inputs
 from flexdesign.fe.quality import check_elements
 from flexdesign.io.fuzz import run_one, variants
 
@@ -43,7 +43,7 @@ def test_every_plausible_notch_hinge_meshes(profile, ratios):
             d |= {"semi_axis_x": f"{ratio * t} mm", "semi_axis_y": f"{ratio * t / 2} mm"}
         else:
             d |= {"length": f"{2 * ratio * t} mm", "fillet_radius": f"{ratio * t / 2} mm"}
-        assert check_elements(geometry.build(spec.parse(d)).mesh) > 0, (profile, ratio)
+        assert check_elements(geometry.build(inputs.parse(d)).mesh) > 0, (profile, ratio)
 
 
 def _flexdesign(*args, env=None, cwd=None, timeout=120):

@@ -10,7 +10,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent / "flexdesign"
 LAYERS = [
     {"flexdesign", "errors", "units", "memory", "reference_data", "progress"},
     {"materials", "drives"},
-    {"spec"},
+    {"inputs"},
     {"fe"},
     {"io"},
     {"formulas"},

@@ -5,7 +5,7 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.cli import main
 from flexdesign.errors import InputError
@@ -33,8 +33,8 @@ def test_msh_round_trip_keeps_regions_and_answers(write_toml, tmp_path):
     """Mesh written as .msh and re-read through kind = "mesh" gives the same tip stiffness."""
     path = write_toml(HINGE)
     assert main(["mesh", str(path), "--out", str(tmp_path / "hinge.msh")]) == 0
-    direct = analyze(spec.load(path), n_modes=0).results["references"]["tip"]["stiffness"]
-    imported = analyze(spec.parse({
+    direct = analyze(inputs.load(path), n_modes=0).results["references"]["tip"]["stiffness"]
+    imported = analyze(inputs.parse({
         "kind": "mesh", "material": "al_7075_t6", "file": str(tmp_path / "hinge.msh"), "length_unit": "m",
         "fix": [{"region": "base"}],
         "reference": [{"name": "tip", "region": "tip", "coupling": "rigid", "point": ["2 mm", "0 mm", "1 mm"]}]}),
@@ -68,7 +68,7 @@ def test_random_hinges_solve_or_fail_cleanly(profile, thickness, size, length, w
     params = {k: v for k, v in params.items()
               if k not in ("radius", "fillet_radius", "length", "semi_axis_x", "semi_axis_y") or k in keep}
     try:
-        r = analyze(spec.parse(params), n_modes=1).results
+        r = analyze(inputs.parse(params), n_modes=1).results
     except InputError as exc:
         assert "\n" not in str(exc) and ":" in str(exc)
         return
@@ -80,7 +80,7 @@ def test_random_hinges_solve_or_fail_cleanly(profile, thickness, size, length, w
 @given(length=lengths, width=lengths, height=lengths)
 def test_random_boxes_solve_or_fail_cleanly(length, width, height):
     try:
-        r = analyze(spec.parse({"kind": "box", "material": "steel", "length": f"{length} mm", "width": f"{width} mm",
+        r = analyze(inputs.parse({"kind": "box", "material": "steel", "length": f"{length} mm", "width": f"{width} mm",
                                 "height": f"{height} mm", "mesh": {"size": f"{max(length, width, height, 1e-3) / 3} mm"},
                                 "fix": [{"region": "xmin"}]}), n_modes=1).results
     except InputError as exc:

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from flexdesign import geometry, spec
+from flexdesign import geometry, inputs
 from flexdesign.analysis import nonlinear
 from flexdesign.fe import calculix
 from flexdesign.fe import nonlinear as fe_nonlinear
@@ -17,15 +17,15 @@ E, SIDE, LENGTH = 200e9, 5e-3, 0.1  # steel_431, a 100 x 5 x 5 mm cantilever
 EI = E * SIDE**4 / 12
 
 
-def cantilever(load: dict, steps: int, element: str = "hex", size: str = "2.5 mm", tip: bool = True) -> spec.PartSpec:
-    return spec.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+def cantilever(load: dict, steps: int, element: str = "hex", size: str = "2.5 mm", tip: bool = True) -> inputs.PartSpec:
+    return inputs.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
                        "mesh": {"size": size, "element": element}, "fix": [{"region": "xmin"}],
                        "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}] if tip else [],
                        "load": [load], "analysis": {"nonlinear": True, "steps": steps}})
 
 
 def test_tangent_is_the_derivative_of_the_internal_force_and_the_linear_stiffness_at_rest():
-    s = spec.parse({"kind": "box", "material": "steel", "length": "20 mm", "width": "4 mm", "height": "3 mm",
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "20 mm", "width": "4 mm", "height": "3 mm",
                     "mesh": {"size": "2 mm"}})
     mesh = geometry.build(s).mesh
     kernel = StVenantKirchhoff(mesh, s.material)
@@ -67,7 +67,7 @@ def test_parallelogram_parasitic_motion():
     d = {"kind": "parallelogram", "material": "al_7075_t6", "length": "30 mm", "thickness": "0.5 mm",
          "leaf_spacing": "20 mm", "width": "10 mm",
          "analysis": {"stroke": {"reference": "stage", "dof": "y", "range": ["0 mm", "0.3 mm"], "steps": 3}}}
-    a = nonlinear.run(spec.parse(d))
+    a = nonlinear.run(inputs.parse(d))
     s = a.results["stroke"]
     assert s["values"] == pytest.approx([0, 0.15e-3, 0.3e-3])
     for delta, x in zip(s["values"][1:], s["stage"]["x"][1:]):
@@ -149,7 +149,7 @@ def test_stroke_through_a_stage_pose(tmp_path):
 
     d = {**SMALL_STAGE, "mesh": {"size": "2 mm"}, "actuator": {"type": "walking_piezo"},
          "analysis": {"stroke": {"pose": "z", "range": ["-20 um", "20 um"], "steps": 3}}}
-    a = nonlinear.run(spec.parse(d))
+    a = nonlinear.run(inputs.parse(d))
     s = a.results["stroke"]
     assert set(s["actuator_forces"]) == {"actuator1", "actuator2", "actuator3"}
     for name in ("S1", "S2", "S3"):

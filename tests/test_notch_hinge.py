@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.formulas import hinges
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
@@ -59,7 +59,7 @@ PROFILES = {
 
 @pytest.mark.parametrize("profile", sorted(PROFILES))
 def test_each_profile_meshes_solves_and_sits_near_its_beam_integral(profile):
-    s = spec.parse({"kind": "notch_hinge", "material": "al_7075_t6", "profile": profile, "thickness": "0.4 mm",
+    s = inputs.parse({"kind": "notch_hinge", "material": "al_7075_t6", "profile": profile, "thickness": "0.4 mm",
                     "width": "1 mm", **PROFILES[profile]})
     r = analyze(s, n_modes=1).results
     a = r["analytic"]["rotational_stiffness_1d_exact"]
@@ -71,7 +71,7 @@ def test_each_profile_meshes_solves_and_sits_near_its_beam_integral(profile):
 
 
 def test_default_mesh_is_converged_for_the_rotational_stiffness():
-    s = spec.parse({"kind": "notch_hinge", "material": "al_7075_t6", "profile": "circular", "radius": "5 mm",
+    s = inputs.parse({"kind": "notch_hinge", "material": "al_7075_t6", "profile": "circular", "radius": "5 mm",
                     "thickness": "0.5 mm", "width": "2 mm"})
     coarse = analyze(s, n_modes=0).results["analytic"]["rotational_stiffness_1d_exact"]["fe"]
     fine = analyze(s.with_mesh_size(0.1e-3), n_modes=0).results["analytic"]["rotational_stiffness_1d_exact"]["fe"]
@@ -88,6 +88,6 @@ def test_default_mesh_is_converged_for_the_rotational_stiffness():
 ])
 def test_bad_parameters(params, message):
     with pytest.raises(InputError) as err:
-        analyze(spec.parse({"kind": "notch_hinge", "material": "steel", "thickness": "0.5 mm", "width": "2 mm",
+        analyze(inputs.parse({"kind": "notch_hinge", "material": "steel", "thickness": "0.5 mm", "width": "2 mm",
                             **params}), n_modes=0)
     assert message in str(err.value)

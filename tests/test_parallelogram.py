@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
 
@@ -14,7 +14,7 @@ BASE = {"kind": "parallelogram", "material": "al_7075_t6", "length": "20 mm", "t
 @pytest.mark.parametrize("width,band", [("0.8 mm", (0.97, 1.02)), ("8 mm", (1.02, 1.12))])
 def test_working_stiffness_against_fixed_guided_leaves(width, band):
     """Narrow leaves (b/t = 2) ~ beam theory; wide ones (b/t = 20) stiffen towards E / (1 - nu^2) = 1.12."""
-    r = analyze(spec.parse({**BASE, "width": width}), n_modes=1).results
+    r = analyze(inputs.parse({**BASE, "width": width}), n_modes=1).results
     ratio = r["analytic"]["working_stiffness_two_leaves"]["fe_over_analytic"]
     assert band[0] < ratio < band[1]
     K = np.diag(np.array(r["references"]["stage"]["stiffness"]))
@@ -25,4 +25,4 @@ def test_working_stiffness_against_fixed_guided_leaves(width, band):
 
 def test_overlapping_leaves_refused():
     with pytest.raises(InputError, match="parallelogram.leaf_spacing: the leaves overlap"):
-        analyze(spec.parse({**BASE, "width": "2 mm", "leaf_spacing": "0.6 mm"}), n_modes=0)
+        analyze(inputs.parse({**BASE, "width": "2 mm", "leaf_spacing": "0.6 mm"}), n_modes=0)

@@ -5,7 +5,7 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.cli import main
 from flexdesign.errors import InputError
 from flexdesign.rom.build import build_rom
@@ -35,12 +35,12 @@ BEAM = {"kind": "box", "material": "steel", "length": "200 mm", "width": "10 mm"
 
 @pytest.mark.parametrize("method", ["cb", "guyan"])
 def test_static_gain_is_exact(method):
-    rom = build_rom(spec.parse(BEAM), method=method, modes=6)
+    rom = build_rom(inputs.parse(BEAM), method=method, modes=6)
     assert rom.info["checks"]["static_gain_relative_error"] < 1e-8
 
 
 def test_cb_frequencies_below_cutoff_and_files(tmp_path):
-    rom = build_rom(spec.parse(BEAM), cutoff=3000.0)
+    rom = build_rom(inputs.parse(BEAM), cutoff=3000.0)
     table = rom.info["checks"]["frequencies"]
     assert len(table) >= 3 and all(abs(row["relative_error"]) < 0.005 for row in table)
     G = rom.dc_gain()
@@ -62,7 +62,7 @@ def test_step_response_matches_full_newmark():
     import control
 
     alpha, beta = 30.0, 1e-6
-    rom = build_rom(spec.parse(BEAM), modes=8, rayleigh=[alpha, beta])
+    rom = build_rom(inputs.parse(BEAM), modes=8, rayleigh=[alpha, beta])
     problem, _ = rom.expansion
     j_in = rom.input_names.index("tip.z.force")
     j_out = rom.output_names.index("S")
@@ -94,10 +94,10 @@ def test_step_response_matches_full_newmark():
 
 def test_rom_errors(write_toml, tmp_path, capsys):
     with pytest.raises(InputError, match="rom.cutoff: 1 Hz is below the first fixed-interface mode"):
-        build_rom(spec.parse(BEAM), cutoff=1.0)
+        build_rom(inputs.parse(BEAM), cutoff=1.0)
     with pytest.raises(InputError, match="rom.modes: the interior has only"):
         # 10 hex20 (324 DOFs); at 20 mm its 3 elements have 4 spurious zero-energy modes of the 2x2x2 rule
-        build_rom(spec.parse({**BEAM, "mesh": {"size": "10 mm", "element": "hex"}, "length": "40 mm"}),
+        build_rom(inputs.parse({**BEAM, "mesh": {"size": "10 mm", "element": "hex"}, "length": "40 mm"}),
                   modes=350)
     path = write_toml("\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in BEAM.items() if isinstance(v, str))
                       + '\n[mesh]\nsize = "2 mm"\nelement = "hex"\n[[fix]]\nregion = "xmin"\n[[reference]]\nname = "tip"\n'
@@ -117,7 +117,7 @@ def test_averaging_reference_is_an_interface():
     and its fixed-interface modes hold the fit, not the face."""
     beam = {**BEAM, "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging",
                                    "point": ["200 mm", "5 mm", "1 mm"]}]}
-    rom = build_rom(spec.parse(beam), cutoff=1500.0)
+    rom = build_rom(inputs.parse(beam), cutoff=1500.0)
     assert rom.info["checks"]["static_gain_relative_error"] < 1e-8
     assert all(abs(row["relative_error"]) < 0.005 for row in rom.info["checks"]["frequencies"])
     assert rom.interface_names[:3] == ["tip.x", "tip.y", "tip.z"]

@@ -33,7 +33,7 @@ def test_the_schema_refuses_what_the_reader_refuses():
 def test_a_description_starts_from_its_base(tmp_path, capsys):
     """`base = "other.toml"`: the base's keys, this file's over them (tables merged, [[arrays]] replaced); a
     missing base or a cycle is one line naming `base`."""
-    from flexdesign import spec as partspec
+    from flexdesign import inputs
     from flexdesign.cli import main
 
     (tmp_path / "a.toml").write_text('kind = "box"\nmaterial = "steel"\nlength = "40 mm"\nwidth = "4 mm"\n'
@@ -41,7 +41,7 @@ def test_a_description_starts_from_its_base(tmp_path, capsys):
                                      '[[reference]]\nname = "tip"\nregion = "xmax"\n')
     (tmp_path / "b.toml").write_text('base = "a.toml"\nlength = "60 mm"\n[mesh]\nsize = "3 mm"\n'
                                      '[[fix]]\nregion = "xmax"\n')
-    b = partspec.load(tmp_path / "b.toml")
+    b = inputs.load(tmp_path / "b.toml")
     assert b.params["length"] == "60 mm" and b.params["width"] == "4 mm"
     assert b.mesh.size == 3e-3 and b.mesh.order == 2
     assert [f.region for f in b.fixes] == ["xmax"] and b.name == "b"

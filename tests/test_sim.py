@@ -9,7 +9,7 @@ from scipy.signal import cont2discrete
 from flexdesign.cli import main
 from flexdesign.errors import InputError
 from flexdesign.sim.build import build
-from flexdesign.spec import simulation as simspec
+from flexdesign.inputs import simulation as simspec
 from flexdesign.sim.controllers import ActuatorSpace, SlidingMode
 from flexdesign.sim.estimators import VelocityEstimator
 from flexdesign.sim.loop import run
@@ -195,7 +195,7 @@ def test_each_controller_is_one_entry_and_refuses_another_ones_keys():
     are one entry each; a gain of another type (a PID's kp on the SMC) was silently ignored, now refused."""
     from flexdesign.errors import InputError
     from flexdesign.sim.build import CONTROLLER_BUILDERS, build
-    from flexdesign.spec import simulation as simspec
+    from flexdesign.inputs import simulation as simspec
 
     assert set(CONTROLLER_BUILDERS) == set(simspec.CONTROLLER_KEYS) == set(simspec.CONTROLLERS)
     data = {"plant": "li2021", "duration": "0.05 s", "controller": {"type": "smc", "kp": 3.0},

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from flexdesign import geometry, spec
+from flexdesign import geometry, inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
 from flexdesign.fe.problem import Problem
@@ -26,7 +26,7 @@ def test_uniform_limb_formula_reproduces_the_published_example():
 
 def test_leaf_bridge_amplification_against_closed_form():
     """FE R per side is 2.5 % below the fixed-guided formula (blocks and limb roots are not rigid)."""
-    r = analyze(spec.parse(LEVER), n_modes=0).results
+    r = analyze(inputs.parse(LEVER), n_modes=0).results
     ratio = r["analytic"]["amplification_uniform_limbs"]["fe_over_analytic"]
     assert 0.95 < ratio < 1.0
     # both ends driven: symmetric, the output moves along y only
@@ -36,7 +36,7 @@ def test_leaf_bridge_amplification_against_closed_form():
 
 def test_notch_bridge_driven_at_one_end_is_near_the_rigid_link_ratio():
     """Thin notches in stiff bars: R per side within 1 % of cot(theta); each output block moves R/2."""
-    r = analyze(spec.parse({**LEVER, "material": "steel_431", "limb_length": "12 mm", "limb_angle": "51 deg",
+    r = analyze(inputs.parse({**LEVER, "material": "steel_431", "limb_length": "12 mm", "limb_angle": "51 deg",
                             "limb_thickness": "2 mm", "hinge": "notch", "hinge_radius": "1 mm",
                             "hinge_thickness": "0.4 mm", "width": "8 mm", "drive": "one_end"}), n_modes=0).results
     a = r["analytic"]["amplification_rigid_link"]
@@ -53,7 +53,7 @@ GUIDER = {"kind": "notch_guider", "material": "steel_431", "outer_radius": "20 m
 
 
 def test_notch_guider_has_the_diaphragms_freedoms():
-    r = analyze(spec.parse({**GUIDER, "mesh": {"size": "0.25 mm"}}), n_modes=3).results
+    r = analyze(inputs.parse({**GUIDER, "mesh": {"size": "0.25 mm"}}), n_modes=3).results
     K = np.diag(np.array(r["references"]["boss"]["stiffness"]))
     assert K[0] > 100 * K[2] and K[1] > 100 * K[2]  # x, y constrained against z
     assert K[5] > 1.5 * K[3]  # theta_z constrained against the tilts
@@ -67,7 +67,7 @@ def test_notch_guider_has_the_diaphragms_freedoms():
 
 def test_lumped_tip_mass_against_rayleigh():
     """A 1 kg point mass on a steel cantilever tip: f = sqrt(k / (M + 33/140 m_beam)) / 2 pi."""
-    s = spec.parse({"kind": "box", "material": "steel", "length": "100 mm", "width": "10 mm", "height": "10 mm",
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "100 mm", "width": "10 mm", "height": "10 mm",
                     "mesh": {"size": "2.5 mm"}, "fix": [{"region": "xmin"}],
                     "reference": [{"name": "tip", "region": "xmax", "point": ["100 mm", "5 mm", "5 mm"]}]})
     model = geometry.build(s)
@@ -86,8 +86,8 @@ def test_reference_local_axes_rotate_the_compliance():
     c, s_ = math.cos(0.5), math.sin(0.5)
     axes = [[c, s_, 0.0], [-s_, c, 0.0]]
     # the same rigid tip point twice: the kind's default, and the file's own (same name wins) turned
-    C = np.array(analyze(spec.parse(base), n_modes=0).results["references"]["tip"]["compliance"])
-    r = analyze(spec.parse({**base, "reference": [
+    C = np.array(analyze(inputs.parse(base), n_modes=0).results["references"]["tip"]["compliance"])
+    r = analyze(inputs.parse({**base, "reference": [
         {"name": "tip", "region": "tip", "point": ["2 mm", "0 mm", "1 mm"], "axes": axes}]}), n_modes=0).results
     Ct = np.array(r["references"]["tip"]["compliance"])
     A = np.array(axes + [[0.0, 0.0, 1.0]])
@@ -97,7 +97,7 @@ def test_reference_local_axes_rotate_the_compliance():
 
 def test_axes_must_be_perpendicular():
     with pytest.raises(InputError, match=r"reference\[0\].axes: the x and y axes must be perpendicular"):
-        spec.parse({"kind": "box", "material": "steel", "length": 1, "width": 1, "height": 1,
+        inputs.parse({"kind": "box", "material": "steel", "length": 1, "width": 1, "height": 1,
                     "reference": [{"name": "a", "region": "xmax", "axes": [[1, 0, 0], [1, 1, 0]]}]})
 
 
@@ -125,7 +125,7 @@ def toml_text(data: dict) -> str:
 
 @pytest.fixture(scope="module")
 def small_stage():
-    return analyze(spec.parse(SMALL_STAGE), n_modes=4).results
+    return analyze(inputs.parse(SMALL_STAGE), n_modes=4).results
 
 
 def test_stage_transmission_is_circulant_and_sensors_average_to_z(small_stage):
@@ -164,14 +164,14 @@ def test_stage_layout_errors(change, message):
     import re
 
     with pytest.raises(InputError, match=re.escape(message)):
-        geometry.build(spec.parse({**SMALL_STAGE, **change}))
+        geometry.build(inputs.parse({**SMALL_STAGE, **change}))
 
 
 def test_guider_and_lever_errors():
     with pytest.raises(InputError, match=r"notch_guider\.strut_width / boss_radius: 4 struts of 0.01 m crowd a boss"):
-        geometry.build(spec.parse({**GUIDER, "strut_width": "10 mm"}))
+        geometry.build(inputs.parse({**GUIDER, "strut_width": "10 mm"}))
     with pytest.raises(InputError, match=r"bridge_lever\.limb_angle: the output blocks would touch"):
-        geometry.build(spec.parse({**LEVER, "limb_angle": "1.5 deg", "limb_thickness": "1 mm"}))
+        geometry.build(inputs.parse({**LEVER, "limb_angle": "1.5 deg", "limb_thickness": "1 mm"}))
 
 
 PUU_LIMB = {"leaf_length": "20 mm", "leaf_thickness": "1 mm", "leaf_width": "12 mm", "leaf_spacing": "16 mm",
@@ -182,7 +182,7 @@ PUU_LIMB = {"leaf_length": "20 mm", "leaf_thickness": "1 mm", "leaf_width": "12 
 def test_puu_stage_translates_the_platform():
     """Three limbs at 120 deg: the sum of the unit strokes lifts the platform (pure z by symmetry);
     the transmission J (X Y Z per stroke) has the 3-fold symmetry of the layout."""
-    r = analyze(spec.parse({"kind": "puu3_stage", "material": "al_7075_t6", "base_radius": "60 mm",
+    r = analyze(inputs.parse({"kind": "puu3_stage", "material": "al_7075_t6", "base_radius": "60 mm",
                             "platform_mass": "0.2 kg", "limb": PUU_LIMB, "mesh": {"size": "1 mm"}}),
                 n_modes=0).results
     J = np.array(r["J"])
@@ -195,10 +195,10 @@ def test_puu_stage_translates_the_platform():
 
 def test_puu_limb_errors():
     with pytest.raises(InputError, match=r"puu_limb\.rod_length: the two universal joints overlap"):
-        geometry.build(spec.parse({"kind": "puu_limb", "material": "steel", **PUU_LIMB, "rod_length": "15 mm"}))
+        geometry.build(inputs.parse({"kind": "puu_limb", "material": "steel", **PUU_LIMB, "rod_length": "15 mm"}))
     # 2 um necks at a third of that: ~2.6e9 tetrahedra in the neck slabs alone, refused before gmsh starts
     with pytest.raises(InputError, match=r"\(sizes set by puu_limb.hinge_thickness / 3\)"):
-        geometry.build(spec.parse({"kind": "puu_limb", "material": "steel", **PUU_LIMB, "hinge_thickness": "0.002 mm"}))
+        geometry.build(inputs.parse({"kind": "puu_limb", "material": "steel", **PUU_LIMB, "hinge_thickness": "0.002 mm"}))
 
 
 @settings(max_examples=6, deadline=None)
@@ -215,7 +215,7 @@ def test_random_levers_solve_or_fail_cleanly(angle, thickness, length, hinge):
     if hinge == "notch":
         params |= {"hinge_radius": f"{thickness / 2} mm", "hinge_thickness": f"{thickness / 4} mm"}
     try:
-        r = analyze(spec.parse(params), n_modes=1).results
+        r = analyze(inputs.parse(params), n_modes=1).results
     except InputError as exc:
         assert "\n" not in str(exc) and ":" in str(exc)
         if thickness in (0.001, 0.004):
@@ -227,7 +227,7 @@ def test_random_levers_solve_or_fail_cleanly(angle, thickness, length, hinge):
 
 def test_four_notch_parallelogram_against_rigid_links():
     """k_y = 4 K / l^2 with the exact 1-D notch stiffness: FE 3 % softer (measured 0.9705)."""
-    r = analyze(spec.parse({"kind": "parallelogram", "material": "al_7075_t6", "links": "notch", "length": "20 mm",
+    r = analyze(inputs.parse({"kind": "parallelogram", "material": "al_7075_t6", "links": "notch", "length": "20 mm",
                             "thickness": "3 mm", "leaf_spacing": "12 mm", "width": "6 mm",
                             "hinge_radius": "1.5 mm", "hinge_thickness": "0.5 mm"}), n_modes=0).results
     assert 0.95 < r["analytic"]["working_stiffness_four_notches"]["fe_over_analytic"] < 1.0
@@ -253,7 +253,7 @@ def test_collinear_sensors_are_refused_before_solving():
     sensors = [{"name": f"S{k}", "reference": "platform", "point": ["0 mm", f"{y} mm", "0 mm"], "direction": [0, 0, 1]}
                for k, y in ((1, -58), (2, 0), (3, 58))]
     with pytest.raises(InputError, match=r"sensors: they do not determine the pose \['z', 'rx', 'ry'\]"):
-        analyze(spec.parse({**SMALL_STAGE, "sensor": sensors}), n_modes=0)
+        analyze(inputs.parse({**SMALL_STAGE, "sensor": sensors}), n_modes=0)
 
 
 @pytest.mark.slow  # ~15-30 s: make benchmark runs it

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.analysis.analyze import analyze
 from flexdesign.errors import InputError
 from flexdesign.io.cache import Cache
@@ -18,7 +18,7 @@ STAGE = {**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}
 
 @pytest.fixture(scope="module")
 def both(tmp_path_factory):
-    s = spec.parse(STAGE)
+    s = inputs.parse(STAGE)
     cache = Cache(tmp_path_factory.mktemp("cache"))
     se = analyze(s, n_modes=6, cache=cache)
     full = analyze(s, n_modes=6, method="full")
@@ -88,7 +88,7 @@ def test_a_parts_condensed_stiffness_is_the_part_analysed_alone(both):
 
     lever_size, _, _ = mesh_sizes(read(s.params), s.mesh.size)
     alone["mesh"]["size"] = lever_size
-    r = analyze(spec.parse(alone), n_modes=0).results
+    r = analyze(inputs.parse(alone), n_modes=0).results
     C = np.array(r["references"]["output"]["compliance"])
     np.testing.assert_allclose(np.linalg.inv(K_oo), C, rtol=1e-8, atol=1e-8 * np.abs(C).max())
 
@@ -113,13 +113,13 @@ def test_the_cache_is_used_and_a_corrupt_entry_rebuilt(both, tmp_path):
 ])
 def test_what_a_superelement_stage_refuses(extra, message):
     with pytest.raises(InputError, match=message.replace("[", r"\[").replace("]", r"\]").replace(".", r"\.")):
-        analyze(spec.parse({**STAGE, **extra}), n_modes=0, cache=Cache(enabled=False))
+        analyze(inputs.parse({**STAGE, **extra}), n_modes=0, cache=Cache(enabled=False))
 
 
 def test_stage_rom_from_superelements_matches_the_monolithic_rom():
     from flexdesign.rom.build import build_rom
 
-    s = spec.parse(STAGE)
+    s = inputs.parse(STAGE)
     options = {"modes": 6, "inputs": "displacement", "actuator_stiffness": "20 N/um"}
     a, b = build_rom(s, options), build_rom(s, options, full=True)
     assert a.info["checks"]["static_gain_relative_error"] < 1e-9

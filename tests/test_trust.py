@@ -221,7 +221,7 @@ def test_a_discrete_time_of_zero_is_refused_before_the_fe(tmp_path, capsys):
 
 def test_a_trajectory_table_shorter_than_the_run_is_refused(tmp_path):
     from flexdesign.sim.experiment import simulate
-    from flexdesign.spec import simulation as simspec
+    from flexdesign.inputs import simulation as simspec
 
     t = np.linspace(0, 0.1, 11)
     np.savetxt(tmp_path / "ref.csv", np.column_stack([t, 1e-6 + 0 * t, 0 * t, 0 * t]), delimiter=",",

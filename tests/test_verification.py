@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import meshes
-from flexdesign import spec
+from flexdesign import inputs
 from flexdesign.formulas import elastic as analytic
 from flexdesign.analysis.analyze import analyze
 
@@ -18,7 +18,7 @@ def _cantilever(length, side, **extra):
             "fix": [{"region": "xmin"}],
             "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
             "load": [{"reference": "tip", "force": ["0 N", "0 N", "-10 N"]}], **extra}
-    return spec.parse(data)
+    return inputs.parse(data)
 
 
 @pytest.mark.parametrize("slenderness", [20, 30])
@@ -36,7 +36,7 @@ def test_cantilever_against_euler_bernoulli(slenderness):
 def test_clamped_circular_plate_frequencies(tmp_path):
     a, t = 20.0, 1.0  # mm, a/t = 20
     meshes.disc(tmp_path / "disc.msh", a, t, size=1.0)
-    s = spec.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "disc.msh"), "length_unit": "mm",
+    s = inputs.parse({"kind": "mesh", "material": "steel", "file": str(tmp_path / "disc.msh"), "length_unit": "mm",
                     "fix": [{"region": "rim"}]})
     f = [m["frequency_hz"] for m in analyze(s, n_modes=5).results["modes"]]
     f01, f11, f21 = analytic.clamped_plate_frequencies(a * 1e-3, t * 1e-3, STEEL["E"], STEEL["nu"], STEEL["rho"])
@@ -71,7 +71,7 @@ def test_annular_plate_with_rigid_boss(tmp_path):
 
 def test_nafems_le1(tmp_path):
     meshes.nafems_le1(tmp_path / "le1.msh", thickness=0.1, size=0.1)
-    s = spec.parse({"kind": "mesh", "material": {"E": "210 GPa", "nu": 0.3, "density": "7800 kg/m^3"},
+    s = inputs.parse({"kind": "mesh", "material": {"E": "210 GPa", "nu": 0.3, "density": "7800 kg/m^3"},
                     "file": str(tmp_path / "le1.msh"), "length_unit": "m",
                     "fix": [{"region": "xsym", "dofs": ["x"]}, {"region": "ysym", "dofs": ["y"]},
                             {"region": "bottom", "dofs": ["z"]}],
@@ -90,7 +90,7 @@ def test_step_import_matches_box(tmp_path):
     gmsh.model.occ.synchronize()
     gmsh.write(str(tmp_path / "bar.step"))
     gmsh.finalize()
-    s = spec.parse({"kind": "step", "material": "steel", "file": str(tmp_path / "bar.step"),
+    s = inputs.parse({"kind": "step", "material": "steel", "file": str(tmp_path / "bar.step"),
                     "region": [{"name": "root", "box": ["-1 mm", "-1 mm", "-1 mm", "0 mm", "6 mm", "6 mm"]}],
                     "mesh": {"size": "2.5 mm"}, "fix": [{"region": "root"}]})
     f_step = analyze(s, n_modes=2).results["modes"][0]["frequency_hz"]

@@ -13,7 +13,7 @@ from flexdesign.sim.loop import run
 from flexdesign.sim.plants import Xiao3PUUNominal
 from flexdesign.sim.sensors import CapacitiveSensors
 from flexdesign.sim.trajectories import Helix
-from flexdesign.spec import simulation as simspec
+from flexdesign.inputs import simulation as simspec
 
 
 def test_constant_voltage_settles_on_ohms_law_and_hookes_law():

@@ -19,7 +19,7 @@ from scipy.optimize import brentq
 
 from .. import geometry
 from ..errors import InputError
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 
 LEVEL_FACTORS = (2.25, 1.5)  # coarser levels, relative to the reported mesh size
 CONVERGED_BELOW = 0.01

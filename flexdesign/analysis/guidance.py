@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 from .stage import worst_corner
 
 PARASITIC_FRACTION = 0.01

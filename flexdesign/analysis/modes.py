@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 
 
 def label(fractions: np.ndarray) -> str:

@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..fe import nonlinear as nl
 from ..fe.problem import Problem, PartField
 from ..fe.stress import nodal_stresses, von_mises
-from ..spec import DOF_NAMES, FixSpec
+from ..inputs import DOF_NAMES, FixSpec
 from .analyze import Static, probe_figures
 
 EXIT_NOT_CONVERGED = 4  # the CLI's exit code when the path stops short (a failed step or a buckling load)

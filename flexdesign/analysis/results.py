@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import __version__
 from ..fe import stress
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 from . import analytic, guidance
 from . import modes as modal
 from ..fe.ports import describe as describe_drive

@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import InputError
 from ..fe import stress
 from ..fe.constraints import rigid_motion_rows
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 
 
 def sensor_to_pose(system, stage) -> np.ndarray:

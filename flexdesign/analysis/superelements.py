@@ -27,7 +27,7 @@ from ..errors import InputError
 from ..fe import quality, substructure
 from ..fe.problem import REFINE_FOR_REDUCTION, Problem
 from ..io.cache import Cache
-from ..spec import PartSpec
+from ..inputs import PartSpec
 
 PART_MODES = 20  # fixed-interface modes kept per part at first
 TRUNCATION_TOLERANCE = 1e-3  # the reported modes may move this much when half of every part's modes go

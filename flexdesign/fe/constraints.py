@@ -26,7 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 
 
 @dataclass

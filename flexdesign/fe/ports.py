@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from ..spec import FixSpec, SpringSpec
+from ..inputs import FixSpec, SpringSpec
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import InputError
-from ..spec.rom import MAX_MODES as MAX_CUTOFF_MODES  # a cutoff of 1e12 Hz would ask for every interior DOF
+from ..inputs.rom import MAX_MODES as MAX_CUTOFF_MODES  # a cutoff of 1e12 Hz would ask for every interior DOF
 
 
 @dataclass

@@ -55,7 +55,7 @@ def _gmsh_errors(spec, run, what: str | None = None):
 
 
 def build(spec) -> Model:
-    """Mesh the part a :class:`~flexdesign.spec.PartSpec` describes (a stage: all its parts, merged)."""
+    """Mesh the part a :class:`~flexdesign.inputs.PartSpec` describes (a stage: all its parts, merged)."""
     _check_kind(spec)
     return _gmsh_errors(spec, lambda: KINDS[spec.kind](spec.params, spec.mesh, spec.source_dir))
 

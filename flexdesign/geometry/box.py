@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from ..spec.schema import Table
+from ..inputs.schema import Table
 from . import gmsh_mesh
 from .params import Params, length
 

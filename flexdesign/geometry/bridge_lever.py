@@ -35,8 +35,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..formulas import ClosedForm
-from ..spec import FixSpec, PortSpec, ReferenceSpec
-from ..spec.schema import Table
+from ..inputs import FixSpec, PortSpec, ReferenceSpec
+from ..inputs.schema import Table
 from . import gmsh_mesh
 from . import planar
 from .extrude import Segment, extrude

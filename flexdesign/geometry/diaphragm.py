@@ -50,8 +50,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..memory import assembly_bytes, check_memory
-from ..spec import FixSpec, ReferenceSpec
-from ..spec.schema import Field, Quantity, Table, Vector
+from ..inputs import FixSpec, ReferenceSpec
+from ..inputs.schema import Field, Quantity, Table, Vector
 from . import gmsh_mesh, params, watchdog
 from .model import Region
 from .params import Params, angle, choice, integer, length, stroke_field

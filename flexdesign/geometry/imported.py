@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..spec.schema import REQUIRED, Field, Nested, Quantity, Table, Text, Vector
+from ..inputs.schema import REQUIRED, Field, Nested, Quantity, Table, Text, Vector
 from ..units import length_scale
 from . import gmsh_mesh
 from .model import Mesh, Model, Region

@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..spec import FixSpec, ReferenceSpec
+from ..inputs import FixSpec, ReferenceSpec
 from .compose import merge, place
 from .model import Model, Region
 

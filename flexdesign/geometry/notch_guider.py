@@ -36,13 +36,13 @@ import numpy as np
 from ..errors import InputError
 from ..formulas import ClosedForm
 from ..formulas.hinges import Profile, compliance_exact
-from ..spec import FixSpec, ReferenceSpec
+from ..inputs import FixSpec, ReferenceSpec
 from . import gmsh_mesh, params, planar
 from .compose import place, radial_frames
 from .extrude import Segment, extrude, nodes_where
 from .model import Model, Region
 from .params import Params, integer, length, stroke_field
-from ..spec.schema import Field, ListOf, Quantity, Table
+from ..inputs.schema import Field, ListOf, Quantity, Table
 
 
 @dataclass(frozen=True)

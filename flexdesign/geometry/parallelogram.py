@@ -23,8 +23,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..formulas import ClosedForm
-from ..spec import FixSpec, ReferenceSpec
-from ..spec.schema import Table
+from ..inputs import FixSpec, ReferenceSpec
+from ..inputs.schema import Table
 from . import gmsh_mesh
 from .extrude import Segment, extrude, mesh_structured_plan
 from .params import Params, choice, length

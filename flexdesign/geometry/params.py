@@ -1,4 +1,4 @@
-"""A kind's own parameters: declared once per kind (a :class:`~flexdesign.spec.schema.Table` of
+"""A kind's own parameters: declared once per kind (a :class:`~flexdesign.inputs.schema.Table` of
 :func:`length`, :func:`angle` ... fields: key, unit, default, range, doc) and read through
 :class:`Params`, which adds the bounds one parameter sets on another (a thickness below a third of a
 length) and refuses keys the kind does not use.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ..errors import InputError
 from ..reference_data import LI2021_POSE_RANGE
-from ..spec.schema import REQUIRED, Choice, Field, Integer, Quantity, Table, Text, Vector, refuse
+from ..inputs.schema import REQUIRED, Choice, Field, Integer, Quantity, Table, Text, Vector, refuse
 from ..units import pose_to_si
 
 MIN_FEATURE = 1e-6  # m: no machined flexure feature is smaller; far above OpenCASCADE's tolerance

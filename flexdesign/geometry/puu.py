@@ -31,12 +31,12 @@ from functools import partial
 import numpy as np
 
 from ..errors import InputError
-from ..spec import FixSpec, PortSpec, ReferenceSpec, SensorSpec
+from ..inputs import FixSpec, PortSpec, ReferenceSpec, SensorSpec
 from . import gmsh_mesh
 from .layout import Part, StageLayout, merged
 from ..reference_data import XIAO_HELIX
 from .model import XYZ, Model, Region, Stage
-from ..spec.schema import REQUIRED, Field, Nested, Table
+from ..inputs.schema import REQUIRED, Field, Nested, Table
 from .params import Params, angle, length, quantity
 from .rigid import mass_matrix
 

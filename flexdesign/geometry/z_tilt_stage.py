@@ -40,8 +40,8 @@ import numpy as np
 from ..errors import InputError
 from ..fe.constraints import rigid_motion_rows
 from ..reference_data import LI2021_POSE_RANGE, papers
-from ..spec import FixSpec, MeshSettings, PortSpec, ReferenceSpec, SensorSpec
-from ..spec.schema import REQUIRED, Choice, Field, Nested, Number, Quantity, Table, Vector
+from ..inputs import FixSpec, MeshSettings, PortSpec, ReferenceSpec, SensorSpec
+from ..inputs.schema import REQUIRED, Choice, Field, Nested, Number, Quantity, Table, Vector
 from . import bridge_lever, diaphragm, notch_guider
 from .layout import Part, StageLayout, merged
 from .model import Model, Stage, Z_TILT

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..fe.stress import von_mises
 from ..io.output import write_pvd, write_vtu
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 
 UNIT = {d: ("m" if k < 3 else "rad") for k, d in enumerate(DOF_NAMES)}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..spec.study import ComparisonSpec, StudySpec
+from ..inputs.study import ComparisonSpec, StudySpec
 from .compare_report import comparison_lines, write_comparison_reports
 from .study_report import study_lines, write_csv, write_reports
 

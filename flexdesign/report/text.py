@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..spec import DOF_NAMES
+from ..inputs import DOF_NAMES
 
 STIFFNESS_UNITS = ["N/m", "N/m", "N/m", "N*m/rad", "N*m/rad", "N*m/rad"]
 

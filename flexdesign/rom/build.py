@@ -36,10 +36,10 @@ from ..errors import InputError
 from ..fe.problem import REFINE_FOR_REDUCTION
 from ..fe.reduction import craig_bampton
 from ..fe.substructure import AssembledStage
-from ..spec import DOF_NAMES
-from ..spec.rom import RomOptions
-from ..spec.rom import options as rom_options
-from ..spec.schema import refuse
+from ..inputs import DOF_NAMES
+from ..inputs.rom import RomOptions
+from ..inputs.rom import options as rom_options
+from ..inputs.schema import refuse
 from .model import ReducedModel
 
 FREQUENCY_TOLERANCE = 0.005  # CB frequencies below the cutoff within 0.5 % of the full model's
@@ -53,7 +53,7 @@ def build_rom(spec, options: RomOptions | dict | None = None, full: bool = False
               **keywords) -> ReducedModel:
     """The ROM of a description: its system (a stage: from superelements unless ``full``; else meshed and
     factorised with the ports held, as ``analyze`` does) reduced by :func:`reduce`.  ``options``:
-    :class:`~flexdesign.spec.rom.RomOptions`, or its keys as a dict or keywords (``cutoff = "600 Hz"``)."""
+    :class:`~flexdesign.inputs.rom.RomOptions`, or its keys as a dict or keywords (``cutoff = "600 Hz"``)."""
     from ..analysis.system import build_system
 
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""A :class:`~flexdesign.spec.simulation.SimSpec` -> an :class:`Experiment`: the plant (from :data:`PLANTS`, or
+"""A :class:`~flexdesign.inputs.simulation.SimSpec` -> an :class:`Experiment`: the plant (from :data:`PLANTS`, or
 a ROM file), the controller built from the plant it controls (its actuators' model, its J and M_S2P,
 scaled by ``[model_error]``), the trajectory in the plant's coordinates, the sensors, the run's options.
 One path for every plant: each plant says which controllers it takes (``plant.controllers``)."""
@@ -16,8 +16,8 @@ import numpy as np
 from ..errors import InputError
 from ..memory import check_memory
 from ..reference_data import LI2021_SENSOR_RADIUS, LI2021_SMC, li2021_j, m_s2p
-from ..spec.schema import Field, Quantity, refuse
-from ..spec.simulation import CONTROLLER_COMMON, CONTROLLER_KEYS
+from ..inputs.schema import Field, Quantity, refuse
+from ..inputs.simulation import CONTROLLER_COMMON, CONTROLLER_KEYS
 from .actuators import BoucWen, PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators
 from .controllers import PID, ActuatorSpace, OpenLoop, SlidingMode, TaskSpace, TerminalSlidingMode
 from .estimators import DisturbanceObserver, VelocityEstimator

@@ -1,6 +1,6 @@
 """One simulation file, run: plant, controller and loop of ``flexdesign simulate`` as one call, for every plant.
 
->>> from flexdesign.spec import simulation
+>>> from flexdesign.inputs import simulation
 >>> s = simulation.parse({"plant": "li2021", "duration": "0.1 s", "controller": {"velocity": "true"},
 ...                       "trajectory": {"type": "step", "target": ["1 um", "0 urad", "0 urad"], "at": "0.01 s"}})
 >>> trace, m = simulate(s)

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..spec.study import join_unit, split_unit
+from ..inputs.study import join_unit, split_unit
 from . import outputs as outs
 from .jobs import Job, attach_convergence, finished, job, level_jobs, prepare, row
 from .sweep import Batch, run_batch

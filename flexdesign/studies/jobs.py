@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError
-from ..spec.study import Pipeline, with_parameters
+from ..inputs.study import Pipeline, with_parameters
 from . import outputs as outs
 
 
@@ -154,14 +154,14 @@ def _compute(j: Job) -> dict:
     """The point's results.json: one :func:`flexdesign.pipeline.compute` (a convergence level: the same
     pipeline on that level's mesh, found by :func:`flexdesign.analysis.convergence.levels`)."""
     from .. import pipeline
-    from .. import spec as partspec
+    from .. import inputs
     from ..io.cache import Cache
 
     a = j.pipeline.analysis
     if j.cache:
         os.environ["FLEXDESIGN_CACHE"] = str(j.cache)  # the plan meshes' cache too (geometry reads the default)
     cache = Cache(j.cache) if j.cache else Cache()
-    spec = partspec.parse(j.description, source_dir=Path(j.source), name=j.description.get("name", "point"))
+    spec = inputs.parse(j.description, source_dir=Path(j.source), name=j.description.get("name", "point"))
     if j.level is not None:  # a coarser (or finer) mesh of a point's convergence check
         from ..analysis import convergence
         from .. import geometry

@@ -28,7 +28,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..errors import InputError
-from ..spec.study import split_unit
+from ..inputs.study import split_unit
 from . import outputs as outs
 from . import plan
 from .jobs import prepare, row

@@ -14,8 +14,8 @@ from __future__ import annotations
 import difflib
 
 from ..errors import InputError
-from ..spec.description import DESCRIPTION
-from ..spec.schema import Nested
+from ..inputs.description import DESCRIPTION
+from ..inputs.schema import Nested
 
 
 def check(base: dict, dotted: str, where: str):
@@ -51,7 +51,7 @@ def check(base: dict, dotted: str, where: str):
 def check_study(spec):
     """Every parameter path of a study (its parameters and set) or of a comparison (each design's set and
     scatter, the match's and the sweep's parameters)."""
-    from ..spec.study import ComparisonSpec
+    from ..inputs.study import ComparisonSpec
 
     if not isinstance(spec, ComparisonSpec):
         for key in spec.held:

@@ -12,7 +12,7 @@ import math
 import warnings
 
 from ..errors import InputError
-from ..spec.study import join_unit, split_unit
+from ..inputs.study import join_unit, split_unit
 
 
 def ranges(study) -> tuple[list, list, list]:

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..spec import study as studyspec
+from ..inputs import study as studyspec
 from . import compare, optimize, outputs, paths, plan, sweep
 from .executors import Executor
 from .jobs import point_keys
 
 
 def load(path):
-    """A :class:`~flexdesign.spec.study.StudySpec` or :class:`~flexdesign.spec.study.ComparisonSpec`, checked
+    """A :class:`~flexdesign.inputs.study.StudySpec` or :class:`~flexdesign.inputs.study.ComparisonSpec`, checked
     now, before any point runs: its outputs (key paths against results.json's keys and the points' modes,
     expressions) and constraints, its parameter paths, its sample's size."""
     spec = studyspec.load(path)

@@ -146,7 +146,7 @@ def study(path, base: dict, tolerances: dict, samples: int, seed: int, method: s
     """The samples as a study of ``list`` points (process pool, hashed points, resumable)."""
     from pathlib import Path
 
-    from ..spec.study import AnalysisOptions, Pipeline, StudySpec
+    from ..inputs.study import AnalysisOptions, Pipeline, StudySpec
 
     values = perturbations(base, tolerances, samples, seed)
     path = Path(path).resolve()

@@ -300,7 +300,7 @@ COMMON_KEYS = set(DESCRIPTION.keys())
 
 
 def load(path) -> PartSpec:
-    """Read and validate a description file (its ``base`` first, see :func:`~flexdesign.spec.files.read_description`)."""
+    """Read and validate a description file (its ``base`` first, see :func:`~flexdesign.inputs.files.read_description`)."""
     data, _ = read_description(path)
     path = Path(path)
     return parse(data, source_dir=path.parent.resolve(), name=path.stem)

@@ -1,7 +1,7 @@
 """The input layer: every file flexdesign reads (descriptions, simulations, studies, comparisons),
 declared once (:mod:`.schema`), read into plain dataclasses in SI units.
 
-``flexdesign.spec.load`` / ``parse`` read a part or stage description (:mod:`.description`);
+``flexdesign.inputs.load`` / ``parse`` read a part or stage description (:mod:`.description`);
 :mod:`.simulation` and :mod:`.study` the other file types.
 """
 
