@@ -226,7 +226,7 @@ def _simulate(args):
         from .sim.build import build
 
         e = build(s)  # the plant (a ROM file read and checked), controller, estimator, trajectory and claims
-        print(f"{args.file}: checked (plant {s.plant}, {e.controller.describe().get('controller', s.controller['type'])}"
+        print(f"{args.file}: checked (plant {s.plant}, {e.controller.describe().get('controller', s.controller.type)}"
               f", {s.duration:g} s); nothing simulated")
         return 0
     out = _out_folder(args.out, "simulate")

@@ -73,7 +73,7 @@ def test_open_loop_error_comes_from_the_hysteresis():
 
 def test_helix_example_runs_through_the_cli(tmp_path):
     data = simspec.load("examples/xiao_helix_tsmc.toml")
-    assert data.plant == "xiao_3puu" and data.controller["type"] == "tsmc"
+    assert data.plant == "xiao_3puu" and data.controller.type == "tsmc"
     sim = tmp_path / "short.toml"
     sim.write_text(open("examples/xiao_helix_tsmc.toml").read().replace('duration = "20 s"', 'duration = "1 s"')
                    .replace('T = "10 s"', 'T = "0.5 s"').replace('"9.9 s", "10 s", "20 s"', '"0.5 s", "1 s"')

@@ -392,6 +392,25 @@ class Field:
         return s
 
 
+def attribute(key: str) -> str:
+    """A key as a Python attribute: a keyword gets a trailing underscore (``lambda`` -> ``lambda_``)."""
+    import keyword
+
+    return f"{key}_" if keyword.iskeyword(key) else key
+
+
+def record(table: "Table"):
+    """A frozen dataclass for ``table``'s values (one attribute per declared key, :func:`attribute` names), and
+    make the table's ``read`` return it: typed values instead of a plain dict, from the one declaration."""
+    import dataclasses
+
+    fields = [(attribute(f.key), object, dataclasses.field(default=None)) for f in table.fields]
+    cls = dataclasses.make_dataclass("".join(w.capitalize() for w in table.name.split("_")), fields, frozen=True)
+    cls.__doc__ = table.doc
+    table.build = lambda **values: cls(**{attribute(k): v for k, v in values.items()})
+    return cls
+
+
 class Table:
     """A TOML table: its fields, a one-line doc; ``open`` tables accept keys they do not declare (the
     description's top level carries the kind's own parameters, checked by the kind).  ``read`` returns

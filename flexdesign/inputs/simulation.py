@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .files import read_toml
 from .schema import (REQUIRED, Anything, Choice, Field, Integer, ListOf, Nested, Number, Quantity, Table, Text, Vector,
-                     refuse)
+                     record, refuse)
 
 BUILT_IN = ("li2021", "xiao_3puu")
 # each controller type and the [controller] keys it reads beyond CONTROLLER_COMMON (a key of another type is
@@ -166,20 +166,26 @@ SIMULATION = Table("simulation", "a closed-loop simulation", [
 ])
 
 
+# the tables' values as typed records (s.controller.kp, s.trajectory.type), not plain dicts
+Notch, Controller, Sensors, Disturbance, Trajectory, Hysteresis, Actuators, TrackingClaim, Claims, ModelError = (
+    record(t) for t in (NOTCH, CONTROLLER, SENSORS, DISTURBANCE, TRAJECTORY, HYSTERESIS, ACTUATORS, TRACKING_CLAIM,
+                        CLAIMS, MODEL_ERROR))
+
+
 @dataclass
 class SimSpec:
     plant: str
     duration: float
     servo_period: float
     seed: int
-    controller: dict  # CONTROLLER's keys (converted; None where absent)
-    sensors: dict
-    disturbance: dict
-    trajectory: dict
-    actuators: dict = field(default_factory=dict)
+    controller: Controller  # CONTROLLER's keys (converted; None where absent)
+    sensors: Sensors
+    disturbance: Disturbance
+    trajectory: Trajectory
+    actuators: Actuators = field(default_factory=lambda: ACTUATORS.read({}))
     band: list | None = None  # raw coordinates (read with the plant's pose)
-    claims: dict = field(default_factory=dict)
-    model_error: dict = field(default_factory=dict)
+    claims: Claims = field(default_factory=lambda: CLAIMS.read({}))
+    model_error: ModelError = field(default_factory=lambda: MODEL_ERROR.read({}))
     name: str = "sim"
     decoupling: str = "plant"
     windows: list = field(default_factory=list)  # s: tracking-error windows [t0, t1), [t1, t2), ...

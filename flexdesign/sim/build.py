@@ -42,18 +42,18 @@ class Experiment:
 def build(s) -> Experiment:
     _check_memory(s)
     plant = make_plant(s)
-    kind = s.controller["type"] or plant.controllers[0]
+    kind = s.controller.type or plant.controllers[0]
     if kind not in plant.controllers:
         refuse("controller.type", f"plant {_plant_name(s)!r} takes {list(plant.controllers)}; got {kind!r}")
     traj, step = trajectory(s, plant)
     sensors = make_sensors(s)
-    start = s.trajectory["start_on"] or ("rest" if kind == "tsmc" else "reference")
+    start = s.trajectory.start_on or ("rest" if kind == "tsmc" else "reference")
     controller = make_controller(s, plant, kind, sensors)
     if isinstance(controller.law if hasattr(controller, "law") else None, TerminalSlidingMode) and \
             controller.law.T >= s.duration:
         refuse("controller.T", f"the convergence time {controller.law.T:g} s must be shorter than the run "
                f"({s.duration:g} s)")
-    options = {"duration": s.duration, "dt": s.servo_period, "delay_samples": s.controller["delay_samples"],
+    options = {"duration": s.duration, "dt": s.servo_period, "delay_samples": s.controller.delay_samples,
                "disturbance": disturbance(s.disturbance, plant.disturbance_unit), "start": start}
     return Experiment(plant, controller, traj, sensors, options, step, claims(s, plant))
 
@@ -73,40 +73,40 @@ def make_plant(s):
     a = s.actuators
     if s.plant == "xiao_3puu":
         return Xiao3PUUNominal.paper(voice_coils(a, with_hysteresis=True))
-    if a["type"] == "piezo_stack":
+    if a.type == "piezo_stack":
         if s.plant == "li2021":
             refuse("actuators.type", "piezo stacks drive an FE plant (a ROM file with actuator stiffness)")
-        if s.disturbance["input"] != "port_force" and s.disturbance["type"] != "none":
+        if s.disturbance.input != "port_force" and s.disturbance.type != "none":
             refuse("disturbance.input", "a piezo-stack FE plant takes port forces (N), not actuator accelerations")
         return FEPiezoPlant(_rom(s.plant), piezo_stacks(a), source=f"ROM file {s.plant!r}")
     walking = walking_piezo(a)
     if s.plant == "li2021":
-        if s.disturbance["input"] == "port_force":
+        if s.disturbance.input == "port_force":
             refuse("disturbance.input", "port forces act on an FE plant (a ROM file), not on a nominal plant")
         return Li2021Nominal.paper(walking)
-    return FEPlant(_rom(s.plant), walking, source=f"ROM file {s.plant!r}", disturbance_input=s.disturbance["input"])
+    return FEPlant(_rom(s.plant), walking, source=f"ROM file {s.plant!r}", disturbance_input=s.disturbance.input)
 
 
 def walking_piezo(a: dict) -> WalkingPiezoActuators:
     """The Li et al. WPA, eq. 5 (k_a, T_a: the paper's unless given), with the gait's imperfections."""
-    given = {k: a[k] for k in ("k_a", "T_a", "max_speed", "dead_zone", "ripple", "step_length") if a[k] is not None}
+    given = {k: getattr(a, k) for k in ("k_a", "T_a", "max_speed", "dead_zone", "ripple", "step_length") if getattr(a, k) is not None}
     return WalkingPiezoActuators(**given)
 
 
 def voice_coils(a: dict, with_hysteresis: bool) -> VoiceCoilActuators:
-    given = {k: a[k] for k in ("k_f", "resistance", "inductance", "max_voltage") if a[k] is not None}
-    return VoiceCoilActuators(**given, hysteresis=bouc_wen(a["hysteresis"]) if with_hysteresis else BoucWen())
+    given = {k: getattr(a, k) for k in ("k_f", "resistance", "inductance", "max_voltage") if getattr(a, k) is not None}
+    return VoiceCoilActuators(**given, hysteresis=bouc_wen(a.hysteresis) if with_hysteresis else BoucWen())
 
 
 def piezo_stacks(a: dict) -> PiezoStackActuators:
-    given = {k: a[k] for k in ("gain", "max_voltage") if a[k] is not None}
-    return PiezoStackActuators(**given, hysteresis=bouc_wen(a["hysteresis"]))
+    given = {k: getattr(a, k) for k in ("gain", "max_voltage") if getattr(a, k) is not None}
+    return PiezoStackActuators(**given, hysteresis=bouc_wen(a.hysteresis))
 
 
 def bouc_wen(table: dict | None) -> BoucWen:
     if not table:
         return BoucWen()
-    h = BoucWen(A=table["A"], beta=table["beta"], gamma=table["gamma"])
+    h = BoucWen(A=table.A, beta=table.beta, gamma=table.gamma)
     if h.beta + h.gamma < 0:
         refuse("actuators.hysteresis", f"got {table}", "0 <= A <= 1 and beta + gamma >= 0")
     return h
@@ -148,13 +148,13 @@ def _open_loop(s, plant, sensors):
 def _terminal_sliding_mode(s, plant, sensors):
     c = s.controller
     model = Xiao3PUUNominal.paper(voice_coils(s.actuators, with_hysteresis=False))  # knows no hysteresis
-    gains = {name: c[key] for key, name in (("T", "T"), ("bandwidth", "bandwidth_hz"), ("rho", "rho"),
-                                            ("boundary", "boundary"), ("zeta", "zeta")) if c[key] is not None}
-    velocity = c["velocity"] or "observer"
+    gains = {name: getattr(c, key) for key, name in (("T", "T"), ("bandwidth", "bandwidth_hz"), ("rho", "rho"),
+                                            ("boundary", "boundary"), ("zeta", "zeta")) if getattr(c, key) is not None}
+    velocity = c.velocity or "observer"
     if velocity not in ("observer", "true"):
         refuse("controller.velocity", f"got {velocity!r}", "\"observer\" or \"true\" (the 3-PUU loop)")
     observer = DisturbanceObserver(model, s.servo_period, sensors.noise_rms,
-                                   c["force_noise"] if c["force_noise"] is not None else 1.0)
+                                   c.force_noise if c.force_noise is not None else 1.0)
     return TaskSpace(TerminalSlidingMode(model, **gains), observer, velocity)
 
 
@@ -163,24 +163,25 @@ def _sliding_mode(s, plant, sensors):
     if not isinstance(act, WalkingPiezoActuators):
         refuse("controller.type", "the SMC's model is the walking piezo actuator; drive piezo stacks with "
                "type = \"pid\" (kp in V/m)")
-    gains = {key: c[key] if c[key] is not None else LI2021_SMC[key] for key in ("gamma", "beta", "eta", "delta")}
-    gains["lam"] = c["lambda"] if c["lambda"] is not None else LI2021_SMC["lam"]
+    gains = {key: getattr(c, key) if getattr(c, key) is not None else LI2021_SMC[key]
+             for key in ("gamma", "beta", "eta", "delta")}
+    gains["lam"] = c.lambda_ if c.lambda_ is not None else LI2021_SMC["lam"]
     # the controller's model of the actuators: the plant's, as far off as [model_error] says
-    law = SlidingMode(**gains, k_a=act.k_a * me["k_a_scale"], T_a=act.T_a * me["T_a_scale"])
+    law = SlidingMode(**gains, k_a=act.k_a * me.k_a_scale, T_a=act.T_a * me.T_a_scale)
     return _actuator_space(s, plant, sensors, law)
 
 
 def _pid(s, plant, sensors):
     c = s.controller
-    if c["kp"] is None:
+    if c.kp is None:
         refuse("controller.kp", "missing (a PID needs kp, 1/m)")
     notches = []
-    for k, n in enumerate(c["notches"] or []):
-        if not n["frequency"] < 0.5 / s.servo_period:
+    for k, n in enumerate(c.notches or []):
+        if not n.frequency < 0.5 / s.servo_period:
             refuse(f"controller.notches[{k}].frequency", f"got {n['frequency']:g} Hz",
                    f"< the Nyquist frequency {0.5 / s.servo_period:g} Hz")
-        notches.append((n["frequency"], n["q"]))
-    law = PID(kp=c["kp"], ki=c["ki"], kd=c["kd"], dt=s.servo_period, notches=tuple(notches))
+        notches.append((n.frequency, n.q))
+    law = PID(kp=c.kp, ki=c.ki, kd=c.kd, dt=s.servo_period, notches=tuple(notches))
     return _actuator_space(s, plant, sensors, law)
 
 
@@ -189,7 +190,7 @@ def _actuator_space(s, plant, sensors, law):
     M_S2P, with its velocity estimator."""
     c, me, act = s.controller, s.model_error, plant.actuators
     J_0, M_c = (plant.J, plant.M_S2P) if s.decoupling == "plant" else (li2021_j(), m_s2p(LI2021_SENSOR_RADIUS))
-    J_c = J_0 * me["J_scale"]
+    J_c = J_0 * me.J_scale
     cond = np.linalg.cond(J_c)
     if not np.isfinite(cond) or cond > 1e8:
         refuse("model_error.J_scale", f"the controller's J would be singular (condition number {cond:.3g})")
@@ -197,7 +198,7 @@ def _actuator_space(s, plant, sensors, law):
     if np.any(closed.real <= 0):
         refuse("decoupling", f"J_controller^-1 J_plant has eigenvalue(s) {np.round(closed, 4).tolist()} with real "
                "part <= 0: the loop would run away; decouple with the plant's own J")
-    velocity = c["velocity"] or "backward_difference"
+    velocity = c.velocity or "backward_difference"
     if velocity == "observer":
         refuse("controller.velocity", "got 'observer'", "backward_difference, lowpass, kalman or true")
     if velocity == "kalman" and not isinstance(act, WalkingPiezoActuators):
@@ -207,10 +208,10 @@ def _actuator_space(s, plant, sensors, law):
     # acceleration the size of the disturbance bound the sliding mode is designed for (delta, um/s^2 -> m/s^2)
     channel_noise = sensors.noise_rms * np.linalg.norm(np.linalg.inv(J_c), axis=1)
     delta = (law.delta if isinstance(law, SlidingMode) else LI2021_SMC["delta"]) * 1e-6
-    estimator = VelocityEstimator(velocity, s.servo_period, 3, cutoff_hz=c["cutoff"],
+    estimator = VelocityEstimator(velocity, s.servo_period, 3, cutoff_hz=c.cutoff,
                                   plant_matrices=act.discretise(s.servo_period) if velocity == "kalman" else None,
                                   noise_rms=channel_noise,
-                                  process_noise=c["process_noise"] if c["process_noise"] is not None else delta)
+                                  process_noise=c.process_noise if c.process_noise is not None else delta)
     return ActuatorSpace(law, estimator, J_c, M_c)
 
 
@@ -221,8 +222,8 @@ CONTROLLER_BUILDERS = {"smc": _sliding_mode, "pid": _pid, "tsmc": _terminal_slid
 def make_sensors(s) -> CapacitiveSensors:
     """[sensors] -> the loop's sensors (noise RMS: a peak-to-valley figure is ~6 sigma)."""
     x = s.sensors
-    noise = x["noise_rms"] if x["noise_rms"] is not None else (x["noise_pv"] or 0.0) / 6
-    return CapacitiveSensors(s.servo_period, noise, x["quantization"], x["bandwidth"], x["gain"], s.seed)
+    noise = x.noise_rms if x.noise_rms is not None else (x.noise_pv or 0.0) / 6
+    return CapacitiveSensors(s.servo_period, noise, x.quantization, x.bandwidth, x.gain, s.seed)
 
 
 # -- references, disturbances, claims -------------------------------------------------------------
@@ -239,17 +240,17 @@ def trajectory(s, plant):
     """(trajectory, step) from [trajectory]; step = (time, start, target) of the last step, or None for a
     contour (sine, helix, table)."""
     traj = s.trajectory
-    kind = traj["type"]
+    kind = traj.type
     zero = [0, 0, 0]
     if kind in ("step", "multi_step"):
-        start = coordinates(traj["start"] or zero, plant, "trajectory.start")
+        start = coordinates(traj.start or zero, plant, "trajectory.start")
         if kind == "step":
-            if traj["target"] is None:
+            if traj.target is None:
                 refuse("trajectory.target", "missing (a step goes somewhere)")
-            targets, times = [coordinates(traj["target"], plant, "trajectory.target")], [traj["at"]]
+            targets, times = [coordinates(traj.target, plant, "trajectory.target")], [traj.at]
         else:
-            targets = [coordinates(p, plant, f"trajectory.targets[{k}]") for k, p in enumerate(traj["targets"] or [])]
-            times = traj["times"] or []
+            targets = [coordinates(p, plant, f"trajectory.targets[{k}]") for k, p in enumerate(traj.targets or [])]
+            times = traj.times or []
             if not targets or len(targets) != len(times):
                 refuse("trajectory.targets", "multi_step needs as many targets as times")
         if max(times) >= s.duration:
@@ -257,27 +258,27 @@ def trajectory(s, plant):
         return (Steps(start=start, times=list(times), targets=targets),
                 (times[-1], start if len(targets) == 1 else targets[-2], targets[-1]))
     if kind == "sine":
-        if traj["amplitude"] is None:
+        if traj.amplitude is None:
             refuse("trajectory.amplitude", "missing (a sine's size per coordinate)")
-        return Sine(offset=coordinates(traj["offset"] or zero, plant, "trajectory.offset"),
-                    amplitude=coordinates(traj["amplitude"], plant, "trajectory.amplitude"),
-                    frequency_hz=traj["frequency"]), None
+        return Sine(offset=coordinates(traj.offset or zero, plant, "trajectory.offset"),
+                    amplitude=coordinates(traj.amplitude, plant, "trajectory.amplitude"),
+                    frequency_hz=traj.frequency), None
     if kind == "helix":
         if [c[1] for c in plant.coordinates] != ["length"] * 3:
             refuse("trajectory.type", "a helix is a contour in x, y, z: use plant = \"xiao_3puu\"")
-        centre = coordinates(traj["centre"] or zero, plant, "trajectory.centre")
-        return Helix(centre=centre, radius=traj["radius"], period=s.duration / traj["turns"],
-                     rise=traj["height"] / s.duration), None
+        centre = coordinates(traj.centre or zero, plant, "trajectory.centre")
+        return Helix(centre=centre, radius=traj.radius, period=s.duration / traj.turns,
+                     rise=traj.height / s.duration), None
     return _table(s), None
 
 
 def _table(s) -> Table:
     """csv: time and three coordinates in SI (s, then m / rad), one header line."""
     traj = s.trajectory
-    if traj["file"] is None:
+    if traj.file is None:
         refuse("trajectory.file", "missing (a csv trajectory needs file = \"path.csv\": columns t, then three "
                "coordinates, SI)")
-    path = Path(traj["file"]) if s.source_dir is None or Path(traj["file"]).is_absolute() else s.source_dir / traj["file"]
+    path = Path(traj.file) if s.source_dir is None or Path(traj.file).is_absolute() else s.source_dir / traj.file
     try:
         with warnings.catch_warnings():  # an empty file: numpy's own warning; the refusal below says it
             warnings.simplefilter("ignore", UserWarning)
@@ -299,28 +300,28 @@ def _table(s) -> Table:
 def disturbance(d: dict, dimension: str):
     """d(t): none, constant or sine (three phases 0, 2, 4 rad), amplitude in ``dimension``; functions of a
     time or an array of times (the compiled loop takes them as arrays)."""
-    if d["type"] == "none":
+    if d.type == "none":
         return None
-    amp = Field("amplitude", Quantity(dimension)).read(d["amplitude"], "disturbance.amplitude")
-    if d["type"] == "constant":
+    amp = Field("amplitude", Quantity(dimension)).read(d.amplitude, "disturbance.amplitude")
+    if d.type == "constant":
         return lambda t: np.full(np.shape(t) + (3,), amp)  # noqa: E731
-    f = d["frequency"]
+    f = d.frequency
     return lambda t: amp * np.sin(2 * np.pi * f * np.asarray(t)[..., None] + np.array([0.0, 2.0, 4.0]))  # noqa: E731
 
 
 def claims(s, plant) -> dict:
     out = {"tracking": []}
     c = s.claims
-    if c["settling_time"] is not None:
-        out["settling_time"] = c["settling_time"]
-    if c["accuracy"] is not None:
-        out["accuracy"] = coordinates(c["accuracy"], plant, "claims.accuracy")
-    for k, claim in enumerate(c["tracking"] or []):
-        lo, hi = claim["window"]
+    if c.settling_time is not None:
+        out["settling_time"] = c.settling_time
+    if c.accuracy is not None:
+        out["accuracy"] = coordinates(c.accuracy, plant, "claims.accuracy")
+    for k, claim in enumerate(c.tracking or []):
+        lo, hi = claim.window
         if not hi > lo:
             refuse(f"claims.tracking[{k}].window", f"got {list(claim['window'])}", "from < to")
-        out["tracking"].append({"name": claim["name"] or f"max error {lo:g}-{hi:g} s", "window": (lo, hi),
-                                "max": claim["max"]})
+        out["tracking"].append({"name": claim.name or f"max error {lo:g}-{hi:g} s", "window": (lo, hi),
+                                "max": claim.max})
     return out
 
 
