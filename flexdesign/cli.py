@@ -22,7 +22,8 @@ EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED_POINTS, EXIT_NOT_CONVERGED = 1, 2, 3, 4
 FLAGS = {
     "analyze": {"analysis.modes": "--modes", "analysis.convergence": "--convergence", "analysis.steps": "--steps"},
     "rom": {"rom.modes": "--modes", "rom.cutoff": "--cutoff-hz", "rom.method": "--method", "rom.damping": "--damping",
-            "rom.rayleigh": "--rayleigh", "rom.inputs": "--inputs", "rom.actuator_stiffness": "--actuator-stiffness"},
+            "rom.rayleigh": "--rayleigh", "rom.inputs": "--inputs", "rom.actuator_stiffness": "--actuator-stiffness",
+            "rom.discrete": "--discrete"},
     "study": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler",
               "study.point_timeout": "--point-timeout"},
     "tolerance": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler",

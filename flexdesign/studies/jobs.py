@@ -118,6 +118,7 @@ def run_point(j: Job) -> Outcome:
     """Analyse one design point (and, as the study asks, reduce it and run the simulations on its ROM), or
     one coarser level of its convergence check; write its results (or its error) atomically."""
     point_environment(j.pipeline.analysis.threads)  # before MKL loads (a dask worker's first point)
+    from .. import pipeline
     from ..io.output import write_json
 
     from ..geometry import watchdog
@@ -127,11 +128,11 @@ def run_point(j: Job) -> Outcome:
     # a part that gmsh cannot finish ends this process: the point is recorded as failed first
     watchdog.ON_EXPIRY[:] = [lambda message: record_failure(j, message, time.perf_counter() - t0)]
     try:
-        results = _compute(j)
-        results["study_point"] = {"seconds": time.perf_counter() - t0, "values": j.values, "key": j.key,
-                                  **({"convergence_level": j.level} if j.level is not None else {}),
-                                  **results.pop("_steps")}
-        write_json(j.folder / "results.json", results)  # atomic: a temporary file, then a rename
+        point, meta = _compute(j)
+        study_point = {"seconds": time.perf_counter() - t0, "values": j.values, "key": j.key,
+                       **({"convergence_level": j.level} if j.level is not None else {}), **point.seconds}
+        # atomic: a temporary file, then a rename
+        write_json(j.folder / "results.json", pipeline.results(point, study_point=study_point, **meta))
         return Outcome("ok", time.perf_counter() - t0)
     except InputError as exc:
         error = str(exc)
@@ -150,9 +151,10 @@ def record_failure(j: Job, error: str, seconds: float = 0.0) -> Outcome:
     return Outcome("failed", seconds, error)
 
 
-def _compute(j: Job) -> dict:
-    """The point's results.json: one :func:`flexdesign.pipeline.compute` (a convergence level: the same
-    pipeline on that level's mesh, found by :func:`flexdesign.analysis.convergence.levels`)."""
+def _compute(j: Job):
+    """(the point's :class:`flexdesign.pipeline.Point`, further results.json keys): one
+    :func:`flexdesign.pipeline.compute` (a convergence level: the same pipeline on that level's mesh, found by
+    :func:`flexdesign.analysis.convergence.levels`)."""
     from .. import pipeline
     from .. import inputs
     from ..io.cache import Cache
@@ -175,14 +177,14 @@ def _compute(j: Job) -> dict:
         level = pipeline.compute(level_spec, pipeline.Request(modes=a.modes, method=a.method), cache,
                                  model=level_model if method_of(level_spec, a.method) == "full" else None)
         level.release()
-        return {**pipeline.results(level, convergence_direction=direction), "_steps": level.seconds}
+        return level, {"convergence_direction": direction}
     request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations)
     point = pipeline.compute(spec, request, cache, folder=j.folder)
     try:
         _write_point_files(j, point)
     finally:
         point.release()
-    return {**pipeline.results(point), "_steps": point.seconds}
+    return point, {}
 
 
 def _write_point_files(j: Job, point):
