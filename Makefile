@@ -29,7 +29,7 @@ run: install  # the main job: studies/li2021.toml (a finished point is reused; d
 test: install
 	$(BIN)/python -m pytest -q
 
-benchmark: install  # the slow convergence tests, then flexdesign against CalculiX
+benchmark: install  # the slow tests (convergence series, the monolithic comparisons), then flexdesign against CalculiX
 	$(BIN)/python -m pytest -q -m slow
 	$(BIN)/python benchmarks/vs_calculix.py
 

@@ -28,7 +28,8 @@ def test_annular_plate_gap_to_kirchhoff_closes_with_thickness():
     assert 0.06 < gaps[0] < 0.16
 
 
-@pytest.mark.parametrize("pattern", ["arc", "spiral"])
+# the spiral pattern (~30 s) in make benchmark; the arc, the shipped stages' pattern, in the suite
+@pytest.mark.parametrize("pattern", ["arc", pytest.param("spiral", marks=pytest.mark.slow)])
 def test_slotted_guider_is_a_z_theta_guider(pattern):
     r = _run(n_modes=3, pattern=pattern, thickness="1 mm", beams=3, slot_width="1 mm", mesh={"size": "2 mm"})
     K = np.array(r["references"]["boss"]["stiffness"])

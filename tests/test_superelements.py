@@ -116,6 +116,7 @@ def test_what_a_superelement_stage_refuses(extra, message):
         analyze(inputs.parse({**STAGE, **extra}), n_modes=0, cache=Cache(enabled=False))
 
 
+@pytest.mark.slow  # 45-90 s on 2 cores (the monolithic stage's ROM beside it): make benchmark runs it
 def test_stage_rom_from_superelements_matches_the_monolithic_rom():
     from flexdesign.rom.build import build_rom
 
