@@ -69,6 +69,7 @@ def test_a_drives_series_spring_is_what_a_rigid_port_would_see_through_it(port_m
     assert stiff["port_displacement_per_stroke"] == pytest.approx(k / (k + k_port), rel=1e-4)
 
 
+@pytest.mark.slow  # 25-45 s: superelements against the monolithic model are also tested in test_superelements
 def test_drives_from_superelements_match_the_monolithic_model(port_models):
     se = port_models["walking_piezo"]
     full = results({"type": "walking_piezo"}, method="full")
