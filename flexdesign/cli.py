@@ -30,6 +30,7 @@ FLAGS = {
                   "study.point_timeout": "--point-timeout",
                   "tolerance.samples": "--samples", "tolerance.tolerances": "--tolerance"},
     "mesh": {"mesh.out": "--out"}, "show": {"show.out": "--out"}, "simulate": {}, "schema": {},
+    "sensitivity": {"analysis.modes": "--modes", "sensitivity.parameters": "--parameters"},
 }
 
 
@@ -52,7 +53,8 @@ def _out_folder(path, verb: str, flag: str = "--out") -> Path:
 
 
 # verb -> (the file that marks a result folder written before the marker existed, added to in place)
-OUTPUT_FOLDERS = {"analyze": (("results.json",), False), "simulate": (("metrics.json",), False),
+OUTPUT_FOLDERS = {"analyze": (("results.json",), False), "sensitivity": (("sensitivities.csv",), False),
+                  "simulate": (("metrics.json",), False),
                   "study": (("study.toml",), True), "tolerance": (("tolerance.json", "study.toml"), True),
                   "rom.vtu": (("rom_mode_01.vtu",), False), "rom.bode": (("frf.csv",), False)}
 
@@ -106,7 +108,8 @@ def _analyze(args):
     if args.steps is not None and args.steps < 1:
         raise InputError(f"analysis.steps: got {args.steps} (allowed a whole number >= 1)")
     request = pipeline.Request(modes=args.modes, method="full" if args.full else None, convergence=args.convergence,
-                               nonlinear=args.nonlinear or args.steps is not None, steps=args.steps)
+                               nonlinear=args.nonlinear or args.steps is not None, steps=args.steps,
+                               sensitivities=_parameter_list(args) if args.sensitivities else None)
     point = pipeline.compute(spec, request, cache, progress.note)
     results = pipeline.results(point)
     large = point.large
@@ -114,6 +117,8 @@ def _analyze(args):
         # the numbers first: a failure drawing the fields must not cost the figures
         write_json(tmp / "results.json", results)
         (tmp / "report.md").write_text(report_text.markdown(results, args.file))
+        if point.sensitivities is not None:
+            _sensitivity_files(tmp, point.sensitivities, spec.name, pictures=not args.no_pictures)
         write_analysis_files(tmp, point.analysis, pictures=not args.no_pictures)
         if large is not None:
             from .report import nonlinear as nonlinear_report
@@ -125,10 +130,75 @@ def _analyze(args):
     for note in cache.notes:
         print(note, file=sys.stderr)
     print(report_text.summary(results))
+    if point.sensitivities is not None:
+        from .report import sensitivity as sensitivity_report
+
+        print(sensitivity_report.table(point.sensitivities))
     print(f"wrote {out / 'results.json'}")
     if large is not None and not large.path.converged:
         print(f"flexdesign: nonlinear statics stopped short: {large.path.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
+
+
+def _parameter_list(args) -> tuple:
+    """``--parameters a,b,...`` (dotted description keys), () for every numeric parameter of the kind."""
+    text = getattr(args, "parameters", None)
+    if text is None:
+        return ()
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise InputError("sensitivity.parameters: got an empty list (allowed dotted description keys, e.g. "
+                         "lever.hinge_thickness,movable_mass)")
+    return names
+
+
+def _sensitivity_files(folder: Path, s, name: str, pictures: bool = True):
+    from .report import sensitivity as sensitivity_report
+
+    sensitivity_report.write_csv(folder / "sensitivities.csv", s)
+    if pictures:
+        sensitivity_report.heat_map(folder / "sensitivities.png", s, f"{name}: design sensitivities (elasticities)")
+
+
+def _sensitivity(args):
+    """``flexdesign sensitivity``: the analysis and every figure's derivative by every parameter, from one
+    factorisation; ``--verify`` compares them with re-meshed finite differences."""
+    from . import pipeline
+    from . import inputs
+    from .analysis import sensitivity
+    from .io.output import replaced_directory, write_json
+    from .report import sensitivity as sensitivity_report
+    from .report import text as report_text
+
+    out = _out_folder(args.out, "sensitivity")
+    spec = inputs.load(args.file)
+    names = _parameter_list(args)
+    sensitivity.parameters(spec, list(names))  # an unknown name refused before any FE
+    progress = _progress(args, "steps")
+    cache = _cache(args)
+    method = "full" if args.full else None
+    point = pipeline.compute(spec, pipeline.Request(modes=args.modes, method=method, sensitivities=names), cache,
+                             progress.note)
+    results = pipeline.results(point)
+    checked = None
+    if args.verify:
+        checked = sensitivity.check(spec, point.sensitivities, list(names) or None, n_modes=args.modes,
+                                    method=method, cache=cache, progress=progress.note)
+    point.release()
+    with replaced_directory(out, "sensitivity") as tmp:
+        write_json(tmp / "results.json", results)
+        (tmp / "report.md").write_text(report_text.markdown(results, args.file) + "\n## Design sensitivities\n\n```\n"
+                                       + sensitivity_report.table(point.sensitivities, limit=200) + "\n```\n")
+        _sensitivity_files(tmp, point.sensitivities, spec.name, pictures=not args.no_pictures)
+        if checked is not None:
+            sensitivity_report.write_check(tmp / "check.csv", checked)
+    progress.close()
+    print(sensitivity_report.table(point.sensitivities))
+    if checked is not None:
+        print(sensitivity_report.check_summary(checked))
+    print(f"wrote {out / 'results.json'}, {out / 'sensitivities.csv'}")
+    if checked is not None and not all(r["ok"] for r in checked):
+        return EXIT_FAILED_POINTS
 
 
 def _mesh(args):
@@ -371,6 +441,23 @@ def _analysis_verbs(sub):
                    "when the path stops short (a step that does not converge, or a buckling load)")
     a.add_argument("--steps", type=int, default=None, help="load steps of the nonlinear statics (default [analysis] "
                    "steps, 10)")
+    a.add_argument("--sensitivities", action="store_true", help="also every figure's derivative by every numeric "
+                   "parameter (as flexdesign sensitivity; --parameters to name them)")
+    a.add_argument("--parameters", default=None, help="with --sensitivities: comma-separated dotted description "
+                   "keys (default every numeric parameter of the kind)")
+    d = _command(sub, "sensitivity", "design sensitivities: every headline figure's derivative by every parameter "
+                 "(semi-analytic: the nominal mesh morphed, its one factorisation reused)", _sensitivity,
+                 "output folder (results.json with sensitivities and elasticities, sensitivities.csv, "
+                 "sensitivities.png, report.md); replaced as a whole")
+    d.add_argument("--parameters", default=None, help="comma-separated dotted description keys, e.g. "
+                   "lever.hinge_thickness,diaphragm.slot_width,movable_mass (default every numeric parameter of "
+                   "the kind and, for a Z-tilt stage, each lever's and actuator's scatter parameters)")
+    d.add_argument("--modes", type=int, default=6, help="number of modes (default 6)")
+    d.add_argument("--full", action="store_true", help="a stage as one monolithic model instead of superelements")
+    d.add_argument("--cache", default=None, help="superelement cache folder (its perturbed parts are cached too)")
+    d.add_argument("--no-pictures", action="store_true", help="skip the heat map")
+    d.add_argument("--verify", action="store_true", help="also central finite differences of complete re-analyses "
+                   "(re-meshed, 10 per parameter): check.csv, exit code 3 where one disagrees")
     _command(sub, "mesh", "mesh a description and write it with a quality line", _mesh,
              "part.vtu | part.msh | part.inp (CalculiX / Abaqus) | part.stl")
     _command(sub, "show", "render the part: named regions coloured, fixes, loads and reference points marked", _show,

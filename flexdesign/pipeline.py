@@ -36,7 +36,9 @@ class Request:
     :func:`~flexdesign.analysis.convergence.table`); ``nonlinear``: large-deflection statics after the linear
     analysis (also when the description's ``[analysis] nonlinear`` says so; ``steps`` overrides its count);
     ``rom``: reduce the analysed system; ``simulations``: name -> a simulation file's table, run on that ROM
-    (files under ``folder``); ``figures`` False: no static or modal figures (``flexdesign rom``: the ROM only)."""
+    (files under ``folder``); ``figures`` False: no static or modal figures (``flexdesign rom``: the ROM only);
+    ``sensitivities``: every figure's derivative by these parameters (() all the kind's:
+    :mod:`~flexdesign.analysis.sensitivity`)."""
 
     modes: int = 6
     method: str | None = None  # "full" or "superelements" (a stage's default)
@@ -46,6 +48,7 @@ class Request:
     rom: RomOptions | None = None
     simulations: dict = field(default_factory=dict)
     figures: bool = True
+    sensitivities: tuple | None = None  # parameter keys to differentiate every figure by (() all of them)
 
 
 @dataclass
@@ -60,6 +63,7 @@ class Point:
     large: object = None  # analysis.nonlinear's NonlinearAnalysis
     reduced: object = None  # rom.model.ReducedModel
     simulations: dict = field(default_factory=dict)  # name -> (trace, metrics)
+    sensitivities: object = None  # analysis.sensitivity.Sensitivities
     rom_file: str | None = None  # the ROM's file name in compute's folder, once saved
     seconds: dict = field(default_factory=dict)  # step -> wall time (s)
 
@@ -77,14 +81,21 @@ def compute(spec, request: Request = Request(), cache=None, progress=None, folde
 
     t0 = time.perf_counter()
     refine = REFINE_FOR_REDUCTION if request.rom is not None else 0
-    if request.figures:
+    sensitivities = None
+    if request.figures and request.sensitivities is not None:  # the analysis is the sensitivities' nominal one
+        from .analysis import sensitivity
+
+        analysis, sensitivities = sensitivity.compute(spec, list(request.sensitivities), request.modes,
+                                                      request.method, cache, progress, refine=refine)
+        point = Point(spec, analysis, analysis.system, analysis.facts, sensitivities=sensitivities)
+    elif request.figures:
         analysis = analyze(spec, n_modes=request.modes, refine=refine, method=request.method, cache=cache,
                            progress=progress, model=model)
         point = Point(spec, analysis, analysis.system, analysis.facts)
     else:
         system, facts = build_system(spec, {}, refine, request.method, max(request.modes, 6), model, cache)
         point = Point(spec, None, system, facts)
-    point.seconds["analyze_s"] = time.perf_counter() - t0
+    point.seconds["sensitivities_s" if sensitivities else "analyze_s"] = time.perf_counter() - t0
     if request.convergence:
         _step(point, "convergence_s", progress, "convergence: two coarser meshes", lambda: setattr(
             point, "convergence", mesh_convergence.convergence_study(spec, analysis, n_modes=request.modes,
@@ -161,5 +172,7 @@ def results(point: Point, **meta) -> dict:
         out["rom"] = rom_summary(point.reduced, point.rom_file)
     if point.simulations:
         out["metrics"] = {name: m for name, (_, m) in point.simulations.items()}
+    if point.sensitivities is not None:
+        out.update(point.sensitivities.results())
     out.update(meta)
     return out

@@ -64,14 +64,15 @@ class Analysis:
 
 
 def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refine: int = 0,
-            method: str | None = None, cache=None, progress=None) -> Analysis:
+            method: str | None = None, cache=None, progress=None, perturb=None) -> Analysis:
     """``model``: the meshed ``spec`` when the caller has it (the monolithic path); ``refine``: see
     :meth:`Problem.build` (a reduced model built from this analysis needs REFINE_FOR_REDUCTION); ``method``:
-    ``full`` or ``superelements`` (a stage's default, [analysis] method)."""
+    ``full`` or ``superelements`` (a stage's default, [analysis] method); ``perturb``: a design perturbation
+    of a nominal model (:class:`~flexdesign.analysis.system.Perturbation`, :mod:`.sensitivity`)."""
     timing = {} if timing is None else timing
     if n_modes < 0:
         raise InputError(f"analysis.modes: got {n_modes} (allowed a whole number >= 0)")
-    system, facts = build_system(spec, timing, refine, method, n_modes, model, cache, progress)
+    system, facts = build_system(spec, timing, refine, method, n_modes, model, cache, progress, perturb)
     # a sensor layout that cannot give the pose fails here, before anything else is solved
     M_S2P = stage.sensor_to_pose(system, facts.stage) if facts.stage and system.sensors else None
     t0 = time.perf_counter()

@@ -33,7 +33,7 @@ KEYS = frozenset({
     "sensors", "ports", "J", "J_rows", "J_columns", "M_S2P", "M_S2P_rows", "M_S2P_columns", "platform_stiffness",
     "working_stiffness", "constraint_stiffness", "stiffness_ratios", "coupling", "full_stroke", "paper", "guidance",
     "probes", "stress", "max_displacement_m", "analytic", "modes", "modal_reference", "modes_by_label",
-    "superelements", "timing", "convergence", "nonlinear", "stroke"})
+    "superelements", "timing", "convergence", "nonlinear", "stroke", "sensitivities", "elasticities", "sensitivity"})
 
 
 def matrix(a) -> list:

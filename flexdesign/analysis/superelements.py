@@ -52,23 +52,48 @@ def part_key(spec, part, n_modes: int) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 
-def reduce_part(spec, part, n_modes: int) -> substructure.Superelement:
-    """Mesh ``part`` in its own frame, check its elements, factorise it with its interfaces free, reduce it."""
+def reduce_part(spec, part, n_modes: int, keep: bool = False, nominal: substructure.Superelement | None = None
+                ) -> substructure.Superelement:
+    """Mesh ``part`` in its own frame, check its elements, factorise it with its interfaces free, reduce it.
+
+    ``keep``: the part's factorised problem and its plan records stay on the superelement (``se.problem``,
+    ``se.records``; freed by ``se.problem.release()``) for design perturbations of it; ``nominal``: such a kept
+    superelement that this part perturbs (:mod:`.sensitivity`): the nominal mesh morphed onto this part's
+    geometry, solved on the nominal factor, its modes Rayleigh-Ritz on the nominal ones."""
+    from ..geometry import morph
+
     t0 = time.perf_counter()
-    model = geometry.build_part(spec, part)
+    with morph.morphing(nominal.records) if nominal is not None else morph.recording() as recorded:
+        model = geometry.build_part(spec, part)
+    records = recorded if nominal is None else nominal.records
+    if nominal is not None:
+        same_mesh(nominal.problem.mesh, model.mesh, part.name)
     ratios = quality.jacobian_ratio(model.mesh)
     worst = quality.check_elements(model.mesh, ratios)
     part_spec = PartSpec(kind=spec.kind, material=spec.material, params={}, mesh=spec.mesh, name=part.name)
     timing = {"mesh_s": time.perf_counter() - t0}
-    problem = Problem.build(model, part_spec, timing, refine=REFINE_FOR_REDUCTION, keep_stiffness=False)
+    problem = Problem.build(model, part_spec, timing, refine=REFINE_FOR_REDUCTION, keep_stiffness=False,
+                            nearby=nominal.problem.factor if nominal is not None else None,
+                            nominal_dofmap=nominal.problem.dofmap if nominal is not None else None)
     try:
-        se = substructure.reduce(problem, n_modes)
+        se = substructure.reduce(problem, n_modes, basis=nominal.modal_basis if nominal is not None else None)
     finally:
-        problem.release()
+        if not keep:
+            problem.release()
+    if keep:
+        se.problem, se.records = problem, records
     se.poor_nodes = quality.poor_element_nodes(model.mesh, ratios)
     se.info |= {"worst_jacobian_ratio": float(worst), "poor_elements": int((ratios < quality.POOR_ELEMENT).sum()),
                 "mesh_info": model.mesh_info, "seconds": time.perf_counter() - t0}
     return se
+
+
+def same_mesh(nominal, perturbed, what: str):
+    """A perturbed mesh must be the nominal one with its nodes moved (:mod:`flexdesign.geometry.morph`)."""
+    from ..geometry.morph import MorphError
+
+    if nominal.points.shape != perturbed.points.shape or not np.array_equal(nominal.elements, perturbed.elements):
+        raise MorphError(f"{what}: the perturbed mesh has other elements than the nominal one")
 
 
 def superelement(spec, part, n_modes: int, cache: Cache) -> tuple[substructure.Superelement, bool]:
@@ -104,13 +129,18 @@ def check_description(spec, layout):
                              f"({', '.join(sorted(points))}); add references with --full ([analysis] method = \"full\")")
 
 
-def assemble(spec, layout, n_report_modes: int, cache: Cache, progress=None) -> tuple:
+def assemble(spec, layout, n_report_modes: int, cache: Cache, progress=None, provide=None) -> tuple:
     """(the assembled stage, StageFacts): every part reduced (or read from the cache) with enough modes that
-    the first ``n_report_modes`` stage modes move less than TRUNCATION_TOLERANCE with half of them."""
+    the first ``n_report_modes`` stage modes move less than TRUNCATION_TOLERANCE with half of them.
+    ``provide(spec, part, n_modes) -> (superelement, from_cache)``: where the parts come from instead (a design
+    sensitivity's perturbed stage)."""
     check_description(spec, layout)
     n_modes = PART_MODES
+    if provide is None:
+        def provide(spec, part, n_modes):
+            return superelement(spec, part, n_modes, cache)
     while True:
-        stage, facts = _assemble(spec, layout, n_modes, cache, progress)
+        stage, facts = _assemble(spec, layout, n_modes, cache, progress, provide)
         if not n_report_modes:
             return stage, facts
         full, _ = stage.modes(n_report_modes)
@@ -126,7 +156,7 @@ def assemble(spec, layout, n_report_modes: int, cache: Cache, progress=None) -> 
         n_modes *= 2
 
 
-def _assemble(spec, layout, n_modes: int, cache: Cache, progress):
+def _assemble(spec, layout, n_modes: int, cache: Cache, progress, provide):
     reduced, facts = {}, StageFacts()
     for part in layout.parts:
         t0 = time.perf_counter()
@@ -138,7 +168,7 @@ def _assemble(spec, layout, n_modes: int, cache: Cache, progress):
             if progress:
                 cached = cache.contains(part_key(spec, part, n_modes))
                 progress(f"part {part.name}: {'cached' if cached else 'reducing'} ({n_modes} fixed-interface modes)")
-            se, hit = superelement(spec, part, n_modes, cache)
+            se, hit = provide(spec, part, n_modes)
             reduced[part.key] = (se, hit)
             same_as = None
         seconds = 0.0 if shared else (time.perf_counter() - t0 if hit else se.info["seconds"])

@@ -31,6 +31,18 @@ class Facts:
     superelements: superelements.StageFacts | None = None
 
 
+@dataclass
+class Perturbation:
+    """What a design perturbation of a nominal model reuses (:mod:`.sensitivity`): the nominal factor and modes
+    of a monolithic model (its mesh morphed, the same DOFs), or for a stage a ``provide(spec, part, n_modes) ->
+    (superelement, from_cache)`` that gives each part (the nominal one where the part is unchanged)."""
+
+    factor: object = None
+    modal_basis: np.ndarray | None = None
+    dofmap: object = None  # the nominal model's: the perturbed one must have the same DOFs
+    provide: object = None
+
+
 def method_of(spec, method: str | None = None) -> str:
     """``full`` or ``superelements``: the caller's choice (``--full``), else the description's [analysis]."""
     method = method or spec.analysis.method
@@ -38,12 +50,14 @@ def method_of(spec, method: str | None = None) -> str:
 
 
 def build_system(spec, timing: dict, refine: int = 0, method: str | None = None, n_modes: int = 6,
-                 model=None, cache: Cache | None = None, progress=None):
-    """(system, facts).  ``model``: the meshed ``spec`` when the caller has it (the full path only)."""
+                 model=None, cache: Cache | None = None, progress=None, perturb: Perturbation | None = None):
+    """(system, facts).  ``model``: the meshed ``spec`` when the caller has it (the full path only);
+    ``perturb``: ``spec`` is a design perturbation of a nominal model (:class:`Perturbation`)."""
     t0 = time.perf_counter()
     if method_of(spec, method) == "superelements" and model is None:
         layout = geometry.layout(spec)
-        stage, parts = superelements.assemble(spec, layout, n_modes, cache or Cache(), progress)
+        stage, parts = superelements.assemble(spec, layout, n_modes, cache or Cache(), progress,
+                                              provide=perturb.provide if perturb else None)
         stage.timing.update(timing)
         timing["superelements_s"] = time.perf_counter() - t0
         stage.timing = timing
@@ -54,7 +68,11 @@ def build_system(spec, timing: dict, refine: int = 0, method: str | None = None,
     timing["mesh_s"] = time.perf_counter() - t0
     ratios = quality.jacobian_ratio(model.mesh)
     worst = quality.check_elements(model.mesh, ratios)
-    problem = Problem.build(model, spec, timing, refine=refine, progress=progress)
+    problem = Problem.build(model, spec, timing, refine=refine, progress=progress,
+                            nearby=perturb.factor if perturb else None,
+                            nominal_dofmap=perturb.dofmap if perturb else None)
+    if perturb is not None:
+        problem.modal_basis = perturb.modal_basis
     return problem, Facts(model.description, model.mesh_info, model.stage, model.guide, model.analytic, worst,
                           int((ratios < quality.POOR_ELEMENT).sum()),
                           {"part": quality.poor_element_nodes(model.mesh, ratios)})

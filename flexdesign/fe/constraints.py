@@ -335,3 +335,19 @@ def _name_motions(basis, span=1.0):
                 terms = [f"{DOF_NAMES[i]} {c:+.3g} m" for i, c in enumerate(a[:3]) if abs(c) > 1e-3]
             names.append("(" + " with ".join(terms) + ", about the part centre)")
     return f"{len(names)}: " + ", ".join(names)
+
+
+def same_structure(a, b) -> bool:
+    """Whether two DOF maps have the same free DOFs in the same order and the same prescribed DOFs (a design
+    perturbation's model may then refine on the nominal one's factorisation).  The couplings' coefficients may
+    differ, and with them which of them are exactly zero (a node moved off a reference's axis)."""
+    if a.T.shape != b.T.shape or not np.array_equal(a.prescribed, b.prescribed):
+        return False
+    return np.array_equal(_dependent(a), _dependent(b))
+
+
+def _dependent(dm) -> np.ndarray:
+    """The full DOFs that follow others (rigid and averaging couplings): a row of C with entries."""
+    if dm.C is None:
+        return np.zeros(0, np.int64)
+    return np.flatnonzero(np.diff(dm.C.tocsr().indptr) > 0)

@@ -50,6 +50,10 @@ class Problem:
     series: dict = field(default_factory=dict)  # port name -> its drive's series spring (N/m): its push axis free
     drives: dict = field(default_factory=dict)  # port name -> its Drive (None: held on its push axis)
     attached: object = None  # the springs' and lumped springs' share of K (sparse, full DOFs), or None
+    # a design perturbation of a nominal model (analysis.sensitivity): its modes by Rayleigh-Ritz on the
+    # nominal ones (q, n_free x n_modes) instead of a Lanczos solve; ``mode_coordinates``: the last modes' q
+    modal_basis: np.ndarray | None = None
+    mode_coordinates: np.ndarray | None = None
     _unit_load_responses: dict = field(default_factory=dict, repr=False)
     _port_responses: dict = field(default_factory=dict, repr=False)
 
@@ -174,9 +178,14 @@ class Problem:
         """(frequencies Hz, full mode shapes (n_full, n_modes) M-normalised)."""
         t0 = time.perf_counter()
         T = self.dofmap.T
-        has_mass = abs(T).T @ self.M.diagonal() > 0  # the reduced mass matrix's diagonal is positive there
-        w2, q = solvers.modes(self.factor.matrix_operator(), self.reduced_mass_operator(), n_modes, self.factor,
-                              massive=int(np.count_nonzero(has_mass)))
+        if self.modal_basis is not None and n_modes <= self.modal_basis.shape[1]:
+            w2, q = solvers.ritz(self.factor.matrix_operator(), self.reduced_mass_operator(), self.modal_basis)
+            w2, q = w2[:n_modes], q[:, :n_modes]
+        else:
+            has_mass = abs(T).T @ self.M.diagonal() > 0  # the reduced mass matrix's diagonal is positive there
+            w2, q = solvers.modes(self.factor.matrix_operator(), self.reduced_mass_operator(), n_modes, self.factor,
+                                  massive=int(np.count_nonzero(has_mass)))
+        self.mode_coordinates = q
         self.timing["modal_solve_s"] = time.perf_counter() - t0
         if np.any(w2 < -1e-6 * abs(w2).max()):
             raise InputError("model: negative eigenvalue in the modal solve (an inverted element or a mechanism)")
@@ -246,11 +255,13 @@ class Problem:
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def build(cls, model, spec, timing: dict | None = None, refine: int = 0, keep_stiffness: bool = True,
-              progress=None) -> "Problem":
+              progress=None, nearby: solvers.Factorization | None = None, nominal_dofmap=None) -> "Problem":
         """``refine``: iterative refinement of the reference and port solves (a reduced model needs them
         exact to the last digits: ``REFINE_FOR_REDUCTION``); ``keep_stiffness = False``: the full K is not
         kept beside the factor (a part reduced to a superelement needs only the factor and M: 0.8 GB of the
-        Li stage guider's peak).  The steps: what is attached where
+        Li stage guider's peak); ``nearby``: the factor of the nominal model this one perturbs (same mesh, nodes
+        moved: a design sensitivity), its solves refined on that instead of a factorisation, and
+        ``nominal_dofmap`` that model's DOF map, which this one's must equal.  The steps: what is attached where
         (:func:`_attachments`), the DOF map and the rigid-body check, K and M, the loads, one factorisation."""
         timing = {} if timing is None else timing
         _check_size(model, spec)
@@ -259,6 +270,8 @@ class Problem:
         dofmap = constraints.build_dofmap(model.mesh.n_nodes, model.mesh.points, a.references, a.node_fixes,
                                           a.reference_fixes)
         constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
+        if nominal_dofmap is not None and not constraints.same_structure(nominal_dofmap, dofmap):
+            raise InputError("sensitivity: the perturbed model holds or ties other DOFs than the nominal one")
         timing["constraints_s"] = time.perf_counter() - t0
         if progress and dofmap.n_full >= LONG_WORK_DOFS:
             progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
@@ -276,8 +289,11 @@ class Problem:
         timing["reduction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         release_freed_memory()  # the full K, M and T^T K T, freed, off the heap before the factor is allocated
-        factor = solvers.Factorization(upper, upper=True,
-                                       progress=progress if dofmap.n_full >= LONG_WORK_DOFS else None)
+        if nearby is not None:
+            factor = solvers.NearbyFactorization(upper, nearby)
+        else:
+            factor = solvers.Factorization(upper, upper=True,
+                                           progress=progress if dofmap.n_full >= LONG_WORK_DOFS else None)
         del upper
         timing["factorization_s"] = time.perf_counter() - t0
         timing["solver"] = factor.backend

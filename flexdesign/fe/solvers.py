@@ -201,6 +201,85 @@ class Factorization:
         return spla.LinearOperator((self.n, self.n), matvec=self.matvec, matmat=self.matvec, dtype=float)
 
 
+class NearbyFactorization:
+    """A matrix A' near an already factorised A (a design perturbation of the same mesh): A'^-1 b by conjugate
+    gradients preconditioned with A's factor, to ``tol`` of the answer's energy.  Each step gains at least the
+    digits of 1 / |A^-1 (A' - A)|: ~4 for a 1e-4 design step, so three or four back-substitutions replace a
+    factorisation.  It answers what :class:`Factorization` does (``solve``, ``matvec``, operators);
+    ``free`` leaves the nominal factor to its owner."""
+
+    def __init__(self, upper: sp.spmatrix, nominal: Factorization, tol: float = 1e-12, max_steps: int = 40):
+        if upper.shape != (nominal.n, nominal.n):
+            raise InputError(f"sensitivity: the perturbed model has {upper.shape[0]} DOFs, the nominal {nominal.n}")
+        self.upper, self.nominal, self.tol, self.max_steps = upper, nominal, tol, max_steps
+        self.n, self.backend, self.predicted_bytes = nominal.n, nominal.backend + " (nominal factor, refined)", None
+        self.steps = 0  # refinement steps taken, all solves
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        return symmetric_product(self.upper, x)
+
+    def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
+        """Conjugate gradients on A' preconditioned by A's factor, every column at once: where refinement
+        alone would crawl (a limb angle moves a hinge's nodes by a few % of its elements), CG on the nearby
+        matrix still converges in a handful of steps; stopped at ``tol`` of the preconditioned residual, or
+        where it stops falling (the digits the conditioning allows)."""
+        b = np.asarray(b, dtype=float)
+        vector = b.ndim == 1
+        B = b.reshape(len(b), -1)
+        X = self.nominal._solve(B).reshape(B.shape)
+        R = B - self.matvec(X).reshape(B.shape)
+        Z = self.nominal._solve(R).reshape(B.shape)
+        P = Z.copy()
+        rz = np.einsum("ij,ij->j", R, Z)
+        size = np.maximum(np.einsum("ij,ij->j", B, X), 1e-300)  # b^T A^-1 b: the energy of the answer
+        best = np.sqrt(np.abs(rz) / size)
+        for _ in range(self.max_steps):
+            if np.all(np.sqrt(np.abs(rz) / size) <= self.tol):
+                break
+            AP = self.matvec(P).reshape(B.shape)
+            alpha = rz / np.where(np.einsum("ij,ij->j", P, AP) != 0, np.einsum("ij,ij->j", P, AP), 1.0)
+            X += P * alpha
+            R -= AP * alpha
+            Z = self.nominal._solve(R).reshape(B.shape)
+            rz_new = np.einsum("ij,ij->j", R, Z)
+            P = Z + P * (rz_new / np.where(rz != 0, rz, 1.0))
+            rz = rz_new
+            self.steps += 1
+            now = np.sqrt(np.abs(rz) / size)
+            if np.all(now <= self.tol) or np.all(now > 0.9 * best):  # converged, or at the conditioning's floor
+                break
+            best = np.minimum(best, now)
+        reached = float(np.sqrt(np.abs(rz) / size).max())
+        if reached > 1e-7:
+            raise InputError(f"sensitivity: conjugate gradients on the nominal factor reached only {reached:.2g} "
+                             "(the perturbed model is not near the nominal one: a smaller step)")
+        return X[:, 0] if vector else X.reshape(b.shape)
+
+    def free(self):
+        pass
+
+    def operator(self) -> spla.LinearOperator:
+        return spla.LinearOperator((self.n, self.n), matvec=self.solve, matmat=self.solve, dtype=float)
+
+    def matrix_operator(self) -> spla.LinearOperator:
+        return spla.LinearOperator((self.n, self.n), matvec=self.matvec, matmat=self.matvec, dtype=float)
+
+
+def ritz(K, M, basis: np.ndarray):
+    """Rayleigh-Ritz on ``basis`` (n x m): (omega^2 ascending, M-normalised vectors in its span).  With the
+    nominal modes as the basis, a perturbed model's eigenvalues are exact to second order in the step (the
+    Rayleigh quotient is stationary at an eigenvector): a central difference of them is the eigenvalue
+    derivative phi^T (K' - omega^2 M') phi, to second order."""
+    import scipy.linalg as sla
+
+    KV, MV = np.asarray(K @ basis), np.asarray(M @ basis)
+    Kb, Mb = basis.T @ KV, basis.T @ MV
+    w2, Y = sla.eigh(0.5 * (Kb + Kb.T), 0.5 * (Mb + Mb.T))
+    V = basis @ Y
+    k = np.argmax(np.abs(V), axis=0)  # sign convention: each vector's largest entry positive
+    return w2, V * np.sign(V[k, np.arange(V.shape[1])])
+
+
 def modes(K, M, n_modes: int, factor, massive: int | None = None):
     """The ``n_modes`` lowest eigenpairs of K phi = w^2 M phi by shift-invert Lanczos (ARPACK).
 

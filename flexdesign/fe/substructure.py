@@ -102,10 +102,12 @@ class Superelement:
 MODE_BLOCK, MODE_TOLERANCE = 8, 1e-6
 
 
-def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
+def reduce(problem, n_modes: int, block: int = MODE_BLOCK, basis: np.ndarray | None = None) -> Superelement:
     """Craig-Bampton reduction of ``problem`` on all its references (each rigid, all six DOFs free): its
     interfaces.  ``problem`` must be built with ``refine=REFINE_FOR_REDUCTION`` (the constraint modes are
-    the static answer to the last digits)."""
+    the static answer to the last digits).  ``basis``: a nominal reduction's fixed-interface modes (q, the
+    returned superelement's ``modal_basis``) when ``problem`` perturbs that part's design: its modes are then
+    Rayleigh-Ritz on them (exact to second order in the step; its constraint modes are exact)."""
     t0 = time.perf_counter()
     dm = problem.dofmap
     T = dm.T.tocsr()
@@ -126,18 +128,8 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     Psi = KinvCt @ np.linalg.inv(S)
     Psi[idx] = np.eye(len(idx))  # exactly (the solve leaves ~1e-16)
     Mop = problem.reduced_mass_operator()
-    omega2, Phi = np.zeros(0), np.zeros((T.shape[1], 0))
     t_modes = time.perf_counter()
-    if n_modes:
-        free = T.shape[1] - len(idx)
-        if n_modes >= free:
-            raise InputError(f"analysis.part_modes: the part has {free} interior DOFs; ask for fewer modes")
-        omega2, Phi = solvers.block_lanczos(problem.factor.solve, Mop, T.shape[1], n_modes, block=block,
-                                            tol=MODE_TOLERANCE, project=lambda X: X - Psi @ X[idx])
-        Phi = Phi - Psi @ Phi[idx]
-        k = np.argmax(np.abs(Phi), axis=0)  # sign convention: each mode's largest entry positive
-        Phi = Phi * np.sign(Phi[k, np.arange(Phi.shape[1])])
-        Phi = Phi / np.sqrt(np.einsum("ij,ij->j", Phi, np.asarray(Mop @ Phi)))
+    omega2, Phi = _interior_modes(problem, Psi, idx, Mop, n_modes, block, basis)
     t_modes = time.perf_counter() - t_modes
     basis = np.hstack([Psi, Phi])
     M_r = basis.T @ np.asarray(Mop @ basis)
@@ -154,7 +146,7 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
             "mass_kg": float(problem.total_mass), "modes_kept": int(len(omega2)),
             "highest_mode_hz": float(np.sqrt(omega2[-1]) / (2 * np.pi)) if len(omega2) else None,
             **problem.timing, "modal_solve_s": t_modes, "craig_bampton_s": time.perf_counter() - t0}
-    return Superelement(
+    se = Superelement(
         interfaces=[r.name for r in refs], interface_points=np.array([r.position for r in refs]),
         interface_axes=np.array([r.to_local[:3, :3] for r in refs]),
         interface_nodes=np.array([len(r.nodes) for r in refs]), K=0.5 * (K_r + K_r.T), M=0.5 * (M_r + M_r.T),
@@ -162,6 +154,27 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
         mode_fields=fields[len(idx):].astype(np.float32), mass_rigid=full.T @ MR, rigid_mass=R.T @ MR,
         points=mesh.points.copy(), elements=mesh.elements.copy(), element_type=mesh.element_type,
         poor_nodes=np.zeros(0, np.int64), info=info)
+    se.modal_basis = Phi  # (q; not saved) what a design perturbation of this part starts from
+    return se
+
+
+def _interior_modes(problem, Psi, idx, Mop, n_modes: int, block: int, basis):
+    """The fixed-interface modes (omega^2, Phi over q): block Lanczos, or Rayleigh-Ritz on ``basis``."""
+    n = problem.dofmap.T.shape[1]
+    if basis is not None:
+        Phi = basis - Psi @ basis[idx]  # (zero there already: the nominal modes hold the interfaces)
+        return solvers.ritz(problem.factor.matrix_operator(), Mop, Phi)
+    if not n_modes:
+        return np.zeros(0), np.zeros((n, 0))
+    free = n - len(idx)
+    if n_modes >= free:
+        raise InputError(f"analysis.part_modes: the part has {free} interior DOFs; ask for fewer modes")
+    omega2, Phi = solvers.block_lanczos(problem.factor.solve, Mop, n, n_modes, block=block,
+                                        tol=MODE_TOLERANCE, project=lambda X: X - Psi @ X[idx])
+    Phi = Phi - Psi @ Phi[idx]
+    k = np.argmax(np.abs(Phi), axis=0)  # sign convention: each mode's largest entry positive
+    Phi = Phi * np.sign(Phi[k, np.arange(Phi.shape[1])])
+    return omega2, Phi / np.sqrt(np.einsum("ij,ij->j", Phi, np.asarray(Mop @ Phi)))
 
 
 def tie_matrix(stage_point, stage_axes, point, axes) -> np.ndarray:

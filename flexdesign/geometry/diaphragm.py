@@ -267,6 +267,7 @@ def hex_sizes(g: Diaphragm, requested: float | None) -> HexSizes:
 
 def build_hex(g: Diaphragm, mesh_settings):
     # long: one gmsh session: plan faces, size fields, the quad mesh, then the extrusion and its face regions
+    from . import morph
     from .extrude import Segment, extrude, mesh_plan_quads, nodes_where, plan_mesh
 
     sizes = hex_sizes(g, mesh_settings.size)
@@ -328,8 +329,14 @@ def build_hex(g: Diaphragm, mesh_settings):
                      f"{'mesh.size' if mesh_settings.size else 'diaphragm_guider.thickness'}) into >= {2 * quads:.3g} hex20",
                      "a lower bound from the plan's areas and sizes", key="mesh.size" if mesh_settings.size else "model")
         watchdog.allow(2 * quads)
-        plan_mesher = mesh_plan_quads(gmsh, coarse * s, fine * s / 4, "the diaphragm plan")
-        points2d, quads, names = plan_mesh(gmsh, MM)
+        meshers = ["nominal plan morphed (design sensitivity)"]
+
+        def generate():
+            meshers[0] = mesh_plan_quads(gmsh, coarse * s, fine * s / 4, "the diaphragm plan")
+            return plan_mesh(gmsh, MM)
+
+        points2d, quads, names = morph.plan(gmsh, generate)
+        plan_mesher = meshers[0]
     t, zc = g.thickness, g.thickness / 2
     spans = {"membrane": (0.0, t), "boss": (zc - g.boss_thickness / 2, zc + g.boss_thickness / 2),
              "rim": (zc - g.rim_thickness / 2, zc + g.rim_thickness / 2)}

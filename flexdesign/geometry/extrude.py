@@ -161,7 +161,12 @@ def _all_quads(gmsh) -> bool:
 def mesh_structured_plan(gmsh, groups: dict, what: str, corners: dict | None = None):
     """Mesh transfinite plan surfaces (``groups``: name -> surface tags) as quad8 and return :func:`plan_mesh`;
     ``corners``: surface -> its four corner points, for a patch bounded by more than four curves."""
-    corners = corners or {}
+    from . import morph
+
+    return morph.plan(gmsh, lambda: _mesh_transfinite(gmsh, groups, what, corners or {}))
+
+
+def _mesh_transfinite(gmsh, groups: dict, what: str, corners: dict):
     for name, tags in groups.items():
         for tag in tags:
             gmsh.model.mesh.setTransfiniteSurface(tag, cornerTags=corners.get(tag, []))
@@ -245,6 +250,9 @@ def plan_mesh(gmsh, scale: float):
 
 def extrude(points2d, quads, quad_regions, segments: list[Segment], description="") -> Model:
     """Stack the plan mesh into hex20 elements; regions: one volume per plan region (all its segments)."""
+    from . import morph
+
+    segments = morph.extrusion(segments)
     n2 = len(points2d)
     # z levels: every layer boundary and layer middle, shared by touching segments
     levels = {}

@@ -35,6 +35,12 @@ class Part:
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     ties: dict = field(default_factory=dict)  # interface name -> the stage reference it moves with
+    design: str = ""  # what the part is apart from its mesh sizes (default: its key); a design sensitivity
+    # reuses the nominal part where only the sizes moved (the nominal mesh is kept: the sizes are not a design)
+
+    @property
+    def design_key(self) -> str:
+        return self.design or self.key
 
     def placed_point(self, point) -> np.ndarray:
         return self.rotation @ np.asarray(point, float) + self.offset

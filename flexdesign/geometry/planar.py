@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..memory import assembly_bytes, check_memory
-from . import watchdog
+from . import morph, watchdog
 from .extrude import mesh_plan_quads, plan_mesh, same_plan_mesh
 from .gmsh_mesh import MM
 
@@ -101,7 +101,7 @@ class Shapes:
             mesh_plan_quads(gmsh, QQS * coarse * s, min(neck_size, coarse) * s / 4, what, method="qqs")
             return plan_mesh(gmsh, MM)
 
-        return same_plan_mesh(gmsh, inputs, generate)
+        return morph.plan(gmsh, lambda: same_plan_mesh(gmsh, inputs, generate))
 
     def _size_fields(self, groups, fine_pieces, coarse, neck_size, notch_radius, notch_thickness):
         """The background size field: each fine piece at its size, the necks graded to ``neck_size``."""

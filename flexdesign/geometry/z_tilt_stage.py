@@ -188,7 +188,7 @@ def layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
         o = d["lever_radius"] * radial - lever.height * up - lever.width / 2 * radial
         name = f"actuator{i}"
         part = Part(f"lever{i}", f"bridge_lever {lever!r} at {lever_size!r} m", partial(_lever_part, lever, lever_size),
-                    F, o, {"output": "platform", "input_right": name})
+                    F, o, {"output": "platform", "input_right": name}, design=f"bridge_lever {lever!r}")
         parts.append(part)
         end = part.placed_point(_input_point(lever))
         axes = part.placed_axes(_misaligned(LEVER_AXES, scatter["misalignment"]))
@@ -253,10 +253,10 @@ def _guider_part(d, size) -> Part:
     if d["guider"] == "diaphragm":
         top = g.thickness / 2 + g.boss_thickness / 2
         return Part("guider", f"diaphragm {g!r} at {size!r} m", partial(_diaphragm_part, g, size), np.eye(3),
-                    np.array([0.0, 0.0, -top]), {"boss": "platform"})
+                    np.array([0.0, 0.0, -top]), {"boss": "platform"}, design=f"diaphragm {g!r}")
     top = g.strut_height / 2 + g.boss_thickness / 2
     return Part("guider", f"notch_guider {g!r} at {size!r} m", partial(_notch_guider_part, g, size), np.eye(3),
-                np.array([0.0, 0.0, -top]), {"boss": "platform"})
+                np.array([0.0, 0.0, -top]), {"boss": "platform"}, design=f"notch_guider {g!r}")
 
 
 def _diaphragm_part(g, size) -> Model:

@@ -1,0 +1,485 @@
+"""Design sensitivities: the derivative of every headline figure of an analysis with respect to every parameter
+of its description, from one factorisation (Nastran SOL 200's and CalculiX's ``*SENSITIVITY`` semi-analytic way).
+
+For each parameter p the model is built at p - h and p + h with the *nominal mesh morphed* onto each geometry
+(:mod:`flexdesign.geometry.morph`: same nodes, same elements, only their coordinates move — the design velocity
+field), its matrices assembled at the moved coordinates, and solved on the **nominal factorisation** (iterative
+refinement: :class:`~flexdesign.fe.solvers.NearbyFactorization`, three or four back-substitutions a solve) with its
+modes by Rayleigh-Ritz on the nominal modes (exact to second order: the central difference of those eigenvalues
+is phi^T (K' - lambda M') phi).  Every figure of ``results.json`` is then computed by the same code as the
+analysis' own, and its derivative is the central difference (f(p + h) - f(p - h)) / 2h, h = 1e-4 p: exact to
+~1e-8 of the figure (the truncation error is h^2, no re-meshing noise enters).  A stage solved from superelements
+does this per part: a lever's parameter re-reduces only the lever, on the lever's nominal factor (its constraint
+modes exact, its fixed-interface modes Ritz-rotated nominal ones); a parameter of the stage itself (the movable
+mass, the sensors' radius, an actuator's misalignment) changes no part and costs one small dense solve.
+
+Where the morph is impossible (the perturbed geometry has other curves, another number of element layers) the
+parameter falls back to a central difference of complete re-analyses (re-meshed, h = 1e-2 p), said per parameter
+(``sensitivity.parameters[].method``).  Non-smooth figures: the full-stroke peak von Mises is differentiated at
+the peak's node and corner (the morph keeps the node; where the peak moves to another node or corner between
+p - h and p + h, a note says so: the peak has a kink there); modes closer than 0.1 % are a pair whose sorted
+frequencies are differentiated (a splitting is not differentiable: a note says which).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import re
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import geometry
+from ..errors import InputError
+from ..inputs.schema import ListOf, Nested, Number, Quantity, Vector
+from ..units import DIMENSIONS
+from .analyze import analyze
+from .system import Perturbation, method_of
+
+RELATIVE_STEP = 1e-4  # of the morphed central difference (its truncation error: ~1e-8 of a figure)
+REMESHED_STEP = 1e-2  # of a re-meshed central difference (mesh noise / 2h must stay small)
+FLOOR = {"length": 1e-8, "angle": 1e-6}  # the step of a parameter whose nominal value is zero (SI); else 1e-4
+PAIR = 1e-3  # two modes this close (relative) are a pair
+
+# the headline figures (results.json key paths, dotted as study outputs name them)
+FIGURES = [re.compile(p + "$") for p in (
+    r"mass_kg", r"modes\.\d+\.frequency_hz", r"J\.\d+\.\d+", r"M_S2P\.\d+\.\d+",
+    r"references\.[^.]+\.stiffness\.(\d)\.\1", r"working_stiffness\.\w+", r"constraint_stiffness\.\w+",
+    r"stiffness_ratios\.[\w/]+", r"coupling\.\w+\.parasitic\.\w+",
+    r"full_stroke\.(max_von_mises_pa|safety_factor|actuator_stroke_needed_m|actuator_force_needed_n)",
+    r"ports\.[^.]+\.force_per_stroke_n_per_m", r"stress\.max_von_mises_pa", r"max_displacement_m",
+    r"guidance\.(working_stiffness|constraint_stiffness|stiffness_ratio|parasitic)\.[\w/.]+",
+    r"guidance\.full_stroke\.(max_von_mises_pa|safety_factor)", r"probes\.[^.]+\.von_mises_pa")]
+
+
+@dataclass
+class Parameter:
+    """One design parameter: its dotted description key, nominal value (SI), SI unit and how it was differenced."""
+
+    key: str
+    value: float
+    unit: str
+    step: float = 0.0  # half the central difference's span (SI)
+    method: str = ""
+    seconds: float = 0.0
+
+
+@dataclass
+class Sensitivities:
+    """d figure / d parameter (SI per SI) of every headline figure, and the elasticities p/f df/dp."""
+
+    parameters: list
+    nominal: dict  # figure -> value
+    derivatives: dict  # figure -> {parameter key: derivative}
+    notes: list = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def elasticities(self) -> dict:
+        values = {p.key: p.value for p in self.parameters}
+        return {f: {k: (values[k] * d / self.nominal[f] if self.nominal[f] else None) for k, d in row.items()}
+                for f, row in self.derivatives.items()}
+
+    def results(self) -> dict:
+        """``results.json``'s ``sensitivities``, ``elasticities`` and ``sensitivity`` (how they were made)."""
+        return {"sensitivities": self.derivatives, "elasticities": self.elasticities,
+                "sensitivity": {"parameters": [{"key": p.key, "value": p.value, "unit": p.unit, "step": p.step,
+                                                "method": p.method, "seconds": p.seconds} for p in self.parameters],
+                                "figures": self.nominal, "notes": self.notes, "seconds": self.seconds,
+                                "units": "derivatives in the figure's SI unit per the parameter's (m, rad, kg, N/m, "
+                                         "...); elasticities dimensionless (p/f df/dp)"}}
+
+
+# -- parameters -------------------------------------------------------------------------------------------
+def available(spec) -> dict:
+    """Every numeric parameter of ``spec``'s kind (given or with a numeric default), dotted as studies name them,
+    and for a Z-tilt stage the scatter parameters ``flexdesign tolerance`` knows (each lever's own notch and
+    angle, each actuator's misalignment and guidance): key -> :class:`Parameter`."""
+    table = geometry.PARAMETERS[spec.kind]
+    out = {}
+    _numeric(table, spec.params, "", out)
+    if spec.kind == "z_tilt_stage":
+        lever = spec.params.get("lever", {})
+        sub = table["lever"].type.table
+        for i in (1, 2, 3):
+            own = {**lever, **spec.params.get(f"lever{i}", {})}
+            for key in ("hinge_thickness" if lever.get("hinge", "leaf") == "notch" else "limb_thickness", "limb_angle"):
+                if key in own:
+                    _one(sub[key], own, f"lever{i}.{key}", out)
+            _numeric(table[f"actuator{i}"].type.table, spec.params.get(f"actuator{i}", {}), f"actuator{i}.", out,
+                     defaults=True)
+    return out
+
+
+def _numeric(table, raw: dict, prefix: str, out: dict, defaults: bool = True):
+    for f in table.fields:
+        if isinstance(f.type, Nested) and not f.type.many:
+            if isinstance(raw.get(f.key), dict):
+                _numeric(f.type.table, raw[f.key], f"{prefix}{f.key}.", out)
+        elif isinstance(f.type, (Quantity, Number, Vector, ListOf)) and (f.key in raw or (defaults and _numeric_default(f))):
+            _one(f, raw, prefix + f.key, out)
+
+
+def _numeric_default(f) -> bool:
+    d = f.default
+    if isinstance(d, (tuple, list)):
+        return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in d)
+    return isinstance(d, (int, float)) and not isinstance(d, bool)
+
+
+def _one(f, raw: dict, key: str, out: dict):
+    if isinstance(f.type, ListOf):  # a list of errors (the notch guider's hinges): each entry given
+        if isinstance(f.type.items, Quantity) and isinstance(raw.get(f.key), list):
+            for k, v in enumerate(f.read(raw[f.key], key)):
+                out[f"{key}.{k}"] = Parameter(f"{key}.{k}", float(v), _unit(f.type.items))
+        return
+    types = f.type.items if isinstance(f.type, Vector) else f.type
+    if isinstance(f.type, Vector):
+        items = types if isinstance(types, tuple) else (types,) * f.type.length
+        if not all(isinstance(t, (Quantity, Number)) for t in items):
+            return
+        values = f.read(raw[f.key], key) if f.key in raw else f.read(f.default, key)
+        for k, (t, v) in enumerate(zip(items, values)):
+            out[f"{key}.{k}"] = Parameter(f"{key}.{k}", float(v), _unit(t))
+        return
+    value = f.read(raw[f.key], key) if f.key in raw else f.read(f.default, key)
+    if value is not None:
+        out[key] = Parameter(key, float(value), _unit(f.type))
+
+
+def _unit(t) -> str:
+    return DIMENSIONS[t.dimension][1] if isinstance(t, Quantity) else "1"
+
+
+def parameters(spec, names: list[str] | None = None) -> list[Parameter]:
+    """The parameters asked for (all :func:`available` ones when ``names`` is None), in that order."""
+    known = available(spec)
+    if not names:
+        return list(known.values())
+    out = []
+    for name in names:
+        if name not in known:
+            import difflib
+
+            near = difflib.get_close_matches(name, list(known), n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise InputError(f"sensitivity.parameters: {name!r} is not a numeric parameter of this {spec.kind}{hint}; "
+                             f"allowed {', '.join(known)}")
+        out.append(known[name])
+    return out
+
+
+def with_value(spec, p: Parameter, value: float):
+    """``spec`` with parameter ``p`` set to ``value`` (SI)."""
+    from dataclasses import replace
+
+    params = copy.deepcopy(spec.params)
+    parts = p.key.split(".")
+    if parts[-1].isdigit():  # one entry of a vector: the whole vector rewritten in SI
+        *path, name, k = parts
+        table = _table(params, path)
+        current = table.get(name)
+        f = _field(spec.kind, path + [name])
+        vector = list(f.read(current if current is not None else f.default, p.key))
+        vector[int(k)] = value
+        table[name] = [_written(v, p.unit) for v in vector]
+    else:
+        *path, name = parts
+        _table(params, path)[name] = _written(value, p.unit)
+    return replace(spec, params=params)
+
+
+def _table(params: dict, path: list) -> dict:
+    table = params
+    for part in path:
+        table = table.setdefault(part, {})
+    return table
+
+
+def _field(kind: str, path: list):
+    table = geometry.PARAMETERS[kind]
+    for part in path[:-1]:
+        table = table[part].type.table
+    return table[path[-1]]
+
+
+def _written(value: float, unit: str):
+    return float(value) if unit == "1" else f"{value!r} {unit}"
+
+
+def step_of(p: Parameter, relative: float) -> float:
+    if p.value:
+        return relative * abs(p.value)
+    return FLOOR.get(next((d for d, (_, u) in DIMENSIONS.items() if u == p.unit), ""), relative)
+
+
+# -- figures ------------------------------------------------------------------------------------------------
+def figures(results: dict) -> dict:
+    """The headline figures of a results dict: dotted key path -> finite float."""
+    out = {}
+    for key, value in _flatten(results):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            continue
+        if any(p.match(key) for p in FIGURES):
+            out[key] = float(value)
+    return out
+
+
+def _flatten(x, prefix=""):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _flatten(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            yield from _flatten(v, f"{prefix}.{i}")
+    else:
+        yield prefix, x
+
+
+# -- the computation ----------------------------------------------------------------------------------------
+def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str | None = None, cache=None,
+            progress=None, relative_step: float = RELATIVE_STEP, refine: int = 0):
+    """(the nominal :class:`~flexdesign.analysis.analyze.Analysis`, :class:`Sensitivities`).  ``cache``: a stage's
+    part cache (its perturbed parts are cached too, under their own keys); ``refine``: the nominal analysis'
+    (a reduced model follows).  The nominal system keeps its factor (the caller releases it)."""
+    from ..io.cache import Cache
+
+    t0 = time.perf_counter()
+    params = parameters(spec, names)
+    model = Stage(spec, n_modes, cache or Cache()) if method_of(spec, method) == "superelements" \
+        else Monolithic(spec, n_modes, refine)
+    nominal = model.nominal(progress)
+    base = figures(nominal.results)
+    rows = {f: {} for f in base}
+    notes = []
+    for i, p in enumerate(params):
+        if progress:
+            progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")
+        tp = time.perf_counter()
+        plus, minus = _pair(model, spec, p, relative_step, method, cache)
+        p.seconds = time.perf_counter() - tp
+        for f in base:
+            if f in plus and f in minus:
+                rows[f][p.key] = (plus[f] - minus[f]) / (2 * p.step)
+        notes += _kinks(p, nominal.results, model.last)
+    notes += _pairs(nominal.results)
+    model.release()
+    s = Sensitivities(params, base, {f: r for f, r in rows.items() if r}, notes, time.perf_counter() - t0)
+    return nominal, s
+
+
+def _pair(model, spec, p: Parameter, relative: float, method, cache) -> tuple[dict, dict]:
+    """The figures at p + h and p - h, morphed; re-meshed where the morph is impossible."""
+    from ..geometry.morph import MorphError
+
+    p.step = step_of(p, relative)
+    try:
+        out = []
+        for sign in (+1, -1):
+            out.append(model.perturbed(with_value(spec, p, p.value + sign * p.step)))
+        p.method = model.method
+        return tuple(out)
+    except (MorphError, InputError) as exc:
+        p.step = step_of(p, REMESHED_STEP)
+        p.method = f"re-meshed central difference (h = {REMESHED_STEP:g} p: {exc})"
+        model.last = []
+        return tuple(figures(analyze(with_value(spec, p, p.value + sign * p.step), model.n_modes, method=method,
+                                     cache=cache).results) for sign in (+1, -1))
+
+
+def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.02, 0.03, 0.04, 0.05),
+          n_modes: int = 6, method: str | None = None, cache=None, progress=None) -> list[dict]:
+    """The sensitivities against central finite differences of complete re-analyses (each side re-meshed), for
+    the parameters ``keys`` (default all): per parameter, f at p +- k h p (``steps``), its slope at p from a
+    least-squares cubic through them and the nominal (the re-meshing noise averaged; its standard error kept).
+    Each row compares p df/dp (the figure's unit, per relative change): ``ok`` where the two agree within 2 %, or
+    within 1e-3 of that figure's largest p df/dp, or within three standard errors of the finite difference (a
+    difference re-meshing noise cannot resolve: ``limited_by_noise``)."""
+    by_key = {p.key: p for p in s.parameters}
+    keys = keys or list(by_key)
+    base = figures(analyze(spec, n_modes, method=method, cache=cache).results)
+    largest = {f: max(abs(by_key[k].value * d) for k, d in row.items()) for f, row in s.derivatives.items()}
+    rows = []
+    for key in keys:
+        p = by_key[key]
+        h = step_of(p, 1.0) if not p.value else abs(p.value)
+        xs = [sign * k * h for k in steps for sign in (+1, -1)]
+        if progress:
+            progress(f"check {key}: {len(xs)} re-analyses")
+        sides = [figures(analyze(with_value(spec, p, p.value + x), n_modes, method=method, cache=cache).results)
+                 for x in xs]
+        for f, row in s.derivatives.items():
+            if key not in row or f not in base or any(f not in side for side in sides):
+                continue
+            x = np.array([0.0] + xs) / h
+            y = np.array([base[f]] + [side[f] for side in sides])
+            A = np.vander(x, 4, increasing=True)
+            coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+            dof = max(len(x) - 4, 1)
+            sigma2 = float(np.sum((A @ coef - y) ** 2) / dof)
+            cov = sigma2 * np.linalg.inv(A.T @ A)
+            scale = p.value if p.value else h  # p df/dp; at p = 0, h df/dp
+            fd, fd_error = coef[1] * scale / h, math.sqrt(max(cov[1, 1], 0.0)) * abs(scale) / h
+            semi = row[key] * scale
+            tol = max(0.02 * abs(fd), 1e-3 * largest[f] * abs(scale / p.value if p.value else 1.0))
+            diff = abs(semi - fd)
+            rows.append({"figure": f, "parameter": key, "scaled_semi_analytic": semi, "scaled_finite_difference": fd,
+                         "finite_difference_error": fd_error, "tolerance": tol, "ok": bool(diff <= max(tol, 3 * fd_error)),
+                         "limited_by_noise": bool(tol < diff <= 3 * fd_error)})
+    return rows
+
+
+def _kinks(p: Parameter, nominal: dict, perturbed: list) -> list[str]:
+    """Where the full stroke's peak moved between p - h and p + h (a kink of the max: say so)."""
+    notes = []
+    for path in (("full_stroke", "worst_corner"), ("guidance", "full_stroke", "worst_corner")):
+        at = _get(nominal, path)
+        if at is None:
+            continue
+        where = [(_get(r, path) or {}).get("node") for r in perturbed] + [at.get("node")]
+        poses = [(_get(r, path) or {}).get("pose") for r in perturbed] + [at.get("pose")]
+        if len(set(map(str, where))) > 1 or len(set(map(str, poses))) > 1:
+            notes.append(f"{p.key}: the peak von Mises of {'.'.join(path[:-1])} moves to another node or corner "
+                         "between p - h and p + h: its derivative there is the mean of the kink's two sides")
+    return notes
+
+
+def _pairs(results: dict) -> list[str]:
+    freqs = [m["frequency_hz"] for m in results.get("modes", [])]
+    return [f"modes {k} and {k + 1} ({freqs[k - 1]:.6g} and {freqs[k]:.6g} Hz) are a pair ({100 * (freqs[k] / freqs[k - 1] - 1):.2g} % "
+            "apart): their sorted frequencies are differentiated; a parameter that splits them moves both at "
+            "first order in |dp|, which no derivative holds" for k in range(1, len(freqs))
+            if freqs[k - 1] > 0 and freqs[k] / freqs[k - 1] - 1 < PAIR]
+
+
+def _get(d: dict, path: tuple):
+    for k in path:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+class Monolithic:
+    """One mesh: the nominal model factorised once, each perturbation morphed and refined on its factor."""
+
+    method = "semi-analytic (nominal mesh morphed, nominal factorisation, central difference h = 1e-4 p)"
+
+    def __init__(self, spec, n_modes: int, refine: int = 0):
+        self.spec, self.n_modes, self.refine, self.last = spec, n_modes, refine, []
+
+    def nominal(self, progress=None):
+        from ..geometry import morph
+
+        with morph.recording() as self.records:
+            model = geometry.build(self.spec)
+        self.analysis = analyze(self.spec, self.n_modes, model=model, progress=progress, refine=self.refine)
+        problem = self.analysis.system
+        self.perturb = Perturbation(factor=problem.factor, modal_basis=problem.mode_coordinates,
+                                    dofmap=problem.dofmap)
+        return self.analysis
+
+    def perturbed(self, spec) -> dict:
+        from ..geometry import morph
+        from .superelements import same_mesh
+
+        with morph.morphing(self.records):
+            model = geometry.build(spec)
+        same_mesh(self.analysis.system.mesh, model.mesh, spec.kind)
+        results = analyze(spec, self.n_modes, model=model, perturb=self.perturb).results
+        self.last = (self.last + [results])[-2:]
+        return figures(results)
+
+    def release(self):
+        """The nominal factor stays: it is the analysis' own (the caller may reduce a ROM from it)."""
+
+
+class Stage:
+    """A stage from superelements: each part's nominal reduction kept (its factor) where a parameter of it is
+    asked for; a perturbed part reduced on it and cached under its own key."""
+
+    def __init__(self, spec, n_modes: int, cache):
+        self.spec, self.n_modes, self.cache, self.last = spec, n_modes, cache, []
+        self.changed = set()  # the parts the last perturbation changed
+        self.kept = {}  # nominal part key -> superelement with its factor (se.problem)
+        self.used = {}  # nominal part key -> the superelement the nominal analysis used
+
+    def nominal(self, progress=None):
+        from . import superelements
+
+        layout = geometry.layout(self.spec)
+        self.parts = {p.name: p for p in layout.parts}
+
+        def provide(spec, part, n_modes):
+            key = superelements.part_key(spec, part, n_modes)
+            if self.cache.contains(key):  # its factor is remade only if a perturbation of it is not cached
+                se, hit = superelements.superelement(spec, part, n_modes, self.cache)
+            else:  # reduced here, its factor kept for the perturbations
+                se, hit = superelements.reduce_part(spec, part, n_modes, keep=True), False
+                self.cache.put(key, se.arrays(), se.meta())
+                self.kept[part.key] = se
+            self.used[part.key] = se
+            return se, hit
+
+        self.analysis = analyze(self.spec, self.n_modes, method="superelements", cache=self.cache,
+                                progress=progress, perturb=Perturbation(provide=provide))
+        return self.analysis
+
+    @property
+    def method(self) -> str:
+        if self.changed:
+            return (f"semi-analytic: part {', '.join(sorted(self.changed))} morphed and reduced on its nominal "
+                    "factorisation (central difference h = 1e-4 p)")
+        return "stage only: no part changes (the parts' superelements as they are, one dense stage solve a side)"
+
+    def _kept(self, part, n_modes: int):
+        from . import superelements
+
+        se = self.kept.get(part.key)
+        if se is None or se.n_modes != n_modes or getattr(se, "problem", None) is None:
+            se = superelements.reduce_part(self.spec, part, n_modes, keep=True)
+            self.kept[part.key] = se
+        return se
+
+    def perturbed(self, spec) -> dict:
+        from . import superelements
+
+        made = {}
+        self.changed = set()
+
+        def provide(spec_p, part, n_modes):
+            nominal_part = self.parts[part.name]
+            if part.design_key == nominal_part.design_key:  # unchanged, or only its mesh sizes moved
+                return self.used[nominal_part.key], True
+            self.changed.add(part.name)
+            if part.key not in made:
+                key = hashlib.sha256((superelements.part_key(spec_p, part, n_modes) + ":morphed from:"
+                                      + superelements.part_key(self.spec, nominal_part, n_modes)).encode()
+                                     ).hexdigest()[:20]
+                hit = self.cache.get(key)
+                if hit is not None:
+                    from ..fe import substructure
+
+                    made[part.key] = substructure.Superelement.from_arrays(*hit)
+                else:
+                    se = superelements.reduce_part(spec_p, part, n_modes, nominal=self._kept(nominal_part, n_modes))
+                    self.cache.put(key, se.arrays(), se.meta())
+                    made[part.key] = se
+            return made[part.key], True
+
+        results = analyze(spec, self.n_modes, method="superelements", cache=self.cache,
+                          perturb=Perturbation(provide=provide)).results
+        self.last = (self.last + [results])[-2:]
+        return figures(results)
+
+    def release(self):
+        for se in self.kept.values():
+            if getattr(se, "problem", None) is not None:
+                se.problem.release()
+        self.kept.clear()
+
+
+__all__ = ["FIGURES", "Parameter", "Sensitivities", "available", "compute", "figures", "parameters", "with_value"]
