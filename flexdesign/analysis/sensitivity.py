@@ -43,6 +43,7 @@ RELATIVE_STEP = 1e-4  # of the morphed central difference (its truncation error:
 REMESHED_STEP = 1e-2  # of a re-meshed central difference (mesh noise / 2h must stay small)
 FLOOR = {"length": 1e-8, "angle": 1e-6}  # the step of a parameter whose nominal value is zero (SI); else 1e-4
 PAIR = 1e-3  # two modes this close (relative) are a pair
+ZERO = 1e-6  # a parasitic motion this far below its group's largest is round-off
 
 # the headline figures (results.json key paths, dotted as study outputs name them)
 FIGURES = [re.compile(p + "$") for p in (
@@ -172,6 +173,23 @@ def parameters(spec, names: list[str] | None = None) -> list[Parameter]:
     return out
 
 
+def parameters_of_paths(paths, spec, where: str = "outputs") -> list[str]:
+    """The parameters that ``sensitivities.<figure>.<parameter>`` (or ``elasticities.``) key paths name: each
+    path's longest tail that is a parameter of ``spec`` (refused, naming the path, where none is)."""
+    known = available(spec)
+    out = []
+    for path in paths:
+        tail = path.split(".", 1)[1] if "." in path else ""
+        found = [k for k in known if tail.endswith("." + k)]
+        if not found:
+            raise InputError(f"{where}: {path!r} names no parameter of this {spec.kind} after its figure (allowed "
+                             f"sensitivities.<figure>.<parameter>, the parameter one of {', '.join(known)})")
+        key = max(found, key=len)
+        if key not in out:
+            out.append(key)
+    return out
+
+
 def with_value(spec, p: Parameter, value: float):
     """``spec`` with parameter ``p`` set to ``value`` (SI)."""
     from dataclasses import replace
@@ -228,6 +246,16 @@ def figures(results: dict) -> dict:
     return out
 
 
+def numerically_zero(values: dict) -> set:
+    """Parasitic motions below ZERO of the largest of their group (``coupling.z.parasitic.*``): round-off, whose
+    derivatives mean nothing."""
+    groups = {}
+    for f, v in values.items():
+        if ".parasitic." in f:
+            groups.setdefault(f.rsplit(".", 1)[0], []).append((f, abs(v)))
+    return {f for items in groups.values() for f, v in items if v < ZERO * max(a for _, a in items)}
+
+
 def _flatten(x, prefix=""):
     if isinstance(x, dict):
         for k, v in x.items():
@@ -253,8 +281,13 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
         else Monolithic(spec, n_modes, refine)
     nominal = model.nominal(progress)
     base = figures(nominal.results)
-    rows = {f: {} for f in base}
     notes = []
+    zero = numerically_zero(base)
+    if zero:
+        notes.append(f"no derivative of {', '.join(sorted(zero))}: below {ZERO:g} of the largest figure of its group "
+                     "(a parasitic motion at the solver's round-off: a symmetric design's zero)")
+        base = {f: v for f, v in base.items() if f not in zero}
+    rows = {f: {} for f in base}
     for i, p in enumerate(params):
         if progress:
             progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")

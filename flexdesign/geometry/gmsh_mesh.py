@@ -75,7 +75,12 @@ def generate(gmsh, size_mm: float, order: int, element: str = "tet", size_min_mm
 
     Refused before meshing when even a lower bound of the element count could not be assembled in the
     memory free: the model's volume at ``size_mm`` (six tetrahedra a cube), or the caller's
-    ``elements_at_least`` (e.g. the material of its necks at their size), the size named by ``size_from``."""
+    ``elements_at_least`` (e.g. the material of its necks at their size), the size named by ``size_from``.
+    A design perturbation's geometry is not meshed: the nominal mesh is moved onto it (:mod:`.morph`)."""
+    from . import morph
+
+    if morph.active():
+        return
     volume = sum(gmsh.model.occ.getMass(3, t) for _, t in gmsh.model.occ.getEntities(3))
     count = max(6 * volume / size_mm**3, elements_at_least)
     nodes = {("tet", 1): 4, ("tet", 2): 10, ("hex", 1): 8, ("hex", 2): 20}[(element, order)]
@@ -105,7 +110,10 @@ def extract_valid(gmsh, description: str = "", scale: float = MM) -> Model:
     a curved face; CalculiX refuses such meshes and an FE code that does not check computes garbage.
     """
     from ..fe.quality import jacobian_ratio
+    from . import morph
 
+    if morph.active():  # a design perturbation: the nominal mesh moved onto this geometry, not this mesh
+        return morph.solid(gmsh, None, None, scale)
     model = extract(gmsh, description, scale)
     ratios = jacobian_ratio(model.mesh)
     folded = int(np.count_nonzero(ratios <= 1e-6))
@@ -113,7 +121,7 @@ def extract_valid(gmsh, description: str = "", scale: float = MM) -> Model:
         gmsh.model.mesh.optimize("HighOrder")
         model = extract(gmsh, description, scale)
         model.mesh_info["high_order_optimised"] = f"{folded} folded curved elements untangled by gmsh"
-    return model
+    return morph.solid(gmsh, model, model.node_tags, scale)
 
 
 def extract(gmsh, description: str = "", scale: float = MM) -> Model:
@@ -151,7 +159,9 @@ def extract(gmsh, description: str = "", scale: float = MM) -> Model:
         if dim == 3:
             element_ids = _volume_group_elements(gmsh, tag, elements_tags)
         regions[group_name] = Region(group_name, nodes, element_ids)
-    return Model(mesh=mesh, regions=regions, description=description)
+    model = Model(mesh=mesh, regions=regions, description=description)
+    model.node_tags = used  # gmsh's tag of each node (a design sensitivity's morph records them)
+    return model
 
 
 def _volume_group_elements(gmsh, tag, elements_tags):

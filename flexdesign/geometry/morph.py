@@ -191,26 +191,162 @@ def _signature(gmsh, tag) -> np.ndarray:
     return np.reshape(gmsh.model.getValue(1, tag, [lo[0], 0.5 * (lo[0] + hi[0]), hi[0]]), (3, 3))
 
 
-def _harmonic(record: PlanRecord, d: np.ndarray) -> np.ndarray:
-    """The interior nodes' displacement: L_ii d_i = -L_ib d_b over the quads' node graph."""
+def _harmonic(record, d: np.ndarray) -> np.ndarray:
+    """The interior nodes' displacement: L_ii d_i = -L_ib d_b over the elements' node graph (factorised once)."""
+    if record._laplacian is None:
+        record._laplacian = _laplacian(record.quads, len(record.points), record.interior)
+    return _extend(record._laplacian, d)
+
+
+def _laplacian(elements: np.ndarray, n: int, inner: np.ndarray):
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    inner = record.interior
-    if record._laplacian is None:
-        q = record.quads
-        n = len(record.points)
-        rows = np.repeat(q, q.shape[1], axis=1).ravel()
-        cols = np.tile(q, (1, q.shape[1])).ravel()
-        A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        A.setdiag(0)
-        A.data[:] = 1.0
-        A.eliminate_zeros()
-        L = (sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A).tocsr()
-        boundary = np.setdiff1d(np.arange(n), inner)
-        record._laplacian = (spla.splu(L[inner][:, inner].tocsc()), L[inner][:, boundary], boundary)
-    lu, L_ib, boundary = record._laplacian
+    q = elements
+    rows = np.repeat(q, q.shape[1], axis=1).ravel()
+    cols = np.tile(q, (1, q.shape[1])).ravel()
+    A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    A.setdiag(0)
+    A.data[:] = 1.0
+    A.eliminate_zeros()
+    L = (sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A).tocsr()
+    boundary = np.setdiff1d(np.arange(n), inner)
+    return spla.splu(L[inner][:, inner].tocsc()), L[inner][:, boundary], boundary
+
+
+def _extend(laplacian, d: np.ndarray) -> np.ndarray:
+    lu, L_ib, boundary = laplacian
     return lu.solve(-(L_ib @ d[boundary]))
 
 
-__all__ = ["MorphError", "PlanRecord", "active", "classify", "extrusion", "moved", "morphing", "plan", "recording"]
+# -- solids meshed by gmsh in 3-D (tetrahedra): nodes on points and curves placed by their parameters, then the
+# rest harmonic, the surface nodes projected onto their perturbed surfaces, and the interior harmonic again
+@dataclass
+class SolidRecord:
+    model: object  # the nominal Model
+    on_points: dict  # point tag -> rows
+    on_curves: dict  # curve tag -> (rows, normalised parameter)
+    on_surfaces: dict  # surface tag -> rows
+    signatures: dict  # (dim, tag) -> characteristic points (model units)
+    min_edge_m: float
+    _laplacians: dict = field(default_factory=dict, repr=False)
+
+
+def solid(gmsh, model, node_tags: np.ndarray, scale: float = MM):
+    """``model`` (extracted from the current gmsh mesh, its nodes ``node_tags``): recorded, or replaced by the
+    recorded nominal model with its nodes moved onto the current geometry."""
+    if _state.mode == "record":
+        _state.records.append(_classify_solid(gmsh, model, node_tags))
+        return model
+    if _state.mode == "morph":
+        if _state.next >= len(_state.records) or not isinstance(_state.records[_state.next], SolidRecord):
+            raise MorphError("the perturbed geometry meshes other solids than the nominal one")
+        record = _state.records[_state.next]
+        _state.next += 1
+        from dataclasses import replace
+
+        nominal = record.model
+        mesh = replace(nominal.mesh, points=_moved_solid(gmsh, record, scale))
+        return replace(nominal, mesh=mesh, regions=dict(nominal.regions), mesh_info=dict(nominal.mesh_info))
+    return model
+
+
+def _classify_solid(gmsh, model, node_tags) -> SolidRecord:
+    row = np.full(int(node_tags.max()) + 1, -1, np.int64)
+    row[node_tags] = np.arange(len(node_tags))
+    found = {0: {}, 1: {}, 2: {}}
+    signatures = {}
+    for dim in (0, 1, 2):
+        for _, tag in gmsh.model.getEntities(dim):
+            tags, _, params = gmsh.model.mesh.getNodes(dim, tag, includeBoundary=False, returnParametricCoord=True)
+            tags = np.asarray(tags, np.int64)
+            keep = (tags < len(row))
+            rows = row[tags[keep]] if len(tags) else np.zeros(0, np.int64)
+            inside = rows >= 0
+            signatures[(dim, tag)] = _entity_signature(gmsh, dim, tag)
+            if not np.any(inside):
+                continue
+            if dim == 1:
+                lo, hi = gmsh.model.getParametrizationBounds(1, tag)
+                t = np.asarray(params, float)[keep][inside]
+                found[1][tag] = (rows[inside], (t - lo[0]) / (hi[0] - lo[0]))
+            else:
+                found[dim][tag] = rows[inside]
+    e = model.mesh.elements
+    P = model.mesh.points
+    edges = np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1)
+    return SolidRecord(model, found[0], found[1], found[2], signatures, float(edges.min()) / 2)
+
+
+def _entity_signature(gmsh, dim, tag) -> np.ndarray:
+    if dim == 0:
+        return np.reshape(gmsh.model.getValue(0, tag, []), (1, 3))
+    if dim == 1:
+        return _signature(gmsh, tag)
+    x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(dim, tag)
+    return np.array([[x0, y0, z0], [x1, y1, z1], [gmsh.model.occ.getMass(dim, tag), 0.0, 0.0]])
+
+
+def _match(gmsh, dim: int, signature: np.ndarray, candidates: dict) -> tuple[int, bool]:
+    """The perturbed entity nearest the nominal one's signature (a curve either way round)."""
+    best, flip, tag = np.inf, False, None
+    for t, sig in candidates.items():
+        d = np.abs(sig - signature).max()
+        if d < best:
+            best, flip, tag = d, False, t
+        if dim == 1:
+            d = np.abs(sig[::-1] - signature).max()
+            if d < best:
+                best, flip, tag = d, True, t
+    return tag, flip
+
+
+def _moved_solid(gmsh, record: SolidRecord, scale: float) -> np.ndarray:
+    P0 = record.model.mesh.points
+    new = P0.copy()
+    fixed = np.zeros(len(P0), bool)
+    ours = {dim: {t: _entity_signature(gmsh, dim, t) for _, t in gmsh.model.getEntities(dim)} for dim in (0, 1, 2)}
+    for dim in (0, 1, 2):
+        n_nominal = sum(1 for (d, _) in record.signatures if d == dim)
+        if len(ours[dim]) != n_nominal:
+            raise MorphError(f"the perturbed solid has {len(ours[dim])} entities of dimension {dim}, the nominal "
+                             f"{n_nominal}")
+    for tag, rows in record.on_points.items():
+        t, _ = _match(gmsh, 0, record.signatures[(0, tag)], ours[0])
+        new[rows] = np.reshape(gmsh.model.getValue(0, t, []), (1, 3)) * scale
+        fixed[rows] = True
+    for tag, (rows, s) in record.on_curves.items():
+        t, flip = _match(gmsh, 1, record.signatures[(1, tag)], ours[1])
+        lo, hi = gmsh.model.getParametrizationBounds(1, t)
+        u = 1.0 - s if flip else s
+        new[rows] = np.reshape(gmsh.model.getValue(1, t, (lo[0] + u * (hi[0] - lo[0])).tolist()), (-1, 3)) * scale
+        fixed[rows] = True
+    elements = record.model.mesh.elements
+    d = new - P0
+    free = np.flatnonzero(~fixed)
+    if len(free):
+        key = "surfaces"
+        if key not in record._laplacians:
+            record._laplacians[key] = _laplacian(elements, len(P0), free)
+        d[free] = _extend(record._laplacians[key], d)
+    new = P0 + d
+    on_surface = np.zeros(len(P0), bool)
+    for tag, rows in record.on_surfaces.items():
+        t, _ = _match(gmsh, 2, record.signatures[(2, tag)], ours[2])
+        closest, _ = gmsh.model.getClosestPoint(2, t, (new[rows] / scale).ravel().tolist())
+        new[rows] = np.reshape(closest, (-1, 3)) * scale
+        on_surface[rows] = True
+    d = new - P0
+    inner = np.flatnonzero(~fixed & ~on_surface)
+    if len(inner):
+        if "volume" not in record._laplacians:
+            record._laplacians["volume"] = _laplacian(elements, len(P0), inner)
+        d[inner] = _extend(record._laplacians["volume"], d)
+    worst = float(np.abs(d).max()) if len(d) else 0.0
+    if worst > 0.1 * record.min_edge_m:
+        raise MorphError(f"a node moves {worst:.3g} m (more than a tenth of the shortest element edge, "
+                         f"{0.1 * record.min_edge_m:.3g} m): the perturbed solid does not correspond to the nominal one")
+    return P0 + d
+
+
+__all__ = ["MorphError", "PlanRecord", "SolidRecord", "active", "classify", "extrusion", "solid", "moved", "morphing", "plan", "recording"]

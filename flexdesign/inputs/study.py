@@ -155,6 +155,7 @@ class Pipeline:
     simulations: dict = field(default_factory=dict)  # name -> the simulation file's TOML
     mode_shapes: int = 0
     pictures: bool = False
+    sensitivities: tuple = ()  # the outputs' sensitivities.<figure>.<parameter> key paths: each point computes them
 
 
 @dataclass
@@ -335,9 +336,19 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
                                 o["start"] or {}, o["starts"])
     return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],
                      n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
-                     pipeline=pipeline(v, path.parent), report=v["report"] or {}, constraints=v["constraints"] or [],
+                     pipeline=_with_sensitivities(pipeline(v, path.parent), v["outputs"]), report=v["report"] or {},
+                     constraints=v["constraints"] or [],
                      optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters),
                      allow_missing=v["allow_missing"], held=v["set"] or {}, bases=bases)
+
+
+def _with_sensitivities(p: Pipeline, outputs: dict) -> Pipeline:
+    """The pipeline with the outputs that read design sensitivities (each point then differentiates by them)."""
+    from dataclasses import replace
+
+    paths = tuple(v for v in (outputs or {}).values()
+                  if isinstance(v, str) and v.strip().startswith(("sensitivities.", "elasticities.")))
+    return replace(p, sensitivities=paths) if paths else p
 
 
 def _bases(v: dict, path: Path) -> dict:

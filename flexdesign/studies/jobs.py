@@ -55,8 +55,9 @@ class Outcome:
 
 def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
     options = asdict(pipeline)
-    if not options.get("pictures"):  # pictures off: the key of a study written before they existed
-        options.pop("pictures", None)
+    for option in ("pictures", "sensitivities"):  # off: the key of a study written before they existed
+        if not options.get(option):
+            options.pop(option, None)
     payload = {"description": description, "pipeline": options, "level": level, "version": __version__}
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -178,7 +179,13 @@ def _compute(j: Job):
                                  model=level_model if method_of(level_spec, a.method) == "full" else None)
         level.release()
         return level, {"convergence_direction": direction}
-    request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations)
+    sensitivities = None
+    if j.pipeline.sensitivities:
+        from ..analysis.sensitivity import parameters_of_paths
+
+        sensitivities = tuple(parameters_of_paths(j.pipeline.sensitivities, spec))
+    request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations,
+                               sensitivities=sensitivities)
     point = pipeline.compute(spec, request, cache, folder=j.folder)
     try:
         _write_point_files(j, point)

@@ -41,7 +41,16 @@ def lookup(results: dict, path: str):
 def lookup_with_reason(results: dict, path: str):
     """(value, "") or (None, why it is absent: the first part of the path this point does not have)."""
     node, walked = results, []
-    for part in path.split("."):
+    parts = path.split(".")
+    i = 0
+    while i < len(parts):
+        part = parts[i]
+        i += 1
+        if isinstance(node, dict) and part not in node:  # a key holding dots (sensitivities' figure and parameter)
+            for j in range(len(parts), i, -1):
+                if ".".join(parts[i - 1:j]) in node:
+                    part, i = ".".join(parts[i - 1:j]), j
+                    break
         if isinstance(node, list):
             try:
                 node = node[int(part)]

@@ -54,6 +54,11 @@ def check_study(spec):
     from ..inputs.study import ComparisonSpec
 
     if not isinstance(spec, ComparisonSpec):
+        if spec.pipeline.sensitivities:  # their parameters named, before any point runs
+            from .. import inputs
+            from ..analysis.sensitivity import parameters_of_paths
+
+            parameters_of_paths(spec.pipeline.sensitivities, inputs.parse(spec.base, source_dir=spec.base_path.parent))
         for key in spec.held:
             check(spec.base, key, f"set.{key}")
         for key in spec.parameters:

@@ -1,0 +1,141 @@
+"""Design sensitivities (issue 28): the semi-analytic derivatives (the nominal mesh morphed, the nominal
+factorisation reused) against numbers computed another way — beam theory's closed forms, the geometry's own
+volume, and central finite differences of complete re-analyses, each side re-meshed (small meshes here; the
+default meshes in benchmarks/sensitivities.py)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flexdesign import geometry, inputs
+from flexdesign.analysis import sensitivity
+from flexdesign.fe.assembly import volume
+from flexdesign.geometry import morph
+
+BOX = {"kind": "box", "material": "steel", "length": "40 mm", "width": "4 mm", "height": "3 mm",
+       "mesh": {"size": "1.5 mm"}, "fix": [{"region": "xmin"}],
+       "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
+       "load": [{"reference": "tip", "force": ["0 N", "0 N", "-1 N"]}]}
+
+
+def test_cantilever_elasticities_are_beam_theorys():
+    """k = 3EI/L^3 (I = w h^3 / 12): elasticities -3 (L), +3 (h), +1 (w); f1 ~ h / L^2: -2, +1, 0.  Tet10 on a
+    tetrahedral mesh gmsh made: every node moved by the 3-D morph (points, curves, surfaces, interior)."""
+    spec = inputs.parse(BOX)
+    _, s = sensitivity.compute(spec, ["length", "width", "height"], n_modes=1)
+    assert all(p.method.startswith("semi-analytic") for p in s.parameters)
+    k = s.elasticities["references.tip.stiffness.2.2"]
+    assert k["length"] == pytest.approx(-3, abs=0.06) and k["height"] == pytest.approx(3, abs=0.06)
+    assert k["width"] == pytest.approx(1, abs=0.01)
+    f = s.elasticities["modes.0.frequency_hz"]
+    assert f["length"] == pytest.approx(-2, abs=0.03) and f["height"] == pytest.approx(1, abs=0.02)
+    assert abs(f["width"]) < 0.01
+    m = s.elasticities["mass_kg"]
+    assert m["length"] == pytest.approx(1, abs=1e-6) and m["width"] == pytest.approx(1, abs=1e-6)
+
+
+def test_morph_moves_the_nominal_mesh_onto_the_perturbed_geometry():
+    """The morphed lever plan: same elements, and its volume changes as the re-meshed geometry's does."""
+    raw, _ = inputs.read_description(geometry_file("bridge_lever_notch.toml"), "x")
+    spec = inputs.parse(raw, source_dir=geometry_file("bridge_lever_notch.toml").parent)
+    with morph.recording() as records:
+        nominal = geometry.build(spec)
+    p = sensitivity.parameters(spec, ["hinge_thickness"])[0]
+    h = 1e-4 * p.value
+    volumes = []
+    for sign in (+1, -1):
+        changed = sensitivity.with_value(spec, p, p.value + sign * h)
+        with morph.morphing(records):
+            moved = geometry.build(changed)
+        assert np.array_equal(moved.mesh.elements, nominal.mesh.elements)
+        assert 0 < np.abs(moved.mesh.points - nominal.mesh.points).max() < 2 * h
+        volumes.append((volume(moved.mesh), volume(geometry.build(changed).mesh)))
+    (mp, rp), (mm, rm) = volumes
+    assert (mp - mm) == pytest.approx(rp - rm, rel=1e-3)
+
+
+def geometry_file(name):
+    from pathlib import Path
+
+    return Path(__file__).resolve().parent.parent / "geometry" / name
+
+
+def _checked(path, size, names, extra=None, modes=4):
+    raw, _ = inputs.read_description(geometry_file(path), "x")
+    raw.setdefault("mesh", {})["size"] = size
+    raw.update(extra or {})
+    spec = inputs.parse(raw, source_dir=geometry_file(path).parent, name="check")
+    _, s = sensitivity.compute(spec, names, n_modes=modes)
+    rows = sensitivity.check(spec, s, n_modes=modes)
+    return s, rows
+
+
+def _assert_agree(s, rows, names):
+    assert {r["parameter"] for r in rows} == set(names)
+    bad = [(r["figure"], r["parameter"], r["scaled_semi_analytic"], r["scaled_finite_difference"]) for r in rows
+           if not r["ok"]]
+    assert not bad, bad
+    # most comparisons agree within 2 % outright, not only within the finite difference's noise
+    assert sum(r["limited_by_noise"] for r in rows) <= 0.35 * len(rows)
+
+
+def test_notch_guider_against_remeshed_finite_differences():
+    names = ["hinge_thickness", "boss_thickness", "hinge_thickness_errors.2"]
+    errors = ["0.02 mm", "-0.01 mm", "0.03 mm", "0 mm", "-0.02 mm", "0.01 mm", "0 mm", "0.01 mm"]
+    s, rows = _checked("notch_guider.toml", "1 mm", names, {"hinge_thickness_errors": errors})
+    _assert_agree(s, rows, names)
+    assert len(rows) > 60
+
+
+def test_cli_sensitivity_writes_its_files(tmp_path):
+    (tmp_path / "box.toml").write_text("\n".join([
+        'kind = "box"', 'material = "steel"', 'length = "40 mm"', 'width = "4 mm"', 'height = "3 mm"',
+        '[mesh]', 'size = "2 mm"', '[[fix]]', 'region = "xmin"', '[[reference]]', 'name = "tip"',
+        'region = "xmax"', 'coupling = "averaging"', '[[load]]', 'reference = "tip"',
+        'force = ["0 N", "0 N", "-1 N"]']))
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "flexdesign", "sensitivity", str(tmp_path / "box.toml"), "--out",
+                          str(out), "--parameters", "length,height", "--modes", "1", "-q"],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["sensitivities"]["references.tip.stiffness.2.2"]) == {"length", "height"}
+    assert results["elasticities"]["mass_kg"]["length"] == pytest.approx(1, abs=1e-6)
+    assert [p["key"] for p in results["sensitivity"]["parameters"]] == ["length", "height"]
+    assert (out / "sensitivities.csv").read_text().count("\n") > 10 and (out / "sensitivities.png").stat().st_size
+    assert "references.tip.stiffness.2.2" in run.stdout
+    bad = subprocess.run([sys.executable, "-m", "flexdesign", "sensitivity", str(tmp_path / "box.toml"), "--out",
+                          str(tmp_path / "bad"), "--parameters", "lenght"], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "did you mean 'length'" in bad.stderr and not (tmp_path / "bad").exists()
+
+
+def test_study_outputs_read_sensitivities(tmp_path):
+    """``sensitivities.<figure>.<parameter>`` and ``elasticities.`` as study outputs; a parameter that is not one
+    refused when the study loads, nothing computed."""
+    lines = ['kind = "box"', 'material = "steel"', 'length = "40 mm"', 'width = "4 mm"', 'height = "3 mm"',
+             '[mesh]', 'size = "2 mm"', '[[fix]]', 'region = "xmin"', '[[reference]]', 'name = "tip"',
+             'region = "xmax"', 'coupling = "averaging"', '[[load]]', 'reference = "tip"',
+             'force = ["0 N", "0 N", "-1 N"]']
+    (tmp_path / "box.toml").write_text("\n".join(lines))
+    study = ['base = "box.toml"', '[parameters]', 'length = ["30 mm", "40 mm"]', '[sample]', 'method = "list"',
+             '[analysis]', 'modes = 1', '[outputs]', 'k = "references.tip.stiffness.2.2"',
+             'dk_dh = "sensitivities.references.tip.stiffness.2.2.height"',
+             'e_L = "elasticities.references.tip.stiffness.2.2.length"']
+    (tmp_path / "study.toml").write_text("\n".join(study))
+    run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "study.toml"), "--out",
+                          str(tmp_path / "out"), "-q"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    for row in rows:  # k = 3 E I / L^3: dk/dh = 3 k / h, elasticity in L about -3
+        assert float(row["dk_dh"]) == pytest.approx(3 * float(row["k"]) / 0.003, rel=0.03)
+        assert float(row["e_L"]) == pytest.approx(-3, abs=0.07)
+    (tmp_path / "bad.toml").write_text("\n".join(study[:-1] + ['e_L = "elasticities.references.tip.stiffness.2.2.lenght"']))
+    bad = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "names no parameter" in bad.stderr, bad.stderr
