@@ -336,10 +336,25 @@ def _tolerance(args):
     from .studies import run as studies
     from .studies import tolerance
 
+    from .studies import budget as linear_budget
+
     out = _out_folder(args.out, "tolerance")
     base, _ = read_description(args.file)
-    study = tolerance.study(args.file, base, tolerance.parse_tolerances(args.tolerance), args.samples, args.seed,
-                            method="full" if args.full else None)
+    given = tolerance.parse_given(args.tolerance)
+    tolerances, shapes = tolerance.tolerances(given), tolerance.distributions(given)
+    method = args.method
+    if method is None:  # first order where every tolerance is small enough for it, else Monte Carlo
+        large = linear_budget.too_large(linear_budget.sources(base, tolerances, shapes, {}))
+        method = "monte-carlo" if large else "linear"
+        if large:
+            print(f"tolerance: Monte Carlo, not the linear budget: {'; '.join(large)}")
+    elif method == "linear":
+        for reason in linear_budget.too_large(linear_budget.sources(base, tolerances, shapes, {})):
+            print(f"tolerance: warning: a first-order answer may not hold: {reason} (check with --method monte-carlo)")
+    if method == "linear":
+        return _linear_budget(args, out, base, tolerances, shapes)
+    study = tolerance.study(args.file, base, tolerances, args.samples, args.seed,
+                            method="full" if args.full else None, shapes=shapes)
     progress = _progress(args)
     result = studies.run(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                          cache=args.cache, progress=progress, point_timeout=args.point_timeout,
@@ -356,6 +371,38 @@ def _tolerance(args):
               f"{st['p95']:>12.5g}  {st['worst']:>12.5g}  {st['worst_key']}")
     print(f"{result.failed} samples failed; wrote {out / 'tolerance.json'} and {out / 'samples.csv'}")
     return EXIT_FAILED_POINTS if result.failed else 0
+
+
+def _linear_budget(args, out: Path, base: dict, tolerances: dict, shapes: dict):
+    """``tolerance --method linear``: the error budget from the design sensitivities (budget.md, budget.csv,
+    budget.json, budget/<figure>.png, results.json of the nominal stage with its sensitivities)."""
+    from .io.output import replaced_directory, write_json
+    from .report import budget as budget_report
+    from .studies import budget as linear_budget
+    from .studies import tolerance
+
+    if (out / "points").exists() or (out / "samples.csv").exists():  # a Monte Carlo run's: never replaced by this
+        raise InputError(f"--out: {out} holds a Monte Carlo tolerance run (points/, samples.csv); the linear budget "
+                         "replaces its folder as a whole: give it another --out")
+    progress = _progress(args, "steps")
+    budget, results = linear_budget.linear(args.file, base, tolerances, shapes, method="full" if args.full else None,
+                                           cache=_cache(args), progress=progress.note, seed=args.seed)
+    progress.close()
+    stats = linear_budget.statistics(budget)
+    with replaced_directory(out, "tolerance") as tmp:
+        write_json(tmp / "results.json", results)
+        write_json(tmp / "budget.json", budget.as_json())
+        write_json(tmp / "tolerance.json", {"method": "linear", "statistics": stats, "units": tolerance.UNITS})
+        budget_report.write_csv(tmp / "budget.csv", budget)
+        (tmp / "budget.md").write_text(budget_report.markdown(budget, Path(args.file).name))
+        budget_report.bar_charts(tmp / "budget", budget)
+    print(f"{'output':>14}  {'unit':>6}  {'nominal':>12}  {'std':>12}  {'5 %':>12}  {'95 %':>12}  largest source "
+          f"(linear budget, {len(budget.sources)} sources, {budget.seconds:.1f} s)")
+    for name, st in stats.items():
+        top = budget.figures[tolerance.OUTPUTS[name]]["contributions"][0]
+        print(f"{name:>14}  {tolerance.UNITS.get(name, ''):>6}  {st['median']:>12.5g}  {st['std']:>12.4g}  "
+              f"{st['p5']:>12.5g}  {st['p95']:>12.5g}  {top['source']} ({100 * top['share']:.0f} %)")
+    print(f"wrote {out / 'budget.md'}, {out / 'budget.csv'} and {out / 'tolerance.json'}")
 
 
 def _schema(args):
@@ -499,7 +546,12 @@ def _run_verbs(sub):
                     help="name=value, e.g. hinge_thickness=\"5 um\" (names and defaults: hinge_thickness 10 um, "
                          "limb_angle 0.05 deg, membrane_thickness 10 um, slot_width 10 um, actuator_misalignment "
                          "0 rad (each push axis, about two axes), drive_guidance 0 (relative scatter of each "
-                         "drive's guidance stiffness)); repeatable")
+                         "drive's guidance stiffness)); \"normal 3 um\" for a normal scatter of that sigma "
+                         "(default uniform within +-); repeatable")
+    tl.add_argument("--method", default=None, choices=["linear", "monte-carlo"],
+                    help="linear: the error budget from the design sensitivities (one analysis and its "
+                         "derivatives: budget.md, budget.csv); monte-carlo: --samples scattered stages. Default linear, "
+                         "monte-carlo where a tolerance exceeds 5 %% of its value (or an angle 0.5 deg)")
     tl.add_argument("--full", action="store_true", help="each sample as one monolithic model")
     _executor_options(tl)
 

@@ -139,3 +139,23 @@ def test_study_outputs_read_sensitivities(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "names no parameter" in bad.stderr, bad.stderr
+
+
+def test_linear_budget_of_known_sensitivities():
+    """The budget's arithmetic against closed forms: a uniform +-a source has sigma a/sqrt(3) and its linear
+    figure's 5 % and 95 % points at nominal -+ 0.9 a |df/dp|; normal sources add in quadrature."""
+    from flexdesign.studies import budget
+
+    s = sensitivity.Sensitivities([sensitivity.Parameter("a", 1.0, "m"), sensitivity.Parameter("b", 2.0, "m")],
+                                  {"f": 10.0, "g": 5.0}, {"f": {"a": 2.0, "b": 0.0}, "g": {"a": 3.0, "b": -4.0}})
+    sources = [budget.Source("a", "x", 1.0, 0.01, "uniform", "m"), budget.Source("b", "y", 2.0, 0.01, "normal", "m")]
+    out = budget.figures(s, sources)
+    f = out["f"]
+    assert f["std"] == pytest.approx(2 * 0.01 / np.sqrt(3))
+    assert f["p05"] == pytest.approx(10 - 0.9 * 0.02, rel=1e-4) and f["p95"] == pytest.approx(10 + 0.9 * 0.02, rel=1e-4)
+    g = out["g"]
+    assert g["std"] == pytest.approx(np.hypot(3 * 0.01 / np.sqrt(3), 4 * 0.01))
+    assert g["contributions"][0]["source"] == "b" and sum(c["share"] for c in g["contributions"]) == pytest.approx(1)
+    assert g["worst_case"] == pytest.approx(0.03 + 0.04)
+    assert budget.too_large([budget.Source("c", "z", 1.0, 0.3, "uniform", "1")])  # +-30 %: no first-order answer
+    assert not budget.too_large(sources)

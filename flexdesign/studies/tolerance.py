@@ -25,31 +25,54 @@ KINDS = {"limb_angle": "angle", "actuator_misalignment": "angle", "drive_guidanc
 OUTPUTS = {"f1": "modes.0.frequency_hz", "f2": "modes.1.frequency_hz", "f3": "modes.2.frequency_hz",
            "z_to_x": "coupling.z.ratio.x", "z_to_y": "coupling.z.ratio.y",
            "rz_per_z": "coupling.z.parasitic.rz", "rx_to_x": "coupling.rx.parasitic.x",
-           "safety_factor": "full_stroke.safety_factor", "peak_stress_pa": "full_stroke.max_von_mises_pa"}
+           "safety_factor": "full_stroke.safety_factor", "peak_stress_pa": "full_stroke.max_von_mises_pa",
+           "x_per_z": "coupling.z.parasitic.x", "y_per_z": "coupling.z.parasitic.y",
+           **{f"J{i}{j}": f"J.{i}.{j}" for i in range(3) for j in range(3)}}
 UNITS = {"f1": "Hz", "f2": "Hz", "f3": "Hz", "z_to_x": "m/m", "z_to_y": "m/m", "rz_per_z": "rad/m", "rx_to_x": "m/rad",
-         "safety_factor": "1", "peak_stress_pa": "Pa"}
+         "safety_factor": "1", "peak_stress_pa": "Pa", "x_per_z": "m/m", "y_per_z": "m/m",
+         **{f"J{i}{j}": "m/m" for i in range(3) for j in range(3)}}
+DISTRIBUTIONS = ("uniform", "normal")  # a tolerance "10 um" is uniform +-10 um; "normal 3 um": sigma 3 um
 # which way is worse: +1 higher is better (the worst sample is the lowest), -1 lower is better; an output
 # without a sense has as its worst sample the one farthest from the median
 SENSES = {"safety_factor": +1, "peak_stress_pa": -1, "z_to_x": +1, "z_to_y": +1}
 
 
-def parse_tolerances(items: list[str]) -> dict:
-    """``--tolerance name=value`` items -> the tolerances (SI), the defaults where not given."""
+def parse_given(items: list[str]) -> dict:
+    """``--tolerance name=value`` items -> {name: value as written}."""
     given = {}
     for item in items or []:
         if "=" not in item:
             raise InputError(f"tolerance.tolerances: got {item!r} (allowed name=value, e.g. hinge_thickness=\"5 um\")")
         name, value = item.split("=", 1)
-        given[name] = value
-    return tolerances(given)
+        given[name] = value.strip().strip('"')
+    return given
+
+
+def parse_tolerances(items: list[str]) -> dict:
+    """``--tolerance name=value`` items -> the tolerances (SI), the defaults where not given."""
+    return tolerances(parse_given(items))
+
+
+def distributions(given: dict) -> dict:
+    """name -> "uniform" (the default: +- the tolerance) or "normal" (the tolerance is one sigma), as written
+    before the value (``hinge_thickness="normal 3 um"``)."""
+    out = {name: "uniform" for name in DEFAULT_TOLERANCES}
+    for name, value in given.items():
+        word = str(value).split()[0] if isinstance(value, str) and value.split() else ""
+        if word in DISTRIBUTIONS:
+            out[name] = word
+    return out
 
 
 def tolerances(given: dict) -> dict:
-    """name -> value (a bare number SI, as in a description file, or a string with a unit) -> the tolerances."""
+    """name -> value (a bare number SI, as in a description file, or a string with a unit, optionally after
+    ``uniform`` or ``normal``: :func:`distributions`) -> the tolerances."""
     tol = dict(DEFAULT_TOLERANCES)
     for name, value in given.items():
         if name not in tol:
             raise InputError(f"tolerance.tolerances: unknown name {name!r} (allowed {', '.join(sorted(tol))})")
+        if isinstance(value, str) and value.split() and value.split()[0] in DISTRIBUTIONS:
+            value = value.split(None, 1)[1] if len(value.split()) > 1 else ""
         kind = KINDS.get(name, "length")
         try:
             v = float(value)
@@ -63,39 +86,66 @@ def tolerances(given: dict) -> dict:
     return tol
 
 
-def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict:
-    """{dotted description key: [value per sample]} (SI numbers), uniform within +- tolerance."""
+def scatter(base: dict, tolerances: dict) -> dict:
+    """{dotted description key: (nominal SI, tolerance SI, tolerance name)} of the parts: each lever's notch (or
+    leaf) thickness and limb angle, the membrane's thickness and slot width (or the notch guider's hinges), and
+    where their tolerances are not zero each actuator's misalignment (two angles) and guidance scale."""
     if base.get("kind") != "z_tilt_stage":
         raise InputError(f"tolerance: supports z_tilt_stage descriptions (got kind {base.get('kind')!r})")
-    if samples < 2:
-        raise InputError(f"tolerance.samples: got {samples} (allowed >= 2 samples for a distribution)")
-    rng = np.random.default_rng(seed)
+    out = {key: (nominal, tol, name) for key, (nominal, tol, name) in _part_scatter(base, tolerances).items()}
+    for i in (1, 2, 3):
+        if tolerances.get("actuator_misalignment"):
+            for k in (0, 1):
+                out[f"actuator{i}.misalignment.{k}"] = (0.0, tolerances["actuator_misalignment"], "actuator_misalignment")
+        if tolerances.get("drive_guidance"):
+            out[f"actuator{i}.guidance_scale"] = (1.0, tolerances["drive_guidance"], "drive_guidance")
+    return out
+
+
+def _part_scatter(base: dict, tolerances: dict) -> dict:
     lever = base.get("lever", {})
     keys = {}
     for i in (1, 2, 3):
         if lever.get("hinge", "leaf") == "notch":
             keys[f"lever{i}.hinge_thickness"] = (to_si(lever["hinge_thickness"], "length", "lever.hinge_thickness"),
-                                                 tolerances["hinge_thickness"])
+                                                 tolerances["hinge_thickness"], "hinge_thickness")
         else:
             keys[f"lever{i}.limb_thickness"] = (to_si(lever["limb_thickness"], "length", "lever.limb_thickness"),
-                                                tolerances["hinge_thickness"])
+                                                tolerances["hinge_thickness"], "hinge_thickness")
         angle = lever["limb_angle"]
         angle = f"{angle} deg" if isinstance(angle, (int, float)) else angle
-        keys[f"lever{i}.limb_angle"] = (to_si(angle, "angle", "lever.limb_angle"), tolerances["limb_angle"])
+        keys[f"lever{i}.limb_angle"] = (to_si(angle, "angle", "lever.limb_angle"), tolerances["limb_angle"], "limb_angle")
     if base.get("guider", "diaphragm") == "diaphragm":
         table = base.get("diaphragm", {})
         keys["diaphragm.thickness"] = (to_si(table["thickness"], "length", "diaphragm.thickness"),
-                                       tolerances["membrane_thickness"])
+                                       tolerances["membrane_thickness"], "membrane_thickness")
         if "slot_width" in table:
             keys["diaphragm.slot_width"] = (to_si(table["slot_width"], "length", "diaphragm.slot_width"),
-                                            tolerances["slot_width"])
+                                            tolerances["slot_width"], "slot_width")
     else:
         table = base.get("notch_guider", {})
         keys["notch_guider.hinge_thickness"] = (to_si(table["hinge_thickness"], "length", "notch_guider.hinge_thickness"),
-                                                tolerances["hinge_thickness"])
+                                                tolerances["hinge_thickness"], "hinge_thickness")
+    return keys
+
+
+def perturbations(base: dict, tolerances: dict, samples: int, seed: int, shapes: dict | None = None) -> dict:
+    """{dotted description key: [value per sample]} (SI numbers), uniform within +- tolerance (or normal with
+    it as sigma where ``shapes`` says so: :func:`distributions`)."""
+    if base.get("kind") != "z_tilt_stage":
+        raise InputError(f"tolerance: supports z_tilt_stage descriptions (got kind {base.get('kind')!r})")
+    keys = _part_scatter(base, tolerances)
+    if samples < 2:
+        raise InputError(f"tolerance.samples: got {samples} (allowed >= 2 samples for a distribution)")
+    shapes = shapes or {}
+    rng = np.random.default_rng(seed)
+
+    def draw(tol, name, size):
+        return rng.normal(0.0, tol, size) if shapes.get(name) == "normal" else rng.uniform(-tol, tol, size)
+
     out = {}
-    for key, (nominal, tol) in keys.items():
-        values = nominal + rng.uniform(-tol, tol, samples)
+    for key, (nominal, tol, name) in keys.items():
+        values = nominal + draw(tol, name, samples)
         # angles: the description reads bare numbers as degrees
         out[key] = [f"{math.degrees(v):.9g} deg" if key.endswith("limb_angle") else float(v) for v in values]
     # the actuators: drawn from the same generator after the parts, so that a run without them keeps its samples
@@ -103,10 +153,10 @@ def perturbations(base: dict, tolerances: dict, samples: int, seed: int) -> dict
         if tolerances.get("actuator_misalignment"):
             a = tolerances["actuator_misalignment"]
             out[f"actuator{i}.misalignment"] = [[f"{x:.9g} rad", f"{y:.9g} rad"]
-                                                for x, y in rng.uniform(-a, a, (samples, 2))]
+                                                for x, y in draw(a, "actuator_misalignment", (samples, 2))]
         if tolerances.get("drive_guidance"):
             g = tolerances["drive_guidance"]
-            out[f"actuator{i}.guidance_scale"] = [float(v) for v in 1.0 + rng.uniform(-g, g, samples)]
+            out[f"actuator{i}.guidance_scale"] = [float(v) for v in 1.0 + draw(g, "drive_guidance", samples)]
     return out
 
 
@@ -135,20 +185,22 @@ def summarise(rows: list[dict], names=OUTPUTS, senses: dict | None = None) -> di
         sense = senses.get(name)
         score = -sense * v if sense else np.abs(v - median)
         worst = finite[int(np.argmax(score))]
-        stats[name] = {"median": median, "p5": float(np.percentile(v, 5)), "p95": float(np.percentile(v, 95)),
+        stats[name] = {"median": median, "std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
+                       "p5": float(np.percentile(v, 5)), "p95": float(np.percentile(v, 95)),
                        "min": float(v.min()), "max": float(v.max()), "worst": float(worst[name]),
                        "worst_key": worst.get("key"), "samples": int(len(v)),
                        "not_finite": len(solved) - len(finite)}
     return stats
 
 
-def study(path, base: dict, tolerances: dict, samples: int, seed: int, method: str | None = None):
+def study(path, base: dict, tolerances: dict, samples: int, seed: int, method: str | None = None,
+          shapes: dict | None = None):
     """The samples as a study of ``list`` points (process pool, hashed points, resumable)."""
     from pathlib import Path
 
     from ..inputs.study import AnalysisOptions, Pipeline, StudySpec
 
-    values = perturbations(base, tolerances, samples, seed)
+    values = perturbations(base, tolerances, samples, seed, shapes)
     path = Path(path).resolve()
     return StudySpec(path=path, base_path=path, base=base, parameters=values, method="list", n=samples, seed=seed,
                      outputs=dict(OUTPUTS), text=f"# flexdesign tolerance {path.name} --samples {samples} --seed {seed}\n",

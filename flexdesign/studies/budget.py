@@ -1,0 +1,135 @@
+"""``flexdesign tolerance --method linear``: the error budget of a stage, first-order second moments from its
+design sensitivities (one analysis and its derivatives, :mod:`flexdesign.analysis.sensitivity`) instead of one
+analysis per Monte Carlo sample.
+
+Each tolerance is a source: a parameter (``lever2.hinge_thickness``, ``actuator1.misalignment.0``), its
+tolerance and distribution — uniform within +- a (sigma a / sqrt 3) or normal with sigma a.  A figure f's
+budget: each source's contribution |df/dp| sigma_p (its 1-sigma share of the scatter), its worst case
+|df/dp| a, and its share of the variance; the figure's standard deviation sqrt(sum of the squares) and its
+5-95 % band, from the linearised figure under the stated distributions (sampled: a sum of uniform and normal
+terms is not normal).  First order: right while each tolerance moves the figure linearly — a tolerance above
+:data:`LINEAR_LIMIT` of its parameter (or an angle above 0.5 deg) is not, and makes Monte Carlo the default.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from . import tolerance as scatter_model
+
+LINEAR_LIMIT = 0.05  # a tolerance past this fraction of its parameter's value is no first-order question
+ANGLE_LIMIT = math.radians(0.5)  # (for a parameter whose nominal is zero: an actuator's misalignment)
+SIGMA_PER_TOLERANCE = {"uniform": 1 / math.sqrt(3), "normal": 1.0}
+BAND_SAMPLES = 20_000  # draws of the linearised figures for the 5-95 % band
+
+
+@dataclass
+class Source:
+    key: str  # the dotted description key
+    name: str  # the tolerance it scatters by (hinge_thickness, actuator_misalignment, ...)
+    nominal: float  # SI
+    tolerance: float  # SI: +- a (uniform) or sigma (normal)
+    distribution: str
+    unit: str
+
+    @property
+    def sigma(self) -> float:
+        return self.tolerance * SIGMA_PER_TOLERANCE[self.distribution]
+
+
+@dataclass
+class Budget:
+    sources: list
+    figures: dict  # figure -> {nominal, std, p05, p95, contributions: [...]} (largest share first)
+    notes: list = field(default_factory=list)
+    seconds: float = 0.0
+
+    def as_json(self) -> dict:
+        return {"method": "linear (first-order second moments from the design sensitivities)",
+                "sources": [{"key": s.key, "tolerance_name": s.name, "nominal": s.nominal, "tolerance": s.tolerance,
+                             "distribution": s.distribution, "sigma": s.sigma, "unit": s.unit} for s in self.sources],
+                "figures": self.figures, "notes": self.notes, "seconds": self.seconds}
+
+
+def sources(base: dict, tolerances: dict, shapes: dict, units: dict) -> list[Source]:
+    """The scatter of ``flexdesign tolerance`` as budget sources (zero tolerances left out)."""
+    return [Source(key, name, nominal, tol, shapes.get(name, "uniform"), units.get(key, ""))
+            for key, (nominal, tol, name) in scatter_model.scatter(base, tolerances).items() if tol > 0]
+
+
+def too_large(found: list[Source]) -> list[str]:
+    """The sources a first-order answer cannot carry (said, and Monte Carlo the default then)."""
+    out = []
+    for s in found:
+        if s.nominal and s.tolerance / abs(s.nominal) > LINEAR_LIMIT:
+            out.append(f"{s.key} +-{100 * s.tolerance / abs(s.nominal):.3g} % of its value (first order holds to "
+                       f"{100 * LINEAR_LIMIT:g} %)")
+        elif not s.nominal and s.unit == "rad" and s.tolerance > ANGLE_LIMIT:
+            out.append(f"{s.key} +-{math.degrees(s.tolerance):.3g} deg (first order holds to "
+                       f"{math.degrees(ANGLE_LIMIT):g} deg)")
+    return out
+
+
+def linear(path, base: dict, tolerances: dict, shapes: dict, method: str | None = None, cache=None, progress=None,
+           seed: int = 1):
+    """(Budget, the nominal point's results.json with its sensitivities) of the description ``base`` (read from
+    ``path``) under the tolerances (:func:`flexdesign.studies.tolerance.tolerances`, ``shapes`` their
+    distributions)."""
+    from .. import inputs, pipeline
+    from ..analysis import sensitivity
+
+    t0 = time.perf_counter()
+    spec = inputs.parse(base, source_dir=Path(path).resolve().parent, name=Path(path).stem)
+    units = {k: p.unit for k, p in sensitivity.available(spec).items()}
+    found = sources(base, tolerances, shapes, units)
+    if not found:
+        raise InputError("tolerance.tolerances: every tolerance is zero; nothing to budget")
+    point = pipeline.compute(spec, pipeline.Request(modes=6, method=method, sensitivities=tuple(s.key for s in found)),
+                             cache, progress)
+    results = pipeline.results(point)
+    point.release()
+    s = point.sensitivities
+    budget = Budget(found, figures(s, found, seed), list(s.notes))
+    budget.seconds = time.perf_counter() - t0
+    return budget, results
+
+
+def figures(s, found: list[Source], seed: int = 1) -> dict:
+    """Every figure's budget (contributions largest first) and its band under the distributions."""
+    rng = np.random.default_rng(seed)
+    draws = np.array([rng.normal(0, src.tolerance, BAND_SAMPLES) if src.distribution == "normal"
+                      else rng.uniform(-src.tolerance, src.tolerance, BAND_SAMPLES) for src in found])
+    out = {}
+    for f, row in s.derivatives.items():
+        d = np.array([row.get(src.key, 0.0) for src in found])
+        c = np.abs(d) * np.array([src.sigma for src in found])
+        var = float(np.sum(c**2))
+        spread = s.nominal[f] + d @ draws
+        items = [{"source": src.key, "tolerance": src.tolerance, "distribution": src.distribution, "unit": src.unit,
+                  "sensitivity": float(di), "contribution_1sigma": float(ci),
+                  "worst_case": float(abs(di) * src.tolerance), "share": float(ci**2 / var) if var else 0.0}
+                 for src, di, ci in zip(found, d, c)]
+        items.sort(key=lambda it: -it["share"])
+        out[f] = {"nominal": s.nominal[f], "std": math.sqrt(var), "p05": float(np.percentile(spread, 5)),
+                  "p95": float(np.percentile(spread, 95)), "worst_case": float(sum(it["worst_case"] for it in items)),
+                  "contributions": items}
+    return out
+
+
+def statistics(budget: Budget) -> dict:
+    """``tolerance.json``'s statistics, by the Monte Carlo outputs' names (median = the nominal: first order)."""
+    out = {}
+    for name, path in scatter_model.OUTPUTS.items():
+        b = budget.figures.get(path)
+        if b is not None:
+            out[name] = {"median": b["nominal"], "std": b["std"], "p5": b["p05"], "p95": b["p95"]}
+    return out
+
+
+__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "linear", "sources", "statistics", "too_large"]
