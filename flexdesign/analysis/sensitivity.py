@@ -47,7 +47,7 @@ ZERO = 1e-6  # a parasitic motion this far below its group's largest is round-of
 
 # the headline figures (results.json key paths, dotted as study outputs name them)
 FIGURES = [re.compile(p + "$") for p in (
-    r"mass_kg", r"modes\.\d+\.frequency_hz", r"J\.\d+\.\d+", r"M_S2P\.\d+\.\d+",
+    r"mass_kg", r"modes\.\d+\.frequency_hz", r"modes_by_label\.\w+", r"J\.\d+\.\d+", r"M_S2P\.\d+\.\d+",
     r"references\.[^.]+\.stiffness\.(\d)\.\1", r"working_stiffness\.\w+", r"constraint_stiffness\.\w+",
     r"stiffness_ratios\.[\w/]+", r"coupling\.\w+\.parasitic\.\w+",
     r"full_stroke\.(max_von_mises_pa|safety_factor|actuator_stroke_needed_m|actuator_force_needed_n)",
@@ -292,11 +292,15 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
         if progress:
             progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")
         tp = time.perf_counter()
-        plus, minus = _pair(model, spec, p, relative_step, method, cache)
+        plus, minus, span = _pair(model, spec, p, relative_step, method, cache, base)
         p.seconds = time.perf_counter() - tp
+        moved = _relabelled(nominal.results, model.last)
         for f in base:
-            if f in plus and f in minus:
-                rows[f][p.key] = (plus[f] - minus[f]) / (2 * p.step)
+            if f in plus and f in minus and f not in moved:
+                rows[f][p.key] = (plus[f] - minus[f]) / span
+        if moved:
+            notes.append(f"{p.key}: no derivative of {', '.join(sorted(moved))}: the label goes to another mode "
+                         "between p - h and p + h (a pair of modes; modes.N.frequency_hz has it)")
         notes += _kinks(p, nominal.results, model.last)
     notes += _pairs(nominal.results)
     model.release()
@@ -304,23 +308,39 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
     return nominal, s
 
 
-def _pair(model, spec, p: Parameter, relative: float, method, cache) -> tuple[dict, dict]:
-    """The figures at p + h and p - h, morphed; re-meshed where the morph is impossible."""
+def _pair(model, spec, p: Parameter, relative: float, method, cache, base: dict) -> tuple[dict, dict, float]:
+    """(the figures at the upper and lower point, their distance): p +- h morphed; one-sided where p + h or p - h
+    is outside the parameter's range (a value on its bound); re-meshed where the morph is impossible."""
     from ..geometry.morph import MorphError
 
     p.step = step_of(p, relative)
+    model.last = []
+    name = next(part for part in reversed(p.key.split(".")) if not part.isdigit())
     try:
-        out = []
+        sides, refused = {}, {}
         for sign in (+1, -1):
-            out.append(model.perturbed(with_value(spec, p, p.value + sign * p.step)))
+            try:
+                sides[sign] = model.perturbed(with_value(spec, p, p.value + sign * p.step))
+            except InputError as exc:
+                if name not in str(exc):
+                    raise
+                refused[sign] = str(exc)  # outside the parameter's range (errors name it): that side is p itself
+        if not sides:
+            raise InputError(f"sensitivity.{p.key}: neither p + h nor p - h is allowed ({refused[+1]})")
         p.method = model.method
-        return tuple(out)
+        if refused:
+            (sign, why), = refused.items()
+            p.method += f"; one-sided (p {'+' if sign > 0 else '-'} h is outside the parameter's range: {why})"
+            sides[sign] = base
+            return sides[+1], sides[-1], p.step
+        return sides[+1], sides[-1], 2 * p.step
     except (MorphError, InputError) as exc:
         p.step = step_of(p, REMESHED_STEP)
         p.method = f"re-meshed central difference (h = {REMESHED_STEP:g} p: {exc})"
         model.last = []
-        return tuple(figures(analyze(with_value(spec, p, p.value + sign * p.step), model.n_modes, method=method,
-                                     cache=cache).results) for sign in (+1, -1))
+        plus, minus = (figures(analyze(with_value(spec, p, p.value + sign * p.step), model.n_modes, method=method,
+                                       cache=cache).results) for sign in (+1, -1))
+        return plus, minus, 2 * p.step
 
 
 def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.02, 0.03, 0.04, 0.05),
@@ -363,6 +383,20 @@ def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.
                          "finite_difference_error": fd_error, "tolerance": tol, "ok": bool(diff <= max(tol, 3 * fd_error)),
                          "limited_by_noise": bool(tol < diff <= 3 * fd_error)})
     return rows
+
+
+def _relabelled(nominal: dict, perturbed: list) -> set:
+    """The ``modes_by_label`` figures whose label is another mode at p - h or p + h than at p."""
+    def first(results):
+        out = {}
+        for k, m in enumerate(results.get("modes", [])):
+            out.setdefault(m["label"], k)
+        return out
+
+    here = first(nominal)
+    return {f"modes_by_label.{label}" for r in perturbed for label, k in first(r).items()
+            if here.get(label) != k} | {f"modes_by_label.{label}" for label in here
+                                        if any(label not in first(r) for r in perturbed)}
 
 
 def _kinks(p: Parameter, nominal: dict, perturbed: list) -> list[str]:
