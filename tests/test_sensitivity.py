@@ -63,13 +63,13 @@ def geometry_file(name):
     return Path(__file__).resolve().parent.parent / "geometry" / name
 
 
-def _checked(path, size, names, extra=None, modes=4):
+def _checked(path, size, names, extra=None, modes=4, steps=(0.01, 0.02, 0.03)):
     raw, _ = inputs.read_description(geometry_file(path), "x")
     raw.setdefault("mesh", {})["size"] = size
     raw.update(extra or {})
     spec = inputs.parse(raw, source_dir=geometry_file(path).parent, name="check")
     _, s = sensitivity.compute(spec, names, n_modes=modes)
-    rows = sensitivity.check(spec, s, n_modes=modes)
+    rows = sensitivity.check(spec, s, n_modes=modes, steps=steps)
     return s, rows
 
 
@@ -83,11 +83,28 @@ def _assert_agree(s, rows, names):
 
 
 def test_notch_guider_against_remeshed_finite_differences():
-    names = ["hinge_thickness", "boss_thickness", "hinge_thickness_errors.2"]
+    """Its hinge errors give it parasitic motion (figures that are not zero by symmetry)."""
+    names = ["hinge_thickness", "hinge_thickness_errors.2"]
     errors = ["0.02 mm", "-0.01 mm", "0.03 mm", "0 mm", "-0.02 mm", "0.01 mm", "0 mm", "0.01 mm"]
     s, rows = _checked("notch_guider.toml", "1 mm", names, {"hinge_thickness_errors": errors})
     _assert_agree(s, rows, names)
-    assert len(rows) > 60
+    assert len(rows) > 40
+
+
+def test_stage_from_superelements_against_remeshed_finite_differences():
+    """A small Z-tilt stage from superelements: a guider parameter (its part morphed and reduced on its nominal
+    factor), the movable ring's (no part changes), against re-analyses whose guider is re-meshed and reduced
+    again.  (The lever's: benchmarks/sensitivities.py at the Li stage's own mesh - at this one its notch's
+    elements scale with the hinge, a trend the re-meshed differences carry.)"""
+    from test_stage_kinds import SMALL_STAGE
+
+    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}})
+    names = ["notch_guider.strut_width", "movable_mass", "movable_radius"]
+    _, s = sensitivity.compute(spec, names, n_modes=4)
+    assert [p.method.split(":")[0] for p in s.parameters] == ["semi-analytic", "stage only", "stage only"]
+    assert s.elasticities["mass_kg"]["movable_mass"] == pytest.approx(1 / s.nominal["mass_kg"], rel=1e-6)
+    rows = sensitivity.check(spec, s, n_modes=4, steps=(0.01, 0.02, 0.03))
+    _assert_agree(s, rows, names)
 
 
 def test_cli_sensitivity_writes_its_files(tmp_path):

@@ -275,7 +275,7 @@ def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
     assert a != tolerance.perturbations(base, tolerance.DEFAULT_TOLERANCES, 3, seed=8)
     assert all(abs(v - 0.8e-3) <= 10e-6 for v in a["lever2.hinge_thickness"])
     assert main(["tolerance", str(path), "--samples", "2", "--seed", "7", "--out", str(tmp_path / "tol"),
-                 "--workers", "2"]) == 0
+                 "--workers", "2", "--method", "monte-carlo"]) == 0
     stats = json.loads((tmp_path / "tol" / "tolerance.json").read_text())["statistics"]
     assert 1e2 < stats["z_to_x"]["median"] < 1e9  # symmetric: ~1e12 (round-off); scattered: finite
     assert stats["f1"]["p5"] > 0

@@ -309,8 +309,27 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
 
 
 def _pair(model, spec, p: Parameter, relative: float, method, cache, base: dict) -> tuple[dict, dict, float]:
-    """(the figures at the upper and lower point, their distance): p +- h morphed; one-sided where p + h or p - h
-    is outside the parameter's range (a value on its bound); re-meshed where the morph is impossible."""
+    """(the figures at the upper and lower point, their distance): p +- h morphed (h / 100 where OpenCASCADE
+    builds p +- h with other curves: a notch's circle tangent to an edge); one-sided where p + h or p - h is
+    outside the parameter's range (a value on its bound); re-meshed where the morph is impossible."""
+    from ..geometry.morph import MorphError
+
+    try:
+        return _morphed_pair(model, spec, p, relative, base)
+    except MorphError:
+        pass
+    try:
+        return _morphed_pair(model, spec, p, relative / 100, base)
+    except (MorphError, InputError) as exc:
+        p.step = step_of(p, REMESHED_STEP)
+        p.method = f"re-meshed central difference (h = {REMESHED_STEP:g} p: {exc})"
+        model.last = []
+        plus, minus = (figures(analyze(with_value(spec, p, p.value + sign * p.step), model.n_modes, method=method,
+                                       cache=cache).results) for sign in (+1, -1))
+        return plus, minus, 2 * p.step
+
+
+def _morphed_pair(model, spec, p: Parameter, relative: float, base: dict) -> tuple[dict, dict, float]:
     from ..geometry.morph import MorphError
 
     p.step = step_of(p, relative)
@@ -321,26 +340,23 @@ def _pair(model, spec, p: Parameter, relative: float, method, cache, base: dict)
         for sign in (+1, -1):
             try:
                 sides[sign] = model.perturbed(with_value(spec, p, p.value + sign * p.step))
+            except MorphError as exc:  # the geometry changes its curves on this side (a tangency at p)
+                refused[sign] = f"its geometry has other curves there: {exc}"
             except InputError as exc:
                 if name not in str(exc):
                     raise
-                refused[sign] = str(exc)  # outside the parameter's range (errors name it): that side is p itself
+                refused[sign] = f"outside the parameter's range: {exc}"  # (errors name it): that side is p itself
         if not sides:
-            raise InputError(f"sensitivity.{p.key}: neither p + h nor p - h is allowed ({refused[+1]})")
-        p.method = model.method
+            raise MorphError(f"neither p + h nor p - h: {refused[+1]}; {refused[-1]}")
+        p.method = model.method.replace("h = 1e-4 p", f"h = {relative:g} p")
         if refused:
             (sign, why), = refused.items()
-            p.method += f"; one-sided (p {'+' if sign > 0 else '-'} h is outside the parameter's range: {why})"
+            p.method += f"; one-sided (not p {'+' if sign > 0 else '-'} h, {why})"
             sides[sign] = base
             return sides[+1], sides[-1], p.step
         return sides[+1], sides[-1], 2 * p.step
-    except (MorphError, InputError) as exc:
-        p.step = step_of(p, REMESHED_STEP)
-        p.method = f"re-meshed central difference (h = {REMESHED_STEP:g} p: {exc})"
-        model.last = []
-        plus, minus = (figures(analyze(with_value(spec, p, p.value + sign * p.step), model.n_modes, method=method,
-                                       cache=cache).results) for sign in (+1, -1))
-        return plus, minus, 2 * p.step
+    except InputError as exc:
+        raise MorphError(str(exc)) from None
 
 
 def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.02, 0.03, 0.04, 0.05),
@@ -377,7 +393,8 @@ def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.
             scale = p.value if p.value else h  # p df/dp; at p = 0, h df/dp
             fd, fd_error = coef[1] * scale / h, math.sqrt(max(cov[1, 1], 0.0)) * abs(scale) / h
             semi = row[key] * scale
-            tol = max(0.02 * abs(fd), 1e-3 * largest[f] * abs(scale / p.value if p.value else 1.0))
+            tol = max(0.02 * abs(fd), 1e-3 * largest[f] * abs(scale / p.value if p.value else 1.0),
+                      1e-9 * abs(base[f]))  # (a figure that does not depend on p: round-off either way)
             diff = abs(semi - fd)
             rows.append({"figure": f, "parameter": key, "scaled_semi_analytic": semi, "scaled_finite_difference": fd,
                          "finite_difference_error": fd_error, "tolerance": tol, "ok": bool(diff <= max(tol, 3 * fd_error)),
