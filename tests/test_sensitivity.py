@@ -176,3 +176,37 @@ def test_linear_budget_of_known_sensitivities():
     assert g["worst_case"] == pytest.approx(0.03 + 0.04)
     assert budget.too_large([budget.Source("c", "z", 1.0, 0.3, "uniform", "1")])  # +-30 %: no first-order answer
     assert not budget.too_large(sources)
+
+
+def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
+    """Minimise a cantilever's mass for a tip stiffness >= 5e5 N/m over height and width: k ~ w h^3, mass ~ w h,
+    so the optimum is the tallest section (h on its bound) with the width that just holds k.  SLSQP gets there
+    on the points' own gradients in a few evaluations; an output without a sensitivity (an effective mass
+    fraction) is differenced, and the report says so."""
+    import csv
+
+    (tmp_path / "box.toml").write_text("\n".join([
+        'kind = "box"', 'material = "steel"', 'length = "40 mm"', 'width = "4 mm"', 'height = "3 mm"',
+        '[mesh]', 'size = "2 mm"', '[[fix]]', 'region = "xmin"', '[[reference]]', 'name = "tip"',
+        'region = "xmax"', 'coupling = "averaging"', '[[load]]', 'reference = "tip"',
+        'force = ["0 N", "0 N", "-1 N"]']))
+    study = ['base = "box.toml"', 'constraints = ["k >= 5e5"]', '[parameters]',
+             'height = {low = "2 mm", high = "4 mm"}', 'width = {low = "2 mm", high = "6 mm"}', '[optimize]',
+             'minimize = "mass"', 'method = "SLSQP"', 'max_evaluations = 20', '[analysis]', 'modes = 1',
+             '[outputs]', 'mass = "mass_kg"', 'k = "references.tip.stiffness.2.2"']
+    (tmp_path / "study.toml").write_text("\n".join(study))
+    run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "study.toml"), "--out",
+                          str(tmp_path / "out"), "-q"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    best = next(r for r in rows if r["best"] == "True")
+    assert float(best["param.height"].split()[0]) == pytest.approx(4.0, abs=1e-6)
+    assert float(best["k"]) == pytest.approx(5e5, rel=1e-3) and len(rows) <= 12
+    assert "gradients: design sensitivities" in (tmp_path / "out" / "report.md").read_text()
+    with_fd = study[:1] + ['constraints = ["k >= 5e5", "fz <= 2"]'] + study[2:] + [
+        'fz = "modes.0.effective_mass_fraction.z"']
+    (tmp_path / "fd.toml").write_text("\n".join(with_fd))
+    run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "fd.toml"), "--out",
+                          str(tmp_path / "fd"), "-q"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "finite differences for fz <= 2" in (tmp_path / "fd" / "report.md").read_text()

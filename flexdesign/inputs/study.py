@@ -18,7 +18,8 @@ from .schema import (REQUIRED, Anything, Boolean, Choice, Field, Integer, ListOf
                      Table, Text, refuse)
 
 SAMPLERS = ("grid", "list", "lhs", "sobol")
-OPTIMIZERS = ("COBYLA", "COBYQA", "Nelder-Mead", "Powell")  # scipy.optimize.minimize methods with bounds
+OPTIMIZERS = ("COBYLA", "COBYQA", "Nelder-Mead", "Powell", "SLSQP", "trust-constr")  # scipy.optimize with bounds
+GRADIENT_OPTIMIZERS = ("SLSQP", "trust-constr")  # these take each point's design sensitivities as gradients
 
 SAMPLE = Table("sample", "how the points are chosen", [
     Field("method", Choice(SAMPLERS), "grid", "every combination of the lists (grid), the lists zipped (list), "
@@ -54,7 +55,9 @@ REPORT = Table("report", "what the report adds", [
 OPTIMIZE = Table("optimize", "minimise or maximise one output over the range parameters (scipy.optimize)", [
     Field("minimize", Text("an output"), None, "the output to minimise (or maximize)"),
     Field("maximize", Text("an output"), None, "the output to maximise"),
-    Field("method", Choice(OPTIMIZERS), "COBYLA", "the scipy.optimize.minimize method"),
+    Field("method", Choice(OPTIMIZERS), "COBYLA", "the scipy.optimize.minimize method; SLSQP and trust-constr use "
+          "every point's design sensitivities as the gradients of the objective and the constraints (an output "
+          "without one: finite differences, said in the report)"),
     Field("max_evaluations", Integer(), 30, "the evaluation budget", minimum=2, maximum=100000),
     Field("start", Mapping(Anything("a value in the range's unit"), "parameter", identifiers=False), None,
           "where the search starts", default_doc="the middle of every range"),
@@ -156,6 +159,7 @@ class Pipeline:
     mode_shapes: int = 0
     pictures: bool = False
     sensitivities: tuple = ()  # the outputs' sensitivities.<figure>.<parameter> key paths: each point computes them
+    gradients: tuple = ()  # parameters every point differentiates by (a gradient optimiser's)
 
 
 @dataclass
@@ -334,21 +338,24 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
             refuse("optimize.start", f"unknown parameter(s) {sorted(unknown)}", ", ".join(parameters))
         optimize = Optimisation(objective, 1.0 if o["minimize"] else -1.0, o["method"], o["max_evaluations"],
                                 o["start"] or {}, o["starts"])
+    gradients = tuple(parameters) if optimize is not None and optimize.method in GRADIENT_OPTIMIZERS else ()
     return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],
                      n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
-                     pipeline=_with_sensitivities(pipeline(v, path.parent), v["outputs"]), report=v["report"] or {},
+                     pipeline=_with_sensitivities(pipeline(v, path.parent), v["outputs"], gradients),
+                     report=v["report"] or {},
                      constraints=v["constraints"] or [],
                      optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters),
                      allow_missing=v["allow_missing"], held=v["set"] or {}, bases=bases)
 
 
-def _with_sensitivities(p: Pipeline, outputs: dict) -> Pipeline:
-    """The pipeline with the outputs that read design sensitivities (each point then differentiates by them)."""
+def _with_sensitivities(p: Pipeline, outputs: dict, gradients: tuple = ()) -> Pipeline:
+    """The pipeline with the outputs that read design sensitivities and the parameters a gradient optimiser
+    differentiates by (each point then computes them)."""
     from dataclasses import replace
 
     paths = tuple(v for v in (outputs or {}).values()
                   if isinstance(v, str) and v.strip().startswith(("sensitivities.", "elasticities.")))
-    return replace(p, sensitivities=paths) if paths else p
+    return replace(p, sensitivities=paths, gradients=tuple(gradients)) if paths or gradients else p
 
 
 def _bases(v: dict, path: Path) -> dict:

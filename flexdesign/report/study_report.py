@@ -199,6 +199,8 @@ def optimisation_lines(study, rows, o: dict | None) -> list[str]:
              f"{o.get('starts', 1)} start(s); scipy: {o['scipy_message']}"]
     if study.constraints:
         lines.append("subject to " + ", ".join(f"`{c}`" for c in study.constraints))
+    if o.get("gradients"):
+        lines.append(f"gradients: {o['gradients']}")
     best = next((r for r in rows if r.get("best")), None)
     if best:
         lines += ["", f"Best feasible point (start {best.get('start', 1)}, evaluation {best['evaluation']}): " + ", ".join(

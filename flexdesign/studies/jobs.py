@@ -55,7 +55,7 @@ class Outcome:
 
 def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
     options = asdict(pipeline)
-    for option in ("pictures", "sensitivities"):  # off: the key of a study written before they existed
+    for option in ("pictures", "sensitivities", "gradients"):  # off: the key of a study written before they existed
         if not options.get(option):
             options.pop(option, None)
     payload = {"description": description, "pipeline": options, "level": level, "version": __version__}
@@ -180,10 +180,11 @@ def _compute(j: Job):
         level.release()
         return level, {"convergence_direction": direction}
     sensitivities = None
-    if j.pipeline.sensitivities:
+    if j.pipeline.sensitivities or j.pipeline.gradients:
         from ..analysis.sensitivity import parameters_of_paths
 
-        sensitivities = tuple(parameters_of_paths(j.pipeline.sensitivities, spec))
+        named = parameters_of_paths(j.pipeline.sensitivities, spec)
+        sensitivities = tuple(named + [k for k in j.pipeline.gradients if k not in named])
     request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations,
                                sensitivities=sensitivities)
     point = pipeline.compute(spec, request, cache, folder=j.folder)

@@ -4,7 +4,7 @@
     limb_angle = {low = "5 deg", high = "30 deg"}        # bounds of the search
     [optimize]
     maximize = "R"                                       # or minimize = "peak_stress"
-    method = "COBYLA"                                    # COBYLA | COBYQA | Nelder-Mead | Powell
+    method = "COBYLA"                                    # COBYLA | COBYQA | Nelder-Mead | Powell | SLSQP | trust-constr
     max_evaluations = 20                                 # per start
     starts = 4                                           # independent searches (the first from start)
     constraints = ...                                    # the study's top-level constraints = ["f1 >= 2000"]
@@ -15,6 +15,11 @@ workers.  Every evaluation is an ordinary design point - hashed, written atomica
 re-run or ``--resume`` replays the (deterministic) searches from the finished points without solving them
 again.  A failed point (infeasible geometry) counts as a bad objective, not as an error.  The rows come back
 in evaluation order per start, with ``start``, ``evaluation`` and the best feasible point marked.
+
+SLSQP and trust-constr take gradients: every point then computes its design sensitivities by the study's
+parameters (:mod:`flexdesign.analysis.sensitivity`, about one analysis more), and the objective's and each
+constraint's gradient follow from them (:mod:`.gradients`); one without a sensitivity is differenced over the
+unit cube, each step a point, and the summary says which.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..errors import InputError
-from ..inputs.study import split_unit
+from ..inputs.study import GRADIENT_OPTIMIZERS, split_unit
 from . import outputs as outs
 from . import plan
 from .jobs import prepare, row
@@ -38,16 +43,22 @@ PENALTY = 1e3  # per unit of constraint violation, in units of the objective's f
 # the constraints itself; Nelder-Mead and Powell see them only through this penalty)
 
 
-class _Search:
-    """One start's search: its evaluations (rows), a memo of the points it has seen, the objective's scale."""
+FD_STEP = 1e-3  # unit-cube step of a finite-difference gradient (an output without a sensitivity)
 
-    def __init__(self, study, constraints, out, executor, cache, index, x0, progress, lock):
+
+class _Search:
+    """One start's search: its evaluations (rows), a memo of the points it has seen, the objective's scale;
+    for a gradient method each point's gradients (from its design sensitivities: :mod:`.gradients`)."""
+
+    def __init__(self, study, constraints, out, executor, cache, index, x0, progress, lock, spans=None):
         self.study, self.constraints, self.out, self.executor, self.cache = study, constraints, out, executor, cache
         self.index, self.x0, self.progress, self.lock = index, x0, progress, lock
+        self.spans = spans  # each range's span in SI (a gradient method's unit-cube scaling)
         self.evaluations: list[dict] = []
         self.memo: dict[tuple, dict] = {}
         self.scale = None
         self.message = ""
+        self.differenced: set = set()  # what had no sensitivity and was differenced instead
 
     def evaluate(self, x) -> dict:
         x = np.clip(np.asarray(x, float), 0.0, 1.0)
@@ -67,12 +78,62 @@ class _Search:
             self.scale = max(abs(value), 1e-300)
         margins = outs.constraint_margins(self.constraints, r) if ok else [None] * len(self.constraints)
         r["_objective"], r["_margins"] = (opt.sense * value if ok else None), margins
+        if self.spans is not None:
+            r["_gradients"] = self._gradients(b.jobs[0]) if ok else None
         self.memo[key] = r
         self.evaluations.append(r)
         if self.progress:
             with self.lock:
                 self.progress.advance(r["status"] != "ok", note=f"start {self.index + 1}")
         return r
+
+    def _gradients(self, j):
+        """(objective gradient, [margin gradients]) in the unit cube from the point's sensitivities; None where
+        an output has none (differenced then)."""
+        from . import gradients
+        from .jobs import finished
+
+        results = finished(j.folder)[1]
+        keys = list(self.study.parameters)
+        grads = gradients.output_gradients(self.study.outputs, results, keys)
+        values = {**outs.collect(self.study.outputs, results)}
+        objective = grads.get(self.study.optimize.objective)
+        margins = gradients.margin_gradients(self.constraints, values, grads, len(keys))
+        return (gradients.to_unit_cube(objective, self.spans),
+                [gradients.to_unit_cube(g, self.spans) for g in margins])
+
+    def _differenced(self, x, f, what: str):
+        """A forward difference of ``f`` over the unit cube (each step a whole point), for what has no sensitivity."""
+        self.differenced.add(what)
+        x = np.clip(np.asarray(x, float), 0.0, 1.0)
+        f0 = f(x)
+        out = np.zeros(len(x))
+        for i in range(len(x)):
+            step = FD_STEP if x[i] + FD_STEP <= 1.0 else -FD_STEP
+            e = x.copy()
+            e[i] += step
+            out[i] = (f(e) - f0) / step
+        return out
+
+    def gradient(self, x) -> np.ndarray:
+        r = self.evaluate(x)
+        g = r.get("_gradients")
+        if r["_objective"] is None or g is None:
+            return np.zeros(len(x))
+        if g[0] is None:
+            return self._differenced(x, self.objective, self.study.optimize.objective)
+        return self.study.optimize.sense * g[0] / (self.scale or 1.0)
+
+    def margin_gradient(self, k):
+        def dg(x):
+            r = self.evaluate(x)
+            g = r.get("_gradients")
+            if r["_objective"] is None or g is None:
+                return np.zeros(len(x))
+            if g[1][k] is None:
+                return self._differenced(x, self.margin(k), self.study.constraints[k])
+            return g[1][k] / (self.scale or 1.0)
+        return dg
 
     def objective(self, x) -> float:
         r = self.evaluate(x)
@@ -96,12 +157,24 @@ class _Search:
         from scipy.optimize import minimize
 
         opt = self.study.optimize
-        constraints = ([{"type": "ineq", "fun": self.margin(k)} for k in range(len(self.constraints))]
-                       if opt.method in ("COBYLA", "COBYQA") else [])
+        k_all = range(len(self.constraints))
+        if opt.method in ("COBYLA", "COBYQA"):
+            constraints = [{"type": "ineq", "fun": self.margin(k)} for k in k_all]
+        elif opt.method == "SLSQP":
+            constraints = [{"type": "ineq", "fun": self.margin(k), "jac": self.margin_gradient(k)} for k in k_all]
+        elif opt.method == "trust-constr":
+            from scipy.optimize import NonlinearConstraint
+
+            constraints = [NonlinearConstraint(self.margin(k), 0.0, np.inf, jac=lambda x, k=k: self.margin_gradient(k)(x)[None, :])
+                           for k in k_all]
+        else:
+            constraints = []
         n = opt.max_evaluations  # each method's names for its evaluation budget and first step (unit cube)
         options = {"COBYLA": {"maxiter": n, "rhobeg": 0.25}, "COBYQA": {"maxfev": n, "initial_tr_radius": 0.25},
-                   "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}}[opt.method]
-        result = minimize(self.objective, self.x0, method=opt.method, bounds=[(0.0, 1.0)] * len(self.x0),
+                   "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}, "SLSQP": {"maxiter": n},
+                   "trust-constr": {"maxiter": n}}[opt.method]
+        gradient = self.gradient if self.spans is not None else None
+        result = minimize(self.objective, self.x0, method=opt.method, jac=gradient, bounds=[(0.0, 1.0)] * len(self.x0),
                           constraints=constraints, options=options)
         self.message = str(result.message)
         return self
@@ -134,21 +207,48 @@ def optimise(study, constraints: list, out, executor, resume: bool, cache: str |
         progress.start(opt.max_evaluations * len(starts), 0, unit="evaluations")
     t0 = time.perf_counter()
     lock = threading.Lock()
-    searches = [_Search(study, constraints, out, executor, cache, k, x0, progress, lock) for k, x0 in enumerate(starts)]
+    spans = _spans_si(study, lows, highs, units) if opt.method in GRADIENT_OPTIMIZERS else None
+    searches = [_Search(study, constraints, out, executor, cache, k, x0, progress, lock, spans)
+                for k, x0 in enumerate(starts)]
     with ThreadPoolExecutor(max_workers=max(1, min(len(searches), executor.workers))) as threads:
         searches = list(threads.map(lambda s: s.run(), searches))
     evaluations = [r for s in searches for r in s.evaluations]
     best = _best(evaluations)
     for r in evaluations:
         r["best"] = r is best
-        r.pop("_objective"), r.pop("_margins")
+        r.pop("_objective"), r.pop("_margins"), r.pop("_gradients", None)
     summary = {"objective": opt.objective, "sense": "minimise" if opt.sense > 0 else "maximise", "method": opt.method,
                "evaluations": len(evaluations), "starts": len(searches),
                "scipy_message": "; ".join(f"start {s.index + 1}: {s.message}" for s in searches),
                "best_key": best["key"] if best else None, "seconds": time.perf_counter() - t0}
+    if spans is not None:
+        differenced = sorted({w for s in searches for w in s.differenced})
+        summary["gradients"] = ("design sensitivities" + (f"; finite differences for {', '.join(differenced)} "
+                                                          "(no sensitivity)" if differenced else ""))
     if best is None and constraints:
         summary["closest"] = _closest(constraints, evaluations, study.constraints)
     return StudyResult(evaluations, optimisation=summary)
+
+
+def _spans_si(study, lows, highs, units) -> np.ndarray:
+    """Each range's span (high - low) in SI: the unit cube's scale for the SI sensitivities."""
+    import math as m
+
+    from .. import inputs
+    from ..analysis.sensitivity import available
+    from ..units import DIMENSIONS, quantity
+
+    known = available(inputs.parse(study.base, source_dir=study.base_path.parent))
+    spans = []
+    for name, lo, hi, unit in zip(study.parameters, lows, highs, units):
+        si = known[name].unit
+        dimension = next((d for d, (_, u) in DIMENSIONS.items() if u == si), None)
+        if unit:
+            factor = quantity(f"1 {unit}", dimension) if dimension else 1.0
+        else:  # a bare number: SI, but a part's angle in degrees (as a description reads it)
+            factor = m.pi / 180 if si == "rad" else 1.0
+        spans.append((hi - lo) * factor)
+    return np.array(spans)
 
 
 def _spread(d: int, n: int, seed: int) -> np.ndarray:

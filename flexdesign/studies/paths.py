@@ -54,11 +54,17 @@ def check_study(spec):
     from ..inputs.study import ComparisonSpec
 
     if not isinstance(spec, ComparisonSpec):
-        if spec.pipeline.sensitivities:  # their parameters named, before any point runs
+        if spec.pipeline.sensitivities or spec.pipeline.gradients:  # their parameters named, before any point runs
             from .. import inputs
-            from ..analysis.sensitivity import parameters_of_paths
+            from ..analysis.sensitivity import parameters, parameters_of_paths
 
-            parameters_of_paths(spec.pipeline.sensitivities, inputs.parse(spec.base, source_dir=spec.base_path.parent))
+            base = inputs.parse(spec.base, source_dir=spec.base_path.parent)
+            parameters_of_paths(spec.pipeline.sensitivities, base)
+            try:
+                parameters(base, list(spec.pipeline.gradients))
+            except InputError as exc:
+                raise InputError(f"optimize.method = {spec.optimize.method!r}: every parameter needs a design "
+                                 f"sensitivity ({exc})") from None
         for key in spec.held:
             check(spec.base, key, f"set.{key}")
         for key in spec.parameters:

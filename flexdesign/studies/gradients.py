@@ -1,0 +1,90 @@
+"""Gradients of a study's outputs (and of anything written over them: an objective, a constraint's sides) by its
+parameters, from a point's design sensitivities (``results.json`` ``sensitivities``), for the gradient
+optimisers (``[optimize] method = "SLSQP"`` or ``"trust-constr"``).
+
+A key-path output's gradient is its figure's row of sensitivities (SI per SI); an expression's follows by the
+chain rule, its partial derivatives by central differences of the expression itself (cheap: no FE).  An output
+without a sensitivity (a ratio, a ROM or simulation metric) has none: the optimiser then differences whole points
+for it, and says so.  :func:`to_unit_cube` scales SI gradients to the search's unit cube.
+
+>>> values, grads = {"a": 2.0}, {"a": np.array([1.0, 0.0])}
+>>> expression_gradient("a ** 2 + 1", values, grads).round(6).tolist()
+[4.0, 0.0]
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+
+import numpy as np
+
+from . import outputs as outs
+
+STEP = 1e-6  # relative step of an expression's partial derivatives
+
+
+def output_gradients(outputs: dict, results: dict, keys: list[str]) -> dict:
+    """name -> d output / d parameter (an array over ``keys``, SI per SI), or None where there is none."""
+    values, _ = outs.collect_with_reasons(outputs, results)
+    sensitivities = results.get("sensitivities") or {}
+    grads = {}
+    for name, what in outputs.items():
+        if outs.is_expression(what):
+            grads[name] = expression_gradient(what, values, grads)
+        else:
+            row = sensitivities.get(what)
+            grads[name] = (np.array([row[k] for k in keys], float) if row and all(k in row for k in keys)
+                           else (np.zeros(len(keys)) if _constant(what, results) else None))
+    return grads
+
+
+def _constant(path: str, results: dict) -> bool:
+    """A figure the parameters cannot move (the paper's numbers beside the FE): gradient zero."""
+    return path.startswith("paper.")
+
+
+def expression_gradient(expression: str, values: dict, grads: dict):
+    """The gradient of an expression over outputs (None where one of them has none)."""
+    names = {n.id for n in ast.walk(ast.parse(expression, mode="eval")) if isinstance(n, ast.Name)} & set(values)
+    total = None
+    for name in sorted(names):
+        g = grads.get(name)
+        if g is None:
+            return None
+        v = values[name]
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            return None
+        h = STEP * max(abs(v), 1e-30)
+        up = outs.evaluate(expression, {**values, name: v + h})
+        down = outs.evaluate(expression, {**values, name: v - h})
+        if up is None or down is None:
+            return None
+        partial = (up - down) / (2 * h)
+        total = partial * g if total is None else total + partial * g
+    return total if total is not None else np.zeros(len(next(iter(grads.values()), [])) if grads else 0)
+
+
+def side_gradient(text: str, values: dict, grads: dict, n: int):
+    """The gradient of one side of a constraint (an expression over the outputs; a constant: zero)."""
+    if text.strip() in grads:
+        return grads[text.strip()]
+    g = expression_gradient(text, values, grads)
+    return np.zeros(n) if g is not None and np.ndim(g) == 0 else g
+
+
+def margin_gradients(constraints: list, values: dict, grads: dict, n: int) -> list:
+    """d margin / d parameter of each constraint (>= 0 where it holds: :func:`outputs.constraint_margins`)."""
+    out = []
+    for left, op, right in constraints:
+        a, b = side_gradient(left, values, grads, n), side_gradient(right, values, grads, n)
+        out.append(None if a is None or b is None else (a - b if op == ">=" else b - a))
+    return out
+
+
+def to_unit_cube(gradient, spans_si: np.ndarray):
+    """d f / d x of the unit cube (x = (p - low) / (high - low)): d f / d p times each range's span in SI."""
+    return None if gradient is None else np.asarray(gradient) * spans_si
+
+
+__all__ = ["expression_gradient", "margin_gradients", "output_gradients", "to_unit_cube"]
