@@ -210,3 +210,32 @@ def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
                           str(tmp_path / "fd"), "-q"], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "finite differences for fz <= 2" in (tmp_path / "fd" / "report.md").read_text()
+
+
+def test_study_scatter_gives_every_output_its_band(tmp_path):
+    """A study's [tolerance]: each point's outputs get .p05, .p95 and .std from its linear budget, which
+    constraints use; the band holds the nominal, a ratio without a sensitivity gets none (nan), and a
+    statistic without a [tolerance] is refused when the study loads."""
+    import csv
+    import math
+
+    from test_stage_kinds import SMALL_STAGE, toml_text
+
+    (tmp_path / "stage.toml").write_text(toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}))
+    study = ['base = "stage.toml"', 'constraints = ["f1.p05 >= 10", "rz_per_z.std <= 1"]', '[parameters]',
+             'movable_mass = ["1 kg"]', '[sample]', 'method = "list"', '[analysis]', 'modes = 3',
+             '[tolerance]', 'hinge_thickness = "10 um"', 'limb_angle = "0.05 deg"', '[outputs]',
+             'f1 = "modes.0.frequency_hz"', 'rz_per_z = "coupling.z.parasitic.rz"', 'z_to_x = "coupling.z.ratio.x"']
+    (tmp_path / "study.toml").write_text("\n".join(study))
+    run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "study.toml"), "--out",
+                          str(tmp_path / "out"), "-q"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    row, = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    f1, p05, p95, std = (float(row[k]) for k in ("f1", "f1.p05", "f1.p95", "f1.std"))
+    assert p05 < f1 < p95 and 0 < std < 0.1 * f1 and row["feasible"] == "True"
+    assert math.isnan(float(row["z_to_x.std"])) and float(row["rz_per_z.std"]) > 0
+    no_scatter = [line for line in study if not line.startswith(("[tolerance]", "hinge_thickness", "limb_angle"))]
+    (tmp_path / "bad.toml").write_text("\n".join(no_scatter))
+    bad = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "needs the study's [tolerance]" in bad.stderr, bad.stderr

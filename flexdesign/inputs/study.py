@@ -87,6 +87,11 @@ STUDY = Table("study", "a study: design points of one description, their outputs
     Field("simulate", Mapping(Text("a simulation file"), "simulation"), None,
           "name -> a simulation file run on each point's ROM (its plant replaced by the ROM)"),
     Field("report", Nested(REPORT), None, "what the report adds"),
+    Field("tolerance", Mapping(Anything("a tolerance, e.g. \"10 um\", \"normal 3 um\" or 0.3"), "tolerance",
+                               identifiers=False), None,
+          "manufacturing scatter (flexdesign tolerance's names: hinge_thickness, limb_angle, membrane_thickness, "
+          "slot_width, actuator_misalignment, drive_guidance): every output's p05, p95 and std at each point, from "
+          "its linear error budget, for constraints and the objective (\"J_error.p95 <= 0.10\")"),
     Field("allow_missing", Boolean(), False, "a point whose outputs have no finite value (a division by zero, a "
           "key it lacks) is kept as ok with nan and its reason, not counted as failed"),
 ])
@@ -160,6 +165,7 @@ class Pipeline:
     pictures: bool = False
     sensitivities: tuple = ()  # the outputs' sensitivities.<figure>.<parameter> key paths: each point computes them
     gradients: tuple = ()  # parameters every point differentiates by (a gradient optimiser's)
+    scatter: tuple = ()  # the study's [tolerance] (name, value) pairs: each output's p05, p95, std at every point
 
 
 @dataclass
@@ -327,7 +333,12 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         if (o["minimize"] is None) == (o["maximize"] is None):
             refuse("optimize", "give one of minimize = \"output\" or maximize = \"output\"")
         objective = o["minimize"] or o["maximize"]
-        if objective not in v["outputs"]:
+        statistic = objective.rsplit(".", 1)
+        if v["tolerance"] and len(statistic) == 2 and statistic[1] in ("p05", "p95", "std"):
+            statistic = statistic[0]  # an output's scatter statistic (the study's [tolerance])
+        else:
+            statistic = objective
+        if statistic not in v["outputs"]:
             refuse("optimize.minimize" if o["minimize"] else "optimize.maximize", f"got {objective!r}",
                    f"one of the outputs {sorted(v['outputs'])}")
         for name, r in parameters.items():
@@ -339,23 +350,26 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         optimize = Optimisation(objective, 1.0 if o["minimize"] else -1.0, o["method"], o["max_evaluations"],
                                 o["start"] or {}, o["starts"])
     gradients = tuple(parameters) if optimize is not None and optimize.method in GRADIENT_OPTIMIZERS else ()
+    scatter = tuple(sorted((str(k), str(val)) for k, val in (v["tolerance"] or {}).items()))
     return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],
                      n=sample["n"], seed=sample["seed"], outputs=v["outputs"], text=text,
-                     pipeline=_with_sensitivities(pipeline(v, path.parent), v["outputs"], gradients),
+                     pipeline=_with_sensitivities(pipeline(v, path.parent), v["outputs"], gradients, scatter),
                      report=v["report"] or {},
                      constraints=v["constraints"] or [],
                      optimize=optimize, description=v["description"] or "", labels=_labels(sample, parameters),
                      allow_missing=v["allow_missing"], held=v["set"] or {}, bases=bases)
 
 
-def _with_sensitivities(p: Pipeline, outputs: dict, gradients: tuple = ()) -> Pipeline:
-    """The pipeline with the outputs that read design sensitivities and the parameters a gradient optimiser
-    differentiates by (each point then computes them)."""
+def _with_sensitivities(p: Pipeline, outputs: dict, gradients: tuple = (), scatter: tuple = ()) -> Pipeline:
+    """The pipeline with the outputs that read design sensitivities, the parameters a gradient optimiser
+    differentiates by and the study's scatter (each point then computes what they need)."""
     from dataclasses import replace
 
     paths = tuple(v for v in (outputs or {}).values()
                   if isinstance(v, str) and v.strip().startswith(("sensitivities.", "elasticities.")))
-    return replace(p, sensitivities=paths, gradients=tuple(gradients)) if paths or gradients else p
+    if not (paths or gradients or scatter):
+        return p
+    return replace(p, sensitivities=paths, gradients=tuple(gradients), scatter=tuple(scatter))
 
 
 def _bases(v: dict, path: Path) -> dict:

@@ -122,6 +122,38 @@ def figures(s, found: list[Source], seed: int = 1) -> dict:
     return out
 
 
+def scatter_sources(description: dict, scatter) -> list[Source]:
+    """A study's [tolerance] ((name, value) pairs) on a point's description as budget sources."""
+    given = dict(scatter)
+    tolerances, shapes = scatter_model.tolerances(given), scatter_model.distributions(given)
+    return sources(description, tolerances, shapes, {})
+
+
+def output_statistics(outputs: dict, results: dict, found: list[Source], seed: int = 1) -> dict:
+    """``{name.p05, name.p95, name.std}`` of every output with a gradient (:mod:`.gradients`) under the sources:
+    its linear budget at this point (nan where an output has none: a ratio, a simulation metric)."""
+    from . import gradients
+    from . import outputs as outs
+
+    keys = [s.key for s in found]
+    values, _ = outs.collect_with_reasons(outputs, results)
+    grads = gradients.output_gradients(outputs, results, keys)
+    rng = np.random.default_rng(seed)
+    draws = np.array([rng.normal(0, s.tolerance, BAND_SAMPLES) if s.distribution == "normal"
+                      else rng.uniform(-s.tolerance, s.tolerance, BAND_SAMPLES) for s in found])
+    sigma = np.array([s.sigma for s in found])
+    out = {}
+    for name in outputs:
+        g, v = grads.get(name), values.get(name)
+        if g is None or not isinstance(v, (int, float)) or not math.isfinite(v):
+            out.update({f"{name}.{s}": math.nan for s in ("p05", "p95", "std")})
+            continue
+        spread = v + g @ draws
+        out.update({f"{name}.p05": float(np.percentile(spread, 5)), f"{name}.p95": float(np.percentile(spread, 95)),
+                    f"{name}.std": float(np.sqrt(np.sum((g * sigma) ** 2)))})
+    return out
+
+
 def statistics(budget: Budget) -> dict:
     """``tolerance.json``'s statistics, by the Monte Carlo outputs' names (median = the nominal: first order)."""
     out = {}
@@ -132,4 +164,5 @@ def statistics(budget: Budget) -> dict:
     return out
 
 
-__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "linear", "sources", "statistics", "too_large"]
+__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "linear", "output_statistics", "scatter_sources", "sources",
+           "statistics", "too_large"]

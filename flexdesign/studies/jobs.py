@@ -55,7 +55,7 @@ class Outcome:
 
 def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
     options = asdict(pipeline)
-    for option in ("pictures", "sensitivities", "gradients"):  # off: the key of a study written before they existed
+    for option in ("pictures", "sensitivities", "gradients", "scatter"):  # off: a study's key from before they were
         if not options.get(option):
             options.pop(option, None)
     payload = {"description": description, "pipeline": options, "level": level, "version": __version__}
@@ -180,11 +180,13 @@ def _compute(j: Job):
         level.release()
         return level, {"convergence_direction": direction}
     sensitivities = None
-    if j.pipeline.sensitivities or j.pipeline.gradients:
+    if j.pipeline.sensitivities or j.pipeline.gradients or j.pipeline.scatter:
         from ..analysis.sensitivity import parameters_of_paths
+        from .budget import scatter_sources
 
         named = parameters_of_paths(j.pipeline.sensitivities, spec)
-        sensitivities = tuple(named + [k for k in j.pipeline.gradients if k not in named])
+        scattered = [s.key for s in scatter_sources(j.description, j.pipeline.scatter)]
+        sensitivities = tuple(dict.fromkeys(named + list(j.pipeline.gradients) + scattered))
     request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations,
                                sensitivities=sensitivities)
     point = pipeline.compute(spec, request, cache, folder=j.folder)
@@ -250,6 +252,10 @@ def row(study, j: Job, constraints: list) -> dict:
     if status == "ok":
         values, reasons = outs.collect_with_reasons(study.outputs, data)
         out.update(values)
+        if study.pipeline.scatter:  # each output's p05, p95, std under the study's [tolerance]
+            from .budget import output_statistics, scatter_sources
+
+            out.update(output_statistics(study.outputs, data, scatter_sources(j.description, study.pipeline.scatter)))
         if constraints:
             out["feasible"] = outs.feasible(constraints, out)
         out["seconds"] = data.get("study_point", {}).get("seconds")

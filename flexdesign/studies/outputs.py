@@ -21,6 +21,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import re
 
 from ..errors import InputError
 
@@ -91,13 +92,28 @@ def is_expression(text: str) -> bool:
     return any(c in text for c in "+-*/() ")
 
 
+STATISTICS = ("p05", "p95", "std")  # an output's scatter under a study's [tolerance]: ``J_error.p95``
+_STATISTIC = re.compile(r"\b([A-Za-z_]\w*)\.(" + "|".join(STATISTICS) + r")\b")
+
+
+def _plain(text: str) -> str:
+    """``name.p95`` as the expression engine's name ``name__p95``."""
+    return _STATISTIC.sub(r"\1__\2", text)
+
+
+def statistic_names(outputs) -> list[str]:
+    """Every output's scatter statistics, as constraints and objectives name them (``f1.p05``)."""
+    return [f"{name}.{s}" for name in outputs for s in STATISTICS]
+
+
 def parse(expression: str, names, where: str = "outputs") -> ast.Expression:
     """The checked tree of an expression over ``names``: numbers, names, + - * / **, calls of
     abs min max sqrt log log10 exp."""
     if len(expression) > MAX_EXPRESSION:
         raise InputError(f"{where}: an expression of {len(expression)} characters (allowed at most {MAX_EXPRESSION})")
+    names = {_plain(n) for n in names}
     try:
-        tree = ast.parse(expression, mode="eval")
+        tree = ast.parse(_plain(expression), mode="eval")
     except SyntaxError:
         raise InputError(f"{where}: cannot parse the expression {expression!r}") from None
     nodes = list(ast.walk(tree))
@@ -105,8 +121,12 @@ def parse(expression: str, names, where: str = "outputs") -> ast.Expression:
         raise InputError(f"{where}: {expression!r} is too long (allowed at most {MAX_NODES} terms)")
     for node in nodes:
         if isinstance(node, ast.Name) and node.id not in names and node.id not in _FUNCTIONS:
+            name = _STATISTIC.sub(r"\1.\2", node.id.replace("__", ".")) if "__" in node.id else node.id
+            if name != node.id:
+                raise InputError(f"{where}: {expression!r} uses {name!r}, an output's scatter statistic: it needs "
+                                 "the study's [tolerance] table (the scatter it is taken under)")
             raise InputError(f"{where}: {expression!r} uses {node.id!r}, which is not an output defined before it "
-                             f"(allowed {', '.join(sorted(names)) or 'none yet'})")
+                             f"(allowed {', '.join(sorted(n.replace('__', '.') for n in names)) or 'none yet'})")
         if isinstance(node, ast.Constant):
             if not isinstance(node.value, (int, float)) or isinstance(node.value, bool):
                 raise InputError(f"{where}: {expression!r}: only numbers, output names and operators are allowed")
@@ -133,6 +153,7 @@ def evaluate(expression: str, names: dict, where: str = "outputs"):
 def evaluate_with_reason(expression: str, names: dict, where: str = "outputs"):
     """(value, "") for a finite value; (nan or inf, why) when the arithmetic has none (a division by zero, an
     overflow, a math domain error, an operand that is itself nan); (None, why) when an operand is missing."""
+    names = {_plain(k): v for k, v in names.items()}
     tree = parse(expression, names, where)
     missing = []
 
@@ -196,10 +217,12 @@ def _constant_subexpressions(tree):
     return [n for n in found if isinstance(n, (ast.BinOp, ast.UnaryOp, ast.Call))]
 
 
-def check(outputs: dict, constraints: list, where: str = "outputs", top_level=None, modes: int | None = None) -> list:
+def check(outputs: dict, constraints: list, where: str = "outputs", top_level=None, modes: int | None = None,
+          statistics: bool = False) -> list:
     """Check every output (names, syntax: each expression over outputs defined before it; constant arithmetic
     that has no finite value; each key path against ``top_level``, the keys a results.json can have, and the
-    points' ``modes``) and parse the constraints; returns the constraints as (left, ">=" or "<=", right)."""
+    points' ``modes``) and parse the constraints (over the outputs, and with ``statistics`` - a study's
+    [tolerance] - their ``.p05``, ``.p95``, ``.std``); returns them as (left, ">=" or "<=", right)."""
     seen = []
     for name, what in outputs.items():
         if is_expression(what):
@@ -207,7 +230,8 @@ def check(outputs: dict, constraints: list, where: str = "outputs", top_level=No
         else:
             check_key_path(what, top_level, modes, f"{where}.{name}")
         seen.append(name)
-    return [parse_constraint(c, outputs) for c in constraints]
+    names = list(outputs) + (statistic_names(outputs) if statistics else [])
+    return [parse_constraint(c, names) for c in constraints]
 
 
 def _check_constants(tree, expression: str, where: str):

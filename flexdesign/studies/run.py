@@ -57,4 +57,5 @@ def run(spec, out, workers: int = 1, scheduler: str | None = None, resume: bool 
 
 def constraints_of(spec) -> list:
     """The study's constraints, parsed, with every output checked."""
-    return outputs.check(spec.outputs, getattr(spec, "constraints", []), top_level=point_keys(), modes=spec.modes)
+    return outputs.check(spec.outputs, getattr(spec, "constraints", []), top_level=point_keys(), modes=spec.modes,
+                         statistics=bool(getattr(spec, "pipeline", None) and spec.pipeline.scatter))
