@@ -400,8 +400,10 @@ def _linear_budget(args, out: Path, base: dict, tolerances: dict, shapes: dict):
           f"(linear budget, {len(budget.sources)} sources, {budget.seconds:.1f} s)")
     for name, st in stats.items():
         top = budget.figures[tolerance.OUTPUTS[name]]["contributions"][0]
+        pair = "  (a mode pair: its splitting is not in a linear band)" if budget.figures[tolerance.OUTPUTS[name]].get(
+            "pair") else ""
         print(f"{name:>14}  {tolerance.UNITS.get(name, ''):>6}  {st['median']:>12.5g}  {st['std']:>12.4g}  "
-              f"{st['p5']:>12.5g}  {st['p95']:>12.5g}  {top['source']} ({100 * top['share']:.0f} %)")
+              f"{st['p5']:>12.5g}  {st['p95']:>12.5g}  {top['source']} ({100 * top['share']:.0f} %){pair}")
     print(f"wrote {out / 'budget.md'}, {out / 'budget.csv'} and {out / 'tolerance.json'}")
 
 

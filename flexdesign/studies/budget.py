@@ -96,8 +96,24 @@ def linear(path, base: dict, tolerances: dict, shapes: dict, method: str | None 
     point.release()
     s = point.sensitivities
     budget = Budget(found, figures(s, found, seed), list(s.notes))
+    for k in paired_modes(results):  # a pair splits at first order in |dp|: no linear band holds it
+        f = f"modes.{k}.frequency_hz"
+        if f in budget.figures:
+            budget.figures[f]["pair"] = True
     budget.seconds = time.perf_counter() - t0
     return budget, results
+
+
+def paired_modes(results: dict) -> set:
+    """Indices of modes within 0.1 % of a neighbour (:data:`flexdesign.analysis.sensitivity.PAIR`)."""
+    from ..analysis.sensitivity import PAIR
+
+    f = [m["frequency_hz"] for m in results.get("modes", [])]
+    out = set()
+    for k in range(1, len(f)):
+        if f[k - 1] > 0 and f[k] / f[k - 1] - 1 < PAIR:
+            out |= {k - 1, k}
+    return out
 
 
 def figures(s, found: list[Source], seed: int = 1) -> dict:
@@ -161,6 +177,8 @@ def statistics(budget: Budget) -> dict:
         b = budget.figures.get(path)
         if b is not None:
             out[name] = {"median": b["nominal"], "std": b["std"], "p5": b["p05"], "p95": b["p95"]}
+            if b.get("pair"):
+                out[name]["pair"] = "a mode of a pair: its splitting (first order in |dp|) is not in this band"
     return out
 
 
