@@ -185,7 +185,7 @@ def _compute(j: Job):
         from .budget import scatter_sources
 
         named = parameters_of_paths(j.pipeline.sensitivities, spec)
-        scattered = [s.key for s in scatter_sources(j.description, j.pipeline.scatter)]
+        scattered = [s.key for s in scatter_sources(j.description, j.pipeline.scatter)] if j.pipeline.scatter else []
         sensitivities = tuple(dict.fromkeys(named + list(j.pipeline.gradients) + scattered))
     request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations,
                                sensitivities=sensitivities)
