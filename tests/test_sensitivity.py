@@ -215,7 +215,8 @@ def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
 def test_study_scatter_gives_every_output_its_band(tmp_path):
     """A study's [tolerance]: each point's outputs get .p05, .p95 and .std from its linear budget, which
     constraints use; the band holds the nominal, a ratio without a sensitivity gets none (nan), and a
-    statistic without a [tolerance] is refused when the study loads."""
+    statistic without a [tolerance] is refused when the study loads.  (The actuators' scatter only: it changes
+    no part, so each point's sensitivities are dense stage solves.)"""
     import csv
     import math
 
@@ -224,7 +225,8 @@ def test_study_scatter_gives_every_output_its_band(tmp_path):
     (tmp_path / "stage.toml").write_text(toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}))
     study = ['base = "stage.toml"', 'constraints = ["f1.p05 >= 10", "rz_per_z.std <= 1"]', '[parameters]',
              'movable_mass = ["1 kg"]', '[sample]', 'method = "list"', '[analysis]', 'modes = 3',
-             '[tolerance]', 'hinge_thickness = "10 um"', 'limb_angle = "0.05 deg"', '[outputs]',
+             '[tolerance]', 'hinge_thickness = "0 um"', 'limb_angle = "0 deg"', 'actuator_misalignment = "0.1 deg"',
+             'drive_guidance = "normal 0.02"', '[outputs]',
              'f1 = "modes.0.frequency_hz"', 'rz_per_z = "coupling.z.parasitic.rz"', 'z_to_x = "coupling.z.ratio.x"']
     (tmp_path / "study.toml").write_text("\n".join(study))
     run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "study.toml"), "--out",
@@ -234,7 +236,8 @@ def test_study_scatter_gives_every_output_its_band(tmp_path):
     f1, p05, p95, std = (float(row[k]) for k in ("f1", "f1.p05", "f1.p95", "f1.std"))
     assert p05 < f1 < p95 and 0 < std < 0.1 * f1 and row["feasible"] == "True"
     assert math.isnan(float(row["z_to_x.std"])) and float(row["rz_per_z.std"]) > 0
-    no_scatter = [line for line in study if not line.startswith(("[tolerance]", "hinge_thickness", "limb_angle"))]
+    no_scatter = [line for line in study if not line.startswith(("[tolerance]", "hinge_thickness", "limb_angle",
+                                                                  "actuator_misalignment", "drive_guidance"))]
     (tmp_path / "bad.toml").write_text("\n".join(no_scatter))
     bad = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
                          capture_output=True, text=True)
