@@ -32,6 +32,7 @@ test: install
 benchmark: install  # the slow tests (convergence series, the monolithic comparisons), then flexdesign against CalculiX
 	$(BIN)/python -m pytest -q -m slow
 	$(BIN)/python benchmarks/vs_calculix.py
+	$(BIN)/python benchmarks/sensitivities.py --size "1.6 mm"
 
 check-readme: install  # every figure the README prints after a command, re-derived (the suite runs the fast ones)
 	$(BIN)/python benchmarks/check_readme.py
