@@ -128,6 +128,13 @@ def test_cli_sensitivity_writes_its_files(tmp_path):
                           str(tmp_path / "bad"), "--parameters", "lenght"], capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
     assert "did you mean 'length'" in bad.stderr and not (tmp_path / "bad").exists()
+    analysed = subprocess.run([sys.executable, "-m", "flexdesign", "analyze", str(tmp_path / "box.toml"), "--out",
+                               str(tmp_path / "a"), "--sensitivities", "--parameters", "width", "--modes", "1",
+                               "--no-pictures", "-q"], capture_output=True, text=True)
+    assert analysed.returncode == 0, analysed.stderr
+    both = json.loads((tmp_path / "a" / "results.json").read_text())
+    assert both["elasticities"]["references.tip.stiffness.2.2"]["width"] == pytest.approx(1, abs=0.01)
+    assert (tmp_path / "a" / "static.vtu").exists() and (tmp_path / "a" / "sensitivities.csv").exists()
 
 
 def test_study_outputs_read_sensitivities(tmp_path):
