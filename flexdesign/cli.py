@@ -342,14 +342,13 @@ def _tolerance(args):
     base, _ = read_description(args.file)
     given = tolerance.parse_given(args.tolerance)
     tolerances, shapes = tolerance.tolerances(given), tolerance.distributions(given)
-    method = args.method
-    if method is None:  # first order where every tolerance is small enough for it, else Monte Carlo
-        large = linear_budget.too_large(linear_budget.sources(base, tolerances, shapes, {}))
-        method = "monte-carlo" if large else "linear"
-        if large:
-            print(f"tolerance: Monte Carlo, not the linear budget: {'; '.join(large)}")
-    elif method == "linear":
-        for reason in linear_budget.too_large(linear_budget.sources(base, tolerances, shapes, {})):
+    # first order where every tolerance is small enough for it, else Monte Carlo (unless asked otherwise)
+    large = linear_budget.too_large(linear_budget.sources(base, tolerances, shapes, {}))
+    method = args.method or ("monte-carlo" if large else "linear")
+    if large and args.method is None:
+        print(f"tolerance: Monte Carlo, not the linear budget: {'; '.join(large)}")
+    elif large and method == "linear":
+        for reason in large:
             print(f"tolerance: warning: a first-order answer may not hold: {reason} (check with --method monte-carlo)")
     if method == "linear":
         return _linear_budget(args, out, base, tolerances, shapes)

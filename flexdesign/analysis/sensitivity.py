@@ -23,7 +23,6 @@ frequencies are differentiated (a splitting is not differentiable: a note says w
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import math
 import re
@@ -63,6 +62,7 @@ class Parameter:
     key: str
     value: float
     unit: str
+    dimension: str = ""  # units.DIMENSIONS' name ("" for a plain number)
     step: float = 0.0  # half the central difference's span (SI)
     method: str = ""
     seconds: float = 0.0
@@ -135,7 +135,7 @@ def _one(f, raw: dict, key: str, out: dict):
     if isinstance(f.type, ListOf):  # a list of errors (the notch guider's hinges): each entry given
         if isinstance(f.type.items, Quantity) and isinstance(raw.get(f.key), list):
             for k, v in enumerate(f.read(raw[f.key], key)):
-                out[f"{key}.{k}"] = Parameter(f"{key}.{k}", float(v), _unit(f.type.items))
+                out[f"{key}.{k}"] = Parameter(f"{key}.{k}", float(v), *_unit(f.type.items))
         return
     types = f.type.items if isinstance(f.type, Vector) else f.type
     if isinstance(f.type, Vector):
@@ -144,15 +144,16 @@ def _one(f, raw: dict, key: str, out: dict):
             return
         values = f.read(raw[f.key], key) if f.key in raw else f.read(f.default, key)
         for k, (t, v) in enumerate(zip(items, values)):
-            out[f"{key}.{k}"] = Parameter(f"{key}.{k}", float(v), _unit(t))
+            out[f"{key}.{k}"] = Parameter(f"{key}.{k}", float(v), *_unit(t))
         return
     value = f.read(raw[f.key], key) if f.key in raw else f.read(f.default, key)
     if value is not None:
-        out[key] = Parameter(key, float(value), _unit(f.type))
+        out[key] = Parameter(key, float(value), *_unit(f.type))
 
 
-def _unit(t) -> str:
-    return DIMENSIONS[t.dimension][1] if isinstance(t, Quantity) else "1"
+def _unit(t) -> tuple[str, str]:
+    """(SI unit, dimension) of a quantity; ("1", "") of a plain number."""
+    return (DIMENSIONS[t.dimension][1], t.dimension) if isinstance(t, Quantity) else ("1", "")
 
 
 def parameters(spec, names: list[str] | None = None) -> list[Parameter]:
@@ -194,27 +195,20 @@ def with_value(spec, p: Parameter, value: float):
     """``spec`` with parameter ``p`` set to ``value`` (SI)."""
     from dataclasses import replace
 
-    params = copy.deepcopy(spec.params)
+    from ..inputs.study import with_parameters
+
     parts = p.key.split(".")
-    if parts[-1].isdigit():  # one entry of a vector: the whole vector rewritten in SI
-        *path, name, k = parts
-        table = _table(params, path)
-        current = table.get(name)
-        f = _field(spec.kind, path + [name])
-        vector = list(f.read(current if current is not None else f.default, p.key))
-        vector[int(k)] = value
-        table[name] = [_written(v, p.unit) for v in vector]
-    else:
-        *path, name = parts
-        _table(params, path)[name] = _written(value, p.unit)
-    return replace(spec, params=params)
-
-
-def _table(params: dict, path: list) -> dict:
-    table = params
+    if not parts[-1].isdigit():
+        return replace(spec, params=with_parameters(spec.params, {p.key: _written(value, p.unit)}))
+    *path, name, k = parts  # one entry of a vector: the whole vector rewritten in SI
+    table = spec.params
     for part in path:
-        table = table.setdefault(part, {})
-    return table
+        table = table.get(part, {})
+    f = _field(spec.kind, path + [name])
+    vector = list(f.read(table[name] if table.get(name) is not None else f.default, p.key))
+    vector[int(k)] = value
+    return replace(spec, params=with_parameters(spec.params, {".".join(path + [name]): [_written(v, p.unit)
+                                                                                       for v in vector]}))
 
 
 def _field(kind: str, path: list):
@@ -231,7 +225,7 @@ def _written(value: float, unit: str):
 def step_of(p: Parameter, relative: float) -> float:
     if p.value:
         return relative * abs(p.value)
-    return FLOOR.get(next((d for d, (_, u) in DIMENSIONS.items() if u == p.unit), ""), relative)
+    return FLOOR.get(p.dimension, relative)
 
 
 # -- figures ------------------------------------------------------------------------------------------------
@@ -369,7 +363,7 @@ def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.
     difference re-meshing noise cannot resolve: ``limited_by_noise``)."""
     by_key = {p.key: p for p in s.parameters}
     keys = keys or list(by_key)
-    base = figures(analyze(spec, n_modes, method=method, cache=cache).results)
+    base = s.nominal  # the nominal analysis' own figures (its mesh is the one a re-analysis at p makes)
     largest = {f: max(abs(by_key[k].value * d) for k, d in row.items()) for f, row in s.derivatives.items()}
     rows = []
     for key in keys:
@@ -498,12 +492,11 @@ class Stage:
         self.parts = {p.name: p for p in layout.parts}
 
         def provide(spec, part, n_modes):
-            key = superelements.part_key(spec, part, n_modes)
-            if self.cache.contains(key):  # its factor is remade only if a perturbation of it is not cached
-                se, hit = superelements.superelement(spec, part, n_modes, self.cache)
-            else:  # reduced here, its factor kept for the perturbations
-                se, hit = superelements.reduce_part(spec, part, n_modes, keep=True), False
-                self.cache.put(key, se.arrays(), se.meta())
+            # a part reduced here keeps its factor for the perturbations; a cached one's is remade only where a
+            # perturbation of it is not cached either (:meth:`_kept`)
+            se, hit = superelements.superelement(spec, part, n_modes, self.cache,
+                                                 build=lambda: superelements.reduce_part(spec, part, n_modes, keep=True))
+            if not hit:
                 self.kept[part.key] = se
             self.used[part.key] = se
             return se, hit
@@ -543,15 +536,10 @@ class Stage:
                 key = hashlib.sha256((superelements.part_key(spec_p, part, n_modes) + ":morphed from:"
                                       + superelements.part_key(self.spec, nominal_part, n_modes)).encode()
                                      ).hexdigest()[:20]
-                hit = self.cache.get(key)
-                if hit is not None:
-                    from ..fe import substructure
-
-                    made[part.key] = substructure.Superelement.from_arrays(*hit)
-                else:
-                    se = superelements.reduce_part(spec_p, part, n_modes, nominal=self._kept(nominal_part, n_modes))
-                    self.cache.put(key, se.arrays(), se.meta())
-                    made[part.key] = se
+                made[part.key], _ = superelements.superelement(
+                    spec_p, part, n_modes, self.cache, key=key,
+                    build=lambda: superelements.reduce_part(spec_p, part, n_modes,
+                                                            nominal=self._kept(nominal_part, n_modes)))
             return made[part.key], True
 
         results = analyze(spec, self.n_modes, method="superelements", cache=self.cache,

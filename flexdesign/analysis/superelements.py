@@ -96,9 +96,11 @@ def same_mesh(nominal, perturbed, what: str):
         raise MorphError(f"{what}: the perturbed mesh has other elements than the nominal one")
 
 
-def superelement(spec, part, n_modes: int, cache: Cache) -> tuple[substructure.Superelement, bool]:
-    """(the part's superelement, whether it came from the cache)."""
-    key = part_key(spec, part, n_modes)
+def superelement(spec, part, n_modes: int, cache: Cache, key: str | None = None,
+                 build=None) -> tuple[substructure.Superelement, bool]:
+    """(the part's superelement, whether it came from the cache).  ``key`` and ``build()``: another cache entry and
+    how to make it (a design sensitivity's: the nominal part kept with its factor, a perturbed part reduced on it)."""
+    key = key or part_key(spec, part, n_modes)
     with cache.computing(key):  # a second process needing this part waits here, then reads it
         hit = cache.get(key)
         if hit is not None:
@@ -107,7 +109,7 @@ def superelement(spec, part, n_modes: int, cache: Cache) -> tuple[substructure.S
                 return substructure.Superelement.from_arrays(arrays, meta), True
             except (KeyError, TypeError, ValueError):
                 cache.notes.append(f"cache: ignored an incomplete entry for part {part.name!r}; rebuilt it")
-        se = reduce_part(spec, part, n_modes)
+        se = build() if build is not None else reduce_part(spec, part, n_modes)
         cache.put(key, se.arrays(), se.meta())
     return se, False
 

@@ -116,11 +116,16 @@ def paired_modes(results: dict) -> set:
     return out
 
 
+def _draws(found: list[Source], seed: int) -> np.ndarray:
+    """(sources, BAND_SAMPLES) deviations under each source's distribution: the linearised figures' band."""
+    rng = np.random.default_rng(seed)
+    return np.array([rng.normal(0, s.tolerance, BAND_SAMPLES) if s.distribution == "normal"
+                     else rng.uniform(-s.tolerance, s.tolerance, BAND_SAMPLES) for s in found])
+
+
 def figures(s, found: list[Source], seed: int = 1) -> dict:
     """Every figure's budget (contributions largest first) and its band under the distributions."""
-    rng = np.random.default_rng(seed)
-    draws = np.array([rng.normal(0, src.tolerance, BAND_SAMPLES) if src.distribution == "normal"
-                      else rng.uniform(-src.tolerance, src.tolerance, BAND_SAMPLES) for src in found])
+    draws = _draws(found, seed)
     out = {}
     for f, row in s.derivatives.items():
         d = np.array([row.get(src.key, 0.0) for src in found])
@@ -154,9 +159,7 @@ def output_statistics(outputs: dict, results: dict, found: list[Source], seed: i
     keys = [s.key for s in found]
     values, _ = outs.collect_with_reasons(outputs, results)
     grads = gradients.output_gradients(outputs, results, keys)
-    rng = np.random.default_rng(seed)
-    draws = np.array([rng.normal(0, s.tolerance, BAND_SAMPLES) if s.distribution == "normal"
-                      else rng.uniform(-s.tolerance, s.tolerance, BAND_SAMPLES) for s in found])
+    draws = _draws(found, seed)
     sigma = np.array([s.sigma for s in found])
     out = {}
     for name in outputs:

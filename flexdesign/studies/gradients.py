@@ -62,7 +62,7 @@ def expression_gradient(expression: str, values: dict, grads: dict):
             return None
         partial = (up - down) / (2 * h)
         total = partial * g if total is None else total + partial * g
-    return total if total is not None else np.zeros(len(next(iter(grads.values()), [])) if grads else 0)
+    return total if total is not None else 0.0  # a constant (a bound): zero, whatever the parameters
 
 
 def side_gradient(text: str, values: dict, grads: dict, n: int):

@@ -96,7 +96,7 @@ class _Search:
         results = finished(j.folder)[1]
         keys = list(self.study.parameters)
         grads = gradients.output_gradients(self.study.outputs, results, keys)
-        values = {**outs.collect(self.study.outputs, results)}
+        values = outs.collect(self.study.outputs, results)
         objective = grads.get(self.study.optimize.objective)
         margins = gradients.margin_gradients(self.constraints, values, grads, len(keys))
         return (gradients.to_unit_cube(objective, self.spans),
@@ -236,17 +236,16 @@ def _spans_si(study, lows, highs, units) -> np.ndarray:
 
     from .. import inputs
     from ..analysis.sensitivity import available
-    from ..units import DIMENSIONS, quantity
+    from ..units import quantity
 
     known = available(inputs.parse(study.base, source_dir=study.base_path.parent))
     spans = []
     for name, lo, hi, unit in zip(study.parameters, lows, highs, units):
-        si = known[name].unit
-        dimension = next((d for d, (_, u) in DIMENSIONS.items() if u == si), None)
+        dimension = known[name].dimension
         if unit:
             factor = quantity(f"1 {unit}", dimension) if dimension else 1.0
         else:  # a bare number: SI, but a part's angle in degrees (as a description reads it)
-            factor = m.pi / 180 if si == "rad" else 1.0
+            factor = m.pi / 180 if dimension == "angle" else 1.0
         spans.append((hi - lo) * factor)
     return np.array(spans)
 
