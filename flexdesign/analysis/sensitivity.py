@@ -456,7 +456,9 @@ class Monolithic:
             model = geometry.build(self.spec)
         self.analysis = analyze(self.spec, self.n_modes, model=model, progress=progress, refine=self.refine)
         problem = self.analysis.system
-        self.perturb = Perturbation(factor=problem.factor, modal_basis=problem.mode_coordinates,
+        shapes = self.analysis.modes.shapes if self.analysis.modes is not None else None
+        self.perturb = Perturbation(factor=problem.factor,
+                                    modal_basis=None if shapes is None else shapes[problem.dofmap.independent],
                                     dofmap=problem.dofmap)
         return self.analysis
 

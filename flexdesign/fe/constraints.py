@@ -156,6 +156,15 @@ class DofMap:
         """Like :meth:`expand` without the prescribed values (mode shapes, load cases)."""
         return self.T @ q
 
+    @property
+    def independent(self) -> np.ndarray:
+        """The full DOFs that are the free ones themselves, in q's order (q = u[independent]): neither prescribed
+        nor following others (a row of C with entries: rigid and averaging couplings)."""
+        free = ~self.prescribed
+        if self.C is not None:
+            free[np.diff(self.C.tocsr().indptr) > 0] = False
+        return np.flatnonzero(free)
+
 
 def build_dofmap(n_nodes: int, points: np.ndarray, references: list[Reference],
                  # long: the map's passes (fixes, rigid then averaging couplings, the substitution) share their arrays
@@ -341,13 +350,5 @@ def same_structure(a, b) -> bool:
     """Whether two DOF maps have the same free DOFs in the same order and the same prescribed DOFs (a design
     perturbation's model may then refine on the nominal one's factorisation).  The couplings' coefficients may
     differ, and with them which of them are exactly zero (a node moved off a reference's axis)."""
-    if a.T.shape != b.T.shape or not np.array_equal(a.prescribed, b.prescribed):
-        return False
-    return np.array_equal(_dependent(a), _dependent(b))
-
-
-def _dependent(dm) -> np.ndarray:
-    """The full DOFs that follow others (rigid and averaging couplings): a row of C with entries."""
-    if dm.C is None:
-        return np.zeros(0, np.int64)
-    return np.flatnonzero(np.diff(dm.C.tocsr().indptr) > 0)
+    return (a.T.shape == b.T.shape and np.array_equal(a.prescribed, b.prescribed)
+            and np.array_equal(a.independent, b.independent))

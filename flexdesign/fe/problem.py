@@ -51,9 +51,8 @@ class Problem:
     drives: dict = field(default_factory=dict)  # port name -> its Drive (None: held on its push axis)
     attached: object = None  # the springs' and lumped springs' share of K (sparse, full DOFs), or None
     # a design perturbation of a nominal model (analysis.sensitivity): its modes by Rayleigh-Ritz on the
-    # nominal ones (q, n_free x n_modes) instead of a Lanczos solve; ``mode_coordinates``: the last modes' q
+    # nominal ones (q, n_free x n_modes) instead of a Lanczos solve
     modal_basis: np.ndarray | None = None
-    mode_coordinates: np.ndarray | None = None
     _unit_load_responses: dict = field(default_factory=dict, repr=False)
     _port_responses: dict = field(default_factory=dict, repr=False)
 
@@ -185,7 +184,6 @@ class Problem:
             has_mass = abs(T).T @ self.M.diagonal() > 0  # the reduced mass matrix's diagonal is positive there
             w2, q = solvers.modes(self.factor.matrix_operator(), self.reduced_mass_operator(), n_modes, self.factor,
                                   massive=int(np.count_nonzero(has_mass)))
-        self.mode_coordinates = q
         self.timing["modal_solve_s"] = time.perf_counter() - t0
         if np.any(w2 < -1e-6 * abs(w2).max()):
             raise InputError("model: negative eigenvalue in the modal solve (an inverted element or a mechanism)")
