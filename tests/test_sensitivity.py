@@ -249,3 +249,51 @@ def test_study_scatter_gives_every_output_its_band(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "needs the study's [tolerance]" in bad.stderr, bad.stderr
+
+
+@pytest.mark.parametrize("part_name, key", [("lever1", "lever.hinge_thickness"), ("lever1", "lever.width"),
+                                            ("guider", "notch_guider.boss_radius")])
+def test_linearised_part_against_its_exact_reduction(part_name, key):
+    """A part's first-order change (Ritz on its nominal basis, the constraint modes' change solved once) against
+    the morphed part factorised and reduced afresh: the interface stiffness (statically condensed), the mass and
+    the constraint modes' stresses.  ``boss_radius`` moves the tied face (the case the nominal constraint modes
+    alone get 19x wrong in tilt)."""
+    from test_stage_kinds import SMALL_STAGE
+
+    from flexdesign import geometry
+    from flexdesign.analysis import superelements
+    from flexdesign.fe import substructure
+    from flexdesign.fe.problem import REFINE_FOR_REDUCTION, Problem
+    from flexdesign.geometry import morph
+
+    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}})
+    part = next(p for p in geometry.layout(spec).parts if p.name == part_name)
+    nominal = superelements.reduce_part(spec, part, 6, keep=True)
+    p = sensitivity.parameters(spec, [key])[0]
+    h = 1e-4 * p.value
+    moved_spec = sensitivity.with_value(spec, p, p.value + h)
+    moved_part = next(q for q in geometry.layout(moved_spec).parts if q.name == part_name)
+    change = superelements.perturbation(moved_spec, moved_part, nominal)
+    with morph.morphing(nominal.records):
+        model = geometry.build_part(moved_spec, moved_part)
+    exact = substructure.reduce(Problem.build(model, superelements._part_spec(moved_spec, moved_part),
+                                              refine=REFINE_FOR_REDUCTION), 6)
+    nb = nominal.n_interface
+
+    def condensed(K):
+        return K[:nb, :nb] - K[:nb, nb:] @ np.linalg.solve(K[nb:, nb:], K[nb:, :nb])
+
+    S0 = condensed(nominal.K)
+    d_linear = np.diag(condensed(nominal.K + change["K"]) - S0)
+    d_exact = np.diag(exact.K[:nb, :nb] - S0)
+    assert np.max(np.abs(d_exact)) > 1e-7 * np.max(np.abs(np.diag(S0)))  # the step moves something
+    np.testing.assert_allclose(d_linear, d_exact, rtol=0.02, atol=1e-3 * np.abs(d_exact).max())
+    assert change["mass_kg"] == pytest.approx(exact.info["mass_kg"] - nominal.info["mass_kg"], rel=1e-6)
+    # each constraint mode's stress change at its nominal peak node
+    stress = nominal.constraint_stress.astype(float)
+    peak = np.abs(stress).max(axis=2).argmax(axis=1)
+    columns = np.arange(len(peak))
+    d_exact = exact.constraint_stress.astype(float)[columns, peak] - stress[columns, peak]
+    np.testing.assert_allclose(change["constraint_stress"][columns, peak], d_exact, rtol=0.05,
+                               atol=2e-3 * np.abs(d_exact).max())
+    nominal.problem.release()

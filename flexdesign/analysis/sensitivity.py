@@ -9,9 +9,12 @@ modes by Rayleigh-Ritz on the nominal modes (exact to second order: the central 
 is phi^T (K' - lambda M') phi).  Every figure of ``results.json`` is then computed by the same code as the
 analysis' own, and its derivative is the central difference (f(p + h) - f(p - h)) / 2h, h = 1e-4 p: exact to
 ~1e-8 of the figure (the truncation error is h^2, no re-meshing noise enters).  A stage solved from superelements
-does this per part: a lever's parameter re-reduces only the lever, on the lever's nominal factor (its constraint
-modes exact, its fixed-interface modes Ritz-rotated nominal ones); a parameter of the stage itself (the movable
-mass, the sensors' radius, an actuator's misalignment) changes no part and costs one small dense solve.
+does this per part, to first order: a lever's parameter changes only the lever, whose reduced matrices at p + h
+are Rayleigh-Ritz on its nominal basis (K and M assembled at the moved nodes; the constraint modes' interior
+change solved once on the nominal factor for the stresses: :class:`~flexdesign.fe.substructure.Linearisation`),
+and p - h is the same change reversed: one assembly per part parameter, no factorisation, no second side; a
+parameter of the stage itself (the movable mass, the sensors' radius, an actuator's misalignment) changes no part
+and costs one small dense solve a side.
 
 Where the morph is impossible (the perturbed geometry has other curves, another number of element layers) the
 parameter falls back to a central difference of complete re-analyses (re-meshed, h = 1e-2 p), said per parameter
@@ -36,6 +39,7 @@ from ..errors import InputError
 from ..inputs.schema import ListOf, Nested, Number, Quantity, Vector
 from ..units import DIMENSIONS
 from .analyze import analyze
+from ..fe.substructure import MOVED
 from .system import Perturbation, method_of
 
 RELATIVE_STEP = 1e-4  # of the morphed central difference (its truncation error: ~1e-8 of a figure)
@@ -333,7 +337,7 @@ def _morphed_pair(model, spec, p: Parameter, relative: float, base: dict) -> tup
         sides, refused = {}, {}
         for sign in (+1, -1):
             try:
-                sides[sign] = model.perturbed(with_value(spec, p, p.value + sign * p.step))
+                sides[sign] = model.perturbed(with_value(spec, p, p.value + sign * p.step), f"{p.key}:{p.step!r}", sign)
             except MorphError as exc:  # the geometry changes its curves on this side (a tangency at p)
                 refused[sign] = f"its geometry has other curves there: {exc}"
             except InputError as exc:
@@ -462,7 +466,7 @@ class Monolithic:
                                     dofmap=problem.dofmap)
         return self.analysis
 
-    def perturbed(self, spec) -> dict:
+    def perturbed(self, spec, parameter: str = "", sign: int = 1) -> dict:
         from ..geometry import morph
         from .superelements import same_mesh
 
@@ -486,6 +490,7 @@ class Stage:
         self.changed = set()  # the parts the last perturbation changed
         self.kept = {}  # nominal part key -> superelement with its factor (se.problem)
         self.used = {}  # nominal part key -> the superelement the nominal analysis used
+        self.changes, self.changes_of = {}, None  # part name -> (side, first-order change) of one parameter
 
     def nominal(self, progress=None):
         from . import superelements
@@ -510,8 +515,8 @@ class Stage:
     @property
     def method(self) -> str:
         if self.changed:
-            return (f"semi-analytic: part {', '.join(sorted(self.changed))} morphed and reduced on its nominal "
-                    "factorisation (central difference h = 1e-4 p)")
+            return (f"semi-analytic: part {', '.join(sorted(self.changed))} morphed, its reduction linearised on its "
+                    "nominal basis (K and M at the moved nodes; central difference h = 1e-4 p)")
         return "stage only: no part changes (the parts' superelements as they are, one dense stage solve a side)"
 
     def _kept(self, part, n_modes: int):
@@ -523,31 +528,51 @@ class Stage:
             self.kept[part.key] = se
         return se
 
-    def perturbed(self, spec) -> dict:
-        from . import superelements
+    def perturbed(self, spec, parameter: str = "", sign: int = 1) -> dict:
+        """The figures at ``spec``: the nominal at ``parameter``'s ``sign`` side.  A changed part is the nominal one
+        moved by its first-order change (:func:`.superelements.perturbation`, cached); the other side of the same
+        parameter is the same change reversed (central differences of a linearised part: no second reduction)."""
+        from ..fe import substructure
 
+        if parameter != self.changes_of:
+            self.changes, self.changes_of = {}, parameter
         made = {}
         self.changed = set()
 
         def provide(spec_p, part, n_modes):
             nominal_part = self.parts[part.name]
+            used = self.used[nominal_part.key]
             if part.design_key == nominal_part.design_key:  # unchanged, or only its mesh sizes moved
-                return self.used[nominal_part.key], True
+                return used, True
             self.changed.add(part.name)
             if part.key not in made:
-                key = hashlib.sha256((superelements.part_key(spec_p, part, n_modes) + ":morphed from:"
-                                      + superelements.part_key(self.spec, nominal_part, n_modes)).encode()
-                                     ).hexdigest()[:20]
-                made[part.key], _ = superelements.superelement(
-                    spec_p, part, n_modes, self.cache, key=key,
-                    build=lambda: superelements.reduce_part(spec_p, part, n_modes,
-                                                            nominal=self._kept(nominal_part, n_modes)))
+                known = self.changes.get(part.name)
+                if known is not None and known[0] == -sign:
+                    made[part.key] = substructure.moved(used, known[1], -1.0)
+                else:
+                    change = self._change(spec_p, part, nominal_part, n_modes)
+                    self.changes[part.name] = (sign, change)
+                    made[part.key] = substructure.moved(used, change, 1.0)
             return made[part.key], True
 
         results = analyze(spec, self.n_modes, method="superelements", cache=self.cache,
                           perturb=Perturbation(provide=provide)).results
         self.last = (self.last + [results])[-2:]
         return figures(results)
+
+    def _change(self, spec_p, part, nominal_part, n_modes: int) -> dict:
+        """A part's first-order change at ``spec_p`` (cached as float32: a change's own digits are enough)."""
+        from . import superelements
+
+        key = hashlib.sha256((superelements.part_key(spec_p, part, n_modes) + ":change from:"
+                              + superelements.part_key(self.spec, nominal_part, n_modes)).encode()).hexdigest()[:20]
+        with self.cache.computing(key):
+            hit = self.cache.get(key)
+            if hit is not None and set(hit[0]) == set(MOVED):
+                return {k: np.asarray(v, float) for k, v in hit[0].items()}
+            change = superelements.perturbation(spec_p, part, self._kept(nominal_part, n_modes))
+            self.cache.put(key, {k: v.astype(np.float32) for k, v in change.items()}, {"part": part.name})
+        return change
 
     def release(self):
         for se in self.kept.values():

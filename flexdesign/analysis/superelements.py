@@ -52,31 +52,23 @@ def part_key(spec, part, n_modes: int) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 
-def reduce_part(spec, part, n_modes: int, keep: bool = False, nominal: substructure.Superelement | None = None
-                ) -> substructure.Superelement:
+def reduce_part(spec, part, n_modes: int, keep: bool = False) -> substructure.Superelement:
     """Mesh ``part`` in its own frame, check its elements, factorise it with its interfaces free, reduce it.
 
-    ``keep``: the part's factorised problem and its plan records stay on the superelement (``se.problem``,
-    ``se.records``; freed by ``se.problem.release()``) for design perturbations of it; ``nominal``: such a kept
-    superelement that this part perturbs (:mod:`.sensitivity`): the nominal mesh morphed onto this part's
-    geometry, solved on the nominal factor, its modes Rayleigh-Ritz on the nominal ones."""
+    ``keep``: the part's factorised problem (its K kept too) and its plan records stay on the superelement
+    (``se.problem``, ``se.records``; freed by ``se.problem.release()``) for design perturbations of it
+    (:func:`perturbation`)."""
     from ..geometry import morph
 
     t0 = time.perf_counter()
-    with morph.morphing(nominal.records) if nominal is not None else morph.recording() as recorded:
+    with morph.recording() as records:
         model = geometry.build_part(spec, part)
-    records = recorded if nominal is None else nominal.records
-    if nominal is not None:
-        same_mesh(nominal.problem.mesh, model.mesh, part.name)
     ratios = quality.jacobian_ratio(model.mesh)
     worst = quality.check_elements(model.mesh, ratios)
-    part_spec = PartSpec(kind=spec.kind, material=spec.material, params={}, mesh=spec.mesh, name=part.name)
     timing = {"mesh_s": time.perf_counter() - t0}
-    problem = Problem.build(model, part_spec, timing, refine=REFINE_FOR_REDUCTION, keep_stiffness=False,
-                            nearby=nominal.problem.factor if nominal is not None else None,
-                            nominal_dofmap=nominal.problem.dofmap if nominal is not None else None)
+    problem = Problem.build(model, _part_spec(spec, part), timing, refine=REFINE_FOR_REDUCTION, keep_stiffness=keep)
     try:
-        se = substructure.reduce(problem, n_modes, basis=nominal.modal_basis if nominal is not None else None)
+        se = substructure.reduce(problem, n_modes)
     finally:
         if not keep:
             problem.release()
@@ -86,6 +78,26 @@ def reduce_part(spec, part, n_modes: int, keep: bool = False, nominal: substruct
     se.info |= {"worst_jacobian_ratio": float(worst), "poor_elements": int((ratios < quality.POOR_ELEMENT).sum()),
                 "mesh_info": model.mesh_info, "seconds": time.perf_counter() - t0}
     return se
+
+
+def _part_spec(spec, part):
+    return PartSpec(kind=spec.kind, material=spec.material, params={}, mesh=spec.mesh, name=part.name)
+
+
+def perturbation(spec, part, kept: substructure.Superelement) -> dict:
+    """The first-order change of a kept nominal part (:func:`reduce_part` with ``keep``) when the design moves to
+    ``spec`` (:class:`~flexdesign.fe.substructure.Linearisation`): the nominal mesh morphed onto ``part``'s geometry,
+    K and M assembled at the moved nodes, nothing factorised."""
+    from ..geometry import morph
+
+    with morph.morphing(kept.records):
+        model = geometry.build_part(spec, part)
+    same_mesh(kept.problem.mesh, model.mesh, part.name)
+    quality.check_elements(model.mesh, quality.jacobian_ratio(model.mesh))
+    if getattr(kept, "linearisation", None) is None:
+        kept.linearisation = substructure.Linearisation(kept, kept.problem)
+    problem = Problem.assembled(model, _part_spec(spec, part), nominal_dofmap=kept.problem.dofmap)
+    return kept.linearisation.change(problem)
 
 
 def same_mesh(nominal, perturbed, what: str):

@@ -262,21 +262,7 @@ class Problem:
         ``nominal_dofmap`` that model's DOF map, which this one's must equal.  The steps: what is attached where
         (:func:`_attachments`), the DOF map and the rigid-body check, K and M, the loads, one factorisation."""
         timing = {} if timing is None else timing
-        _check_size(model, spec)
-        t0 = time.perf_counter()
-        a = _attachments(model, spec)
-        dofmap = constraints.build_dofmap(model.mesh.n_nodes, model.mesh.points, a.references, a.node_fixes,
-                                          a.reference_fixes)
-        constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
-        if nominal_dofmap is not None and not constraints.same_structure(nominal_dofmap, dofmap):
-            raise InputError("sensitivity: the perturbed model holds or ties other DOFs than the nominal one")
-        timing["constraints_s"] = time.perf_counter() - t0
-        if progress and dofmap.n_full >= LONG_WORK_DOFS:
-            progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
-        t0 = time.perf_counter()
-        K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full)
-        timing["assembly_s"] = time.perf_counter() - t0
-        f = _load_vector(model, spec, a.by_name, dofmap)
+        a, dofmap, K, M, attached, f = _assembled(model, spec, timing, progress, nominal_dofmap)
         t0 = time.perf_counter()
         # only the upper triangle of T^T K T is kept (the full one is freed before the factorisation);
         # Problem.K_red remakes it for a reduced model
@@ -299,6 +285,36 @@ class Problem:
             timing["factor_memory_predicted_gb"] = factor.predicted_bytes / 1e9  # PARDISO's analysis phase
         return cls(model, spec.material, a.references, dofmap, K, M, f, factor, timing, a.sensors, a.ports,
                    a.lumped_masses, refine, series=a.series, drives=a.drives, attached=attached)
+
+    @classmethod
+    def assembled(cls, model, spec, nominal_dofmap=None) -> "Problem":
+        """The model's DOF map, K and M (whole, CSR) and loads, nothing reduced or factorised (``factor`` None): what
+        a design perturbation's first-order reduction needs (:func:`.substructure.linearised`: products only)."""
+        timing = {}
+        a, dofmap, K, M, attached, f = _assembled(model, spec, timing, None, nominal_dofmap)
+        return cls(model, spec.material, a.references, dofmap, K, M, f, None, timing, a.sensors, a.ports,
+                   a.lumped_masses, series=a.series, drives=a.drives, attached=attached)
+
+
+def _assembled(model, spec, timing: dict, progress, nominal_dofmap):
+    """(attachments, DOF map, K, M, attached springs, load vector): what is attached where, the DOF map and the
+    rigid-body check, K and M over the full DOFs, the loads."""
+    _check_size(model, spec)
+    t0 = time.perf_counter()
+    a = _attachments(model, spec)
+    dofmap = constraints.build_dofmap(model.mesh.n_nodes, model.mesh.points, a.references, a.node_fixes,
+                                      a.reference_fixes)
+    constraints.check_constrained(model.mesh.points, model.mesh.elements, a.references, dofmap, a.grounded())
+    if nominal_dofmap is not None and not constraints.same_structure(nominal_dofmap, dofmap):
+        raise InputError("sensitivity: the perturbed model holds or ties other DOFs than the nominal one")
+    timing["constraints_s"] = time.perf_counter() - t0
+    if progress and dofmap.n_full >= LONG_WORK_DOFS:
+        progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
+    t0 = time.perf_counter()
+    K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full)
+    timing["assembly_s"] = time.perf_counter() - t0
+    f = _load_vector(model, spec, a.by_name, dofmap)
+    return a, dofmap, K, M, attached, f
 
 
 @dataclass

@@ -102,12 +102,11 @@ class Superelement:
 MODE_BLOCK, MODE_TOLERANCE = 8, 1e-6
 
 
-def reduce(problem, n_modes: int, block: int = MODE_BLOCK, basis: np.ndarray | None = None) -> Superelement:
+def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     """Craig-Bampton reduction of ``problem`` on all its references (each rigid, all six DOFs free): its
     interfaces.  ``problem`` must be built with ``refine=REFINE_FOR_REDUCTION`` (the constraint modes are
-    the static answer to the last digits).  ``basis``: a nominal reduction's fixed-interface modes (q, the
-    returned superelement's ``modal_basis``) when ``problem`` perturbs that part's design: its modes are then
-    Rayleigh-Ritz on them (exact to second order in the step; its constraint modes are exact)."""
+    the static answer to the last digits).  The returned superelement carries its basis over q (not saved:
+    ``constraint_basis``, ``modal_basis``, ``interface_index``) for :class:`Linearisation`."""
     t0 = time.perf_counter()
     dm = problem.dofmap
     T = dm.T.tocsr()
@@ -129,7 +128,7 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK, basis: np.ndarray | N
     Psi[idx] = np.eye(len(idx))  # exactly (the solve leaves ~1e-16)
     Mop = problem.reduced_mass_operator()
     t_modes = time.perf_counter()
-    omega2, Phi = _interior_modes(problem, Psi, idx, Mop, n_modes, block, basis)
+    omega2, Phi = _interior_modes(problem, Psi, idx, Mop, n_modes, block)
     t_modes = time.perf_counter() - t_modes
     basis = np.hstack([Psi, Phi])
     M_r = basis.T @ np.asarray(Mop @ basis)
@@ -154,16 +153,81 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK, basis: np.ndarray | N
         mode_fields=fields[len(idx):].astype(np.float32), mass_rigid=full.T @ MR, rigid_mass=R.T @ MR,
         points=mesh.points.copy(), elements=mesh.elements.copy(), element_type=mesh.element_type,
         poor_nodes=np.zeros(0, np.int64), info=info)
-    se.modal_basis = Phi  # (q; not saved) what a design perturbation of this part starts from
+    se.constraint_basis, se.modal_basis, se.interface_index = Psi, Phi, idx  # over q, not saved
     return se
 
 
-def _interior_modes(problem, Psi, idx, Mop, n_modes: int, block: int, basis):
-    """The fixed-interface modes (omega^2, Phi over q): block Lanczos, or Rayleigh-Ritz on ``basis``."""
+# the float arrays a design perturbation of a superelement moves (linearised: nominal + step x tangent), and
+# its mass (info)
+MOVED = ("K", "M", "mode_omega2", "interface_points", "interface_axes", "constraint_fields", "constraint_stress",
+         "mode_fields", "mass_rigid", "rigid_mass", "points", "mass_kg")
+
+
+class Linearisation:
+    """A reduced part's design perturbations to first order, on its nominal basis (:data:`MOVED` arrays).
+
+    ``se``: a superelement reduced from ``nominal`` (a problem with its factor and K kept).  The reduced K and M of
+    a perturbed part (its mesh morphed, K and M at the moved nodes, the same DOFs) are Rayleigh-Ritz on se's basis
+    [constraint modes, fixed-interface modes], the constraint modes with their first-order change -K^-1 dK psi
+    (solved on the nominal factor): exact to first order for the interface stiffness, the stresses and every
+    stage mode's frequency (a Ritz value).  :meth:`change` is a perturbed part's arrays less the nominal's (the same arithmetic)."""
+
+    def __init__(self, se, nominal):
+        self.se, self.nominal = se, nominal
+        self.B = np.hstack([se.constraint_basis, se.modal_basis])
+        self.base, self.residual = self._arrays(nominal, None)
+
+    def change(self, problem) -> dict:
+        """``problem``'s arrays less the nominal's (``problem``: :meth:`~flexdesign.fe.problem.Problem.assembled`)."""
+        arrays, _ = self._arrays(problem, self.residual)
+        return {k: arrays[k] - self.base[k] for k in MOVED}
+
+    def _arrays(self, problem, nominal_residual):
+        from .stress import nodal_stresses
+
+        Psi, idx = self.se.constraint_basis, self.se.interface_index
+        nb = Psi.shape[1]
+        T, nd = problem.dofmap.T, problem.dofmap.n_node_dofs
+        F = np.asarray(T @ self.B)
+        KF, MF = np.asarray(problem.K @ F), np.asarray(problem.M @ F)
+        residual = T.T @ KF[:, :nb]  # the nominal psi's interior residual under this K (zero at the nominal)
+        if nominal_residual is not None:
+            dPsi = -self.nominal.factor.solve(residual - nominal_residual)
+            dPsi -= Psi @ dPsi[idx]  # zero at the interfaces (what K^-1 adds there is constraint modes)
+            # the basis takes it: the energy of the nominal psi alone is stationary only in the limit (a tied face
+            # that moves strains its first ring of elements at second order with a 1 / element-size^2 factor:
+            # 19x the boss's tilt stiffness change at h = 1e-4 p, measured)
+            dF = np.asarray(T @ dPsi)
+            F[:, :nb] += dF
+            KF[:, :nb] += np.asarray(problem.K @ dF)
+            MF[:, :nb] += np.asarray(problem.M @ dF)
+        K_r, M_r = F.T @ KF, F.T @ MF
+        # the constraint modes' coupling to the fixed-interface ones is second order once psi has its change: zero,
+        # as in any Craig-Bampton reduction (a static state stays in the constraint modes and their stresses)
+        K_r[:nb, nb:] = K_r[nb:, :nb] = 0.0
+        R = constraints.rigid_vectors(problem.dofmap, problem.mesh.points, problem.references, np.zeros(3))
+        fields = F[:nd, :nb].T.reshape(nb, -1, 3)
+        refs = problem.references
+        return {"K": 0.5 * (K_r + K_r.T), "M": 0.5 * (M_r + M_r.T), "mode_omega2": np.diag(K_r)[nb:] / np.diag(M_r)[nb:],
+                "interface_points": np.array([r.position for r in refs]),
+                "interface_axes": np.array([r.to_local[:3, :3] for r in refs]), "constraint_fields": fields,
+                "constraint_stress": np.array(nodal_stresses(problem.mesh, problem.material, list(fields))),
+                "mode_fields": F[:nd, nb:].T.reshape(self.B.shape[1] - nb, -1, 3), "mass_rigid": MF.T @ R,
+                "rigid_mass": R.T @ np.asarray(problem.M @ R), "points": problem.mesh.points.copy(),
+                "mass_kg": np.array(problem.total_mass)}, residual
+
+
+def moved(se, tangent: dict, step: float) -> "Superelement":
+    """``se`` with its :data:`MOVED` arrays at ``se + step x tangent`` (float64), the rest its own."""
+    arrays = se.arrays() | {k: getattr(se, k).astype(float) + step * tangent[k] for k in MOVED if k != "mass_kg"}
+    meta = se.meta()
+    meta["info"] = dict(meta["info"], mass_kg=float(se.info["mass_kg"] + step * tangent["mass_kg"]))
+    return Superelement.from_arrays(arrays, meta)
+
+
+def _interior_modes(problem, Psi, idx, Mop, n_modes: int, block: int):
+    """The fixed-interface modes (omega^2, Phi over q): block Lanczos."""
     n = problem.dofmap.T.shape[1]
-    if basis is not None:
-        Phi = basis - Psi @ basis[idx]  # (zero there already: the nominal modes hold the interfaces)
-        return solvers.ritz(problem.factor.matrix_operator(), Mop, Phi)
     if not n_modes:
         return np.zeros(0), np.zeros((n, 0))
     free = n - len(idx)
