@@ -297,3 +297,8 @@ def test_linearised_part_against_its_exact_reduction(part_name, key):
     np.testing.assert_allclose(change["constraint_stress"][columns, peak], d_exact, rtol=0.05,
                                atol=2e-3 * np.abs(d_exact).max())
     nominal.problem.release()
+    if part_name == "lever1" and key.endswith("hinge_thickness"):  # the same from the part's cache entry
+        cached = substructure.Superelement.from_arrays(nominal.arrays(), nominal.meta())
+        again = superelements.perturbation(moved_spec, moved_part, superelements.refactorised(spec, part, cached))
+        np.testing.assert_allclose(again["K"], change["K"], atol=1e-6 * np.abs(change["K"]).max())
+        cached.problem.release()

@@ -524,7 +524,14 @@ class Stage:
 
         se = self.kept.get(part.key)
         if se is None or se.n_modes != n_modes or getattr(se, "problem", None) is None:
-            se = superelements.reduce_part(self.spec, part, n_modes, keep=True)
+            from ..geometry.morph import MorphError
+
+            used = self.used.get(part.key)  # from the cache: factorised again, its basis from its fields
+            try:
+                se = superelements.refactorised(self.spec, part, used) if used is not None \
+                    and used.n_modes == n_modes else superelements.reduce_part(self.spec, part, n_modes, keep=True)
+            except MorphError:  # the cached part's mesh is not today's (another mesh cache)
+                se = superelements.reduce_part(self.spec, part, n_modes, keep=True)
             self.kept[part.key] = se
         return se
 
@@ -564,7 +571,7 @@ class Stage:
         """A part's first-order change at ``spec_p`` (cached as float32: a change's own digits are enough)."""
         from . import superelements
 
-        key = hashlib.sha256((superelements.part_key(spec_p, part, n_modes) + ":change from:"
+        key = hashlib.sha256((superelements.part_key(spec_p, part, n_modes) + ":first-order change (2) from:"
                               + superelements.part_key(self.spec, nominal_part, n_modes)).encode()).hexdigest()[:20]
         with self.cache.computing(key):
             hit = self.cache.get(key)

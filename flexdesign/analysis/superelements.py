@@ -25,6 +25,7 @@ import numpy as np
 from .. import __version__, geometry
 from ..errors import InputError
 from ..fe import quality, substructure
+from ..fe.mesh import Mesh
 from ..fe.problem import REFINE_FOR_REDUCTION, Problem
 from ..io.cache import Cache
 from ..inputs import PartSpec
@@ -77,6 +78,29 @@ def reduce_part(spec, part, n_modes: int, keep: bool = False) -> substructure.Su
     se.poor_nodes = quality.poor_element_nodes(model.mesh, ratios)
     se.info |= {"worst_jacobian_ratio": float(worst), "poor_elements": int((ratios < quality.POOR_ELEMENT).sum()),
                 "mesh_info": model.mesh_info, "seconds": time.perf_counter() - t0}
+    return se
+
+
+def refactorised(spec, part, se: substructure.Superelement) -> substructure.Superelement:
+    """A superelement from the cache made perturbable (:func:`perturbation`) without reducing it again: its part
+    meshed and factorised (K kept), its basis over q taken from its own fields (the interfaces' identity, the
+    modes' zeros there) -- no constraint-mode or modal solve.  Attached to ``se`` as :func:`reduce_part` would."""
+    from ..geometry import morph
+
+    with morph.recording() as records:
+        model = geometry.build_part(spec, part)
+    same_mesh(Mesh(se.points, se.elements, se.element_type), model.mesh, part.name)
+    problem = Problem.build(model, _part_spec(spec, part), refine=REFINE_FOR_REDUCTION)
+    dm = problem.dofmap
+    nb, nd = se.n_interface, dm.n_node_dofs
+    full = np.zeros((dm.n_full, nb + se.n_modes))
+    full[:nd] = np.concatenate([se.constraint_fields, se.mode_fields.astype(float)]).reshape(nb + se.n_modes, -1).T
+    full[nd:nd + nb, :nb] = np.eye(nb)  # each reference is an interface, in order (substructure.reduce)
+    q = full[dm.independent]
+    rows = np.concatenate([r.dofs(nd) for r in problem.references])
+    se.constraint_basis, se.modal_basis = q[:, :nb], q[:, nb:]
+    se.interface_index = dm.T.tocsr()[rows].indices
+    se.problem, se.records = problem, records
     return se
 
 
