@@ -92,9 +92,9 @@ def test_notch_guider_against_remeshed_finite_differences():
 
 
 def test_stage_from_superelements_against_remeshed_finite_differences():
-    """A small Z-tilt stage from superelements: a guider parameter (its part morphed and reduced on its nominal
-    factor), the movable ring's (no part changes), against re-analyses whose guider is re-meshed and reduced
-    again.  (The lever's: benchmarks/sensitivities.py at the Li stage's own mesh - at this one its notch's
+    """A small Z-tilt stage from superelements: a guider parameter (its part morphed, its reduction linearised on
+    its nominal basis), the movable ring's (no part changes), against re-analyses whose guider is re-meshed and
+    reduced again.  (The lever's: benchmarks/sensitivities.py at the Li stage's own mesh - at this one its notch's
     elements scale with the hinge, a trend the re-meshed differences carry.)"""
     from test_stage_kinds import SMALL_STAGE
 

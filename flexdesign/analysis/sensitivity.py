@@ -482,8 +482,8 @@ class Monolithic:
 
 
 class Stage:
-    """A stage from superelements: each part's nominal reduction kept (its factor) where a parameter of it is
-    asked for; a perturbed part reduced on it and cached under its own key."""
+    """A stage from superelements: each part's nominal reduction kept (its factor and K) where a parameter of it
+    is asked for; a perturbed part is the nominal one moved by its first-order change, cached under its own key."""
 
     def __init__(self, spec, n_modes: int, cache):
         self.spec, self.n_modes, self.cache, self.last = spec, n_modes, cache, []
