@@ -170,7 +170,8 @@ class Linearisation:
     a perturbed part (its mesh morphed, K and M at the moved nodes, the same DOFs) are Rayleigh-Ritz on se's basis
     [constraint modes, fixed-interface modes], the constraint modes with their first-order change -K^-1 dK psi
     (solved on the nominal factor): exact to first order for the interface stiffness, the stresses and every
-    stage mode's frequency (a Ritz value).  :meth:`change` is a perturbed part's arrays less the nominal's (the same arithmetic)."""
+    stage mode's frequency (a Ritz value).  :meth:`change` is a perturbed part's arrays less the nominal's (both by
+    the same arithmetic)."""
 
     def __init__(self, se, nominal):
         self.se, self.nominal = se, nominal
@@ -208,7 +209,8 @@ class Linearisation:
         R = constraints.rigid_vectors(problem.dofmap, problem.mesh.points, problem.references, np.zeros(3))
         fields = F[:nd, :nb].T.reshape(nb, -1, 3)
         refs = problem.references
-        return {"K": 0.5 * (K_r + K_r.T), "M": 0.5 * (M_r + M_r.T), "mode_omega2": np.diag(K_r)[nb:] / np.diag(M_r)[nb:],
+        return {"K": 0.5 * (K_r + K_r.T), "M": 0.5 * (M_r + M_r.T),
+                "mode_omega2": np.diag(K_r)[nb:] / np.diag(M_r)[nb:],
                 "interface_points": np.array([r.position for r in refs]),
                 "interface_axes": np.array([r.to_local[:3, :3] for r in refs]), "constraint_fields": fields,
                 "constraint_stress": np.array(nodal_stresses(problem.mesh, problem.material, list(fields))),
