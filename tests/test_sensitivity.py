@@ -266,11 +266,13 @@ def test_linearised_part_against_its_exact_reduction(part_name, key):
     from flexdesign.fe.problem import REFINE_FOR_REDUCTION, Problem
     from flexdesign.geometry import morph
 
-    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}})
+    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "2 mm"}})
     part = next(p for p in geometry.layout(spec).parts if p.name == part_name)
     nominal = superelements.reduce_part(spec, part, 6, keep=True)
     p = sensitivity.parameters(spec, [key])[0]
-    h = 1e-4 * p.value
+    # a step 10x the sensitivities' own: a fresh reduction's solves are good to ~1e-5 at a notch's nodes, which
+    # differenced over 1e-4 p would be the comparison's noise (the linearisation differences no solves)
+    h = 1e-3 * p.value
     moved_spec = sensitivity.with_value(spec, p, p.value + h)
     moved_part = next(q for q in geometry.layout(moved_spec).parts if q.name == part_name)
     change = superelements.perturbation(moved_spec, moved_part, nominal)
