@@ -251,7 +251,8 @@ def test_study_scatter_gives_every_output_its_band(tmp_path):
     assert bad.returncode == 2 and "needs the study's [tolerance]" in bad.stderr, bad.stderr
 
 
-@pytest.mark.parametrize("part_name, key", [("lever1", "lever.hinge_thickness"), ("lever1", "lever.width"),
+@pytest.mark.parametrize("part_name, key", [("lever1", "lever.hinge_thickness"),
+                                            pytest.param("lever1", "lever.width", marks=pytest.mark.slow),
                                             ("guider", "notch_guider.boss_radius")])
 def test_linearised_part_against_its_exact_reduction(part_name, key):
     """A part's first-order change (Ritz on its nominal basis, the constraint modes' change solved once) against
