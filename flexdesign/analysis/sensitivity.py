@@ -10,8 +10,8 @@ is phi^T (K' - lambda M') phi).  Every figure of ``results.json`` is then comput
 analysis' own, and its derivative is the central difference (f(p + h) - f(p - h)) / 2h, h = 1e-4 p: exact to
 ~1e-8 of the figure (the truncation error is h^2, no re-meshing noise enters).  A stage solved from superelements
 does this per part, to first order: a lever's parameter changes only the lever, whose reduced matrices at p + h
-are Rayleigh-Ritz on its nominal basis (K and M assembled at the moved nodes; the constraint modes' interior
-change solved once on the nominal factor for the stresses: :class:`~flexdesign.fe.substructure.Linearisation`),
+are Rayleigh-Ritz on its nominal basis (K and M assembled at the moved nodes; the constraint modes with their
+interior change, solved once on the nominal factor: :class:`~flexdesign.fe.substructure.Linearisation`),
 and p - h is the same change reversed: one assembly per part parameter, no factorisation, no second side; a
 parameter of the stage itself (the movable mass, the sensors' radius, an actuator's misalignment) changes no part
 and costs one small dense solve a side.
@@ -429,12 +429,17 @@ def _kinks(p: Parameter, nominal: dict, perturbed: list) -> list[str]:
     return notes
 
 
+def mode_pairs(results: dict) -> list[int]:
+    """Each k whose modes k - 1 and k (0-based) are within :data:`PAIR` of each other."""
+    freqs = [m["frequency_hz"] for m in results.get("modes", [])]
+    return [k for k in range(1, len(freqs)) if freqs[k - 1] > 0 and freqs[k] / freqs[k - 1] - 1 < PAIR]
+
+
 def _pairs(results: dict) -> list[str]:
     freqs = [m["frequency_hz"] for m in results.get("modes", [])]
     return [f"modes {k} and {k + 1} ({freqs[k - 1]:.6g} and {freqs[k]:.6g} Hz) are a pair ({100 * (freqs[k] / freqs[k - 1] - 1):.2g} % "
             "apart): their sorted frequencies are differentiated; a parameter that splits them moves both at "
-            "first order in |dp|, which no derivative holds" for k in range(1, len(freqs))
-            if freqs[k - 1] > 0 and freqs[k] / freqs[k - 1] - 1 < PAIR]
+            "first order in |dp|, which no derivative holds" for k in mode_pairs(results)]
 
 
 def _get(d: dict, path: tuple):
@@ -499,8 +504,8 @@ class Stage:
         self.parts = {p.name: p for p in layout.parts}
 
         def provide(spec, part, n_modes):
-            # a part reduced here keeps its factor for the perturbations; a cached one's is remade only where a
-            # perturbation of it is not cached either (:meth:`_kept`)
+            # a part reduced here keeps its factor for the perturbations; a cached one is factorised again only
+            # where a change of it is not cached either (:meth:`_kept`)
             se, hit = superelements.superelement(spec, part, n_modes, self.cache,
                                                  build=lambda: superelements.reduce_part(spec, part, n_modes, keep=True))
             if not hit:
@@ -522,18 +527,19 @@ class Stage:
     def _kept(self, part, n_modes: int):
         from . import superelements
 
-        se = self.kept.get(part.key)
-        if se is None or se.n_modes != n_modes or getattr(se, "problem", None) is None:
-            from ..geometry.morph import MorphError
+        from ..geometry.morph import MorphError
 
-            used = self.used.get(part.key)  # from the cache: factorised again, its basis from its fields
+        se = self.kept.get(part.key)
+        if se is not None and se.n_modes == n_modes and getattr(se, "problem", None) is not None:
+            return se
+        used, se = self.used.get(part.key), None
+        if used is not None and used.n_modes == n_modes:  # from the cache: factorised again, basis from its fields
             try:
-                se = superelements.refactorised(self.spec, part, used) if used is not None \
-                    and used.n_modes == n_modes else superelements.reduce_part(self.spec, part, n_modes, keep=True)
+                se = superelements.refactorised(self.spec, part, used)
             except MorphError:  # the cached part's mesh is not today's (another mesh cache)
-                se = superelements.reduce_part(self.spec, part, n_modes, keep=True)
-            self.kept[part.key] = se
-        return se
+                pass
+        self.kept[part.key] = se or superelements.reduce_part(self.spec, part, n_modes, keep=True)
+        return self.kept[part.key]
 
     def perturbed(self, spec, parameter: str = "", sign: int = 1) -> dict:
         """The figures at ``spec``: the nominal at ``parameter``'s ``sign`` side.  A changed part is the nominal one

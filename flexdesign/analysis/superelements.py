@@ -91,15 +91,7 @@ def refactorised(spec, part, se: substructure.Superelement) -> substructure.Supe
         model = geometry.build_part(spec, part)
     same_mesh(Mesh(se.points, se.elements, se.element_type), model.mesh, part.name)
     problem = Problem.build(model, _part_spec(spec, part), refine=REFINE_FOR_REDUCTION)
-    dm = problem.dofmap
-    nb, nd = se.n_interface, dm.n_node_dofs
-    full = np.zeros((dm.n_full, nb + se.n_modes))
-    full[:nd] = np.concatenate([se.constraint_fields, se.mode_fields.astype(float)]).reshape(nb + se.n_modes, -1).T
-    full[nd:nd + nb, :nb] = np.eye(nb)  # each reference is an interface, in order (substructure.reduce)
-    q = full[dm.independent]
-    rows = np.concatenate([r.dofs(nd) for r in problem.references])
-    se.constraint_basis, se.modal_basis = q[:, :nb], q[:, nb:]
-    se.interface_index = dm.T.tocsr()[rows].indices
+    substructure.restore_basis(se, problem)
     se.problem, se.records = problem, records
     return se
 
@@ -132,11 +124,10 @@ def same_mesh(nominal, perturbed, what: str):
         raise MorphError(f"{what}: the perturbed mesh has other elements than the nominal one")
 
 
-def superelement(spec, part, n_modes: int, cache: Cache, key: str | None = None,
-                 build=None) -> tuple[substructure.Superelement, bool]:
-    """(the part's superelement, whether it came from the cache).  ``key`` and ``build()``: another cache entry and
-    how to make it (a design sensitivity's: the nominal part kept with its factor, a perturbed part reduced on it)."""
-    key = key or part_key(spec, part, n_modes)
+def superelement(spec, part, n_modes: int, cache: Cache, build=None) -> tuple[substructure.Superelement, bool]:
+    """(the part's superelement, whether it came from the cache).  ``build()``: how to make it when it is not
+    there (a design sensitivity's nominal part, reduced with its factor kept)."""
+    key = part_key(spec, part, n_modes)
     with cache.computing(key):  # a second process needing this part waits here, then reads it
         hit = cache.get(key)
         if hit is not None:

@@ -289,7 +289,7 @@ class Problem:
     @classmethod
     def assembled(cls, model, spec, nominal_dofmap=None) -> "Problem":
         """The model's DOF map, K and M (whole, CSR) and loads, nothing reduced or factorised (``factor`` None): what
-        a design perturbation's first-order reduction needs (:func:`.substructure.linearised`: products only)."""
+        a design perturbation's first-order reduction needs (:class:`.substructure.Linearisation`: products only)."""
         timing = {}
         a, dofmap, K, M, attached, f = _assembled(model, spec, timing, None, nominal_dofmap)
         return cls(model, spec.material, a.references, dofmap, K, M, f, None, timing, a.sensors, a.ports,

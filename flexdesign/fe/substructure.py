@@ -112,13 +112,7 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     T = dm.T.tocsr()
     nd = dm.n_node_dofs
     refs = problem.references
-    rows = np.concatenate([ref.dofs(nd) for ref in refs])
-    if np.any(dm.prescribed[rows]) or any(r.coupling != "rigid" for r in refs):
-        raise InputError("superelement: every interface must be a rigid reference with its six DOFs free")
-    sub = T[rows]
-    if not (np.all(np.diff(sub.indptr) == 1) and np.allclose(sub.data, 1.0)):
-        raise InputError("superelement: an interface DOF depends on another (two interfaces share nodes)")
-    idx = sub.indices  # each interface DOF is one DOF of q
+    idx = interface_index(problem)
     KinvCt = np.column_stack([problem.unit_load_response(r) for r in refs])  # refined, shared with analyze
     S = KinvCt[idx]
     S = 0.5 * (S + S.T)
@@ -225,6 +219,32 @@ def moved(se, tangent: dict, step: float) -> "Superelement":
     meta = se.meta()
     meta["info"] = dict(meta["info"], mass_kg=float(se.info["mass_kg"] + step * tangent["mass_kg"]))
     return Superelement.from_arrays(arrays, meta)
+
+
+def interface_index(problem) -> np.ndarray:
+    """Where each interface DOF (six per reference, in order) is in q: every reference a rigid interface with its
+    six DOFs free, each of them one DOF of q."""
+    dm, refs = problem.dofmap, problem.references
+    rows = np.concatenate([ref.dofs(dm.n_node_dofs) for ref in refs])
+    if np.any(dm.prescribed[rows]) or any(r.coupling != "rigid" for r in refs):
+        raise InputError("superelement: every interface must be a rigid reference with its six DOFs free")
+    sub = dm.T.tocsr()[rows]
+    if not (np.all(np.diff(sub.indptr) == 1) and np.allclose(sub.data, 1.0)):
+        raise InputError("superelement: an interface DOF depends on another (two interfaces share nodes)")
+    return sub.indices
+
+
+def restore_basis(se: Superelement, problem):
+    """Attach to ``se`` (a superelement from the cache) its basis over ``problem``'s q, as :func:`reduce` leaves it:
+    from its stored fields, the interfaces' identity and the modes' zeros there (each reference an interface,
+    in order) -- no solve.  The modes come back at their stored float32 precision (a Ritz basis needs no more)."""
+    dm = problem.dofmap
+    nb, nd = se.n_interface, dm.n_node_dofs
+    full = np.zeros((dm.n_full, nb + se.n_modes))
+    full[:nd] = np.concatenate([se.constraint_fields, se.mode_fields.astype(float)]).reshape(nb + se.n_modes, -1).T
+    full[nd:nd + nb, :nb] = np.eye(nb)
+    q = full[dm.independent]
+    se.constraint_basis, se.modal_basis, se.interface_index = q[:, :nb], q[:, nb:], interface_index(problem)
 
 
 def _interior_modes(problem, Psi, idx, Mop, n_modes: int, block: int):

@@ -105,15 +105,10 @@ def linear(path, base: dict, tolerances: dict, shapes: dict, method: str | None 
 
 
 def paired_modes(results: dict) -> set:
-    """Indices of modes within 0.1 % of a neighbour (:data:`flexdesign.analysis.sensitivity.PAIR`)."""
-    from ..analysis.sensitivity import PAIR
+    """Indices of modes within 0.1 % of a neighbour (:func:`flexdesign.analysis.sensitivity.mode_pairs`)."""
+    from ..analysis.sensitivity import mode_pairs
 
-    f = [m["frequency_hz"] for m in results.get("modes", [])]
-    out = set()
-    for k in range(1, len(f)):
-        if f[k - 1] > 0 and f[k] / f[k - 1] - 1 < PAIR:
-            out |= {k - 1, k}
-    return out
+    return {i for k in mode_pairs(results) for i in (k - 1, k)}
 
 
 def _draws(found: list[Source], seed: int) -> np.ndarray:
