@@ -1,0 +1,347 @@
+"""The sampled loop of :func:`flexdesign.sim.loop.run`, linearised about a step's target: one discrete state
+space z_{k+1} = A z_k + B w_k of the plant, the sensors (gain, bandwidth), the controller's estimator and law,
+and the computation delay — for the dynamic error budget (:mod:`.dynamic_budget`), the loop's margins and
+the tuner (:mod:`.tuning`).
+
+Inputs w: each sensor's noise and quantisation (white, one sample each servo period), the disturbance on
+each actuator and, for margins, the loop broken at each actuator's input.  Outputs: the true pose's and the
+measured pose's deviation from the target, the commands, and each actuator's sliding variable (um/s).
+
+Linear, and what is not (said in :attr:`LinearLoop.assumptions`):
+
+* the sliding mode's switching term tanh(S/eta) (and the robustness term's): its slope 1/eta inside the
+  boundary layer; where the loop's own noise drives S outside the layer, Booton's equivalent gain for a
+  Gaussian S, E[tanh'(S/eta)]/eta (statistical linearisation), iterated with the loop's sigma_S to a fixed
+  point (:func:`linearise`);
+* the drive's speed limit (a steady state commands little) and dead zone (a nonlinearity that makes small
+  commands do nothing: flagged, the budget does not hold);
+* the gait's ripple: a stationary rod's ripple is a fixed offset the loop removes.
+
+Only the actuator-space loop (smc and pid on the Li plant and its FE plants) is linearised here; the 3-PUU's
+task-space loop (tsmc with its hysteresis, open loop) is refused by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from .controllers import PID, ActuatorSpace, SlidingMode
+
+UM = 1e-6
+GROUPS = ("noise", "quantisation", "remnant", "disturbance", "break")  # the input groups, three channels each
+
+
+@dataclass
+class LinearLoop:
+    A: np.ndarray
+    B: np.ndarray  # columns: GROUPS x three channels
+    C: np.ndarray  # rows: pose (3), measured pose (3), command (3), sliding variable um/s (3)
+    D: np.ndarray
+    dt: float  # s
+    switching_gain: np.ndarray  # per actuator: tanh's equivalent slope over its slope at 0 (1: inside the layer)
+    assumptions: list = field(default_factory=list)
+    variances: dict = field(default_factory=dict)  # input group -> each channel's white variance (SI^2)
+    remnant: np.ndarray | None = None  # the switching remnant's cross-spectral density on spectral_grid
+
+    def columns(self, group: str) -> slice:
+        k = GROUPS.index(group)
+        return slice(3 * k, 3 * k + 3)
+
+    rows = {"pose": slice(0, 3), "measured": slice(3, 6), "command": slice(6, 9), "sliding": slice(9, 12)}
+
+    def stable(self) -> bool:
+        return bool(np.max(np.abs(np.linalg.eigvals(self.A))) < 1.0)
+
+    def ss(self, group: str, output: str):
+        """A python-control discrete StateSpace from one input group to one output group."""
+        import control
+
+        c, r = self.columns(group), self.rows[output]
+        return control.ss(self.A, self.B[:, c], self.C[r], self.D[r, c], self.dt)
+
+    def frequency_response(self, f_hz: np.ndarray, group: str, output: str) -> np.ndarray:
+        """(n_f, 3, 3) complex: output per input at each frequency (Hz), z = exp(j 2 pi f dt)."""
+        c, r = self.columns(group), self.rows[output]
+        w, V = np.linalg.eig(self.A)
+        CV, VB = self.C[r] @ V, np.linalg.solve(V, self.B[:, c])
+        z = np.exp(2j * np.pi * np.asarray(f_hz) * self.dt)
+        return np.einsum("ik,fk,kj->fij", CV, 1.0 / (z[:, None] - w[None, :]), VB) + self.D[r, c][None]
+
+    def covariance(self, group: str, variances: np.ndarray) -> np.ndarray:
+        """(12, 12): the outputs' steady-state covariance under white inputs of ``group`` (variance per channel)."""
+        from scipy.linalg import solve_discrete_lyapunov
+
+        Bc = self.B[:, self.columns(group)] * np.sqrt(variances)[None]
+        P = solve_discrete_lyapunov(self.A, Bc @ Bc.T)
+        Dc = self.D[:, self.columns(group)] * np.sqrt(variances)[None]
+        return self.C @ P @ self.C.T + Dc @ Dc.T
+
+
+@dataclass
+class _Parts:
+    """The loop's pieces as matrices and numbers, read from an :class:`Experiment`."""
+
+    Ad: np.ndarray
+    Bu: np.ndarray
+    Bd: np.ndarray
+    Cs: np.ndarray
+    Cr: np.ndarray
+    Cp: np.ndarray
+    J_c_inv: np.ndarray
+    M_c: np.ndarray
+    sensor_alpha: float
+    sensor_gain: float
+    estimator: object
+    law: object
+    delay: int
+    dt: float
+
+
+def parts(e) -> _Parts:
+    """The pieces of experiment ``e``'s loop; a loop this module does not linearise is refused."""
+    from .loop import _linear_rows
+
+    c = e.controller
+    if not isinstance(c, ActuatorSpace) or not isinstance(c.law, (SlidingMode, PID)):
+        raise InputError(f"controller.type: the linearised loop (budget, margins, tuning) covers smc and pid in "
+                         f"actuator coordinates; this loop is {c.describe().get('controller')} (allowed: smc, pid)")
+    plant = e.plant
+    if not getattr(plant, "linear", False) and not getattr(plant.actuators, "ripple", 0):
+        raise InputError("plant: the linearised loop needs a linear plant (the Li plant or an FE ROM)")
+    dt = e.run_options["dt"]
+    Ad, Bu, Bd = plant.discretise(dt)
+    n = Ad.shape[0]
+    rows = [_linear_rows(f, n) for f in (plant.sensors, plant.sensor_rates, plant.pose)]
+    return _Parts(Ad, Bu, Bd, *rows, c.J_c_inv, c.M_c, e.sensors.alpha, e.sensors.gain, c.estimator, c.law,
+                  e.run_options["delay_samples"], dt)
+
+
+# -- one sample of each piece, as linear functions of (state, inputs) ------------------------------------------------
+def _estimate(p: _Parts, state, xm, u_prev, x):
+    """(new state, x_hat, v_hat) of the velocity estimator (:mod:`.estimators`) after one sample."""
+    est = p.estimator
+    if est.method == "true":
+        return state, p.J_c_inv @ (p.Cs @ x), p.J_c_inv @ (p.Cr @ x)
+    if est.method == "kalman":
+        kal = state.reshape(3, 2)
+        pred = kal @ est.Ad.T + np.outer(u_prev, est.Bd[:, 0])
+        new = pred + (xm - pred[:, 0])[:, None] * est.K
+        return new.ravel(), new[:, 0], new[:, 1]
+    prev = state[:3]
+    diff = (xm - prev) / p.dt
+    if est.method == "backward_difference":
+        return xm.copy(), xm, diff
+    v = est.alpha * state[3:] + (1 - est.alpha) * diff
+    return np.concatenate([xm, v]), xm, v
+
+
+def _estimator_size(est) -> int:
+    return {"true": 0, "kalman": 6, "backward_difference": 3, "lowpass": 6}[est.method]
+
+
+def _law(p: _Parts, state, e, de, v, switching, remnant):
+    """(new state, command u, sliding variable um/s) of the law for the error e = x_d - x_hat and de = -v_hat;
+    ``remnant`` (m/s^2): what the switching terms add beyond their equivalent slope."""
+    law = p.law
+    if isinstance(law, SlidingMode):
+        S = de + law.lam * e
+        slope = law.gamma + switching * (law.beta + law.delta) / law.eta  # tanh(S/eta) ~ switching S/eta
+        return state, (law.T_a / law.k_a) * (slope * S + v / law.T_a + law.lam * de + remnant), S / UM
+    integral, prev, d = state[0:3], state[3:6], state[6:9]
+    integral = integral + e * law.dt
+    a = np.exp(-2 * np.pi * law.derivative_cutoff_hz * law.dt)
+    d = a * d + (1 - a) * (e - prev) / law.dt
+    u = law.kp * e + law.ki * integral + law.kd * d
+    notch_states = []
+    for k, (b, a_) in enumerate(law._filters):
+        z = state[9 + 6 * k: 15 + 6 * k].reshape(2, 3)
+        y = b[0] * u + z[0]
+        notch_states.append(np.concatenate([b[1] * u - a_[1] * y + z[1], b[2] * u - a_[2] * y]))
+        u = y
+    return np.concatenate([integral, e.copy(), d, *notch_states]), u, np.zeros(3)
+
+
+def _law_size(law) -> int:
+    return 0 if isinstance(law, SlidingMode) else 9 + 6 * len(law._filters)
+
+
+def _layout(p: _Parts) -> dict:
+    sizes = {"plant": p.Ad.shape[0], "sensor": 3, "estimator": _estimator_size(p.estimator),
+             "law": _law_size(p.law), "delay": 3 * p.delay, "applied": 3}
+    out, at = {}, 0
+    for name, n in sizes.items():
+        out[name] = slice(at, at + n)
+        at += n
+    out["size"] = at
+    return out
+
+
+def _sample(p: _Parts, lay: dict, z, w, switching, broken):
+    """One servo period of the loop as :func:`flexdesign.sim.kernel.li_loop` runs it: (z next, outputs)."""
+    x = z[lay["plant"]]
+    S = p.Cs @ x
+    filtered = p.sensor_alpha * z[lay["sensor"]] + (1 - p.sensor_alpha) * p.sensor_gain * S
+    y = filtered + w[0:3] + w[3:6]
+    xm = p.J_c_inv @ y
+    u_prev = z[lay["applied"]]
+    est, x_hat, v_hat = _estimate(p, z[lay["estimator"]], xm, u_prev, x)
+    law, u, sliding = _law(p, z[lay["law"]], -x_hat, -v_hat, v_hat, switching, w[6:9])
+    u_in = np.where(broken, w[12:15], u)  # the loop opened at the chosen actuators' inputs
+    line = z[lay["delay"]].reshape(-1, 3)
+    applied = line[-1] if p.delay else u_in
+    line = np.vstack([u_in[None], line[:-1]]) if p.delay else line
+    x_next = p.Ad @ x + p.Bu @ applied + p.Bd @ w[9:12]
+    z_next = np.concatenate([x_next, filtered, est, law, line.ravel(), applied])
+    return z_next, np.concatenate([p.Cp @ x, p.M_c @ y, u, sliding])
+
+
+def state_space(p: _Parts, switching=np.ones(3), broken=(False, False, False)) -> LinearLoop:
+    """The loop's matrices, column by column (every piece is linear: exact, not a finite difference)."""
+    lay = _layout(p)
+    n, m = lay["size"], 3 * len(GROUPS)
+    broken = np.asarray(broken, bool)
+    zero_w, zero_z = np.zeros(m), np.zeros(n)
+    cols_z = [_sample(p, lay, col, zero_w, switching, broken) for col in np.eye(n)]
+    cols_w = [_sample(p, lay, zero_z, col, switching, broken) for col in np.eye(m)]
+    A = np.column_stack([c[0] for c in cols_z])
+    C = np.column_stack([c[1] for c in cols_z])
+    B = np.column_stack([c[0] for c in cols_w])
+    D = np.column_stack([c[1] for c in cols_w])
+    return LinearLoop(A, B, C, D, p.dt, np.asarray(switching, float))
+
+
+def noise_variances(e) -> dict:
+    """Per input group, each channel's white variance (m^2): the sensors' noise and their quantum's q^2/12."""
+    return {"noise": np.full(3, e.sensors.noise_rms**2), "quantisation": np.full(3, e.sensors.quantum**2 / 12.0),
+            "remnant": None}
+
+
+def switching_statistics(sigma_um: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
+    """For S ~ N(0, sigma^2) (um/s): Booton's equivalent slope of tanh(S/eta) over its slope at 0,
+    n = E[sech^2(S/eta)], and the remnant's variance per unit switching gain squared,
+    E[tanh^2(S/eta)] - (n sigma / eta)^2: what tanh adds that no slope explains (Gauss-Hermite, 60 points).
+
+    >>> n, r = switching_statistics(np.array([1e-6, 100.0]), 1.0)
+    >>> round(float(n[0]), 6), round(float(n[1]), 4), round(float(r[0]), 6), round(float(r[1]), 2)
+    (1.0, 0.008, 0.0, 0.36)
+    """
+    x, wts = np.polynomial.hermite_e.hermegauss(60)
+    wts = wts / wts.sum()
+    n, r = [], []
+    for s in np.atleast_1d(sigma_um):
+        if not np.isfinite(s):
+            n.append(0.0), r.append(1.0)
+            continue
+        t = np.tanh(s * x / eta)
+        slope = float(np.sum(wts * (1 - t**2)))
+        n.append(slope), r.append(max(float(np.sum(wts * t**2)) - (slope * s / eta) ** 2, 0.0))
+    return np.array(n), np.array(r)
+
+
+FFT_POINTS = 4096  # the discrete-time spectra's grid over [0, f_s): 1.2 Hz at 5 kHz
+HERMITE_TERMS = 41  # Mehler's series of the remnant's correlation, odd terms 3..41
+
+
+def spectral_grid(dt: float) -> np.ndarray:
+    """The frequencies (Hz) of the discrete-time spectra: [0, f_s) in FFT_POINTS steps."""
+    return np.arange(FFT_POINTS) / (FFT_POINTS * dt)
+
+
+def _hermite_coefficients(sigma: np.ndarray, eta: float) -> np.ndarray:
+    """(3, HERMITE_TERMS + 1): a_m = E[tanh(sigma xi / eta) He_m(xi)], xi ~ N(0, 1), per actuator."""
+    x, wts = np.polynomial.hermite_e.hermegauss(150)
+    wts = wts / wts.sum()
+    He = np.polynomial.hermite_e.hermevander(x, HERMITE_TERMS)  # (points, terms)
+    return np.array([(wts * np.tanh(s * x / eta)) @ He for s in sigma])
+
+
+def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float):
+    """The switching terms' remnant as a cross-spectral density (n_f, 3, 3) ((m/s^2)^2/Hz) and the equivalent
+    slopes, from the sliding variables' cross-spectral density ``S_spectrum`` ((um/s)^2/Hz on
+    :func:`spectral_grid`) — Gaussian S: by Mehler's formula E[f(S_i) f(S_j)] = sum_m a_m,i a_m,j rho_ij^m / m!,
+    the m = 1 term is the equivalent slope's, the rest (odd m >= 3) the remnant, uncorrelated with S."""
+    from math import factorial
+
+    df = 1.0 / (FFT_POINTS * dt)
+    R = np.fft.ifft(S_spectrum, axis=0).real * FFT_POINTS * df  # (lags, 3, 3) correlations
+    sigma = np.sqrt(np.maximum(np.diagonal(R[0]), 1e-300))
+    rho = np.clip(R / np.outer(sigma, sigma)[None], -1.0, 1.0)
+    a = _hermite_coefficients(sigma, eta)
+    Rr = np.zeros_like(R)
+    for m in range(3, HERMITE_TERMS + 1, 2):
+        Rr += np.outer(a[:, m], a[:, m])[None] * rho**m / factorial(m)
+    x, wts = np.polynomial.hermite_e.hermegauss(150)
+    wts = wts / wts.sum()
+    total = np.array([float(wts @ np.tanh(s * x / eta) ** 2) for s in sigma])
+    Rr[0][np.diag_indices(3)] = total - a[:, 1] ** 2  # the series' rest at lag 0: E[f^2] exactly
+    slope = a[:, 1] * eta / sigma  # E[S f(S)] / sigma^2 over tanh's slope at 0 (1 / eta)
+    spectrum = np.fft.fft(Rr, axis=0).real / (FFT_POINTS * df) * gain**2
+    return spectrum, slope
+
+
+def output_spectra(loop: LinearLoop, variances: dict, remnant: np.ndarray | None, output: str) -> dict:
+    """Per source group, the output group's cross-spectral densities (n_f, 3, 3) (SI^2/Hz) on the spectral grid."""
+    f = spectral_grid(loop.dt)
+    out = {}
+    for group, var in variances.items():
+        H = loop.frequency_response(f, group, output)
+        if group == "remnant":
+            if remnant is None:
+                continue
+            out[group] = np.einsum("fij,fjk,flk->fil", H, remnant, H.conj()).real
+        else:
+            out[group] = np.einsum("fij,j,flj->fil", H, var * loop.dt, H.conj()).real
+    return out
+
+
+def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int):
+    """The sliding variables' spectrum consistent with the loop linearised at it (its equivalent slopes and its
+    remnant), by damped iteration from a low slope (a stable loop).  Returns (slopes, remnant, converged)."""
+    law = p.law
+    gain = (law.beta + law.delta) * UM
+    n = np.full(3, 1e-3)
+    remnant = None
+    for _ in range(max_iterations):
+        loop = state_space(p, n)
+        if not loop.stable():
+            n = 0.5 * n  # the slope overshot the loop's stability: back off
+            continue
+        S = sum(output_spectra(loop, {**variances}, remnant, "sliding").values())
+        remnant_new, n_new = remnant_spectrum(S, law.eta, gain, p.dt)
+        done = remnant is not None and np.max(np.abs(np.log(n_new / n))) < tol
+        n = n * (n_new / n) ** 0.5  # damped in log n
+        remnant = remnant_new if remnant is None else 0.5 * remnant + 0.5 * remnant_new
+        if done:
+            return n, remnant, True
+    return n, remnant, False
+
+
+def linearise(e, broken=(False, False, False), tol: float = 1e-3, max_iterations: int = 60) -> LinearLoop:
+    """Experiment ``e``'s loop linearised about its target; a sliding mode's switching term statistically
+    linearised under the loop's own noise (a fixed point of sigma_S -> equivalent slope -> loop)."""
+    p = parts(e)
+    assumptions = ["the drive's speed limit left out (small steady-state commands)"]
+    if getattr(e.plant.actuators, "dead_zone", 0):
+        assumptions.append(f"NOT LINEAR: the drive's dead zone ({e.plant.actuators.dead_zone:g}) makes small commands "
+                           "do nothing; the budget does not hold")
+    if getattr(e.plant.actuators, "ripple", 0):
+        assumptions.append("the gait's ripple: a stationary rod's ripple is a fixed offset the loop removes (0 here)")
+    if not isinstance(p.law, SlidingMode):
+        loop = state_space(p, np.ones(3), broken)
+        loop.assumptions, loop.variances = assumptions, noise_variances(e)
+        return loop
+    variances = noise_variances(e)
+    switching, remnant, converged = _fixed_point(p, variances, tol, max_iterations)
+    closed = state_space(p, switching)
+    if not converged:
+        assumptions.append("NOT CONVERGED: the statistical linearisation found no fixed point of sigma_S")
+    inside = bool(np.all(switching > 0.9))
+    assumptions.insert(0, "the sliding mode inside its boundary layer (tanh(S/eta) ~ S/eta)" if inside else
+                       f"the sliding mode's switching statistically linearised: the noise drives S outside the "
+                       f"boundary layer, equivalent slope {', '.join(f'{s:.3g}' for s in switching)} of 1/eta")
+    loop = closed if not any(broken) else state_space(p, switching, broken)
+    loop.assumptions, loop.variances, loop.remnant = assumptions, variances, remnant
+    return loop
