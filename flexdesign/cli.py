@@ -288,7 +288,7 @@ def _rom(args):
 def _simulate(args):
     from .io.output import replaced_directory
     from .report.sim_plots import write_simulation
-    from .report.text import simulation_lines
+    from .report.text import budget_lines, simulation_lines
     from .sim.experiment import simulate
     from .inputs import simulation
 
@@ -301,10 +301,12 @@ def _simulate(args):
               f", {s.duration:g} s); nothing simulated")
         return 0
     out = _out_folder(args.out, "simulate")
-    trace, m = simulate(s)
+    trace, m = simulate(s, budget=args.budget)
     with replaced_directory(out, "simulate") as tmp:
         write_simulation(tmp, s.name, trace, m)
     print("\n".join(simulation_lines(m, band_given=s.band is not None)))
+    if args.budget:
+        print("\n".join(budget_lines(m["budget"], m["units"])))
     print(f"wrote {out / 'metrics.json'}")
 
 
@@ -531,9 +533,12 @@ def _analysis_verbs(sub):
 
 
 def _run_verbs(sub):
-    _command(sub, "simulate", "closed-loop simulation (plant, actuators, sensors, digital controller)", _simulate,
-             "output folder (metrics.json, trace.csv, PNG plots); replaced as a whole", "a simulation file (TOML)",
-             check="read the file and build the loop (plant, controller, trajectory), then stop: nothing simulated")
+    sm = _command(sub, "simulate", "closed-loop simulation (plant, actuators, sensors, digital controller)", _simulate,
+                  "output folder (metrics.json, trace.csv, PNG plots); replaced as a whole", "a simulation file (TOML)",
+                  check="read the file and build the loop (plant, controller, trajectory), then stop: nothing "
+                        "simulated")
+    sm.add_argument("--budget", action="store_true", help="the dynamic error budget of the steady state: each "
+                    "source's error spectrum through the linearised loop (metrics.json budget, budget.png, budget.csv)")
     st = _command(sub, "study", "run a design study (sweep, sample, optimisation or comparison) and write its report",
                   _study, "study folder (results.csv, points/, report.md, report.html)", "a study file (TOML)",
                   check="read the file and check every key, parameter path, output expression and the point "

@@ -57,7 +57,8 @@ TRACE_HEADER_XYZ = ("t_s,ref_x_m,ref_y_m,ref_z_m,x_m,y_m,z_m,x_meas_m,y_meas_m,z
 
 
 def write_simulation(folder, name: str, trace, m: dict):
-    """``metrics.json``, ``trace.csv`` (SI, units in the header), ``pose.png`` and ``error.png`` in ``folder``."""
+    """``metrics.json``, ``trace.csv`` (SI, units in the header), ``pose.png`` and ``error.png`` in ``folder``;
+    with a dynamic error budget (``trace.info["budget"]``), ``budget.png`` and ``budget.csv`` too."""
     from pathlib import Path
 
     from ..io.output import write_json
@@ -78,8 +79,46 @@ def write_simulation(folder, name: str, trace, m: dict):
     else:
         pose_plot(trace, folder / "pose.png", title=f"{name}: pose", labels=labels)
     error_plot(trace, folder / "error.png", title=f"{name}: tracking error", labels=labels)
+    budget = trace.info.get("budget")
+    if budget is not None:
+        budget_plot(budget, folder / "budget.png", title=f"{name}: dynamic error budget")
+        write_budget_csv(budget, folder / "budget.csv")
     if xyz:
         contour_plot(trace, folder / "contour.png", title=f"{name}: contour")
+
+
+def budget_plot(budget, path, title=""):
+    """Per coordinate, the cumulative RMS of each source's error and the total over frequency (log), the
+    simulated RMS and the noise floor as lines: where in the spectrum the error comes from."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = budget.frequencies_hz
+    cum = budget.cumulative_rms()
+    total = np.sqrt(sum(c**2 for c in cum.values()))
+    fig, axes = plt.subplots(1, len(budget.coordinates), figsize=(4.2 * len(budget.coordinates), 3.6), dpi=110)
+    for i, (ax, c) in enumerate(zip(np.atleast_1d(axes), budget.coordinates)):
+        k, unit = (1e9, "nrad") if c.startswith("r") else (1e9, "nm")
+        for (src, values), style in zip(cum.items(), ("-", "--", ":", "-.") * 4):
+            ax.semilogx(f[1:], values[1:, i] * k, style, lw=0.9, label=src)
+        ax.semilogx(f[1:], total[1:, i] * k, "k", lw=1.6, label="total")
+        ax.axhline(budget.floor[i] * k, color="grey", lw=0.8, ls="--", label="noise floor (measured)")
+        ax.set_xlabel("frequency (Hz)"), ax.set_ylabel(f"cumulative RMS of {c} error ({unit})")
+        ax.grid(True, which="both", lw=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=6)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_budget_csv(budget, path):
+    """One-sided PSD of each source's error per coordinate (SI^2/Hz), frequency first."""
+    names = [f"{c}.{src} (SI^2/Hz)" for src in budget.spectra for c in budget.coordinates]
+    data = np.column_stack([budget.frequencies_hz] + [psd for psd in budget.spectra.values()])
+    np.savetxt(path, data, delimiter=",", header="frequency_hz," + ",".join(names), comments="", fmt="%.6e")
 
 
 def contour_plot(trace, path, title=""):

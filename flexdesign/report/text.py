@@ -192,6 +192,31 @@ def rom_lines(name: str, rom) -> list[str]:
     return lines
 
 
+def budget_lines(b: dict, units: dict) -> list[str]:
+    """The dynamic error budget as printed: per coordinate the budget's RMS beside the simulation's, each
+    source's share, the expected peak and the noise floor (nm for lengths, nrad for angles)."""
+    coords = list(b["rms"])
+    scale = {c: (1e9, "nrad" if c.startswith("r") else "nm") for c in coords}
+    sim = b.get("simulated", {})
+    lines = ["dynamic error budget (true pose about the target; " + "; ".join(b["assumptions"][:1]) + "):",
+             f"  {'':4} {'budget RMS':>11} {'simulated':>10} {'ratio':>6} {'exp. peak':>10} {'sim. peak':>10} "
+             f"{'floor RMS':>10} {'floor peak':>10}  largest source"]
+    for c in coords:
+        k, unit = scale[c]
+        s_rms, s_pk = sim.get("rms", {}).get(c), sim.get("peak", {}).get(c)
+        top = max(b["share"], key=lambda src: b["share"][src][c])
+        lines.append(f"  {c:4} {b['rms'][c] * k:>8.3g} {unit:<2} {_maybe(s_rms, k):>10} "
+                     f"{(b['rms'][c] / s_rms if s_rms else float('nan')):>6.3f} {b['expected_peak'][c] * k:>10.3g} "
+                     f"{_maybe(s_pk, k):>10} {b['noise_floor']['rms'][c] * k:>10.3g} "
+                     f"{b['noise_floor']['expected_peak'][c] * k:>10.3g}  {top} {100 * b['share'][top][c]:.1f} %")
+    lines += [f"  note: {a}" for a in b["assumptions"][1:]]
+    return lines
+
+
+def _maybe(value, scale: float) -> str:
+    return "-" if value is None else f"{value * scale:.3g}"
+
+
 def simulation_lines(m: dict, band_given: bool = False) -> list[str]:
     """What ``flexdesign simulate`` prints: tracking errors or settling times, commands, claims."""
     lines = []

@@ -37,6 +37,7 @@ class Experiment:
     run_options: dict  # duration, dt, delay_samples, disturbance, start (flexdesign.sim.loop.run)
     step: tuple | None  # (time, start, target) of the last step, or None for a contour
     claims: dict  # settling_time s, accuracy (SI coordinates), tracking [{name, window, max}]
+    disturbance: dict | None = None  # type, amplitude (SI: the plant's disturbance unit), frequency Hz
 
 
 def build(s) -> Experiment:
@@ -55,7 +56,8 @@ def build(s) -> Experiment:
                f"({s.duration:g} s)")
     options = {"duration": s.duration, "dt": s.servo_period, "delay_samples": s.controller.delay_samples,
                "disturbance": disturbance(s.disturbance, plant.disturbance_unit), "start": start}
-    return Experiment(plant, controller, traj, sensors, options, step, claims(s, plant))
+    return Experiment(plant, controller, traj, sensors, options, step, claims(s, plant),
+                      disturbance_spec(s.disturbance, plant.disturbance_unit))
 
 
 def _plant_name(s) -> str:
@@ -307,6 +309,14 @@ def disturbance(d: dict, dimension: str):
         return lambda t: np.full(np.shape(t) + (3,), amp)  # noqa: E731
     f = d.frequency
     return lambda t: amp * np.sin(2 * np.pi * f * np.asarray(t)[..., None] + np.array([0.0, 2.0, 4.0]))  # noqa: E731
+
+
+def disturbance_spec(d, dimension: str) -> dict:
+    """[disturbance] in SI: what :func:`disturbance` makes a function of, for the linearised loop's budget."""
+    if d.type == "none":
+        return {"type": "none"}
+    amp = Field("amplitude", Quantity(dimension)).read(d.amplitude, "disturbance.amplitude")
+    return {"type": d.type, "amplitude": float(amp), "frequency": d.frequency}
 
 
 def claims(s, plant) -> dict:

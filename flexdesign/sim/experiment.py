@@ -15,8 +15,9 @@ import numpy as np
 from ..errors import InputError
 from . import build, loop, metrics
 
-def simulate(s):
-    """(trace, metrics dict with the keys of ``metrics.json``)."""
+def simulate(s, budget: bool = False):
+    """(trace, metrics dict with the keys of ``metrics.json``); ``budget``: with the dynamic error budget of its
+    steady state (``metrics["budget"]``, :mod:`.dynamic_budget`), the simulated figures beside it."""
     e = build.build(s)
     with np.errstate(all="ignore"):  # a diverging loop is said below in one line, not by numpy's warnings
         trace = loop.run(e.plant, e.controller, e.trajectory, sensors=e.sensors, **e.run_options)
@@ -37,7 +38,30 @@ def simulate(s):
                        "sensor_noise_rms_m": e.sensors.noise_rms, "seed": s.seed, "decoupling": s.decoupling,
                        "coordinates": list(axes), "start": e.run_options["start"], "loop": trace.info["loop"],
                        **e.controller.describe(), **e.plant.describe()}
+    if budget:
+        trace.info["budget"] = error_budget(e, trace, m)  # the spectra, for budget.png and budget.csv
+        m["budget"] = trace.info["budget"].to_json(simulated=steady_state(trace, m, axes))
     return trace, m
+
+
+def error_budget(e, trace, m: dict):
+    """The experiment's dynamic error budget over the steady-state window its metrics used."""
+    from .dynamic_budget import budget
+
+    lo, hi = m.get("steady_state_window_s", [0.5 * trace.t[-1], trace.t[-1]])
+    return budget(e, window_s=float(hi - lo) or float(trace.t[1] - trace.t[0]))
+
+
+def steady_state(trace, m: dict, axes) -> dict:
+    """The simulated steady state the budget predicts: RMS and peak of the true pose's error about the target
+    (a contour: about the reference) in the metrics' steady-state window."""
+    lo = m.get("steady_state_window_s", [0.5 * trace.t[-1]])[0]
+    sel = trace.t >= lo
+    target = np.asarray(m["target"]) if "target" in m else trace.reference[sel]
+    err = trace.pose[sel] - target
+    return {"rms": {a: float(v) for a, v in zip(axes, np.sqrt(np.mean(err**2, axis=0)))},
+            "peak": {a: float(v) for a, v in zip(axes, np.abs(err).max(axis=0))},
+            "window_s": [float(lo), float(trace.t[-1])]}
 
 
 def _check_finite(trace):
