@@ -18,7 +18,11 @@ from . import build, loop, metrics
 def simulate(s, budget: bool = False):
     """(trace, metrics dict with the keys of ``metrics.json``); ``budget``: with the dynamic error budget of its
     steady state (``metrics["budget"]``, :mod:`.dynamic_budget`), the simulated figures beside it."""
-    e = build.build(s)
+    return run(build.build(s), s, budget)
+
+
+def run(e, s, budget: bool = False):
+    """:func:`simulate` on an experiment already built from ``s`` (a tuner builds it once for its claims)."""
     with np.errstate(all="ignore"):  # a diverging loop is said below in one line, not by numpy's warnings
         trace = loop.run(e.plant, e.controller, e.trajectory, sensors=e.sensors, **e.run_options)
     _check_finite(trace)

@@ -65,10 +65,19 @@ class LinearLoop:
     def frequency_response(self, f_hz: np.ndarray, group: str, output: str) -> np.ndarray:
         """(n_f, 3, 3) complex: output per input at each frequency (Hz), z = exp(j 2 pi f dt)."""
         c, r = self.columns(group), self.rows[output]
-        w, V = np.linalg.eig(self.A)
-        CV, VB = self.C[r] @ V, np.linalg.solve(V, self.B[:, c])
         z = np.exp(2j * np.pi * np.asarray(f_hz) * self.dt)
-        return np.einsum("ik,fk,kj->fij", CV, 1.0 / (z[:, None] - w[None, :]), VB) + self.D[r, c][None]
+        w, V = np.linalg.eig(self.A)
+        if np.linalg.cond(V) < 1e8:  # diagonalisable: one eigen-decomposition for every frequency
+            CV, VB = self.C[r] @ V, np.linalg.solve(V, self.B[:, c])
+            return np.einsum("ik,fk,kj->fij", CV, 1.0 / (z[:, None] - w[None, :]), VB) + self.D[r, c][None]
+        out = np.empty((len(z), r.stop - r.start, c.stop - c.start), complex)  # defective: solves, in chunks
+        eye = np.eye(len(self.A))
+        for k in range(0, len(z), 256):
+            zk = z[k:k + 256]
+            X = np.linalg.solve(zk[:, None, None] * eye[None] - self.A[None], np.broadcast_to(
+                self.B[:, c], (len(zk),) + self.B[:, c].shape))
+            out[k:k + 256] = self.C[r][None] @ X + self.D[r, c][None]
+        return out
 
     def covariance(self, group: str, variances: np.ndarray) -> np.ndarray:
         """(12, 12): the outputs' steady-state covariance under white inputs of ``group`` (variance per channel)."""
@@ -297,12 +306,12 @@ def output_spectra(loop: LinearLoop, variances: dict, remnant: np.ndarray | None
     return out
 
 
-def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int):
+def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int, initial=None):
     """The sliding variables' spectrum consistent with the loop linearised at it (its equivalent slopes and its
     remnant), by damped iteration from a low slope (a stable loop).  Returns (slopes, remnant, converged)."""
     law = p.law
     gain = (law.beta + law.delta) * UM
-    n = np.full(3, 1e-3)
+    n = np.full(3, 1e-3) if initial is None else np.asarray(initial, float).copy()
     remnant = None
     for _ in range(max_iterations):
         loop = state_space(p, n)
@@ -319,9 +328,11 @@ def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int):
     return n, remnant, False
 
 
-def linearise(e, broken=(False, False, False), tol: float = 1e-3, max_iterations: int = 60) -> LinearLoop:
+def linearise(e, broken=(False, False, False), tol: float = 1e-3, max_iterations: int = 60,
+              initial=None) -> LinearLoop:
     """Experiment ``e``'s loop linearised about its target; a sliding mode's switching term statistically
-    linearised under the loop's own noise (a fixed point of sigma_S -> equivalent slope -> loop)."""
+    linearised under the loop's own noise (a fixed point of sigma_S -> equivalent slope -> loop; ``initial``:
+    slopes to start from, e.g. a nearby loop's)."""
     p = parts(e)
     assumptions = ["the drive's speed limit left out (small steady-state commands)"]
     if getattr(e.plant.actuators, "dead_zone", 0):
@@ -334,7 +345,7 @@ def linearise(e, broken=(False, False, False), tol: float = 1e-3, max_iterations
         loop.assumptions, loop.variances = assumptions, noise_variances(e)
         return loop
     variances = noise_variances(e)
-    switching, remnant, converged = _fixed_point(p, variances, tol, max_iterations)
+    switching, remnant, converged = _fixed_point(p, variances, tol, max_iterations, initial)
     closed = state_space(p, switching)
     if not converged:
         assumptions.append("NOT CONVERGED: the statistical linearisation found no fixed point of sigma_S")

@@ -1,0 +1,184 @@
+"""Robustness of the linearised loop (:mod:`.linearised`): gain and phase margins loop-at-a-time at each
+actuator's input (the others closed): the gain margin from the sampled loop's eigenvalues with that loop's
+gain scaled (up or down), the phase margin at the loop gain's crossovers,
+the modulus margin 1/max|S| with S the input sensitivity (I + L)^-1 of the three loops together (its largest
+singular value), and the sensitivity bandwidth — the lowest frequency where an actuator's |S| reaches -3 dB.
+
+:func:`robust` evaluates them on the plant's corners — each actuator gain and time constant +-20 %, J +-5 %
+(the sensors' gain: J x) — with the controller unchanged, and keeps the worst: what a tuned controller must
+hold (issue: modulus >= 0.5, i.e. |S| <= 6 dB; gain margin >= 6 dB; phase margin >= 30 deg).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import linearised
+
+REQUIRED = {"gain_db": 6.0, "phase_deg": 30.0, "modulus": 0.5}
+CORNERS = {"k_a": (0.8, 1.2), "T_a": (0.8, 1.2), "J": (0.95, 1.05)}
+GRID_POINTS = 2000
+
+
+@dataclass
+class Margins:
+    gain_db: float  # the smallest over the actuators' loops (inf: no phase crossover)
+    phase_deg: float
+    modulus: float  # 1 / max over frequency of the input sensitivity's largest singular value
+    bandwidth_hz: float  # the smallest actuator's sensitivity bandwidth
+    stable: bool
+    corner: dict | None = None  # the plant's scaling where the worst margin was found
+
+    def to_json(self) -> dict:
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in dataclasses.asdict(self).items()}
+
+    def met(self) -> bool:
+        return self.stable and all(getattr(self, k) >= v for k, v in REQUIRED.items())
+
+    def shortfall(self) -> float:
+        """How far the margins fall short of REQUIRED, relative (0 when met; 10 when unstable)."""
+        if not self.stable:
+            return 10.0
+        return float(sum(max(0.0, 1.0 - getattr(self, k) / v) for k, v in REQUIRED.items()))
+
+
+def frequency_grid(dt: float) -> np.ndarray:
+    return np.logspace(-1, np.log10(0.499 / dt), GRID_POINTS)
+
+
+def margins(e, loop: linearised.LinearLoop | None = None, switching=None) -> Margins:
+    """The margins of experiment ``e``'s loop, linearised with ``switching`` (the sliding mode's equivalent
+    slopes; those of ``loop``, or linearised here if neither is given)."""
+    if switching is None:
+        loop = loop or linearised.linearise(e)
+        switching = loop.switching_gain
+    p = linearised.parts(e)
+    if not linearised.state_space(p, switching).stable():
+        return Margins(-np.inf, -np.inf, 0.0, 0.0, False)
+    f = frequency_grid(p.dt)
+    gm, pm = [], []
+    for i in range(3):
+        broken = linearised.state_space(p, switching, broken=np.arange(3) == i)
+        gm.append(_gain_margin_db(broken, i))
+        pm.append(_phase_margin_deg(-broken.frequency_response(f, "break", "command")[:, i, i]))
+    all_broken = linearised.state_space(p, switching, broken=np.ones(3, bool))
+    L = -all_broken.frequency_response(f, "break", "command")
+    S = np.linalg.inv(np.eye(3)[None] + L)
+    peak = float(np.max(np.linalg.svd(S, compute_uv=False)))
+    bandwidth = min(_bandwidth(f, np.abs(S[:, i, i])) for i in range(3))
+    return Margins(float(min(gm)), float(min(pm)), 1.0 / peak, bandwidth, True)
+
+
+def _gain_margin_db(broken: linearised.LinearLoop, i: int, limit: float = 1e3) -> float:
+    """The smallest gain change on actuator i's loop (up or down) that makes the sampled loop unstable, in dB:
+    the closed loop's eigenvalues with the loop's gain scaled by k, bisected in log k (exact, no crossover
+    interpolation; inf where no k within 1/limit .. limit destabilises)."""
+    b = broken.B[:, broken.columns("break")][:, i]
+    c = broken.C[broken.rows["command"]][i]
+
+    def stable(k):
+        return np.max(np.abs(np.linalg.eigvals(broken.A + k * np.outer(b, c)))) < 1.0
+
+    out = np.inf
+    for direction in (1.0, -1.0):
+        ks = np.exp(direction * np.linspace(0.0, np.log(limit), 41)[1:])
+        bad = next((k for k in ks if not stable(k)), None)
+        if bad is None:
+            continue
+        lo, hi = np.log(bad / np.exp(direction * np.log(limit) / 40)), np.log(bad)
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if stable(np.exp(mid)) else (lo, mid)
+        out = min(out, abs(20 * np.log10(np.exp(hi))))
+    return float(out)
+
+
+def _phase_margin_deg(L: np.ndarray) -> float:
+    """The smallest angular distance from -180 deg of L at its gain crossovers (|L| = 1, interpolated)."""
+    mag = np.log(np.abs(L))
+    crossings = np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))
+    if not len(crossings):
+        return float(np.inf)
+    out = np.inf
+    for k in crossings:
+        t = mag[k] / (mag[k] - mag[k + 1])
+        phase = np.degrees(np.angle(L[k] * (L[k + 1] / L[k]) ** t))
+        distance = abs(((phase + 180.0) + 180.0) % 360.0 - 180.0)
+        out = min(out, distance)
+    return float(out)
+
+
+def _bandwidth(f: np.ndarray, S: np.ndarray) -> float:
+    """The lowest frequency where |S| reaches 1/sqrt(2) (interpolated in log f)."""
+    above = np.flatnonzero(S >= 1 / np.sqrt(2))
+    if not len(above):
+        return float(f[-1])
+    k = above[0]
+    if k == 0:
+        return float(f[0])
+    x0, x1, y0, y1 = np.log(f[k - 1]), np.log(f[k]), S[k - 1], S[k]
+    return float(np.exp(x0 + (1 / np.sqrt(2) - y0) * (x1 - x0) / (y1 - y0)))
+
+
+def corner(e, k_a: float = 1.0, T_a: float = 1.0, J: float = 1.0):
+    """Experiment ``e`` with its plant's actuators' gain and time constant and its J scaled (the controller,
+    built for the nominal plant, unchanged)."""
+    out = copy.copy(e)
+    out.plant = copy.copy(e.plant)
+    act = e.plant.actuators
+    out.plant.actuators = dataclasses.replace(act, k_a=act.k_a * k_a, T_a=act.T_a * T_a)
+    out.sensors = copy.copy(e.sensors)
+    out.sensors.gain = e.sensors.gain * J
+    return out
+
+
+def corner_list() -> list:
+    """The nominal plant and every corner, as (k_a, T_a, J) scales."""
+    return [(1.0, 1.0, 1.0)] + list(itertools.product(*CORNERS.values()))
+
+
+def modulus(e, switching) -> float:
+    """The modulus margin alone (0 for an unstable loop): the search's cheap robustness figure."""
+    p = linearised.parts(e)
+    if not linearised.state_space(p, switching).stable():
+        return 0.0
+    L = -linearised.state_space(p, switching, broken=np.ones(3, bool)).frequency_response(
+        frequency_grid(p.dt), "break", "command")
+    S = np.linalg.inv(np.eye(3)[None] + L)
+    return 1.0 / float(np.max(np.linalg.svd(S, compute_uv=False)))
+
+
+def loop_responses(e, loop: linearised.LinearLoop) -> dict:
+    """The first actuator's loop gain L (others closed), and S, T of the three loops (diagonal), on the grid."""
+    p = linearised.parts(e)
+    f = frequency_grid(p.dt)
+    L1 = -linearised.state_space(p, loop.switching_gain, broken=np.arange(3) == 0).frequency_response(
+        f, "break", "command")[:, 0, 0]
+    L = -linearised.state_space(p, loop.switching_gain, broken=np.ones(3, bool)).frequency_response(
+        f, "break", "command")
+    S = np.linalg.inv(np.eye(3)[None] + L)
+    T = np.eye(3)[None] - S
+    return {"frequency_hz": f, "L": L1, "S": np.array([S[:, i, i] for i in range(3)]).T,
+            "T": np.array([T[:, i, i] for i in range(3)]).T}
+
+
+def robust(e, loop: linearised.LinearLoop | None = None) -> Margins:
+    """The worst margins over the plant's corners (and the nominal plant), the controller linearised once on
+    the nominal plant (its switching slopes held: the plant scatters, the controller is what it is)."""
+    switching = (loop or linearised.linearise(e)).switching_gain
+    worst = None
+    for scales in corner_list():
+        m = margins(corner(e, *scales), switching=switching)
+        m.corner = dict(zip(CORNERS, scales))
+        if worst is None or m.shortfall() > worst.shortfall() or (
+                m.shortfall() == worst.shortfall() and m.modulus < worst.modulus):
+            worst = m
+        if not m.stable:
+            break
+    return worst

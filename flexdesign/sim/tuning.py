@@ -1,0 +1,279 @@
+"""``flexdesign tune``: a controller's gains and its velocity estimator's settings tuned for the plant its
+simulation files name, against those files' claims.
+
+Objective: the worst ratio of the true pose's steady-state peak error to the file's accuracy claim over the
+experiments (each file one, its own seed: the time-domain simulation is the judge), plus penalties for a
+settling time beyond a file's claim and for robustness short of the issue's margins on the plant's corners
+(each actuator gain and time constant +-20 %, J +-5 %: :mod:`.margins`).  During the search the robustness is
+the modulus margin alone (1/max|S| over the corners, the three loops together): a modulus margin m bounds the
+gain margin below by 1/(1 - m) and the phase margin by 2 asin(m/2), so the search asks for 0.52 (6.4 dB,
+30.1 deg); the found gains' full margins (gain and phase loop-at-a-time) are then checked on every corner.
+
+Search: scipy's Nelder-Mead in the logarithms of the gains, within bounds, from the files' own gains and a
+seed with the sliding mode's switching amplitude cut tenfold (the budget's finding on the Li loop: the
+switching remnant driven by the velocity estimate's noise is most of the error) — the better start is
+refined.  Only the actuator-space loop is tuned (smc, pid); the 3-PUU's tsmc is refused by name.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from . import build, experiment, linearised, margins
+
+SEARCH_MODULUS = 0.52
+
+
+@dataclass(frozen=True)
+class Gain:
+    key: str  # its [controller] key
+    low: float  # bounds, in the key's unit
+    high: float
+    unit: str = ""  # a quantity's unit as the file writes it ("Hz"); "" for a plain number
+
+
+# controller type -> its tuned gains; velocity estimate -> its tuned setting (a registry, not if-branches)
+GAINS = {
+    "smc": (Gain("gamma", 1.0, 1e5), Gain("beta", 1.0, 1e7), Gain("eta", 1e-3, 1e3), Gain("lambda", 1.0, 1e4),
+            Gain("delta", 1.0, 1e7)),
+    "pid": (Gain("kp", 1.0, 1e9), Gain("ki", 1e-3, 1e12), Gain("kd", 1e-6, 1e6)),
+}
+ESTIMATOR_GAINS = {"lowpass": Gain("cutoff", 5.0, 2400.0, "Hz"), "kalman": Gain("process_noise", 1e-6, 1e2)}
+
+
+@dataclass
+class Experiment:
+    """One file of a tuning: its raw table (rewritten with the gains) and where it came from."""
+
+    name: str
+    data: dict
+    source_dir: object
+
+
+@dataclass
+class TuneResult:
+    controller: str
+    gains_before: dict
+    gains_after: dict
+    margins_before: dict
+    margins_after: dict
+    metrics_before: dict  # file stem -> metrics.json (with its budget)
+    metrics_after: dict
+    objective_before: float
+    objective_after: float
+    evaluations: int
+    seconds: float
+    traces_before: dict = field(default_factory=dict)
+    traces_after: dict = field(default_factory=dict)
+    loops: dict = field(default_factory=dict)  # "before"/"after" -> (frequencies Hz, L, S, T) of the first file
+    notes: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {"controller": self.controller, "gains_before": self.gains_before, "gains_after": self.gains_after,
+                "margins": self.margins_after, "margins_before": self.margins_before,
+                "margins_required": {**margins.REQUIRED, "corners": margins.CORNERS},
+                "objective": {"meaning": "worst steady-state peak error of the true pose over its accuracy claim, "
+                                         "over the experiments (plus penalties: settling, margins)",
+                              "before": self.objective_before, "after": self.objective_after},
+                "metrics_before": self.metrics_before, "metrics_after": self.metrics_after,
+                "evaluations": self.evaluations, "seconds": self.seconds, "notes": self.notes}
+
+
+def gains_of(s, e, kind: str, tuned: tuple) -> dict:
+    """The tuned keys' values (SI) a parsed file gives, with the builder's defaults where it leaves one out; a
+    PID on a file of another type is seeded by loop shaping (:func:`_pid_seed`)."""
+    from ..reference_data import LI2021_SMC
+
+    c = s.controller
+    given = {g.key: getattr(c, "lambda_" if g.key == "lambda" else g.key, None) for g in tuned}
+    if kind == "pid" and (s.controller.type != "pid" or given.get("kp") is None):
+        given.update(_pid_seed(e))
+    defaults = {**LI2021_SMC, "lambda": LI2021_SMC["lam"], "cutoff": 500.0, "ki": 0.0, "kd": 0.0,
+                "process_noise": (given.get("delta") or LI2021_SMC["delta"]) * 1e-6}
+    return {g.key: float(given[g.key] if given.get(g.key) is not None else defaults[g.key]) for g in tuned}
+
+
+def _pid_seed(e) -> dict:
+    """Loop shaping on the walking drive x/u = k_a / s: a proportional crossover at 30 Hz (kp k_a = w_c), the
+    integral's corner a decade below, the derivative's a decade above."""
+    wc = 2 * np.pi * 30.0
+    kp = wc / e.plant.actuators.k_a
+    return {"kp": kp, "ki": kp * wc / 10, "kd": kp / (10 * wc)}
+
+
+def with_gains(data: dict, kind: str, gains: dict) -> dict:
+    """The file's table with its [controller] of type ``kind`` carrying ``gains`` (a quantity with its unit)."""
+    out = copy.deepcopy(data)
+    c = dict(out.get("controller") or {})
+    c["type"] = kind
+    units = {g.key: g.unit for g in GAINS[kind] + tuple(ESTIMATOR_GAINS.values())}
+    for key, value in gains.items():
+        c[key] = f"{value:.6g} {units[key]}" if units.get(key) else float(f"{value:.6g}")
+    out["controller"] = c
+    return out
+
+
+def _parse(ex: Experiment, data: dict):
+    from ..inputs import simulation
+
+    return simulation.parse(data, name=ex.name, source_dir=ex.source_dir)
+
+
+def _tuned(kind: str, velocity: str) -> tuple:
+    return GAINS[kind] + ((ESTIMATOR_GAINS[velocity],) if velocity in ESTIMATOR_GAINS else ())
+
+
+def objective_terms(metrics: dict, claims: dict) -> tuple[float, float]:
+    """(worst error over its claim, settling shortfall) of one file's metrics and its experiment's claims."""
+    ratio, settle = 0.0, 0.0
+    accuracy = claims.get("accuracy")
+    if accuracy is not None and "steady_state_peak_error" in metrics:
+        errors = metrics["steady_state_peak_error"]
+        ratio = max(errors[a] / acc for a, acc in zip(errors, accuracy))
+    for claim in claims.get("tracking", []):
+        ratio = max(ratio, metrics["claim_values"][claim["name"]] / claim["max"])
+    limit = claims.get("settling_time")
+    if limit is not None:
+        for axis in metrics.get("stepped_axes", []):
+            st = metrics["settling_time_s"][axis]
+            settle += 1.0 if st is None else max(0.0, st / limit - 1.0)
+    return ratio, settle
+
+
+@dataclass
+class Evaluation:
+    value: float  # the penalised objective
+    ratio: float
+    settling: float
+    modulus: float  # the worst over the plant's corners (search: modulus alone)
+    switching: np.ndarray | None
+    runs: list  # (experiment, spec, trace, metrics) per file
+
+
+def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool = False) -> Evaluation:
+    """Every file simulated with ``gains``; the first one's loop linearised (warm-started at ``switching``)
+    for the modulus margin over the plant's corners."""
+    runs, ratio, settle = [], 0.0, 0.0
+    for ex in files:
+        s = _parse(ex, with_gains(ex.data, kind, gains))
+        e = build.build(s)
+        try:
+            trace, m = experiment.run(e, s, budget=budget)
+        except InputError:  # the loop diverged: the worst there is
+            return Evaluation(1e6, math.inf, math.inf, 0.0, None, [])
+        r, st = objective_terms(m, e.claims)
+        ratio, settle = max(ratio, r), settle + st
+        runs.append((e, s, trace, m))
+    e0 = runs[0][0]
+    loop = linearised.linearise(e0, initial=switching)
+    worst = min(margins.modulus(margins.corner(e0, *c), loop.switching_gain) for c in margins.corner_list())
+    penalty = 10.0 * settle + 10.0 * max(0.0, SEARCH_MODULUS - worst) / SEARCH_MODULUS
+    return Evaluation(ratio + penalty, ratio, settle, worst, loop.switching_gain, runs)
+
+
+def _seeds(kind: str, gains: dict) -> list[dict]:
+    seeds = [gains]
+    if kind == "smc":  # the switching amplitude cut tenfold (its remnant is most of the error on the Li loop)
+        seeds.append({**gains, "beta": gains["beta"] / 10, "delta": gains["delta"] / 10})
+    return seeds
+
+
+def tune(paths: list, controller: str | None = None, evaluations: int = 150, progress=None) -> TuneResult:
+    """Tune one controller for the plant of every file in ``paths`` (they must share plant and controller)."""
+    import time
+
+    from scipy.optimize import minimize
+
+    t0 = time.perf_counter()
+    files, kind, velocity, first = _files(paths, controller)
+    tuned = _tuned(kind, velocity)
+    before = gains_of(*first, kind, tuned)
+    lo, hi = np.log([g.low for g in tuned]), np.log([g.high for g in tuned])
+    count, cache = [0], {"switching": None}
+
+    def f(logs):
+        logs = np.clip(logs, lo, hi)
+        count[0] += 1
+        ev = evaluate(files, kind, {g.key: float(np.exp(v)) for g, v in zip(tuned, logs)}, cache["switching"])
+        if ev.switching is not None:
+            cache["switching"] = ev.switching
+        if progress:
+            progress(f"evaluation {count[0]}: objective {ev.value:.4g} (error/claim {ev.ratio:.3g}, modulus "
+                     f"{ev.modulus:.3g})")
+        return ev.value
+
+    starts = [np.log([max(min(seed[g.key], g.high), g.low) for g in tuned]) for seed in _seeds(kind, before)]
+    values = [f(x) for x in starts]
+    x0 = starts[int(np.argmin(values))]
+    res = minimize(f, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
+                   options={"maxfev": max(evaluations - len(starts), 1), "xatol": 1e-3, "fatol": 1e-4,
+                            "initial_simplex": _simplex(x0, lo, hi)})
+    best = res.x if res.fun <= min(values) else x0
+    after = {g.key: float(np.exp(v)) for g, v in zip(tuned, np.clip(best, lo, hi))}
+    return _result(files, kind, before, after, count[0], time.perf_counter() - t0)
+
+
+def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Nelder-Mead's first simplex: each gain x3 (one step in log, inside its bounds)."""
+    out = [x0]
+    for k in range(len(x0)):
+        x = x0.copy()
+        x[k] = x[k] + math.log(3.0) if x[k] + math.log(3.0) <= hi[k] else x[k] - math.log(3.0)
+        out.append(np.clip(x, lo, hi))
+    return np.array(out)
+
+
+def _files(paths: list, controller: str | None):
+    """The files as tuning experiments, and the controller type and velocity estimate they share."""
+    from pathlib import Path
+
+    from ..inputs.files import read_toml
+
+    files, plants, kinds, velocities, built = [], set(), set(), set(), []
+    for path in paths:
+        data, _ = read_toml(path, "simulation file")
+        s = _parse(Experiment(Path(path).stem, data, Path(path).parent), data)
+        e = build.build(s)  # every file checked (plant, controller, claims) before any search
+        kinds.add(controller or s.controller.type or e.plant.controllers[0])
+        plants.add(s.plant)
+        velocities.add(e.controller.estimator.method if hasattr(e.controller, "estimator") else None)
+        if e.claims.get("accuracy") is None and not e.claims.get("tracking"):
+            raise InputError(f"claims.accuracy: {path} states no accuracy claim to tune against (allowed: a file "
+                             "with [claims] accuracy or tracking)")
+        files.append(Experiment(Path(path).stem, data, Path(path).parent))
+        built.append((s, e))
+    if len(plants) > 1 or len(kinds) > 1 or len(velocities) > 1:
+        raise InputError(f"tune: the files must share one plant, controller type and velocity estimate (got plants "
+                         f"{sorted(plants)}, controllers {sorted(kinds)}, velocity {sorted(map(str, velocities))})")
+    kind = kinds.pop()
+    if kind not in GAINS:
+        raise InputError(f"controller.type: tune covers {sorted(GAINS)} (the actuator-space loop); got {kind!r}")
+    if len({f.name for f in files}) < len(files):
+        raise InputError("tune: two files share a name; each experiment is keyed by its file's stem")
+    return files, kind, velocities.pop(), built[0]
+
+
+def _result(files: list, kind: str, before: dict, after: dict, count: int, seconds: float) -> TuneResult:
+    """Both gain sets simulated with their budgets, their full margins on every corner, the first file's loop."""
+    out = {}
+    for label, gains in (("before", before), ("after", after)):
+        ev = evaluate(files, kind, gains, budget=True)
+        e0 = ev.runs[0][0]
+        loop = linearised.linearise(e0)
+        out[label] = (ev, margins.robust(e0, loop), margins.loop_responses(e0, loop))
+    (eb, mb, lb), (ea, ma, la) = out["before"], out["after"]
+    notes = []
+    if not ma.met():
+        notes.append("the tuned gains miss a required margin on some corner of the plant (see margins)")
+    if ea.ratio > 1.0:
+        notes.append(f"the tuned controller does not meet every accuracy claim (worst error/claim {ea.ratio:.3g})")
+    return TuneResult(kind, before, after, mb.to_json(), ma.to_json(),
+                      {ex.name: r[3] for ex, r in zip(files, eb.runs)}, {ex.name: r[3] for ex, r in zip(files, ea.runs)},
+                      eb.value, ea.value, count, seconds + 0.0,
+                      {ex.name: r[2] for ex, r in zip(files, eb.runs)}, {ex.name: r[2] for ex, r in zip(files, ea.runs)},
+                      {"before": lb, "after": la}, notes)
