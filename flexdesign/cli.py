@@ -54,7 +54,7 @@ def _out_folder(path, verb: str, flag: str = "--out") -> Path:
 
 # verb -> (the file that marks a result folder written before the marker existed, added to in place)
 OUTPUT_FOLDERS = {"analyze": (("results.json",), False), "sensitivity": (("sensitivities.csv",), False),
-                  "simulate": (("metrics.json",), False),
+                  "simulate": (("metrics.json",), False), "tune": (("tune.json",), False),
                   "study": (("study.toml",), True), "tolerance": (("tolerance.json", "study.toml"), True),
                   "rom.vtu": (("rom_mode_01.vtu",), False), "rom.bode": (("frf.csv",), False)}
 
@@ -331,6 +331,25 @@ def _study(args):
     return EXIT_FAILED_POINTS if result.failed else 0
 
 
+def _tune(args):
+    from .io.output import replaced_directory
+    from .report import tune_report
+    from .sim import tuning
+
+    files = tuning.load_files(args.files, args.controller)  # every file read and checked before any search
+    if args.check:
+        print(f"{', '.join(args.files)}: checked ({files[1]} with {files[2]} velocity estimate, {len(files[0])} "
+              "experiment(s)); nothing tuned")
+        return 0
+    out = _out_folder(args.out, "tune")
+    progress = _progress(args)
+    result = tuning.tune(files, evaluations=args.evaluations, progress=progress.note)
+    progress.close()
+    with replaced_directory(out, "tune") as tmp:
+        printed = tune_report.write(tmp, result, files[0])
+    print("\n".join(line.replace(str(tmp), str(out)) for line in printed))
+
+
 def _tolerance(args):
     from .io.output import write_json
     from .report.study_report import write_csv
@@ -539,6 +558,20 @@ def _run_verbs(sub):
                         "simulated")
     sm.add_argument("--budget", action="store_true", help="the dynamic error budget of the steady state: each "
                     "source's error spectrum through the linearised loop (metrics.json budget, budget.png, budget.csv)")
+    tu = sub.add_parser("tune", help="tune a controller's gains for the plant of simulation files, against their "
+                        "claims and the margins", description="tune a controller's gains (and its velocity "
+                        "estimate) for the plant the simulation files name: the worst steady-state error over the "
+                        "accuracy claim, subject to the settling claims and to modulus >= 0.5, gain margin >= 6 dB, "
+                        "phase margin >= 30 deg on the plant's corners")
+    tu.add_argument("files", nargs="+", help="simulation files (TOML), each an experiment on the same plant")
+    tu.add_argument("--out", required=False, help="folder (the tuned files, tune.json, report.md); replaced as a whole")
+    tu.add_argument("--controller", choices=("smc", "pid"), default=None, help="the controller type to tune "
+                    "(default: the files')")
+    tu.add_argument("--evaluations", type=int, default=150, help="simulations of every file the search may spend "
+                    "(default 150)")
+    tu.add_argument("--check", action="store_true", help="read and check the files, then stop: nothing tuned")
+    tu.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    tu.set_defaults(run=_tune, verb="tune")
     st = _command(sub, "study", "run a design study (sweep, sample, optimisation or comparison) and write its report",
                   _study, "study folder (results.csv, points/, report.md, report.html)", "a study file (TOML)",
                   check="read the file and check every key, parameter path, output expression and the point "

@@ -23,6 +23,10 @@ def simulate(s, budget: bool = False):
 
 def run(e, s, budget: bool = False):
     """:func:`simulate` on an experiment already built from ``s`` (a tuner builds it once for its claims)."""
+    if budget:
+        from .linearised import parts
+
+        parts(e)  # a loop the budget cannot linearise is refused before it runs
     with np.errstate(all="ignore"):  # a diverging loop is said below in one line, not by numpy's warnings
         trace = loop.run(e.plant, e.controller, e.trajectory, sensors=e.sensors, **e.run_options)
     _check_finite(trace)

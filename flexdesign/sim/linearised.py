@@ -67,17 +67,21 @@ class LinearLoop:
         c, r = self.columns(group), self.rows[output]
         z = np.exp(2j * np.pi * np.asarray(f_hz) * self.dt)
         w, V = np.linalg.eig(self.A)
-        if np.linalg.cond(V) < 1e8:  # diagonalisable: one eigen-decomposition for every frequency
-            CV, VB = self.C[r] @ V, np.linalg.solve(V, self.B[:, c])
-            return np.einsum("ik,fk,kj->fij", CV, 1.0 / (z[:, None] - w[None, :]), VB) + self.D[r, c][None]
-        out = np.empty((len(z), r.stop - r.start, c.stop - c.start), complex)  # defective: solves, in chunks
-        eye = np.eye(len(self.A))
-        for k in range(0, len(z), 256):
-            zk = z[k:k + 256]
-            X = np.linalg.solve(zk[:, None, None] * eye[None] - self.A[None], np.broadcast_to(
-                self.B[:, c], (len(zk),) + self.B[:, c].shape))
-            out[k:k + 256] = self.C[r][None] @ X + self.D[r, c][None]
+        CV, VB = self.C[r] @ V, np.linalg.lstsq(V, self.B[:, c], rcond=None)[0]
+        out = np.einsum("ik,fk,kj->fij", CV, 1.0 / (z[:, None] - w[None, :]), VB) + self.D[r, c][None]
+        probe = np.unique(np.linspace(0, len(z) - 1, 9).astype(int))
+        exact = self._solved(z[probe], c, r)
+        if np.max(np.abs(out[probe] - exact)) <= 1e-7 * max(np.max(np.abs(exact)), 1e-300):
+            return out  # the eigen-decomposition is good to 1e-7 at the probes: one for every frequency
+        for k in range(0, len(z), 256):  # (nearly) defective: solves, in chunks
+            out[k:k + 256] = self._solved(z[k:k + 256], c, r)
         return out
+
+    def _solved(self, z: np.ndarray, c: slice, r: slice) -> np.ndarray:
+        eye = np.eye(len(self.A))
+        X = np.linalg.solve(z[:, None, None] * eye[None] - self.A[None],
+                            np.broadcast_to(self.B[:, c], (len(z),) + self.B[:, c].shape))
+        return self.C[r][None] @ X + self.D[r, c][None]
 
     def covariance(self, group: str, variances: np.ndarray) -> np.ndarray:
         """(12, 12): the outputs' steady-state covariance under white inputs of ``group`` (variance per channel)."""
@@ -160,7 +164,7 @@ def _law(p: _Parts, state, e, de, v, switching, remnant):
         slope = law.gamma + switching * (law.beta + law.delta) / law.eta  # tanh(S/eta) ~ switching S/eta
         return state, (law.T_a / law.k_a) * (slope * S + v / law.T_a + law.lam * de + remnant), S / UM
     integral, prev, d = state[0:3], state[3:6], state[6:9]
-    integral = integral + e * law.dt
+    integral = integral + e * law.dt if law.ki else 0.0 * integral  # ki = 0: no integrator left marginal
     a = np.exp(-2 * np.pi * law.derivative_cutoff_hz * law.dt)
     d = a * d + (1 - a) * (e - prev) / law.dt
     u = law.kp * e + law.ki * integral + law.kd * d

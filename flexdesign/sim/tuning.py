@@ -34,16 +34,22 @@ class Gain:
     key: str  # its [controller] key
     low: float  # bounds, in the key's unit
     high: float
+    doc_unit: str  # the unit the value is in (the schema's)
     unit: str = ""  # a quantity's unit as the file writes it ("Hz"); "" for a plain number
 
 
 # controller type -> its tuned gains; velocity estimate -> its tuned setting (a registry, not if-branches)
 GAINS = {
-    "smc": (Gain("gamma", 1.0, 1e5), Gain("beta", 1.0, 1e7), Gain("eta", 1e-3, 1e3), Gain("lambda", 1.0, 1e4),
-            Gain("delta", 1.0, 1e7)),
-    "pid": (Gain("kp", 1.0, 1e9), Gain("ki", 1e-3, 1e12), Gain("kd", 1e-6, 1e6)),
+    "smc": (Gain("gamma", 1.0, 1e5, "1/s"), Gain("beta", 1.0, 1e7, "um/s^2"), Gain("eta", 1e-3, 1e3, "um/s"),
+            Gain("lambda", 1.0, 1e4, "1/s"), Gain("delta", 1.0, 1e7, "um/s^2")),
+    "pid": (Gain("kp", 1.0, 1e9, "1/m"), Gain("ki", 1e-3, 1e12, "1/(m s)"), Gain("kd", 1e-6, 1e6, "s/m")),
 }
-ESTIMATOR_GAINS = {"lowpass": Gain("cutoff", 5.0, 2400.0, "Hz"), "kalman": Gain("process_noise", 1e-6, 1e2)}
+ESTIMATOR_GAINS = {"lowpass": Gain("cutoff", 5.0, 2400.0, "Hz", "Hz"),
+                   "kalman": Gain("process_noise", 1e-6, 1e2, "m/s^2")}
+
+
+def gain_units(kind: str) -> dict:
+    return {g.key: g.doc_unit for g in GAINS[kind] + tuple(ESTIMATOR_GAINS.values())}
 
 
 @dataclass
@@ -118,6 +124,27 @@ def with_gains(data: dict, kind: str, gains: dict) -> dict:
     return out
 
 
+def tuned_file(ex: Experiment, kind: str, gains: dict, folder) -> dict:
+    """The file's table with the tuned gains, its paths (a ROM, a trajectory table) made relative to ``folder``
+    where the tuned file is written."""
+    import os
+    from pathlib import Path
+
+    from ..inputs.simulation import BUILT_IN
+
+    out = with_gains(ex.data, kind, gains)
+    here = Path(ex.source_dir or ".")
+
+    def moved(path):
+        return path if Path(path).is_absolute() else os.path.relpath((here / path).resolve(), Path(folder).resolve())
+
+    if out.get("plant") not in BUILT_IN:
+        out["plant"] = moved(out["plant"])
+    if (out.get("trajectory") or {}).get("file"):
+        out["trajectory"] = {**out["trajectory"], "file": moved(out["trajectory"]["file"])}
+    return out
+
+
 def _parse(ex: Experiment, data: dict):
     from ..inputs import simulation
 
@@ -183,14 +210,14 @@ def _seeds(kind: str, gains: dict) -> list[dict]:
     return seeds
 
 
-def tune(paths: list, controller: str | None = None, evaluations: int = 150, progress=None) -> TuneResult:
-    """Tune one controller for the plant of every file in ``paths`` (they must share plant and controller)."""
+def tune(loaded, evaluations: int = 150, progress=None) -> TuneResult:
+    """Tune one controller for the plant of the files :func:`load_files` read (one plant, one controller)."""
     import time
 
     from scipy.optimize import minimize
 
     t0 = time.perf_counter()
-    files, kind, velocity, first = _files(paths, controller)
+    files, kind, velocity, first = loaded
     tuned = _tuned(kind, velocity)
     before = gains_of(*first, kind, tuned)
     lo, hi = np.log([g.low for g in tuned]), np.log([g.high for g in tuned])
@@ -202,7 +229,7 @@ def tune(paths: list, controller: str | None = None, evaluations: int = 150, pro
         ev = evaluate(files, kind, {g.key: float(np.exp(v)) for g, v in zip(tuned, logs)}, cache["switching"])
         if ev.switching is not None:
             cache["switching"] = ev.switching
-        if progress:
+        if progress and count[0] % 10 == 0:
             progress(f"evaluation {count[0]}: objective {ev.value:.4g} (error/claim {ev.ratio:.3g}, modulus "
                      f"{ev.modulus:.3g})")
         return ev.value
@@ -228,8 +255,9 @@ def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def _files(paths: list, controller: str | None):
-    """The files as tuning experiments, and the controller type and velocity estimate they share."""
+def load_files(paths: list, controller: str | None = None):
+    """(experiments, controller type, velocity estimate, (spec, experiment) of the first): the files read and
+    checked, sharing one plant, controller type and velocity estimate."""
     from pathlib import Path
 
     from ..inputs.files import read_toml
