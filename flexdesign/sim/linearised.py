@@ -23,6 +23,7 @@ task-space loop (tsmc with its hysteresis, open loop) is refused by name.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,7 +69,7 @@ class LinearLoop:
         z = np.exp(2j * np.pi * np.asarray(f_hz) * self.dt)
         w, V = np.linalg.eig(self.A)
         CV, VB = self.C[r] @ V, np.linalg.lstsq(V, self.B[:, c], rcond=None)[0]
-        out = np.einsum("ik,fk,kj->fij", CV, 1.0 / (z[:, None] - w[None, :]), VB) + self.D[r, c][None]
+        out = (CV[None] * (1.0 / (z[:, None] - w[None, :]))[:, None, :]) @ VB + self.D[r, c][None]
         probe = np.unique(np.linspace(0, len(z) - 1, 9).astype(int))
         exact = self._solved(z[probe], c, r)
         if np.max(np.abs(out[probe] - exact)) <= 1e-7 * max(np.max(np.abs(exact)), 1e-300):
@@ -263,11 +264,16 @@ def spectral_grid(dt: float) -> np.ndarray:
     return np.arange(FFT_POINTS) / (FFT_POINTS * dt)
 
 
+@functools.lru_cache(maxsize=1)
+def _quadrature():
+    """Gauss-Hermite points and weights for E[g(xi)], xi ~ N(0, 1) (150 points), and He_m at them."""
+    x, wts = np.polynomial.hermite_e.hermegauss(150)
+    return x, wts / wts.sum(), np.polynomial.hermite_e.hermevander(x, HERMITE_TERMS)
+
+
 def _hermite_coefficients(sigma: np.ndarray, eta: float) -> np.ndarray:
     """(3, HERMITE_TERMS + 1): a_m = E[tanh(sigma xi / eta) He_m(xi)], xi ~ N(0, 1), per actuator."""
-    x, wts = np.polynomial.hermite_e.hermegauss(150)
-    wts = wts / wts.sum()
-    He = np.polynomial.hermite_e.hermevander(x, HERMITE_TERMS)  # (points, terms)
+    x, wts, He = _quadrature()
     return np.array([(wts * np.tanh(s * x / eta)) @ He for s in sigma])
 
 
@@ -284,10 +290,11 @@ def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float)
     rho = np.clip(R / np.outer(sigma, sigma)[None], -1.0, 1.0)
     a = _hermite_coefficients(sigma, eta)
     Rr = np.zeros_like(R)
+    power, rho2 = rho**3, rho**2
     for m in range(3, HERMITE_TERMS + 1, 2):
-        Rr += np.outer(a[:, m], a[:, m])[None] * rho**m / factorial(m)
-    x, wts = np.polynomial.hermite_e.hermegauss(150)
-    wts = wts / wts.sum()
+        Rr += np.outer(a[:, m], a[:, m])[None] * power / factorial(m)
+        power = power * rho2
+    x, wts, _ = _quadrature()
     total = np.array([float(wts @ np.tanh(s * x / eta) ** 2) for s in sigma])
     Rr[0][np.diag_indices(3)] = total - a[:, 1] ** 2  # the series' rest at lag 0: E[f^2] exactly
     slope = a[:, 1] * eta / sigma  # E[S f(S)] / sigma^2 over tanh's slope at 0 (1 / eta)
@@ -304,9 +311,9 @@ def output_spectra(loop: LinearLoop, variances: dict, remnant: np.ndarray | None
         if group == "remnant":
             if remnant is None:
                 continue
-            out[group] = np.einsum("fij,fjk,flk->fil", H, remnant, H.conj()).real
+            out[group] = (H @ remnant @ np.swapaxes(H.conj(), 1, 2)).real
         else:
-            out[group] = np.einsum("fij,j,flj->fil", H, var * loop.dt, H.conj()).real
+            out[group] = ((H * (var * loop.dt)[None, None]) @ np.swapaxes(H.conj(), 1, 2)).real
     return out
 
 
