@@ -49,6 +49,7 @@ class Request:
     simulations: dict = field(default_factory=dict)
     figures: bool = True
     sensitivities: tuple | None = None  # parameter keys to differentiate every figure by (() all of them)
+    tune: int = 0  # > 0: the simulations' controller tuned for the ROM first (sim.tuning, this many evaluations)
 
 
 @dataclass
@@ -64,6 +65,7 @@ class Point:
     reduced: object = None  # rom.model.ReducedModel
     simulations: dict = field(default_factory=dict)  # name -> (trace, metrics)
     sensitivities: object = None  # analysis.sensitivity.Sensitivities
+    tuning: tuple | None = None  # (sim.tuning.TuneResult, its experiments) when the request tunes
     rom_file: str | None = None  # the ROM's file name in compute's folder, once saved
     seconds: dict = field(default_factory=dict)  # step -> wall time (s)
 
@@ -136,11 +138,27 @@ def _simulate(point: Point, request: Request, folder: Path | None):
 
     if point.rom_file is None:
         raise ValueError("simulations need a ROM (Request.rom) saved in a folder (compute(..., folder=...))")
+    if request.tune:
+        return _tuned(point, request, folder)
     for name, data in request.simulations.items():
         s = simulation.parse({**data, "plant": str(Path(folder) / "rom.npz")}, name=name)
         trace, m = simulate(s)
         m["simulation"]["plant"] = "rom.npz"  # the point's own; an absolute path would change with the folder
         point.simulations[name] = (trace, m)
+
+
+def _tuned(point: Point, request: Request, folder):
+    """The simulations' controller tuned for the point's ROM (sim.tuning), the simulations those of the tuned loop."""
+    from .sim import tuning
+
+    files = [tuning.Experiment(name, {**data, "plant": "rom.npz"}, Path(folder))
+             for name, data in request.simulations.items()]
+    loaded = tuning.prepare(files)
+    result = tuning.tune(loaded, evaluations=request.tune)
+    for name, trace in result.traces_after.items():
+        result.metrics_after[name]["simulation"]["plant"] = "rom.npz"
+        point.simulations[name] = (trace, result.metrics_after[name])
+    point.tuning = (result, files)
 
 
 def _nonlinear(point: Point, request: Request):
@@ -172,6 +190,8 @@ def results(point: Point, **meta) -> dict:
         out["rom"] = rom_summary(point.reduced, point.rom_file)
     if point.simulations:
         out["metrics"] = {name: m for name, (_, m) in point.simulations.items()}
+    if point.tuning is not None:  # the tuned loop's metrics are out["metrics"]; the paper's gains' beside them
+        out["tune"] = {k: v for k, v in point.tuning[0].to_json().items() if k != "metrics_after"}
     if point.sensitivities is not None:
         out.update(point.sensitivities.results())
     out.update(meta)

@@ -176,3 +176,23 @@ def test_gait_ripple_displaces_the_rods_on_the_fe_plant(stage_rom):
     for _ in range(5000):
         x = plant.step(x, np.zeros(3), np.zeros(3))
     np.testing.assert_allclose(plant.sensors(x), plant.J @ act.rod(smooth), rtol=1e-6)
+
+
+def test_a_study_tunes_each_points_controller_for_its_rom(study_point, tmp_path):
+    """[simulate] tune = true on the same point: its metrics are the tuned loop's, the paper's gains' beside them
+    in tune.metrics_before, the margins met, the tuned file in the point's tune folder."""
+    out, _ = study_point
+    study = (out.parent / "study.toml").read_text().replace('step = "step.toml"',
+                                                            'step = "step.toml"\ntune = true\ntune_evaluations = 12')
+    study = study.replace('[outputs]', '[outputs]\nmodulus = "tune.margins.modulus"\n'
+                          'paper_error_z = "tune.metrics_before.step.steady_state_peak_error.z"')
+    (out.parent / "tuned.toml").write_text(study)
+    assert main(["study", str(out.parent / "tuned.toml"), "--out", str(tmp_path / "tuned")]) == 0
+    import csv
+    row = next(csv.DictReader(open(tmp_path / "tuned" / "results.csv")))
+    assert float(row["modulus"]) >= 0.5
+    assert float(row["error_z"]) < float(row["paper_error_z"])
+    folder = tmp_path / "tuned" / "points" / row["key"]
+    assert (folder / "tune" / "step.toml").is_file()
+    tuned = json.loads((folder / "results.json").read_text())
+    assert tuned["metrics"]["step"]["steady_state_peak_error"]["z"] == pytest.approx(float(row["error_z"]))

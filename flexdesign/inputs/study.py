@@ -84,8 +84,10 @@ STUDY = Table("study", "a study: design points of one description, their outputs
     Field("optimize", Nested(OPTIMIZE), None, "an optimisation instead of a sample"),
     Field("analysis", Nested(ANALYSIS), None, "what each point computes"),
     Field("rom", Nested(ROM), None, "each point's reduced model (flexdesign rom's options)"),
-    Field("simulate", Mapping(Text("a simulation file"), "simulation"), None,
-          "name -> a simulation file run on each point's ROM (its plant replaced by the ROM)"),
+    Field("simulate", Mapping(Anything("a simulation file, or tune = true"), "simulation"), None,
+          "name -> a simulation file run on each point's ROM (its plant replaced by the ROM); tune = true: each "
+          "point's controller tuned for its ROM first (flexdesign tune: metrics are the tuned loop's, tune.* its "
+          "gains, margins and the untuned metrics; tune_evaluations = its budget, default 150)"),
     Field("report", Nested(REPORT), None, "what the report adds"),
     Field("tolerance", Mapping(Anything("a tolerance, e.g. \"10 um\", \"normal 3 um\" or 0.3"), "tolerance",
                                identifiers=False), None,
@@ -146,6 +148,9 @@ COMPARISON = Table("comparison", "designs of different kinds, matched on one out
 ])
 
 
+TUNE_EVALUATIONS = 150  # [simulate] tune's default budget (flexdesign tune --evaluations)
+
+
 @dataclass(frozen=True)
 class AnalysisOptions:
     modes: int = 6
@@ -161,6 +166,8 @@ class Pipeline:
     analysis: AnalysisOptions = AnalysisOptions()
     rom: RomOptions | None = None
     simulations: dict = field(default_factory=dict)  # name -> the simulation file's TOML
+    tune: bool = False  # each point's controller tuned for its ROM before the simulations (flexdesign tune)
+    tune_evaluations: int = 150  # the tuner's budget (simulations of every file)
     mode_shapes: int = 0
     pictures: bool = False
     sensitivities: tuple = ()  # the outputs' sensitivities.<figure>.<parameter> key paths: each point computes them
@@ -282,16 +289,27 @@ def pipeline(v: dict, folder: Path) -> Pipeline:
     analysis = AnalysisOptions(a["modes"], a["convergence"], a["threads"], a["method"])
     rom = rom_options(v["rom"]) if v["rom"] is not None else None
     sims = {}
-    for name, file in (v["simulate"] or {}).items():
+    given = dict(v["simulate"] or {})
+    tune, evaluations = given.pop("tune", False), given.pop("tune_evaluations", TUNE_EVALUATIONS)
+    if not isinstance(tune, bool):
+        refuse("simulate.tune", f"got {tune!r}", "true or false")
+    if isinstance(evaluations, bool) or not isinstance(evaluations, int) or not 2 <= evaluations <= 100000:
+        refuse("simulate.tune_evaluations", f"got {evaluations!r}", "an integer 2 .. 100000")
+    for name, file in given.items():
+        if not isinstance(file, str):
+            refuse(f"simulate.{name}", f"got {file!r}", "a simulation file (relative to the study file)")
         sim, _ = read_toml(folder / file, f"simulate.{name}")
         simulation.parse({**sim, "plant": "rom.npz"}, name=name)  # every key checked now
         sims[name] = sim
     if sims and rom is None:
         refuse("simulate", "the simulations run on each point's reduced model; add a [rom] table")
+    if tune and not sims:
+        refuse("simulate.tune", "there is nothing to tune against", "simulation files beside tune = true")
     shapes = (v["report"] or {}).get("mode_shapes") or 0
     if shapes and shapes > min(analysis.modes, 6):
         refuse("report.mode_shapes", f"got {shapes}", f"1 .. min(6, analysis.modes = {analysis.modes})")
-    return Pipeline(analysis, rom, sims, shapes, bool((v["report"] or {}).get("pictures")))
+    return Pipeline(analysis, rom, sims, tune, evaluations if tune else TUNE_EVALUATIONS, shapes,
+                    bool((v["report"] or {}).get("pictures")))
 
 
 def with_parameters(base: dict, values: dict, where: str = "parameters") -> dict:

@@ -72,8 +72,8 @@ class LinearLoop:
         out = (CV[None] * (1.0 / (z[:, None] - w[None, :]))[:, None, :]) @ VB + self.D[r, c][None]
         probe = np.unique(np.linspace(0, len(z) - 1, 9).astype(int))
         exact = self._solved(z[probe], c, r)
-        if np.max(np.abs(out[probe] - exact)) <= 1e-7 * max(np.max(np.abs(exact)), 1e-300):
-            return out  # the eigen-decomposition is good to 1e-7 at the probes: one for every frequency
+        if np.max(np.abs(out[probe] - exact)) <= 1e-5 * max(np.max(np.abs(exact)), 1e-300):
+            return out  # the eigen-decomposition is good to 1e-5 at the probes (spectra need 1e-3)
         for k in range(0, len(z), 256):  # (nearly) defective: solves, in chunks
             out[k:k + 256] = self._solved(z[k:k + 256], c, r)
         return out

@@ -87,12 +87,12 @@ def _gain_margin_db(broken: linearised.LinearLoop, i: int, limit: float = 1e3) -
 
     out = np.inf
     for direction in (1.0, -1.0):
-        ks = np.exp(direction * np.linspace(0.0, np.log(limit), 41)[1:])
+        ks = np.exp(direction * np.linspace(0.0, np.log(limit), 21)[1:])
         bad = next((k for k in ks if not stable(k)), None)
         if bad is None:
             continue
-        lo, hi = np.log(bad / np.exp(direction * np.log(limit) / 40)), np.log(bad)
-        for _ in range(30):
+        lo, hi = np.log(bad / np.exp(direction * np.log(limit) / 20)), np.log(bad)
+        for _ in range(14):  # the step 0.35 in ln k halved to 2e-5: 2e-4 dB
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if stable(np.exp(mid)) else (lo, mid)
         out = min(out, abs(20 * np.log10(np.exp(hi))))

@@ -262,10 +262,16 @@ def load_files(paths: list, controller: str | None = None):
 
     from ..inputs.files import read_toml
 
+    return prepare([Experiment(Path(p).stem, read_toml(p, "simulation file")[0], Path(p).parent) for p in paths],
+                   controller)
+
+
+def prepare(experiments: list, controller: str | None = None):
+    """:func:`load_files` on experiments already read (a study's point: its files with the point's ROM)."""
     files, plants, kinds, velocities, built = [], set(), set(), set(), []
-    for path in paths:
-        data, _ = read_toml(path, "simulation file")
-        s = _parse(Experiment(Path(path).stem, data, Path(path).parent), data)
+    for ex in experiments:
+        path, data = ex.name, ex.data
+        s = _parse(ex, data)
         e = build.build(s)  # every file checked (plant, controller, claims) before any search
         kinds.add(controller or s.controller.type or e.plant.controllers[0])
         plants.add(s.plant)
@@ -273,7 +279,7 @@ def load_files(paths: list, controller: str | None = None):
         if e.claims.get("accuracy") is None and not e.claims.get("tracking"):
             raise InputError(f"claims.accuracy: {path} states no accuracy claim to tune against (allowed: a file "
                              "with [claims] accuracy or tracking)")
-        files.append(Experiment(Path(path).stem, data, Path(path).parent))
+        files.append(ex)
         built.append((s, e))
     if len(plants) > 1 or len(kinds) > 1 or len(velocities) > 1:
         raise InputError(f"tune: the files must share one plant, controller type and velocity estimate (got plants "
@@ -298,6 +304,10 @@ def _result(files: list, kind: str, before: dict, after: dict, count: int, secon
     notes = []
     if not ma.met():
         notes.append("the tuned gains miss a required margin on some corner of the plant (see margins)")
+    if all((ex.data.get("disturbance") or {}).get("type", "none") == "none" for ex in files):
+        notes.append(f"no disturbance in the files: the loop is tuned against the sensors' noise alone (bandwidth "
+                     f"{ma.bandwidth_hz:.3g} Hz after, {mb.bandwidth_hz:.3g} Hz before); add a [disturbance] to tune "
+                     "against one")
     if ea.ratio > 1.0:
         notes.append(f"the tuned controller does not meet every accuracy claim (worst error/claim {ea.ratio:.3g})")
     return TuneResult(kind, before, after, mb.to_json(), ma.to_json(),

@@ -27,7 +27,7 @@ def point_keys() -> frozenset:
     """The top-level keys of a study point's results.json: the analysis' and what the pipeline adds."""
     from ..analysis.results import KEYS
 
-    return KEYS | {"rom", "metrics", "study_point", "convergence_direction"}
+    return KEYS | {"rom", "metrics", "tune", "study_point", "convergence_direction"}
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,9 @@ class Outcome:
 
 def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
     options = asdict(pipeline)
-    for option in ("pictures", "sensitivities", "gradients", "scatter"):  # off: a study's key from before they were
+    if not options.get("tune"):
+        options.pop("tune_evaluations", None)
+    for option in ("pictures", "sensitivities", "gradients", "scatter", "tune"):  # off: a key from before they were
         if not options.get(option):
             options.pop(option, None)
     payload = {"description": description, "pipeline": options, "level": level, "version": __version__}
@@ -188,7 +190,8 @@ def _compute(j: Job):
         scattered = [s.key for s in scatter_sources(j.description, j.pipeline.scatter)] if j.pipeline.scatter else []
         sensitivities = tuple(dict.fromkeys(named + list(j.pipeline.gradients) + scattered))
     request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations,
-                               sensitivities=sensitivities)
+                               sensitivities=sensitivities,
+                               tune=j.pipeline.tune_evaluations if j.pipeline.tune else 0)
     point = pipeline.compute(spec, request, cache, folder=j.folder)
     try:
         _write_point_files(j, point)
@@ -203,6 +206,10 @@ def _write_point_files(j: Job, point):
 
     for name, (trace, m) in point.simulations.items():
         write_simulation(j.folder / "sims" / name, name, trace, m)
+    if point.tuning is not None:
+        from ..report.tune_report import write as write_tuning
+        (j.folder / "tune").mkdir(exist_ok=True)
+        write_tuning(j.folder / "tune", *point.tuning)
     if j.pipeline.pictures:
         from ..report.files import write_pictures
         write_pictures(j.folder, point.analysis)
