@@ -343,7 +343,10 @@ def _tune(args):
         return 0
     out = _out_folder(args.out, "tune")
     progress = _progress(args)
-    result = tuning.tune(files, evaluations=args.evaluations, progress=progress.note)
+    from .units import to_si
+
+    bandwidth = to_si(args.min_bandwidth, "frequency", "--min-bandwidth") if args.min_bandwidth else 0.0
+    result = tuning.tune(files, evaluations=args.evaluations, progress=progress.note, min_bandwidth=bandwidth)
     progress.close()
     with replaced_directory(out, "tune") as tmp:
         printed = tune_report.write(tmp, result, files[0])
@@ -569,6 +572,9 @@ def _run_verbs(sub):
                     "(default: the files')")
     tu.add_argument("--evaluations", type=int, default=150, help="simulations of every file the search may spend "
                     "(default 150)")
+    tu.add_argument("--min-bandwidth", default=None, help="hold the loop's sensitivity bandwidth at least this on every "
+                    "corner of the plant, e.g. \"20 Hz\" (default: none; without a disturbance in the files the "
+                    "search trades bandwidth for noise)")
     tu.add_argument("--check", action="store_true", help="read and check the files, then stop: nothing tuned")
     tu.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     tu.set_defaults(run=_tune, verb="tune")

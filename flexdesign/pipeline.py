@@ -151,7 +151,7 @@ def _tuned(point: Point, request: Request, folder):
     """The simulations' controller tuned for the point's ROM (sim.tuning), the simulations those of the tuned loop."""
     from .sim import tuning
 
-    files = [tuning.Experiment(name, {**data, "plant": "rom.npz"}, Path(folder))
+    files = [tuning.SimFile(name, {**data, "plant": "rom.npz"}, Path(folder))
              for name, data in request.simulations.items()]
     loaded = tuning.prepare(files)
     result = tuning.tune(loaded, evaluations=request.tune)

@@ -143,15 +143,16 @@ def corner_list() -> list:
     return [(1.0, 1.0, 1.0)] + list(itertools.product(*CORNERS.values()))
 
 
-def modulus(e, switching) -> float:
-    """The modulus margin alone (0 for an unstable loop): the search's cheap robustness figure."""
+def modulus(e, switching) -> tuple[float, float]:
+    """(modulus margin, sensitivity bandwidth Hz) alone ((0, 0) for an unstable loop): the search's cheap figures."""
     p = linearised.parts(e)
     if not linearised.state_space(p, switching).stable():
-        return 0.0
-    L = -linearised.state_space(p, switching, broken=np.ones(3, bool)).frequency_response(
-        frequency_grid(p.dt), "break", "command")
+        return 0.0, 0.0
+    f = frequency_grid(p.dt)
+    L = -linearised.state_space(p, switching, broken=np.ones(3, bool)).frequency_response(f, "break", "command")
     S = np.linalg.inv(np.eye(3)[None] + L)
-    return 1.0 / float(np.max(np.linalg.svd(S, compute_uv=False)))
+    return (1.0 / float(np.max(np.linalg.svd(S, compute_uv=False))),
+            min(_bandwidth(f, np.abs(S[:, i, i])) for i in range(3)))
 
 
 def loop_responses(e, loop: linearised.LinearLoop) -> dict:

@@ -53,8 +53,8 @@ def gain_units(kind: str) -> dict:
 
 
 @dataclass
-class Experiment:
-    """One file of a tuning: its raw table (rewritten with the gains) and where it came from."""
+class SimFile:
+    """One simulation file of a tuning (an experiment): its raw table (rewritten with the gains) and its folder."""
 
     name: str
     data: dict
@@ -124,7 +124,7 @@ def with_gains(data: dict, kind: str, gains: dict) -> dict:
     return out
 
 
-def tuned_file(ex: Experiment, kind: str, gains: dict, folder) -> dict:
+def tuned_file(ex: SimFile, kind: str, gains: dict, folder) -> dict:
     """The file's table with the tuned gains, its paths (a ROM, a trajectory table) made relative to ``folder``
     where the tuned file is written."""
     import os
@@ -145,7 +145,7 @@ def tuned_file(ex: Experiment, kind: str, gains: dict, folder) -> dict:
     return out
 
 
-def _parse(ex: Experiment, data: dict):
+def _parse(ex: SimFile, data: dict):
     from ..inputs import simulation
 
     return simulation.parse(data, name=ex.name, source_dir=ex.source_dir)
@@ -182,9 +182,11 @@ class Evaluation:
     runs: list  # (experiment, spec, trace, metrics) per file
 
 
-def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool = False) -> Evaluation:
+def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool = False,
+             min_bandwidth: float = 0.0) -> Evaluation:
     """Every file simulated with ``gains``; the first one's loop linearised (warm-started at ``switching``)
-    for the modulus margin over the plant's corners."""
+    for the modulus margin over the plant's corners (and the sensitivity bandwidth, held >= ``min_bandwidth``
+    Hz on each corner when given)."""
     runs, ratio, settle = [], 0.0, 0.0
     for ex in files:
         s = _parse(ex, with_gains(ex.data, kind, gains))
@@ -198,8 +200,11 @@ def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool =
         runs.append((e, s, trace, m))
     e0 = runs[0][0]
     loop = linearised.linearise(e0, initial=switching)
-    worst = min(margins.modulus(margins.corner(e0, *c), loop.switching_gain) for c in margins.corner_list())
+    figures = [margins.modulus(margins.corner(e0, *c), loop.switching_gain) for c in margins.corner_list()]
+    worst, bandwidth = min(m for m, _ in figures), min(b for _, b in figures)
     penalty = 10.0 * settle + 10.0 * max(0.0, SEARCH_MODULUS - worst) / SEARCH_MODULUS
+    if min_bandwidth:
+        penalty += 10.0 * max(0.0, 1.0 - bandwidth / min_bandwidth)
     return Evaluation(ratio + penalty, ratio, settle, worst, loop.switching_gain, runs)
 
 
@@ -210,8 +215,9 @@ def _seeds(kind: str, gains: dict) -> list[dict]:
     return seeds
 
 
-def tune(loaded, evaluations: int = 150, progress=None) -> TuneResult:
-    """Tune one controller for the plant of the files :func:`load_files` read (one plant, one controller)."""
+def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0.0) -> TuneResult:
+    """Tune one controller for the plant of the files :func:`load_files` read (one plant, one controller);
+    ``min_bandwidth`` (Hz): the loop's sensitivity bandwidth held at least this on every corner."""
     import time
 
     from scipy.optimize import minimize
@@ -226,7 +232,8 @@ def tune(loaded, evaluations: int = 150, progress=None) -> TuneResult:
     def f(logs):
         logs = np.clip(logs, lo, hi)
         count[0] += 1
-        ev = evaluate(files, kind, {g.key: float(np.exp(v)) for g, v in zip(tuned, logs)}, cache["switching"])
+        ev = evaluate(files, kind, {g.key: float(np.exp(v)) for g, v in zip(tuned, logs)}, cache["switching"],
+                      min_bandwidth=min_bandwidth)
         if ev.switching is not None:
             cache["switching"] = ev.switching
         if progress and count[0] % 10 == 0:
@@ -242,7 +249,10 @@ def tune(loaded, evaluations: int = 150, progress=None) -> TuneResult:
                             "initial_simplex": _simplex(x0, lo, hi)})
     best = res.x if res.fun <= min(values) else x0
     after = {g.key: float(np.exp(v)) for g, v in zip(tuned, np.clip(best, lo, hi))}
-    return _result(files, kind, before, after, count[0], time.perf_counter() - t0)
+    out = _result(files, kind, before, after, count[0], time.perf_counter() - t0)
+    if min_bandwidth:
+        out.notes.append(f"asked: bandwidth >= {min_bandwidth:g} Hz on every corner; found {out.margins_after['bandwidth_hz']:.3g} Hz")
+    return out
 
 
 def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -262,7 +272,7 @@ def load_files(paths: list, controller: str | None = None):
 
     from ..inputs.files import read_toml
 
-    return prepare([Experiment(Path(p).stem, read_toml(p, "simulation file")[0], Path(p).parent) for p in paths],
+    return prepare([SimFile(Path(p).stem, read_toml(p, "simulation file")[0], Path(p).parent) for p in paths],
                    controller)
 
 
@@ -304,14 +314,14 @@ def _result(files: list, kind: str, before: dict, after: dict, count: int, secon
     notes = []
     if not ma.met():
         notes.append("the tuned gains miss a required margin on some corner of the plant (see margins)")
-    if all((ex.data.get("disturbance") or {}).get("type", "none") == "none" for ex in files):
+    if all((ex.data.get("disturbance") or {}).get("type", "none") == "none" for ex in files) and ma.bandwidth_hz < 10:
         notes.append(f"no disturbance in the files: the loop is tuned against the sensors' noise alone (bandwidth "
                      f"{ma.bandwidth_hz:.3g} Hz after, {mb.bandwidth_hz:.3g} Hz before); add a [disturbance] to tune "
-                     "against one")
+                     "against one, or ask for a bandwidth (flexdesign tune --min-bandwidth)")
     if ea.ratio > 1.0:
         notes.append(f"the tuned controller does not meet every accuracy claim (worst error/claim {ea.ratio:.3g})")
     return TuneResult(kind, before, after, mb.to_json(), ma.to_json(),
                       {ex.name: r[3] for ex, r in zip(files, eb.runs)}, {ex.name: r[3] for ex, r in zip(files, ea.runs)},
-                      eb.value, ea.value, count, seconds + 0.0,
+                      eb.value, ea.value, count, seconds,
                       {ex.name: r[2] for ex, r in zip(files, eb.runs)}, {ex.name: r[2] for ex, r in zip(files, ea.runs)},
                       {"before": lb, "after": la}, notes)
