@@ -336,6 +336,8 @@ def _tune(args):
     from .report import tune_report
     from .sim import tuning
 
+    if args.evaluations < 3:
+        raise InputError(f"--evaluations: got {args.evaluations} (allowed an integer >= 3: two starts and a step)")
     files = tuning.load_files(args.files, args.controller)  # every file read and checked before any search
     if args.check:
         print(f"{', '.join(args.files)}: checked ({files[1]} with {files[2]} velocity estimate, {len(files[0])} "
@@ -343,9 +345,9 @@ def _tune(args):
         return 0
     out = _out_folder(args.out, "tune")
     progress = _progress(args)
-    from .units import to_si
+    from .units import positive
 
-    bandwidth = to_si(args.min_bandwidth, "frequency", "--min-bandwidth") if args.min_bandwidth else 0.0
+    bandwidth = positive(args.min_bandwidth, "frequency", "--min-bandwidth") if args.min_bandwidth else 0.0
     result = tuning.tune(files, evaluations=args.evaluations, progress=progress.note, min_bandwidth=bandwidth)
     progress.close()
     with replaced_directory(out, "tune") as tmp:

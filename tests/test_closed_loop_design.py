@@ -118,3 +118,27 @@ def test_budget_and_tune_refuse_the_task_space_loop(tmp_path, capsys):
     assert "controller.type" in capsys.readouterr().err
     assert main(["tune", "examples/xiao_helix_tsmc.toml", "--out", str(tmp_path / "y")]) == 2
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--evaluations", "0"], "--evaluations"),
+    (["--min-bandwidth", "-5 Hz"], "--min-bandwidth"),
+    (["--min-bandwidth", "5 m"], "--min-bandwidth"),
+])
+def test_tune_refuses_bad_options_before_it_searches(tmp_path, capsys, options, message):
+    assert main(["tune", "examples/li2021_step_1.toml", "--out", str(tmp_path / "t"), *options]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not (tmp_path / "t").exists()
+
+
+def test_budget_of_a_contour_says_what_it_leaves_out(tmp_path):
+    """A sine on the nominal plant: the noise-driven error about the trajectory, its tracking error named as left
+    out, and a sine disturbance as a line at its frequency (its RMS through the loop's gain there)."""
+    s = simspec.parse({"plant": "li2021", "duration": "0.4 s", "controller": {"velocity": "lowpass"},
+                       "sensors": {"noise_pv": "11 nm"},
+                       "disturbance": {"type": "sine", "amplitude": "2e-3 m/s^2", "frequency": "30 Hz"},
+                       "trajectory": {"type": "sine", "amplitude": ["1 um", "0 urad", "0 urad"], "frequency": "2 Hz"}})
+    b = simulate(s, budget=True)[1]["budget"]
+    assert any("contour" in a for a in b["assumptions"])
+    assert "disturbance (30 Hz)" in b["sources"] and b["sources"]["disturbance (30 Hz)"]["z"] > 0

@@ -293,8 +293,8 @@ def pipeline(v: dict, folder: Path) -> Pipeline:
     tune, evaluations = given.pop("tune", False), given.pop("tune_evaluations", TUNE_EVALUATIONS)
     if not isinstance(tune, bool):
         refuse("simulate.tune", f"got {tune!r}", "true or false")
-    if isinstance(evaluations, bool) or not isinstance(evaluations, int) or not 2 <= evaluations <= 100000:
-        refuse("simulate.tune_evaluations", f"got {evaluations!r}", "an integer 2 .. 100000")
+    if isinstance(evaluations, bool) or not isinstance(evaluations, int) or not 3 <= evaluations <= 100000:
+        refuse("simulate.tune_evaluations", f"got {evaluations!r}", "an integer 3 .. 100000")
     for name, file in given.items():
         if not isinstance(file, str):
             refuse(f"simulate.{name}", f"got {file!r}", "a simulation file (relative to the study file)")
