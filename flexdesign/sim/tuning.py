@@ -46,6 +46,8 @@ GAINS = {
 }
 ESTIMATOR_GAINS = {"lowpass": Gain("cutoff", 5.0, 2400.0, "Hz", "Hz"),
                    "kalman": Gain("process_noise", 1e-6, 1e2, "m/s^2")}
+# the estimates each law reads: the SMC the velocity (and a Kalman's position), the PID only a Kalman's position
+ESTIMATORS_READ = {"smc": ("lowpass", "kalman"), "pid": ("kalman",)}
 
 
 def gain_units(kind: str) -> dict:
@@ -152,7 +154,7 @@ def _parse(ex: SimFile, data: dict):
 
 
 def _tuned(kind: str, velocity: str) -> tuple:
-    return GAINS[kind] + ((ESTIMATOR_GAINS[velocity],) if velocity in ESTIMATOR_GAINS else ())
+    return GAINS[kind] + ((ESTIMATOR_GAINS[velocity],) if velocity in ESTIMATORS_READ[kind] else ())
 
 
 def objective_terms(metrics: dict, claims: dict) -> tuple[float, float]:
