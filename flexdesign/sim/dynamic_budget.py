@@ -53,6 +53,16 @@ class DynamicBudget:
         lines = np.sqrt(2.0) * np.sqrt(sum(v**2 for v in self.lines.values())) if self.lines else 0.0
         return random + lines  # a line's peak is its amplitude, sqrt(2) x its RMS
 
+    def window_samples(self) -> np.ndarray:
+        """(3,) independent samples of the error in the steady-state window: the window times the spectrum's
+        statistical bandwidth (integral S)^2 / integral S^2 — a window's RMS scatters by ~1/sqrt(2 n)."""
+        psd = sum(self.spectra.values())
+        if np.ndim(psd) < 2:
+            return np.full(3, np.inf)
+        m0 = np.trapezoid(psd, self.frequencies_hz, axis=0)
+        m00 = np.trapezoid(psd**2, self.frequencies_hz, axis=0)
+        return self.window_s * m0**2 / np.where(m00 > 0, m00, np.inf)
+
     def to_json(self, simulated: dict | None = None) -> dict:
         rms, total = self.rms(), self.total()
         by = lambda v: {c: float(x) for c, x in zip(self.coordinates, v)}  # noqa: E731
@@ -69,7 +79,14 @@ class DynamicBudget:
         if self.measured_rms is not None:
             out["rms_measured"] = by(self.measured_rms)
         if simulated:
-            out["simulated"] = simulated
+            n = self.window_samples()
+            scatter = 1.0 / np.sqrt(2.0 * np.maximum(n, 1e-12))
+            out["simulated"] = {**simulated, "window_independent_samples": by(n), "rms_scatter": by(scatter)}
+            if np.any(scatter > 0.1):
+                out["assumptions"] = out["assumptions"] + [
+                    f"the simulated window holds only {float(np.min(n)):.3g} independent samples of the error: its RMS "
+                    f"scatters by ~{100 * float(np.max(scatter)):.0f} % about the budget's (lengthen the duration to "
+                    "compare)"]
         return out
 
     def cumulative_rms(self) -> dict:

@@ -74,6 +74,8 @@ class TuneResult:
     metrics_after: dict
     objective_before: float
     objective_after: float
+    error_over_claim_before: float  # the worst error over its claim alone (no penalties)
+    error_over_claim_after: float
     evaluations: int
     seconds: float
     traces_before: dict = field(default_factory=dict)
@@ -88,6 +90,9 @@ class TuneResult:
                 "objective": {"meaning": "worst steady-state peak error of the true pose over its accuracy claim, "
                                          "over the experiments (plus penalties: settling, margins)",
                               "before": self.objective_before, "after": self.objective_after},
+                "error_over_claim": {"meaning": "worst steady-state peak error of the true pose over its accuracy "
+                                                "claim over the experiments (1: on the claim)",
+                                     "before": self.error_over_claim_before, "after": self.error_over_claim_after},
                 "metrics_before": self.metrics_before, "metrics_after": self.metrics_after,
                 "evaluations": self.evaluations, "seconds": self.seconds, "notes": self.notes}
 
@@ -324,6 +329,6 @@ def _result(files: list, kind: str, before: dict, after: dict, count: int, secon
         notes.append(f"the tuned controller does not meet every accuracy claim (worst error/claim {ea.ratio:.3g})")
     return TuneResult(kind, before, after, mb.to_json(), ma.to_json(),
                       {ex.name: r[3] for ex, r in zip(files, eb.runs)}, {ex.name: r[3] for ex, r in zip(files, ea.runs)},
-                      eb.value, ea.value, count, seconds,
+                      eb.value, ea.value, eb.ratio, ea.ratio, count, seconds,
                       {ex.name: r[2] for ex, r in zip(files, eb.runs)}, {ex.name: r[2] for ex, r in zip(files, ea.runs)},
                       {"before": lb, "after": la}, notes)
