@@ -304,6 +304,7 @@ def prepare(experiments: list, controller: str | None = None):
     kind = kinds.pop()
     if kind not in GAINS:
         raise InputError(f"controller.type: tune covers {sorted(GAINS)} (the actuator-space loop); got {kind!r}")
+    linearised.parts(built[0][1])  # a plant the margins cannot linearise is refused before the search
     if len({f.name for f in files}) < len(files):
         raise InputError("tune: two files share a name; each experiment is keyed by its file's stem")
     return files, kind, velocities.pop(), built[0]
