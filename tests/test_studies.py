@@ -189,3 +189,31 @@ modes = 0
     k = {r["design"]: r["k_z"] for r in result.rows if r.get("role") == "final"}
     assert set(k) == {"thin", "thick"} and not result.failed
     assert k["thick"] / k["thin"] == pytest.approx((5 / 4) ** 3, rel=0.1)
+
+
+def test_an_optimisation_whose_every_point_fails_still_writes_its_report(tmp_path, capsys):
+    """Every point failing (here: a ROM cutoff below every fixed-interface mode) is a finished study with failed
+    points — exit 3, each error named in results.csv, the report written — not an internal error."""
+    import csv
+
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "opt.toml").write_text("""base = "base.toml"
+[parameters]
+height = {low = "2 mm", high = "6 mm"}
+[outputs]
+mass = "mass_kg"
+[optimize]
+minimize = "mass"
+method = "COBYLA"
+max_evaluations = 3
+[rom]
+cutoff = "1 Hz"
+[analysis]
+modes = 2
+""")
+    out = tmp_path / "opt"
+    assert main(["study", str(tmp_path / "opt.toml"), "--out", str(out)]) == 3
+    assert "internal error" not in capsys.readouterr().err
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert rows and all(r["status"] == "failed" for r in rows)
+    assert (out / "report.md").is_file()

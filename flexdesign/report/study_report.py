@@ -178,7 +178,7 @@ def history_plot(rows, o: dict, folder: Path) -> list[str]:
         mine = [r for r in rows if r.get("start", 1) == start and r["status"] == "ok"]
         x = np.array([r["evaluation"] for r in mine], float)
         y = _numeric([r.get(o["objective"]) for r in mine])
-        feasible = np.array([bool(r.get("feasible")) for r in mine])
+        feasible = np.array([bool(r.get("feasible")) for r in mine], bool)  # bool even when no point solved
         line, = ax.plot(x, y, "-", lw=0.8, label=f"start {start}")
         ax.plot(x[~feasible], y[~feasible], "o", mfc="none", color=line.get_color(), ms=4)
         ax.plot(x[feasible], y[feasible], "o", color=line.get_color(), ms=5)
