@@ -42,7 +42,7 @@ def budget_table(label: str, files) -> float:
     from flexdesign.sim.experiment import simulate
 
     print(f"\n{label}: dynamic error budget vs the simulated steady state (true pose about the target)")
-    print(f"{'experiment':16} {'axis':4} {'budget RMS':>11} {'simulated':>10} {'ratio':>6} {'exp. peak':>10} "
+    print(f"{'experiment':16} {'axis':4} {'budget RMS':>11} {'simulated':>10} {'+-':>5} {'ratio':>6} {'exp. peak':>10} "
           f"{'sim. peak':>10} {'floor peak':>10}  {'largest source':28} {'slope':>6}")
     worst = 0.0
     for ex in files:
@@ -54,8 +54,9 @@ def budget_table(label: str, files) -> float:
             worst = max(worst, abs(ratio - 1))
             top = max(m["share"], key=lambda s: m["share"][s][axis])
             source = f"{top} {100 * m['share'][top][axis]:.0f} %"
+            scatter = m["simulated"]["rms_scatter"][axis]  # a window's RMS scatters by this (1 sigma, relative)
             print(f"{ex.name:16} {axis:4} {m['rms'][axis] * k:>8.3g} {unit:<2} {m['simulated']['rms'][axis] * k:>10.3g} "
-                  f"{ratio:>6.3f} {m['expected_peak'][axis] * k:>10.3g} {m['simulated']['peak'][axis] * k:>10.3g} "
+                  f"{100 * scatter:>4.0f}% {ratio:>6.3f} {m['expected_peak'][axis] * k:>10.3g} {m['simulated']['peak'][axis] * k:>10.3g} "
                   f"{m['noise_floor']['expected_peak'][axis] * k:>10.3g}  {source:28} "
                   f"{m['switching_slope'][0]:>6.3g}")
         print(f"{'':16} ({time.perf_counter() - t0:.1f} s)")

@@ -142,3 +142,28 @@ def test_budget_of_a_contour_says_what_it_leaves_out(tmp_path):
     b = simulate(s, budget=True)[1]["budget"]
     assert any("contour" in a for a in b["assumptions"])
     assert "disturbance (30 Hz)" in b["sources"] and b["sources"]["disturbance (30 Hz)"]["z"] > 0
+
+
+def test_switching_remnant_against_a_monte_carlo_of_the_relay():
+    """Mehler's series for tanh(S/eta) of a Gaussian S (an AR(1) process, sigma 20 um/s = 17 eta, lag-1
+    correlation 0.8) against 400 000 samples of it: the equivalent slope, the remnant's variance and its lag-1
+    correlation (the remnant is what the budget's largest source is made of)."""
+    dt, phi, sigma, eta = 2e-4, 0.8, 20.0, 1.15
+    f = linearised.spectral_grid(dt)
+    var_w = sigma**2 * (1 - phi**2)
+    S = np.zeros((len(f), 3, 3))
+    S[:, [0, 1, 2], [0, 1, 2]] = (var_w * dt / np.abs(1 - phi * np.exp(-2j * np.pi * f * dt)) ** 2)[:, None]
+    remnant, slope = linearised.remnant_spectrum(S, eta, 1.0, dt)
+    R = np.fft.ifft(remnant[:, 0, 0]).real / dt  # correlation by lag
+    rng = np.random.default_rng(7)
+    x = np.zeros(400_000)
+    w = rng.normal(0.0, np.sqrt(var_w), len(x))
+    x[0] = rng.normal(0.0, sigma)
+    for k in range(1, len(x)):
+        x[k] = phi * x[k - 1] + w[k]
+    y = np.tanh(x / eta)
+    n = np.mean(x * y) / np.var(x) * eta
+    r = y - n / eta * x
+    assert slope[0] == pytest.approx(n, rel=0.02)
+    assert R[0] == pytest.approx(np.var(r), rel=0.02)
+    assert R[1] / R[0] == pytest.approx(np.mean(r[1:] * r[:-1]) / np.var(r), abs=0.02)

@@ -23,7 +23,6 @@ task-space loop (tsmc with its hysteresis, open loop) is refused by name.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -83,15 +82,6 @@ class LinearLoop:
         X = np.linalg.solve(z[:, None, None] * eye[None] - self.A[None],
                             np.broadcast_to(self.B[:, c], (len(z),) + self.B[:, c].shape))
         return self.C[r][None] @ X + self.D[r, c][None]
-
-    def covariance(self, group: str, variances: np.ndarray) -> np.ndarray:
-        """(12, 12): the outputs' steady-state covariance under white inputs of ``group`` (variance per channel)."""
-        from scipy.linalg import solve_discrete_lyapunov
-
-        Bc = self.B[:, self.columns(group)] * np.sqrt(variances)[None]
-        P = solve_discrete_lyapunov(self.A, Bc @ Bc.T)
-        Dc = self.D[:, self.columns(group)] * np.sqrt(variances)[None]
-        return self.C @ P @ self.C.T + Dc @ Dc.T
 
 
 @dataclass
@@ -233,28 +223,6 @@ def noise_variances(e) -> dict:
             "remnant": None}
 
 
-def switching_statistics(sigma_um: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
-    """For S ~ N(0, sigma^2) (um/s): Booton's equivalent slope of tanh(S/eta) over its slope at 0,
-    n = E[sech^2(S/eta)], and the remnant's variance per unit switching gain squared,
-    E[tanh^2(S/eta)] - (n sigma / eta)^2: what tanh adds that no slope explains (Gauss-Hermite, 60 points).
-
-    >>> n, r = switching_statistics(np.array([1e-6, 100.0]), 1.0)
-    >>> round(float(n[0]), 6), round(float(n[1]), 4), round(float(r[0]), 6), round(float(r[1]), 2)
-    (1.0, 0.008, 0.0, 0.36)
-    """
-    x, wts = np.polynomial.hermite_e.hermegauss(60)
-    wts = wts / wts.sum()
-    n, r = [], []
-    for s in np.atleast_1d(sigma_um):
-        if not np.isfinite(s):
-            n.append(0.0), r.append(1.0)
-            continue
-        t = np.tanh(s * x / eta)
-        slope = float(np.sum(wts * (1 - t**2)))
-        n.append(slope), r.append(max(float(np.sum(wts * t**2)) - (slope * s / eta) ** 2, 0.0))
-    return np.array(n), np.array(r)
-
-
 FFT_POINTS = 4096  # the discrete-time spectra's grid over [0, f_s): 1.2 Hz at 5 kHz
 HERMITE_TERMS = 41  # Mehler's series of the remnant's correlation, odd terms 3..41
 
@@ -264,17 +232,21 @@ def spectral_grid(dt: float) -> np.ndarray:
     return np.arange(FFT_POINTS) / (FFT_POINTS * dt)
 
 
-@functools.lru_cache(maxsize=1)
-def _quadrature():
-    """Gauss-Hermite points and weights for E[g(xi)], xi ~ N(0, 1) (150 points), and He_m at them."""
-    x, wts = np.polynomial.hermite_e.hermegauss(150)
-    return x, wts / wts.sum(), np.polynomial.hermite_e.hermevander(x, HERMITE_TERMS)
+def _expectations(sigma: float, eta: float):
+    """(b_m = E[tanh(sigma xi / eta) He_m(xi)] / sqrt(m!), m = 0 .. HERMITE_TERMS; E[tanh^2]) for xi ~ N(0, 1).
 
-
-def _hermite_coefficients(sigma: np.ndarray, eta: float) -> np.ndarray:
-    """(3, HERMITE_TERMS + 1): a_m = E[tanh(sigma xi / eta) He_m(xi)], xi ~ N(0, 1), per actuator."""
-    x, wts, He = _quadrature()
-    return np.array([(wts * np.tanh(s * x / eta)) @ He for s in sigma])
+    A trapezoid rule on a grid that resolves both the Gaussian to |xi| = 14 and tanh's step (width eta / sigma:
+    a relay when the noise is large), with the normalised Hermite functions' stable recurrence (He_m itself
+    reaches 1e24 at m = 41): Gauss-Hermite quadrature misses a step narrower than its points' spacing."""
+    width = eta / sigma
+    grid = np.union1d(np.linspace(-14.0, 14.0, 14001), np.linspace(-25.0, 25.0, 4001) * width)
+    weight = np.exp(-0.5 * grid**2) / np.sqrt(2 * np.pi)
+    f = np.tanh(grid / width)
+    h = np.zeros((HERMITE_TERMS + 1, len(grid)))
+    h[0], h[1] = 1.0, grid
+    for m in range(1, HERMITE_TERMS):  # h_m = He_m / sqrt(m!)
+        h[m + 1] = (grid * h[m] - np.sqrt(m) * h[m - 1]) / np.sqrt(m + 1)
+    return np.trapezoid(f * weight * h, grid, axis=1), float(np.trapezoid(f**2 * weight, grid))
 
 
 def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float):
@@ -282,22 +254,20 @@ def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float)
     slopes, from the sliding variables' cross-spectral density ``S_spectrum`` ((um/s)^2/Hz on
     :func:`spectral_grid`) — Gaussian S: by Mehler's formula E[f(S_i) f(S_j)] = sum_m a_m,i a_m,j rho_ij^m / m!,
     the m = 1 term is the equivalent slope's, the rest (odd m >= 3) the remnant, uncorrelated with S."""
-    from math import factorial
-
     df = 1.0 / (FFT_POINTS * dt)
     R = np.fft.ifft(S_spectrum, axis=0).real * FFT_POINTS * df  # (lags, 3, 3) correlations
     sigma = np.sqrt(np.maximum(np.diagonal(R[0]), 1e-300))
     rho = np.clip(R / np.outer(sigma, sigma)[None], -1.0, 1.0)
-    a = _hermite_coefficients(sigma, eta)
+    found = [_expectations(s, eta) for s in sigma]
+    b = np.array([c for c, _ in found])  # a_m / sqrt(m!)
+    total = np.array([t for _, t in found])
     Rr = np.zeros_like(R)
     power, rho2 = rho**3, rho**2
     for m in range(3, HERMITE_TERMS + 1, 2):
-        Rr += np.outer(a[:, m], a[:, m])[None] * power / factorial(m)
+        Rr += np.outer(b[:, m], b[:, m])[None] * power
         power = power * rho2
-    x, wts, _ = _quadrature()
-    total = np.array([float(wts @ np.tanh(s * x / eta) ** 2) for s in sigma])
-    Rr[0][np.diag_indices(3)] = total - a[:, 1] ** 2  # the series' rest at lag 0: E[f^2] exactly
-    slope = a[:, 1] * eta / sigma  # E[S f(S)] / sigma^2 over tanh's slope at 0 (1 / eta)
+    Rr[0][np.diag_indices(3)] = total - b[:, 1] ** 2  # the series' rest at lag 0: E[f^2] exactly
+    slope = b[:, 1] * eta / sigma  # E[S f(S)] / sigma^2 over tanh's slope at 0 (1 / eta)
     spectrum = np.fft.fft(Rr, axis=0).real / (FFT_POINTS * df) * gain**2
     return spectrum, slope
 
