@@ -50,6 +50,7 @@ class Request:
     figures: bool = True
     sensitivities: tuple | None = None  # parameter keys to differentiate every figure by (() all of them)
     tune: int = 0  # > 0: the simulations' controller tuned for the ROM first (sim.tuning, this many evaluations)
+    tune_min_bandwidth: float = 0.0  # Hz: the tuned loop's bandwidth held at least this
 
 
 @dataclass
@@ -154,7 +155,7 @@ def _tuned(point: Point, request: Request, folder):
     files = [tuning.SimFile(name, {**data, "plant": "rom.npz"}, Path(folder))
              for name, data in request.simulations.items()]
     loaded = tuning.prepare(files)
-    result = tuning.tune(loaded, evaluations=request.tune)
+    result = tuning.tune(loaded, evaluations=request.tune, min_bandwidth=request.tune_min_bandwidth)
     for name, trace in result.traces_after.items():
         result.metrics_after[name]["simulation"]["plant"] = "rom.npz"
         point.simulations[name] = (trace, result.metrics_after[name])

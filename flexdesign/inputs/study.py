@@ -87,7 +87,8 @@ STUDY = Table("study", "a study: design points of one description, their outputs
     Field("simulate", Mapping(Anything("a simulation file, or tune = true"), "simulation"), None,
           "name -> a simulation file run on each point's ROM (its plant replaced by the ROM); tune = true: each "
           "point's controller tuned for its ROM first (flexdesign tune: metrics are the tuned loop's, tune.* its "
-          "gains, margins and the untuned metrics; tune_evaluations = its budget, default 150)"),
+          "gains, margins and the untuned metrics; tune_evaluations = its budget, default 150; tune_min_bandwidth = "
+          "\"20 Hz\" holds the tuned loop's bandwidth on every corner)"),
     Field("report", Nested(REPORT), None, "what the report adds"),
     Field("tolerance", Mapping(Anything("a tolerance, e.g. \"10 um\", \"normal 3 um\" or 0.3"), "tolerance",
                                identifiers=False), None,
@@ -168,6 +169,7 @@ class Pipeline:
     simulations: dict = field(default_factory=dict)  # name -> the simulation file's TOML
     tune: bool = False  # each point's controller tuned for its ROM before the simulations (flexdesign tune)
     tune_evaluations: int = 150  # the tuner's budget (simulations of every file)
+    tune_min_bandwidth: float = 0.0  # Hz: the tuned loop's sensitivity bandwidth held at least this (0: none)
     mode_shapes: int = 0
     pictures: bool = False
     sensitivities: tuple = ()  # the outputs' sensitivities.<figure>.<parameter> key paths: each point computes them
@@ -291,6 +293,10 @@ def pipeline(v: dict, folder: Path) -> Pipeline:
     sims = {}
     given = dict(v["simulate"] or {})
     tune, evaluations = given.pop("tune", False), given.pop("tune_evaluations", TUNE_EVALUATIONS)
+    bandwidth = given.pop("tune_min_bandwidth", None)
+    if bandwidth is not None:
+        bandwidth = Field("tune_min_bandwidth", Quantity("frequency"), minimum=0.0, exclusive=True).read(
+            bandwidth, "simulate.tune_min_bandwidth")
     if not isinstance(tune, bool):
         refuse("simulate.tune", f"got {tune!r}", "true or false")
     if isinstance(evaluations, bool) or not isinstance(evaluations, int) or not 3 <= evaluations <= 100000:
@@ -308,8 +314,8 @@ def pipeline(v: dict, folder: Path) -> Pipeline:
     shapes = (v["report"] or {}).get("mode_shapes") or 0
     if shapes and shapes > min(analysis.modes, 6):
         refuse("report.mode_shapes", f"got {shapes}", f"1 .. min(6, analysis.modes = {analysis.modes})")
-    return Pipeline(analysis, rom, sims, tune, evaluations if tune else TUNE_EVALUATIONS, shapes,
-                    bool((v["report"] or {}).get("pictures")))
+    return Pipeline(analysis, rom, sims, tune, evaluations if tune else TUNE_EVALUATIONS,
+                    (bandwidth or 0.0) if tune else 0.0, shapes, bool((v["report"] or {}).get("pictures")))
 
 
 def with_parameters(base: dict, values: dict, where: str = "parameters") -> dict:

@@ -57,6 +57,8 @@ def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -
     options = asdict(pipeline)
     if not options.get("tune"):
         options.pop("tune_evaluations", None)
+    if not options.get("tune_min_bandwidth"):
+        options.pop("tune_min_bandwidth", None)
     for option in ("pictures", "sensitivities", "gradients", "scatter", "tune"):  # off: a key from before they were
         if not options.get(option):
             options.pop(option, None)
@@ -191,7 +193,8 @@ def _compute(j: Job):
         sensitivities = tuple(dict.fromkeys(named + list(j.pipeline.gradients) + scattered))
     request = pipeline.Request(modes=a.modes, method=a.method, rom=j.pipeline.rom, simulations=j.pipeline.simulations,
                                sensitivities=sensitivities,
-                               tune=j.pipeline.tune_evaluations if j.pipeline.tune else 0)
+                               tune=j.pipeline.tune_evaluations if j.pipeline.tune else 0,
+                               tune_min_bandwidth=j.pipeline.tune_min_bandwidth)
     point = pipeline.compute(spec, request, cache, folder=j.folder)
     try:
         _write_point_files(j, point)
