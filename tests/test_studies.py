@@ -217,3 +217,21 @@ modes = 2
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert rows and all(r["status"] == "failed" for r in rows)
     assert (out / "report.md").is_file()
+
+
+def test_cobyla_with_fewer_evaluations_than_its_first_simplex_is_refused(tmp_path, capsys):
+    """scipy raises COBYLA's budget to n + 2 with a warning; the study refuses the file's smaller one instead."""
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "opt.toml").write_text("""base = "base.toml"
+[parameters]
+height = {low = "2 mm", high = "6 mm"}
+width = {low = "3 mm", high = "5 mm"}
+[outputs]
+mass = "mass_kg"
+[optimize]
+minimize = "mass"
+method = "COBYLA"
+max_evaluations = 3
+""")
+    assert main(["study", str(tmp_path / "opt.toml"), "--check"]) == 2
+    assert "optimize.max_evaluations: got 3 for 2 parameters (allowed >= 4" in capsys.readouterr().err

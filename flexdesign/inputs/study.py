@@ -371,6 +371,10 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         unknown = set(o["start"] or {}) - set(parameters)
         if unknown:
             refuse("optimize.start", f"unknown parameter(s) {sorted(unknown)}", ", ".join(parameters))
+        if o["method"] == "COBYLA" and o["max_evaluations"] < len(parameters) + 2:
+            # scipy would raise it silently to n + 2 with a warning: the budget the file states is the one run
+            refuse("optimize.max_evaluations", f"got {o['max_evaluations']} for {len(parameters)} parameters",
+                   f">= {len(parameters) + 2} (COBYLA's first simplex: the parameters + 2)")
         optimize = Optimisation(objective, 1.0 if o["minimize"] else -1.0, o["method"], o["max_evaluations"],
                                 o["start"] or {}, o["starts"])
     gradients = tuple(parameters) if optimize is not None and optimize.method in GRADIENT_OPTIMIZERS else ()
