@@ -40,8 +40,9 @@ class DynamicBudget:
 
     def rms(self) -> dict:
         """source -> (3,) RMS (SI)."""
-        df = np.gradient(self.frequencies_hz)
-        out = {s: np.sqrt(np.maximum(psd.T @ df, 0.0)) for s, psd in self.spectra.items()}
+        # the trapezoid rule, as the cumulative spectrum and the peak's moments: the plot ends on the total
+        out = {s: np.sqrt(np.maximum(np.trapezoid(psd, self.frequencies_hz, axis=0), 0.0))
+               for s, psd in self.spectra.items()}
         return {**out, **self.lines}
 
     def total(self) -> np.ndarray:
