@@ -21,7 +21,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 FILES = [ROOT / "examples" / f"li2021_step_{k}.toml" for k in (1, 2, 3)]
-SCALE = {"z": (1e9, "nm"), "rx": (1e9, "nrad"), "ry": (1e9, "nrad")}
 
 
 def experiments(rom: str | None):
@@ -39,6 +38,7 @@ def experiments(rom: str | None):
 def budget_table(label: str, files) -> float:
     """Each experiment's budget RMS beside its simulated RMS per axis; returns the worst ratio's distance from 1."""
     from flexdesign.inputs import simulation
+    from flexdesign.report.text import nano
     from flexdesign.sim.experiment import simulate
 
     print(f"\n{label}: dynamic error budget vs the simulated steady state (true pose about the target)")
@@ -49,7 +49,7 @@ def budget_table(label: str, files) -> float:
         t0 = time.perf_counter()
         m = simulate(simulation.parse(ex.data, name=ex.name, source_dir=ex.source_dir), budget=True)[1]["budget"]
         for axis in ("z", "rx", "ry"):
-            k, unit = SCALE[axis]
+            k, unit = nano(axis)
             ratio = m["rms"][axis] / m["simulated"]["rms"][axis]
             worst = max(worst, abs(ratio - 1))
             top = max(m["share"], key=lambda s: m["share"][s][axis])

@@ -95,12 +95,14 @@ def budget_plot(budget, path, title=""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .text import nano
+
     f = budget.frequencies_hz
     cum = budget.cumulative_rms()
     total = np.sqrt(sum(c**2 for c in cum.values()))
     fig, axes = plt.subplots(1, len(budget.coordinates), figsize=(4.2 * len(budget.coordinates), 3.6), dpi=110)
     for i, (ax, c) in enumerate(zip(np.atleast_1d(axes), budget.coordinates)):
-        k, unit = (1e9, "nrad") if c.startswith("r") else (1e9, "nm")
+        k, unit = nano(c)
         for (src, values), style in zip(cum.items(), ("-", "--", ":", "-.") * 4):
             ax.semilogx(f[1:], values[1:, i] * k, style, lw=0.9, label=src)
         ax.semilogx(f[1:], total[1:, i] * k, "k", lw=1.6, label="total")

@@ -192,17 +192,21 @@ def rom_lines(name: str, rom) -> list[str]:
     return lines
 
 
+def nano(coordinate: str) -> tuple[float, str]:
+    """(scale, unit) a pose coordinate's small errors are printed in: nm for a length, nrad for an angle (rx...)."""
+    return 1e9, "nrad" if coordinate.startswith("r") else "nm"
+
+
 def budget_lines(b: dict, units: dict) -> list[str]:
     """The dynamic error budget as printed: per coordinate the budget's RMS beside the simulation's, each
     source's share, the expected peak and the noise floor (nm for lengths, nrad for angles)."""
     coords = list(b["rms"])
-    scale = {c: (1e9, "nrad" if c.startswith("r") else "nm") for c in coords}
     sim = b.get("simulated", {})
     lines = ["dynamic error budget (true pose about the target; " + "; ".join(b["assumptions"][:1]) + "):",
              f"  {'':4} {'budget RMS':>11} {'simulated':>10} {'ratio':>6} {'exp. peak':>10} {'sim. peak':>10} "
              f"{'floor RMS':>10} {'floor peak':>10}  largest source"]
     for c in coords:
-        k, unit = scale[c]
+        k, unit = nano(c)
         s_rms, s_pk = sim.get("rms", {}).get(c), sim.get("peak", {}).get(c)
         top = max(b["share"], key=lambda src: b["share"][src][c])
         lines.append(f"  {c:4} {b['rms'][c] * k:>8.3g} {unit:<2} {_maybe(s_rms, k):>10} "

@@ -9,9 +9,9 @@ import numpy as np
 
 from ..io.fuzz import toml_text
 from ..io.output import write_json
-from .study_report import markdown_to_html
+from .study_report import markdown_to_html, save_figure
+from .text import nano
 
-ERROR_SCALE = {"z": (1e9, "nm"), "x": (1e9, "nm"), "y": (1e9, "nm"), "rx": (1e9, "nrad"), "ry": (1e9, "nrad")}
 
 
 def write(folder: Path, result, files: list) -> list[str]:
@@ -57,7 +57,7 @@ def lines(result) -> list[str]:
         out.append(f"  margins {label} (worst corner): gain {_db(m['gain_db'])}, phase {_deg(m['phase_deg'])}, modulus "
                    f"{m['modulus']:.3g}, bandwidth {m['bandwidth_hz']:.3g} Hz")
     for name, axis, eb, ea, sb, sa in _rows(result):
-        k, unit = ERROR_SCALE.get(axis, (1.0, ""))
+        k, unit = nano(axis)
         out.append(f"  {name} {axis}: steady-state peak error {eb * k:.3g} -> {ea * k:.3g} {unit}, settling "
                    f"{_ms(sb)} -> {_ms(sa)}")
     out += [f"  note: {n}" for n in result.notes]
@@ -94,7 +94,7 @@ def markdown(result) -> list[str]:
                   f"{m['bandwidth_hz']:.3g} |")
     md += ["", "| experiment | axis | peak error before | after | settling before | after |", "|---|---|---|---|---|---|"]
     for name, axis, eb, ea, sb, sa in _rows(result):
-        k, unit = ERROR_SCALE.get(axis, (1.0, ""))
+        k, unit = nano(axis)
         md.append(f"| {name} | {axis} | {eb * k:.3g} {unit} | {ea * k:.3g} {unit} | {_ms(sb)} | {_ms(sa)} |")
     md += ["", "![loop gain](loop_gain.png)", "", "![sensitivity](sensitivity.png)", ""]
     md += [f"![error {name}](error_{name}.png)" for name in result.traces_after] + [""]
@@ -111,14 +111,6 @@ def _figure(rows: int, cols: int, size):
     return plt.subplots(rows, cols, figsize=size, dpi=110)
 
 
-def _save(fig, path):
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
 def _bode(loops: dict, path):
     """The first actuator's loop gain (the others closed) before and after: magnitude and phase."""
     fig, (mag, ph) = _figure(2, 1, (6.5, 5.5))
@@ -130,7 +122,7 @@ def _bode(loops: dict, path):
     mag.set_title("loop gain at actuator 1's input (the others closed)", fontsize=9)
     for ax in (mag, ph):
         ax.grid(True, which="both", lw=0.3), ax.legend(fontsize=7)
-    _save(fig, path)
+    save_figure(fig, path.parent, path.name, [])
 
 
 def _sensitivity(loops: dict, path):
@@ -141,7 +133,7 @@ def _sensitivity(loops: dict, path):
     ax.axhline(6.0, color="r", lw=0.6, ls=":", label="|S| limit 6 dB")
     ax.set_xlabel("frequency (Hz)"), ax.set_ylabel("dB (actuator 1)"), ax.set_ylim(-60, 12)
     ax.grid(True, which="both", lw=0.3), ax.legend(fontsize=7)
-    _save(fig, path)
+    save_figure(fig, path.parent, path.name, [])
 
 
 def _traces(result, name: str, path):
@@ -152,7 +144,7 @@ def _traces(result, name: str, path):
     target = result.metrics_after[name].get("target")
     errors = [(tr.pose - (np.asarray(target)[None] if target is not None else tr.reference)) for tr in (before, after)]
     for i, (ax, axis) in enumerate(zip(np.atleast_1d(axs), axes)):
-        k, unit = ERROR_SCALE.get(axis, (1.0, ""))
+        k, unit = nano(axis)
         for tr, err, label in zip((before, after), errors, ("before", "after")):
             ax.plot(tr.t, err[:, i] * k, lw=0.6, label=label)
         ax.set_ylabel(f"{axis} error ({unit})")
@@ -162,4 +154,4 @@ def _traces(result, name: str, path):
     np.atleast_1d(axs)[0].legend(fontsize=7)
     np.atleast_1d(axs)[-1].set_xlabel("time (s)")
     np.atleast_1d(axs)[0].set_title(f"{name}: true pose error about the target", fontsize=9)
-    _save(fig, path)
+    save_figure(fig, path.parent, path.name, [])

@@ -23,6 +23,7 @@ task-space loop (tsmc with its hysteresis, open loop) is refused by name.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,20 +56,18 @@ class LinearLoop:
     def stable(self) -> bool:
         return bool(np.max(np.abs(np.linalg.eigvals(self.A))) < 1.0)
 
-    def ss(self, group: str, output: str):
-        """A python-control discrete StateSpace from one input group to one output group."""
-        import control
-
-        c, r = self.columns(group), self.rows[output]
-        return control.ss(self.A, self.B[:, c], self.C[r], self.D[r, c], self.dt)
+    @functools.cached_property
+    def _modal(self):
+        """(eigenvalues, C V, V^-1 B) of the whole loop: one eigen-decomposition for every group and frequency."""
+        w, V = np.linalg.eig(self.A)
+        return w, self.C @ V, np.linalg.lstsq(V, self.B, rcond=None)[0]
 
     def frequency_response(self, f_hz: np.ndarray, group: str, output: str) -> np.ndarray:
         """(n_f, 3, 3) complex: output per input at each frequency (Hz), z = exp(j 2 pi f dt)."""
         c, r = self.columns(group), self.rows[output]
         z = np.exp(2j * np.pi * np.asarray(f_hz) * self.dt)
-        w, V = np.linalg.eig(self.A)
-        CV, VB = self.C[r] @ V, np.linalg.lstsq(V, self.B[:, c], rcond=None)[0]
-        out = (CV[None] * (1.0 / (z[:, None] - w[None, :]))[:, None, :]) @ VB + self.D[r, c][None]
+        w, CV, VB = self._modal
+        out = (CV[r][None] * (1.0 / (z[:, None] - w[None, :]))[:, None, :]) @ VB[:, c] + self.D[r, c][None]
         probe = np.unique(np.linspace(0, len(z) - 1, 9).astype(int))
         exact = self._solved(z[probe], c, r)
         if np.max(np.abs(out[probe] - exact)) <= 1e-5 * max(np.max(np.abs(exact)), 1e-300):
@@ -299,7 +298,7 @@ def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int, in
         if not loop.stable():
             n = 0.5 * n  # the slope overshot the loop's stability: back off
             continue
-        S = sum(output_spectra(loop, {**variances}, remnant, "sliding").values())
+        S = sum(output_spectra(loop, variances, remnant, "sliding").values())
         remnant_new, n_new = remnant_spectrum(S, law.eta, gain, p.dt)
         done = remnant is not None and np.max(np.abs(np.log(n_new / n))) < tol
         n = n * (n_new / n) ** 0.5  # damped in log n
@@ -309,8 +308,7 @@ def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int, in
     return n, remnant, False
 
 
-def linearise(e, broken=(False, False, False), tol: float = 1e-3, max_iterations: int = 60,
-              initial=None) -> LinearLoop:
+def linearise(e, tol: float = 1e-3, max_iterations: int = 60, initial=None) -> LinearLoop:
     """Experiment ``e``'s loop linearised about its target; a sliding mode's switching term statistically
     linearised under the loop's own noise (a fixed point of sigma_S -> equivalent slope -> loop; ``initial``:
     slopes to start from, e.g. a nearby loop's)."""
@@ -322,18 +320,17 @@ def linearise(e, broken=(False, False, False), tol: float = 1e-3, max_iterations
     if getattr(e.plant.actuators, "ripple", 0):
         assumptions.append("the gait's ripple: a stationary rod's ripple is a fixed offset the loop removes (0 here)")
     if not isinstance(p.law, SlidingMode):
-        loop = state_space(p, np.ones(3), broken)
+        loop = state_space(p, np.ones(3))
         loop.assumptions, loop.variances = assumptions, noise_variances(e)
         return loop
     variances = noise_variances(e)
     switching, remnant, converged = _fixed_point(p, variances, tol, max_iterations, initial)
-    closed = state_space(p, switching)
+    loop = state_space(p, switching)
     if not converged:
         assumptions.append("NOT CONVERGED: the statistical linearisation found no fixed point of sigma_S")
     inside = bool(np.all(switching > 0.9))
     assumptions.insert(0, "the sliding mode inside its boundary layer (tanh(S/eta) ~ S/eta)" if inside else
                        f"the sliding mode's switching statistically linearised: the noise drives S outside the "
                        f"boundary layer, equivalent slope {', '.join(f'{s:.3g}' for s in switching)} of 1/eta")
-    loop = closed if not any(broken) else state_space(p, switching, broken)
     loop.assumptions, loop.variances, loop.remnant = assumptions, variances, remnant
     return loop

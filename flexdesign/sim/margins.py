@@ -52,12 +52,11 @@ def frequency_grid(dt: float) -> np.ndarray:
     return np.logspace(-1, np.log10(0.499 / dt), GRID_POINTS)
 
 
-def margins(e, loop: linearised.LinearLoop | None = None, switching=None) -> Margins:
+def margins(e, switching=None) -> Margins:
     """The margins of experiment ``e``'s loop, linearised with ``switching`` (the sliding mode's equivalent
-    slopes; those of ``loop``, or linearised here if neither is given)."""
+    slopes; linearised here if not given)."""
     if switching is None:
-        loop = loop or linearised.linearise(e)
-        switching = loop.switching_gain
+        switching = linearised.linearise(e).switching_gain
     p = linearised.parts(e)
     if not linearised.state_space(p, switching).stable():
         return Margins(-np.inf, -np.inf, 0.0, 0.0, False)
@@ -66,13 +65,26 @@ def margins(e, loop: linearised.LinearLoop | None = None, switching=None) -> Mar
     for i in range(3):
         broken = linearised.state_space(p, switching, broken=np.arange(3) == i)
         gm.append(_gain_margin_db(broken, i))
-        pm.append(_phase_margin_deg(-broken.frequency_response(f, "break", "command")[:, i, i]))
-    all_broken = linearised.state_space(p, switching, broken=np.ones(3, bool))
-    L = -all_broken.frequency_response(f, "break", "command")
-    S = np.linalg.inv(np.eye(3)[None] + L)
-    peak = float(np.max(np.linalg.svd(S, compute_uv=False)))
-    bandwidth = min(_bandwidth(f, np.abs(S[:, i, i])) for i in range(3))
-    return Margins(float(min(gm)), float(min(pm)), 1.0 / peak, bandwidth, True)
+        pm.append(_phase_margin_deg(_loop_gain(broken, f, i)))
+    return Margins(float(min(gm)), float(min(pm)), *_modulus_and_bandwidth(f, _input_sensitivity(p, switching, f)),
+                   True)
+
+
+def _loop_gain(broken: linearised.LinearLoop, f: np.ndarray, i: int) -> np.ndarray:
+    """L at actuator i's input of the loop broken there, the others closed (negative feedback: L = -u_i / u_in)."""
+    return -broken.frequency_response(f, "break", "command")[:, i, i]
+
+
+def _input_sensitivity(p, switching, f: np.ndarray) -> np.ndarray:
+    """(n_f, 3, 3): S = (I + L)^-1 with L the three loops broken at the actuators' inputs together."""
+    L = -linearised.state_space(p, switching, broken=np.ones(3, bool)).frequency_response(f, "break", "command")
+    return np.linalg.inv(np.eye(3)[None] + L)
+
+
+def _modulus_and_bandwidth(f: np.ndarray, S: np.ndarray) -> tuple[float, float]:
+    """1 / max over frequency of S's largest singular value; the smallest actuator's sensitivity bandwidth."""
+    return (1.0 / float(np.max(np.linalg.svd(S, compute_uv=False))),
+            min(_bandwidth(f, np.abs(S[:, i, i])) for i in range(3)))
 
 
 def _gain_margin_db(broken: linearised.LinearLoop, i: int, limit: float = 1e3) -> float:
@@ -149,23 +161,17 @@ def modulus(e, switching) -> tuple[float, float]:
     if not linearised.state_space(p, switching).stable():
         return 0.0, 0.0
     f = frequency_grid(p.dt)
-    L = -linearised.state_space(p, switching, broken=np.ones(3, bool)).frequency_response(f, "break", "command")
-    S = np.linalg.inv(np.eye(3)[None] + L)
-    return (1.0 / float(np.max(np.linalg.svd(S, compute_uv=False))),
-            min(_bandwidth(f, np.abs(S[:, i, i])) for i in range(3)))
+    return _modulus_and_bandwidth(f, _input_sensitivity(p, switching, f))
 
 
 def loop_responses(e, loop: linearised.LinearLoop) -> dict:
     """The first actuator's loop gain L (others closed), and S, T of the three loops (diagonal), on the grid."""
     p = linearised.parts(e)
     f = frequency_grid(p.dt)
-    L1 = -linearised.state_space(p, loop.switching_gain, broken=np.arange(3) == 0).frequency_response(
-        f, "break", "command")[:, 0, 0]
-    L = -linearised.state_space(p, loop.switching_gain, broken=np.ones(3, bool)).frequency_response(
-        f, "break", "command")
-    S = np.linalg.inv(np.eye(3)[None] + L)
+    S = _input_sensitivity(p, loop.switching_gain, f)
     T = np.eye(3)[None] - S
-    return {"frequency_hz": f, "L": L1, "S": np.array([S[:, i, i] for i in range(3)]).T,
+    first = linearised.state_space(p, loop.switching_gain, broken=np.arange(3) == 0)
+    return {"frequency_hz": f, "L": _loop_gain(first, f, 0), "S": np.array([S[:, i, i] for i in range(3)]).T,
             "T": np.array([T[:, i, i] for i in range(3)]).T}
 
 

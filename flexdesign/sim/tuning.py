@@ -185,7 +185,7 @@ class Evaluation:
     ratio: float
     settling: float
     modulus: float  # the worst over the plant's corners (search: modulus alone)
-    switching: np.ndarray | None
+    loop: linearised.LinearLoop | None  # the first file's, linearised (None: a loop that diverged)
     runs: list  # (experiment, spec, trace, metrics) per file
 
 
@@ -212,7 +212,7 @@ def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool =
     penalty = 10.0 * settle + 10.0 * max(0.0, SEARCH_MODULUS - worst) / SEARCH_MODULUS
     if min_bandwidth:
         penalty += 10.0 * max(0.0, 1.0 - bandwidth / min_bandwidth)
-    return Evaluation(ratio + penalty, ratio, settle, worst, loop.switching_gain, runs)
+    return Evaluation(ratio + penalty, ratio, settle, worst, loop, runs)
 
 
 def _seeds(kind: str, gains: dict) -> list[dict]:
@@ -241,8 +241,8 @@ def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0
         count[0] += 1
         ev = evaluate(files, kind, {g.key: float(np.exp(v)) for g, v in zip(tuned, logs)}, cache["switching"],
                       min_bandwidth=min_bandwidth)
-        if ev.switching is not None:
-            cache["switching"] = ev.switching
+        if ev.loop is not None:
+            cache["switching"] = ev.loop.switching_gain
         if progress and count[0] % 10 == 0:
             progress(f"evaluation {count[0]}: objective {ev.value:.4g} (error/claim {ev.ratio:.3g}, modulus "
                      f"{ev.modulus:.3g})")
@@ -287,14 +287,13 @@ def prepare(experiments: list, controller: str | None = None):
     """:func:`load_files` on experiments already read (a study's point: its files with the point's ROM)."""
     files, plants, kinds, velocities, built = [], set(), set(), set(), []
     for ex in experiments:
-        path, data = ex.name, ex.data
-        s = _parse(ex, data)
+        s = _parse(ex, ex.data)
         e = build.build(s)  # every file checked (plant, controller, claims) before any search
         kinds.add(controller or s.controller.type or e.plant.controllers[0])
         plants.add(s.plant)
         velocities.add(e.controller.estimator.method if hasattr(e.controller, "estimator") else None)
         if e.claims.get("accuracy") is None and not e.claims.get("tracking"):
-            raise InputError(f"claims.accuracy: {path} states no accuracy claim to tune against (allowed: a file "
+            raise InputError(f"claims.accuracy: {ex.name} states no accuracy claim to tune against (allowed: a file "
                              "with [claims] accuracy or tracking)")
         files.append(ex)
         built.append((s, e))
@@ -316,8 +315,7 @@ def _result(files: list, kind: str, before: dict, after: dict, count: int, secon
     for label, gains in (("before", before), ("after", after)):
         ev = evaluate(files, kind, gains, budget=True)
         e0 = ev.runs[0][0]
-        loop = linearised.linearise(e0)
-        out[label] = (ev, margins.robust(e0, loop), margins.loop_responses(e0, loop))
+        out[label] = (ev, margins.robust(e0, ev.loop), margins.loop_responses(e0, ev.loop))
     (eb, mb, lb), (ea, ma, la) = out["before"], out["after"]
     notes = []
     if not ma.met():
