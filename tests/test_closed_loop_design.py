@@ -167,3 +167,14 @@ def test_switching_remnant_against_a_monte_carlo_of_the_relay():
     assert slope[0] == pytest.approx(n, rel=0.02)
     assert R[0] == pytest.approx(np.var(r), rel=0.02)
     assert R[1] / R[0] == pytest.approx(np.mean(r[1:] * r[:-1]) / np.var(r), abs=0.02)
+
+
+def test_tune_refuses_files_whose_own_gains_diverge(tmp_path, capsys):
+    """The search starts from, and reports against, the files' gains: a loop they drive to infinity is refused
+    in one line at the first evaluation (it was an internal error after the whole search)."""
+    text = open("examples/li2021_step_1.toml").read().replace('[controller]\n', '[controller]\ngamma = 100000\nlambda = 10000\n')
+    (tmp_path / "bad.toml").write_text(text)
+    assert main(["tune", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "t"), "--evaluations", "3", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "controller: the files' own gains make the loop diverge" in err
+    assert not (tmp_path / "t").exists()

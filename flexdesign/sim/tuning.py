@@ -241,6 +241,10 @@ def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0
         count[0] += 1
         ev = evaluate(files, kind, {g.key: float(np.exp(v)) for g, v in zip(tuned, logs)}, cache["switching"],
                       min_bandwidth=min_bandwidth)
+        if count[0] == 1 and ev.loop is None:  # the files' own gains: the "before" the result is measured against
+            raise InputError("controller: the files' own gains make the loop diverge (flexdesign simulate says "
+                             "when); tune starts from them and reports against them (allowed gains whose loop stays "
+                             "finite)")
         if ev.loop is not None:
             cache["switching"] = ev.loop.switching_gain
         if progress and count[0] % 10 == 0:
