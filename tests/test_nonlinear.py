@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from flexdesign import geometry, inputs
+from flexdesign.errors import InputError
 from flexdesign.analysis import nonlinear
 from flexdesign.fe import calculix
 from flexdesign.fe import nonlinear as fe_nonlinear
@@ -15,6 +16,10 @@ from flexdesign.fe.hyperelastic import StVenantKirchhoff
 
 E, SIDE, LENGTH = 200e9, 5e-3, 0.1  # steel_431, a 100 x 5 x 5 mm cantilever
 EI = E * SIDE**4 / 12
+# a slender strip for the large rotations: 100 x 2 x 1 mm, nu = 0 (no anticlastic curvature: the elastica's plane
+# bending), hex20 at 2 mm (one element through the section: quadratic, exact for the bending stress)
+STRIP_EI = E * 2e-3 * 1e-3**3 / 12
+NU0 = {"name": "steel_nu0", "E": "200 GPa", "nu": 0.0, "density": "7800 kg/m^3", "yield_strength": "1 GPa"}
 
 
 def cantilever(load: dict, steps: int, element: str = "hex", size: str = "2.5 mm", tip: bool = True) -> inputs.PartSpec:
@@ -22,6 +27,98 @@ def cantilever(load: dict, steps: int, element: str = "hex", size: str = "2.5 mm
                        "mesh": {"size": size, "element": element}, "fix": [{"region": "xmin"}],
                        "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}] if tip else [],
                        "load": [load], "analysis": {"nonlinear": True, "steps": steps}})
+
+
+def strip(coupling: str, load: dict, steps: int) -> inputs.PartSpec:
+    return inputs.parse({"kind": "box", "material": NU0, "length": "100 mm", "width": "2 mm", "height": "1 mm",
+                         "mesh": {"size": "2 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
+                         "reference": [{"name": "tip", "region": "xmax", "coupling": coupling}],
+                         "load": [load], "analysis": {"nonlinear": True, "steps": steps}})
+
+
+def elastica(alpha: float) -> tuple[float, float, float]:
+    """The cantilever under a dead transverse tip load P, alpha = P L^2 / EI, as the boundary-value problem
+    theta'' = -alpha cos(theta), theta(0) = 0, theta'(1) = 0 (s the arc length / L; x' = cos, w' = sin): the tip's
+    deflection / L, shortening / L and rotation (rad)."""
+    from scipy.integrate import solve_bvp
+
+    s = np.linspace(0, 1, 201)
+    solution = solve_bvp(lambda s, y: np.vstack([y[1], -alpha * np.cos(y[0]), np.cos(y[0]), np.sin(y[0])]),
+                         lambda a, b: np.array([a[0], b[1], a[2], a[3]]), s,
+                         np.vstack([0.5 * s, 0 * s, s, 0 * s]), tol=1e-10, max_nodes=100000)
+    assert solution.success
+    theta, _, x, w = solution.y[:, -1]
+    return w, 1 - x, theta
+
+
+def test_the_boundary_value_problem_is_the_published_elastica():
+    """Bisshopp & Drucker (1945) at PL^2/EI = 1: 0.30172 L and 0.05643 L."""
+    w, shortening, _ = elastica(1.0)
+    assert w == pytest.approx(0.30172, abs=2e-5) and shortening == pytest.approx(0.05643, abs=2e-5)
+
+
+def _elastica_case(alpha, coupling):
+    steps = {1: 4, 3: 10, 6: 20, 10: 25}[alpha]
+    a = nonlinear.run(strip(coupling, {"reference": "tip", "force": [0, 0, -alpha * STRIP_EI / LENGTH**2]}, steps))
+    r = a.results["nonlinear"]
+    assert r["converged"], r["message"]
+    tip = np.array(r["references"]["tip"]["displacement"][-1])
+    w, shortening, theta = elastica(alpha)
+    assert -tip[2] / LENGTH == pytest.approx(w, rel=0.01)
+    assert -tip[0] / LENGTH == pytest.approx(shortening, rel=0.01)
+    assert tip[4] == pytest.approx(theta, rel=0.01)  # rigid: its rotation vector; averaging: its face's finite fit
+    assert len(r["iterations"]) == steps and max(r["iterations"]) <= 7
+    if alpha == 1:  # the linear answer beside it: 1/3 L (Euler-Bernoulli), far from the elastica's 0.30172
+        assert -r["references"]["tip"]["linear_displacement"][-1][2] / LENGTH == pytest.approx(1 / 3, rel=0.01)
+    return r
+
+
+@pytest.mark.parametrize("coupling", ["rigid", "averaging"])
+@pytest.mark.parametrize("alpha", [1, 3])
+def test_elastica_through_a_rigid_and_an_averaging_tip(alpha, coupling):
+    """PL^2/EI = 1 and 3 (tip rotations 0.46 and 0.99 rad): deflection, shortening and rotation within 1 % of the
+    boundary-value problem (a rigid tip turned its nodes by theta x r before: 47 % off at 2.5, called converged)."""
+    _elastica_case(alpha, coupling)
+
+
+@pytest.mark.slow  # 5-8 s each: make benchmark runs them
+@pytest.mark.parametrize("coupling", ["rigid", "averaging"])
+@pytest.mark.parametrize("alpha", [6, 10])
+def test_elastica_at_larger_loads(alpha, coupling):
+    _elastica_case(alpha, coupling)
+
+
+def test_a_tip_moment_rolls_the_cantilever_into_a_full_circle():
+    """M L / EI = 2 pi on a rigid tip: a circle of radius L / 2 pi, the tip back at the root (within 1 % of L) after a
+    turn of 2 pi (the rotation re-based past 90 degrees, so the rotation vector never meets its singularity)."""
+    a = nonlinear.run(strip("rigid", {"reference": "tip", "moment": [0, -2 * np.pi * STRIP_EI / LENGTH, 0]}, 16))
+    r = a.results["nonlinear"]
+    assert r["converged"], r["message"]
+    tip = np.array(r["references"]["tip"]["displacement"][-1])
+    assert np.linalg.norm(tip[:3] - [-LENGTH, 0, 0]) < 0.01 * LENGTH
+    assert tip[4] == pytest.approx(-2 * np.pi, rel=0.01)
+    half = np.array(r["references"]["tip"]["displacement"][7])  # M L / EI = pi: a half circle of radius L / pi
+    assert half[2] == pytest.approx(2 * LENGTH / np.pi, rel=0.01) and half[0] == pytest.approx(-LENGTH, rel=0.01)
+
+
+def test_an_averaging_moment_past_its_dead_couple_limit_stops_and_says_so():
+    """An averaging (RBE3) tip spreads a moment as dead nodal forces, 1 - cos(theta) off at a rotation theta: the
+    path stops, naming the reference, the error and the remedy, once that passes 0.1 %."""
+    a = nonlinear.run(strip("averaging", {"reference": "tip", "moment": [0, -0.5 * STRIP_EI / LENGTH, 0]}, 20))
+    r = a.results["nonlinear"]
+    assert not r["converged"] and r["limitation"]["reference"] == "tip"
+    assert "dead nodal forces" in r["message"] and 'coupling = "rigid"' in r["message"]
+    assert r["limitation"]["relative_error"] > 1e-3
+    for k, factor in enumerate(r["load_factors"]):  # the steps kept are within the limit: a small turn each
+        assert abs(r["references"]["tip"]["displacement"][k][4]) < 0.06
+    assert len(r["load_factors"]) >= 1
+
+
+def test_nothing_to_follow_is_refused_in_one_line():
+    s = inputs.parse({"kind": "box", "material": "steel", "length": "20 mm", "width": "4 mm", "height": "3 mm",
+                      "mesh": {"size": "2 mm"}, "fix": [{"region": "xmin"}]})
+    with pytest.raises(InputError, match="nothing to follow"):
+        nonlinear.run(s)
 
 
 def test_tangent_is_the_derivative_of_the_internal_force_and_the_linear_stiffness_at_rest():
@@ -36,20 +133,6 @@ def test_tangent_is_the_derivative_of_the_internal_force_and_the_linear_stiffnes
     du = 1e-9 * rng.standard_normal((mesh.n_nodes, 3))
     fd = (kernel.internal_force(u + du) - kernel.internal_force(u - du)) / 2
     assert np.abs(fd - kernel.tangent(u) @ du.ravel()).max() < 1e-7 * np.abs(fd).max()
-
-
-def test_elastica_tip_under_a_transverse_dead_load():
-    """PL^2/EI = 1 (Bisshopp & Drucker 1945): tip deflection 0.30172 L, axial shortening 0.05643 L."""
-    P = EI / LENGTH**2
-    a = nonlinear.run(cantilever({"reference": "tip", "force": [0, 0, -P]}, steps=8))
-    r = a.results["nonlinear"]
-    assert r["converged"]
-    tip = np.array(r["references"]["tip"]["displacement"][-1])
-    assert -tip[2] / LENGTH == pytest.approx(0.30172, rel=0.01)
-    assert -tip[0] / LENGTH == pytest.approx(0.05643, rel=0.01)
-    assert r["load_factors"][-1] == 1.0 and len(r["iterations"]) == 8
-    # the linear answer beside it: 1/3 L (Euler-Bernoulli), far from the elastica
-    assert -r["references"]["tip"]["linear_displacement"][-1][2] / LENGTH == pytest.approx(1 / 3, rel=0.01)
 
 
 def test_linear_limit():
@@ -100,6 +183,9 @@ def test_a_buckling_load_inside_the_range_is_found_and_named():
     assert not r["converged"] and r["buckling"] is not None
     lo, hi = r["buckling"]["between_load_factors"]
     assert lo < 1 / 1.5 <= hi
+    # bracketed between converged states and refined: both ends within 2 % of Euler's load
+    assert lo == pytest.approx(1 / 1.5, rel=0.02) and hi == pytest.approx(1 / 1.5, rel=0.02)
+    assert r["buckling"]["negative_eigenvalues"] >= 1
     assert min(v for v in r["linear_buckling_estimate"]["lambda"] if v and v > 0) == pytest.approx(1 / 1.5, rel=0.02)
     assert "buckling" in r["message"] and f"{lo:.4g}" in r["message"]
     assert len(r["load_factors"]) >= 3  # the converged part of the curve is kept

@@ -37,6 +37,7 @@ class NonlinearAnalysis:
     driver: dict  # what the stroke drives: {"kind", "dof" or "ports", "unit"}
     drive: object = None  # its unit Drive (fe.nonlinear)
     stresses: list = field(default_factory=list)  # (n_nodes, 6) Cauchy per recorded step
+    model: object = None  # the fe.nonlinear model (its reactions at prescribed DOFs follow the finite rotations)
     results: dict = field(default_factory=dict)
 
 
@@ -47,6 +48,10 @@ def run(spec, steps: int | None = None, stroke=None, progress=None, problem: Pro
     steps = steps or spec.analysis.steps
     stroke = stroke if stroke is not None else spec.analysis.stroke
     problem = _problem(spec, stroke, problem)
+    if not problem.loaded and stroke is None:
+        raise InputError("analysis.nonlinear: nothing to follow - the file has no [[load]], no prescribed [[fix]] value "
+                         "and no [analysis.stroke] (add one, e.g. [analysis.stroke] reference = \"stage\", dof = \"y\", "
+                         "range = [\"0 mm\", \"1 mm\"])")
     drive, driver = _drive(problem, spec, stroke)
     model = nl.NonlinearModel(problem, drive)
     linear_load = problem.solve_static() if problem.loaded else np.zeros(problem.dofmap.n_full)
@@ -64,7 +69,7 @@ def run(spec, steps: int | None = None, stroke=None, progress=None, problem: Pro
     model.release()
     path.seconds = time.perf_counter() - t0
     linear = [s.load_factor * linear_load + s.stroke * linear_drive for s in path.steps]
-    result = NonlinearAnalysis(problem, path, linear, stroke, driver, drive)
+    result = NonlinearAnalysis(problem, path, linear, stroke, driver, drive, model=model)
     result.stresses = nodal_stresses(problem.mesh, problem.material,
                                      [problem.node_displacements(s.u) for s in path.steps], large=True)
     result.results = _results(result, spec, limits, model)
@@ -156,8 +161,7 @@ def _stroke_path(model, path, stroke, limits, progress) -> nl.Path:
             model.release()
     zero = []
     if 0 in values:  # the loaded (or unloaded) state is the sweep's zero point
-        n = model.T.shape[1]
-        zero = [start or nl.Step(0.0, 0.0, np.zeros(n), model.full(np.zeros(n), 0.0, 0.0), np.zeros(model.n_full), 0, 0)]
+        zero = [start or nl.rest(model)]
         if progress:
             progress.advance(note="stroke 0")
     down_steps = branches[0].steps[::-1] if down else []
@@ -175,13 +179,13 @@ def _results(a: NonlinearAnalysis, spec, limits, model) -> dict:
     p, path = a.problem, a.path
     nd = p.dofmap.n_node_dofs
     prescribed_refs = {ref.name: [int(d) for d in ref.dofs(nd) if p.dofmap.prescribed[d]] for ref in p.references}
-    unit_fields = {d: p.dofmap.unit_prescribed(d) for dofs in prescribed_refs.values() for d in dofs}
+    prescribed = {d for dofs in prescribed_refs.values() for d in dofs}
     S = p.sensor_rows()
     vm = [float(von_mises(s).max()) for s in a.stresses]
     references = {}
     for ref in p.references:
         dofs = ref.dofs(nd)
-        reactions = [[float(unit_fields[int(d)] @ s.residual) if int(d) in unit_fields else 0.0 for d in dofs]
+        reactions = [[a.model.reaction(s, int(d)) if int(d) in prescribed else 0.0 for d in dofs]
                      for s in path.steps]
         references[ref.name] = {"displacement": [s.u[dofs].tolist() for s in path.steps], "reaction": reactions,
                                 "linear_displacement": [u[dofs].tolist() for u in a.linear]}
@@ -192,13 +196,14 @@ def _results(a: NonlinearAnalysis, spec, limits, model) -> dict:
             entry = probes.setdefault(name, {"point_m": v["point_m"], "displacement": [], "von_mises_pa": []})
             entry["displacement"].append(v["displacement"]), entry["von_mises_pa"].append(v["von_mises_pa"])
     out = {"nonlinear": {
-        "formulation": "total Lagrangian, St Venant-Kirchhoff (tet10/hex20), dead loads; Newton-Raphson with line "
-                       "search, modified Newton while it contracts",
+        "formulation": "total Lagrangian, St Venant-Kirchhoff (tet10/hex20), dead loads; rigid references with finite "
+                       "rotations (rotation vector), averaging references reporting their region's finite rigid fit; "
+                       "Newton-Raphson (modified while it contracts), failed steps cut back",
         "load_factors": [s.load_factor for s in path.steps], "strokes": [s.stroke for s in path.steps],
         "references": references, "probes": probes, "max_von_mises_pa": vm,
         "iterations": [s.iterations for s in path.steps], "tangents": model.tangents,
         "force_evaluations": model.force_evaluations, "converged": path.converged, "message": path.message,
-        "buckling": path.buckling,
+        "buckling": path.buckling, "limitation": path.limitation,
         "linear_buckling_estimate": {k: [None if v is None else float(v) for v in vals] for k, vals in limits.items()},
         "sensors": {s.name: [float(row @ st.u) for st in path.steps] for s, row in zip(p.sensors, S)},
         "seconds": path.seconds, "dofs": int(p.dofmap.n_free)}}
@@ -236,9 +241,8 @@ def _driver_forces(a: NonlinearAnalysis, points) -> tuple[dict, dict]:
     (held port: its reaction; through a series spring k: k (stroke - port displacement))."""
     p, d = a.problem, a.driver
     if d["kind"] == "reference":
-        g = p.dofmap.unit_prescribed(d["dof"])
-        linear = _linear_reactions(a, points, g)
-        return {"force": [float(g @ s.residual) for _, s in points]}, {"force": linear}
+        linear = _linear_reactions(a, points, p.dofmap.unit_prescribed(d["dof"]))
+        return {"force": [a.model.reaction(s, d["dof"]) for _, s in points]}, {"force": linear}
     per_port, linear = {}, {}
     for port in p.ports:
         dof = p.port_dof(port)
@@ -248,9 +252,8 @@ def _driver_forces(a: NonlinearAnalysis, points) -> tuple[dict, dict]:
             per_port[port.name] = [float(k * (c * s.stroke - s.u[dof])) for _, s in points]
             linear[port.name] = [float(k * (c * s.stroke - a.linear[i][dof])) for i, s in points]
         else:
-            g = p.dofmap.unit_prescribed(dof)
-            per_port[port.name] = [float(g @ s.residual) for _, s in points]
-            linear[port.name] = _linear_reactions(a, points, g)
+            per_port[port.name] = [a.model.reaction(s, dof) for _, s in points]
+            linear[port.name] = _linear_reactions(a, points, p.dofmap.unit_prescribed(dof))
     out = {"actuator_forces": per_port}
     lin = {"actuator_forces": linear}
     if d["kind"] == "port":

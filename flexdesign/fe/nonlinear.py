@@ -2,21 +2,23 @@
 St Venant-Kirchhoff solid (:mod:`flexdesign.fe.hyperelastic`), its fixes, references, springs and loads as the
 linear model has them.
 
-The state is the linear model's free coordinates q (u = T q + lambda g + s g_s): two drivers scale what is
-applied - ``lambda`` the file's loads and prescribed values (dead loads, in the undeformed configuration), ``s``
-a stroke (:class:`Drive`: prescribed values and/or loads per unit).  Springs and lumped springs stay linear.
+The state is the linear model's free coordinates q: two drivers scale what is applied - ``lambda`` the file's
+loads and prescribed values (dead loads, in the undeformed configuration), ``s`` a stroke (:class:`Drive`:
+prescribed values and/or loads per unit).  Springs and lumped springs stay linear.
 
-Reference couplings keep the linear model's kinematics: a rigid reference's nodes follow u + theta x r (exact
-for its translations, a relative error of order theta in a rotation theta: 1e-4 at the 1e-4 rad of a flexure
-stage's tilts; the elastica's free tip is loaded through an averaging reference, whose forces are exact).
+Reference couplings are finite (:mod:`flexdesign.fe.rotations`): a rigid reference's nodes follow its finite
+rotation, with the constraint's consistent linearisation (its Jacobian and second-derivative stiffness); an
+averaging reference reports its region's finite rigid fit.  Where a load is still carried approximately (a
+moment spread by an averaging reference as a dead couple; a moment on a rigid reference whose rotation has
+turned off the moment's axis) the path stops once that error passes :data:`LIMITATION`, saying so.
 
-Each step: Newton-Raphson on ||T^T (f_int(u) - lambda f - s f_s)||, starting from a secant predictor, with a
-backtracking line search, **modified Newton** while it contracts fast (the factor kept from step to step; at the
-strokes of a flexure the linear factor alone converges in 2-4 iterations) and a fresh consistent tangent when
-it does not.  A step that fails is cut back (halved) up to :data:`CUTBACKS` times.  Stability: the linear
-buckling load factors (K + mu K_sigma singular) are estimated once per driver; a tangent that stops being
-positive definite (a Cholesky factorisation fails) inside the path ends it as a buckling (or limit) load
-between the last two converged steps.
+Each step: Newton-Raphson on (du/dq)^T (f_int(u) - lambda f - s f_s) from the last converged state, first on
+the kept factor (**modified Newton** while it contracts fast: at a flexure's strokes the linear factor alone
+converges in 2-4 iterations), then a fresh consistent tangent at every iterate.  A step that fails - too many
+iterations, or an iterate whose tangent is not positive definite - is cut back (halved) up to :data:`CUTBACKS`
+times.  Stability: the linear buckling load factors (K + mu K_sigma singular) are estimated once per driver;
+near them every converged state's tangent inertia is read (PARDISO's LDL^T), and a critical point is claimed
+only between two converged states, the first positive definite and the second not, bracketed by bisection.
 """
 
 from __future__ import annotations
@@ -31,13 +33,16 @@ import scipy.sparse.linalg as spla
 from ..errors import InputError
 from . import solvers
 from .hyperelastic import StVenantKirchhoff
+from .rotations import FiniteCouplings
 from .symmetric import upper_triangle
 
 TOLERANCE = 1e-7  # residual / force scale (the reactions included), and correction / displacement
 MAX_ITERATIONS = 25
 CUTBACKS = 5  # halvings of a failed step before the path stops
 SLOW = 0.25  # a residual contraction worse than this per iteration: take a fresh tangent
-LINE_SEARCH = 0.5  # the energy line search's acceptance: |dq . R(q + eta dq)| <= this x |dq . R(q)|
+LIMITATION = 1e-3  # a load carried approximately (a dead couple, a moment off its axis) stops the path past this
+NEAR = 0.5  # of a linear buckling estimate: from here every converged state's tangent inertia is read
+REFINE = 6  # halvings of the interval that brackets a critical point
 
 
 class Unstable(Exception):
@@ -57,10 +62,27 @@ class Step:
     load_factor: float  # lambda: the file's loads and prescribed values
     stroke: float  # s: the stroke driver (its unit: m or rad)
     q: np.ndarray
-    u: np.ndarray  # full DOFs
+    u: np.ndarray  # full DOFs, an averaging reference's its nodes' finite rigid fit
     residual: np.ndarray  # full-DOF f_int - f_ext: the reactions at prescribed DOFs
     iterations: int
     refreshes: int  # fresh tangents in this step
+    bases: list | None = None  # rotations.Base per rigid reference (None: the undeformed state's)
+    rotations: list | None = None  # (dtheta, R) per rigid reference at this state
+
+
+@dataclass
+class Evaluation:
+    """One state of the Newton iteration: the linear state v, the full state u = v + the finite rotations'
+    correction, the full residual r, its projection R = (du/dq)^T r and the force scale."""
+
+    q: np.ndarray
+    load_factor: float
+    stroke: float
+    u: np.ndarray
+    r: np.ndarray
+    R: np.ndarray
+    scale: float
+    rotations: list
 
 
 @dataclass
@@ -71,11 +93,13 @@ class Path:
     buckling: dict | None = None
     seconds: float = 0.0
     first_stroke: int | None = None  # index of the first step of a stroke sweep (the load ramp's come before)
+    limitation: dict | None = None  # a load the couplings carry only approximately past its limit: where, how far
 
 
 class NonlinearModel:
     """The nonlinear residual and tangent of a linear :class:`Problem` (which it borrows: mesh, DOF map, loads,
-    springs, and its factorisation as the tangent at u = 0)."""
+    springs, and its factorisation as the tangent at u = 0), its rigid couplings turned finite
+    (:class:`~flexdesign.fe.rotations.FiniteCouplings`)."""
 
     def __init__(self, problem, stroke: Drive | None = None):
         self.problem = problem
@@ -84,108 +108,172 @@ class NonlinearModel:
         self.T = dm.T.tocsr()
         self.Tt = self.T.T.tocsr()
         self.kernel = StVenantKirchhoff(problem.mesh, problem.material)
+        self.couplings = FiniteCouplings(problem)
+        self.bases = self.couplings.initial()
         self.loads = Drive(dm.g * dm.prescribed, np.asarray(problem.f, float))
         zero = np.zeros(self.n_full)
         self.stroke = stroke or Drive(zero, zero)
         self.factor = problem.factor  # K: the consistent tangent at u = 0
+        # the free DOFs' linear response per unit of each driver's prescribed values: a step's predictor spreads
+        # its prescribed increment through the part instead of shearing the elements next to it
+        self.spread = [self._spread(self.loads.prescribed), self._spread(self.stroke.prescribed)]
         self.fresh = True  # the factor is the tangent at the current state
+        self.negative = 0  # the factor's negative eigenvalues (None: not known)
         self.force_evaluations = 0
         self.tangents = 0
 
-    def full(self, q, lam, s) -> np.ndarray:
+    def _spread(self, prescribed: np.ndarray) -> np.ndarray | None:
+        if not np.any(prescribed):
+            return None
+        return -self.problem.factor.solve(self.Tt @ (self.problem.K @ prescribed))
+
+    def predict(self, previous: Step, lam, s) -> np.ndarray:
+        """The start of a step from ``previous``: its state with the prescribed increment spread linearly (the
+        loads' increment is the first Newton iteration's: on the kept tangent)."""
+        q = previous.q
+        for spread, change in zip(self.spread, (lam - previous.load_factor, s - previous.stroke)):
+            if spread is not None and change:
+                q = q + change * spread
+        return q
+
+    def linear_state(self, q, lam, s) -> np.ndarray:
         return self.T @ q + lam * self.loads.prescribed + s * self.stroke.prescribed
 
-    def residual(self, q, lam, s):
-        """(T^T r, r full, u, force scale): r = f_int(u) + K_springs u - lambda f - s f_s."""
-        u = self.full(q, lam, s)
+    def external(self, lam, s) -> np.ndarray:
+        return lam * self.loads.force + s * self.stroke.force
+
+    def evaluate(self, q, lam, s) -> Evaluation:
+        """The state and residual r = f_int(u) + K_springs u - lambda f - s f_s at q."""
+        v = self.linear_state(q, lam, s)
+        rotations = self.couplings.rotations(v, self.bases)
+        u = v + self.couplings.state(v, rotations) if rotations else v
         f = np.zeros(self.n_full)
         f[: self.nd] = self.kernel.internal_force(u[: self.nd].reshape(-1, 3))
         if self.problem.attached is not None:
             f += self.problem.attached @ u
-        external = lam * self.loads.force + s * self.stroke.force
+        external = self.external(lam, s)
         self.force_evaluations += 1
-        scale = np.linalg.norm(f) + np.linalg.norm(external)
         r = f - external
-        return self.Tt @ r, r, u, scale
+        R = self.Tt @ r
+        if rotations:
+            R = R + self.couplings.jacobian_correction(rotations).T @ r
+        return Evaluation(q, lam, s, u, r, R, np.linalg.norm(f) + np.linalg.norm(external), rotations)
 
-    def refresh(self, u):
-        """Factorise the consistent tangent at ``u``; :class:`Unstable` when it is not positive definite."""
-        Kt = self.kernel.tangent(u[: self.nd].reshape(-1, 3))
+    def step(self, ev: Evaluation, iterations: int, refreshes: int, previous: Step | None) -> Step:
+        """A converged state as a recorded step: the averaging references fitted, the bases moved on."""
+        u = self.couplings.fitted(ev.u, previous.u if previous is not None else None)
+        bases = self.couplings.rebased(self.linear_state(ev.q, ev.load_factor, ev.stroke), self.bases, ev.rotations)
+        return Step(ev.load_factor, ev.stroke, ev.q, u, ev.r, iterations, refreshes, bases, ev.rotations)
+
+    def restore(self, step: Step):
+        """Measure rotations from ``step``'s bases again (a path resumed, or cut back, from it)."""
+        self.bases = step.bases if step.bases is not None else self.couplings.initial()
+
+    def refresh(self, ev: Evaluation, indefinite: bool = False):
+        """Factorise the consistent tangent at ``ev`` (records its negative eigenvalues where the factorisation
+        tells); :class:`Unstable` when it is not positive definite, unless ``indefinite``."""
+        Kt = self.kernel.tangent(ev.u[: self.nd].reshape(-1, 3))
         Kt = sp.csr_matrix((Kt.data, Kt.indices, np.concatenate([Kt.indptr, np.full(self.n_full - self.nd,
                             Kt.indptr[-1])])), shape=(self.n_full, self.n_full))
         if self.problem.attached is not None:
             Kt = Kt + self.problem.attached
-        upper = upper_triangle(self.Tt @ Kt @ self.T)
+        D = self.couplings.jacobian_correction(ev.rotations) if ev.rotations else None
+        J = self.T if D is None else (self.T + D).tocsr()
+        A = J.T.tocsr() @ Kt @ J
+        if D is not None:
+            A = A + self.couplings.constraint_stiffness(ev.rotations, self.bases, ev.r)
         self.tangents += 1
-        try:
-            factor = solvers.Factorization(upper, upper=True)
-        except InputError:
-            raise Unstable() from None
-        if factor.backend != "pardiso" and not _positive_definite(factor):
+        upper = upper_triangle(A.tocsr())
+        factor, negative = _factorise(upper)
+        if negative is None and not indefinite:
+            negative = 0 if _positive_definite(factor) else 1
+        if negative and not indefinite:
+            factor.free()
             raise Unstable()
         if self.factor is not self.problem.factor:
             self.factor.free()
-        self.factor, self.fresh = factor, True
+        self.factor, self.fresh, self.negative = factor, True, negative
+
+    def stable(self, ev: Evaluation) -> bool:
+        """Whether the tangent at a converged state is positive definite (its factor kept for the next step)."""
+        try:
+            self.refresh(ev, indefinite=True)
+        except Unstable:  # singular: exactly at the critical point
+            return False
+        if self.negative is None:
+            self.negative = 0 if _positive_definite(self.factor) else 1
+        return self.negative == 0
+
+    def reaction(self, step: Step, dof: int) -> float:
+        """The reaction at prescribed DOF ``dof`` (N, or N m conjugate to a rotation DOF): the residual's work
+        on that DOF's unit field at the state."""
+        rotations = step.rotations
+        if rotations is None:
+            rotations = self.couplings.rotations(np.zeros(self.n_full), self.couplings.initial())
+        return float(self.couplings.prescribed_field(dof, rotations) @ step.residual)
 
     def release(self):
         if self.factor is not self.problem.factor:
             self.factor.free()
-        self.factor = self.problem.factor
+        self.factor, self.negative = self.problem.factor, 0
 
     # -- one load level ------------------------------------------------------------------------------------
-    def converge(self, q, lam, s) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
-        """Newton from ``q`` at (lambda, s): (q, u, full residual, iterations, fresh tangents); raises
-        :class:`_NoConvergence` (and :class:`Unstable`)."""
-        refreshes = 0
-        R, r, u, scale = self.residual(q, lam, s)
+    def converge(self, q, lam, s, indefinite: bool = False) -> tuple[Evaluation, int, int]:
+        """Newton from ``q`` at (lambda, s): (the converged state, iterations, fresh tangents); raises
+        :class:`_NoConvergence` (an iterate's tangent not positive definite among the reasons, unless
+        ``indefinite``: then Newton steps on whatever tangent, an equilibrium past a critical point).
+
+        The kept factor first (modified Newton: a flexure's strokes converge on the linear one in 2-4 iterations,
+        no factorisation); once it contracts the error by less than SLOW^2 in an iteration, a fresh consistent
+        tangent at every iterate for the rest of the step (Newton, quadratic: the elastica's steps in 4-6)."""
+        refreshes, newton = 0, False
+        ev = self.evaluate(q, lam, s)
         energy = None  # |dq . R| of the last iteration: Newton's error measure, quadratic in the error
         for iteration in range(1, MAX_ITERATIONS + 1):
-            dq = -self.factor.solve(R)
-            e = abs(float(dq @ R))
-            if energy is not None and not self.fresh and e > SLOW**2 * energy:
-                self.refresh(u)  # the kept factor contracts too slowly: a consistent tangent from here
-                refreshes += 1
-                dq = -self.factor.solve(R)
-                e = abs(float(dq @ R))
-            q_new, R_new, r_new, u_new, scale_new = self._search(q, dq, lam, s, R)
-            if q_new is None:  # not a descent direction with the kept factor
+            if newton and not self.fresh:
+                refreshes += self._refresh_at(ev, indefinite)
+            dq = -self.factor.solve(ev.R)
+            e = abs(float(dq @ ev.R))
+            if not newton and energy is not None and e > SLOW**2 * energy:
+                newton = True  # the kept factor contracts too slowly: Newton from here
+                refreshes += self._refresh_at(ev, indefinite)
+                dq = -self.factor.solve(ev.R)
+                e = abs(float(dq @ ev.R))
+            new = self._search(ev, dq, indefinite or bool(self.negative))
+            if new is None:  # not a descent direction with the kept factor
                 if self.fresh:
                     raise _NoConvergence("the tangent gives no descent direction")
-                self.refresh(u)
-                refreshes += 1
+                newton = True
                 continue
-            q, R, r, u, scale, energy = q_new, R_new, r_new, u_new, scale_new, e
-            self.fresh = False
-            small_force = np.linalg.norm(R) <= TOLERANCE * max(scale, 1e-300)
-            small_step = np.linalg.norm(dq) <= TOLERANCE * max(np.linalg.norm(q), 1e-300)
-            if small_force or (small_step and np.linalg.norm(R) <= 1e3 * TOLERANCE * scale):
-                return q, u, r, iteration, refreshes
+            ev, energy, self.fresh = new, e, False
+            small_force = np.linalg.norm(ev.R) <= TOLERANCE * max(ev.scale, 1e-300)
+            small_step = np.linalg.norm(dq) <= TOLERANCE * max(np.linalg.norm(ev.q), 1e-300)
+            if small_force or (small_step and np.linalg.norm(ev.R) <= 1e3 * TOLERANCE * ev.scale):
+                return ev, iteration, refreshes
         raise _NoConvergence(f"{MAX_ITERATIONS} iterations")
 
-    def _search(self, q, dq, lam, s, R):
-        """An energy line search on the step: s(eta) = dq . R(q + eta dq), from s(0) < 0, accepted where
-        |s(eta)| <= LINE_SEARCH |s(0)| or still descending; past the minimum (s changes sign) eta is cut by
-        regula falsi (a slender member's membrane residual after a linear step is large but harmless, so
-        the residual's norm is no merit here)."""
-        s0 = float(dq @ R)
-        if not s0 < 0:  # not a descent direction (an old factor far from the tangent)
-            return None, None, None, None, None
-        eta, lo, s_lo = 1.0, 0.0, s0
-        for _ in range(6):
-            q_try = q + eta * dq
-            R_try, r_try, u_try, scale = self.residual(q_try, lam, s)
-            if not np.all(np.isfinite(R_try)):
-                eta *= 0.5
-                continue
-            s_eta = float(dq @ R_try)
-            if abs(s_eta) <= LINE_SEARCH * abs(s0) or s_eta < 0 and eta == 1.0:
-                return q_try, R_try, r_try, u_try, scale
-            if s_eta < 0:  # still below the minimum at a cut eta: move out towards it
-                lo, s_lo = eta, s_eta
-                eta = min(1.0, 2 * eta)
-                continue
-            eta = max(0.05, lo + (eta - lo) * s_lo / (s_lo - s_eta))
-        return q_try, R_try, r_try, u_try, scale
+    def _refresh_at(self, ev, indefinite) -> int:
+        try:
+            self.refresh(ev, indefinite)
+        except Unstable:
+            raise _NoConvergence("an iterate's tangent is not positive definite", indefinite=True) from None
+        return 1
+
+    def _search(self, ev: Evaluation, dq, indefinite: bool) -> Evaluation | None:
+        """The full Newton step (halved only where it leaves the finite numbers); None where dq is no descent
+        direction of the energy with a positive definite factor.  No energy line search: a slender member's
+        first Newton step stretches it (the energy along dq rises three orders of magnitude) and the next
+        three converge; a search cut the elastica's steps to eta ~ 0.1 and 20 iterations (measured), where
+        full steps take 5-7.  A step that does not converge is cut back instead."""
+        if not float(dq @ ev.R) < 0 and not indefinite:
+            return None
+        eta = 1.0
+        for _ in range(8):
+            trial = self.evaluate(ev.q + eta * dq, ev.load_factor, ev.stroke)
+            if np.all(np.isfinite(trial.R)):
+                return trial
+            eta *= 0.5
+        return None
 
     # -- stability ---------------------------------------------------------------------------------------
     def buckling_factors(self, drive_u: np.ndarray) -> tuple[float | None, float | None]:
@@ -210,7 +298,25 @@ class NonlinearModel:
 
 
 class _NoConvergence(Exception):
-    pass
+    def __init__(self, message: str, indefinite: bool = False):
+        super().__init__(message)
+        self.indefinite = indefinite  # an iterate met a tangent that is not positive definite
+
+
+def _factorise(upper) -> tuple:
+    """(factor, negative eigenvalues or None where unknown): Cholesky where it succeeds (positive definite: 0),
+    else PARDISO's LDL^T with its inertia.  Cholesky first because the LDL^T's pivot perturbation (1e-8) leaves
+    Newton's last iterations linear instead of quadratic."""
+    try:
+        factor = solvers.Factorization(upper, upper=True)
+        return factor, (0 if factor.backend == "pardiso" else None)
+    except InputError:
+        pass
+    try:
+        factor = solvers.Factorization(upper, upper=True, indefinite=True)
+    except InputError:
+        raise Unstable() from None
+    return factor, (factor.inertia[1] if factor.inertia is not None else None)
 
 
 def _positive_definite(factor) -> bool:
@@ -223,45 +329,51 @@ def _positive_definite(factor) -> bool:
     return bool(nearest[0] > 0)
 
 
+def rest(model: NonlinearModel) -> Step:
+    """The unloaded state."""
+    n = model.T.shape[1]
+    return Step(0.0, 0.0, np.zeros(n), np.zeros(model.n_full), np.zeros(model.n_full), 0, 0)
+
+
 def follow(model: NonlinearModel, targets: list[tuple[float, float]], start: Step | None = None,
            limits: dict | None = None, progress=None) -> Path:
     """Converge at each (lambda, s) of ``targets`` in turn from ``start`` (or the unloaded state), cutting a
-    failed increment back; ``limits``: {"lambda": mu, "stroke": mu} linear buckling estimates, past which the
-    tangent is checked."""
+    failed increment back; ``limits``: {"lambda": mu, "stroke": mu} linear buckling estimates, near which every
+    converged state's tangent is checked (a critical point is claimed only between two converged states)."""
     t0 = time.perf_counter()
     path = Path()
-    n = model.T.shape[1]
-    previous = start or Step(0.0, 0.0, np.zeros(n), model.full(np.zeros(n), 0.0, 0.0), np.zeros(model.n_full), 0, 0)
-    before = None  # the step before ``previous`` (the secant predictor)
+    previous = start or rest(model)
     for lam_target, s_target in targets:
         lam0, s0 = previous.load_factor, previous.stroke
-        fraction, done, cuts = 1.0, 0.0, 0
+        fraction, done, cuts, indefinite = 1.0, 0.0, 0, False
         while done < 1.0 - 1e-12:
             f = min(1.0, done + fraction)
             lam, s = lam0 + f * (lam_target - lam0), s0 + f * (s_target - s0)
-            q0 = _predict(previous, before, lam, s)
+            model.restore(previous)
             try:
-                q, u, r, iterations, refreshes = model.converge(q0, lam, s)
+                ev, iterations, refreshes = model.converge(model.predict(previous, lam, s), lam, s, indefinite)
             except _NoConvergence as exc:
                 cuts += 1
+                if cuts > CUTBACKS and exc.indefinite and not indefinite:
+                    indefinite = True  # every cut step meets an indefinite iterate: seek the equilibrium beyond
+                    continue
                 if cuts > CUTBACKS:
-                    path.converged = False
-                    path.message = (f"no convergence beyond load factor {_factor(previous, targets):.4g} "
-                                    f"({exc}, after {CUTBACKS} cutbacks)")
-                    path.seconds = time.perf_counter() - t0
-                    return path
+                    return _stop(path, f"no convergence beyond load factor {_factor(previous, targets):.4g} "
+                                       f"({exc}, after {CUTBACKS} cutbacks)", t0)
                 fraction *= 0.5
-                model.refresh(previous.u)
-                continue
-            except Unstable:
-                return _unstable(path, previous, lam, s, targets, t0)
-            step = Step(lam, s, q, u, r, iterations, refreshes)
-            before, previous, done = previous, step, f
-            if _past_limit(limits, before, step):
                 try:
-                    model.refresh(u)
+                    model.refresh(model.evaluate(previous.q, previous.load_factor, previous.stroke), indefinite=True)
                 except Unstable:
-                    return _unstable(path, before, lam, s, targets, t0)
+                    pass  # a singular tangent at the last state: the next attempt refreshes at its own iterates
+                continue
+            step = model.step(ev, iterations, refreshes, previous)
+            limitation = _limitation(model, ev)
+            if limitation:
+                path.limitation = limitation
+                return _stop(path, limitation["message"], t0)
+            if (indefinite or _near_limit(limits, step)) and not model.stable(ev):
+                return _critical(model, path, previous, step, targets, t0)
+            previous, done, indefinite = step, f, False
         path.steps.append(previous)
         if progress:
             progress.advance(note=f"load factor {lam_target:.3g}, stroke {s_target:.3g}")
@@ -269,24 +381,64 @@ def follow(model: NonlinearModel, targets: list[tuple[float, float]], start: Ste
     return path
 
 
-def _predict(previous: Step, before: Step | None, lam, s) -> np.ndarray:
-    """The secant predictor from the last two converged states (the last state alone at the first step)."""
-    if before is None:
-        return previous.q
-    span = np.hypot(previous.load_factor - before.load_factor, previous.stroke - before.stroke)
-    ahead = np.hypot(lam - previous.load_factor, s - previous.stroke)
-    if span <= 0:
-        return previous.q
-    return previous.q + (ahead / span) * (previous.q - before.q)
+def _stop(path: Path, message: str, t0) -> Path:
+    path.converged, path.message, path.seconds = False, message, time.perf_counter() - t0
+    return path
 
 
-def _past_limit(limits, before: Step, step: Step) -> bool:
-    """Has this increment crossed a linear buckling estimate (with a 20 % margin below it)?"""
+def _limitation(model: NonlinearModel, ev: Evaluation) -> dict | None:
+    """The worst load the couplings carry only approximately at this state, where it is off by more than
+    :data:`LIMITATION`."""
+    found = model.couplings.limitations(ev.u, ev.rotations, model.external(ev.load_factor, ev.stroke))
+    worst = max(found, key=lambda x: x[2], default=None)
+    if worst is None or worst[2] <= LIMITATION:
+        return None
+    name, coupling, error, angle = worst
+    if coupling == "rigid":
+        why = ("its moment is conjugate to its rotation vector (CalculiX's convention), which has turned off the "
+               f"moment's axis: at {angle:.4g} rad it is {error:.2%} off a dead moment")
+    else:
+        why = (f"its load is spread over its region as dead nodal forces, whose moment is {error:.2%} off at the "
+               f"region's rotation of {angle:.4g} rad; carry it through coupling = \"rigid\"")
+    return {"reference": name, "coupling": coupling, "relative_error": error, "rotation_rad": angle,
+            "load_factor": ev.load_factor, "stroke": ev.stroke,
+            "message": f"reference {name!r}: {why} (allowed {LIMITATION:.1%}); the path stops at load factor "
+                       f"{ev.load_factor:.4g}, stroke {ev.stroke:.4g}"}
+
+
+def _critical(model: NonlinearModel, path: Path, stable: Step, unstable: Step, targets, t0) -> Path:
+    """A critical point between two converged states, the first with a positive definite tangent, the second
+    not: bracketed by bisection (each midpoint converged, its tangent's inertia read) to :data:`REFINE` halvings."""
+    negative = model.negative
+    for _ in range(REFINE):
+        lam = 0.5 * (stable.load_factor + unstable.load_factor)
+        s = 0.5 * (stable.stroke + unstable.stroke)
+        model.restore(stable)
+        try:
+            ev, iterations, refreshes = model.converge(stable.q, lam, s, indefinite=True)
+        except _NoConvergence:
+            break
+        mid = model.step(ev, iterations, refreshes, stable)
+        if model.stable(ev):
+            stable = mid
+        else:
+            unstable, negative = mid, model.negative
+    between = [_factor(stable, targets), _factor(unstable, targets)]
+    path.buckling = {"between_load_factors": between, "load_factor": [stable.load_factor, unstable.load_factor],
+                     "stroke": [stable.stroke, unstable.stroke], "negative_eigenvalues": negative}
+    counted = f"{negative} negative eigenvalue(s)" if negative and negative > 0 else "a negative eigenvalue"
+    return _stop(path, f"a buckling (or limit) point between load factors {between[0]:.4g} and {between[1]:.4g}: "
+                       f"the tangent stiffness is positive definite at the converged state at {between[0]:.4g} and "
+                       f"has {counted} at the converged state at {between[1]:.4g}", t0)
+
+
+def _near_limit(limits, step: Step) -> bool:
+    """Is this state past half a linear buckling estimate (where the tangent's inertia is worth a factorisation)?"""
     if not limits:
         return False
     for key, value in (("lambda", step.load_factor), ("stroke", step.stroke)):
         for mu in limits.get(key, ()):
-            if mu is not None and abs(value) >= 0.8 * abs(mu) and np.sign(value) == np.sign(mu):
+            if mu is not None and abs(value) >= NEAR * abs(mu) and np.sign(value) == np.sign(mu):
                 return True
     return False
 
@@ -295,15 +447,3 @@ def _factor(step: Step, targets) -> float:
     """The load factor a report names: lambda, or for a stroke path the stroke's fraction of its largest target."""
     span = max((abs(s) for _, s in targets), default=0.0)
     return step.stroke / span if span and step.stroke else step.load_factor
-
-
-def _unstable(path: Path, last: Step, lam, s, targets, t0) -> Path:
-    path.converged = False
-    path.buckling = {"between_load_factors": [_factor(last, targets), _factor(Step(lam, s, None, None, None, 0, 0),
-                                                                                 targets)],
-                     "load_factor": [last.load_factor, lam], "stroke": [last.stroke, s]}
-    path.message = (f"the tangent stiffness stops being positive definite between load factors "
-                    f"{path.buckling['between_load_factors'][0]:.4g} and {path.buckling['between_load_factors'][1]:.4g}"
-                    ": a buckling (or limit) load inside the range")
-    path.seconds = time.perf_counter() - t0
-    return path

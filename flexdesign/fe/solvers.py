@@ -91,12 +91,13 @@ def _call_pardiso(solver, upper: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x)
 
 
-def _pardiso_analysis(upper: sp.csr_matrix):
+def _pardiso_analysis(upper: sp.csr_matrix, mtype: int = 2):
     """PARDISO's analysis phase (ordering, symbolic factorisation, no numerical work) on the upper
-    triangle of an SPD matrix: (solver, predicted factor memory in bytes)."""
+    triangle of an SPD (``mtype`` 2) or symmetric indefinite (-2) matrix: (solver, predicted factor memory in
+    bytes)."""
     import pypardiso
 
-    solver = pypardiso.PyPardisoSolver(mtype=2)
+    solver = pypardiso.PyPardisoSolver(mtype=mtype)
     solver.iparm[:] = PARDISO_IPARM
     solver.set_phase(11)
     _call_pardiso(solver, upper, np.zeros((upper.shape[0], 1)))
@@ -116,17 +117,21 @@ class Factorization:
     Keeps A's upper triangle only (PARDISO's input, and the residuals of iterative refinement), so the
     caller can drop A itself: at 100 k DOFs that is 94 MB of a 1 GB job."""
 
-    def __init__(self, A: sp.spmatrix, backend: str | None = None, upper: bool = False, progress=None):
+    def __init__(self, A: sp.spmatrix, backend: str | None = None, upper: bool = False, progress=None,
+                 indefinite: bool = False):
         """``upper``: ``A`` is already the upper triangle (:func:`upper_triangle`), so that the caller never
         holds the full matrix and the factor at once.  ``progress``: a callable given a line before the
-        (long) numerical factorisation."""
+        (long) numerical factorisation.  ``indefinite``: a symmetric matrix that need not be positive definite
+        (a tangent stiffness past a buckling load): PARDISO's Bunch-Kaufman LDL^T, whose :attr:`inertia`
+        (positive, negative eigenvalue counts) it reports; SuperLU's LU solves it and reports none."""
         self.backend = backend or available_backend()
         self.n = A.shape[0]
         if self.n == 0:
             raise InputError("model: every DOF is fixed; nothing to solve")
         self.predicted_bytes = None
+        self.inertia = None  # (positive, negative) eigenvalues, where the factorisation tells
         diag = A.diagonal()
-        if np.any(diag <= 0):
+        if not indefinite and np.any(diag <= 0):
             i = int(np.argmax(diag <= 0))
             raise InputError(f"model: DOF {i} of the reduced system has no stiffness (a node that no element holds, "
                              "or a reference point with nothing attached)")
@@ -137,12 +142,14 @@ class Factorization:
             try:
                 # analysis first: PARDISO's own prediction of the factor's memory, checked against what the
                 # machine has free before the numerical factorisation
-                self._solver, self.predicted_bytes = _pardiso_analysis(self.upper)
+                self._solver, self.predicted_bytes = _pardiso_analysis(self.upper, -2 if indefinite else 2)
                 check_memory(self.predicted_bytes, f"factorising {self.n} DOFs", "PARDISO's estimate")
                 if progress:
                     progress(f"factorising {self.n} DOFs (PARDISO predicts {self.predicted_bytes / 1e9:.2f} GB)")
                 self._solver.set_phase(22)
                 _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
+                if indefinite:  # iparm(22), iparm(23): the numbers of positive and negative eigenvalues
+                    self.inertia = (int(self._solver.iparm[21]), int(self._solver.iparm[22]))
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:
                 raise InputError(f"model: the stiffness matrix is not positive definite (PARDISO error {exc}); "
                                  "a mechanism or an unconstrained part is left") from None
