@@ -174,6 +174,21 @@ def test_matches_calculix_nlgeom_at_every_step(tmp_path):
         assert np.abs(ours - theirs).max() < 5e-3 * np.abs(theirs).max()
 
 
+@pytest.mark.skipif(calculix.ccx_executable() is None, reason="CalculiX (ccx) not on PATH: apt-get install calculix-ccx")
+def test_matches_calculix_rigid_body_at_large_rotation(tmp_path):
+    """The elastica at PL^2/EI = 6 (tip rotation 1.28 rad) through a rigid tip: the same hex20 mesh in ccx with
+    *RIGID BODY and *STEP, NLGEOM in the same 20 increments; every node within 1e-4 L at every step (measured
+    1.1e-5)."""
+    a = nonlinear.run(strip("rigid", {"reference": "tip", "force": [0, 0, -6 * STRIP_EI / LENGTH**2]}, 20))
+    calculix.write_deck(tmp_path / "job.inp", a.problem, nlgeom_steps=20)
+    calculix.run(tmp_path / "job.inp")
+    history = calculix.read_displacement_history(tmp_path / "job.dat", a.problem.mesh.n_nodes)
+    assert len(history) == 20 == len(a.path.steps)
+    for step, (t, theirs) in zip(a.path.steps, history):
+        assert t == pytest.approx(step.load_factor)
+        assert np.abs(a.problem.node_displacements(step.u) - theirs).max() < 1e-4 * LENGTH
+
+
 def test_a_buckling_load_inside_the_range_is_found_and_named():
     """A cantilever column under 1.5x its Euler load pi^2 EI / (4 L^2): the path stops between the load factors
     around 1 / 1.5, the linear estimate says 0.667 (within the solid's 2 % of Euler)."""
@@ -189,6 +204,34 @@ def test_a_buckling_load_inside_the_range_is_found_and_named():
     assert min(v for v in r["linear_buckling_estimate"]["lambda"] if v and v > 0) == pytest.approx(1 / 1.5, rel=0.02)
     assert "buckling" in r["message"] and f"{lo:.4g}" in r["message"]
     assert len(r["load_factors"]) >= 3  # the converged part of the curve is kept
+
+
+def test_past_the_bifurcation_with_an_imperfection_the_column_follows_its_post_buckling_branch():
+    """The same column at 1.5 P_cr with [analysis] imperfection (the first buckling mode scaled to 0.01 mm, 1e-4 L):
+    no critical point (the imperfect column's path is stable), the tip's sideways deflection within 2 % of the
+    buckled elastica's (theta'' + alpha sin theta = 0, the boundary-value problem's nontrivial branch), and the
+    result says that the geometry was perturbed."""
+    from scipy.integrate import solve_bvp
+
+    P_cr = np.pi**2 * EI / (4 * LENGTH**2)
+    spec = inputs.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
+                         "mesh": {"size": "2.5 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
+                         "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
+                         "load": [{"reference": "tip", "force": [-1.5 * P_cr, 0, 0]}],
+                         "analysis": {"steps": 12, "imperfection": "0.01 mm"}})
+    assert spec.analysis.nonlinear  # an imperfection implies the nonlinear statics
+    r = nonlinear.run(spec).results["nonlinear"]
+    assert r["converged"] and r["buckling"] is None, r["message"]
+    assert "perturbed by the first linear buckling mode" in r["imperfection"]["note"]
+    assert r["imperfection"]["mode_load_factor"] == pytest.approx(1 / 1.5, rel=0.02)
+    alpha = 1.5 * np.pi**2 / 4
+    s = np.linspace(0, 1, 101)
+    sol = solve_bvp(lambda s, y: np.vstack([y[1], -alpha * np.sin(y[0]), np.sin(y[0])]),
+                    lambda a, b: np.array([a[0], b[1], a[2]]), s, np.vstack([np.sin(np.pi * s / 2), np.cos(np.pi * s / 2),
+                                                                           1 - np.cos(np.pi * s / 2)]), tol=1e-10)
+    tip = np.array(r["references"]["tip"]["displacement"][-1])
+    sideways = np.hypot(tip[1], tip[2]) / LENGTH
+    assert sideways == pytest.approx(abs(sol.y[2, -1]), rel=0.02)
 
 
 def test_a_step_that_does_not_converge_is_cut_back_then_reported(tmp_path, monkeypatch, capsys):

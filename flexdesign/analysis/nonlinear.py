@@ -48,6 +48,9 @@ def run(spec, steps: int | None = None, stroke=None, progress=None, problem: Pro
     steps = steps or spec.analysis.steps
     stroke = stroke if stroke is not None else spec.analysis.stroke
     problem = _problem(spec, stroke, problem)
+    imperfection = None
+    if spec.analysis.imperfection is not None:
+        problem, imperfection = _imperfect(spec, stroke, problem)
     if not problem.loaded and stroke is None:
         raise InputError("analysis.nonlinear: nothing to follow - the file has no [[load]], no prescribed [[fix]] value "
                          "and no [analysis.stroke] (add one, e.g. [analysis.stroke] reference = \"stage\", dof = \"y\", "
@@ -73,12 +76,37 @@ def run(spec, steps: int | None = None, stroke=None, progress=None, problem: Pro
     result.stresses = nodal_stresses(problem.mesh, problem.material,
                                      [problem.node_displacements(s.u) for s in path.steps], large=True)
     result.results = _results(result, spec, limits, model)
+    result.results["nonlinear"]["imperfection"] = imperfection
     return result
 
 
-def _problem(spec, stroke, problem):
-    """The monolithic model, with the stroke's reference DOF held (its prescribed value is the stroke)."""
-    model = problem.model if problem is not None else geometry.build(spec)
+def _imperfect(spec, stroke, problem) -> tuple[Problem, dict]:
+    """The model with its geometry perturbed by the first linear buckling mode of the file's loads, scaled to
+    ``[analysis] imperfection`` at its largest nodal displacement."""
+    amplitude = spec.analysis.imperfection
+    if not problem.loaded:
+        raise InputError("analysis.imperfection: takes the buckling mode of the file's loads, and the file has none "
+                         "(add a [[load]])")
+    found = nl.NonlinearModel(problem).buckling_mode(problem.solve_static())
+    if found is None:
+        raise InputError("analysis.imperfection: the file's loads have no positive linear buckling load to take a "
+                         "mode from (they stiffen the part); leave imperfection out")
+    factor, mode = found
+    shape = mode[: problem.dofmap.n_node_dofs].reshape(-1, 3)
+    shape = shape * (amplitude / np.linalg.norm(shape, axis=1).max())
+    model = problem.model
+    model = replace(model, mesh=replace(model.mesh, points=model.mesh.points + shape))
+    return _problem(spec, stroke, None, model), {
+        "amplitude_m": amplitude, "mode_load_factor": factor,
+        "note": f"the geometry is perturbed by the first linear buckling mode of the loads (load factor {factor:.4g}) "
+                f"scaled to {amplitude:.3g} m: the path is the imperfect part's (past a bifurcation, its post-buckling "
+                "branch), not the perfect one's"}
+
+
+def _problem(spec, stroke, problem, model=None):
+    """The monolithic model (``model``, or ``problem``'s, or built), with the stroke's reference DOF held (its
+    prescribed value is the stroke)."""
+    model = model if model is not None else problem.model if problem is not None else geometry.build(spec)
     fix = None
     if stroke is not None and stroke.reference is not None:
         fixes = tuple(spec.fixes) or tuple(model.default_fixes)
@@ -86,7 +114,7 @@ def _problem(spec, stroke, problem):
         if not held:
             fix = FixSpec(dofs=(stroke.dof,), reference=stroke.reference)
             spec = replace(spec, fixes=fixes + (fix,))
-    if problem is None or fix is not None:
+    if problem is None or fix is not None or model is not problem.model:
         problem = Problem.build(model, spec, {})
     return problem
 

@@ -117,6 +117,7 @@ class NonlinearModel:
         # the free DOFs' linear response per unit of each driver's prescribed values: a step's predictor spreads
         # its prescribed increment through the part instead of shearing the elements next to it
         self.spread = [self._spread(self.loads.prescribed), self._spread(self.stroke.prescribed)]
+        self._factors = {}  # "spd", "ldlt": the tangent's factors, refactorised on its pattern
         self.fresh = True  # the factor is the tangent at the current state
         self.negative = 0  # the factor's negative eigenvalues (None: not known)
         self.force_evaluations = 0
@@ -183,16 +184,40 @@ class NonlinearModel:
         if D is not None:
             A = A + self.couplings.constraint_stiffness(ev.rotations, self.bases, ev.r)
         self.tangents += 1
-        upper = upper_triangle(A.tocsr())
-        factor, negative = _factorise(upper)
+        factor, negative = self._factorise(upper_triangle(A.tocsr()))
         if negative is None and not indefinite:
             negative = 0 if _positive_definite(factor) else 1
         if negative and not indefinite:
-            factor.free()
             raise Unstable()
-        if self.factor is not self.problem.factor:
-            self.factor.free()
         self.factor, self.fresh, self.negative = factor, True, negative
+
+    def _factorise(self, upper) -> tuple:
+        """(factor, negative eigenvalues or None where unknown): Cholesky where it succeeds (positive definite: 0),
+        else PARDISO's LDL^T with its inertia.  Cholesky first because the LDL^T's pivot perturbation (1e-8) costs
+        Newton digits; each kind's factor kept and refactorised on the tangent's fixed pattern."""
+        for kind in ("spd", "ldlt"):
+            old = self._factors.get(kind)
+            try:
+                if old is not None and old.same_pattern(upper):
+                    old.refactor(upper)
+                    factor = old
+                else:
+                    if old is not None:
+                        old.free()
+                    factor = self._factors[kind] = solvers.Factorization(upper, upper=True,
+                                                                         indefinite=kind == "ldlt")
+            except InputError:
+                bad = self._factors.pop(kind, None)
+                if bad is not None:  # its numbers are gone: never solve with it again
+                    if bad is self.factor:
+                        self.factor = self.problem.factor
+                    bad.free()
+                if kind == "spd":
+                    continue
+                raise Unstable() from None
+            if kind == "spd":
+                return factor, (0 if factor.backend == "pardiso" else None)
+            return factor, (factor.inertia[1] if factor.inertia is not None else None)
 
     def stable(self, ev: Evaluation) -> bool:
         """Whether the tangent at a converged state is positive definite (its factor kept for the next step)."""
@@ -213,8 +238,9 @@ class NonlinearModel:
         return float(self.couplings.prescribed_field(dof, rotations) @ step.residual)
 
     def release(self):
-        if self.factor is not self.problem.factor:
-            self.factor.free()
+        for factor in self._factors.values():
+            factor.free()
+        self._factors = {}
         self.factor, self.negative = self.problem.factor, 0
 
     # -- one load level ------------------------------------------------------------------------------------
@@ -276,17 +302,38 @@ class NonlinearModel:
         return None
 
     # -- stability ---------------------------------------------------------------------------------------
-    def buckling_factors(self, drive_u: np.ndarray) -> tuple[float | None, float | None]:
-        """Linear buckling estimate along a driver whose linear response is ``drive_u`` (full DOFs): the
-        smallest positive and negative mu with K + mu K_sigma(drive_u) singular (None where none is found)."""
+    def buckling_mode(self, drive_u: np.ndarray) -> tuple[float, np.ndarray] | None:
+        """The smallest positive linear buckling factor along a driver whose linear response is ``drive_u`` and
+        its mode (full DOFs), or None where there is none."""
+        A, K = self._stress_operator(drive_u)
+        if A is None:
+            return None
+        try:
+            theta, vectors = spla.eigsh(A, k=1, M=K.matrix_operator(), Minv=K.operator(), which="LA", tol=1e-6,
+                                        maxiter=max(300, A.shape[0] // 10))
+        except (spla.ArpackNoConvergence, spla.ArpackError):
+            return None
+        if not theta[0] > 1e-12:
+            return None
+        return float(1 / theta[0]), self.T @ vectors[:, 0]
+
+    def _stress_operator(self, drive_u):
+        """-T^T K_sigma(drive_u) T and the linear factor (None where the driver stresses nothing)."""
         Ks = self.kernel.stress_stiffness(drive_u[: self.nd].reshape(-1, 3))
         Ks = sp.csr_matrix((Ks.data, Ks.indices, np.concatenate([Ks.indptr, np.full(self.n_full - self.nd,
                             Ks.indptr[-1])])), shape=(self.n_full, self.n_full))
         A = -(self.Tt @ Ks @ self.T)
-        K = self.problem.factor
-        n = A.shape[0]
-        if n < 4 or abs(A).max() == 0:
+        if A.shape[0] < 4 or abs(A).max() == 0:
             return None, None
+        return A, self.problem.factor
+
+    def buckling_factors(self, drive_u: np.ndarray) -> tuple[float | None, float | None]:
+        """Linear buckling estimate along a driver whose linear response is ``drive_u`` (full DOFs): the
+        smallest positive and negative mu with K + mu K_sigma(drive_u) singular (None where none is found)."""
+        A, K = self._stress_operator(drive_u)
+        if A is None:
+            return None, None
+        n = A.shape[0]
         try:
             theta = spla.eigsh(A, k=2, M=K.matrix_operator(), Minv=K.operator(), which="BE", tol=1e-4,
                                return_eigenvectors=False, maxiter=max(300, n // 10))
@@ -301,22 +348,6 @@ class _NoConvergence(Exception):
     def __init__(self, message: str, indefinite: bool = False):
         super().__init__(message)
         self.indefinite = indefinite  # an iterate met a tangent that is not positive definite
-
-
-def _factorise(upper) -> tuple:
-    """(factor, negative eigenvalues or None where unknown): Cholesky where it succeeds (positive definite: 0),
-    else PARDISO's LDL^T with its inertia.  Cholesky first because the LDL^T's pivot perturbation (1e-8) leaves
-    Newton's last iterations linear instead of quadratic."""
-    try:
-        factor = solvers.Factorization(upper, upper=True)
-        return factor, (0 if factor.backend == "pardiso" else None)
-    except InputError:
-        pass
-    try:
-        factor = solvers.Factorization(upper, upper=True, indefinite=True)
-    except InputError:
-        raise Unstable() from None
-    return factor, (factor.inertia[1] if factor.inertia is not None else None)
 
 
 def _positive_definite(factor) -> bool:

@@ -165,6 +165,27 @@ class Factorization:
         """A @ x (from the upper triangle)."""
         return symmetric_product(self.upper, x)
 
+    def same_pattern(self, upper: sp.csr_matrix) -> bool:
+        return (self.backend == "pardiso" and getattr(self, "_solver", None) is not None
+                and upper.shape == self.upper.shape and upper.nnz == self.upper.nnz
+                and np.array_equal(upper.indptr, self.upper.indptr) and np.array_equal(upper.indices, self.upper.indices))
+
+    def refactor(self, upper: sp.csr_matrix):
+        """Factorise new values on the same pattern (:meth:`same_pattern`), keeping the analysis phase's ordering
+        and symbolic factorisation: a Newton tangent's numbers change, its pattern does not (the ordering was
+        ~2/3 of each factorisation of the elastica's 12 k DOFs).  InputError where it is not positive definite
+        (an SPD factor)."""
+        import pypardiso
+
+        self.upper = upper
+        self._solver.set_phase(22)
+        try:
+            _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
+        except pypardiso.pardiso_wrapper.PyPardisoError as exc:
+            raise InputError(f"model: the stiffness matrix is not positive definite (PARDISO error {exc})") from None
+        if self._solver.mtype == -2:
+            self.inertia = (int(self._solver.iparm[21]), int(self._solver.iparm[22]))
+
     def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
         """x = A^-1 b; ``refine`` steps of iterative refinement (x += A^-1 (b - A x)) for answers that
         must be exact to the last digits (a reduced model's static gain): a thin plate's K has a condition

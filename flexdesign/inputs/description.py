@@ -130,6 +130,7 @@ class AnalysisSpec:
     nonlinear: bool = False
     steps: int = 10
     stroke: StrokeSpec | None = None
+    imperfection: float | None = None  # m, the first buckling mode's amplitude added to the geometry
 
 
 @dataclass(frozen=True)
@@ -272,6 +273,10 @@ ANALYSIS = Table("analysis", "how the part is solved", [
     Field("steps", Integer(), 10, "load steps of the nonlinear statics (the file's loads ramped)", minimum=1,
           maximum=1000),
     Field("stroke", Nested(STROKE), None, "a stroke curve (implies nonlinear)"),
+    Field("imperfection", Quantity("length"), None, "the geometry perturbed by the first linear buckling mode of the "
+          "file's loads, scaled so that its largest displacement is this (e.g. \"0.01 mm\"; ANSYS' UPGEOM, Abaqus' "
+          "*IMPERFECTION): the nonlinear path follows the post-buckling branch instead of stopping at the "
+          "bifurcation, and says so", default_doc="none (the perfect geometry)"),
 ])
 
 DESCRIPTION = Table("description", "a part or stage description: `kind`, `material`, the kind's own "
@@ -336,7 +341,12 @@ def _analysis(table: dict | None) -> AnalysisSpec:
     stroke = None
     if table["stroke"] is not None:
         stroke = _stroke(table["stroke"], "analysis.stroke")
-    return AnalysisSpec(table["method"], bool(table["nonlinear"] or stroke is not None), table["steps"], stroke)
+    imperfection = table["imperfection"]
+    if imperfection is not None and not 0 < imperfection <= 0.01:
+        refuse("analysis.imperfection", f"got {imperfection:g} m", "a length > 0 and <= 10 mm (a fraction of a "
+               "section: it seeds the post-buckling branch)")
+    return AnalysisSpec(table["method"], bool(table["nonlinear"] or stroke is not None or imperfection is not None),
+                        table["steps"], stroke, imperfection)
 
 
 def _stroke(t: dict, where: str) -> StrokeSpec:

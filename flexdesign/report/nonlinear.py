@@ -21,6 +21,8 @@ def lines(r: dict) -> list[str]:
     out = [f"nonlinear statics ({nl['formulation']}): {len(nl['load_factors'])} recorded steps, "
            f"{sum(nl['iterations'])} iterations, {nl['tangents']} tangents, {nl['seconds']:.1f} s, "
            + ("converged" if nl["converged"] else f"NOT converged: {nl['message']}")]
+    if nl.get("imperfection"):
+        out.append(f"  imperfection: {nl['imperfection']['note']}")
     estimate = nl.get("linear_buckling_estimate") or {}
     for driver, values in estimate.items():
         found = [v for v in values if v is not None]
