@@ -64,7 +64,10 @@ def notch_guider_case(size: str | None) -> tuple[dict, dict]:
               "analysis": {"stroke": {"reference": "boss", "dof": "z", "range": ["0 mm", "0.3 mm"], "steps": 11}}})
     if size:
         d["mesh"] = {"size": size}
-    return d, {"reference": "boss", "increments": 10, "stroke": 0.3e-3, "scale": "parasitic", "goals": (0.25, 1.5, 1e-3)}
+    # ccx's default criteria (residual 0.005, correction 0.01) leave its parasitic motion 2-9e-3 off its own
+    # converged answer (measured); 1e-7 is flexdesign's residual tolerance
+    return d, {"reference": "boss", "increments": 10, "stroke": 0.3e-3, "scale": "parasitic", "goals": (0.25, 1.5, 1e-3),
+               "ccx_tolerance": 1e-7}
 
 
 def li_guider_case(size: str | None) -> tuple[dict, dict]:
@@ -73,7 +76,8 @@ def li_guider_case(size: str | None) -> tuple[dict, dict]:
          "analysis": {"stroke": {"reference": "boss", "dof": "z", "range": ["0 um", "80 um"], "steps": 9}}}
     if size:
         d["mesh"] = {"size": size}
-    return d, {"reference": "boss", "increments": 8, "stroke": 80e-6, "scale": "largest", "goals": (1.0, 1.5, 5e-3)}
+    return d, {"reference": "boss", "increments": 8, "stroke": 80e-6, "scale": "largest", "goals": (1.0, 1.5, 5e-3),
+               "ccx_tolerance": 1e-7}
 
 
 CASES = {"elastica": elastica_case, "notch_guider": notch_guider_case, "li_guider": li_guider_case}
@@ -99,7 +103,8 @@ def calculix_deck(spec, problem_info: dict, folder: Path) -> tuple[Path, Problem
         spec = replace(spec, fixes=fixes)
     problem = Problem.build(model, spec, {})
     deck = folder / "ccx.inp"
-    calculix.write_deck(deck, problem, nlgeom_steps=problem_info["increments"])
+    calculix.write_deck(deck, problem, nlgeom_steps=problem_info["increments"],
+                        tolerance=problem_info.get("ccx_tolerance"))
     return deck, problem
 
 
@@ -127,7 +132,9 @@ def run_case(name: str, size: str | None):
     print(f"  iterations per step {r['iterations']}, {r['tangents']} tangents, {r['force_evaluations']} residuals")
     speed, memory, accuracy = info["goals"]
     ccx_gb = (run["peak_rss_kb"] or 0) / 1e6
-    print(f"  flexdesign (whole process): {wall:.1f} s, {peak:.2f} GB; CalculiX: {run['wall_s']:.1f} s, {ccx_gb:.2f} GB")
+    tolerance = info.get("ccx_tolerance")
+    print(f"  flexdesign (whole process): {wall:.1f} s, {peak:.2f} GB; CalculiX: {run['wall_s']:.1f} s, {ccx_gb:.2f} GB"
+          + (f" (its residual and correction criteria {tolerance:g})" if tolerance else " (its default criteria)"))
     print(f"  ratio time {wall / run['wall_s']:.2f} (goal <= {speed}), memory {peak / max(ccx_gb, 1e-9):.2f} "
           f"(goal <= {memory})")
     if info["scale"] == "L":

@@ -2,6 +2,8 @@
 buckling load), CalculiX NLGEOM on the same mesh, and the linear limit."""
 
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -114,6 +116,29 @@ def test_an_averaging_moment_past_its_dead_couple_limit_stops_and_says_so():
     assert len(r["load_factors"]) >= 1
 
 
+SHIPPED = sorted((Path(__file__).resolve().parent.parent / "geometry").glob("*.toml"))
+HEAVY = {"annular_plate", "diaphragm_arc", "diaphragm_spiral", "notch_guider", "bridge_lever_notch", "li2021_stage",
+         "li2021_design", "li2021_design_notch", "li2021_stage_notch"}
+
+
+@pytest.mark.parametrize("path", [p for p in SHIPPED if p.stem not in HEAVY], ids=lambda p: p.stem)
+def test_nonlinear_on_a_shipped_file_runs_or_says_why_not(path):
+    """--nonlinear on each shipped geometry file: it runs, or refuses in one line naming what is missing."""
+    spec = inputs.load(path)
+    try:
+        a = nonlinear.run(replace(spec, analysis=replace(spec.analysis, steps=1)))
+    except InputError as exc:
+        assert "\n" not in str(exc) and "analysis." in str(exc)
+        return
+    assert a.results["nonlinear"]["load_factors"]
+
+
+@pytest.mark.slow  # the stages and guiders at their default meshes: minutes each (make benchmark)
+@pytest.mark.parametrize("path", [p for p in SHIPPED if p.stem in HEAVY], ids=lambda p: p.stem)
+def test_nonlinear_on_a_heavy_shipped_file_runs_or_says_why_not(path):
+    test_nonlinear_on_a_shipped_file_runs_or_says_why_not(path)
+
+
 def test_nothing_to_follow_is_refused_in_one_line():
     s = inputs.parse({"kind": "box", "material": "steel", "length": "20 mm", "width": "4 mm", "height": "3 mm",
                       "mesh": {"size": "2 mm"}, "fix": [{"region": "xmin"}]})
@@ -157,6 +182,22 @@ def test_parallelogram_parasitic_motion():
         assert x == pytest.approx(-0.6 * delta**2 / 0.03, rel=0.03)
     assert s["force"][-1] == pytest.approx(s["linear"]["force"][-1], rel=1e-3)
     assert s["linear"]["stage"]["x"][-1] == pytest.approx(0.0, abs=1e-12)  # linear FE has no parasitic motion
+
+
+@pytest.mark.slow  # 1-2 min each at the default mesh: make benchmark runs them
+@pytest.mark.parametrize("steps", [5, 9, 11])
+def test_the_leaf_parallelogram_does_not_buckle_at_two_millimetres(steps):
+    """geometry/parallelogram.toml over +-2 mm: a false buckling load at 9 steps before (an iterate's indefinite
+    tangent taken for a critical point); now every step count gives the same 14.24 N and the parasitic motion
+    0.6 delta^2 / L predicts (-80 um; the FE's leaves are 7 % stiffer than Euler-Bernoulli's, so within 10 %)."""
+    spec = inputs.load(Path(__file__).resolve().parent.parent / "geometry" / "parallelogram.toml")
+    stroke = inputs.parse({"kind": "box", "material": "steel", "length": "1 mm", "width": "1 mm", "height": "1 mm",
+                           "analysis": {"stroke": {"reference": "stage", "dof": "y", "range": ["-2 mm", "2 mm"],
+                                                   "steps": steps}}}).analysis
+    r = nonlinear.run(replace(spec, analysis=stroke)).results
+    assert r["nonlinear"]["converged"] and r["nonlinear"]["buckling"] is None, r["nonlinear"]["message"]
+    assert r["stroke"]["force"][-1] == pytest.approx(14.24, rel=2e-3)
+    assert r["stroke"]["stage"]["x"][-1] == pytest.approx(-0.6 * 2e-3**2 / 0.03, rel=0.1)
 
 
 @pytest.mark.skipif(calculix.ccx_executable() is None, reason="CalculiX (ccx) not on PATH: apt-get install calculix-ccx")

@@ -47,14 +47,15 @@ def run(spec, steps: int | None = None, stroke=None, progress=None, problem: Pro
     t0 = time.perf_counter()
     steps = steps or spec.analysis.steps
     stroke = stroke if stroke is not None else spec.analysis.stroke
+    if not spec.loads and stroke is None and not any(f.values and any(f.values) for f in spec.fixes):
+        # loads and prescribed values come from the file alone (a kind adds fixes and references, never loads)
+        raise InputError("analysis.nonlinear: nothing to follow - the file has no [[load]], no prescribed [[fix]] value "
+                         "and no [analysis.stroke] (add one, e.g. [analysis.stroke] reference = \"stage\", dof = \"y\", "
+                         "range = [\"0 mm\", \"1 mm\"])")
     problem = _problem(spec, stroke, problem)
     imperfection = None
     if spec.analysis.imperfection is not None:
         problem, imperfection = _imperfect(spec, stroke, problem)
-    if not problem.loaded and stroke is None:
-        raise InputError("analysis.nonlinear: nothing to follow - the file has no [[load]], no prescribed [[fix]] value "
-                         "and no [analysis.stroke] (add one, e.g. [analysis.stroke] reference = \"stage\", dof = \"y\", "
-                         "range = [\"0 mm\", \"1 mm\"])")
     drive, driver = _drive(problem, spec, stroke)
     model = nl.NonlinearModel(problem, drive)
     linear_load = problem.solve_static() if problem.loaded else np.zeros(problem.dofmap.n_full)

@@ -58,10 +58,13 @@ def _write_elements(f, mesh):
         f.write(",\n".join(", ".join(ids[k:k + 16]) for k in range(0, len(ids), 16)) + "\n")
 
 
-def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_steps: int = 0):
+def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_steps: int = 0,
+               tolerance: float | None = None):
     """Write an .inp deck of ``problem`` (a :class:`flexdesign.fe.problem.Problem`): a modal step, a linear
     static step, or with ``nlgeom_steps`` a geometrically nonlinear static step (``*STEP, NLGEOM``) in that many
-    fixed, equal increments, the loads and prescribed values ramped, every increment's displacements printed."""
+    fixed, equal increments, the loads and prescribed values ramped, every increment's displacements printed.
+    ``tolerance``: ccx's residual and correction criteria (``*CONTROLS, PARAMETERS=FIELD``; defaults 0.005 and
+    0.01, loose for a parasitic motion a thousandth of the stroke), with room for the iterations it then needs."""
     mesh = problem.mesh
     mat = problem.material
     path = Path(path)
@@ -97,7 +100,11 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_ste
         if static or nlgeom_steps:
             if nlgeom_steps:
                 dt = 1.0 / nlgeom_steps
-                f.write(f"*STEP, NLGEOM, INC={10 * nlgeom_steps}\n*STATIC, DIRECT\n{dt:.12e}, 1.0\n*CLOAD\n")
+                f.write(f"*STEP, NLGEOM, INC={10 * nlgeom_steps}\n")
+                if tolerance is not None:
+                    f.write(f"*CONTROLS, PARAMETERS=FIELD\n{tolerance:.3e}, {tolerance:.3e}\n"
+                            "*CONTROLS, PARAMETERS=TIME INCREMENTATION\n50, 50, 9, 100, 10, 4, 0, 5\n")
+                f.write(f"*STATIC, DIRECT\n{dt:.12e}, 1.0\n*CLOAD\n")
             else:
                 f.write("*STEP\n*STATIC\n*CLOAD\n")
             for node, dof, value in _entries(problem, ref_nodes, problem.f != 0, problem.f):
