@@ -125,8 +125,9 @@ HEAVY = {"annular_plate", "diaphragm_arc", "diaphragm_spiral", "notch_guider", "
 def test_nonlinear_on_a_shipped_file_runs_or_says_why_not(path):
     """--nonlinear on each shipped geometry file: it runs, or refuses in one line naming what is missing."""
     spec = inputs.load(path)
+    coarse = replace(spec.mesh, size=max(spec.mesh.size or 0, 2.5e-3))  # what it runs, not how finely
     try:
-        a = nonlinear.run(replace(spec, analysis=replace(spec.analysis, steps=1)))
+        a = nonlinear.run(replace(spec, mesh=coarse, analysis=replace(spec.analysis, steps=1)))
     except InputError as exc:
         assert "\n" not in str(exc) and "analysis." in str(exc)
         return
@@ -247,6 +248,30 @@ def test_a_buckling_load_inside_the_range_is_found_and_named():
     assert len(r["load_factors"]) >= 3  # the converged part of the curve is kept
 
 
+def test_lateral_torsional_buckling_of_a_deep_cantilever_is_bracketed_between_converged_states():
+    """A 100 x 1 x 10 mm strip (nu = 0) loaded at its tip's centroid in its stiff plane to 1.3x Timoshenko's
+    P_cr = 4.013 sqrt(EI_weak GJ) / L^2: the path stops between two converged states, the first positive definite
+    and the second with one negative eigenvalue, within 2 % of the linear estimate times the pre-buckling
+    curvature's 1 / sqrt((1 - EI_w/EI_s)(1 - GJ/EI_s)) (measured 0.818 against 0.803 x 1.015) and within 5 % of
+    the closed form times the same (0.781; the solid's clamped root restrains its warping a little)."""
+    b, h = 1e-3, 10e-3
+    EI_weak, EI_strong, GJ = E * h * b**3 / 12, E * b * h**3 / 12, E / 2 * h * b**3 / 3 * (1 - 0.63 * b / h)
+    P_cr = 4.013 * np.sqrt(EI_weak * GJ) / LENGTH**2
+    prebuckling = 1 / np.sqrt((1 - EI_weak / EI_strong) * (1 - GJ / EI_strong))
+    spec = inputs.parse({"kind": "box", "material": NU0, "length": "100 mm", "width": "1 mm", "height": "10 mm",
+                         "mesh": {"size": "2 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
+                         "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
+                         "load": [{"reference": "tip", "force": [0, 0, -1.3 * P_cr]}],
+                         "analysis": {"nonlinear": True, "steps": 6}})
+    r = nonlinear.run(spec).results["nonlinear"]
+    assert not r["converged"] and r["buckling"]["negative_eigenvalues"] == 1
+    lo, hi = r["buckling"]["between_load_factors"]
+    assert hi - lo < 0.005
+    linear = min(v for v in r["linear_buckling_estimate"]["lambda"] if v and v > 0)
+    assert lo == pytest.approx(linear * prebuckling, rel=0.02)
+    assert lo == pytest.approx(prebuckling / 1.3, rel=0.05)
+
+
 def test_past_the_bifurcation_with_an_imperfection_the_column_follows_its_post_buckling_branch():
     """The same column at 1.5 P_cr with [analysis] imperfection (the first buckling mode scaled to 0.01 mm, 1e-4 L):
     no critical point (the imperfect column's path is stable), the tip's sideways deflection within 2 % of the
@@ -256,7 +281,7 @@ def test_past_the_bifurcation_with_an_imperfection_the_column_follows_its_post_b
 
     P_cr = np.pi**2 * EI / (4 * LENGTH**2)
     spec = inputs.parse({"kind": "box", "material": "steel_431", "length": "100 mm", "width": "5 mm", "height": "5 mm",
-                         "mesh": {"size": "2.5 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
+                         "mesh": {"size": "5 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
                          "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
                          "load": [{"reference": "tip", "force": [-1.5 * P_cr, 0, 0]}],
                          "analysis": {"steps": 12, "imperfection": "0.01 mm"}})
