@@ -180,11 +180,14 @@ class NonlinearModel:
             Kt = Kt + self.problem.attached
         D = self.couplings.jacobian_correction(ev.rotations) if ev.rotations else None
         J = self.T if D is None else (self.T + D).tocsr()
-        A = J.T.tocsr() @ Kt @ J
+        A = J.T.tocsr() @ (Kt @ J)
+        del Kt  # the full-DOF tangent and the product go before the factorisation: its peak is the job's
         if D is not None:
             A = A + self.couplings.constraint_stiffness(ev.rotations, self.bases, ev.r)
+        upper = upper_triangle(A.tocsr())
+        del A
         self.tangents += 1
-        factor, negative = self._factorise(upper_triangle(A.tocsr()))
+        factor, negative = self._factorise(upper)
         if negative is None and not indefinite:
             negative = 0 if _positive_definite(factor) else 1
         if negative and not indefinite:
