@@ -50,8 +50,8 @@ def run(spec, steps: int | None = None, stroke=None, progress=None, problem: Pro
     if not spec.loads and stroke is None and not any(f.values and any(f.values) for f in spec.fixes):
         # loads and prescribed values come from the file alone (a kind adds fixes and references, never loads)
         raise InputError("analysis.nonlinear: nothing to follow - the file has no [[load]], no prescribed [[fix]] value "
-                         "and no [analysis.stroke] (add one, e.g. [analysis.stroke] reference = \"stage\", dof = \"y\", "
-                         "range = [\"0 mm\", \"1 mm\"])")
+                         "and no [analysis.stroke] (add one: [analysis.stroke] reference = \"<a reference>\", dof = \"z\" - a stage: "
+                         "pose = \"z\" - and range = [\"0 um\", \"80 um\"])")
     problem = _problem(spec, stroke, problem)
     imperfection = None
     if spec.analysis.imperfection is not None:
