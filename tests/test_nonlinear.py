@@ -350,3 +350,51 @@ def test_stroke_through_a_stage_pose(tmp_path):
     for name in ("S1", "S2", "S3"):
         assert s[name][-1] == pytest.approx(s["linear"][name][-1], rel=0.01)
         assert np.mean([s[n][-1] for n in ("S1", "S2", "S3")]) == pytest.approx(20e-6, rel=0.01)
+
+
+def test_a_refactorised_tangent_and_the_ldlt_inertia_are_what_a_fresh_factorisation_and_the_eigenvalues_say():
+    """The Newton tangent keeps PARDISO's ordering and refactorises new numbers on it: the same solution as a fresh
+    factorisation; the LDL^T's inertia counts numpy's negative eigenvalues (what a critical point is read from)."""
+    import scipy.sparse as sp
+
+    from flexdesign.fe import solvers
+    from flexdesign.fe.symmetric import upper_triangle
+
+    if solvers.available_backend() != "pardiso":
+        pytest.skip("PARDISO (pypardiso/MKL) not available")
+    rng = np.random.default_rng(3)
+    n = 40
+    B = sp.random(n, n, density=0.15, random_state=4) + sp.eye(n)
+    A = (B @ B.T + n * sp.eye(n)).tocsr()
+    f = solvers.Factorization(upper_triangle(A), upper=True)
+    A2 = (A + sp.diags(rng.random(n))).tocsr()
+    b = rng.standard_normal(n)
+    assert f.same_pattern(upper_triangle(A2))
+    f.refactor(upper_triangle(A2))
+    assert np.allclose(f.solve(b), np.linalg.solve(A2.toarray(), b), rtol=1e-10, atol=1e-12)
+    shifted = (A2 - sp.diags(np.r_[np.full(3, 3 * n), np.zeros(n - 3)]) * 2).tocsr()  # some eigenvalues below zero
+    negative = int(np.sum(np.linalg.eigvalsh(shifted.toarray()) < 0))
+    assert negative > 0
+    with pytest.raises(InputError):
+        solvers.Factorization(upper_triangle(shifted), upper=True)  # Cholesky refuses it
+    ldlt = solvers.Factorization(upper_triangle(shifted), upper=True, indefinite=True)
+    assert ldlt.inertia == (n - negative, negative)
+    assert np.allclose(shifted @ ldlt.solve(b), b, atol=1e-8 * np.abs(b).max())
+
+
+@pytest.mark.parametrize("value, message", [("-1 mm", "a length > 0"), ("2 cm", "<= 10 mm")])
+def test_an_imperfection_out_of_range_is_refused_in_one_line(value, message):
+    with pytest.raises(InputError, match="analysis.imperfection") as exc:
+        inputs.parse({"kind": "box", "material": NU0, "length": "100 mm", "width": "2 mm", "height": "1 mm",
+                      "fix": [{"region": "xmin"}], "analysis": {"imperfection": value}})
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_an_imperfection_needs_loads_that_buckle_the_part():
+    spec = inputs.parse({"kind": "box", "material": NU0, "length": "100 mm", "width": "2 mm", "height": "1 mm",
+                         "mesh": {"size": "2 mm", "element": "hex"}, "fix": [{"region": "xmin"}],
+                         "reference": [{"name": "tip", "region": "xmax", "coupling": "averaging"}],
+                         "load": [{"reference": "tip", "force": [10.0, 0, 0]}],
+                         "analysis": {"imperfection": "0.01 mm"}})
+    with pytest.raises(InputError, match="reach only 1/"):  # tension: its "buckling" load is 1.2e5 x the loads
+        nonlinear.run(spec)

@@ -25,6 +25,7 @@ from ..fe.stress import nodal_stresses, von_mises
 from ..inputs import DOF_NAMES, FixSpec
 from .analyze import Static, probe_figures
 
+IMPERFECTION_REACH = 10.0  # an imperfection's mode must buckle the part within this multiple of the loads
 EXIT_NOT_CONVERGED = 4  # the CLI's exit code when the path stops short (a failed step or a buckling load)
 
 
@@ -93,6 +94,10 @@ def _imperfect(spec, stroke, problem) -> tuple[Problem, dict]:
         raise InputError("analysis.imperfection: the file's loads have no positive linear buckling load to take a "
                          "mode from (they stiffen the part); leave imperfection out")
     factor, mode = found
+    if factor > IMPERFECTION_REACH:
+        raise InputError(f"analysis.imperfection: the file's loads reach only 1/{factor:.4g} of their first linear "
+                         f"buckling load; an imperfection seeds a branch past a bifurcation the loads come near "
+                         f"(buckling load factor <= {IMPERFECTION_REACH:g}); leave it out")
     shape = mode[: problem.dofmap.n_node_dofs].reshape(-1, 3)
     shape = shape * (amplitude / np.linalg.norm(shape, axis=1).max())
     model = problem.model
