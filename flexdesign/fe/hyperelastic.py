@@ -77,9 +77,11 @@ class StVenantKirchhoff:
         """The consistent tangent (3 n_nodes square, CSR) N/m at nodal displacements (n_nodes, 3) m."""
         blocks = np.zeros(9 * len(self.indices))
         for start, elems, G, wdet, F, S in self._chunks(u_nodes):
-            where = self.position[start:start + len(elems)].ravel()
-            blocks += np.bincount((9 * where[:, None] + np.arange(9)).ravel(), self._blocks(G, wdet, F, S).ravel(),
-                                  minlength=len(blocks))
+            nn = elems.shape[1]
+            where = self.position[start:start + len(elems)].reshape(len(elems), nn, nn)  # each node pair's block
+            # the element tangents come as [e, a, i, b, k]: the entry of block (a, b) at (i, k)
+            index = 9 * where[:, :, None, :, None] + _BLOCK_ENTRY
+            blocks += np.bincount(index.ravel(), self._blocks(G, wdet, F, S).ravel(), minlength=len(blocks))
         n = self.mesh.n_dofs
         return sp.bsr_matrix((blocks.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n)).tocsr()
 
@@ -103,21 +105,27 @@ class StVenantKirchhoff:
         return sp.bsr_matrix((blocks.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n)).tocsr()
 
     def _blocks(self, G, wdet, F, S):
-        """Element tangents as 3x3 blocks (ne, nn, nn, 3, 3): every sum over the quadrature points a batched
-        matrix product, as the linear kernel's."""
+        """Element tangents (ne, nn, 3, nn, 3) as [e, a, i, b, k], contiguous: every sum over the quadrature points
+        a batched matrix product, the index permutations read once into the one output (strided sums over the
+        (a, b, i, k) layout cost five times the products)."""
         ne, nq, nn, _ = G.shape
         root = np.sqrt(wdet)[..., None, None]
-        Q = np.matmul(G, F.transpose(0, 1, 3, 2)) * root  # (F G_a)_i sqrt(w): [e, q, a, i]
-        Qf = Q.reshape(ne, nq, 3 * nn)
-        PQ = np.matmul(Qf.transpose(0, 2, 1), Qf).reshape(ne, nn, 3, nn, 3).transpose(0, 1, 3, 2, 4)  # [a, b, i, k]
-        K = self.lam * PQ + self.mu * PQ.transpose(0, 1, 2, 4, 3)
-        Gw = G * root  # G_a sqrt(w)
+        Qf = (np.matmul(G, F.transpose(0, 1, 3, 2)) * root).reshape(ne, nq, 3 * nn)  # (F G_a)_i sqrt(w): [e, q, ai]
+        PQ = np.matmul(Qf.transpose(0, 2, 1), Qf).reshape(ne, nn, 3, nn, 3)  # sum_q (F G_a)_i (F G_b)_k
+        K = self.lam * PQ
+        K += self.mu * PQ.transpose(0, 1, 4, 3, 2)  # (F G_b)_i (F G_a)_k
+        Gw = G * root
         # mu (F F^T)_ik G_a.G_b: the per-point G_a.G_b weighted by C_ik, summed over the points
         GG = np.matmul(Gw, Gw.transpose(0, 1, 3, 2)).reshape(ne, nq, nn * nn)  # [e, q, ab]
-        C = np.matmul(F, F.transpose(0, 1, 3, 2)).reshape(ne, nq, 9)
-        K += self.mu * np.matmul(C.transpose(0, 2, 1), GG).reshape(ne, 3, 3, nn, nn).transpose(0, 3, 4, 1, 2)
-        K += _geometric(G, root, S)[..., None, None] * np.eye(3)
+        C = np.matmul(F, F.transpose(0, 1, 3, 2)).reshape(ne, nq, 9) * self.mu
+        K += np.matmul(C.transpose(0, 2, 1), GG).reshape(ne, 3, 3, nn, nn).transpose(0, 3, 1, 4, 2)
+        geo = _geometric(G, root, S)
+        for i in range(3):
+            K[:, :, i, :, i] += geo
         return K
+
+
+_BLOCK_ENTRY = (3 * np.arange(3)[:, None, None] + np.arange(3)).reshape(1, 1, 3, 1, 3)  # 3 i + k at [e, a, i, b, k]
 
 
 def _geometric(G, root, S):
