@@ -178,6 +178,7 @@ def test_gait_ripple_displaces_the_rods_on_the_fe_plant(stage_rom):
     np.testing.assert_allclose(plant.sensors(x), plant.J @ act.rod(smooth), rtol=1e-6)
 
 
+@pytest.mark.slow  # 67 s, the suite's longest: make benchmark runs it (the tuner itself: test_closed_loop_design)
 def test_a_study_tunes_each_points_controller_for_its_rom(study_point, tmp_path):
     """[simulate] tune = true on the same point: its metrics are the tuned loop's, the paper's gains' beside them
     in tune.metrics_before, the margins met, the tuned file in the point's tune folder."""
