@@ -83,6 +83,7 @@ class Evaluation:
     R: np.ndarray
     scale: float
     rotations: list
+    correction: sp.csr_matrix | None = None  # du/dq - T at this state (the finite rotations'), None without them
 
 
 @dataclass
@@ -156,9 +157,10 @@ class NonlinearModel:
         self.force_evaluations += 1
         r = f - external
         R = self.Tt @ r
-        if rotations:
-            R = R + self.couplings.jacobian_correction(rotations).T @ r
-        return Evaluation(q, lam, s, u, r, R, np.linalg.norm(f) + np.linalg.norm(external), rotations)
+        D = self.couplings.jacobian_correction(rotations) if rotations else None
+        if D is not None:
+            R = R + D.T @ r
+        return Evaluation(q, lam, s, u, r, R, np.linalg.norm(f) + np.linalg.norm(external), rotations, D)
 
     def step(self, ev: Evaluation, iterations: int, refreshes: int, previous: Step | None) -> Step:
         """A converged state as a recorded step: the averaging references fitted, the bases moved on."""
@@ -178,7 +180,7 @@ class NonlinearModel:
                             Kt.indptr[-1])])), shape=(self.n_full, self.n_full))
         if self.problem.attached is not None:
             Kt = Kt + self.problem.attached
-        D = self.couplings.jacobian_correction(ev.rotations) if ev.rotations else None
+        D = ev.correction  # built with the residual: the tangent's Jacobian is the same one
         J = self.T if D is None else (self.T + D).tocsr()
         A = J.T.tocsr() @ (Kt @ J)
         del Kt  # the full-DOF tangent and the product go before the factorisation: its peak is the job's
