@@ -47,6 +47,10 @@ DIMENSIONS = {
     "inductance": ("[mass]*[length]**2/[time]**2/[current]**2", "H"),
     "force_constant": ("[mass]*[length]/[time]**2/[current]", "N/A"),
     "length_per_voltage": ("[time]**3*[current]/[mass]/[length]", "m/V"),
+    # temperatures are differences from the reference state: K (or delta_degC); degC itself is refused by pint
+    "temperature_difference": ("[temperature]", "K"),
+    "temperature_gradient": ("[temperature]/[length]", "K/m"),
+    "thermal_expansion": ("1/[temperature]", "1/K"),
 }
 
 

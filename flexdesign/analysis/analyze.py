@@ -17,6 +17,7 @@ from ..fe.problem import LONG_WORK_DOFS
 from ..fe import stress
 from ..fe.system import LinearSystem
 from . import guidance, results, stage
+from .fatigue import Fatigue
 from . import modes as modal
 from .system import Facts, build_system
 
@@ -52,6 +53,7 @@ class Analysis:
     guidance: dict | None = None
     probes: dict = field(default_factory=dict)
     modes: Modes | None = None
+    fatigue: dict | None = None  # results.json "fatigue" (analysis.fatigue)
     results: dict = field(default_factory=dict)
 
     @property
@@ -78,14 +80,16 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
     t0 = time.perf_counter()
     a = Analysis(spec, system, facts, solve_static(system), reference_figures(system), port_figures(system))
     timing["static_s"] = time.perf_counter() - t0
+    over_range = Fatigue.for_cycle(system.material, spec.analysis.cycle, working_range=True)
     if facts.stage and system.ports and system.sensors:
         J = transmission(system, a.ports)
         forces = np.array([[f[k] for _, f in a.ports] for k in range(len(system.ports))])
         a.stage = stage.characterise(system, facts.stage, J, a.references[facts.stage.platform][1],
-                                     [u for u, _ in a.ports], forces, M_S2P)
+                                     [u for u, _ in a.ports], forces, M_S2P, over_range)
     if facts.guide:
         C, K6 = a.references[facts.guide.reference]
-        a.guidance = guidance.characterise(system, facts.guide, K6, C)
+        a.guidance = guidance.characterise(system, facts.guide, K6, C, None if over_range.parts else over_range)
+    a.fatigue = fatigue_figures(spec, system, a.static, over_range)
     a.probes = probe_figures(spec, a.static)
     if n_modes > 0:
         if progress and not facts.superelements and len(system.prescribed) >= LONG_WORK_DOFS:
@@ -102,6 +106,19 @@ def solve_static(system) -> Static:
     fields = system.fields(u)
     sig = system.part_stresses(u) if loaded else [np.zeros((f.mesh.n_nodes, 6)) for f in fields]
     return Static(u, fields, sig, loaded)
+
+
+def fatigue_figures(spec, system, static: Static, over_range: Fatigue) -> dict:
+    """``fatigue``: over the working range where a stage or guider has one, else over the file's loads."""
+    if over_range.parts or not over_range.has_data:
+        return over_range.result()
+    if not static.loaded:
+        return {**over_range.result(), "reason": "no load case: the file has no loads and the kind no working range",
+                "cycle": None}
+    on_loads = Fatigue.for_cycle(system.material, spec.analysis.cycle, working_range=False)
+    for f, s in zip(static.fields, static.stress):
+        on_loads.add(f, s)
+    return on_loads.result()
 
 
 def reference_figures(system) -> dict:

@@ -66,6 +66,8 @@ def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
         parasitic = guidance.get("first_parasitic_mode") or {}
         if parasitic.get("frequency_hz") is not None:
             q["guidance_first_parasitic_mode_frequency"] = (parasitic["frequency_hz"], "Hz")
+    if (results.get("fatigue") or {}).get("safety_factor") is not None:
+        q["fatigue_safety_factor"] = (results["fatigue"]["safety_factor"], "1")
     return q
 
 

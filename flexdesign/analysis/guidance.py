@@ -28,8 +28,9 @@ from .stage import worst_corner
 PARASITIC_FRACTION = 0.01
 
 
-def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray) -> dict:
-    """The figures of ``results.json`` ``guidance``, from the guided reference's 6x6 stiffness and compliance."""
+def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray, fatigue=None) -> dict:
+    """The figures of ``results.json`` ``guidance``, from the guided reference's 6x6 stiffness and compliance
+    (``fatigue``, a :class:`~.fatigue.Fatigue`, is given every corner's stress)."""
     ref = system.reference(guide.reference)
     working, constraint = list(guide.motion.working), list(guide.motion.constraint)
     diag = np.diag(stiffness)
@@ -50,7 +51,7 @@ def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray) -
     U = system.load_states(ref)[:, working]
     to_loads = np.linalg.inv(C[np.ix_(working, working)])
     pose_range = np.asarray(guide.stroke, float)
-    corner = worst_corner(system, [U[:, j] for j in range(len(working))], to_loads, pose_range)
+    corner = worst_corner(system, [U[:, j] for j in range(len(working))], to_loads, pose_range, fatigue)
     corner["loads"] = corner.pop("amplitudes")  # N, N*m on the working DOFs
     y = system.material.yield_strength
     out["full_stroke"] = {"pose_range": pose_range.tolist(), "pose_dofs": out["working_dofs"],

@@ -33,7 +33,8 @@ KEYS = frozenset({
     "sensors", "ports", "J", "J_rows", "J_columns", "M_S2P", "M_S2P_rows", "M_S2P_columns", "platform_stiffness",
     "working_stiffness", "constraint_stiffness", "stiffness_ratios", "coupling", "full_stroke", "paper", "guidance",
     "probes", "stress", "max_displacement_m", "analytic", "modes", "modal_reference", "modes_by_label",
-    "superelements", "timing", "convergence", "nonlinear", "stroke", "sensitivities", "elasticities", "sensitivity"})
+    "superelements", "timing", "convergence", "nonlinear", "stroke", "sensitivities", "elasticities", "sensitivity",
+    "fatigue"})
 
 
 def matrix(a) -> list:
@@ -47,7 +48,10 @@ def write(a, timing: dict) -> dict:
     out = {"flexdesign_version": __version__, "name": spec.name, "kind": spec.kind, "description": facts.description,
            "units": UNITS,
            "material": {"name": m.name, "youngs_modulus_pa": m.youngs_modulus, "poisson_ratio": m.poisson_ratio,
-                        "density_kg_m3": m.density, "yield_strength_pa": m.yield_strength, "source": m.source},
+                        "density_kg_m3": m.density, "yield_strength_pa": m.yield_strength, "source": m.source,
+                        "ultimate_strength_pa": m.ultimate_strength, "endurance_limit_pa": m.endurance_limit,
+                        "endurance_cycles": m.endurance_cycles, "thermal_expansion_per_k": m.thermal_expansion,
+                        "fatigue_source": m.fatigue_source or None},
            "mesh": {**system.mesh_summary(), "worst_jacobian_ratio": facts.worst_jacobian,
                     "poor_elements": facts.poor_elements, **facts.mesh_info},
            "mass_kg": system.total_mass}
@@ -67,6 +71,7 @@ def write(a, timing: dict) -> dict:
         out["guidance"] = g
     out["probes"] = a.probes
     out["stress"] = peak_stress(a)
+    out["fatigue"] = a.fatigue
     out["max_displacement_m"] = float(max(np.linalg.norm(f.displacement, axis=1).max() for f in a.static.fields))
     out["analytic"] = analytic.compare(facts.analytic, m, out)
     out["modes"] = []

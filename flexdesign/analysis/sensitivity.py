@@ -56,7 +56,8 @@ FIGURES = [re.compile(p + "$") for p in (
     r"full_stroke\.(max_von_mises_pa|safety_factor|actuator_stroke_needed_m|actuator_force_needed_n)",
     r"ports\.[^.]+\.force_per_stroke_n_per_m", r"stress\.max_von_mises_pa", r"max_displacement_m",
     r"guidance\.(working_stiffness|constraint_stiffness|stiffness_ratio|parasitic)\.[\w/.]+",
-    r"guidance\.full_stroke\.(max_von_mises_pa|safety_factor)", r"probes\.[^.]+\.von_mises_pa")]
+    r"guidance\.full_stroke\.(max_von_mises_pa|safety_factor)", r"probes\.[^.]+\.von_mises_pa",
+    r"fatigue\.safety_factor")]
 
 
 @dataclass

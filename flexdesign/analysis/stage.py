@@ -48,9 +48,10 @@ def sensor_to_pose(system, stage) -> np.ndarray:
 
 
 def characterise(system, stage, J: np.ndarray, platform_stiffness: np.ndarray, port_fields: list,
-                 port_forces: np.ndarray, M_S2P: np.ndarray) -> dict:
+                 port_forces: np.ndarray, M_S2P: np.ndarray, fatigue=None) -> dict:
     """The stage's figures (the keys of ``results.json``): ``port_fields`` the unit-stroke states and
-    ``port_forces[k, j]`` the force at port k per unit stroke of port j, in ``system.ports`` order."""
+    ``port_forces[k, j]`` the force at port k per unit stroke of port j, in ``system.ports`` order;
+    ``fatigue`` (a :class:`~.fatigue.Fatigue`) is given every corner's stress."""
     platform = system.reference(stage.platform)
     working, constraint = list(stage.motion.working), list(stage.motion.constraint)
     diag = np.diag(platform_stiffness)
@@ -72,7 +73,7 @@ def characterise(system, stage, J: np.ndarray, platform_stiffness: np.ndarray, p
     R = np.column_stack([u[system.reference_dofs(platform)] for u in port_fields])  # platform per unit stroke
     out["coupling"] = coupling(R @ to_strokes, working, constraint)
     out["full_stroke"] = full_stroke(system, port_fields, port_forces, to_strokes, np.asarray(stage.pose_range, float),
-                                     working)
+                                     working, fatigue)
     if stage.paper:
         out["paper"] = stage.paper
     return out
@@ -91,8 +92,8 @@ def coupling(per_pose: np.ndarray, working: list, constraint: list) -> dict:
     return out
 
 
-def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, working) -> dict:
-    corners = all_corners(system, port_fields, to_strokes, pose_range)
+def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, working, fatigue=None) -> dict:
+    corners = all_corners(system, port_fields, to_strokes, pose_range, fatigue)
     for c in corners:
         c["strokes_m"] = c.pop("amplitudes")
         c["forces_n"] = (port_forces @ np.array(c["strokes_m"])).tolist()
@@ -105,9 +106,10 @@ def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, workin
             "actuator_force_needed_n": float(max(np.abs(c["forces_n"]).max() for c in corners))}
 
 
-def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray) -> list[dict]:
+def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None) -> list[dict]:
     """Peak von Mises stress at every corner of +- ``pose_range``: the states (one per input) combined with
-    amplitudes ``to_amplitudes @ pose``, part by part (``part`` names where the peak is)."""
+    amplitudes ``to_amplitudes @ pose``, part by part (``part`` names where the peak is); each corner's
+    stress also goes to ``fatigue``."""
     per_part = [system.fields(np.zeros_like(states[0]))] if states else [[]]  # the parts' meshes
     sig = system.stresses(states)  # [state][part] -> nodal stress
     corners = []
@@ -116,7 +118,10 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
         a = to_amplitudes @ pose
         best = None
         for k, f in enumerate(per_part[0]):
-            vm = stress.von_mises(sum(ak * s[k] for ak, s in zip(a, sig)))
+            corner_stress = sum(ak * s[k] for ak, s in zip(a, sig))
+            vm = stress.von_mises(corner_stress)
+            if fatigue is not None:
+                fatigue.add(f, corner_stress, pose.tolist())
             i = int(np.argmax(vm))
             if best is None or vm[i] > best[0]:
                 best = (float(vm[i]), f, i)
@@ -129,5 +134,5 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
     return corners
 
 
-def worst_corner(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray) -> dict:
-    return max(all_corners(system, states, to_amplitudes, pose_range), key=lambda c: c["max_von_mises_pa"])
+def worst_corner(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None) -> dict:
+    return max(all_corners(system, states, to_amplitudes, pose_range, fatigue), key=lambda c: c["max_von_mises_pa"])

@@ -122,6 +122,20 @@ class StrokeSpec:
 
 
 @dataclass(frozen=True)
+class CycleSpec:
+    """``[analysis] cycle``: the load cycle the fatigue safety factor is for, as the fractions ``minimum`` and
+    ``maximum`` of the load case it scales -- a stage's or guider's every corner of its working range, else
+    the file's loads.  ``"full_stroke"`` (``named``): -1 .. 1 over a working range (it is +- about rest), 0 .. 1
+    of the file's loads (applied and removed)."""
+    minimum: float | None = None
+    maximum: float | None = None
+
+    @property
+    def named(self) -> bool:
+        return self.minimum is None
+
+
+@dataclass(frozen=True)
 class AnalysisSpec:
     """``[analysis]``: how a stage is solved (``superelements``: each part reduced once, the stage
     assembled from them; ``full``: one monolithic model, the verification path), and the nonlinear statics
@@ -131,6 +145,7 @@ class AnalysisSpec:
     steps: int = 10
     stroke: StrokeSpec | None = None
     imperfection: float | None = None  # m, the first buckling mode's amplitude added to the geometry
+    cycle: CycleSpec = CycleSpec()  # the fatigue cycle
 
 
 @dataclass(frozen=True)
@@ -171,6 +186,15 @@ MATERIAL = Table("material", "an isotropic linear-elastic material of your own (
     Field("density", Quantity("density"), REQUIRED, "density", minimum=0.0, exclusive=True),
     Field("yield_strength", Quantity("pressure"), None, "yield strength (safety factors)", minimum=0.0,
           exclusive=True),
+    Field("ultimate_strength", Quantity("pressure"), None, "ultimate tensile strength (the Goodman line's end)",
+          minimum=0.0, exclusive=True),
+    Field("endurance_limit", Quantity("pressure"), None, "fully reversed stress amplitude survived for "
+          "endurance_cycles (your surface, size and reliability factors applied, if any)", minimum=0.0,
+          exclusive=True),
+    Field("endurance_cycles", Quantity("dimensionless"), None, "the cycles the endurance limit holds for",
+          minimum=1.0),
+    Field("thermal_expansion", Quantity("thermal_expansion"), None, "mean linear expansion coefficient, e.g. "
+          "\"11.7e-6 /K\"", minimum=0.0),
 ])
 
 MESH = Table("mesh", "meshing controls", [
@@ -277,6 +301,10 @@ ANALYSIS = Table("analysis", "how the part is solved", [
           "file's loads, scaled so that its largest displacement is this (e.g. \"0.01 mm\"; ANSYS' UPGEOM, Abaqus' "
           "*IMPERFECTION): the nonlinear path follows the post-buckling branch instead of stopping at the "
           "bifurcation, and says so", default_doc="none (the perfect geometry)"),
+    Field("cycle", Anything("\"full_stroke\" or a table {min, max}"), "full_stroke",
+          "the fatigue cycle: \"full_stroke\" (a stage's or guider's working range -1 .. 1 about rest, a part's "
+          "loads 0 .. 1), or {min = .., max = ..} the fractions of that load case the cycle runs between "
+          "(e.g. {min = 0.2, max = 1} of the file's loads; between -10 and 10, min < max)"),
 ])
 
 DESCRIPTION = Table("description", "a part or stage description: `kind`, `material`, the kind's own "
@@ -346,7 +374,24 @@ def _analysis(table: dict | None) -> AnalysisSpec:
         refuse("analysis.imperfection", f"got {imperfection:g} m", "a length > 0 and <= 10 mm (a fraction of a "
                "section: it seeds the post-buckling branch)")
     return AnalysisSpec(table["method"], bool(table["nonlinear"] or stroke is not None or imperfection is not None),
-                        table["steps"], stroke, imperfection)
+                        table["steps"], stroke, imperfection, _cycle(table["cycle"]))
+
+
+def _cycle(value) -> CycleSpec:
+    allowed = "\"full_stroke\" or {min = a, max = b}: fractions of the load case, -10 <= a < b <= 10"
+    if value == "full_stroke" or value is None:
+        return CycleSpec()
+    if not isinstance(value, dict) or set(value) != {"min", "max"}:
+        refuse("analysis.cycle", f"got {value!r}", allowed)
+    ends = []
+    for key in ("min", "max"):
+        v = value[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > 10:
+            refuse(f"analysis.cycle.{key}", f"got {v!r}", allowed)
+        ends.append(float(v))
+    if not ends[0] < ends[1]:
+        refuse("analysis.cycle", f"min {ends[0]:g} is not below max {ends[1]:g}", allowed)
+    return CycleSpec(*ends)
 
 
 def _stroke(t: dict, where: str) -> StrokeSpec:
@@ -393,7 +438,10 @@ def _material(value) -> Material:
     if isinstance(value, dict):
         m = MATERIAL.read(value)
         return Material(name=m["name"], youngs_modulus=m["E"], poisson_ratio=m["nu"], density=m["density"],
-                        yield_strength=m["yield_strength"], source="inline")
+                        yield_strength=m["yield_strength"], source="inline", ultimate_strength=m["ultimate_strength"],
+                        endurance_limit=m["endurance_limit"], endurance_cycles=m["endurance_cycles"],
+                        thermal_expansion=m["thermal_expansion"],
+                        fatigue_source="inline" if m["endurance_limit"] else "")
     return get_material(value)
 
 

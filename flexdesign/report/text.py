@@ -82,9 +82,28 @@ def stress_lines(r: dict) -> list[str]:
                         f"above {mode.get('above_hz')} Hz (none in the modes computed)" if mode else "not computed")
                      + f"; over the working range +- {[float(f'{v:.6g}') for v in gs['pose_range']]} ({', '.join(gs['pose_dofs'])}): peak von Mises "
                      f"{gs['max_von_mises_pa']:.4g} Pa" + (POOR if gs.get("at_poor_element") else ""))
+    lines += fatigue_lines(r.get("fatigue"))
     for name, a in r.get("analytic", {}).items():
         fe = f", FE {a['fe']:.6g} {a['unit']} (FE/analytic {a['fe_over_analytic']:.4f})" if a.get("fe") else ""
         lines.append(f"closed form {name}: {a['analytic']:.6g} {a['unit']}{fe}; {a['formula']}")
+    return lines
+
+
+def fatigue_lines(f: dict | None) -> list[str]:
+    """The fatigue safety factor beside the yield one: the cycle, the data, the weakest hot spots."""
+    if not f:
+        return []
+    if f["safety_factor"] is None:
+        return [f"fatigue: not evaluated ({f.get('reason', 'no data')})"]
+    c = f["cycle"]
+    lines = [f"fatigue safety factor {f['safety_factor']:.3g} (Goodman, signed von Mises mean; cycle {c['min']:g} .. "
+             f"{c['max']:g} of {c['of']}; Se {f['endurance_limit_pa'] / 1e6:.4g} MPa at {f['endurance_cycles']:.3g} "
+             f"cycles, Sut {f['ultimate_strength_pa'] / 1e6:.4g} MPa; factors applied: {f['factors_applied']})"]
+    for spot in f["hot_spots"][:3]:
+        where = f"{spot['part']} " if spot.get("part") else ""
+        lines.append(f"  hot spot {where}at {[round(v, 6) for v in spot['location_m']]} m: factor "
+                     f"{spot['safety_factor']:.3g}, alternating {spot['alternating_von_mises_pa'] / 1e6:.4g} MPa, mean "
+                     f"{spot['mean_signed_von_mises_pa'] / 1e6:+.4g} MPa")
     return lines
 
 
