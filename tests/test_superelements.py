@@ -13,7 +13,8 @@ from flexdesign.io.cache import Cache
 
 from test_stage_kinds import SMALL_STAGE
 
-STAGE = {**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}
+STAGE = {**SMALL_STAGE, "mesh": {"size": "1.2 mm"},
+         "thermal": {"delta_t": "1 K", "gradient": ["5 K/m", "-3 K/m", "20 K/m"], "origin": ["0 mm", "0 mm", "10 mm"]}}
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +44,22 @@ def test_superelements_match_the_monolithic_model(both):
     z = next(k for k, m in enumerate(b["modes"]) if m["label"] == "z")
     assert a["modes"][z]["effective_mass_fraction"]["z"] == pytest.approx(b["modes"][z]["effective_mass_fraction"]["z"],
                                                                           rel=1e-4)
+
+
+def test_thermal_drift_from_superelements_is_the_monolithic_models(both):
+    """A part's thermal load reduced to its interfaces plus its fixed-interface field is the exact static answer."""
+    se, full, _, _ = both
+    a, b = se.results["thermal"], full.results["thermal"]
+    for name, ref in b["references"].items():
+        for key in ("displacement", "drift_per_kelvin"):
+            x, y = np.array(a["references"][name][key]), np.array(ref[key])
+            assert np.abs(x - y).max() < 1e-7 * np.abs(y).max() + 1e-18, (name, key)
+    for name, s in b["sensors"].items():
+        assert a["sensors"][name]["reading_per_kelvin_m_per_k"] == pytest.approx(s["reading_per_kelvin_m_per_k"],
+                                                                                 rel=1e-7, abs=1e-18)
+    assert a["max_von_mises_pa"] == pytest.approx(b["max_von_mises_pa"], rel=5e-3)
+    assert a["max_displacement_m"] == pytest.approx(b["max_displacement_m"], rel=1e-6)
+    assert any("lumped rigid bodies" in n for n in a["assumptions"])
 
 
 def test_superelements_are_reported_and_shared(both):

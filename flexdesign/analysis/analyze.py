@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..fe.problem import LONG_WORK_DOFS
 from ..fe import stress
 from ..fe.system import LinearSystem
-from . import guidance, results, stage
+from . import guidance, results, stage, thermal
 from .fatigue import Fatigue
 from . import modes as modal
 from .system import Facts, build_system
@@ -54,6 +54,7 @@ class Analysis:
     probes: dict = field(default_factory=dict)
     modes: Modes | None = None
     fatigue: dict | None = None  # results.json "fatigue" (analysis.fatigue)
+    thermal: dict | None = None  # results.json "thermal" (analysis.thermal), with a [thermal] table
     results: dict = field(default_factory=dict)
 
     @property
@@ -90,6 +91,7 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
         C, K6 = a.references[facts.guide.reference]
         a.guidance = guidance.characterise(system, facts.guide, K6, C, None if over_range.parts else over_range)
     a.fatigue = fatigue_figures(spec, system, a.static, over_range)
+    a.thermal = thermal.figures(spec, system, facts)
     a.probes = probe_figures(spec, a.static)
     if n_modes > 0:
         if progress and not facts.superelements and len(system.prescribed) >= LONG_WORK_DOFS:

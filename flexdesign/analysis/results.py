@@ -34,7 +34,7 @@ KEYS = frozenset({
     "working_stiffness", "constraint_stiffness", "stiffness_ratios", "coupling", "full_stroke", "paper", "guidance",
     "probes", "stress", "max_displacement_m", "analytic", "modes", "modal_reference", "modes_by_label",
     "superelements", "timing", "convergence", "nonlinear", "stroke", "sensitivities", "elasticities", "sensitivity",
-    "fatigue"})
+    "fatigue", "thermal"})
 
 
 def matrix(a) -> list:
@@ -72,6 +72,8 @@ def write(a, timing: dict) -> dict:
     out["probes"] = a.probes
     out["stress"] = peak_stress(a)
     out["fatigue"] = a.fatigue
+    if a.thermal is not None:
+        out["thermal"] = a.thermal
     out["max_displacement_m"] = float(max(np.linalg.norm(f.displacement, axis=1).max() for f in a.static.fields))
     out["analytic"] = analytic.compare(facts.analytic, m, out)
     out["modes"] = []

@@ -49,7 +49,8 @@ class StageFacts:
 def part_key(spec, part, n_modes: int) -> str:
     m = spec.material
     payload = {"part": part.key, "material": [m.youngs_modulus, m.poisson_ratio, m.density], "order": spec.mesh.order,
-               "modes": n_modes, "version": __version__, "refine": REFINE_FOR_REDUCTION}
+               "modes": n_modes, "version": __version__, "refine": REFINE_FOR_REDUCTION,
+               "thermal": 1}  # the parts' thermal basis (superelements before it lack it)
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 

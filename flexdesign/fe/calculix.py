@@ -59,12 +59,14 @@ def _write_elements(f, mesh):
 
 
 def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_steps: int = 0,
-               tolerance: float | None = None):
+               tolerance: float | None = None, temperature=None):
     """Write an .inp deck of ``problem`` (a :class:`flexdesign.fe.problem.Problem`): a modal step, a linear
     static step, or with ``nlgeom_steps`` a geometrically nonlinear static step (``*STEP, NLGEOM``) in that many
     fixed, equal increments, the loads and prescribed values ramped, every increment's displacements printed.
     ``tolerance``: ccx's residual and correction criteria (``*CONTROLS, PARAMETERS=FIELD``; defaults 0.005 and
-    0.01, loose for a parasitic motion a thousandth of the stroke), with room for the iterations it then needs."""
+    0.01, loose for a parasitic motion a thousandth of the stroke), with room for the iterations it then needs.
+    ``temperature``: a :class:`~flexdesign.fe.thermal.Temperature` the static step applies at every node
+    (``*EXPANSION`` from zero, ``*INITIAL CONDITIONS`` 0, ``*TEMPERATURE``), beside the loads."""
     mesh = problem.mesh
     mat = problem.material
     path = Path(path)
@@ -81,11 +83,18 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_ste
             next_node += 2
         _write_elements(f, mesh)
         f.write(f"*MATERIAL, NAME=MAT\n*ELASTIC\n{mat.youngs_modulus:.12e}, {mat.poisson_ratio:.12e}\n"
-                f"*DENSITY\n{mat.density:.12e}\n*SOLID SECTION, ELSET=EALL, MATERIAL=MAT\n")
+                f"*DENSITY\n{mat.density:.12e}\n")
+        if temperature is not None:
+            f.write(f"*EXPANSION, ZERO=0.\n{mat.thermal_expansion:.12e}\n")
+        f.write("*SOLID SECTION, ELSET=EALL, MATERIAL=MAT\n")
+        if temperature is not None:
+            f.write("*INITIAL CONDITIONS, TYPE=TEMPERATURE\nNALL, 0.\n")
         for ref in problem.references:
             if ref.coupling != "rigid":
                 raise ValueError(f"CalculiX export: reference {ref.name!r} is averaging; only rigid couplings export")
-            if ref.axes is not None and not np.allclose(ref.axes, np.eye(3)):
+            rd = ref.dofs(problem.dofmap.n_node_dofs)
+            held = bool(np.all(problem.dofmap.prescribed[rd]) and not np.any(problem.dofmap.g[rd]))
+            if ref.axes is not None and not np.allclose(ref.axes, np.eye(3)) and not held:  # held: any frame
                 raise ValueError(f"CalculiX export: reference {ref.name!r} has local axes; only global ones export")
             _write_set(f, "N", f"R_{ref.name}", ref.nodes)
             rn, rot = ref_nodes[ref.name]
@@ -109,6 +118,10 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_ste
                 f.write("*STEP\n*STATIC\n*CLOAD\n")
             for node, dof, value in _entries(problem, ref_nodes, problem.f != 0, problem.f):
                 f.write(f"{node}, {dof}, {value:.12e}\n")
+            if temperature is not None:
+                f.write("*TEMPERATURE\n")
+                for i, value in enumerate(temperature.at(mesh.points)):
+                    f.write(f"{i + 1}, {value:.12e}\n")
             f.write("*NODE PRINT, NSET=NALL\nU\n*END STEP\n")
     return ref_nodes
 

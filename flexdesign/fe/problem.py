@@ -231,6 +231,25 @@ class Problem:
 
         return [nodal_stress(self.mesh, self.material, self.node_displacements(u_full))]
 
+    def thermal_response(self, temperature) -> np.ndarray:
+        """Full displacement under a temperature field (:class:`~.thermal.Temperature`) alone: the file's loads
+        and prescribed values zero (superpose them), springs and lumped bodies not expanding."""
+        from . import thermal
+
+        f = np.zeros(self.dofmap.n_full)
+        f[: self.mesh.n_dofs] = thermal.load(self.mesh, self.material, temperature.at(self.mesh.points))
+        return self.dofmap.expand_homogeneous(self.factor.solve(self.dofmap.T.T @ f))
+
+    def thermal_fields(self, u_full: np.ndarray, temperature) -> list:
+        return self.fields(u_full)
+
+    def thermal_stresses(self, u_full: np.ndarray, temperature) -> list:
+        """Nodal stress (Pa) of a thermal state: the mechanical stress less the free expansion's."""
+        from . import thermal
+
+        correction = thermal.stress_correction(self.material, temperature.at(self.mesh.points))
+        return [s + correction for s in self.part_stresses(u_full)]
+
     def stresses(self, states: list) -> list:
         """[state][part] nodal stress of several states: one pass of the shape gradients for all of them."""
         from .stress import nodal_stresses

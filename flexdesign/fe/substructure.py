@@ -28,7 +28,8 @@ from .mesh import Mesh
 from .problem import PartField
 
 ARRAYS = ("K", "M", "mode_omega2", "interface_points", "interface_axes", "interface_nodes", "constraint_fields",
-          "constraint_stress", "mode_fields", "mass_rigid", "rigid_mass", "points", "elements", "poor_nodes")
+          "constraint_stress", "mode_fields", "mass_rigid", "rigid_mass", "points", "elements", "poor_nodes",
+          "thermal_load", "thermal_fields", "thermal_stress")
 
 
 @dataclass
@@ -54,6 +55,13 @@ class Superelement:
     elements: np.ndarray
     element_type: str
     poor_nodes: np.ndarray  # nodes of elements whose Jacobian ratio is poor (stress flags)
+    # the four temperature fields of thermal.basis_fields (1 K, then x, y, z in K/m x m), per unit expansion
+    # coefficient (1/K; scaled by the material's at use): the interface loads (4, n_r; zero on the modes, which a
+    # static state leaves unexcited), and the fixed-interface fields (4, n_nodes, 3) and stress (4, n_nodes, 6, the
+    # free expansion's taken off) that the interfaces' motion is added to -- the exact static answer
+    thermal_load: np.ndarray = None
+    thermal_fields: np.ndarray = None
+    thermal_stress: np.ndarray = None
     info: dict = field(default_factory=dict)  # dofs, mass, mesh quality, seconds, solver
 
     @property
@@ -83,6 +91,12 @@ class Superelement:
             modal = np.tensordot(r[nb:], self.mode_fields.astype(float), axes=1)
             s = s + nodal_stress(Mesh(self.points, self.elements, self.element_type), material, modal)
         return s
+
+    def thermal(self, coefficients: np.ndarray, material) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(interface load, fixed-interface field, its stress) of the temperature sum_k c_k basis_k (part frame)."""
+        c = np.asarray(coefficients, float) * material.thermal_expansion
+        return (c @ self.thermal_load, np.tensordot(c, self.thermal_fields, axes=1),
+                np.tensordot(c, self.thermal_stress.astype(float), axes=1))
 
     def arrays(self) -> dict:
         return {k: getattr(self, k) for k in ARRAYS}
@@ -132,6 +146,7 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     from .stress import nodal_stresses
 
     constraint_stress = np.array(nodal_stresses(problem.mesh, problem.material, list(fields[:len(idx)])), np.float32)
+    thermal_load, thermal_fields, thermal_stress = _thermal_basis(problem, Psi, idx, basis.shape[1])
     R = constraints.rigid_vectors(dm, problem.mesh.points, refs, np.zeros(3))
     MR = problem.M @ R
     mesh = problem.mesh
@@ -146,9 +161,34 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
         mode_omega2=omega2, constraint_fields=fields[:len(idx)].copy(), constraint_stress=constraint_stress,
         mode_fields=fields[len(idx):].astype(np.float32), mass_rigid=full.T @ MR, rigid_mass=R.T @ MR,
         points=mesh.points.copy(), elements=mesh.elements.copy(), element_type=mesh.element_type,
-        poor_nodes=np.zeros(0, np.int64), info=info)
+        poor_nodes=np.zeros(0, np.int64), thermal_load=thermal_load, thermal_fields=thermal_fields,
+        thermal_stress=thermal_stress, info=info)
     se.constraint_basis, se.modal_basis, se.interface_index = Psi, Phi, idx  # over q, not saved
     return se
+
+
+def _thermal_basis(problem, Psi, idx, n_r: int):
+    """The part's answer to each of thermal.basis_fields at a unit expansion coefficient, interfaces held: the
+    loads Psi^T f on its interface coordinates, the fixed-interface fields K^-1 f - Psi (K^-1 f)_interfaces and their
+    stress (one block solve of four on the part's factor)."""
+    from dataclasses import replace
+
+    from . import thermal
+    from .stress import nodal_stresses
+
+    dm, mesh = problem.dofmap, problem.mesh
+    unit = replace(problem.material, thermal_expansion=1.0)
+    fields = thermal.basis_fields(mesh.points)
+    F = np.zeros((dm.n_full, len(fields)))
+    F[:mesh.n_dofs] = np.column_stack([thermal.load(mesh, unit, T) for T in fields])
+    rhs = np.asarray(dm.T.T @ F)
+    Q = problem.factor.solve(rhs).reshape(-1, len(fields))
+    Q = Q - Psi @ Q[idx]
+    loads = np.zeros((len(fields), n_r))
+    loads[:, :Psi.shape[1]] = (Psi.T @ rhs).T
+    held = (dm.T @ Q)[:mesh.n_dofs].T.reshape(len(fields), -1, 3)
+    stress = [s + thermal.stress_correction(unit, T) for s, T in zip(nodal_stresses(mesh, unit, list(held)), fields)]
+    return loads, held, np.array(stress, np.float32)
 
 
 # the float arrays a design perturbation of a superelement moves (linearised: nominal + step x tangent), and
@@ -534,6 +574,32 @@ class AssembledStage:
 
     def stresses(self, states: list) -> list:
         return [self.part_stresses(u) for u in states]
+
+    def _thermal_parts(self, temperature):
+        for part, E in zip(self.parts, self._maps):
+            yield part, E, part.element.thermal(temperature.in_frame(part.rotation, part.offset), self.material)
+
+    def thermal_response(self, temperature) -> np.ndarray:
+        """The stage's state under a temperature field (:class:`~.thermal.Temperature`) alone: every part's
+        interface loads (its fixed-interface fields follow in :meth:`thermal_fields`); lumped bodies and springs
+        do not expand."""
+        from . import thermal
+
+        thermal.expansion_modulus(self.material)  # refuses a material without an expansion coefficient
+        rhs = sum(E.T @ load for _, E, (load, _, _) in self._thermal_parts(temperature))
+        u = np.zeros(self.n)
+        u[self.free] = self._solve(rhs[self.free])
+        return u
+
+    def thermal_fields(self, u: np.ndarray, temperature) -> list[PartField]:
+        out = []
+        for (part, E, (_, held, _)), f in zip(self._thermal_parts(temperature), self.fields(u)):
+            out.append(PartField(part.name, f.mesh, f.displacement + held @ part.rotation.T))
+        return out
+
+    def thermal_stresses(self, u: np.ndarray, temperature) -> list:
+        return [s + stress.rotated(held_stress, part.rotation)
+                for (part, _, (_, _, held_stress)), s in zip(self._thermal_parts(temperature), self.part_stresses(u))]
 
     def placed_mesh(self, part: PlacedPart) -> Mesh:
         return Mesh(part.element.points @ part.rotation.T + part.offset, part.element.elements,

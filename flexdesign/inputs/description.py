@@ -149,6 +149,19 @@ class AnalysisSpec:
 
 
 @dataclass(frozen=True)
+class ThermalSpec:
+    """``[thermal]``: a temperature change from the state the part was made in, uniform (``delta_t``, K) plus
+    linear (``gradient``, K/m, about ``origin``, m): T(x) = delta_t + gradient . (x - origin)."""
+    delta_t: float = 0.0
+    gradient: tuple = (0.0, 0.0, 0.0)
+    origin: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "gradient", tuple(self.gradient))
+        object.__setattr__(self, "origin", tuple(self.origin))
+
+
+@dataclass(frozen=True)
 class PartSpec:
     kind: str
     material: Material
@@ -165,6 +178,7 @@ class PartSpec:
     name: str = ""
     analysis: AnalysisSpec = AnalysisSpec()
     drive: Drive | None = None  # [actuator]: the drive at every port without its own
+    thermal: ThermalSpec | None = None  # [thermal]: the static thermal response is computed too
 
     def with_mesh_size(self, size: float) -> "PartSpec":
         return replace(self, mesh=replace(self.mesh, size=size))
@@ -196,6 +210,15 @@ MATERIAL = Table("material", "an isotropic linear-elastic material of your own (
     Field("thermal_expansion", Quantity("thermal_expansion"), None, "mean linear expansion coefficient, e.g. "
           "\"11.7e-6 /K\"", minimum=0.0),
 ])
+
+THERMAL = Table("thermal", "a temperature change from the as-made state (the static thermal response: drift per "
+                "kelvin, sensors, thermal stress; needs the material's thermal_expansion)", [
+    Field("delta_t", Quantity("temperature_difference"), 0.0, "uniform temperature change, e.g. \"1 K\" (K or "
+          "delta_degC: a difference, not a temperature)", minimum=-500.0, maximum=500.0),
+    Field("gradient", Vector(Quantity("temperature_gradient"), 3, ("x", "y", "z")), [0.0, 0.0, 0.0],
+          "linear temperature gradient, e.g. [\"0 K/m\", \"0 K/m\", \"1 K/m\"]"),
+    Field("origin", POINT, [0.0, 0.0, 0.0], "where the gradient's part is zero"),
+], build=ThermalSpec)
 
 MESH = Table("mesh", "meshing controls", [
     Field("size", LENGTH, None, "the finest element size; scales the kind's whole default mesh",
@@ -328,6 +351,8 @@ DESCRIPTION = Table("description", "a part or stage description: `kind`, `materi
     Field("probe", Nested(PROBE, many=True), None, "stress probes"),
     Field("sensor", Nested(SENSOR, many=True), None, "displacement sensors (added to the kind's)"),
     Field("port", Nested(PORT, many=True), None, "actuator ports (added to the kind's)"),
+    Field("thermal", Nested(THERMAL), None, "the static thermal response to a temperature change",
+          default_doc="none"),
 ], open=True)
 COMMON_KEYS = set(DESCRIPTION.keys())
 
@@ -360,7 +385,7 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
                     fixes=tuple(fixes), references=tuple(references), loads=tuple(loads), springs=tuple(springs),
                     probes=tuple(probes), sensors=tuple(sensors), ports=tuple(ports),
                     source_dir=source_dir or Path.cwd(), name=str(top["name"] or name),
-                    analysis=_analysis(top["analysis"]), drive=drive(top["actuator"]))
+                    analysis=_analysis(top["analysis"]), drive=drive(top["actuator"]), thermal=top["thermal"])
 
 
 def _analysis(table: dict | None) -> AnalysisSpec:

@@ -83,6 +83,7 @@ def stress_lines(r: dict) -> list[str]:
                      + f"; over the working range +- {[float(f'{v:.6g}') for v in gs['pose_range']]} ({', '.join(gs['pose_dofs'])}): peak von Mises "
                      f"{gs['max_von_mises_pa']:.4g} Pa" + (POOR if gs.get("at_poor_element") else ""))
     lines += fatigue_lines(r.get("fatigue"))
+    lines += thermal_lines(r.get("thermal"))
     for name, a in r.get("analytic", {}).items():
         fe = f", FE {a['fe']:.6g} {a['unit']} (FE/analytic {a['fe_over_analytic']:.4f})" if a.get("fe") else ""
         lines.append(f"closed form {name}: {a['analytic']:.6g} {a['unit']}{fe}; {a['formula']}")
@@ -104,6 +105,31 @@ def fatigue_lines(f: dict | None) -> list[str]:
         lines.append(f"  hot spot {where}at {[round(v, 6) for v in spot['location_m']]} m: factor "
                      f"{spot['safety_factor']:.3g}, alternating {spot['alternating_von_mises_pa'] / 1e6:.4g} MPa, mean "
                      f"{spot['mean_signed_von_mises_pa'] / 1e6:+.4g} MPa")
+    return lines
+
+
+def thermal_lines(t: dict | None) -> list[str]:
+    """The thermal drift: per kelvin (nm/K, nrad/K) and under the stated field, the sensors, the thermal stress."""
+    if not t:
+        return []
+    nano_ = lambda v, d: f"{v * 1e9:+.4g} {'nm' if d < 3 else 'nrad'}"  # noqa: E731
+    lines = [f"thermal (delta_t {t['delta_t_k']:g} K, gradient {[float(f'{g:.6g}') for g in t['gradient_k_per_m']]} K/m; "
+             f"alpha {t['material_thermal_expansion_per_k']:.4g} /K): peak thermal von Mises "
+             f"{t['max_von_mises_pa'] / 1e6:.4g} MPa" + (f" in {t['max_von_mises_part']}" if t.get("max_von_mises_part") else "")
+             + f" at {[round(v, 6) for v in t['max_von_mises_location_m']]} m"]
+    for name, ref in t["references"].items():
+        per_k = ", ".join(f"{d} {nano_(v, k)}/K" for k, (d, v) in enumerate(zip(DOF_NAMES, ref["drift_per_kelvin"])))
+        stated = ", ".join(f"{d} {nano_(v, k)}" for k, (d, v) in enumerate(zip(DOF_NAMES, ref["displacement"])))
+        lines.append(f"  {name}: drift per kelvin {per_k}; under the stated field {stated}")
+    if t["sensors"]:
+        lines.append("  sensors: " + ", ".join(f"{n} {s['reading_per_kelvin_m_per_k'] * 1e9:+.4g} nm/K "
+                                               f"({s['reading_m'] * 1e9:+.4g} nm stated)" for n, s in t["sensors"].items()))
+    c = t.get("centre")
+    if c:
+        lines.append(f"  thermal centre of {c['reference']}: " + (
+            f"{[round(v, 6) for v in c['point_m']]} m" if c["point_m"] else f"none ({c['why']})")
+            + f"; lateral drift at the reference {c['lateral_drift_at_reference_m_per_k'] * 1e9:.4g} nm/K")
+    lines += [f"  assumes: {a}" for a in t["assumptions"]]
     return lines
 
 

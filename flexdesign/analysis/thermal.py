@@ -1,0 +1,99 @@
+"""``results.json`` ``thermal``: the static response to the description's ``[thermal]`` temperature change.
+
+Two states of the linear system (:meth:`~flexdesign.fe.system.LinearSystem.thermal_response`): the stated field
+(uniform ``delta_t`` plus ``gradient``) and 1 K uniform, from which
+
+* ``references.<name>.displacement`` — the six DOFs under the stated field (m, rad, the reference's axes), and
+  ``drift_per_kelvin`` under 1 K uniform (m/K, rad/K);
+* ``sensors.<name>`` — each sensor's reading under the stated field and per kelvin (m, m/K);
+* ``max_von_mises_pa`` and where — the thermal stress (zero where the part may expand freely);
+* ``centre`` — a stage's platform's (a guider's boss's) thermal centre: the point of the platform's plane
+  (normal to its local z) whose lateral drift under 1 K uniform is least, and that drift; None where the platform
+  does not turn about its axis (every point then drifts laterally alike: ``lateral_drift_m_per_k`` says how much).
+
+What the model does not expand is said in ``assumptions``: springs and lumped rigid bodies (a stage's movable
+ring, the actuators) carry no thermal strain, and a rigid reference holds its region's expansion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..fe import stress
+from ..fe.thermal import Temperature
+
+CENTRE_REACH = 10.0  # a centre farther than this many times the model's size is "none"
+
+
+def figures(spec, system, facts) -> dict | None:
+    if spec.thermal is None:
+        return None
+    t = spec.thermal
+    stated = Temperature(t.delta_t, t.gradient, t.origin)
+    unit = Temperature(1.0)
+    u, u1 = system.thermal_response(stated), system.thermal_response(unit)
+    S = system.sensor_rows()
+    out = {"delta_t_k": t.delta_t, "gradient_k_per_m": list(t.gradient), "origin_m": list(t.origin),
+           "material_thermal_expansion_per_k": system.material.thermal_expansion,
+           "references": {ref.name: {"displacement": u[system.reference_dofs(ref)].tolist(),
+                                     "drift_per_kelvin": u1[system.reference_dofs(ref)].tolist()}
+                          for ref in system.references},
+           "sensors": {s.name: {"reading_m": float(row @ u), "reading_per_kelvin_m_per_k": float(row @ u1)}
+                       for s, row in zip(system.sensors, S)},
+           "assumptions": _assumptions(system)}
+    fields = system.thermal_fields(u, stated)
+    out.update(_peak(fields, system.thermal_stresses(u, stated)))
+    about = facts.stage.platform if facts.stage else facts.guide.reference if facts.guide else None
+    if about is not None:
+        size = float(np.ptp(np.vstack([f.mesh.points for f in fields]), axis=0).max())
+        out["centre"] = centre(system, system.reference(about), u1, size)
+    return out
+
+
+def _peak(fields, stresses) -> dict:
+    best = (-1.0, 0, fields[0])
+    for f, s in zip(fields, stresses):
+        vm = stress.von_mises(s)
+        i = int(np.argmax(vm))
+        if vm[i] > best[0]:
+            best = (float(vm[i]), i, f)
+    peak, i, f = best
+    out = {"max_von_mises_pa": peak, "max_von_mises_location_m": f.mesh.points[i].tolist(),
+           "max_displacement_m": float(max(np.linalg.norm(g.displacement, axis=1).max() for g in fields))}
+    if len(fields) > 1:
+        out["max_von_mises_part"] = f.name
+    return out
+
+
+def centre(system, ref, u1: np.ndarray, size: float) -> dict:
+    """The point of ``ref``'s plane (through it, normal to its local z) whose lateral drift per kelvin is least
+    (``size``: the model's, m)."""
+    A = np.asarray(ref.to_local, float)[:3, :3]  # rows: the reference's axes
+    motion = u1[system.reference_dofs(ref)]
+    t, theta = A.T @ motion[:3], A.T @ motion[3:]  # global
+    ex, ey = A[0], A[1]
+    # drift at x_ref + a ex + b ey: t + theta x (a ex + b ey); its lateral part (along ex, ey) made least
+    G = np.column_stack([np.cross(theta, ex), np.cross(theta, ey)])
+    lateral = np.vstack([ex, ey])
+    Gl, tl = lateral @ G, lateral @ t
+    out = {"reference": ref.name, "lateral_drift_at_reference_m_per_k": float(np.linalg.norm(tl))}
+    if np.linalg.cond(Gl) > 1e12:
+        return {**out, "point_m": None, "why": "the platform does not turn about its axis: every point of it drifts "
+                                             "laterally alike"}
+    ab = np.linalg.solve(Gl, -tl)
+    if np.linalg.norm(ab) > CENTRE_REACH * size:
+        return {**out, "point_m": None, "why": f"the least-drift point lies {np.linalg.norm(ab):.3g} m away, beyond "
+                                             f"{CENTRE_REACH:g} x the model's size: the drift is a lateral translation"}
+    point = np.asarray(ref.position, float) + ab[0] * ex + ab[1] * ey
+    return {**out, "point_m": point.tolist(), "drift_there_m_per_k": (t + np.cross(theta, point - ref.position)).tolist()}
+
+
+def _assumptions(system) -> list[str]:
+    notes = ["linear thermoelasticity from the as-made state; the material's expansion coefficient is constant"]
+    if getattr(system, "lumped_masses", None):
+        notes.append("lumped rigid bodies (" + ", ".join(sorted(system.lumped_masses)) + ") do not expand")
+    if any(r.coupling == "rigid" for r in system.references):
+        notes.append("a rigid reference holds its region's expansion: the stress next to it is the coupling's")
+    if getattr(system, "drives", None) or getattr(system, "series", None):
+        notes.append("springs and actuators do not expand (their own drift is not in these figures)")
+    return notes
