@@ -59,7 +59,11 @@ def test_thermal_drift_from_superelements_is_the_monolithic_models(both):
                                                                                  rel=1e-7, abs=1e-18)
     assert a["max_von_mises_pa"] == pytest.approx(b["max_von_mises_pa"], rel=5e-3)
     assert a["max_displacement_m"] == pytest.approx(b["max_displacement_m"], rel=1e-6)
-    assert any("lumped rigid bodies" in n for n in a["assumptions"])
+    assert any("rigid reference's body expands" in n for n in a["assumptions"])
+    # every body of one steel: the stage expands freely but for its clamps and held ports; this coarse guider (one
+    # element across its hinges) shows a zero-energy mode at the nodes, and says so
+    assert a["max_von_mises_integration_points_pa"] < 20e6
+    assert ("zero-energy" in a.get("warning", "")) == (a["max_von_mises_pa"] > 3 * a["max_von_mises_integration_points_pa"])
 
 
 def test_superelements_are_reported_and_shared(both):

@@ -50,7 +50,7 @@ def part_key(spec, part, n_modes: int) -> str:
     m = spec.material
     payload = {"part": part.key, "material": [m.youngs_modulus, m.poisson_ratio, m.density], "order": spec.mesh.order,
                "modes": n_modes, "version": __version__, "refine": REFINE_FOR_REDUCTION,
-               "thermal": 1}  # the parts' thermal basis (superelements before it lack it)
+               "thermal": 2}  # the parts' thermal basis (superelements before it lack it)
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 

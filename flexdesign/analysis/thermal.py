@@ -6,31 +6,41 @@ Two states of the linear system (:meth:`~flexdesign.fe.system.LinearSystem.therm
 * ``references.<name>.displacement`` — the six DOFs under the stated field (m, rad, the reference's axes), and
   ``drift_per_kelvin`` under 1 K uniform (m/K, rad/K);
 * ``sensors.<name>`` — each sensor's reading under the stated field and per kelvin (m, m/K);
-* ``max_von_mises_pa`` and where — the thermal stress (zero where the part may expand freely);
+* ``max_von_mises_pa`` and where — the thermal stress (zero where the part may expand freely), beside
+  ``max_von_mises_integration_points_pa`` and a ``warning`` where the nodal peak is a zero-energy mode's;
 * ``centre`` — a stage's platform's (a guider's boss's) thermal centre: the point of the platform's plane
   (normal to its local z) whose lateral drift under 1 K uniform is least, and that drift; None where the platform
   does not turn about its axis (every point then drifts laterally alike: ``lateral_drift_m_per_k`` says how much).
 
-What the model does not expand is said in ``assumptions``: springs and lumped rigid bodies (a stage's movable
-ring, the actuators) carry no thermal strain, and a rigid reference holds its region's expansion.
+What the model assumes is said in ``assumptions``: a rigid reference's body expands uniformly at the
+temperature of its point (:mod:`flexdesign.fe.thermal`), springs (the actuators) do not expand.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..fe import stress
+from ..fe import thermal as fe_thermal
 from ..fe.thermal import Temperature
 
 CENTRE_REACH = 10.0  # a centre farther than this many times the model's size is "none"
+SPURIOUS = 3.0  # a nodal peak this many times the integration points' is a zero-energy mode's (warning)
+TURNING = 1e-6  # a platform turning less than this x alpha (rad/K) about its axis does not turn (round-off)
 
 
 def figures(spec, system, facts) -> dict | None:
     if spec.thermal is None:
         return None
     t = spec.thermal
-    stated = Temperature(t.delta_t, t.gradient, t.origin)
-    unit = Temperature(1.0)
+    stated = Temperature(t.delta_t, t.gradient, t.origin, t.expansion)
+    unit = Temperature(1.0, expansion=t.expansion)
+    names = {r.name: r.coupling for r in system.references}
+    for name, _ in t.expansion:
+        if names.get(name) != "rigid":
+            raise InputError(f"thermal.expansion.{name}: not a rigid reference of the model (allowed "
+                             f"{', '.join(n for n, c in names.items() if c == 'rigid') or 'none'})")
     u, u1 = system.thermal_response(stated), system.thermal_response(unit)
     S = system.sensor_rows()
     out = {"delta_t_k": t.delta_t, "gradient_k_per_m": list(t.gradient), "origin_m": list(t.origin),
@@ -43,6 +53,15 @@ def figures(spec, system, facts) -> dict | None:
            "assumptions": _assumptions(system)}
     fields = system.thermal_fields(u, stated)
     out.update(_peak(fields, system.thermal_stresses(u, stated)))
+    out["max_von_mises_integration_points_pa"] = max(
+        fe_thermal.integration_point_peak(f.mesh, system.material, f.displacement, stated.at(f.mesh.points))
+        for f in fields)
+    if out["max_von_mises_pa"] > SPURIOUS * out["max_von_mises_integration_points_pa"]:
+        out["warning"] = (f"the nodal thermal stress peak ({out['max_von_mises_pa'] / 1e6:.4g} MPa) is "
+                          f"{out['max_von_mises_pa'] / out['max_von_mises_integration_points_pa']:.3g} x the integration "
+                          "points' (where the stiffness is exact): a zero-energy mode of the reduced-integration hex20 "
+                          "(a coarse mesh, e.g. one element through a section) is excited; refine [mesh] size before trusting the thermal "
+                          "stress")
     about = facts.stage.platform if facts.stage else facts.guide.reference if facts.guide else None
     if about is not None:
         size = float(np.ptp(np.vstack([f.mesh.points for f in fields]), axis=0).max())
@@ -77,7 +96,8 @@ def centre(system, ref, u1: np.ndarray, size: float) -> dict:
     lateral = np.vstack([ex, ey])
     Gl, tl = lateral @ G, lateral @ t
     out = {"reference": ref.name, "lateral_drift_at_reference_m_per_k": float(np.linalg.norm(tl))}
-    if np.linalg.cond(Gl) > 1e12:
+    alpha = system.material.thermal_expansion
+    if np.linalg.norm(theta @ A[2]) < TURNING * alpha or np.linalg.cond(Gl) > 1e12:
         return {**out, "point_m": None, "why": "the platform does not turn about its axis: every point of it drifts "
                                              "laterally alike"}
     ab = np.linalg.solve(Gl, -tl)
@@ -89,11 +109,12 @@ def centre(system, ref, u1: np.ndarray, size: float) -> dict:
 
 
 def _assumptions(system) -> list[str]:
-    notes = ["linear thermoelasticity from the as-made state; the material's expansion coefficient is constant"]
-    if getattr(system, "lumped_masses", None):
-        notes.append("lumped rigid bodies (" + ", ".join(sorted(system.lumped_masses)) + ") do not expand")
+    notes = ["linear thermoelasticity from the as-made state; the material's expansion coefficient is constant",
+             "held DOFs (the base, the actuators' push axes) stay at their as-made positions: the base does not "
+             "expand"]
     if any(r.coupling == "rigid" for r in system.references):
-        notes.append("a rigid reference holds its region's expansion: the stress next to it is the coupling's")
+        notes.append("a rigid reference's body expands uniformly at the temperature of its point (the material's "
+                     "coefficient unless thermal.expansion names another)")
     if getattr(system, "drives", None) or getattr(system, "series", None):
         notes.append("springs and actuators do not expand (their own drift is not in these figures)")
     return notes

@@ -107,23 +107,28 @@ def write_deck(path, problem, n_modes: int = 0, static: bool = False, nlgeom_ste
         if n_modes:
             f.write(f"*STEP\n*FREQUENCY\n{n_modes}\n*NODE FILE\nU\n*END STEP\n")
         if static or nlgeom_steps:
-            if nlgeom_steps:
-                dt = 1.0 / nlgeom_steps
-                f.write(f"*STEP, NLGEOM, INC={10 * nlgeom_steps}\n")
-                if tolerance is not None:
-                    f.write(f"*CONTROLS, PARAMETERS=FIELD\n{tolerance:.3e}, {tolerance:.3e}\n"
-                            "*CONTROLS, PARAMETERS=TIME INCREMENTATION\n50, 50, 9, 100, 10, 4, 0, 5\n")
-                f.write(f"*STATIC, DIRECT\n{dt:.12e}, 1.0\n*CLOAD\n")
-            else:
-                f.write("*STEP\n*STATIC\n*CLOAD\n")
-            for node, dof, value in _entries(problem, ref_nodes, problem.f != 0, problem.f):
-                f.write(f"{node}, {dof}, {value:.12e}\n")
-            if temperature is not None:
-                f.write("*TEMPERATURE\n")
-                for i, value in enumerate(temperature.at(mesh.points)):
-                    f.write(f"{i + 1}, {value:.12e}\n")
-            f.write("*NODE PRINT, NSET=NALL\nU\n*END STEP\n")
+            _static_step(f, problem, ref_nodes, nlgeom_steps, tolerance, temperature)
     return ref_nodes
+
+
+def _static_step(f, problem, ref_nodes, nlgeom_steps: int, tolerance, temperature):
+    """A linear (or NLGEOM, in equal increments) static step: the loads, the temperatures, node output."""
+    if nlgeom_steps:
+        dt = 1.0 / nlgeom_steps
+        f.write(f"*STEP, NLGEOM, INC={10 * nlgeom_steps}\n")
+        if tolerance is not None:
+            f.write(f"*CONTROLS, PARAMETERS=FIELD\n{tolerance:.3e}, {tolerance:.3e}\n"
+                    "*CONTROLS, PARAMETERS=TIME INCREMENTATION\n50, 50, 9, 100, 10, 4, 0, 5\n")
+        f.write(f"*STATIC, DIRECT\n{dt:.12e}, 1.0\n*CLOAD\n")
+    else:
+        f.write("*STEP\n*STATIC\n*CLOAD\n")
+    for node, dof, value in _entries(problem, ref_nodes, problem.f != 0, problem.f):
+        f.write(f"{node}, {dof}, {value:.12e}\n")
+    if temperature is not None:
+        f.write("*TEMPERATURE\n")
+        for i, value in enumerate(temperature.at(problem.mesh.points)):
+            f.write(f"{i + 1}, {value:.12e}\n")
+    f.write("*NODE PRINT, NSET=NALL\nU\n*END STEP\n")
 
 
 def _entries(problem, ref_nodes, mask, values):

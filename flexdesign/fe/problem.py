@@ -233,12 +233,19 @@ class Problem:
 
     def thermal_response(self, temperature) -> np.ndarray:
         """Full displacement under a temperature field (:class:`~.thermal.Temperature`) alone: the file's loads
-        and prescribed values zero (superpose them), springs and lumped bodies not expanding."""
+        and prescribed values zero (superpose them); rigid references' bodies expand (:mod:`.thermal`), springs do
+        not.  Their stretch is imposed on the tied nodes as a constraint's inhomogeneous part: u = T q + g."""
         from . import thermal
 
-        f = np.zeros(self.dofmap.n_full)
-        f[: self.mesh.n_dofs] = thermal.load(self.mesh, self.material, temperature.at(self.mesh.points))
-        return self.dofmap.expand_homogeneous(self.factor.solve(self.dofmap.T.T @ f))
+        mesh, dm = self.mesh, self.dofmap
+        held = dm.prescribed[: mesh.n_dofs].reshape(-1, 3).all(axis=1)
+        g_nodes = thermal.rigid_stretch(mesh.points, self.references, held, temperature, self.material)
+        f = np.zeros(dm.n_full)
+        f[: mesh.n_dofs] = (thermal.load(mesh, self.material, temperature.at(mesh.points))
+                            - thermal.stiffness_times(mesh, self.material, g_nodes))
+        u = dm.expand_homogeneous(self.factor.solve(dm.T.T @ f))
+        u[: mesh.n_dofs] += g_nodes.ravel()
+        return u
 
     def thermal_fields(self, u_full: np.ndarray, temperature) -> list:
         return self.fields(u_full)

@@ -55,10 +55,11 @@ class Superelement:
     elements: np.ndarray
     element_type: str
     poor_nodes: np.ndarray  # nodes of elements whose Jacobian ratio is poor (stress flags)
-    # the four temperature fields of thermal.basis_fields (1 K, then x, y, z in K/m x m), per unit expansion
-    # coefficient (1/K; scaled by the material's at use): the interface loads (4, n_r; zero on the modes, which a
-    # static state leaves unexcited), and the fixed-interface fields (4, n_nodes, 3) and stress (4, n_nodes, 6, the
-    # free expansion's taken off) that the interfaces' motion is added to -- the exact static answer
+    # the thermal cases (_thermal_basis): the four temperature fields of thermal.basis_fields (1 K, then x, y, z in
+    # K/m x m) per unit expansion coefficient, then one unit stretch of each interface's face: the interface loads
+    # (n_c, n_r; zero on the modes, which a static state leaves unexcited), and the fixed-interface fields
+    # (n_c, n_nodes, 3) and stress (n_c, n_nodes, 6, free expansion taken off) that the interfaces' motion is added
+    # to -- the exact static answer
     thermal_load: np.ndarray = None
     thermal_fields: np.ndarray = None
     thermal_stress: np.ndarray = None
@@ -92,9 +93,9 @@ class Superelement:
             s = s + nodal_stress(Mesh(self.points, self.elements, self.element_type), material, modal)
         return s
 
-    def thermal(self, coefficients: np.ndarray, material) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(interface load, fixed-interface field, its stress) of the temperature sum_k c_k basis_k (part frame)."""
-        c = np.asarray(coefficients, float) * material.thermal_expansion
+    def thermal(self, coefficients: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(interface load, fixed-interface field, its stress) of sum_k c_k case_k (part frame; see _thermal_basis)."""
+        c = np.asarray(coefficients, float)
         return (c @ self.thermal_load, np.tensordot(c, self.thermal_fields, axes=1),
                 np.tensordot(c, self.thermal_stress.astype(float), axes=1))
 
@@ -168,9 +169,11 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
 
 
 def _thermal_basis(problem, Psi, idx, n_r: int):
-    """The part's answer to each of thermal.basis_fields at a unit expansion coefficient, interfaces held: the
-    loads Psi^T f on its interface coordinates, the fixed-interface fields K^-1 f - Psi (K^-1 f)_interfaces and their
-    stress (one block solve of four on the part's factor)."""
+    """The part's answer, interfaces held, to each thermal case: thermal.basis_fields at a unit expansion
+    coefficient, then each interface's face stretched about its point by a unit strain (the expanding body tied
+    there: :mod:`.thermal`).  Per case the loads Psi^T r on its interface coordinates (r the case's right-hand
+    side), the fixed-interface field K^-1 r - Psi (K^-1 r)_interfaces (plus the imposed stretch) and its stress:
+    one block solve on the part's factor."""
     from dataclasses import replace
 
     from . import thermal
@@ -178,17 +181,28 @@ def _thermal_basis(problem, Psi, idx, n_r: int):
 
     dm, mesh = problem.dofmap, problem.mesh
     unit = replace(problem.material, thermal_expansion=1.0)
-    fields = thermal.basis_fields(mesh.points)
-    F = np.zeros((dm.n_full, len(fields)))
-    F[:mesh.n_dofs] = np.column_stack([thermal.load(mesh, unit, T) for T in fields])
+    temperatures = thermal.basis_fields(mesh.points)
+    held = dm.prescribed[:mesh.n_dofs].reshape(-1, 3).all(axis=1)
+    stretches = []
+    for ref in problem.references:
+        g = np.zeros((mesh.n_nodes, 3))
+        g[ref.nodes] = mesh.points[ref.nodes] - ref.position
+        g[held] = 0.0
+        stretches.append(g)
+    F = np.zeros((dm.n_full, len(temperatures) + len(stretches)))
+    F[:mesh.n_dofs] = np.column_stack([thermal.load(mesh, unit, T) for T in temperatures]
+                                      + [-thermal.stiffness_times(mesh, unit, g) for g in stretches])
     rhs = np.asarray(dm.T.T @ F)
-    Q = problem.factor.solve(rhs).reshape(-1, len(fields))
+    Q = problem.factor.solve(rhs).reshape(rhs.shape)
     Q = Q - Psi @ Q[idx]
-    loads = np.zeros((len(fields), n_r))
+    loads = np.zeros((F.shape[1], n_r))
     loads[:, :Psi.shape[1]] = (Psi.T @ rhs).T
-    held = (dm.T @ Q)[:mesh.n_dofs].T.reshape(len(fields), -1, 3)
-    stress = [s + thermal.stress_correction(unit, T) for s, T in zip(nodal_stresses(mesh, unit, list(held)), fields)]
-    return loads, held, np.array(stress, np.float32)
+    fields = (dm.T @ Q)[:mesh.n_dofs].T.reshape(F.shape[1], -1, 3)
+    fields[len(temperatures):] += np.array(stretches)
+    stress = nodal_stresses(mesh, unit, list(fields))
+    for k, T in enumerate(temperatures):
+        stress[k] = stress[k] + thermal.stress_correction(unit, T)
+    return loads, fields, np.array(stress, np.float32)
 
 
 # the float arrays a design perturbation of a superelement moves (linearised: nominal + step x tangent), and
@@ -576,30 +590,47 @@ class AssembledStage:
         return [self.part_stresses(u) for u in states]
 
     def _thermal_parts(self, temperature):
+        """Per part: (part, E, e0, (load, held field, held stress)) -- e0 the interfaces' offset where the bodies
+        they are tied to expand (alpha_s T_s (x_interface - x_s) in the interface's axes), the cases' coefficients
+        its expansion coefficient times the temperature's four, then alpha_s T_s per face."""
+        from . import thermal
+
+        alpha = thermal.expansion_coefficient(self.material)
+        by_name = {p.name: p for p in self.references}
         for part, E in zip(self.parts, self._maps):
-            yield part, E, part.element.thermal(temperature.in_frame(part.rotation, part.offset), self.material)
+            se = part.element
+            e0 = np.zeros(se.n_interface + se.n_modes)
+            faces = np.zeros(len(se.interfaces))
+            for i, name in enumerate(se.interfaces):
+                point = by_name[part.ties[name]]
+                strain = temperature.body_expansion(point.name, self.material) * temperature.at(
+                    np.asarray([point.position]))[0]
+                here = part.rotation @ se.interface_points[i] + part.offset
+                axes = se.interface_axes[i] @ part.rotation.T
+                e0[6 * i:6 * i + 3] = axes @ (strain * (here - point.position))
+                faces[i] = strain
+            c = np.concatenate([alpha * temperature.in_frame(part.rotation, part.offset), faces])
+            yield part, E, e0, se.thermal(c)
 
     def thermal_response(self, temperature) -> np.ndarray:
         """The stage's state under a temperature field (:class:`~.thermal.Temperature`) alone: every part's
-        interface loads (its fixed-interface fields follow in :meth:`thermal_fields`); lumped bodies and springs
-        do not expand."""
-        from . import thermal
-
-        thermal.expansion_modulus(self.material)  # refuses a material without an expansion coefficient
-        rhs = sum(E.T @ load for _, E, (load, _, _) in self._thermal_parts(temperature))
+        interface loads, less its stiffness times the offsets of expanding bodies (its fixed-interface fields
+        follow in :meth:`thermal_fields`); springs do not expand."""
+        rhs = sum(E.T @ (load - part.element.K @ e0) for part, E, e0, (load, _, _) in self._thermal_parts(temperature))
         u = np.zeros(self.n)
         u[self.free] = self._solve(rhs[self.free])
         return u
 
     def thermal_fields(self, u: np.ndarray, temperature) -> list[PartField]:
         out = []
-        for (part, E, (_, held, _)), f in zip(self._thermal_parts(temperature), self.fields(u)):
-            out.append(PartField(part.name, f.mesh, f.displacement + held @ part.rotation.T))
+        for part, E, e0, (_, held, _) in self._thermal_parts(temperature):
+            local = part.element.fields(E @ u + e0) + held
+            out.append(PartField(part.name, self.placed_mesh(part), local @ part.rotation.T))
         return out
 
     def thermal_stresses(self, u: np.ndarray, temperature) -> list:
-        return [s + stress.rotated(held_stress, part.rotation)
-                for (part, _, (_, _, held_stress)), s in zip(self._thermal_parts(temperature), self.part_stresses(u))]
+        return [stress.rotated(part.element.stress(E @ u + e0, self.material) + held_stress, part.rotation)
+                for part, E, e0, (_, _, held_stress) in self._thermal_parts(temperature)]
 
     def placed_mesh(self, part: PlacedPart) -> Mesh:
         return Mesh(part.element.points @ part.rotation.T + part.offset, part.element.elements,

@@ -15,7 +15,7 @@ from ..drives import DRIVES, Drive
 from ..materials import LIBRARY, Material, get_material
 from ..units import article
 from .files import read_description
-from .schema import (REQUIRED, Anything, Boolean, Choice, Direction, Field, Integer, Invalid, ListOf, Nested, Quantity,
+from .schema import (REQUIRED, Anything, Mapping, Boolean, Choice, Direction, Field, Integer, Invalid, ListOf, Nested, Quantity,
                      Table, Text, Vector, refuse)
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")  # a reference's six DOFs, in this order everywhere
@@ -151,14 +151,36 @@ class AnalysisSpec:
 @dataclass(frozen=True)
 class ThermalSpec:
     """``[thermal]``: a temperature change from the state the part was made in, uniform (``delta_t``, K) plus
-    linear (``gradient``, K/m, about ``origin``, m): T(x) = delta_t + gradient . (x - origin)."""
+    linear (``gradient``, K/m, about ``origin``, m): T(x) = delta_t + gradient . (x - origin); ``expansion``: the
+    expansion coefficient (1/K) of the rigid body a rigid reference stands for, by reference name (the others:
+    the material's)."""
     delta_t: float = 0.0
     gradient: tuple = (0.0, 0.0, 0.0)
     origin: tuple = (0.0, 0.0, 0.0)
+    expansion: tuple = ()  # (reference name, 1/K) pairs
 
     def __post_init__(self):
         object.__setattr__(self, "gradient", tuple(self.gradient))
         object.__setattr__(self, "origin", tuple(self.origin))
+        if isinstance(self.expansion, dict) or self.expansion is None:
+            object.__setattr__(self, "expansion", tuple(_expansions(self.expansion or {})))
+
+
+def _expansions(table: dict):
+    """thermal.expansion: reference name -> a coefficient ("23.6e-6 /K") or a library material's."""
+    for name, value in table.items():
+        where = f"thermal.expansion.{name}"
+        if isinstance(value, str) and value in LIBRARY:
+            alpha = LIBRARY[value].thermal_expansion
+        else:
+            try:
+                alpha = Quantity("thermal_expansion").convert(value, where)
+            except Invalid as exc:
+                refuse(where, str(exc), f"an expansion coefficient such as \"23.6e-6 /K\" or a material "
+                       f"({', '.join(sorted(LIBRARY))})")
+        if not 0 <= alpha < 1e-3:
+            refuse(where, f"got {alpha:g} /K", "0 <= alpha < 1e-3 /K")
+        yield name, float(alpha)
 
 
 @dataclass(frozen=True)
@@ -218,6 +240,12 @@ THERMAL = Table("thermal", "a temperature change from the as-made state (the sta
     Field("gradient", Vector(Quantity("temperature_gradient"), 3, ("x", "y", "z")), [0.0, 0.0, 0.0],
           "linear temperature gradient, e.g. [\"0 K/m\", \"0 K/m\", \"1 K/m\"]"),
     Field("origin", POINT, [0.0, 0.0, 0.0], "where the gradient's part is zero"),
+    Field("expansion", Mapping(Anything("a coefficient (\"23.6e-6 /K\") or a library material name"),
+                               what="reference", identifiers=False), None,
+          "per rigid reference: the expansion coefficient of the rigid body it stands for (a stage's movable ring "
+          "of another material: {platform = \"al_7075_t6\"}); its tied nodes follow that body's free expansion "
+          "about the reference at the temperature there", default_doc="the material's (a rigid region expands "
+          "with its part)"),
 ], build=ThermalSpec)
 
 MESH = Table("mesh", "meshing controls", [

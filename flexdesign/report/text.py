@@ -116,7 +116,10 @@ def thermal_lines(t: dict | None) -> list[str]:
     lines = [f"thermal (delta_t {t['delta_t_k']:g} K, gradient {[float(f'{g:.6g}') for g in t['gradient_k_per_m']]} K/m; "
              f"alpha {t['material_thermal_expansion_per_k']:.4g} /K): peak thermal von Mises "
              f"{t['max_von_mises_pa'] / 1e6:.4g} MPa" + (f" in {t['max_von_mises_part']}" if t.get("max_von_mises_part") else "")
-             + f" at {[round(v, 6) for v in t['max_von_mises_location_m']]} m"]
+             + f" at {[round(v, 6) for v in t['max_von_mises_location_m']]} m (integration points "
+             f"{t['max_von_mises_integration_points_pa'] / 1e6:.4g} MPa)"]
+    if t.get("warning"):
+        lines.append(f"  WARNING: {t['warning']}")
     for name, ref in t["references"].items():
         per_k = ", ".join(f"{d} {nano_(v, k)}/K" for k, (d, v) in enumerate(zip(DOF_NAMES, ref["drift_per_kelvin"])))
         stated = ", ".join(f"{d} {nano_(v, k)}" for k, (d, v) in enumerate(zip(DOF_NAMES, ref["displacement"])))
