@@ -218,3 +218,9 @@ def test_comparison_refuses_a_match_without_a_range(tmp_path, capsys):
                      .format(geometry=geometry_dir.as_posix()))
     assert main(["study", str(study), "--out", str(tmp_path / "out")]) == 2
     assert "match: design 'leaves' needs parameter" in capsys.readouterr().err
+
+
+def test_a_guider_whose_boss_is_held_is_refused_by_name():
+    held = {**NOTCH, "mesh": {"size": "1 mm"}, "fix": [{"region": "strut_outer_ends"}, {"reference": "boss"}]}
+    with pytest.raises(InputError, match=r"fix: the guider's working DOFs \['z', 'rx', 'ry'\] of reference 'boss'"):
+        analyze(inputs.parse(held), n_modes=0)

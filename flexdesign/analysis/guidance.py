@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..inputs import DOF_NAMES
 from .stage import worst_corner
 
@@ -33,6 +34,11 @@ def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray, f
     (``fatigue``, a :class:`~.fatigue.Fatigue`, is given every corner's stress)."""
     ref = system.reference(guide.reference)
     working, constraint = list(guide.motion.working), list(guide.motion.constraint)
+    held = [DOF_NAMES[d] for d in working if system.prescribed[system.reference_dofs(ref)[d]]]
+    if held:
+        raise InputError(f"fix: the guider's working DOFs {held} of reference {ref.name!r} are held; its guidance "
+                         "figures (stiffness ratios, parasitic motion, full stroke) need them free (allowed: a [[fix]] "
+                         "on its constraint DOFs x, y, rz only)")
     diag = np.diag(stiffness)
     C = compliance
     out = {"reference": ref.name, "working_dofs": [DOF_NAMES[d] for d in working],
