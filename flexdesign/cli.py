@@ -29,7 +29,7 @@ FLAGS = {
     "tolerance": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler",
                   "study.point_timeout": "--point-timeout",
                   "tolerance.samples": "--samples", "tolerance.tolerances": "--tolerance"},
-    "mesh": {"mesh.out": "--out"}, "show": {"show.out": "--out"}, "simulate": {}, "schema": {},
+    "mesh": {"mesh.out": "--out"}, "show": {"show.out": "--out"}, "export": {"export.out": "--out"}, "simulate": {}, "schema": {},
     "sensitivity": {"analysis.modes": "--modes", "sensitivity.parameters": "--parameters"},
 }
 
@@ -222,6 +222,22 @@ def _mesh(args):
     print(meshfiles.quality_line(quality))
     extra = f" (watertight, {info['triangles']} triangles, unit {info['stl_unit']})" if info.get("watertight") else ""
     print(f"wrote {out}{extra}")
+
+
+def _export(args):
+    from . import inputs
+    from .geometry import cad_export
+
+    out = _out_file(args.out, (".step", ".stp", ".dxf"), "export")
+    parts = Path(args.parts) if args.parts else None
+    spec = inputs.load(args.file)
+    written = cad_export.export(spec, out, parts)
+    for name, p in written["parts"].items():
+        print(f"{name}: mesh volume {p['mesh_volume_m3'] * 1e9:.6g} mm^3" + (f"; wrote {p['file']}" if p.get("file") else ""))
+    if written.get("box_m"):
+        box = [round(v * 1e3, 6) for v in written["box_m"]]
+        print(f"bounding box {box[:3]} .. {box[3:]} mm (the mesh's, to 1 um)")
+    print(f"wrote {out}")
 
 
 def _show(args):
@@ -536,6 +552,10 @@ def _analysis_verbs(sub):
              "part.vtu | part.msh | part.inp (CalculiX / Abaqus) | part.stl")
     _command(sub, "show", "render the part: named regions coloured, fixes, loads and reference points marked", _show,
              "part.png")
+    ex = _command(sub, "export", "CAD out: the part's solid (a stage: every part placed) as STEP in mm, or an extruded "
+                  "part's plan as DXF (its thickness in the layer name), from the geometry the mesh is made of",
+                  _export, "part.step | part.stp | plan.dxf")
+    ex.add_argument("--parts", default=None, help="also one file per part, in its own frame, into this folder")
     r = _command(sub, "rom", "reduced-order model (Guyan / Craig-Bampton) with state space, checked against the FE",
                  _rom, "rom.npz | rom.mat | rom.json | rom.fmu")
     r.add_argument("--modes", type=int, default=None, help="fixed-interface modes kept (Craig-Bampton; default 10)")

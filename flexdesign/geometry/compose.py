@@ -30,6 +30,10 @@ def place(model: Model, frames: list[np.ndarray], offsets: list[np.ndarray]) -> 
                 entry[1].append(r.elements + k * len(model.mesh.elements))
     mesh = Mesh(np.vstack(points), np.vstack(elements), model.mesh.element_type)
     out = Model(mesh=mesh, description=model.description, mesh_info=dict(model.mesh_info))
+    if model.cad:
+        from . import cad
+
+        out.cad = cad.placed(model.cad, frames, offsets)
     for name, (nodes, elems) in regions.items():
         out.regions[name] = Region(name, np.concatenate(nodes), np.concatenate(elems) if elems else None)
     return out

@@ -297,7 +297,11 @@ def extrude(points2d, quads, quad_regions, segments: list[Segment], description=
     for name in np.unique(element_regions):
         ids = np.flatnonzero(element_regions == name)
         regions[str(name)] = Region(str(name), np.unique(mesh.elements[ids]), ids)
-    return Model(mesh=mesh, regions=regions, description=description)
+    model = Model(mesh=mesh, regions=regions, description=description)
+    from . import cad
+
+    cad.attach(model, segments)  # the plan and its segments, for CAD out (only while cad.capturing)
+    return model
 
 
 def _key(z: float) -> int:

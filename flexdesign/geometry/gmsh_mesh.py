@@ -121,6 +121,9 @@ def extract_valid(gmsh, description: str = "", scale: float = MM) -> Model:
         gmsh.model.mesh.optimize("HighOrder")
         model = extract(gmsh, description, scale)
         model.mesh_info["high_order_optimised"] = f"{folded} folded curved elements untangled by gmsh"
+    from . import cad
+
+    cad.capture_solid(gmsh, model)  # its OpenCASCADE shape, for CAD out (only while cad.capturing)
     return morph.solid(gmsh, model, model.node_tags, scale)
 
 

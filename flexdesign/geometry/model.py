@@ -69,6 +69,7 @@ class Model:
     guide: Guide | None = None  # a guider's; None for anything else
     # closed-form values for the same part, printed beside the FE: name -> {value, unit, source}
     analytic: dict = field(default_factory=dict)
+    cad: list = field(default_factory=list)  # its solids for CAD out (geometry.cad.Piece), while cad.capturing
 
     def region(self, name: str, purpose: str) -> Region:
         if name not in self.regions:

@@ -99,6 +99,9 @@ def plan(gmsh, generate):
             return points, quads, regions
         return moved(gmsh, record), record.quads, record.regions
     points, quads, regions = generate()
+    from . import cad
+
+    cad.capture_plan(gmsh)  # the plan's geometry (its named surfaces exist now), for CAD out while cad.capturing
     if _state.mode == "record":
         _state.records.append(classify(gmsh, points, quads, regions))
     return points, quads, regions
