@@ -15,7 +15,6 @@ nominal drawing; lumped bodies (a guider's boss, a stage's movable part) are not
 from __future__ import annotations
 
 import contextlib
-import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -162,26 +162,40 @@ def _quiet_stdout():
             os.close(saved)
 
 
-def write_dxf(path, pieces: list, thickness_note: str = ""):
-    """Each extruded piece's plan outline per segment: closed LWPOLYLINEs (arcs as bulges), millimetres, on a
-    layer named by its z range and thickness; the header's $INSUNITS says mm."""
+def write_dxf(path, named: list):
+    """``named``: (part name, piece).  Each extruded piece's plan outline per run of segments with the same
+    regions (a kind grades its layers in several): closed LWPOLYLINEs (arcs as bulges), millimetres, on a layer
+    named by the part, its z range and thickness; the header's $INSUNITS says mm."""
     import ezdxf
 
-    plans = [p for p in pieces if p.faces is not None]
+    plans = [(name, p) for name, p in named if p.faces is not None]
     if not plans:
         raise InputError("export: a DXF is the plan of an extruded kind (lever, diaphragm, notch hinge, "
                          "parallelogram, notch guider); this one is meshed in 3-D: export a .step")
     doc = ezdxf.new("R2010", setup=True)
     doc.header["$INSUNITS"] = 4  # millimetres
     msp = doc.modelspace()
-    for k, piece in enumerate(plans):
-        for seg in piece.segments:
-            layer = (f"PLAN{k + 1}_Z{seg.z0 * 1e3:.4g}_TO_{seg.z1 * 1e3:.4g}MM_THICKNESS_"
-                     f"{(seg.z1 - seg.z0) * 1e3:.4g}MM").replace("-", "M").replace(".", "P")
+    for k, (name, piece) in enumerate(plans):
+        for seg in _runs(piece.segments):
+            layer = (f"{name}{'_' + str(k + 1) if sum(n == name for n, _ in plans) > 1 else ''}_Z{seg.z0 * 1e3:.4g}_TO_"
+                     f"{seg.z1 * 1e3:.4g}MM_THICKNESS_{(seg.z1 - seg.z0) * 1e3:.4g}MM").replace("-", "M").replace(".", "P")
             doc.layers.add(layer)
             for loop in _outline(piece, seg):
                 msp.add_lwpolyline(loop, format="xyb", close=True, dxfattribs={"layer": layer})
     doc.saveas(path)
+
+
+def _runs(segments: list) -> list:
+    """Consecutive segments with the same regions as one (their z ranges joined)."""
+    from dataclasses import replace
+
+    out = []
+    for seg in sorted(segments, key=lambda s: s.z0):
+        if out and set(out[-1].regions) == set(seg.regions) and abs(out[-1].z1 - seg.z0) < 1e-12:
+            out[-1] = replace(out[-1], z1=seg.z1)
+        else:
+            out.append(seg)
+    return out
 
 
 def _outline(piece: Piece, seg) -> list:
@@ -253,7 +267,7 @@ def export(spec, out: Path, parts_dir: Path | None = None) -> dict:
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix.lower()}")  # an earlier file is replaced only when done
     try:
         if out.suffix.lower() == ".dxf":  # plans in their own (x, y) frames: a stage's placed would leave the plane
-            write_dxf(tmp, [piece for p in parts for piece in p.pieces])
+            write_dxf(tmp, [(p.name, piece) for p in _distinct(parts, stage) for piece in p.pieces])
         else:
             written["box_m"] = write_step(tmp, [(p.name, p.pieces, p.rotation, p.offset) for p in parts], box).tolist()
         tmp.replace(out)
@@ -264,9 +278,22 @@ def export(spec, out: Path, parts_dir: Path | None = None) -> dict:
         for p in parts:
             path = parts_dir / f"{p.name}{out.suffix.lower()}"
             if path.suffix == ".dxf":
-                write_dxf(path, p.pieces)
+                write_dxf(path, [(p.name, piece) for piece in p.pieces])
             else:
                 write_step(path, [(p.name, p.pieces, np.eye(3), np.zeros(3))])
             written["parts"][p.name]["file"] = str(path)
     return written
 
+
+
+def _distinct(parts: list, stage) -> list:
+    """A stage's parts without the copies of an equal one (its three equal levers: one plan)."""
+    if stage is None:
+        return parts
+    keys = {p.name: p.key for p in stage.parts}
+    seen, out = set(), []
+    for p in parts:
+        if keys[p.name] not in seen:
+            seen.add(keys[p.name])
+            out.append(p)
+    return out
