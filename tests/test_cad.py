@@ -75,7 +75,21 @@ def export(tmp_path, text: str, out: str, name: str = "part.toml", parts=None):
     return cad.export(inputs.load(path), tmp_path / out, parts)
 
 
-@pytest.mark.parametrize("text, thickness", [(HINGE, 2e-3), (LEVER, 3e-3)])
+NOTCHED_PARALLELOGRAM = """kind = "parallelogram"
+material = "al_7075_t6"
+links = "notch"
+length = "20 mm"
+thickness = "3 mm"
+leaf_spacing = "12 mm"
+width = "6 mm"
+hinge_radius = "1.5 mm"
+hinge_thickness = "0.5 mm"
+"""
+
+
+# the notched parallelogram: its links' faces came clockwise, the blocks' counter-clockwise, and the plan's union
+# left four faces (a DXF of four touching profiles) until every face was turned to face +z
+@pytest.mark.parametrize("text, thickness", [(HINGE, 2e-3), (LEVER, 3e-3), (NOTCHED_PARALLELOGRAM, 6e-3)])
 def test_step_and_dxf_hold_the_meshed_part(tmp_path, text, thickness):
     written = export(tmp_path, text, "part.step")
     mesh_volume = written["parts"]["part"]["mesh_volume_m3"]

@@ -21,8 +21,8 @@ from .cad import MM, Piece, _curve, capturing
 
 # -- building and writing -------------------------------------------------------------------------------------
 def _face(occ, loops: list) -> int:
-    """An OpenCASCADE plane surface from loops of curves (the largest loop the outer one)."""
-    wires = []
+    """An OpenCASCADE plane surface from loops of curves: the largest the outer one, turned counter-clockwise, the
+    holes clockwise (all faces of a plan facing +z, or a union leaves faces of opposite sides unmerged)."""
     points = {}
 
     def point(x, y):  # one vertex where curves meet (a loop must be connected, not only closed)
@@ -31,13 +31,16 @@ def _face(occ, loops: list) -> int:
             points[key] = occ.addPoint(x, y, 0)
         return points[key]
 
-    for loop in loops:
+    ordered = sorted(loops, key=lambda loop: -abs(_area(loop)))
+    wires = []
+    for k, loop in enumerate(ordered):
+        if (_area(loop) > 0) != (k == 0):
+            loop = [(kind, pts[::-1]) for kind, pts in loop[::-1]]
         curves = []
         for kind, pts in loop:
             curves += _edges(occ, kind, pts, point)
-        wires.append((_area(loop), occ.addCurveLoop(curves)))
-    wires.sort(key=lambda w: -abs(w[0]))
-    return occ.addPlaneSurface([w for _, w in wires])
+        wires.append(occ.addCurveLoop(curves))
+    return occ.addPlaneSurface(wires)
 
 
 def _edges(occ, kind, pts, point) -> list:
@@ -78,7 +81,9 @@ def _arc(occ, pts, tags) -> list:
     """An exact circular arc through its samples: one arc each between consecutive samples (a quarter of it at
     most: a full circle too)."""
     centre = occ.addPoint(*_centre(pts), 0)
-    return [occ.addCircleArc(a, centre, b) for a, b in zip(tags[:-1], tags[1:])]
+    arcs = [occ.addCircleArc(a, centre, b) for a, b in zip(tags[:-1], tags[1:])]
+    occ.remove([(0, centre)])  # a construction point only: left in, a notch's centre widened the part's box
+    return arcs
 
 
 def _area(loop) -> float:
