@@ -38,7 +38,8 @@ def main():
                 if len(areas) == 1 and geometry.layout(spec) is None:
                     (layer, area), = areas.items()
                     thickness = float(layer.rsplit("THICKNESS_", 1)[1].removesuffix("MM").replace("P", ".")) * 1e-3
-                    dxf = f"1: {area * thickness / mesh_volume - 1:+.1e}"
+                    copies = sum(p["copies"] for p in written["parts"].values())  # a guider's struts: one plan
+                    dxf = f"1: {area * thickness * copies / mesh_volume - 1:+.1e}"
                 else:
                     dxf = f"{len(areas)}"
             except InputError:

@@ -21,8 +21,8 @@ from .cad import MM, Piece, _curve, capturing
 
 # -- building and writing -------------------------------------------------------------------------------------
 def _face(occ, loops: list) -> int:
-    """An OpenCASCADE plane surface from loops of curves: the largest the outer one, turned counter-clockwise, the
-    holes clockwise (all faces of a plan facing +z, or a union leaves faces of opposite sides unmerged)."""
+    """An OpenCASCADE plane surface from loops of curves: the largest the outer one, turned counter-clockwise (all
+    faces of a plan facing +z, or a union leaves faces of opposite sides unmerged); gmsh orients the holes."""
     points = {}
 
     def point(x, y):  # one vertex where curves meet (a loop must be connected, not only closed)
@@ -34,7 +34,7 @@ def _face(occ, loops: list) -> int:
     ordered = sorted(loops, key=lambda loop: -abs(_area(loop)))
     wires = []
     for k, loop in enumerate(ordered):
-        if (_area(loop) > 0) != (k == 0):
+        if k == 0 and _area(loop) < 0:
             loop = [(kind, pts[::-1]) for kind, pts in loop[::-1]]
         curves = []
         for kind, pts in loop:
@@ -267,7 +267,9 @@ def export(spec, out: Path, parts_dir: Path | None = None) -> dict:
                                   np.concatenate([placed_points.min(axis=0), placed_points.max(axis=0)])))
     box = np.concatenate([np.min([p.mesh_box_m[:3] for p in parts], axis=0),
                           np.max([p.mesh_box_m[3:] for p in parts], axis=0)])
-    written = {"file": str(out), "parts": {p.name: {"mesh_volume_m3": p.mesh_volume_m3} for p in parts}}
+    written = {"file": str(out), "parts": {p.name: {"mesh_volume_m3": p.mesh_volume_m3,
+                                                    "copies": sum(len(piece.placements) for piece in p.pieces)}
+                                           for p in parts}}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix.lower()}")  # an earlier file is replaced only when done
     try:
