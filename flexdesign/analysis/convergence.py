@@ -68,6 +68,13 @@ def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
             q["guidance_first_parasitic_mode_frequency"] = (parasitic["frequency_hz"], "Hz")
     if (results.get("fatigue") or {}).get("safety_factor") is not None:
         q["fatigue_safety_factor"] = (results["fatigue"]["safety_factor"], "1")
+    thermal = results.get("thermal")
+    if thermal:  # the drift per kelvin of each reference (its largest translation) and the thermal stress
+        for name, ref in thermal["references"].items():
+            drift = max(ref["drift_per_kelvin"][:3], key=abs)
+            if drift != 0:
+                q[f"thermal_{name}_drift_per_kelvin"] = (drift, "m/K")
+        q["thermal_max_von_mises"] = (thermal["max_von_mises_pa"], "Pa")
     return q
 
 
