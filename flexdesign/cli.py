@@ -230,6 +230,8 @@ def _export(args):
 
     out = _out_file(args.out, (".step", ".stp", ".dxf"), "export")
     parts = Path(args.parts) if args.parts else None
+    if parts is not None and parts.exists() and not parts.is_dir():
+        raise InputError(f"--parts: {str(parts)!r} is a file (allowed a folder to write one file per part into)")
     spec = inputs.load(args.file)
     written = cad_export.export(spec, out, parts)
     for name, p in written["parts"].items():

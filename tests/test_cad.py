@@ -146,6 +146,9 @@ def test_export_refuses_what_it_cannot_draw(tmp_path, capsys):
     assert not (tmp_path / "box.dxf").exists()
     assert main(["export", str(tmp_path / "box.toml"), "--out", str(tmp_path / "box.igs")]) == 2
     assert "--out: got 'box.igs'" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "box.toml"), "--out", str(tmp_path / "box.step"), "--parts",
+                 str(tmp_path / "box.toml")]) == 2
+    assert "--parts: " in capsys.readouterr().err
     assert main(["export", str(tmp_path / "box.toml"), "--out", str(tmp_path / "box.step")]) in (0, None)
     volume, _, _ = step_solids(tmp_path / "box.step")
     assert volume == pytest.approx(10 * 2 * 2 * 1e-9, rel=1e-9)
