@@ -50,7 +50,9 @@ def figures(spec, system, facts) -> dict | None:
                           for ref in system.references},
            "sensors": {s.name: {"reading_m": float(row @ u), "reading_per_kelvin_m_per_k": float(row @ u1)}
                        for s, row in zip(system.sensors, S)},
-           "assumptions": _assumptions(system)}
+           "assumptions": _assumptions(system) + (
+               ["the large-deflection statics ([analysis] nonlinear) do not include the temperature"]
+               if spec.analysis.nonlinear else [])}
     fields = system.thermal_fields(u, stated)
     out.update(_peak(fields, system.thermal_stresses(u, stated)))
     out["max_von_mises_integration_points_pa"] = max(
