@@ -150,3 +150,41 @@ def test_stage_rom_from_superelements_matches_the_monolithic_rom():
     assert np.abs(G_a - G_b).max() < 1e-6 * np.abs(G_b).max()
     np.testing.assert_allclose(a.frequencies_hz()[:6], b.frequencies_hz()[:6], rtol=1e-3)
     assert json.dumps(a.info["M_S2P"]) == json.dumps(b.info["M_S2P"])
+
+
+def test_parts_of_other_materials(both):
+    """[part_material]: aluminium levers in a steel stage.  Each lever is reduced in aluminium (its condensed
+    output stiffness is the aluminium lever analysed alone), the stage's mass changes by exactly the levers'
+    volume times the densities' difference, and what has one material refuses the mixture by name."""
+    from flexdesign.fe.assembly import volume
+    from flexdesign.geometry import build_part, layout
+    from flexdesign.geometry.z_tilt_stage import mesh_sizes, read
+    from flexdesign.materials import LIBRARY
+
+    se, _, cache, s = both
+    mixed = inputs.parse({**STAGE, "part_material": {n: "al_7075_t6" for n in ("lever1", "lever2", "lever3")}})
+    m = analyze(mixed, n_modes=0, cache=cache)
+    lever_volume = volume(build_part(mixed, next(p for p in layout(mixed).parts if p.name == "lever1")).mesh)
+    steel, al = LIBRARY["steel_431"], LIBRARY["al_7075_t6"]
+    assert se.results["mass_kg"] - m.results["mass_kg"] == pytest.approx(3 * lever_volume * (steel.density - al.density),
+                                                                          rel=1e-9)
+    assert [p["same_as"] for p in m.results["superelements"]["parts"]] == [None, None, "lever1", "lever1"]
+    assert m.results["material"]["parts"]["lever2"]["name"] == "al_7075_t6"
+    lever = next(p for p in m.system.parts if p.name == "lever1").element
+    lever_size, _, _ = mesh_sizes(read(s.params), s.mesh.size)
+    alone = {"kind": "bridge_lever", "material": "al_7075_t6", **STAGE["lever"], "drive": "one_end",
+             "mesh": {"size": lever_size}, "fix": [{"region": "input_left_end"}, {"reference": "input_right"}]}
+    C = np.array(analyze(inputs.parse(alone), n_modes=0).results["references"]["output"]["compliance"])
+    np.testing.assert_allclose(np.linalg.inv(lever.K[:6, :6]), C, rtol=1e-8, atol=1e-8 * np.abs(C).max())
+    # thermal: the levers expand at aluminium's coefficient (the monolithic model, one material, would not)
+    assert m.results["thermal"]["references"]["platform"]["drift_per_kelvin"][2] != pytest.approx(
+        se.results["thermal"]["references"]["platform"]["drift_per_kelvin"][2], rel=0.1)
+    with pytest.raises(InputError, match="part_material: a stage of mixed materials is solved from superelements"):
+        analyze(mixed, n_modes=0, method="full")
+    with pytest.raises(InputError, match=r"part_material.lever9: not a part of this stage \(allowed guider, lever1"):
+        analyze(inputs.parse({**STAGE, "part_material": {"lever9": "steel"}}), n_modes=0, cache=cache)
+    with pytest.raises(InputError, match="part_material.lever1: unknown material 'unobtainium'"):
+        inputs.parse({**STAGE, "part_material": {"lever1": "unobtainium"}})
+    with pytest.raises(InputError, match="kind 'box' is not a stage"):
+        analyze(inputs.parse({"kind": "box", "material": "steel", "length": "10 mm", "width": "2 mm",
+                              "height": "2 mm", "part_material": {"body": "steel"}}), n_modes=0)

@@ -64,6 +64,8 @@ class Fatigue:
     upper: float
     of: str
     parts: dict = field(default_factory=dict)  # part name -> [PartField, factors, alternating, mean, case]
+    materials: dict = field(default_factory=dict)  # part name -> its material
+    missing: str | None = None  # a part's material without fatigue data
 
     @classmethod
     def for_cycle(cls, material, cycle, working_range: bool) -> "Fatigue":
@@ -73,17 +75,21 @@ class Fatigue:
     def has_data(self) -> bool:
         return bool(self.material.endurance_limit and self.material.ultimate_strength)
 
-    def add(self, part, nodal_stress: np.ndarray, case: list | None = None):
-        """One load case's nodal stress (n, 6) Pa on ``part`` (a PartField); ``case`` names it (a corner's pose)."""
-        if not self.has_data:
+    def add(self, part, nodal_stress: np.ndarray, case: list | None = None, material=None):
+        """One load case's nodal stress (n, 6) Pa on ``part`` (a PartField) of ``material`` (default the
+        accumulator's); ``case`` names it (a corner's pose)."""
+        material = material or self.material
+        if not (material.endurance_limit and material.ultimate_strength):
+            self.missing = material.name
             return
         vm, svm = stress.von_mises(nodal_stress), signed_von_mises(nodal_stress)
         alternating = 0.5 * (self.upper - self.lower) * vm
         mean = 0.5 * (self.upper + self.lower) * svm + 0.0  # no -0 printed
-        n = goodman(alternating, mean, self.material.endurance_limit, self.material.ultimate_strength)
+        n = goodman(alternating, mean, material.endurance_limit, material.ultimate_strength)
         kept = self.parts.get(part.name)
         if kept is None:
             self.parts[part.name] = [part, n, alternating, mean, np.zeros(len(n), int), [case]]
+            self.materials[part.name] = material
             return
         better = n < kept[1]
         kept[5].append(case)
@@ -102,11 +108,14 @@ class Fatigue:
                "factors_applied": "none (a data sheet's polished specimens: apply your surface, size and reliability "
                                   "factors through [material] endurance_limit)" if m.source != "inline" else "yours",
                "safety_factor": None, "hot_spots": []}
-        if not self.has_data:
-            out["reason"] = (f"material {m.name!r} has no endurance_limit and ultimate_strength (give them in an "
-                             "inline [material] table)")
+        if not self.has_data or self.missing:
+            out["reason"] = (f"material {self.missing or m.name!r} has no endurance_limit and ultimate_strength (give "
+                             "them in an inline [material] table)")
             return out
         spots = [spot for kept in self.parts.values() for spot in _hot_spots(*kept, many=len(self.parts) > 1)]
+        if len({mat.name for mat in self.materials.values()}) > 1:  # parts of other materials: each spot's
+            for spot in spots:
+                spot["material"] = self.materials[spot["part"]].name
         spots.sort(key=lambda s: s["safety_factor"])
         out["hot_spots"] = spots[:HOT_SPOTS]
         out["safety_factor"] = spots[0]["safety_factor"] if spots and np.isfinite(spots[0]["safety_factor"]) else None

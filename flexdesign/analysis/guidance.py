@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..inputs import DOF_NAMES
-from .stage import worst_corner
+from .stage import all_corners, safety_factor
 
 PARASITIC_FRACTION = 0.01
 
@@ -57,13 +57,12 @@ def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray, f
     U = system.load_states(ref)[:, working]
     to_loads = np.linalg.inv(C[np.ix_(working, working)])
     pose_range = np.asarray(guide.stroke, float)
-    corner = worst_corner(system, [U[:, j] for j in range(len(working))], to_loads, pose_range, fatigue)
+    corners = all_corners(system, [U[:, j] for j in range(len(working))], to_loads, pose_range, fatigue)
+    corner = max(corners, key=lambda c: c["max_von_mises_pa"])
     corner["loads"] = corner.pop("amplitudes")  # N, N*m on the working DOFs
-    y = system.material.yield_strength
     out["full_stroke"] = {"pose_range": pose_range.tolist(), "pose_dofs": out["working_dofs"],
                           "worst_corner": corner, "max_von_mises_pa": corner["max_von_mises_pa"],
-                          "safety_factor": (y / corner["max_von_mises_pa"]) if y and corner["max_von_mises_pa"] > 0
-                          else None}
+                          "safety_factor": safety_factor(corners)}
     return out
 
 

@@ -112,6 +112,9 @@ def _imperfect(spec, stroke, problem) -> tuple[Problem, dict]:
 def _problem(spec, stroke, problem, model=None):
     """The monolithic model (``model``, or ``problem``'s, or built), with the stroke's reference DOF held (its
     prescribed value is the stroke)."""
+    from .system import refuse_mixed_monolithic
+
+    refuse_mixed_monolithic(spec, "full")
     model = model if model is not None else problem.model if problem is not None else geometry.build(spec)
     fix = None
     if stroke is not None and stroke.reference is not None:

@@ -51,7 +51,12 @@ def write(a, timing: dict) -> dict:
                         "density_kg_m3": m.density, "yield_strength_pa": m.yield_strength, "source": m.source,
                         "ultimate_strength_pa": m.ultimate_strength, "endurance_limit_pa": m.endurance_limit,
                         "endurance_cycles": m.endurance_cycles, "thermal_expansion_per_k": m.thermal_expansion,
-                        "fatigue_source": m.fatigue_source or None},
+                        "fatigue_source": m.fatigue_source or None,
+                        **({"parts": {name: {"name": pm.name, "youngs_modulus_pa": pm.youngs_modulus,
+                                             "poisson_ratio": pm.poisson_ratio, "density_kg_m3": pm.density,
+                                             "yield_strength_pa": pm.yield_strength,
+                                             "thermal_expansion_per_k": pm.thermal_expansion, "source": pm.source}
+                                      for name, pm in spec.part_materials}} if spec.part_materials else {})},
            "mesh": {**system.mesh_summary(), "worst_jacobian_ratio": facts.worst_jacobian,
                     "poor_elements": facts.poor_elements, **facts.mesh_info},
            "mass_kg": system.total_mass}
@@ -136,10 +141,13 @@ def peak_stress(a) -> dict:
         if vm[i] > best[0]:
             best = (float(vm[i]), i, f)
     peak, i, f = best
-    y = a.spec.material.yield_strength
+    # against each part's own yield (a stage's parts of other materials)
+    ratios = [(stress.von_mises(s).max() / m.yield_strength) if m.yield_strength else None
+              for s, m in zip(a.static.stress, a.system.part_materials)]
+    worst = None if None in ratios else max(ratios)
     out = {"loaded": a.static.loaded, "max_von_mises_pa": peak, "max_von_mises_node": i,
            "max_von_mises_location_m": f.mesh.points[i].tolist(),
-           "safety_factor": (y / peak if a.static.loaded and y and peak > 0 else None),
+           "safety_factor": (1 / worst if a.static.loaded and worst and worst > 0 else None),
            "recovery": "nodal average of element-node stresses",
            # a peak on an element with Jacobian ratio < 0.05 is the mesh's, not the part's
            "at_poor_element": poor(a.facts, f.name, i)}

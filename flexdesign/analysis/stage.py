@@ -98,12 +98,18 @@ def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, workin
         c["strokes_m"] = c.pop("amplitudes")
         c["forces_n"] = (port_forces @ np.array(c["strokes_m"])).tolist()
     worst = max(corners, key=lambda c: c["max_von_mises_pa"])
-    y = system.material.yield_strength
     return {"pose_range": pose_range.tolist(), "pose_dofs": [DOF_NAMES[d] for d in working],
             "worst_corner": worst, "max_von_mises_pa": worst["max_von_mises_pa"],
-            "safety_factor": (y / worst["max_von_mises_pa"]) if y and worst["max_von_mises_pa"] > 0 else None,
+            "safety_factor": safety_factor(corners),
             "actuator_stroke_needed_m": float(max(np.abs(c["strokes_m"]).max() for c in corners)),
             "actuator_force_needed_n": float(max(np.abs(c["forces_n"]).max() for c in corners))}
+
+
+def safety_factor(corners: list) -> float | None:
+    """Against yield over the corners: the least of yield / peak over every part (parts of other materials each
+    against their own yield); None where a part's material has no yield strength or nothing is stressed."""
+    worst = max(c["utilisation"] for c in corners)
+    return 1.0 / worst if worst is not None and np.isfinite(worst) and worst > 0 else None
 
 
 def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None) -> list[dict]:
@@ -111,23 +117,26 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
     amplitudes ``to_amplitudes @ pose``, part by part (``part`` names where the peak is); each corner's
     stress also goes to ``fatigue``."""
     per_part = [system.fields(np.zeros_like(states[0]))] if states else [[]]  # the parts' meshes
+    materials = system.part_materials
     sig = system.stresses(states)  # [state][part] -> nodal stress
     corners = []
     for signs in itertools.product((-1.0, 1.0), repeat=len(pose_range)):
         pose = pose_range * np.array(signs)
         a = to_amplitudes @ pose
-        best = None
-        for k, f in enumerate(per_part[0]):
+        best, utilisation = None, 0.0
+        for k, (f, material) in enumerate(zip(per_part[0], materials)):
             corner_stress = sum(ak * s[k] for ak, s in zip(a, sig))
             vm = stress.von_mises(corner_stress)
             if fatigue is not None:
-                fatigue.add(f, corner_stress, pose.tolist())
+                fatigue.add(f, corner_stress, pose.tolist(), material)
             i = int(np.argmax(vm))
+            y = material.yield_strength
+            utilisation = None if utilisation is None or not y else max(utilisation, float(vm[i]) / y)
             if best is None or vm[i] > best[0]:
                 best = (float(vm[i]), f, i)
         peak, f, i = best
         corner = {"pose": pose.tolist(), "amplitudes": a.tolist(), "max_von_mises_pa": peak,
-                  "location_m": f.mesh.points[i].tolist(), "node": i}
+                  "location_m": f.mesh.points[i].tolist(), "node": i, "utilisation": utilisation}
         if len(per_part[0]) > 1:
             corner["part"] = f.name
         corners.append(corner)

@@ -47,7 +47,7 @@ class StageFacts:
 
 
 def part_key(spec, part, n_modes: int) -> str:
-    m = spec.material
+    m = spec.material_of(part.name)
     payload = {"part": part.key, "material": [m.youngs_modulus, m.poisson_ratio, m.density], "order": spec.mesh.order,
                "modes": n_modes, "version": __version__, "refine": REFINE_FOR_REDUCTION,
                "thermal": 2}  # the parts' thermal basis (superelements before it lack it)
@@ -98,7 +98,7 @@ def refactorised(spec, part, se: substructure.Superelement) -> substructure.Supe
 
 
 def _part_spec(spec, part):
-    return PartSpec(kind=spec.kind, material=spec.material, params={}, mesh=spec.mesh, name=part.name)
+    return PartSpec(kind=spec.kind, material=spec.material_of(part.name), params={}, mesh=spec.mesh, name=part.name)
 
 
 def perturbation(spec, part, kept: substructure.Superelement) -> dict:
@@ -188,18 +188,23 @@ def assemble(spec, layout, n_report_modes: int, cache: Cache, progress=None, pro
 
 def _assemble(spec, layout, n_modes: int, cache: Cache, progress, provide):
     reduced, facts = {}, StageFacts()
+    check_part_materials(spec, layout)
+
+    def share(p):  # equal parts of one material share one reduction
+        return p.key, spec.material_of(p.name)
+
     for part in layout.parts:
         t0 = time.perf_counter()
-        shared = part.key in reduced
+        shared = share(part) in reduced
         if shared:
-            se, hit = reduced[part.key]
-            same_as = next(p.name for p in layout.parts if p.key == part.key)
+            se, hit = reduced[share(part)]
+            same_as = next(p.name for p in layout.parts if share(p) == share(part))
         else:
             if progress:
                 cached = cache.contains(part_key(spec, part, n_modes))
                 progress(f"part {part.name}: {'cached' if cached else 'reducing'} ({n_modes} fixed-interface modes)")
             se, hit = provide(spec, part, n_modes)
-            reduced[part.key] = (se, hit)
+            reduced[share(part)] = (se, hit)
             same_as = None
         seconds = 0.0 if shared else (time.perf_counter() - t0 if hit else se.info["seconds"])
         facts.worst_jacobian = min(facts.worst_jacobian, se.info["worst_jacobian_ratio"])
@@ -215,9 +220,10 @@ def _assemble(spec, layout, n_modes: int, cache: Cache, progress, provide):
                                       None if r.axes is None else np.asarray(r.axes, float), i)
               for i, r in enumerate(layout.references)]
     for point in points:
-        point.n_nodes = int(sum(reduced[p.key][0].interface_nodes[reduced[p.key][0].interfaces.index(i)]
+        point.n_nodes = int(sum(reduced[share(p)][0].interface_nodes[reduced[share(p)][0].interfaces.index(i)]
                                 for p in layout.parts for i, target in p.ties.items() if target == point.name))
-    placed = [substructure.PlacedPart(p.name, reduced[p.key][0], p.rotation, p.offset, p.ties) for p in layout.parts]
+    placed = [substructure.PlacedPart(p.name, reduced[share(p)][0], p.rotation, p.offset, p.ties,
+                                      spec.material_of(p.name)) for p in layout.parts]
     masses = {name: np.asarray(m(material) if callable(m) else m, float) for name, m in layout.lumped_masses.items()}
     lumped = {name: np.asarray(k, float) for name, k in layout.lumped_springs.items()}
     from ..fe.ports import drive_ports
@@ -236,6 +242,17 @@ def _assemble(spec, layout, n_modes: int, cache: Cache, progress, provide):
     stage = substructure.AssembledStage(points, placed, material, masses, lumped, springs, fixes, list(spec.loads),
                                         sensors, ports, driven.series, driven.drives)
     return stage, facts
+
+
+def check_part_materials(spec, layout):
+    """[part_material] names parts of this stage (its monolithic model and other kinds have one material)."""
+    if not spec.part_materials:
+        return
+    names = [p.name for p in layout.parts] if layout is not None else []
+    for name, _ in spec.part_materials:
+        if name not in names:
+            raise InputError(f"part_material.{name}: not a part of this stage (allowed "
+                             f"{', '.join(names) if names else 'none: kind ' + repr(spec.kind) + ' is not a stage'})")
 
 
 def _merged(own, defaults):

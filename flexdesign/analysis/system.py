@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
+
 from .. import geometry
 from ..fe import quality
 from ..fe.problem import Problem
@@ -54,6 +56,7 @@ def build_system(spec, timing: dict, refine: int = 0, method: str | None = None,
     """(system, facts).  ``model``: the meshed ``spec`` when the caller has it (the full path only);
     ``perturb``: ``spec`` is a design perturbation of a nominal model (:class:`Perturbation`)."""
     t0 = time.perf_counter()
+    refuse_mixed_monolithic(spec, method, model)
     if method_of(spec, method) == "superelements" and model is None:
         layout = geometry.layout(spec)
         stage, parts = superelements.assemble(spec, layout, n_modes, cache or Cache(), progress,
@@ -76,6 +79,18 @@ def build_system(spec, timing: dict, refine: int = 0, method: str | None = None,
     return problem, Facts(model.description, model.mesh_info, model.stage, model.guide, model.analytic, worst,
                           int((ratios < quality.POOR_ELEMENT).sum()),
                           {"part": quality.poor_element_nodes(model.mesh, ratios)})
+
+
+def refuse_mixed_monolithic(spec, method: str | None = None, model=None):
+    """A stage of mixed materials ([part_material]) is solved from superelements only: its monolithic model (--full,
+    the large-deflection statics) has one material."""
+    if not spec.part_materials:
+        return
+    superelements.check_part_materials(spec, geometry.layout(spec))
+    if method_of(spec, method) != "superelements" or model is not None:
+        raise InputError("part_material: a stage of mixed materials is solved from superelements only (its monolithic "
+                         "model, --full, [analysis] method = \"full\" and the large-deflection statics, has one "
+                         "material); remove the one or the other")
 
 
 def poor(facts: Facts, part: str, node: int) -> bool:

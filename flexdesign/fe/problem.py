@@ -231,6 +231,11 @@ class Problem:
 
         return [nodal_stress(self.mesh, self.material, self.node_displacements(u_full))]
 
+    @property
+    def part_materials(self) -> list:
+        """Each part's material, in the order of :meth:`fields` (one part here)."""
+        return [self.material]
+
     def thermal_response(self, temperature) -> np.ndarray:
         """Full displacement under a temperature field (:class:`~.thermal.Temperature`) alone: the file's loads
         and prescribed values zero (superpose them); rigid references' bodies expand (:mod:`.thermal`), springs do

@@ -338,6 +338,7 @@ class PlacedPart:
     rotation: np.ndarray
     offset: np.ndarray
     ties: dict
+    material: object = None  # its own ([part_material]); None: the stage's
 
 
 @dataclass
@@ -583,11 +584,19 @@ class AssembledStage:
         """Each part's nodal stress (global axes, Pa) in state ``u``."""
         out = []
         for part, E in zip(self.parts, self._maps):
-            out.append(stress.rotated(part.element.stress(E @ u, self.material), part.rotation))
+            out.append(stress.rotated(part.element.stress(E @ u, self.material_of(part)), part.rotation))
         return out
 
     def stresses(self, states: list) -> list:
         return [self.part_stresses(u) for u in states]
+
+    def material_of(self, part: PlacedPart):
+        return part.material or self.material
+
+    @property
+    def part_materials(self) -> list:
+        """Each part's material, in the order of :meth:`fields`."""
+        return [self.material_of(p) for p in self.parts]
 
     def _thermal_parts(self, temperature):
         """Per part: (part, E, e0, (load, held field, held stress)) -- e0 the interfaces' offset where the bodies
@@ -595,9 +604,9 @@ class AssembledStage:
         its expansion coefficient times the temperature's four, then alpha_s T_s per face."""
         from . import thermal
 
-        alpha = thermal.expansion_coefficient(self.material)
         by_name = {p.name: p for p in self.references}
         for part, E in zip(self.parts, self._maps):
+            alpha = thermal.expansion_coefficient(self.material_of(part))
             se = part.element
             e0 = np.zeros(se.n_interface + se.n_modes)
             faces = np.zeros(len(se.interfaces))
@@ -629,7 +638,7 @@ class AssembledStage:
         return out
 
     def thermal_stresses(self, u: np.ndarray, temperature) -> list:
-        return [stress.rotated(part.element.stress(E @ u + e0, self.material) + held_stress, part.rotation)
+        return [stress.rotated(part.element.stress(E @ u + e0, self.material_of(part)) + held_stress, part.rotation)
                 for part, E, e0, (_, _, held_stress) in self._thermal_parts(temperature)]
 
     def placed_mesh(self, part: PlacedPart) -> Mesh:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..drives import DRIVES, Drive
+from ..errors import InputError
 from ..materials import LIBRARY, Material, get_material
 from ..units import article
 from .files import read_description
@@ -201,6 +202,11 @@ class PartSpec:
     analysis: AnalysisSpec = AnalysisSpec()
     drive: Drive | None = None  # [actuator]: the drive at every port without its own
     thermal: ThermalSpec | None = None  # [thermal]: the static thermal response is computed too
+    part_materials: tuple = ()  # [part_material]: (stage part name, Material) where not ``material``
+
+    def material_of(self, part: str) -> Material:
+        """A stage part's material: its [part_material] entry, else the description's."""
+        return dict(self.part_materials).get(part, self.material)
 
     def with_mesh_size(self, size: float) -> "PartSpec":
         return replace(self, mesh=replace(self.mesh, size=size))
@@ -381,6 +387,11 @@ DESCRIPTION = Table("description", "a part or stage description: `kind`, `materi
     Field("port", Nested(PORT, many=True), None, "actuator ports (added to the kind's)"),
     Field("thermal", Nested(THERMAL), None, "the static thermal response to a temperature change",
           default_doc="none"),
+    Field("part_material", Mapping(Anything("a library name or an inline material table"), what="part",
+                                   identifiers=False), None,
+          "a stage's parts of other materials, by part name (guider, lever1 ...): e.g. {lever1 = \"al_7075_t6\"}; "
+          "such a stage is solved from superelements (each part reduced in its own material)",
+          default_doc="every part of `material`"),
 ], open=True)
 COMMON_KEYS = set(DESCRIPTION.keys())
 
@@ -413,7 +424,8 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
                     fixes=tuple(fixes), references=tuple(references), loads=tuple(loads), springs=tuple(springs),
                     probes=tuple(probes), sensors=tuple(sensors), ports=tuple(ports),
                     source_dir=source_dir or Path.cwd(), name=str(top["name"] or name),
-                    analysis=_analysis(top["analysis"]), drive=drive(top["actuator"]), thermal=top["thermal"])
+                    analysis=_analysis(top["analysis"]), drive=drive(top["actuator"]), thermal=top["thermal"],
+                    part_materials=_part_materials(top["part_material"] or {}))
 
 
 def _analysis(table: dict | None) -> AnalysisSpec:
@@ -485,6 +497,16 @@ def drive(table: dict | None) -> Drive | None:
     tilt = base.rotational[1:] if table["tilt_stiffness"] is None else (table["tilt_stiffness"],) * 2
     axial = base.axial if table["axial_stiffness"] is None else table["axial_stiffness"]
     return Drive(base.name, axial, tuple(lateral), (roll, *tilt), base.source)
+
+
+def _part_materials(table: dict) -> tuple:
+    out = []
+    for name, value in table.items():
+        try:
+            out.append((name, _material(value)))
+        except InputError as exc:
+            raise InputError(f"part_material.{name}: {str(exc).split(': ', 1)[-1]}") from None
+    return tuple(out)
 
 
 def _material(value) -> Material:
