@@ -224,3 +224,10 @@ def test_a_guider_whose_boss_is_held_is_refused_by_name():
     held = {**NOTCH, "mesh": {"size": "1 mm"}, "fix": [{"region": "strut_outer_ends"}, {"reference": "boss"}]}
     with pytest.raises(InputError, match=r"fix: the guider's working DOFs \['z', 'rx', 'ry'\] of reference 'boss'"):
         analyze(inputs.parse(held), n_modes=0)
+
+
+def test_a_material_without_yield_or_fatigue_data_gives_no_factor_and_says_why():
+    plain = {**NOTCH, "material": {"E": "200 GPa", "nu": 0.3, "density": "7800 kg/m^3"}, "mesh": {"size": "1 mm"}}
+    r = _guidance(plain)
+    assert r["guidance"]["full_stroke"]["safety_factor"] is None
+    assert r["fatigue"]["safety_factor"] is None and "endurance_limit" in r["fatigue"]["reason"]

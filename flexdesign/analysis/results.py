@@ -134,16 +134,11 @@ def ports_and_sensors(system, u: np.ndarray, ports: list) -> dict:
 
 def peak_stress(a) -> dict:
     """The peak nodal von Mises stress under the loads: where (which part), its safety factor."""
-    best = (-1.0, 0, a.static.fields[0])
-    for f, s in zip(a.static.fields, a.static.stress):
-        vm = stress.von_mises(s)
-        i = int(np.argmax(vm))
-        if vm[i] > best[0]:
-            best = (float(vm[i]), i, f)
-    peak, i, f = best
+    peaks = stress.peak_per_part(a.static.stress)
+    k = max(range(len(peaks)), key=lambda k: peaks[k][0])  # the first part of the largest
+    (peak, i), f = peaks[k], a.static.fields[k]
     # against each part's own yield (a stage's parts of other materials)
-    ratios = [(stress.von_mises(s).max() / m.yield_strength) if m.yield_strength else None
-              for s, m in zip(a.static.stress, a.system.part_materials)]
+    ratios = [p / m.yield_strength if m.yield_strength else None for (p, _), m in zip(peaks, a.system.part_materials)]
     worst = None if None in ratios else max(ratios)
     out = {"loaded": a.static.loaded, "max_von_mises_pa": peak, "max_von_mises_node": i,
            "max_von_mises_location_m": f.mesh.points[i].tolist(),

@@ -108,8 +108,11 @@ def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, workin
 def safety_factor(corners: list) -> float | None:
     """Against yield over the corners: the least of yield / peak over every part (parts of other materials each
     against their own yield); None where a part's material has no yield strength or nothing is stressed."""
-    worst = max(c["utilisation"] for c in corners)
-    return 1.0 / worst if worst is not None and np.isfinite(worst) and worst > 0 else None
+    values = [c["utilisation"] for c in corners]
+    if None in values:
+        return None
+    worst = max(values)
+    return 1.0 / worst if np.isfinite(worst) and worst > 0 else None
 
 
 def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None) -> list[dict]:
@@ -142,6 +145,3 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
         corners.append(corner)
     return corners
 
-
-def worst_corner(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None) -> dict:
-    return max(all_corners(system, states, to_amplitudes, pose_range, fatigue), key=lambda c: c["max_von_mises_pa"])

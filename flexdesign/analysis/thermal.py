@@ -56,14 +56,14 @@ def figures(spec, system, facts) -> dict | None:
     fields = system.thermal_fields(u, stated)
     out.update(_peak(fields, system.thermal_stresses(u, stated)))
     out["max_von_mises_integration_points_pa"] = max(
-        fe_thermal.integration_point_peak(f.mesh, system.material, f.displacement, stated.at(f.mesh.points))
-        for f in fields)
+        fe_thermal.integration_point_peak(f.mesh, material, f.displacement, stated.at(f.mesh.points))
+        for f, material in zip(fields, system.part_materials))
     if out["max_von_mises_pa"] > SPURIOUS * out["max_von_mises_integration_points_pa"]:
         out["warning"] = (f"the nodal thermal stress peak ({out['max_von_mises_pa'] / 1e6:.4g} MPa) is "
                           f"{out['max_von_mises_pa'] / out['max_von_mises_integration_points_pa']:.3g} x the integration "
                           "points' (where the stiffness is exact): a zero-energy mode of the reduced-integration hex20 "
-                          "(a coarse mesh, e.g. one element through a section) is excited; refine [mesh] size before trusting the thermal "
-                          "stress")
+                          "(a coarse mesh, e.g. one element through a section) is excited; refine [mesh] size before "
+                          "trusting the thermal stress")
     about = facts.stage.platform if facts.stage else facts.guide.reference if facts.guide else None
     if about is not None:
         size = float(np.ptp(np.vstack([f.mesh.points for f in fields]), axis=0).max())
@@ -72,13 +72,9 @@ def figures(spec, system, facts) -> dict | None:
 
 
 def _peak(fields, stresses) -> dict:
-    best = (-1.0, 0, fields[0])
-    for f, s in zip(fields, stresses):
-        vm = stress.von_mises(s)
-        i = int(np.argmax(vm))
-        if vm[i] > best[0]:
-            best = (float(vm[i]), i, f)
-    peak, i, f = best
+    peaks = stress.peak_per_part(stresses)
+    k = max(range(len(peaks)), key=lambda k: peaks[k][0])
+    (peak, i), f = peaks[k], fields[k]
     out = {"max_von_mises_pa": peak, "max_von_mises_location_m": f.mesh.points[i].tolist(),
            "max_displacement_m": float(max(np.linalg.norm(g.displacement, axis=1).max() for g in fields))}
     if len(fields) > 1:

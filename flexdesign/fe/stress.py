@@ -63,6 +63,16 @@ def von_mises(s: np.ndarray) -> np.ndarray:
     return np.sqrt(0.5 * ((xx - yy) ** 2 + (yy - zz) ** 2 + (zz - xx) ** 2) + 3 * (yz**2 + xz**2 + xy**2))
 
 
+def peak_per_part(stresses: list) -> list[tuple[float, int]]:
+    """Each part's largest nodal von Mises stress (Pa) and the node it is at."""
+    out = []
+    for s in stresses:
+        vm = von_mises(s)
+        i = int(np.argmax(vm))
+        out.append((float(vm[i]), i))
+    return out
+
+
 def voigt_to_tensor(s: np.ndarray) -> np.ndarray:
     """Voigt (..., 6: xx yy zz yz xz xy) -> (..., 3, 3)."""
     s = np.asarray(s)

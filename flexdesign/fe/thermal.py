@@ -41,7 +41,7 @@ class Temperature:
 
     def in_frame(self, rotation: np.ndarray, offset: np.ndarray) -> np.ndarray:
         """The field on a part placed at global = rotation @ local + offset, as coefficients of
-        [1, x, y, z] in the part's own frame (:data:`BASIS`)."""
+        [1, x, y, z] in the part's own frame (:func:`basis_fields`)."""
         g = np.asarray(self.gradient, float)
         return np.concatenate([[self.delta + g @ (np.asarray(offset, float) - np.asarray(self.origin, float))],
                                rotation.T @ g])

@@ -61,10 +61,6 @@ def capturing():
         _state = saved
 
 
-def active() -> bool:
-    return _state.active
-
-
 # -- reading the kinds' geometry -----------------------------------------------------------------------------
 def capture_plan(gmsh):
     """Read the current gmsh 2-D model's named surfaces (called by morph.plan while capturing)."""

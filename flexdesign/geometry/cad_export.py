@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import InputError
 from .cad import MM, Piece, _curve, capturing
 
+
 # -- building and writing -------------------------------------------------------------------------------------
 def _face(occ, loops: list) -> int:
     """An OpenCASCADE plane surface from loops of curves: the largest the outer one, turned counter-clockwise (all
@@ -290,7 +291,6 @@ def export(spec, out: Path, parts_dir: Path | None = None) -> dict:
                 write_step(path, [(p.name, p.pieces, np.eye(3), np.zeros(3))])
             written["parts"][p.name]["file"] = str(path)
     return written
-
 
 
 def _distinct(parts: list, stage) -> list:
