@@ -68,6 +68,13 @@ def test_moment_cycle_matches_the_closed_form_goodman_line():
     other = next(s for s in f["hot_spots"] if s["location_m"][1] > 0)
     assert other["safety_factor"] == pytest.approx(SE / other["alternating_von_mises_pa"], rel=1e-9)
     assert f["cycle"] == {"min": -0.5, "max": 1.0, "of": "the file's loads"}
+    assert "warning" not in f  # 196 MPa: elastic, below 7075-T6's 503 MPa
+
+
+def test_a_cycle_beyond_yield_says_goodman_does_not_hold():
+    """Three times the moment: the neck's 590 MPa passes the 503 MPa yield (Langer's line), and the factor says so."""
+    a = analyze(hinge("{min = 0.0, max = 1.0}", '[[load]]\nreference = "tip"\nmoment = [0, 0, 0.012]'), n_modes=0)
+    assert "beyond the yield strength 503 MPa" in a.results["fatigue"]["warning"]
 
 
 def test_rotation_about_a_mean_matches_the_closed_form():

@@ -118,10 +118,26 @@ class Fatigue:
                 spot["material"] = self.materials[spot["part"]].name
         spots.sort(key=lambda s: s["safety_factor"])
         out["hot_spots"] = spots[:HOT_SPOTS]
+        yielding = _yielding(spots, self.materials)
+        if yielding:
+            out["warning"] = yielding
         out["safety_factor"] = spots[0]["safety_factor"] if spots and np.isfinite(spots[0]["safety_factor"]) else None
         if out["safety_factor"] is None:
             out["reason"] = "nothing alternates and no mean stress is tensile (unloaded)"
         return out
+
+
+def _yielding(spots: list, materials: dict) -> str | None:
+    """Where a hot spot's cycle reaches yield (Langer's line: alternating + |mean| >= yield), Goodman's elastic
+    cycling does not hold: it yields in the first cycles."""
+    for spot in spots:
+        material = materials[spot["part"]] if "part" in spot else next(iter(materials.values()))
+        peak = spot["alternating_von_mises_pa"] + abs(spot["mean_signed_von_mises_pa"])
+        if material.yield_strength and peak >= material.yield_strength:
+            return (f"a hot spot's cycle reaches {peak / 1e6:.4g} MPa, beyond the yield strength "
+                    f"{material.yield_strength / 1e6:.4g} MPa (Langer's line): it yields in the first cycles and the "
+                    "Goodman factor, which assumes elastic cycling, does not hold there")
+    return None
 
 
 def _hot_spots(part, n, alternating, mean, case_index, cases, many: bool) -> list[dict]:

@@ -100,6 +100,8 @@ def fatigue_lines(f: dict | None) -> list[str]:
     lines = [f"fatigue safety factor {f['safety_factor']:.3g} (Goodman, signed von Mises mean; cycle {c['min']:g} .. "
              f"{c['max']:g} of {c['of']}; Se {f['endurance_limit_pa'] / 1e6:.4g} MPa at {f['endurance_cycles']:.3g} "
              f"cycles, Sut {f['ultimate_strength_pa'] / 1e6:.4g} MPa; factors applied: {f['factors_applied']})"]
+    if f.get("warning"):
+        lines.append(f"  WARNING: {f['warning']}")
     for spot in f["hot_spots"][:3]:
         where = f"{spot['part']} " if spot.get("part") else ""
         lines.append(f"  hot spot {where}at {[round(v, 6) for v in spot['location_m']]} m: factor "
