@@ -71,6 +71,19 @@ def compare(se: dict, full: dict) -> str:
     return ", ".join(parts)
 
 
+def floor_line(phases: dict) -> str:
+    """A part's reduction against its floor: PARDISO's numeric factorisation of the part's stiffness alone (issue 32:
+    the Craig-Bampton reduction - factorisation, constraint modes, fixed-interface modes - within 2x of it)."""
+    floor = phases["factorisation_numeric"]
+    craig_bampton = (phases["factorisation_analysis"] + floor + phases["constraint_modes"]
+                     + phases["fixed_interface_modes"])
+    rest = ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in phases.items()
+                     if k in ("mesh", "assembly", "dof_map", "stress", "thermal_basis"))
+    return (f"floor (numeric factorisation) {floor:.1f} s; Craig-Bampton {craig_bampton:.1f} s = {craig_bampton / floor:.2f}x "
+            f"the floor (analysis {phases['factorisation_analysis']:.1f} s, constraint modes "
+            f"{phases['constraint_modes']:.1f} s, fixed-interface modes {phases['fixed_interface_modes']:.1f} s); {rest}")
+
+
 def stage(name, path, changes_warm, change_part, skip_full):
     cache = Path(tempfile.mkdtemp(prefix="se-bench-"))
     print(f"\n{name} ({path.name})")
@@ -80,6 +93,8 @@ def stage(name, path, changes_warm, change_part, skip_full):
     for p in cold["superelements"]["parts"]:
         print(f"    {p['name']}: {p['dofs']} DOFs, {p['interface_dofs']} interface DOFs + {p['modes_kept']} modes "
               f"(to {p['cutoff_hz']:.4g} Hz), {p['seconds_to_reduce']:.1f} s" + (f" (as {p['same_as']})" if p["same_as"] else ""))
+        if not p["same_as"]:
+            print("      " + floor_line(p["reduction_phases_s"]))
     warm = run(path, "superelements", cache, changes_warm)
     print(f"  warm, only {', '.join(changes_warm)} changed: {warm['seconds']:.1f} s, peak {warm['peak_gb']:.2f} GB")
     part = run(path, "superelements", cache, change_part)

@@ -108,7 +108,8 @@ def test_a_factorised_model_keeps_each_matrix_once():
     assert isinstance(problem.K, SymmetricMatrix) and isinstance(problem.M, SymmetricMatrix)
     assert "K_red" not in vars(problem) and "M_red" not in vars(problem)
     assert not hasattr(problem.factor, "A")
-    assert abs(sp.triu(problem.K_red) - problem.factor.upper).max() == 0
+    # the same sums in another order (the factor's is symmetric.congruence_upper's)
+    assert abs(sp.triu(problem.K_red) - problem.factor.upper).max() <= 1e-14 * abs(problem.factor.upper).max()
     f, _ = problem.modes(2)
     assert "M_red" not in vars(problem)  # the modal solve applies T^T M T without forming it
     w2 = scipy.linalg.eigh(problem.K_red.toarray(), problem.M_red.toarray(), eigvals_only=True)

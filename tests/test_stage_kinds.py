@@ -92,7 +92,8 @@ def test_reference_local_axes_rotate_the_compliance():
     Ct = np.array(r["references"]["tip"]["compliance"])
     A = np.array(axes + [[0.0, 0.0, 1.0]])
     L = np.kron(np.eye(2), A)
-    np.testing.assert_allclose(Ct, L @ C @ L.T, rtol=1e-6, atol=1e-12 * np.abs(C).max())
+    # atol: the couplings that are zero by symmetry come out as the solve's round-off, ~1e-12 of the largest entry
+    np.testing.assert_allclose(Ct, L @ C @ L.T, rtol=1e-6, atol=1e-11 * np.abs(C).max())
 
 
 def test_axes_must_be_perpendicular():

@@ -186,6 +186,18 @@ def assemble(spec, layout, n_report_modes: int, cache: Cache, progress=None, pro
         n_modes *= 2
 
 
+def reduction_phases(info: dict) -> dict:
+    """What the part's reduction cost, phase by phase (s; for a part from the cache, when it was reduced): mesh,
+    assembly, the DOF map's congruence, PARDISO's analysis and numeric factorisation (the floor a reduction is
+    measured against: ``benchmarks/superelements.py``), constraint modes, fixed-interface modes, stresses, thermal
+    basis."""
+    keys = {"mesh": "mesh_s", "assembly": "assembly_s", "dof_map": "reduction_s",
+            "factorisation_analysis": "factorization_analysis_s", "factorisation_numeric": "factorization_numeric_s",
+            "constraint_modes": "constraint_modes_s", "fixed_interface_modes": "modal_solve_s", "stress": "stress_s",
+            "thermal_basis": "thermal_basis_s", "total": "seconds"}
+    return {name: float(info[key]) for name, key in keys.items() if isinstance(info.get(key), (int, float))}
+
+
 def _assemble(spec, layout, n_modes: int, cache: Cache, progress, provide):
     reduced, facts = {}, StageFacts()
     check_part_materials(spec, layout)
@@ -214,7 +226,7 @@ def _assemble(spec, layout, n_modes: int, cache: Cache, progress, provide):
                             "interface_dofs": se.n_interface, "interfaces": list(se.interfaces),
                             "modes_kept": se.n_modes, "cutoff_hz": se.info["highest_mode_hz"],
                             "seconds_to_reduce": seconds, "cache_hit": bool(hit and not shared),
-                            "same_as": same_as})
+                            "same_as": same_as, "reduction_phases_s": reduction_phases(se.info)})
     material = spec.material
     points = [substructure.StagePoint(r.name, np.asarray(r.point, float),
                                       None if r.axes is None else np.asarray(r.axes, float), i)

@@ -1,6 +1,7 @@
 """Stiffness and consistent-mass matrices of isotropic linear elasticity.
 
-A vectorised isoparametric kernel over all elements at once (chunked to bound memory).  It is
+An isoparametric kernel over blocks of elements: the shape gradients batched in numpy, each element's 3x3
+node-pair blocks summed into the global pattern by a compiled loop (:mod:`.kernels`).  It is
 tested equal to scikit-fem's generic ``asm`` of ``linear_elasticity`` and ``mass`` to 1e-12; it
 exists because the generic assembly dominates the run time of large models (issue 8).
 
@@ -31,7 +32,7 @@ def jacobians(points, elements, element_type, xi):
     et = ELEMENTS[element_type]
     _, dN = et.shape(xi)  # (nq, nn, 3)
     X = points[elements]  # (ne, nn, 3)
-    J = np.einsum("eni,qnj->eqij", X, dN)
+    J = np.matmul(X.transpose(0, 2, 1)[:, None], dN[None])  # batched products: einsum's generic loop was 5x slower
     det = np.linalg.det(J)
     return J, det, dN
 
@@ -44,20 +45,8 @@ def gradients(points, elements, element_type, xi):
         raise InputError(f"mesh: element {bad} is inverted or degenerate (Jacobian determinant "
                          f"{det.min():.3g} <= 0); remesh, or turn on high-order optimisation")
     invJ = np.linalg.inv(J)  # dxi_j/dx_i
-    G = np.einsum("qnj,eqji->eqni", dN, invJ)
+    G = np.matmul(dN[None], invJ)
     return G, det
-
-
-def _element_blocks(G, wdet, lam, mu):
-    """Ke as 3x3 blocks (ne, nn, nn, 3, 3), Ke[a, b, i, j] = int lam G_ai G_bj + mu G_aj G_bi
-    + mu delta_ij G_a.G_b: one batched product P = sum_q (sqrt(w) G)^T (sqrt(w) G) per element
-    (exactly symmetric) instead of B^T D B with its zeros (7x fewer operations for tet10)."""
-    ne, nq, nn, _ = G.shape
-    Gs = (G * np.sqrt(wdet)[:, :, None, None]).reshape(ne, nq, 3 * nn)
-    P = np.matmul(Gs.transpose(0, 2, 1), Gs).reshape(ne, nn, 3, nn, 3).transpose(0, 1, 3, 2, 4)  # [a, b, i, j]
-    Ke = lam * P + mu * P.transpose(0, 1, 2, 4, 3)
-    Ke += (mu * np.trace(P, axis1=3, axis2=4))[..., None, None] * np.eye(3)
-    return Ke
 
 
 def node_pattern(elements: np.ndarray, n_nodes: int):
@@ -77,6 +66,8 @@ def assemble(mesh, material, mass: bool = True):
     Element matrices are summed straight into the node-pair pattern (3x3 blocks for K, one scalar
     per pair for M, whose blocks are scalar x identity), never as a list of every element entry:
     about 170 bytes per element node pair at the peak (flexdesign.memory), a third of that list."""
+    from . import kernels
+
     et = mesh.etype
     ne, nn = mesh.elements.shape
     check_memory(assembly_bytes(ne, nn), f"assembling {ne} {et.name} elements ({mesh.n_dofs} DOFs)",
@@ -94,7 +85,7 @@ def assemble(mesh, material, mass: bool = True):
         elems = mesh.elements[start:start + chunk]
         where = position[start:start + chunk].ravel()
         G, det = gradients(mesh.points, elems, et.name, xk)
-        np.add.at(k_blocks, (9 * where[:, None] + np.arange(9)).ravel(), _element_blocks(G, det * wk, lam, mu).ravel())
+        kernels.add_stiffness_blocks(G, det * wk, lam, mu, position[start:start + chunk], k_blocks)
         if mass:
             _, detm, _ = jacobians(mesh.points, elems, et.name, xm)
             m = np.einsum("eq,qa,qb->eab", detm * wm, Nm, Nm) * material.density

@@ -20,7 +20,7 @@ from ..errors import InputError
 from ..memory import release_freed_memory
 from . import assembly, constraints, loads, solvers
 from .ports import drive_ports
-from .symmetric import SymmetricMatrix, upper_triangle
+from .symmetric import SymmetricMatrix, congruence_upper
 
 # iterative refinement steps for the solves a reduced model reuses (``Problem.refine``): a thin strip's K
 # (condition ~1e9) keeps ~8 digits in one direct solve; one step gave a ROM static gain 5.5e-8 off, two 1e-9
@@ -298,7 +298,7 @@ class Problem:
         # only the upper triangle of T^T K T is kept (the full one is freed before the factorisation);
         # Problem.K_red remakes it for a reduced model
         T = dofmap.T
-        upper = upper_triangle(T.T @ K @ T)
+        upper = congruence_upper(K, T)
         K = SymmetricMatrix.from_full(K) if keep_stiffness else None  # each triangle kept once
         M = SymmetricMatrix.from_full(M)
         timing["reduction_s"] = time.perf_counter() - t0
@@ -311,6 +311,7 @@ class Problem:
                                            progress=progress if dofmap.n_full >= LONG_WORK_DOFS else None)
         del upper
         timing["factorization_s"] = time.perf_counter() - t0
+        timing.update({f"factorization_{phase}_s": t for phase, t in getattr(factor, "seconds", {}).items()})
         timing["solver"] = factor.backend
         if getattr(factor, "predicted_bytes", None):
             timing["factor_memory_predicted_gb"] = factor.predicted_bytes / 1e9  # PARDISO's analysis phase

@@ -10,6 +10,7 @@ quadratic-tet model on two cores.  Where pypardiso is not installed (it ships fo
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,12 +53,20 @@ def available_backend() -> str:
 # iparm[24] = 2 runs them on both cores (0.042 s; six right-hand sides 0.086 s instead of 0.375 s)
 PARDISO_IPARM = np.zeros(64, dtype=np.int32)
 PARDISO_IPARM[[0, 1, 9, 17, 20, 24, 34]] = [1,  # the values below, not the defaults
-                                            2,  # nested-dissection ordering (METIS)
+                                            3,  # nested dissection, METIS's parallel (OpenMP) one: the same factor,
+                                            # its ordering in 2.6 s instead of 3.7 s at 254 k DOFs (2 cores)
                                             8,  # pivot perturbation 1e-8 (MKL's default for symmetric)
                                             -1,  # report the factor's non-zeros (iparm[17])
                                             1,  # Bunch-Kaufman pivoting (MKL's default; unused for SPD)
                                             2,  # parallel forward / backward substitution
                                             1]  # zero-based indices: scipy's own arrays, no copy per call
+
+
+# for SPD matrices also: the two-level parallel factorisation (iparm[23] = 1) on PARDISO's variable-block (VBSR)
+# copy of the matrix (iparm[36] = -90: rows whose patterns agree to 90 % are one block - a solid's three DOFs
+# per node).  Measured on two cores: the Li lever (254 k DOFs) analysis + numeric factorisation 6.9 -> 5.5 s,
+# its factor 1.98 -> 1.67 GB; the Li guider (524 k) 39.6 -> 32.4 s, 5.39 -> 4.69 GB, solves 20 % faster
+SPD_IPARM = [1, -90]
 
 
 def pardiso_factor_bytes(iparm) -> int:
@@ -99,6 +108,8 @@ def _pardiso_analysis(upper: sp.csr_matrix, mtype: int = 2):
 
     solver = pypardiso.PyPardisoSolver(mtype=mtype)
     solver.iparm[:] = PARDISO_IPARM
+    if mtype == 2:
+        solver.iparm[[23, 36]] = SPD_IPARM
     solver.set_phase(11)
     _call_pardiso(solver, upper, np.zeros((upper.shape[0], 1)))
     return solver, pardiso_factor_bytes(solver.iparm)
@@ -130,6 +141,7 @@ class Factorization:
             raise InputError("model: every DOF is fixed; nothing to solve")
         self.predicted_bytes = None
         self.inertia = None  # (positive, negative) eigenvalues, where the factorisation tells
+        self.seconds = {}  # PARDISO's phases: "analysis" (ordering, symbolic) and "numeric"
         diag = A.diagonal()
         if not indefinite and np.any(diag <= 0):
             i = int(np.argmax(diag <= 0))
@@ -142,12 +154,16 @@ class Factorization:
             try:
                 # analysis first: PARDISO's own prediction of the factor's memory, checked against what the
                 # machine has free before the numerical factorisation
+                t0 = time.perf_counter()
                 self._solver, self.predicted_bytes = _pardiso_analysis(self.upper, -2 if indefinite else 2)
+                self.seconds["analysis"] = time.perf_counter() - t0
                 check_memory(self.predicted_bytes, f"factorising {self.n} DOFs", "PARDISO's estimate")
                 if progress:
                     progress(f"factorising {self.n} DOFs (PARDISO predicts {self.predicted_bytes / 1e9:.2f} GB)")
+                t0 = time.perf_counter()
                 self._solver.set_phase(22)
                 _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
+                self.seconds["numeric"] = time.perf_counter() - t0  # a reduction's floor (benchmarks/superelements.py)
                 if indefinite:  # iparm(22), iparm(23): the numbers of positive and negative eigenvalues
                     self.inertia = (int(self._solver.iparm[21]), int(self._solver.iparm[22]))
             except pypardiso.pardiso_wrapper.PyPardisoError as exc:

@@ -24,16 +24,25 @@ def nodal_stresses(mesh, material, fields: list, large: bool = False) -> list:
     et = mesh.etype
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xi = et.natural_nodes
-    totals = [np.zeros((mesh.n_nodes, 6)) for _ in fields]
     count = np.bincount(mesh.elements.ravel(), minlength=mesh.n_nodes).astype(float)
+    if not large:
+        from . import kernels  # compiled: the loop over fields without numpy's temporaries (5x faster)
+
+        stacked = np.ascontiguousarray(np.array(fields, dtype=float).reshape(len(fields), mesh.n_nodes, 3))
+        totals = np.zeros((len(fields), mesh.n_nodes, 6))
+        for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
+            elems = mesh.elements[start:start + CHUNK_ELEMENTS]
+            G, _ = gradients(mesh.points, elems, et.name, xi)  # (ne, nq=nn, nn, 3)
+            kernels.add_nodal_stresses(G, elems, stacked, lam, mu, totals)
+        return list(totals / count[None, :, None])
+    totals = [np.zeros((mesh.n_nodes, 6)) for _ in fields]
     for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
         elems = mesh.elements[start:start + CHUNK_ELEMENTS]
         G, _ = gradients(mesh.points, elems, et.name, xi)  # (ne, nq=nn, nn, 3)
         Gt = G.transpose(0, 1, 3, 2)  # [e, q, i, n]
         for total, u_nodes in zip(totals, fields):
             grad = np.matmul(Gt, u_nodes[elems][:, None]).transpose(0, 1, 3, 2)  # du_j/dx_i -> [e, q, j, i]
-            recover = _cauchy_from_gradient if large else _stress_from_gradient
-            np.add.at(total, elems, recover(grad, lam, mu))  # (ne, nn, 6)
+            np.add.at(total, elems, _cauchy_from_gradient(grad, lam, mu))  # (ne, nn, 6)
     return [total / count[:, None] for total in totals]
 
 

@@ -129,6 +129,7 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     refs = problem.references
     idx = interface_index(problem)
     KinvCt = np.column_stack([problem.unit_load_response(r) for r in refs])  # refined, shared with analyze
+    t_constraint = time.perf_counter() - t0
     S = KinvCt[idx]
     S = 0.5 * (S + S.T)
     if np.linalg.cond(S) > 1e14:
@@ -146,15 +147,20 @@ def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:
     fields = full[:nd].T.reshape(basis.shape[1], -1, 3)
     from .stress import nodal_stresses
 
+    t_stress = time.perf_counter()
     constraint_stress = np.array(nodal_stresses(problem.mesh, problem.material, list(fields[:len(idx)])), np.float32)
+    t_stress = time.perf_counter() - t_stress
+    t_thermal = time.perf_counter()
     thermal_load, thermal_fields, thermal_stress = _thermal_basis(problem, Psi, idx, basis.shape[1])
+    t_thermal = time.perf_counter() - t_thermal
     R = constraints.rigid_vectors(dm, problem.mesh.points, refs, np.zeros(3))
     MR = problem.M @ R
     mesh = problem.mesh
     info = {"dofs": int(dm.n_free), "nodes": int(mesh.n_nodes), "elements": int(len(mesh.elements)),
             "mass_kg": float(problem.total_mass), "modes_kept": int(len(omega2)),
             "highest_mode_hz": float(np.sqrt(omega2[-1]) / (2 * np.pi)) if len(omega2) else None,
-            **problem.timing, "modal_solve_s": t_modes, "craig_bampton_s": time.perf_counter() - t0}
+            **problem.timing, "constraint_modes_s": t_constraint, "modal_solve_s": t_modes, "stress_s": t_stress,
+            "thermal_basis_s": t_thermal, "craig_bampton_s": time.perf_counter() - t0}
     se = Superelement(
         interfaces=[r.name for r in refs], interface_points=np.array([r.position for r in refs]),
         interface_axes=np.array([r.to_local[:3, :3] for r in refs]),
@@ -190,8 +196,8 @@ def _thermal_basis(problem, Psi, idx, n_r: int):
         g[held] = 0.0
         stretches.append(g)
     F = np.zeros((dm.n_full, len(temperatures) + len(stretches)))
-    F[:mesh.n_dofs] = np.column_stack([thermal.load(mesh, unit, T) for T in temperatures]
-                                      + [-thermal.stiffness_times(mesh, unit, g) for g in stretches])
+    F[:mesh.n_dofs] = np.column_stack([thermal.loads(mesh, unit, temperatures)]
+                                      + [-thermal.stiffness_times(mesh, unit, g)[:, None] for g in stretches])
     rhs = np.asarray(dm.T.T @ F)
     Q = problem.factor.solve(rhs).reshape(rhs.shape)
     Q = Q - Psi @ Q[idx]

@@ -29,6 +29,52 @@ def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
     return sp.csr_matrix((A.data[keep], A.indices[keep].astype(index_type), indptr.astype(index_type)), shape=A.shape)
 
 
+def congruence_upper(A: sp.spmatrix, T: sp.csr_matrix) -> sp.csr_matrix:
+    """:func:`upper_triangle` of T^T A T for a symmetric ``A`` and a DOF map ``T`` whose rows are mostly unit rows
+    (a free DOF is one coordinate), the few others (nodes tied to a reference) general.
+
+    Two sparse products over the whole matrix and a sort of their unsorted result cost 3.2 s at 254 k DOFs; here
+    the unit rows' block is A's upper triangle sliced and renamed (0.2 s), and only the tied rows go through
+    products: T^T A T = Tp^T A Tp + Td^T A T + (Td^T A Tp)^T, T = Tp + Td split by rows.
+
+    >>> A = sp.csr_matrix([[4.0, 1, 0], [1, 3, 1], [0, 1, 2]])
+    >>> T = sp.csr_matrix([[1.0, 0], [0, 1], [0, 2]])  # DOF 2 follows coordinate 1, twice
+    >>> bool(np.allclose(congruence_upper(A, T).toarray(), np.triu((T.T @ A @ T).toarray())))
+    True
+    """
+    A, T = sp.csr_matrix(A), sp.csr_matrix(T)
+    T.sum_duplicates()
+    n_rows = np.diff(T.indptr)
+    unit = n_rows == 1
+    unit[unit] = T.data[T.indptr[:-1][unit]] == 1.0
+    for _ in range(3):  # a unit row out of q's order (a reference's own node numbered late) goes with the tied ones
+        rows = np.flatnonzero(unit)
+        column = T.indices[T.indptr[rows]]
+        step = np.diff(column) > 0
+        in_order = np.concatenate([[True], step]) & np.concatenate([step, [True]])
+        if in_order.all():
+            break
+        unit[rows[~in_order]] = False
+    else:
+        return upper_triangle(T.T @ A @ T)  # far from q's order: the general way
+    n = T.shape[1]
+    block = upper_triangle(A)[rows][:, rows]  # unit rows only, upper triangle, sorted
+    lengths = np.zeros(n, np.int64)
+    lengths[column] = np.diff(block.indptr)
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(lengths, out=indptr[1:])
+    result = sp.csr_matrix((block.data, column[block.indices], indptr), shape=(n, n))
+    tied = np.flatnonzero(~unit & (n_rows > 0))
+    if len(tied):
+        Td = T[tied]  # (tied, n): their rows of T
+        Tp = sp.csr_matrix((np.ones(len(rows)), (rows, column)), shape=T.shape)
+        AT = A[tied] @ T  # rows of A T at the tied DOFs (A symmetric: A[:, tied]^T)
+        ATp = A[tied] @ Tp
+        extra = Td.T @ AT + (Td.T @ ATp).T
+        result = result + upper_triangle(extra)
+    return upper_triangle(result)
+
+
 def full_from_upper(upper: sp.spmatrix) -> sp.csr_matrix:
     """The whole symmetric matrix from its upper triangle."""
     return (upper + sp.triu(upper, k=1).T).tocsr()

@@ -93,17 +93,23 @@ def stiffness_times(mesh, material, u_nodes: np.ndarray) -> np.ndarray:
 
 def load(mesh, material, nodal_temperature: np.ndarray) -> np.ndarray:
     """(n_dofs,) N: the equivalent nodal load of the temperatures at the nodes (K)."""
+    return loads(mesh, material, [nodal_temperature])[:, 0]
+
+
+def loads(mesh, material, nodal_temperatures: list) -> np.ndarray:
+    """(n_dofs, k) N: :func:`load` of k temperature fields, the shape gradients computed once for all."""
     beta = expansion_modulus(material)
     et = mesh.etype
     xq, wq = et.quadrature(et.stiffness_order)
     N, _ = et.shape(xq)  # (nq, nn)
-    f = np.zeros((mesh.n_nodes, 3))
+    T = np.column_stack([np.asarray(t, float) for t in nodal_temperatures])  # (n_nodes, k)
+    f = np.zeros((mesh.n_nodes, 3, T.shape[1]))
     for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
         elems = mesh.elements[start:start + CHUNK_ELEMENTS]
         G, det = gradients(mesh.points, elems, et.name, xq)  # (ne, nq, nn, 3)
-        Tq = nodal_temperature[elems] @ N.T  # (ne, nq)
-        np.add.at(f, elems, beta * np.einsum("eq,eqni->eni", Tq * det * wq, G))
-    return f.ravel()
+        Tq = np.einsum("qn,enk->eqk", N, T[elems]) * (det * wq)[:, :, None]  # (ne, nq, k)
+        np.add.at(f, elems, beta * np.einsum("eqk,eqni->enik", Tq, G, optimize=True))
+    return f.reshape(mesh.n_dofs, T.shape[1])
 
 
 def stress_correction(material, nodal_temperature: np.ndarray) -> np.ndarray:

@@ -1,0 +1,75 @@
+"""The element loops that numpy does badly, compiled with numba: the stiffness's 3x3 node-pair blocks summed
+into the global pattern, and the nodal stresses of many displacement fields.
+
+Vectorised numpy spent most of a part's assembly and stress recovery on temporaries (each element's 60 x 60
+block built, transposed, scaled and scattered with ``np.add.at``: 2.8 s of the Li lever's 5 s assembly;
+the stresses of its 22 basis fields 4.3 s).  The loops here keep each element's numbers in registers and
+add them where they belong.  The shape gradients still come from :func:`flexdesign.fe.assembly.gradients`
+(one batched numpy product), so the element formulation lives in one place and the kernels only sum.
+Imported where they are used, so that a process that assembles nothing (a stage served from the cache)
+never loads numba.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def add_stiffness_blocks(G, wdet, lam, mu, where, out):
+    """out[9 p + 3 i + j] += Ke[a, b, i, j] for every element's node pair (a, b) at pattern position p =
+    where[e, a nn + b]: Ke[a, b, i, j] = sum_q w (lam G_ai G_bj + mu G_aj G_bi + mu delta_ij G_a . G_b),
+    G (ne, nq, nn, 3) the shape gradients, wdet (ne, nq) the weights times det J."""
+    ne, nq, nn, _ = G.shape
+    P = np.empty((3, 3))
+    for e in range(ne):
+        for a in range(nn):
+            for b in range(nn):
+                for i in range(3):
+                    for j in range(3):
+                        P[i, j] = 0.0
+                for q in range(nq):
+                    w = wdet[e, q]
+                    for i in range(3):
+                        gi = w * G[e, q, a, i]
+                        for j in range(3):
+                            P[i, j] += gi * G[e, q, b, j]
+                trace = P[0, 0] + P[1, 1] + P[2, 2]
+                base = 9 * where[e, a * nn + b]
+                for i in range(3):
+                    for j in range(3):
+                        value = lam * P[i, j] + mu * P[j, i]
+                        if i == j:
+                            value += mu * trace
+                        out[base + 3 * i + j] += value
+
+
+@njit(cache=True)
+def add_nodal_stresses(G, elements, fields, lam, mu, totals):
+    """totals[f, n] += the linear-elastic stress (Voigt xx yy zz yz xz xy, Pa) of field f at each element's node
+    n, from G (ne, nn, nn, 3): the shape gradients at the element's own nodes; fields (nf, n_nodes, 3) m."""
+    ne, nq, nn, _ = G.shape
+    nf = fields.shape[0]
+    H = np.empty((3, 3))
+    for e in range(ne):
+        for q in range(nq):
+            node = elements[e, q]
+            for f in range(nf):
+                for j in range(3):
+                    for i in range(3):
+                        H[j, i] = 0.0
+                for n in range(nn):
+                    m = elements[e, n]
+                    for j in range(3):
+                        u = fields[f, m, j]
+                        for i in range(3):
+                            H[j, i] += u * G[e, q, n, i]  # du_j / dx_i
+                exx, eyy, ezz = H[0, 0], H[1, 1], H[2, 2]
+                tr = lam * (exx + eyy + ezz)
+                totals[f, node, 0] += 2 * mu * exx + tr
+                totals[f, node, 1] += 2 * mu * eyy + tr
+                totals[f, node, 2] += 2 * mu * ezz + tr
+                totals[f, node, 3] += mu * (H[1, 2] + H[2, 1])
+                totals[f, node, 4] += mu * (H[0, 2] + H[2, 0])
+                totals[f, node, 5] += mu * (H[0, 1] + H[1, 0])
