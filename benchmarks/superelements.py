@@ -71,6 +71,29 @@ def compare(se: dict, full: dict) -> str:
     return ", ".join(parts)
 
 
+def warm_process(path: Path, cache: Path, changes: dict) -> tuple[float, str]:
+    """`flexdesign analyze` on ``path`` with ``changes`` (top-level keys) and its parts in ``cache``, timed as a
+    whole process with its default outputs (VTU files, pictures): (seconds, what it wrote)."""
+    import tomllib
+
+    data = tomllib.loads(path.read_text())
+    lines = [line for line in path.read_text().splitlines() if line.split("=")[0].strip() not in changes]
+    head = [f'{key} = "{value}"' for key, value in changes.items() if "." not in key and key in data]
+    changed = path.with_name(f".bench-warm-{os.getpid()}.toml")  # beside it: a base file is named relative to it
+    changed.write_text("\n".join(head + lines) + "\n")
+    out = Path(tempfile.mkdtemp(prefix="se-bench-out-"))
+    try:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "flexdesign", "analyze", str(changed), "--out", str(out / "a"),
+                        "--cache", str(cache), "-q"], check=True, capture_output=True, cwd=ROOT)
+        seconds = time.perf_counter() - t0
+    finally:
+        changed.unlink()
+    files = sorted(p.name for p in (out / "a").iterdir() if not p.name.startswith("."))
+    size = sum(p.stat().st_size for p in (out / "a").rglob("*") if p.is_file()) / 1e6
+    return seconds, f"{len(files)} entries, {size:.0f} MB"
+
+
 def floor_line(phases: dict) -> str:
     """A part's reduction against its floor: PARDISO's numeric factorisation of the part's stiffness alone (issue 32:
     the Craig-Bampton reduction - factorisation, constraint modes, fixed-interface modes - within 2x of it)."""
@@ -97,6 +120,8 @@ def stage(name, path, changes_warm, change_part, skip_full):
             print("      " + floor_line(p["reduction_phases_s"]))
     warm = run(path, "superelements", cache, changes_warm)
     print(f"  warm, only {', '.join(changes_warm)} changed: {warm['seconds']:.1f} s, peak {warm['peak_gb']:.2f} GB")
+    seconds, outputs = warm_process(path, cache, changes_warm)
+    print(f"  warm as a whole process (flexdesign analyze, default outputs: {outputs}): {seconds:.1f} s")
     part = run(path, "superelements", cache, change_part)
     print(f"  one part parameter changed ({', '.join(change_part)}): {part['seconds']:.1f} s, peak {part['peak_gb']:.2f} GB")
     if skip_full:

@@ -38,10 +38,17 @@ class Mesh:
             faces = self.elements[:, local].reshape(-1, local.shape[1])  # (ne*nfe, nfn)
             owner = np.repeat(np.arange(ne), len(local))
             n_face_corners = 3 if et.face_type.startswith("tri") else 4
-            key = np.sort(faces[:, :n_face_corners], axis=1)
-            _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-            boundary = counts[inverse.ravel()] == 1
-            self._boundary = (faces[boundary], owner[boundary])
+            key = np.sort(faces[:, :n_face_corners], axis=1).astype(np.int64)
+            # a face is inside when another element has the same corners: the corners packed in two integers
+            # and sorted (np.unique over rows sorts a structured view: 0.2 s a call on a 1 M-DOF stage)
+            n = np.int64(max(self.n_nodes, 1))
+            high = key[:, 0] * n + key[:, 1]
+            low = key[:, 2] * n + key[:, 3] if n_face_corners == 4 else key[:, 2]
+            order = np.lexsort((low, high))
+            same = (high[order][1:] == high[order][:-1]) & (low[order][1:] == low[order][:-1])
+            shared = np.zeros(len(key), bool)
+            shared[order[1:][same]] = shared[order[:-1][same]] = True
+            self._boundary = (faces[~shared], owner[~shared])
         return self._boundary
 
 

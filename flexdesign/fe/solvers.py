@@ -364,12 +364,11 @@ def block_lanczos(apply_inverse, M, n: int, n_modes: int, block: int = 8, tol: f
     max_basis = n - 1 - block  # converged blocks stop it long before (about 3 n_modes vectors)
 
     def orthonormal(W, V, MV):
-        """W against V (twice: classical Gram-Schmidt loses orthogonality once), then an M-orthonormal basis
-        of what is left (Cholesky QR by eigendecomposition: columns it cannot extend are dropped);
-        returns (Q, M Q, coefficients C with W - V (V^T M W) = Q C)."""
-        for _ in range(2):
-            if V.shape[1]:
-                W = W - V @ (MV.T @ W)
+        """W, already once against V (the recurrence's own projection), against V again (classical Gram-Schmidt
+        twice is enough), then an M-orthonormal basis of what is left (Cholesky QR by eigendecomposition:
+        columns it cannot extend are dropped); returns (Q, M Q, coefficients C with W - V (V^T M W) = Q C)."""
+        if V.shape[1]:
+            W = W - V @ (MV.T @ W)
         MW = np.asarray(M @ W)
         G = W.T @ MW
         w, Z = np.linalg.eigh(0.5 * (G + G.T))

@@ -184,13 +184,20 @@ def _jsonable(obj):
     raise TypeError(f"cannot write {type(obj).__name__} to JSON")
 
 
+# VTU's binary data uncompressed: zlib (meshio's only fast codec, at its default level) was 85 % of the time of
+# writing a 1.1 M-DOF stage's eight files (8.5 of 9.4 s), for files 1.7x smaller; ParaView reads either
+VTU_COMPRESSION = None
+
+
 def write_vtu(path, mesh, point_data: dict, field_data: dict | None = None):
     """A VTU file; ``field_data`` (name -> numbers: a mode's frequency) as the grid's FieldData, which
     ParaView shows with the data set (meshio writes none for VTU, so it is added to the XML here)."""
     import meshio
 
-    meshio.write(str(path), meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], mesh.elements)],
-                                        point_data=point_data), binary=True)
+    # int32 connectivity where it fits (VTK's own type): half the bytes of int64's
+    cells = mesh.elements.astype(np.int32) if mesh.n_nodes < 2**31 else mesh.elements
+    meshio.vtu.write(str(path), meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], cells)],
+                                            point_data=point_data), binary=True, compression=VTU_COMPRESSION)
     if field_data:
         arrays = "".join(f'<DataArray type="Float64" Name="{name}" NumberOfTuples="{len(np.atleast_1d(v))}" '
                          f'format="ascii">{" ".join(repr(float(x)) for x in np.atleast_1d(v))}</DataArray>'

@@ -50,30 +50,40 @@ def _region_arrays(analysis, fields) -> dict:
 
 def write_analysis_files(folder: Path, analysis, pictures: bool = True):
     """static.vtu (with the region or part arrays), mode_NN.vtu + modes.pvd, a stage's full_stroke.vtu (its
-    worst corner), and with ``pictures`` the PNGs of OUT/pictures/."""
+    worst corner), and with ``pictures`` the PNGs of OUT/pictures/.  The VTU files are written on two threads
+    while the pictures are drawn (zlib, most of a VTU's time, runs outside the interpreter's lock): a 1.1 M-DOF
+    stage's eight files and three pictures took 17 s one after the other."""
+    from concurrent.futures import ThreadPoolExecutor
+
     folder = Path(folder)
     static = analysis.static
     mesh, u, (s,) = merged(static.fields, [static.stress])
     vm = von_mises(s)
-    write_vtu(folder / "static.vtu", mesh, {"displacement_m": u, "stress_pa": s, "von_mises_pa": vm,
-                                            **_region_arrays(analysis, static.fields)})
-    modes = analysis.modes
-    entries = []
-    if modes is not None:
-        for k in range(modes.shapes.shape[1]):
-            _, shape, _ = merged(analysis.system.fields(modes.shapes[:, k]))
-            m = analysis.results["modes"][k]
-            name = f"mode_{k + 1:02d}.vtu"
-            write_vtu(folder / name, mesh, {"mode_shape": shape},
-                      field_data={"frequency_hz": np.array([m["frequency_hz"]]),
-                                  "mode": np.array([k + 1])})
-            entries.append((m["frequency_hz"], name, f"mode {k + 1}: {m['frequency_hz']:.6g} Hz ({m['label']})"))
-        write_pvd(folder / "modes.pvd", entries)
-    corner = _full_stroke_corner(analysis)
-    if corner is not None:
-        write_vtu(folder / "full_stroke.vtu", corner[0], {"displacement_m": corner[1], "von_mises_pa": corner[2]})
-    if pictures:
-        write_pictures(folder, analysis, (mesh, u, vm), corner)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        jobs = [pool.submit(write_vtu, folder / "static.vtu", mesh,
+                            {"displacement_m": u, "stress_pa": s, "von_mises_pa": vm,
+                             **_region_arrays(analysis, static.fields)})]
+        modes = analysis.modes
+        entries = []
+        if modes is not None:
+            for k in range(modes.shapes.shape[1]):
+                _, shape, _ = merged(analysis.system.fields(modes.shapes[:, k]))
+                m = analysis.results["modes"][k]
+                name = f"mode_{k + 1:02d}.vtu"
+                # a mode's shape to float32's 7 digits (its scale is arbitrary): a quarter less to write
+                jobs.append(pool.submit(write_vtu, folder / name, mesh, {"mode_shape": shape.astype(np.float32)},
+                                        field_data={"frequency_hz": np.array([m["frequency_hz"]]),
+                                                    "mode": np.array([k + 1])}))
+                entries.append((m["frequency_hz"], name, f"mode {k + 1}: {m['frequency_hz']:.6g} Hz ({m['label']})"))
+            write_pvd(folder / "modes.pvd", entries)
+        corner = _full_stroke_corner(analysis)
+        if corner is not None:
+            jobs.append(pool.submit(write_vtu, folder / "full_stroke.vtu", corner[0],
+                                    {"displacement_m": corner[1], "von_mises_pa": corner[2]}))
+        if pictures:
+            write_pictures(folder, analysis, (mesh, u, vm), corner)
+        for job in jobs:
+            job.result()  # a writer's error, raised here
 
 
 def write_pictures(folder: Path, analysis, static_field=None, corner=None):

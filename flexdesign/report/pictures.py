@@ -17,20 +17,41 @@ def _surface(mesh):
     return faces[:, : (3 if mesh.etype.face_type.startswith("tri") else 4)]
 
 
-def _draw(ax, points_mm, faces, colour_values, vmin, vmax, cmap):
+def _draw(ax, points_mm, faces, colour_values, vmin, vmax, cmap, elev: float = 30.0, azim: float = -60.0):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+    lo, hi = points_mm.min(axis=0), points_mm.max(axis=0)
+    aspect = np.maximum(hi - lo, 0.05 * (hi - lo).max())
+    faces = faces[_facing(points_mm, faces, aspect / np.maximum(hi - lo, 1e-300), elev, azim)]
     span = max(vmax - vmin, 1e-300)
     colours = cmap(np.clip((colour_values[faces].mean(axis=1) - vmin) / span, 0, 1))
-    ax.add_collection3d(Poly3DCollection(points_mm[faces], facecolors=colours, edgecolors="none"))
-    lo, hi = points_mm.min(axis=0), points_mm.max(axis=0)
+    # not antialiased: with the hidden faces gone, antialiasing leaves hairline seams between neighbours
+    ax.add_collection3d(Poly3DCollection(points_mm[faces], facecolors=colours, edgecolors="none", antialiased=False))
     for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
         setter(a, b)
-    ax.set_box_aspect(np.maximum(hi - lo, 0.05 * (hi - lo).max()))
+    ax.set_box_aspect(aspect)
+    ax.view_init(elev=elev, azim=azim)
     ax.set_xlabel("x (mm)", fontsize=7, labelpad=-2)
     ax.set_ylabel("y (mm)", fontsize=7, labelpad=-2)
     ax.set_zlabel("z (mm)", fontsize=7, labelpad=-2)
     ax.tick_params(labelsize=6, pad=-2)
+
+
+def _facing(points, faces, scale, elev: float, azim: float) -> np.ndarray:
+    """Which faces of a closed outer surface (outward) face the camera: the others are hidden behind them, so
+    the picture is the same without them, at half the polygons (matplotlib's 3-D axes make a path per polygon:
+    most of a stage's picture time).  ``scale``: the axes' box scaling of each coordinate (normals scale by its
+    inverse); the margin keeps the faces at the silhouette."""
+    p = points[faces]
+    if faces.shape[1] >= 4:
+        normal = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+    else:
+        normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    normal = normal / scale
+    e, a = np.radians(elev), np.radians(azim)
+    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    length = np.linalg.norm(normal, axis=1)
+    return normal @ eye >= -0.05 * length
 
 
 def _deformed_points(mesh, u):
@@ -109,8 +130,7 @@ def plan_views(fields: list, path, title: str):
             faces.append(surface)
             colours.append(np.full(len(f.mesh.points), float(fields.index(f))))
             start += len(f.mesh.points)
-        _draw(ax, points, np.vstack(faces), np.concatenate(colours), 0.0, 9.0, cmap)
-        ax.view_init(elev=elevation, azim=azimuth)
+        _draw(ax, points, np.vstack(faces), np.concatenate(colours), 0.0, 9.0, cmap, elev=elevation, azim=azimuth)
         ax.set_title(what, fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
