@@ -73,3 +73,21 @@ def add_nodal_stresses(G, elements, fields, lam, mu, totals):
                 totals[f, node, 3] += mu * (H[1, 2] + H[2, 1])
                 totals[f, node, 4] += mu * (H[0, 2] + H[2, 0])
                 totals[f, node, 5] += mu * (H[0, 1] + H[1, 0])
+
+
+@njit(cache=True)
+def upper_entries(indptr, indices, upper_indptr):
+    """Which entries of a CSR matrix lie on or above the diagonal (bool per entry), and, in ``upper_indptr``
+    (n + 1), the row pointer of those entries alone: one pass, no per-entry row array (numpy's way needs an
+    int64 row index per entry: 640 MB at 80 M entries)."""
+    n = len(indptr) - 1
+    keep = np.empty(len(indices), np.bool_)
+    total = 0
+    upper_indptr[0] = 0
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            above = indices[p] >= i
+            keep[p] = above
+            total += above
+        upper_indptr[i + 1] = total
+    return keep

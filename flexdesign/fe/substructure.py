@@ -111,10 +111,12 @@ class Superelement:
         return {"interfaces": list(self.interfaces), "element_type": self.element_type, "info": self.info}
 
 
-# the fixed-interface modes: block Lanczos, 8 vectors a block, each Ritz pair's residual below 1e-6 of its
+# the fixed-interface modes: block Lanczos, 4 vectors a block, each Ritz pair's residual below 1e-6 of its
 # eigenvalue (the frequencies are then exact to ~1e-12; 1e-9 took 1.5x longer for the same digits).  Measured
-# on the Li stage's guider (550 k DOFs, 20 modes): ARPACK 55 s, block Lanczos 23 s (benchmarks/superelements.py)
-MODE_BLOCK, MODE_TOLERANCE = 8, 1e-6
+# on the Li stage's guider (524 k DOFs, 20 modes): ARPACK 30.4 s, blocks of 8 24.8 s; blocks of 4 22.4 s against
+# 27.0 s for 8 (the lever, 254 k: 6.2 s against 7.6 s): PARDISO's cost per right-hand side falls little beyond
+# a few, and smaller blocks need fewer vectors (benchmarks/superelements.py)
+MODE_BLOCK, MODE_TOLERANCE = 4, 1e-6
 
 
 def reduce(problem, n_modes: int, block: int = MODE_BLOCK) -> Superelement:

@@ -18,13 +18,13 @@ def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
 
     Masked straight out of A's CSR arrays (scipy's ``triu`` goes through COO and sorts again: 2 s of a
     550 k-DOF model's 20 s of assembly)."""
+    from .kernels import upper_entries
+
     A = sp.csr_matrix(A)
     A.sum_duplicates()  # canonical: sorted, no repeats
     n = A.shape[0]
-    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
-    keep = A.indices >= rows
     indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(rows[keep], minlength=n), out=indptr[1:])
+    keep = upper_entries(A.indptr, A.indices, indptr)
     index_type = np.int32 if indptr[-1] < 2**31 else np.int64  # MKL's 32-bit interface where it fits
     return sp.csr_matrix((A.data[keep], A.indices[keep].astype(index_type), indptr.astype(index_type)), shape=A.shape)
 
