@@ -95,8 +95,16 @@ def tensor_to_voigt(t: np.ndarray) -> np.ndarray:
 
 
 def rotated(s: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Voigt stresses (n, 6) in a frame whose axes are ``R``'s columns, in the global frame: R s R^T."""
-    return tensor_to_voigt(np.einsum("ij,njk,lk->nil", R, voigt_to_tensor(s), R))
+    """Voigt stresses (n, 6) in a frame whose axes are ``R``'s columns, in the global frame: R s R^T, as one
+    product with the 6 x 6 matrix of that map (Bond's; built from the six unit stresses): a per-node tensor
+    product was most of a stage's full-stroke stresses (21 of 48 s of a sensitivity run).
+
+    >>> R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # 90 degrees about z: local xx becomes global yy
+    >>> rotated(np.array([[1.0, 0, 0, 0, 0, 0]]), R).round(12).tolist()
+    [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]]
+    """
+    bond = tensor_to_voigt(R @ voigt_to_tensor(np.eye(6)) @ R.T)  # row j: unit stress j, rotated
+    return np.asarray(s) @ bond
 
 
 class PointLocator:
