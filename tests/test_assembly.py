@@ -114,3 +114,29 @@ def test_a_factorised_model_keeps_each_matrix_once():
     assert "M_red" not in vars(problem)  # the modal solve applies T^T M T without forming it
     w2 = scipy.linalg.eigh(problem.K_red.toarray(), problem.M_red.toarray(), eigvals_only=True)
     assert np.allclose(np.sqrt(w2[:2]) / (2 * np.pi), f, rtol=1e-8)
+
+
+def test_congruence_upper_equals_the_products_for_any_dof_map():
+    """symmetric.congruence_upper against T^T A T formed by products: unit rows in q's order, a few out of it (a
+    reference's node numbered late), tied rows with several coefficients, held (empty) rows."""
+    import scipy.sparse as sp
+
+    from flexdesign.fe.symmetric import congruence_upper
+
+    rng = np.random.default_rng(7)
+    n_full, n_q = 400, 330
+    B = sp.random(n_full, n_full, density=0.02, random_state=rng)
+    A = (B + B.T + sp.identity(n_full) * 10).tocsr()
+    rows, cols, vals = [], [], []
+    columns = list(range(300))
+    columns[120], columns[121] = 325, 120  # one unit row out of order
+    for r, c in enumerate(columns):
+        rows.append(r), cols.append(c), vals.append(1.0)
+    for r in range(300, 380):  # tied to the last coordinates
+        for c in rng.choice(np.arange(300, n_q), 3, replace=False):
+            rows.append(r), cols.append(int(c)), vals.append(float(rng.standard_normal()))
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(n_full, n_q))  # rows 380.. held: empty
+    expected = sp.triu(T.T @ A @ T).toarray()
+    got = congruence_upper(A, T)
+    assert np.allclose(got.toarray(), expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())
+    assert got.has_sorted_indices and got.indices.dtype == np.int32
