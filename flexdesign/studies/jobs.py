@@ -91,8 +91,11 @@ def level_jobs(main: Job, out: Path) -> list[Job]:
 # every point runs with a fixed thread count (the study's [analysis] threads, default 1) in a fresh worker
 # with MKL's reproducible mode: the same numbers bit for bit under any executor (threaded MKL sums in a
 # thread-count-dependent order: 1e-12 differences in eigenvalues); parallelism comes from the workers, or
-# for a study of one big point (the main job) from its threads
-POINT_ENVIRONMENT = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_CBWR": "COMPATIBLE"}
+# for a study of one big point (the main job) from its threads.  The AUTO branch (the machine's own
+# instructions, deterministic reductions and scheduling): COMPATIBLE, SSE2 on every machine, made PARDISO's
+# numeric factorisation 2.4x slower (a 254 k-DOF lever on one thread: 17.7 s against 7.5 s), for
+# reproducibility across processor generations that no study needs
+POINT_ENVIRONMENT = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_CBWR": "AUTO"}
 
 
 def point_environment(threads: int = 1):
