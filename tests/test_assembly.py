@@ -139,4 +139,4 @@ def test_congruence_upper_equals_the_products_for_any_dof_map():
     expected = sp.triu(T.T @ A @ T).toarray()
     got = congruence_upper(A, T)
     assert np.allclose(got.toarray(), expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())
-    assert got.has_sorted_indices and got.indices.dtype == np.int32
+    assert got.has_sorted_indices and got.indices.dtype == np.int32 and sp.tril(got, k=-1).nnz == 0

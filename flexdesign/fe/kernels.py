@@ -26,9 +26,7 @@ def add_stiffness_blocks(G, wdet, lam, mu, where, out):
     for e in range(ne):
         for a in range(nn):
             for b in range(nn):
-                for i in range(3):
-                    for j in range(3):
-                        P[i, j] = 0.0
+                P[:, :] = 0.0
                 for q in range(nq):
                     w = wdet[e, q]
                     for i in range(3):
@@ -56,9 +54,7 @@ def add_nodal_stresses(G, elements, fields, lam, mu, totals):
         for q in range(nq):
             node = elements[e, q]
             for f in range(nf):
-                for j in range(3):
-                    for i in range(3):
-                        H[j, i] = 0.0
+                H[:, :] = 0.0
                 for n in range(nn):
                     m = elements[e, n]
                     for j in range(3):

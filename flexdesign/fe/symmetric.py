@@ -25,8 +25,14 @@ def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
     n = A.shape[0]
     indptr = np.zeros(n + 1, np.int64)
     keep = upper_entries(A.indptr, A.indices, indptr)
-    index_type = np.int32 if indptr[-1] < 2**31 else np.int64  # MKL's 32-bit interface where it fits
-    return sp.csr_matrix((A.data[keep], A.indices[keep].astype(index_type), indptr.astype(index_type)), shape=A.shape)
+    return _solver_csr(A.data[keep], A.indices[keep], indptr, A.shape)
+
+
+def _solver_csr(data, indices, indptr, shape) -> sp.csr_matrix:
+    """A CSR matrix of arrays already sorted and upper, with int32 indices where they fit (MKL's 32-bit
+    interface)."""
+    index_type = np.int32 if indptr[-1] < 2**31 else np.int64
+    return sp.csr_matrix((data, indices.astype(index_type), indptr.astype(index_type)), shape=shape)
 
 
 def congruence_upper(A: sp.spmatrix, T: sp.csr_matrix) -> sp.csr_matrix:
@@ -63,16 +69,17 @@ def congruence_upper(A: sp.spmatrix, T: sp.csr_matrix) -> sp.csr_matrix:
     lengths[column] = np.diff(block.indptr)
     indptr = np.zeros(n + 1, np.int64)
     np.cumsum(lengths, out=indptr[1:])
-    result = sp.csr_matrix((block.data, column[block.indices], indptr), shape=(n, n))
+    # renaming by the increasing ``column`` keeps the block sorted and upper: no second pass over it
+    result = _solver_csr(block.data, column[block.indices], indptr, (n, n))
     tied = np.flatnonzero(~unit & (n_rows > 0))
-    if len(tied):
-        Td = T[tied]  # (tied, n): their rows of T
-        Tp = sp.csr_matrix((np.ones(len(rows)), (rows, column)), shape=T.shape)
-        AT = A[tied] @ T  # rows of A T at the tied DOFs (A symmetric: A[:, tied]^T)
-        ATp = A[tied] @ Tp
-        extra = Td.T @ AT + (Td.T @ ATp).T
-        result = result + upper_triangle(extra)
-    return upper_triangle(result)
+    if not len(tied):
+        return result
+    Td = T[tied]  # (tied, n): their rows of T
+    Tp = sp.csr_matrix((np.ones(len(rows)), (rows, column)), shape=T.shape)
+    AT = A[tied] @ T  # rows of A T at the tied DOFs (A symmetric: A[:, tied]^T)
+    ATp = A[tied] @ Tp
+    total = result + upper_triangle(Td.T @ AT + (Td.T @ ATp).T)  # a sum of canonical upper matrices: canonical
+    return _solver_csr(total.data, total.indices, total.indptr, (n, n))
 
 
 def full_from_upper(upper: sp.spmatrix) -> sp.csr_matrix:
