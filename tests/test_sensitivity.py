@@ -185,6 +185,21 @@ def test_linear_budget_of_known_sensitivities():
     assert not budget.too_large(sources)
 
 
+def test_a_max_of_errors_takes_each_draws_largest_branch():
+    """``e = max(|a - 1|, |b - 1|)`` with a = 1.02 +- 0.05 and b = 1 +- 0.1 (uniform, independent): the 95th
+    percentile of e is 0.095 in closed form (|a - 1| never passes 0.07, so P(e <= t) = t / 0.1 above it); the
+    nominal's active branch alone (a) would give 0.02 + 0.9 * 0.05 = 0.065."""
+    from flexdesign.studies import budget
+
+    results = {"a": 1.02, "b": 1.0, "sensitivities": {"a": {"p": 1.0, "q": 0.0}, "b": {"p": 0.0, "q": 1.0}}}
+    outputs = {"A": "a", "B": "b", "e": "max(abs(A - 1), abs(B - 1))", "twice": "2 * e"}
+    found = [budget.Source("p", "x", 0.0, 0.05, "uniform", "1"), budget.Source("q", "y", 0.0, 0.1, "uniform", "1")]
+    out = budget.output_statistics(outputs, results, found)
+    assert out["e.p95"] == pytest.approx(0.095, rel=0.01)
+    assert out["twice.p95"] == pytest.approx(0.19, rel=0.01)
+    assert out["A.p95"] == pytest.approx(1.02 + 0.045, rel=1e-3) and out["A.std"] == pytest.approx(0.05 / np.sqrt(3))
+
+
 def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
     """Minimise a cantilever's mass for a tip stiffness >= 5e5 N/m over height and width: k ~ w h^3, mass ~ w h,
     so the optimum is the tallest section (h on its bound) with the width that just holds k.  SLSQP gets there

@@ -147,7 +147,11 @@ def scatter_sources(description: dict, scatter) -> list[Source]:
 
 def output_statistics(outputs: dict, results: dict, found: list[Source], seed: int = 1) -> dict:
     """``{name.p05, name.p95, name.std}`` of every output with a gradient (:mod:`.gradients`) under the sources:
-    its linear budget at this point (nan where an output has none: a ratio, a simulation metric)."""
+    its linear budget at this point (nan where an output has none: a ratio, a simulation metric).  A key-path
+    output's draws are its linearisation's; an expression's are its operands' draws pushed through the expression
+    itself (:func:`.outputs.evaluate_samples`), so that a ``max`` of several errors takes, draw by draw, whichever
+    is largest there - its linearisation at the nominal would follow only the branch largest at the nominal and
+    understate the 95th percentile where two are close."""
     from . import gradients
     from . import outputs as outs
 
@@ -156,15 +160,21 @@ def output_statistics(outputs: dict, results: dict, found: list[Source], seed: i
     grads = gradients.output_gradients(outputs, results, keys)
     draws = _draws(found, seed)
     sigma = np.array([s.sigma for s in found])
-    out = {}
-    for name in outputs:
+    spreads, out = {}, {}
+    for name, what in outputs.items():
         g, v = grads.get(name), values.get(name)
-        if g is None or not isinstance(v, (int, float)) or not math.isfinite(v):
+        spread = None
+        if g is not None and isinstance(v, (int, float)) and math.isfinite(v):
+            spread = outs.evaluate_samples(what, spreads) if outs.is_expression(what) else v + np.asarray(g) @ draws
+        if spread is not None and np.ndim(spread) == 0:  # an expression the scatter cannot move (a constant)
+            spread = np.full(draws.shape[1], float(spread))
+        spreads[name] = spread
+        if spread is None or not np.all(np.isfinite(spread)):
             out.update({f"{name}.{s}": math.nan for s in ("p05", "p95", "std")})
             continue
-        spread = v + g @ draws
+        std = float(np.std(spread)) if outs.is_expression(what) else float(np.sqrt(np.sum((g * sigma) ** 2)))
         out.update({f"{name}.p05": float(np.percentile(spread, 5)), f"{name}.p95": float(np.percentile(spread, 95)),
-                    f"{name}.std": float(np.sqrt(np.sum((g * sigma) ** 2)))})
+                    f"{name}.std": std})
     return out
 
 

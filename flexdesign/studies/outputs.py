@@ -23,6 +23,8 @@ import math
 import operator
 import re
 
+import numpy as np
+
 from ..errors import InputError
 
 MAX_EXPRESSION = 2000  # characters
@@ -196,6 +198,43 @@ def evaluate_with_reason(expression: str, names: dict, where: str = "outputs"):
     if not math.isfinite(value):
         return value, "overflow" if math.isinf(value) else "not a number"
     return value, ""
+
+
+_ARRAY_FUNCTIONS = {"abs": np.abs, "min": lambda *a: np.minimum.reduce(np.broadcast_arrays(*a)),
+                    "max": lambda *a: np.maximum.reduce(np.broadcast_arrays(*a)), "sqrt": np.sqrt, "log": np.log,
+                    "exp": np.exp, "log10": np.log10}
+
+
+def evaluate_samples(expression: str, names: dict):
+    """An expression over arrays of samples, element by element (``max`` and ``min`` across their arguments for
+    each sample), or None when an operand is missing: a figure's scatter pushed through the expression itself, so
+    that ``max(abs(a - 1), abs(b - 1))`` takes whichever branch each sample is on.
+
+    >>> evaluate_samples("max(abs(a - 1), b)", {"a": np.array([0.5, 1.2]), "b": np.array([0.1, 0.1])}).round(3).tolist()
+    [0.5, 0.2]
+    """
+    names = {_plain(k): v for k, v in names.items()}
+    tree = parse(expression, names)
+
+    def walk(node):
+        if isinstance(node, ast.Expression):
+            return walk(node.body)
+        if isinstance(node, ast.Constant):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            v = names[node.id]
+            return None if v is None or isinstance(v, (str, bool)) else np.asarray(v, float)
+        if isinstance(node, ast.BinOp):
+            a, b = walk(node.left), walk(node.right)
+            return None if a is None or b is None else _BINARY[type(node.op)](a, b)
+        if isinstance(node, ast.UnaryOp):
+            v = walk(node.operand)
+            return None if v is None else (-v if isinstance(node.op, ast.USub) else v)
+        args = [walk(a) for a in node.args]
+        return None if any(a is None for a in args) else _ARRAY_FUNCTIONS[node.func.id](*args)
+
+    with np.errstate(all="ignore"):  # a sample outside a function's domain is nan, and the statistics say so
+        return walk(tree)
 
 
 class _NotFinite(ArithmeticError):
