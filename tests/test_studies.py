@@ -147,6 +147,30 @@ modes = 0
     assert {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")} == stamps
 
 
+def test_cobylas_first_step_is_the_files_initial_step(tmp_path):
+    """``initial_step`` is COBYLA's first step as a fraction of each range: from the middle of 2..6 mm a step of
+    0.05 tries 4.2 mm second (the default 0.25 would try 5 mm)."""
+    import csv
+
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "opt.toml").write_text("""base = "base.toml"
+[parameters]
+height = {low = "2 mm", high = "6 mm"}
+[outputs]
+mass = "mass_kg"
+[optimize]
+minimize = "mass"
+max_evaluations = 3
+initial_step = 0.05
+[analysis]
+modes = 0
+""")
+    assert main(["study", str(tmp_path / "opt.toml"), "--out", str(tmp_path / "opt"), "-q"]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "opt" / "results.csv")))
+    heights = [float(r["param.height"].split()[0]) for r in rows]
+    assert heights[:2] == [pytest.approx(4.0), pytest.approx(4.2)]
+
+
 def test_report_draws_the_best_points_mode_shapes(tmp_path):
     path = _study(tmp_path, ["30 mm", "40 mm"], extra="[report]\nmode_shapes = 1\n")
     assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 0

@@ -63,6 +63,9 @@ OPTIMIZE = Table("optimize", "minimise or maximise one output over the range par
           "where the search starts", default_doc="the middle of every range"),
     Field("starts", Integer(), 1, "independent searches from spread start points (the first from start)",
           minimum=1, maximum=64),
+    Field("initial_step", Number(), 0.25, "the first step of COBYLA and COBYQA as a fraction of each range (their "
+          "rhobeg and initial trust radius in the unit cube): small to refine a design already near its optimum",
+          minimum=0.001, maximum=1.0),
 ])
 
 STUDY = Table("study", "a study: design points of one description, their outputs, constraints, optionally an "
@@ -185,6 +188,7 @@ class Optimisation:
     max_evaluations: int
     start: dict
     starts: int = 1
+    initial_step: float = 0.25  # COBYLA's rhobeg / COBYQA's initial trust radius, in the unit cube
 
 
 @dataclass
@@ -376,7 +380,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
             refuse("optimize.max_evaluations", f"got {o['max_evaluations']} for {len(parameters)} parameters",
                    f">= {len(parameters) + 2} (COBYLA's first simplex: the parameters + 2)")
         optimize = Optimisation(objective, 1.0 if o["minimize"] else -1.0, o["method"], o["max_evaluations"],
-                                o["start"] or {}, o["starts"])
+                                o["start"] or {}, o["starts"], o["initial_step"])
     gradients = tuple(parameters) if optimize is not None and optimize.method in GRADIENT_OPTIMIZERS else ()
     scatter = tuple(sorted((str(k), str(val)) for k, val in (v["tolerance"] or {}).items()))
     return StudySpec(path=path, base_path=base_path, base=base, parameters=parameters, method=sample["method"],

@@ -7,6 +7,7 @@
     method = "COBYLA"                                    # COBYLA | COBYQA | Nelder-Mead | Powell | SLSQP | trust-constr
     max_evaluations = 20                                 # per start
     starts = 4                                           # independent searches (the first from start)
+    initial_step = 0.25                                  # COBYLA's/COBYQA's first step, a fraction of each range
     constraints = ...                                    # the study's top-level constraints = ["f1 >= 2000"]
 
 The search runs in the unit cube (each range scaled to [0, 1]) from ``start`` (default: the middle); further
@@ -170,7 +171,8 @@ class _Search:
         else:
             constraints = []
         n = opt.max_evaluations  # each method's names for its evaluation budget and first step (unit cube)
-        options = {"COBYLA": {"maxiter": n, "rhobeg": 0.25}, "COBYQA": {"maxfev": n, "initial_tr_radius": 0.25},
+        step = opt.initial_step
+        options = {"COBYLA": {"maxiter": n, "rhobeg": step}, "COBYQA": {"maxfev": n, "initial_tr_radius": step},
                    "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}, "SLSQP": {"maxiter": n},
                    "trust-constr": {"maxiter": n}}[opt.method]
         gradient = self.gradient if self.spans is not None else None
