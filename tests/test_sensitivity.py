@@ -37,6 +37,29 @@ def test_cantilever_elasticities_are_beam_theorys():
     assert m["length"] == pytest.approx(1, abs=1e-6) and m["width"] == pytest.approx(1, abs=1e-6)
 
 
+def test_a_mode_pairs_band_is_its_split_not_its_sorted_derivative():
+    """A square cantilever's two bending modes are a pair; width and height each scattered +-1 % (uniform) split
+    it: beam theory has f_y ~ w and f_z ~ h, so the upper mode is f0 (1 + max(u_w, u_h)), its 95th percentile
+    f0 (1 + 0.949 a) and its 5th f0 (1 - 0.553 a) for a = 1 % (P(max <= t) = ((t + a) / 2a)^2; this mesh's own
+    elasticity of f_y by w is 0.985, re-meshed at +-1 %).  The budget's pair band (the nominal pair's shapes on
+    each perturbed model, a 2 x 2 eigenproblem per draw) holds that; the sorted frequency's derivative (a / 2
+    per side at the crossing) would give a triangular band, 95th percentile f0 (1 + 0.68 a)."""
+    from flexdesign.studies import budget
+
+    square = {**BOX, "height": "4 mm", "load": []}
+    nominal, s = sensitivity.compute(inputs.parse(square), ["width", "height"], n_modes=2)
+    assert len(s.pairs) == 1 and s.pairs[0]["modes"] == [0, 1]
+    found = [budget.Source(k, k, 0.004, 0.00004, "uniform", "m") for k in ("width", "height")]
+    out = budget.figures(s, found, labels=budget.first_of_labels(nominal.results))
+    low, high = out["modes.0.frequency_hz"], out["modes.1.frequency_hz"]
+    assert low["pair_band"] and high["pair_band"]
+    f0 = np.sqrt(low["nominal"] * high["nominal"])
+    assert (high["p95"] / f0 - 1) / 0.01 == pytest.approx(0.949, rel=0.04)
+    assert (high["p05"] / f0 - 1) / 0.01 == pytest.approx(-0.553, rel=0.04)
+    assert (low["p05"] / f0 - 1) / 0.01 == pytest.approx(-0.949, rel=0.04)
+    assert sorted(json.loads(json.dumps(s.results()))["sensitivity"]["mode_pairs"][0]["labels"]) == ["y", "z"]
+
+
 def test_morph_moves_the_nominal_mesh_onto_the_perturbed_geometry():
     """The morphed lever plan: same elements, and its volume changes as the re-meshed geometry's does."""
     raw, _ = inputs.read_description(geometry_file("bridge_lever_notch.toml"), "x")

@@ -82,6 +82,7 @@ class Sensitivities:
     derivatives: dict  # figure -> {parameter key: derivative}
     notes: list = field(default_factory=list)
     seconds: float = 0.0
+    pairs: list = field(default_factory=list)  # each mode pair's 2 x 2 modal matrices and their derivatives
 
     @property
     def elasticities(self) -> dict:
@@ -95,6 +96,7 @@ class Sensitivities:
                 "sensitivity": {"parameters": [{"key": p.key, "value": p.value, "unit": p.unit, "step": p.step,
                                                 "method": p.method, "seconds": p.seconds} for p in self.parameters],
                                 "figures": self.nominal, "notes": self.notes, "seconds": self.seconds,
+                                "mode_pairs": self.pairs,
                                 "units": "derivatives in the figure's SI unit per the parameter's (m, rad, kg, N/m, "
                                          "...); elasticities dimensionless (p/f df/dp)"}}
 
@@ -279,6 +281,8 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
     model = Stage(spec, n_modes, cache or Cache()) if method_of(spec, method) == "superelements" \
         else Monolithic(spec, n_modes, refine)
     nominal = model.nominal(progress)
+    pairs = _pair_records(nominal)
+    model.pair_shapes = [pr.pop("shapes") for pr in pairs]
     base = figures(nominal.results)
     notes = []
     zero = numerically_zero(base)
@@ -291,7 +295,9 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
         if progress:
             progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")
         tp = time.perf_counter()
+        model.blocks = {}
         plus, minus, span = _pair(model, spec, p, relative_step, method, cache, base)
+        _pair_derivatives(pairs, p.key, model.blocks, span)
         p.seconds = time.perf_counter() - tp
         moved = _relabelled(nominal.results, model.last)
         for f in base:
@@ -302,9 +308,45 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
                          "between p - h and p + h (a pair of modes; modes.N.frequency_hz has it)")
         notes += _kinks(p, nominal.results, model.last)
     notes += _pairs(nominal.results)
+    unpaired = [p.key for p in params if pairs and any(p.key not in pr["derivatives"] for pr in pairs)]
+    if unpaired:
+        notes.append(f"no pair splitting from {', '.join(unpaired)} (re-meshed: the nominal modes have no "
+                     "counterpart there); a budget's pair band leaves them out")
     model.release()
-    s = Sensitivities(params, base, {f: r for f, r in rows.items() if r}, notes, time.perf_counter() - t0)
+    s = Sensitivities(params, base, {f: r for f, r in rows.items() if r}, notes, time.perf_counter() - t0, pairs)
     return nominal, s
+
+
+def _pair_records(nominal) -> list[dict]:
+    """Each pair of modes (disjoint, :func:`mode_pairs`) with its nominal shapes and 2 x 2 modal matrices: the
+    perturbed models project on the same shapes, and the pair's frequencies under a design change are the
+    eigenvalues of that 2 x 2 problem (degenerate perturbation theory) - a split first order in |dp| that the
+    sorted frequencies' derivatives cannot carry."""
+    if nominal.modes is None:
+        return []
+    out, taken = [], set()
+    for k in mode_pairs(nominal.results):
+        if k - 1 in taken:
+            continue  # three modes together: the first two only
+        taken |= {k - 1, k}
+        shapes = nominal.mode_shapes[:, [k - 1, k]]
+        K, M = nominal.system.modal_matrices(shapes)
+        modes = nominal.results["modes"]
+        out.append({"modes": [k - 1, k], "labels": [modes[k - 1]["label"], modes[k]["label"]],
+                    "frequencies_hz": [modes[k - 1]["frequency_hz"], modes[k]["frequency_hz"]],
+                    "stiffness": K.tolist(), "mass": M.tolist(), "derivatives": {}, "shapes": shapes})
+    return out
+
+
+def _pair_derivatives(pairs: list, key: str, blocks: dict, span: float):
+    """d(2 x 2 stiffness, mass)/dp of each pair from the blocks of p + h and p - h (a refused side: the nominal)."""
+    if not pairs or not blocks:
+        return  # a re-meshed difference: other modes, nothing to project on
+    for n, pr in enumerate(pairs):
+        nominal = (np.array(pr["stiffness"]), np.array(pr["mass"]))
+        up, down = blocks.get(+1, [nominal] * len(pairs))[n], blocks.get(-1, [nominal] * len(pairs))[n]
+        pr["derivatives"][key] = {"stiffness": ((up[0] - down[0]) / span).tolist(),
+                                  "mass": ((up[1] - down[1]) / span).tolist()}
 
 
 def _pair(model, spec, p: Parameter, relative: float, method, cache, base: dict) -> tuple[dict, dict, float]:
@@ -322,7 +364,7 @@ def _pair(model, spec, p: Parameter, relative: float, method, cache, base: dict)
     except (MorphError, InputError) as exc:
         p.step = step_of(p, REMESHED_STEP)
         p.method = f"re-meshed central difference (h = {REMESHED_STEP:g} p: {exc})"
-        model.last = []
+        model.last, model.blocks = [], {}
         plus, minus = (figures(analyze(with_value(spec, p, p.value + sign * p.step), model.n_modes, method=method,
                                        cache=cache).results) for sign in (+1, -1))
         return plus, minus, 2 * p.step
@@ -332,7 +374,7 @@ def _morphed_pair(model, spec, p: Parameter, relative: float, base: dict) -> tup
     from ..geometry.morph import MorphError
 
     p.step = step_of(p, relative)
-    model.last = []
+    model.last, model.blocks = [], {}
     name = next(part for part in reversed(p.key.split(".")) if not part.isdigit())
     try:
         sides, refused = {}, {}
@@ -458,6 +500,7 @@ class Monolithic:
 
     def __init__(self, spec, n_modes: int, refine: int = 0):
         self.spec, self.n_modes, self.refine, self.last = spec, n_modes, refine, []
+        self.pair_shapes, self.blocks = [], {}  # mode pairs' nominal shapes; their 2 x 2 matrices per side
 
     def nominal(self, progress=None):
         from ..geometry import morph
@@ -479,9 +522,10 @@ class Monolithic:
         with morph.morphing(self.records):
             model = geometry.build(spec)
         same_mesh(self.analysis.system.mesh, model.mesh, spec.kind)
-        results = analyze(spec, self.n_modes, model=model, perturb=self.perturb).results
-        self.last = (self.last + [results])[-2:]
-        return figures(results)
+        a = analyze(spec, self.n_modes, model=model, perturb=self.perturb)
+        self.blocks[sign] = [a.system.modal_matrices(S) for S in self.pair_shapes]
+        self.last = (self.last + [a.results])[-2:]
+        return figures(a.results)
 
     def release(self):
         """The nominal factor stays: it is the analysis' own (the caller may reduce a ROM from it)."""
@@ -493,6 +537,7 @@ class Stage:
 
     def __init__(self, spec, n_modes: int, cache):
         self.spec, self.n_modes, self.cache, self.last = spec, n_modes, cache, []
+        self.pair_shapes, self.blocks = [], {}  # mode pairs' nominal shapes; their 2 x 2 matrices per side
         self.changed = set()  # the parts the last perturbation changed
         self.kept = {}  # nominal part key -> superelement with its factor (se.problem)
         self.used = {}  # nominal part key -> the superelement the nominal analysis used
@@ -569,10 +614,11 @@ class Stage:
                     made[part.key] = substructure.moved(used, change, 1.0)
             return made[part.key], True
 
-        results = analyze(spec, self.n_modes, method="superelements", cache=self.cache,
-                          perturb=Perturbation(provide=provide)).results
-        self.last = (self.last + [results])[-2:]
-        return figures(results)
+        a = analyze(spec, self.n_modes, method="superelements", cache=self.cache,
+                    perturb=Perturbation(provide=provide))
+        self.blocks[sign] = [a.system.modal_matrices(S) for S in self.pair_shapes]
+        self.last = (self.last + [a.results])[-2:]
+        return figures(a.results)
 
     def _change(self, spec_p, part, nominal_part, n_modes: int) -> dict:
         """A part's first-order change at ``spec_p`` (cached as float32: a change's own digits are enough)."""

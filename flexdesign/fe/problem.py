@@ -268,6 +268,12 @@ class Problem:
 
         return [[s] for s in nodal_stresses(self.mesh, self.material, [self.node_displacements(u) for u in states])]
 
+    def modal_matrices(self, shapes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(shapes^T K shapes, shapes^T M shapes) over the free DOFs, for full shapes of this model's DOF map (a
+        nominal model's modes projected on a perturbed model of the same DOFs: a mode pair's splitting)."""
+        q = shapes[self.dofmap.independent]
+        return q.T @ (self.factor.matrix_operator() @ q), q.T @ (self.reduced_mass_operator() @ q)
+
     def effective_mass_fractions(self, shapes: np.ndarray, about: np.ndarray) -> np.ndarray:
         """(n_modes, 6): each mode's effective mass / the moving DOFs' mass (or inertia about ``about``)."""
         R = constraints.rigid_vectors(self.dofmap, self.mesh.points, self.references, about)

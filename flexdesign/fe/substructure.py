@@ -559,6 +559,11 @@ class AssembledStage:
             start += part.element.n_modes
         return np.setdiff1d(self.free, drop)
 
+    def modal_matrices(self, shapes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(shapes^T K shapes, shapes^T M shapes) for shapes over this stage's state (zero where held): a nominal
+        stage's modes projected on a perturbed one of the same coordinates (a mode pair's splitting)."""
+        return shapes.T @ self.K @ shapes, shapes.T @ self.M @ shapes
+
     def effective_mass_fractions(self, shapes: np.ndarray, about: np.ndarray) -> np.ndarray:
         """As the monolithic model's: each part's mass against rigid motion about ``about``, carried by its
         reduction, and the lumped bodies'."""

@@ -45,9 +45,16 @@ def markdown(budget, title: str, monte_carlo: dict | None = None) -> str:
     for f in shown(budget):
         b = budget.figures[f]
         mc = f"; Monte Carlo std {monte_carlo[f]:.4g}" if monte_carlo and f in monte_carlo else ""
-        pair = (" **A mode of a pair (within 0.1 % of its neighbour): scatter that breaks the symmetry splits the "
-                "pair at first order in |dp|, which this linear band does not hold; take the pair's spread from "
-                "`--method monte-carlo`.**") if b.get("pair") else ""
+        pair = ""
+        if b.get("pair_band"):
+            pair = (" **A mode of a pair (within 0.1 % of its neighbour): its band and standard deviation are the "
+                    "pair's 2 x 2 eigenproblem's under the scatter (the nominal pair's shapes on each perturbed "
+                    "model: the split first order in |dp|); the contributions and shares are the sorted "
+                    "frequency's linear ones.**")
+        elif b.get("pair"):
+            pair = (" **A mode of a pair (within 0.1 % of its neighbour): scatter that breaks the symmetry splits the "
+                    "pair at first order in |dp|, which this linear band does not hold (a source was re-meshed); "
+                    "take the pair's spread from `--method monte-carlo`.**")
         lines += ["", f"## {f}", "", f"nominal {b['nominal']:.6g}, std {b['std']:.4g}, 5-95 % "
                   f"[{b['p05']:.6g}, {b['p95']:.6g}], worst case +-{b['worst_case']:.4g}{mc}.{pair}", "",
                   "| source | tolerance | sensitivity (SI/SI) | contribution (1 sigma) | worst case | share |",

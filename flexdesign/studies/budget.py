@@ -95,8 +95,8 @@ def linear(path, base: dict, tolerances: dict, shapes: dict, method: str | None 
     results = pipeline.results(point)
     point.release()
     s = point.sensitivities
-    budget = Budget(found, figures(s, found, seed), list(s.notes))
-    for k in paired_modes(results):  # a pair splits at first order in |dp|: no linear band holds it
+    budget = Budget(found, figures(s, found, seed, first_of_labels(results)), list(s.notes))
+    for k in paired_modes(results):  # a pair splits at first order in |dp|: its band from its 2 x 2 problem
         f = f"modes.{k}.frequency_hz"
         if f in budget.figures:
             budget.figures[f]["pair"] = True
@@ -118,23 +118,64 @@ def _draws(found: list[Source], seed: int) -> np.ndarray:
                      else rng.uniform(-s.tolerance, s.tolerance, BAND_SAMPLES) for s in found])
 
 
-def figures(s, found: list[Source], seed: int = 1) -> dict:
-    """Every figure's budget (contributions largest first) and its band under the distributions."""
+def pair_spreads(pairs: list, found: list[Source], draws: np.ndarray, labels: dict | None = None) -> dict:
+    """figure -> its draws (Hz) for the modes of each pair (``Sensitivities.pairs``): per draw the eigenvalues of
+    the pair's 2 x 2 problem (K0 + sum dp dK) v = w^2 (M0 + sum dp dM) v - a split first order in |dp|, which
+    a linear band of the sorted frequencies cannot hold.  ``labels``: label -> the nominal index of its first
+    mode (``modes_by_label.<label>`` follows its mode's place in the pair).  A pair some source has no
+    derivative for (re-meshed) is left to the linear band."""
+    out = {}
+    for pr in pairs or []:
+        if any(src.key not in pr["derivatives"] for src in found):
+            continue
+        K = np.array(pr["stiffness"])[:, :, None] + np.einsum(
+            "sij,sn->ijn", np.array([pr["derivatives"][src.key]["stiffness"] for src in found]), draws)
+        M = np.array(pr["mass"])[:, :, None] + np.einsum(
+            "sij,sn->ijn", np.array([pr["derivatives"][src.key]["mass"] for src in found]), draws)
+        # det(K - w2 M) = 0: a w2^2 - b w2 + c = 0, per draw
+        a = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        b = K[0, 0] * M[1, 1] + K[1, 1] * M[0, 0] - K[0, 1] * M[1, 0] - K[1, 0] * M[0, 1]
+        c = K[0, 0] * K[1, 1] - K[0, 1] * K[1, 0]
+        root = np.sqrt(np.clip(b * b - 4 * a * c, 0.0, None))
+        w2 = ((b - root) / (2 * a), (b + root) / (2 * a))
+        for index, value in zip(pr["modes"], w2):
+            out[f"modes.{index}.frequency_hz"] = np.sqrt(np.clip(value, 0.0, None)) / (2 * np.pi)
+    for label, index in (labels or {}).items():
+        if f"modes.{index}.frequency_hz" in out:
+            out[f"modes_by_label.{label}"] = out[f"modes.{index}.frequency_hz"]
+    return out
+
+
+def first_of_labels(results: dict) -> dict:
+    """label -> the index of its first mode (what ``modes_by_label`` reports)."""
+    out = {}
+    for k, m in enumerate(results.get("modes", [])):
+        out.setdefault(m.get("label"), k)
+    return out
+
+
+def figures(s, found: list[Source], seed: int = 1, labels: dict | None = None) -> dict:
+    """Every figure's budget (contributions largest first) and its band under the distributions; a mode pair's
+    band (and standard deviation) from its 2 x 2 problem (:func:`pair_spreads`), marked ``pair_band``."""
     draws = _draws(found, seed)
+    paired = pair_spreads(getattr(s, "pairs", []), found, draws, labels)
     out = {}
     for f, row in s.derivatives.items():
         d = np.array([row.get(src.key, 0.0) for src in found])
         c = np.abs(d) * np.array([src.sigma for src in found])
         var = float(np.sum(c**2))
-        spread = s.nominal[f] + d @ draws
+        spread = paired.get(f, s.nominal[f] + d @ draws)
         items = [{"source": src.key, "tolerance": src.tolerance, "distribution": src.distribution, "unit": src.unit,
                   "sensitivity": float(di), "contribution_1sigma": float(ci),
                   "worst_case": float(abs(di) * src.tolerance), "share": float(ci**2 / var) if var else 0.0}
                  for src, di, ci in zip(found, d, c)]
         items.sort(key=lambda it: -it["share"])
-        out[f] = {"nominal": s.nominal[f], "std": math.sqrt(var), "p05": float(np.percentile(spread, 5)),
-                  "p95": float(np.percentile(spread, 95)), "worst_case": float(sum(it["worst_case"] for it in items)),
-                  "contributions": items}
+        out[f] = {"nominal": s.nominal[f], "std": float(np.std(spread)) if f in paired else math.sqrt(var),
+                  "p05": float(np.percentile(spread, 5)), "p95": float(np.percentile(spread, 95)),
+                  "worst_case": float(sum(it["worst_case"] for it in items)), "contributions": items}
+        if f in paired:
+            out[f]["pair_band"] = True
+            out[f]["median"] = float(np.median(spread))  # a split pair's median is not its nominal
     return out
 
 
@@ -160,11 +201,15 @@ def output_statistics(outputs: dict, results: dict, found: list[Source], seed: i
     grads = gradients.output_gradients(outputs, results, keys)
     draws = _draws(found, seed)
     sigma = np.array([s.sigma for s in found])
+    paired = pair_spreads((results.get("sensitivity") or {}).get("mode_pairs"), found, draws,
+                          first_of_labels(results))
     spreads, out = {}, {}
     for name, what in outputs.items():
         g, v = grads.get(name), values.get(name)
         spread = None
-        if g is not None and isinstance(v, (int, float)) and math.isfinite(v):
+        if what in paired and isinstance(v, (int, float)):  # a mode of a pair: its 2 x 2 problem's draws
+            spread, g = paired[what], None
+        elif g is not None and isinstance(v, (int, float)) and math.isfinite(v):
             spread = outs.evaluate_samples(what, spreads) if outs.is_expression(what) else v + np.asarray(g) @ draws
         if spread is not None and np.ndim(spread) == 0:  # an expression the scatter cannot move (a constant)
             spread = np.full(draws.shape[1], float(spread))
@@ -172,7 +217,7 @@ def output_statistics(outputs: dict, results: dict, found: list[Source], seed: i
         if spread is None or not np.all(np.isfinite(spread)):
             out.update({f"{name}.{s}": math.nan for s in ("p05", "p95", "std")})
             continue
-        std = float(np.std(spread)) if outs.is_expression(what) else float(np.sqrt(np.sum((g * sigma) ** 2)))
+        std = float(np.std(spread)) if g is None or outs.is_expression(what) else float(np.sqrt(np.sum((g * sigma) ** 2)))
         out.update({f"{name}.p05": float(np.percentile(spread, 5)), f"{name}.p95": float(np.percentile(spread, 95)),
                     f"{name}.std": std})
     return out
@@ -184,11 +229,13 @@ def statistics(budget: Budget) -> dict:
     for name, path in scatter_model.OUTPUTS.items():
         b = budget.figures.get(path)
         if b is not None:
-            out[name] = {"median": b["nominal"], "std": b["std"], "p5": b["p05"], "p95": b["p95"]}
-            if b.get("pair"):
+            out[name] = {"median": b.get("median", b["nominal"]), "std": b["std"], "p5": b["p05"], "p95": b["p95"]}
+            if b.get("pair_band"):
+                out[name]["pair"] = "a mode of a pair: its band from the pair's 2 x 2 problem under the scatter"
+            elif b.get("pair"):
                 out[name]["pair"] = "a mode of a pair: its splitting (first order in |dp|) is not in this band"
     return out
 
 
-__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "linear", "output_statistics", "scatter_sources", "sources",
-           "statistics", "too_large"]
+__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "first_of_labels", "linear", "output_statistics",
+           "pair_spreads", "scatter_sources", "sources", "statistics", "too_large"]
