@@ -28,7 +28,7 @@ FLAGS = {
               "study.point_timeout": "--point-timeout"},
     "tolerance": {"study.out": "--out", "study.workers": "--workers", "study.scheduler": "--scheduler",
                   "study.point_timeout": "--point-timeout",
-                  "tolerance.samples": "--samples", "tolerance.tolerances": "--tolerance"},
+                  "tolerance.samples": "--samples", "tolerance.tolerances": "--tolerance", "tolerance.spec": "--spec"},
     "mesh": {"mesh.out": "--out"}, "show": {"show.out": "--out"}, "export": {"export.out": "--out"}, "simulate": {}, "schema": {},
     "sensitivity": {"analysis.modes": "--modes", "sensitivity.parameters": "--parameters"},
 }
@@ -394,10 +394,14 @@ def _tolerance(args):
     elif large and method == "linear":
         for reason in large:
             print(f"tolerance: warning: a first-order answer may not hold: {reason} (check with --method monte-carlo)")
+    spec = tolerance.read_spec(args.spec) if args.spec else None
     if method == "linear":
+        if spec is not None:
+            raise InputError("--spec: judges Monte Carlo samples as built; add --method monte-carlo (the linear "
+                             "method's bands are a study's .p05/.p95)")
         return _linear_budget(args, out, base, tolerances, shapes)
     study = tolerance.study(args.file, base, tolerances, args.samples, args.seed,
-                            method="full" if args.full else None, shapes=shapes)
+                            method="full" if args.full else None, shapes=shapes, spec=spec)
     progress = _progress(args)
     result = studies.run(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                          cache=args.cache, progress=progress, point_timeout=args.point_timeout,
@@ -405,15 +409,28 @@ def _tolerance(args):
     progress.close()
     write_csv(result.rows, out / "samples.csv")
     stats = tolerance.summarise(result.rows)
+    built = tolerance.build_yield(spec, result.rows) if spec else None
     write_json(out / "tolerance.json", {"seed": args.seed, "samples": args.samples, "statistics": stats,
-                                        "units": tolerance.UNITS})
+                                        "units": tolerance.UNITS, **({"yield": built} if built else {})})
     print(f"{'output':>14}  {'unit':>6}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  {'worst':>12}  worst sample  "
           f"(over {args.samples} samples, seed {args.seed})")
     for name, st in stats.items():
         print(f"{name:>14}  {tolerance.UNITS.get(name, ''):>6}  {st['median']:>12.5g}  {st['p5']:>12.5g}  "
               f"{st['p95']:>12.5g}  {st['worst']:>12.5g}  {st['worst_key']}")
+    if built:
+        _print_yield(built)
     print(f"{result.failed} samples failed; wrote {out / 'tolerance.json'} and {out / 'samples.csv'}")
     return EXIT_FAILED_POINTS if result.failed else 0
+
+
+def _print_yield(built: dict):
+    print(f"yield: {built['met']} of {built['samples']} samples ({100 * built['fraction']:.1f} %) meet every "
+          f"constraint of {built['spec']} (each sample judged as built)")
+    for text, fraction in built["constraints"].items():
+        print(f"  {100 * fraction:5.1f} %  {text}")
+    w = built["worst"]
+    if w and w["missed"]:
+        print(f"worst sample {w['key']}: " + "; ".join(f"{t} by {100 * x:.3g} %" for t, x in w["missed"].items()))
 
 
 def _linear_budget(args, out: Path, base: dict, tolerances: dict, shapes: dict):
@@ -623,6 +640,9 @@ def _run_verbs(sub):
                          "derivatives: budget.md, budget.csv); monte-carlo: --samples scattered stages. Default linear, "
                          "monte-carlo where a tolerance exceeds 5 %% of its value (or an angle 0.5 deg)")
     tl.add_argument("--full", action="store_true", help="each sample as one monolithic model")
+    tl.add_argument("--spec", default=None, help="a study file whose constraints judge every Monte Carlo sample as "
+                    "built (its .p05/.p95 read as the sample's own value): the yield, each constraint's fraction "
+                    "and the worst sample, in tolerance.json (yield) and the printout")
     _executor_options(tl)
 
 

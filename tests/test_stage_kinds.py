@@ -257,6 +257,33 @@ def test_collinear_sensors_are_refused_before_solving():
         analyze(inputs.parse({**SMALL_STAGE, "sensor": sensors}), n_modes=0)
 
 
+def test_tolerance_spec_judges_each_sample_as_built(tmp_path):
+    """``tolerance --spec STUDY``: the study's constraints on every Monte Carlo sample (``.p05`` read as the
+    sample's own value): the yield, each constraint's fraction, the worst sample with what it misses.  Only the
+    actuators scattered (no part changes: the parts reduced once, from the cache)."""
+    import json
+
+    from flexdesign.cli import main
+
+    (tmp_path / "stage.toml").write_text(toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}))
+    (tmp_path / "spec.toml").write_text('base = "stage.toml"\nconstraints = ["f1.p05 >= 1", "f1 <= 1", "m <= 1e6"]\n'
+                                        '[parameters]\nmovable_mass = ["1 kg"]\n[sample]\nmethod = "list"\n'
+                                        '[tolerance]\nactuator_misalignment = "0.1 deg"\n[outputs]\n'
+                                        'f1 = "modes.0.frequency_hz"\nm = "mass_kg"\n')
+    scatter = ["--tolerance", "hinge_thickness=0 um", "--tolerance", "limb_angle=0 deg", "--tolerance",
+               "actuator_misalignment=0.1 deg"]
+    common = [str(tmp_path / "stage.toml"), "--spec", str(tmp_path / "spec.toml"), "--cache", str(tmp_path / "c"), "-q"]
+    assert main(["tolerance", *common, "--samples", "2", "--out", str(tmp_path / "tol"), "--method", "monte-carlo",
+                 *scatter]) == 0
+    built = json.loads((tmp_path / "tol" / "tolerance.json").read_text())["yield"]
+    assert built["samples"] == 2 and built["met"] == 0 and built["fraction"] == 0
+    assert built["constraints"] == {"f1 >= 1": 1.0, "f1 <= 1": 0.0, "m <= 1e6": 1.0}
+    assert set(built["worst"]["missed"]) == {"f1 <= 1"} and built["worst"]["missed"]["f1 <= 1"] > 1
+    # the linear method's bands are the study's own .p05/.p95: --spec there is refused, nothing written
+    assert main(["tolerance", *common, "--out", str(tmp_path / "lin"), "--method", "linear", *scatter]) == 2
+    assert not (tmp_path / "lin").exists()
+
+
 @pytest.mark.slow  # ~15-30 s: make benchmark runs it
 def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
     """Each lever and the guider perturbed within +-10 um / +-0.05 deg: reproducible for a seed, and the

@@ -13,6 +13,7 @@ samples run as a study (process pool, hashed points, resumable).  Reproducible f
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -194,14 +195,73 @@ def summarise(rows: list[dict], names=OUTPUTS, senses: dict | None = None) -> di
 
 
 def study(path, base: dict, tolerances: dict, samples: int, seed: int, method: str | None = None,
-          shapes: dict | None = None):
-    """The samples as a study of ``list`` points (process pool, hashed points, resumable)."""
+          shapes: dict | None = None, spec=None):
+    """The samples as a study of ``list`` points (process pool, hashed points, resumable); ``spec``: a
+    :class:`Spec` whose outputs every sample computes too (and its modes)."""
     from pathlib import Path
 
     from ..inputs.study import AnalysisOptions, Pipeline, StudySpec
 
     values = perturbations(base, tolerances, samples, seed, shapes)
     path = Path(path).resolve()
+    outputs = {**(spec.outputs if spec else {}), **OUTPUTS}
+    modes = max(3, spec.modes if spec else 0)
     return StudySpec(path=path, base_path=path, base=base, parameters=values, method="list", n=samples, seed=seed,
-                     outputs=dict(OUTPUTS), text=f"# flexdesign tolerance {path.name} --samples {samples} --seed {seed}\n",
-                     pipeline=Pipeline(analysis=AnalysisOptions(modes=3, method=method)))
+                     outputs=outputs, text=f"# flexdesign tolerance {path.name} --samples {samples} --seed {seed}\n",
+                     pipeline=Pipeline(analysis=AnalysisOptions(modes=modes, method=method)))
+
+
+@dataclass
+class Spec:
+    """A study file's constraints, judged on every scattered sample as built (``tolerance --spec``): its outputs,
+    its constraints with their statistics read as the sample's own value (``J_error.p95 <= 0.1`` is
+    ``J_error <= 0.1`` of each sample: the fraction that holds is what the 95th percentile promised)."""
+
+    path: str
+    outputs: dict
+    texts: list
+    constraints: list
+    modes: int
+
+
+def read_spec(path) -> Spec:
+    """The constraints of the study file ``path`` (one line naming the problem where they cannot judge a sample)."""
+    import re
+
+    from ..inputs.study import load
+    from . import outputs as outs
+
+    study = load(path)
+    if not getattr(study, "constraints", None):
+        raise InputError(f"tolerance.spec: {path} has no constraints to judge the samples by")
+    clash = sorted(n for n, w in study.outputs.items() if n in OUTPUTS and w != OUTPUTS[n])
+    if clash:
+        raise InputError(f"tolerance.spec: {path} defines {', '.join(clash)} otherwise than the tolerance outputs "
+                         f"({', '.join(f'{n} = {OUTPUTS[n]!r}' for n in clash)}); rename them in the study")
+    texts = []
+    for text in study.constraints:
+        if re.search(r"\.std\b", text):
+            raise InputError(f"tolerance.spec: {text!r} bounds a standard deviation, which no single sample has")
+        texts.append(re.sub(r"\b([A-Za-z_]\w*)\.(p05|p95)\b", r"\1", text))
+    merged = {**study.outputs, **OUTPUTS}
+    return Spec(str(path), dict(study.outputs), texts, [outs.parse_constraint(t, merged) for t in texts],
+                study.pipeline.analysis.modes)
+
+
+def build_yield(spec: Spec, rows: list[dict]) -> dict:
+    """The fraction of the samples that meet every constraint (a failed sample meets none), each constraint's own
+    fraction, and the worst sample: the one whose largest relative shortfall is largest."""
+    from . import outputs as outs
+
+    judged = []
+    for r in rows:
+        v = outs.relative_violations(spec.constraints, r) if r["status"] == "ok" else [None] * len(spec.texts)
+        judged.append((r, [math.inf if x is None else x for x in v]))
+    n = len(judged)
+    met = [all(x <= 0 for x in v) for _, v in judged]
+    worst_row, worst_v = max(judged, key=lambda t: max(t[1])) if judged else (None, [])
+    return {"spec": spec.path, "samples": n, "met": int(sum(met)), "fraction": sum(met) / n if n else None,
+            "constraints": {t: sum(v[k] <= 0 for _, v in judged) / n for k, t in enumerate(spec.texts)} if n else {},
+            "worst": None if worst_row is None else {
+                "key": worst_row.get("key"), "shortfall": max(worst_v),
+                "missed": {t: x for t, x in zip(spec.texts, worst_v) if x > 0}}}
