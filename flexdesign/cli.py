@@ -409,7 +409,7 @@ def _tolerance(args):
     progress.close()
     write_csv(result.rows, out / "samples.csv")
     stats = tolerance.summarise(result.rows)
-    built = tolerance.build_yield(spec, result.rows) if spec else None
+    built = tolerance.build_yield(spec, result.rows, out) if spec else None
     write_json(out / "tolerance.json", {"seed": args.seed, "samples": args.samples, "statistics": stats,
                                         "units": tolerance.UNITS, **({"yield": built} if built else {})})
     print(f"{'output':>14}  {'unit':>6}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  {'worst':>12}  worst sample  "

@@ -266,10 +266,10 @@ def test_tolerance_spec_judges_each_sample_as_built(tmp_path):
     from flexdesign.cli import main
 
     (tmp_path / "stage.toml").write_text(toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}))
-    (tmp_path / "spec.toml").write_text('base = "stage.toml"\nconstraints = ["f1.p05 >= 1", "f1 <= 1", "m <= 1e6"]\n'
+    (tmp_path / "spec.toml").write_text('base = "stage.toml"\nconstraints = ["f1.p05 >= 1", "f1 <= 1", "m <= 1e6", "J11 <= 1e3"]\n'
                                         '[parameters]\nmovable_mass = ["1 kg"]\n[sample]\nmethod = "list"\n'
                                         '[tolerance]\nactuator_misalignment = "0.1 deg"\n[outputs]\n'
-                                        'f1 = "modes.0.frequency_hz"\nm = "mass_kg"\n')
+                                        'f1 = "modes.0.frequency_hz"\nm = "mass_kg"\nJ11 = "J.0.0"\n')
     scatter = ["--tolerance", "hinge_thickness=0 um", "--tolerance", "limb_angle=0 deg", "--tolerance",
                "actuator_misalignment=0.1 deg"]
     common = [str(tmp_path / "stage.toml"), "--spec", str(tmp_path / "spec.toml"), "--cache", str(tmp_path / "c"), "-q"]
@@ -277,7 +277,8 @@ def test_tolerance_spec_judges_each_sample_as_built(tmp_path):
                  *scatter]) == 0
     built = json.loads((tmp_path / "tol" / "tolerance.json").read_text())["yield"]
     assert built["samples"] == 2 and built["met"] == 0 and built["fraction"] == 0
-    assert built["constraints"] == {"f1 >= 1": 1.0, "f1 <= 1": 0.0, "m <= 1e6": 1.0}
+    # J11 is the study's own (J.0.0), beside the tolerance printout's J11 (J.1.1 in its 0-based names): no clash
+    assert built["constraints"] == {"f1 >= 1": 1.0, "f1 <= 1": 0.0, "m <= 1e6": 1.0, "J11 <= 1e3": 1.0}
     assert set(built["worst"]["missed"]) == {"f1 <= 1"} and built["worst"]["missed"]["f1 <= 1"] > 1
     # the linear method's bands are the study's own .p05/.p95: --spec there is refused, nothing written
     assert main(["tolerance", *common, "--out", str(tmp_path / "lin"), "--method", "linear", *scatter]) == 2

@@ -197,17 +197,16 @@ def summarise(rows: list[dict], names=OUTPUTS, senses: dict | None = None) -> di
 def study(path, base: dict, tolerances: dict, samples: int, seed: int, method: str | None = None,
           shapes: dict | None = None, spec=None):
     """The samples as a study of ``list`` points (process pool, hashed points, resumable); ``spec``: a
-    :class:`Spec` whose outputs every sample computes too (and its modes)."""
+    :class:`Spec` whose modes every sample computes (its outputs are read from each sample's results)."""
     from pathlib import Path
 
     from ..inputs.study import AnalysisOptions, Pipeline, StudySpec
 
     values = perturbations(base, tolerances, samples, seed, shapes)
     path = Path(path).resolve()
-    outputs = {**(spec.outputs if spec else {}), **OUTPUTS}
     modes = max(3, spec.modes if spec else 0)
     return StudySpec(path=path, base_path=path, base=base, parameters=values, method="list", n=samples, seed=seed,
-                     outputs=outputs, text=f"# flexdesign tolerance {path.name} --samples {samples} --seed {seed}\n",
+                     outputs=dict(OUTPUTS), text=f"# flexdesign tolerance {path.name} --samples {samples} --seed {seed}\n",
                      pipeline=Pipeline(analysis=AnalysisOptions(modes=modes, method=method)))
 
 
@@ -234,28 +233,29 @@ def read_spec(path) -> Spec:
     study = load(path)
     if not getattr(study, "constraints", None):
         raise InputError(f"tolerance.spec: {path} has no constraints to judge the samples by")
-    clash = sorted(n for n, w in study.outputs.items() if n in OUTPUTS and w != OUTPUTS[n])
-    if clash:
-        raise InputError(f"tolerance.spec: {path} defines {', '.join(clash)} otherwise than the tolerance outputs "
-                         f"({', '.join(f'{n} = {OUTPUTS[n]!r}' for n in clash)}); rename them in the study")
     texts = []
     for text in study.constraints:
         if re.search(r"\.std\b", text):
             raise InputError(f"tolerance.spec: {text!r} bounds a standard deviation, which no single sample has")
         texts.append(re.sub(r"\b([A-Za-z_]\w*)\.(p05|p95)\b", r"\1", text))
-    merged = {**study.outputs, **OUTPUTS}
-    return Spec(str(path), dict(study.outputs), texts, [outs.parse_constraint(t, merged) for t in texts],
+    return Spec(str(path), dict(study.outputs), texts, [outs.parse_constraint(t, study.outputs) for t in texts],
                 study.pipeline.analysis.modes)
 
 
-def build_yield(spec: Spec, rows: list[dict]) -> dict:
+def build_yield(spec: Spec, rows: list[dict], out) -> dict:
     """The fraction of the samples that meet every constraint (a failed sample meets none), each constraint's own
-    fraction, and the worst sample: the one whose largest relative shortfall is largest."""
+    fraction, and the worst sample: the one whose largest relative shortfall is largest.  The spec's outputs
+    are evaluated on each sample's own results (``out/points/<key>``), under the spec's own names."""
+    from pathlib import Path
+
     from . import outputs as outs
+    from .jobs import finished
 
     judged = []
     for r in rows:
-        v = outs.relative_violations(spec.constraints, r) if r["status"] == "ok" else [None] * len(spec.texts)
+        state = finished(Path(out) / "points" / str(r.get("key"))) if r["status"] == "ok" else None
+        values = outs.collect(spec.outputs, state[1]) if state and state[0] == "ok" else None
+        v = outs.relative_violations(spec.constraints, values) if values is not None else [None] * len(spec.texts)
         judged.append((r, [math.inf if x is None else x for x in v]))
     n = len(judged)
     met = [all(x <= 0 for x in v) for _, v in judged]
