@@ -409,7 +409,7 @@ def _tolerance(args):
     progress.close()
     write_csv(result.rows, out / "samples.csv")
     stats = tolerance.summarise(result.rows)
-    built = tolerance.build_yield(spec, result.rows, out) if spec else None
+    built = tolerance.build_yield(spec, result.rows, lambda r: _sample_results(out, r)) if spec else None
     write_json(out / "tolerance.json", {"seed": args.seed, "samples": args.samples, "statistics": stats,
                                         "units": tolerance.UNITS, **({"yield": built} if built else {})})
     print(f"{'output':>14}  {'unit':>6}  {'median':>12}  {'5 %':>12}  {'95 %':>12}  {'worst':>12}  worst sample  "
@@ -421,6 +421,14 @@ def _tolerance(args):
         _print_yield(built)
     print(f"{result.failed} samples failed; wrote {out / 'tolerance.json'} and {out / 'samples.csv'}")
     return EXIT_FAILED_POINTS if result.failed else 0
+
+
+def _sample_results(out: Path, row: dict):
+    """A finished sample's results.json (None where it failed)."""
+    from .studies.jobs import finished
+
+    state = finished(out / "points" / str(row.get("key")))
+    return state[1] if state and state[0] == "ok" else None
 
 
 def _print_yield(built: dict):

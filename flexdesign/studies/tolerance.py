@@ -242,19 +242,17 @@ def read_spec(path) -> Spec:
                 study.pipeline.analysis.modes)
 
 
-def build_yield(spec: Spec, rows: list[dict], out) -> dict:
+def build_yield(spec: Spec, rows: list[dict], results_of) -> dict:
     """The fraction of the samples that meet every constraint (a failed sample meets none), each constraint's own
     fraction, and the worst sample: the one whose largest relative shortfall is largest.  The spec's outputs
-    are evaluated on each sample's own results (``out/points/<key>``), under the spec's own names."""
-    from pathlib import Path
-
+    are evaluated on each sample's own results (``results_of(row)``: its results.json, None where it failed),
+    under the spec's own names."""
     from . import outputs as outs
-    from .jobs import finished
 
     judged = []
     for r in rows:
-        state = finished(Path(out) / "points" / str(r.get("key"))) if r["status"] == "ok" else None
-        values = outs.collect(spec.outputs, state[1]) if state and state[0] == "ok" else None
+        results = results_of(r) if r["status"] == "ok" else None
+        values = outs.collect(spec.outputs, results) if results is not None else None
         v = outs.relative_violations(spec.constraints, values) if values is not None else [None] * len(spec.texts)
         judged.append((r, [math.inf if x is None else x for x in v]))
     n = len(judged)
