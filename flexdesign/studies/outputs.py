@@ -159,30 +159,17 @@ def evaluate_with_reason(expression: str, names: dict, where: str = "outputs"):
     tree = parse(expression, names, where)
     missing = []
 
-    def walk(node):
-        if isinstance(node, ast.Expression):
-            return walk(node.body)
-        if isinstance(node, ast.Constant):
-            return float(node.value)
-        if isinstance(node, ast.Name):
-            v = names[node.id]
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                if not math.isfinite(v):
-                    raise _NotFinite(f"{node.id} is {v}")
-                return float(v)
-            missing.append(node.id)
-            return None
-        if isinstance(node, ast.BinOp):
-            a, b = walk(node.left), walk(node.right)
-            return None if a is None or b is None else _BINARY[type(node.op)](a, b)
-        if isinstance(node, ast.UnaryOp):
-            v = walk(node.operand)
-            return None if v is None else (-v if isinstance(node.op, ast.USub) else v)
-        args = [walk(a) for a in node.args]
-        return None if any(a is None for a in args) else _FUNCTIONS[node.func.id](*args)
+    def operand(name):
+        v = names[name]
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if not math.isfinite(v):
+                raise _NotFinite(f"{name} is {v}")
+            return float(v)
+        missing.append(name)
+        return None
 
     try:
-        value = walk(tree)
+        value = _walk(tree, operand, _FUNCTIONS)
     except ZeroDivisionError:
         return math.nan, "division by zero"
     except OverflowError:  # 9.0 ** 1e9: the float range
@@ -216,25 +203,31 @@ def evaluate_samples(expression: str, names: dict):
     names = {_plain(k): v for k, v in names.items()}
     tree = parse(expression, names)
 
-    def walk(node):
-        if isinstance(node, ast.Expression):
-            return walk(node.body)
-        if isinstance(node, ast.Constant):
-            return float(node.value)
-        if isinstance(node, ast.Name):
-            v = names[node.id]
-            return None if v is None or isinstance(v, (str, bool)) else np.asarray(v, float)
-        if isinstance(node, ast.BinOp):
-            a, b = walk(node.left), walk(node.right)
-            return None if a is None or b is None else _BINARY[type(node.op)](a, b)
-        if isinstance(node, ast.UnaryOp):
-            v = walk(node.operand)
-            return None if v is None else (-v if isinstance(node.op, ast.USub) else v)
-        args = [walk(a) for a in node.args]
-        return None if any(a is None for a in args) else _ARRAY_FUNCTIONS[node.func.id](*args)
+    def operand(name):
+        v = names[name]
+        return None if v is None or isinstance(v, (str, bool)) else np.asarray(v, float)
 
     with np.errstate(all="ignore"):  # a sample outside a function's domain is nan, and the statistics say so
-        return walk(tree)
+        return _walk(tree, operand, _ARRAY_FUNCTIONS)
+
+
+def _walk(node, operand, functions):
+    """A checked tree's value (:func:`parse`): ``operand(name)`` gives each name's value (None: missing, and so
+    the whole), ``functions`` the calls' (floats or arrays of samples)."""
+    if isinstance(node, ast.Expression):
+        return _walk(node.body, operand, functions)
+    if isinstance(node, ast.Constant):
+        return float(node.value)
+    if isinstance(node, ast.Name):
+        return operand(node.id)
+    if isinstance(node, ast.BinOp):
+        a, b = _walk(node.left, operand, functions), _walk(node.right, operand, functions)
+        return None if a is None or b is None else _BINARY[type(node.op)](a, b)
+    if isinstance(node, ast.UnaryOp):
+        v = _walk(node.operand, operand, functions)
+        return None if v is None else (-v if isinstance(node.op, ast.USub) else v)
+    args = [_walk(a, operand, functions) for a in node.args]
+    return None if any(a is None for a in args) else functions[node.func.id](*args)
 
 
 class _NotFinite(ArithmeticError):
