@@ -50,7 +50,7 @@ def test_a_mode_pairs_band_is_its_split_not_its_sorted_derivative():
     nominal, s = sensitivity.compute(inputs.parse(square), ["width", "height"], n_modes=2)
     assert len(s.pairs) == 1 and s.pairs[0]["modes"] == [0, 1]
     found = [budget.Source(k, k, 0.004, 0.00004, "uniform", "m") for k in ("width", "height")]
-    out = budget.figures(s, found, labels=budget.first_of_labels(nominal.results))
+    out = budget.figures(s, found, labels=sensitivity.first_of_labels(nominal.results))
     low, high = out["modes.0.frequency_hz"], out["modes.1.frequency_hz"]
     assert low["pair_band"] and high["pair_band"]
     f0 = np.sqrt(low["nominal"] * high["nominal"])

@@ -295,7 +295,6 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
         if progress:
             progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")
         tp = time.perf_counter()
-        model.blocks = {}
         plus, minus, span = _pair(model, spec, p, relative_step, method, cache, base)
         _pair_derivatives(pairs, p.key, model.blocks, span)
         p.seconds = time.perf_counter() - tp
@@ -443,18 +442,20 @@ def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.
     return rows
 
 
+def first_of_labels(results: dict) -> dict:
+    """label -> the index of its first mode (what ``modes_by_label`` reports)."""
+    out = {}
+    for k, m in enumerate(results.get("modes", [])):
+        out.setdefault(m.get("label"), k)
+    return out
+
+
 def _relabelled(nominal: dict, perturbed: list) -> set:
     """The ``modes_by_label`` figures whose label is another mode at p - h or p + h than at p."""
-    def first(results):
-        out = {}
-        for k, m in enumerate(results.get("modes", [])):
-            out.setdefault(m["label"], k)
-        return out
-
-    here = first(nominal)
-    return {f"modes_by_label.{label}" for r in perturbed for label, k in first(r).items()
+    here = first_of_labels(nominal)
+    return {f"modes_by_label.{label}" for r in perturbed for label, k in first_of_labels(r).items()
             if here.get(label) != k} | {f"modes_by_label.{label}" for label in here
-                                        if any(label not in first(r) for r in perturbed)}
+                                        if any(label not in first_of_labels(r) for r in perturbed)}
 
 
 def _kinks(p: Parameter, nominal: dict, perturbed: list) -> list[str]:
@@ -641,4 +642,5 @@ class Stage:
         self.kept.clear()
 
 
-__all__ = ["FIGURES", "Parameter", "Sensitivities", "available", "compute", "figures", "parameters", "with_value"]
+__all__ = ["FIGURES", "Parameter", "Sensitivities", "available", "compute", "figures", "first_of_labels", "parameters",
+           "with_value"]

@@ -95,7 +95,7 @@ def linear(path, base: dict, tolerances: dict, shapes: dict, method: str | None 
     results = pipeline.results(point)
     point.release()
     s = point.sensitivities
-    budget = Budget(found, figures(s, found, seed, first_of_labels(results)), list(s.notes))
+    budget = Budget(found, figures(s, found, seed, sensitivity.first_of_labels(results)), list(s.notes))
     for k in paired_modes(results):  # a pair splits at first order in |dp|: its band from its 2 x 2 problem
         f = f"modes.{k}.frequency_hz"
         if f in budget.figures:
@@ -146,19 +146,11 @@ def pair_spreads(pairs: list, found: list[Source], draws: np.ndarray, labels: di
     return out
 
 
-def first_of_labels(results: dict) -> dict:
-    """label -> the index of its first mode (what ``modes_by_label`` reports)."""
-    out = {}
-    for k, m in enumerate(results.get("modes", [])):
-        out.setdefault(m.get("label"), k)
-    return out
-
-
 def figures(s, found: list[Source], seed: int = 1, labels: dict | None = None) -> dict:
     """Every figure's budget (contributions largest first) and its band under the distributions; a mode pair's
     band (and standard deviation) from its 2 x 2 problem (:func:`pair_spreads`), marked ``pair_band``."""
     draws = _draws(found, seed)
-    paired = pair_spreads(getattr(s, "pairs", []), found, draws, labels)
+    paired = pair_spreads(s.pairs, found, draws, labels)
     out = {}
     for f, row in s.derivatives.items():
         d = np.array([row.get(src.key, 0.0) for src in found])
@@ -193,6 +185,7 @@ def output_statistics(outputs: dict, results: dict, found: list[Source], seed: i
     itself (:func:`.outputs.evaluate_samples`), so that a ``max`` of several errors takes, draw by draw, whichever
     is largest there - its linearisation at the nominal would follow only the branch largest at the nominal and
     understate the 95th percentile where two are close."""
+    from ..analysis import sensitivity
     from . import gradients
     from . import outputs as outs
 
@@ -202,7 +195,7 @@ def output_statistics(outputs: dict, results: dict, found: list[Source], seed: i
     draws = _draws(found, seed)
     sigma = np.array([s.sigma for s in found])
     paired = pair_spreads((results.get("sensitivity") or {}).get("mode_pairs"), found, draws,
-                          first_of_labels(results))
+                          sensitivity.first_of_labels(results))
     spreads, out = {}, {}
     for name, what in outputs.items():
         g, v = grads.get(name), values.get(name)
@@ -237,5 +230,5 @@ def statistics(budget: Budget) -> dict:
     return out
 
 
-__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "first_of_labels", "linear", "output_statistics",
+__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "linear", "output_statistics",
            "pair_spreads", "scatter_sources", "sources", "statistics", "too_large"]

@@ -103,6 +103,14 @@ def _plain(text: str) -> str:
     return _STATISTIC.sub(r"\1__\2", text)
 
 
+def per_sample(text: str, where: str) -> str:
+    """A constraint on a statistic read on one sample as built: ``J_error.p95 <= 0.1`` -> ``J_error <= 0.1`` (the
+    fraction of samples for which it holds is what the percentile promised); a standard deviation is refused."""
+    if any(m.group(2) == "std" for m in _STATISTIC.finditer(text)):
+        raise InputError(f"{where}: {text!r} bounds a standard deviation, which no single sample has")
+    return _STATISTIC.sub(r"\1", text)
+
+
 def statistic_names(outputs) -> list[str]:
     """Every output's scatter statistics, as constraints and objectives name them (``f1.p05``)."""
     return [f"{name}.{s}" for name in outputs for s in STATISTICS]

@@ -225,19 +225,13 @@ class Spec:
 
 def read_spec(path) -> Spec:
     """The constraints of the study file ``path`` (one line naming the problem where they cannot judge a sample)."""
-    import re
-
     from ..inputs.study import load
     from . import outputs as outs
 
     study = load(path)
     if not getattr(study, "constraints", None):
         raise InputError(f"tolerance.spec: {path} has no constraints to judge the samples by")
-    texts = []
-    for text in study.constraints:
-        if re.search(r"\.std\b", text):
-            raise InputError(f"tolerance.spec: {text!r} bounds a standard deviation, which no single sample has")
-        texts.append(re.sub(r"\b([A-Za-z_]\w*)\.(p05|p95)\b", r"\1", text))
+    texts = [outs.per_sample(text, "tolerance.spec") for text in study.constraints]
     return Spec(str(path), dict(study.outputs), texts, [outs.parse_constraint(t, study.outputs) for t in texts],
                 study.pipeline.analysis.modes)
 
