@@ -147,24 +147,20 @@ modes = 0
     assert {p: p.stat().st_mtime_ns for p in out.glob("points/*/results.json")} == stamps
 
 
+def _lightest_by_height(tmp_path, rest: str):
+    """``opt.toml``: BASE's mass minimised over its height 2..6 mm; ``rest`` the [optimize] table's other lines
+    and the tables after it."""
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "opt.toml").write_text('base = "base.toml"\n[parameters]\nheight = {low = "2 mm", high = "6 mm"}\n'
+                                       '[outputs]\nmass = "mass_kg"\n[optimize]\nminimize = "mass"\n' + rest)
+
+
 def test_cobylas_first_step_is_the_files_initial_step(tmp_path):
     """``initial_step`` is COBYLA's first step as a fraction of each range: from the middle of 2..6 mm a step of
     0.05 tries 4.2 mm second (the default 0.25 would try 5 mm)."""
     import csv
 
-    (tmp_path / "base.toml").write_text(BASE)
-    (tmp_path / "opt.toml").write_text("""base = "base.toml"
-[parameters]
-height = {low = "2 mm", high = "6 mm"}
-[outputs]
-mass = "mass_kg"
-[optimize]
-minimize = "mass"
-max_evaluations = 3
-initial_step = 0.05
-[analysis]
-modes = 0
-""")
+    _lightest_by_height(tmp_path, "max_evaluations = 3\ninitial_step = 0.05\n[analysis]\nmodes = 0\n")
     assert main(["study", str(tmp_path / "opt.toml"), "--out", str(tmp_path / "opt"), "-q"]) == 0
     rows = list(csv.DictReader(open(tmp_path / "opt" / "results.csv")))
     heights = [float(r["param.height"].split()[0]) for r in rows]
@@ -220,21 +216,7 @@ def test_an_optimisation_whose_every_point_fails_still_writes_its_report(tmp_pat
     points — exit 3, each error named in results.csv, the report written — not an internal error."""
     import csv
 
-    (tmp_path / "base.toml").write_text(BASE)
-    (tmp_path / "opt.toml").write_text("""base = "base.toml"
-[parameters]
-height = {low = "2 mm", high = "6 mm"}
-[outputs]
-mass = "mass_kg"
-[optimize]
-minimize = "mass"
-method = "COBYLA"
-max_evaluations = 3
-[rom]
-cutoff = "1 Hz"
-[analysis]
-modes = 2
-""")
+    _lightest_by_height(tmp_path, 'method = "COBYLA"\nmax_evaluations = 3\n[rom]\ncutoff = "1 Hz"\n[analysis]\nmodes = 2\n')
     out = tmp_path / "opt"
     assert main(["study", str(tmp_path / "opt.toml"), "--out", str(out)]) == 3
     assert "internal error" not in capsys.readouterr().err
