@@ -467,8 +467,8 @@ def _linear_budget(args, out: Path, base: dict, tolerances: dict, shapes: dict):
     print(f"{'output':>14}  {'unit':>6}  {'median':>12}  {'std':>12}  {'5 %':>12}  {'95 %':>12}  largest source "
           f"(linear budget, {len(budget.sources)} sources, {budget.seconds:.1f} s)")
     for name, st in stats.items():
-        top = budget.figures[tolerance.OUTPUTS[name]]["contributions"][0]
         b = budget.figures[tolerance.OUTPUTS[name]]
+        top = b["contributions"][0]
         pair = ("  (a mode pair: band from its 2 x 2 problem)" if b.get("pair_band") else
                 "  (a mode pair: its splitting is not in a linear band)" if b.get("pair") else "")
         print(f"{name:>14}  {tolerance.UNITS.get(name, ''):>6}  {st['median']:>12.5g}  {st['std']:>12.4g}  "
