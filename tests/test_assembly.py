@@ -116,6 +116,54 @@ def test_a_factorised_model_keeps_each_matrix_once():
     assert np.allclose(np.sqrt(w2[:2]) / (2 * np.pi), f, rtol=1e-8)
 
 
+def _random_dof_map(rng):
+    import scipy.sparse as sp
+
+    n_full, n_q = 400, 330
+    rows, cols, vals = [], [], []
+    columns = list(range(300))
+    columns[120], columns[121] = 325, 120  # one unit row out of order
+    for r, c in enumerate(columns):
+        rows.append(r), cols.append(c), vals.append(1.0)
+    for r in range(300, 380):  # tied to the last coordinates
+        for c in rng.choice(np.arange(300, n_q), 3, replace=False):
+            rows.append(r), cols.append(int(c)), vals.append(float(rng.standard_normal()))
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n_full, n_q))  # rows 380.. held: empty
+
+
+def test_the_kept_congruence_equals_the_products_for_new_values_on_its_pattern():
+    """symmetric.Congruence (the Newton tangent's T^T Kt T, its gather built once) against the products, for the
+    matrix it was built on and for other values on the same pattern (zeros among them: a tangent's symmetry
+    zeros); on_pattern keeps a superset pattern and widens it to the union where an entry falls outside."""
+    import scipy.sparse as sp
+
+    from flexdesign.fe.symmetric import Congruence, on_pattern
+
+    rng = np.random.default_rng(11)
+    T = _random_dof_map(rng)
+    B = sp.random(400, 400, density=0.02, random_state=rng)
+    A = (B + B.T + sp.identity(400) * 10).tocsr()
+    kept = Congruence(A, T)
+    for trial in range(3):
+        data = rng.standard_normal(A.nnz) if trial else A.data
+        data[rng.random(A.nnz) < 0.2] = 0.0
+        other = sp.csr_matrix((data, A.indices, A.indptr), shape=A.shape)
+        expected = sp.triu(T.T @ other @ T).toarray()
+        got = kept(other.data)
+        assert np.allclose(got.toarray(), expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())
+        assert got.has_sorted_indices and sp.tril(got, k=-1).nnz == 0
+    pattern = kept(A.data)
+    smaller = sp.csr_matrix(sp.triu(sp.random(330, 330, density=0.01, random_state=rng) + sp.identity(330)))
+    subset = sp.csr_matrix(pattern.multiply(smaller != 0))  # inside the pattern: kept as it is
+    assert on_pattern(pattern, subset).nnz == pattern.nnz
+    assert abs(on_pattern(pattern, subset) - subset).max() == 0
+    widened = on_pattern(pattern, smaller)  # entries outside: the union
+    def structure(M):
+        return sp.csr_matrix((np.ones(M.nnz), M.indices, M.indptr), shape=M.shape)
+
+    assert abs(widened - smaller).max() == 0 and widened.nnz == (structure(pattern) + structure(smaller)).nnz
+
+
 def test_congruence_upper_equals_the_products_for_any_dof_map():
     """symmetric.congruence_upper against T^T A T formed by products: unit rows in q's order, a few out of it (a
     reference's node numbered late), tied rows with several coefficients, held (empty) rows."""
@@ -140,3 +188,25 @@ def test_congruence_upper_equals_the_products_for_any_dof_map():
     got = congruence_upper(A, T)
     assert np.allclose(got.toarray(), expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())
     assert got.has_sorted_indices and got.indices.dtype == np.int32 and sp.tril(got, k=-1).nnz == 0
+
+
+def test_an_unloaded_factor_factorises_again_when_it_is_asked():
+    """solvers.Factorization.unload frees the numeric factor (the nonlinear statics hold one factor at a time)
+    and the next solve refactorises from the kept upper triangle: the same answer as before, to rounding."""
+    import scipy.sparse as sp
+
+    from flexdesign.fe import solvers
+
+    if solvers.available_backend() != "pardiso":
+        pytest.skip("unload frees PARDISO's memory; SuperLU keeps its factor")
+    rng = np.random.default_rng(3)
+    B = sp.random(200, 200, density=0.05, random_state=rng)
+    A = (B @ B.T + sp.identity(200)).tocsr()
+    factor = solvers.Factorization(A)
+    b = rng.standard_normal(200)
+    before = factor.solve(b)
+    factor.unload()
+    assert factor._solver is None
+    after = factor.solve(b)
+    assert np.allclose(after, before, rtol=1e-12, atol=0) and np.allclose(A @ after, b, rtol=1e-9)
+    factor.free()

@@ -124,6 +124,8 @@ def _problem(spec, stroke, problem, model=None):
             fix = FixSpec(dofs=(stroke.dof,), reference=stroke.reference)
             spec = replace(spec, fixes=fixes + (fix,))
     if problem is None or fix is not None or model is not problem.model:
+        if problem is not None:
+            problem.factor.unload()  # the linear analysis' factor, refactorised if anything asks for it again
         problem = Problem.build(model, spec, {})
     return problem
 

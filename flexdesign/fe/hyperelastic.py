@@ -14,6 +14,10 @@ chunked kernel style: all elements of a chunk at once, summed into the node-pair
 
 from __future__ import annotations
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -36,7 +40,10 @@ class StVenantKirchhoff:
         check_memory(assembly_bytes(ne, nn), f"the nonlinear tangent of {ne} {et.name} elements",
                      "the node pattern and the element blocks")
         self.indptr, self.indices, self.position = node_pattern(mesh.elements, mesh.n_nodes)
-        self.chunk = max(1, CHUNK_PAIRS // nn**2)
+        self._dof_pattern = None  # the tangent's CSR indptr and indices (DOF rows), made at the first tangent
+        # one chunk per thread at least (the tangent's threads share the chunks), each chunk's tangent a few tens
+        # of MB (its temporaries are several times that, on each thread)
+        self.chunk = max(1, min(CHUNK_PAIRS // (4 * nn**2), -(-ne // worker_threads())))
         # the shape gradients are the same at every evaluation: kept when they fit (a third of a residual's time)
         nq = len(self.w)
         self._gradients = {} if ne * nq * (3 * nn + 1) * 8 <= GRADIENT_CACHE_BYTES else None
@@ -51,9 +58,12 @@ class StVenantKirchhoff:
             self._gradients[start] = out
         return out
 
-    def _chunks(self, u_nodes):
+    def _chunk_starts(self):
+        return range(0, len(self.mesh.elements), self.chunk)
+
+    def _chunks(self, u_nodes, starts=None):
         mesh = self.mesh
-        for start in range(0, len(mesh.elements), self.chunk):
+        for start in self._chunk_starts() if starts is None else starts:
             elems = mesh.elements[start:start + self.chunk]
             G, wdet = self.gradients(start, elems)  # (ne, nq, nn, 3), dN/dX
             H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G)  # du_i/dX_j
@@ -74,16 +84,35 @@ class StVenantKirchhoff:
         return f
 
     def tangent(self, u_nodes: np.ndarray) -> sp.csr_matrix:
-        """The consistent tangent (3 n_nodes square, CSR) N/m at nodal displacements (n_nodes, 3) m."""
-        blocks = np.zeros(9 * len(self.indices))
-        for start, elems, G, wdet, F, S in self._chunks(u_nodes):
-            nn = elems.shape[1]
-            where = self.position[start:start + len(elems)].reshape(len(elems), nn, nn)  # each node pair's block
-            # the element tangents come as [e, a, i, b, k]: the entry of block (a, b) at (i, k)
-            index = 9 * where[:, :, None, :, None] + _BLOCK_ENTRY
-            blocks += np.bincount(index.ravel(), self._blocks(G, wdet, F, S).ravel(), minlength=len(blocks))
+        """The consistent tangent (3 n_nodes square, CSR) N/m at nodal displacements (n_nodes, 3) m.
+
+        The chunks are shared by :func:`worker_threads` threads (numpy's batched products and the compiled
+        sum release the GIL), each summing into its own blocks: 1.6x on two cores at 12 k DOFs (measured)."""
+        from .kernels import add_tangent_blocks
+
+        chunks = list(self._chunk_starts())
+        threads = min(worker_threads(), len(chunks))
+        data = np.zeros(9 * len(self.indices))
+        summing = threading.Lock()  # the sum is 1/6 of a chunk's time: one shared result, not one per thread
+
+        def work(k):
+            for start, elems, G, wdet, F, S in self._chunks(u_nodes, chunks[k::threads]):
+                blocks = self._blocks(G, wdet, F, S)  # [e, a, i, b, k]: the entry of block (a, b) at (i, k)
+                with summing:
+                    add_tangent_blocks(blocks, self.position[start:start + len(elems)], elems, self.indptr, data)
+
+        if threads > 1:
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(work, range(threads)))
+        else:
+            work(0)
+        if self._dof_pattern is None:
+            n = self.mesh.n_dofs
+            ones = sp.bsr_matrix((np.ones((len(self.indices), 3, 3)), self.indices, self.indptr), shape=(n, n))
+            csr = ones.tocsr()  # the same rows and sorted columns add_tangent_blocks writes
+            self._dof_pattern = (csr.indices, csr.indptr)
         n = self.mesh.n_dofs
-        return sp.bsr_matrix((blocks.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n)).tocsr()
+        return sp.csr_matrix((data, *self._dof_pattern), shape=(n, n))
 
     def stress_stiffness(self, u_nodes: np.ndarray) -> sp.csr_matrix:
         """The geometric (initial-stress) stiffness of the linear stress state of ``u_nodes``: K_sigma_ab =
@@ -125,7 +154,13 @@ class StVenantKirchhoff:
         return K
 
 
-_BLOCK_ENTRY = (3 * np.arange(3)[:, None, None] + np.arange(3)).reshape(1, 1, 3, 1, 3)  # 3 i + k at [e, a, i, b, k]
+def worker_threads() -> int:
+    """Threads for the element loops: OMP_NUM_THREADS where set (a study's points pin one), else the cores this
+    process may use."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    if value.isdigit() and int(value) > 0:
+        return int(value)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _geometric(G, root, S):

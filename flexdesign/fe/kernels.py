@@ -87,3 +87,43 @@ def upper_entries(indptr, indices, upper_indptr):
             total += above
         upper_indptr[i + 1] = total
     return keep
+
+
+@njit(cache=True, nogil=True)
+def add_tangent_blocks(K, where, elements, node_indptr, out):
+    """Element tangents K (ne, nn, 3, nn, 3) summed into a CSR matrix's data in place: node pair (a, b) of
+    element e sits at node-pattern position p = where[e, a nn + b] in row node n = elements[e, a], whose DOF row
+    3 n + i starts at 9 indptr[n] + 3 i c_n (c_n the node's neighbours), the pair's entries at 3 (p - indptr[n])
+    + k.  (numpy's bincount into 3x3 blocks and the block matrix's conversion were a third of a tangent's time at
+    12 k DOFs.)  No GIL: two chunks sum on two threads, each into its own ``out``."""
+    ne, nn = K.shape[0], K.shape[1]
+    for e in range(ne):
+        for a in range(nn):
+            n = elements[e, a]
+            first = node_indptr[n]
+            width = 3 * (node_indptr[n + 1] - first)
+            for b in range(nn):
+                base = 9 * first + 3 * (where[e, a * nn + b] - first)
+                for i in range(3):
+                    row = base + i * width
+                    for k in range(3):
+                        out[row + k] += K[e, a, i, b, k]
+
+
+@njit(cache=True)
+def scatter_onto(indptr, indices, sub_indptr, sub_indices, sub_data, out):
+    """out (the pattern's data) = a CSR matrix's entries where they sit in a sorted CSR pattern (indptr,
+    indices), zeros elsewhere; False (``out`` unfinished) where an entry is not in the pattern."""
+    n = len(indptr) - 1
+    for i in range(n):
+        p, end = indptr[i], indptr[i + 1]
+        for s in range(indptr[i], indptr[i + 1]):
+            out[s] = 0.0
+        for s in range(sub_indptr[i], sub_indptr[i + 1]):
+            j = sub_indices[s]
+            while p < end and indices[p] < j:
+                p += 1
+            if p == end or indices[p] != j:
+                return False
+            out[p] = sub_data[s]
+    return True

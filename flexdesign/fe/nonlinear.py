@@ -34,7 +34,7 @@ from ..errors import InputError
 from . import solvers
 from .hyperelastic import StVenantKirchhoff
 from .rotations import FiniteCouplings
-from .symmetric import upper_triangle
+from .symmetric import Congruence, on_pattern, upper_triangle
 
 TOLERANCE = 1e-7  # residual / force scale (the reactions included), and correction / displacement
 MAX_ITERATIONS = 25
@@ -119,6 +119,7 @@ class NonlinearModel:
         # its prescribed increment through the part instead of shearing the elements next to it
         self.spread = [self._spread(self.loads.prescribed), self._spread(self.stroke.prescribed)]
         self._factors = {}  # "spd", "ldlt": the tangent's factors, refactorised on its pattern
+        self._congruence = None  # T^T Kt T on the tangent's node pattern (built at the first tangent)
         self.fresh = True  # the factor is the tangent at the current state
         self.negative = 0  # the factor's negative eigenvalues (None: not known)
         self.force_evaluations = 0
@@ -175,19 +176,28 @@ class NonlinearModel:
     def refresh(self, ev: Evaluation, indefinite: bool = False):
         """Factorise the consistent tangent at ``ev`` (records its negative eigenvalues where the factorisation
         tells); :class:`Unstable` when it is not positive definite, unless ``indefinite``."""
+        if self.factor is self.problem.factor:
+            self.problem.factor.unload()  # one factor at a time: the linear one comes back if it is asked for
         Kt = self.kernel.tangent(ev.u[: self.nd].reshape(-1, 3))
         Kt = sp.csr_matrix((Kt.data, Kt.indices, np.concatenate([Kt.indptr, np.full(self.n_full - self.nd,
                             Kt.indptr[-1])])), shape=(self.n_full, self.n_full))
-        if self.problem.attached is not None:
-            Kt = Kt + self.problem.attached
+        if self._congruence is None or not self._congruence.fits(Kt):
+            self._congruence = Congruence(Kt, self.T)
+        upper = self._congruence(Kt.data)  # T^T Kt T, the solids' share
+        # the rest on the few DOFs it touches: the finite rotations' Jacobian correction D (J = T + D: J^T Kt J =
+        # T^T Kt T + Y T + (Y T)^T + Y D with Y = D^T Kt), the springs, the constraint's own stiffness
         D = ev.correction  # built with the residual: the tangent's Jacobian is the same one
-        J = self.T if D is None else (self.T + D).tocsr()
-        A = J.T.tocsr() @ (Kt @ J)
-        del Kt  # the full-DOF tangent and the product go before the factorisation: its peak is the job's
+        rest = []
         if D is not None:
-            A = A + self.couplings.constraint_stiffness(ev.rotations, self.bases, ev.r)
-        upper = upper_triangle(A.tocsr())
-        del A
+            Y = D.T.tocsr() @ Kt
+            YT = Y @ self.T
+            rest += [YT, YT.T, Y @ D, self.couplings.constraint_stiffness(ev.rotations, self.bases, ev.r)]
+        del Kt  # the full-DOF tangent goes before the factorisation: its peak is the job's
+        if self.problem.attached is not None:
+            J = self.T if D is None else (self.T + D).tocsr()
+            rest.append(J.T.tocsr() @ (self.problem.attached @ J))
+        if rest:
+            upper = upper + upper_triangle(sum(rest[1:], rest[0]).tocsr())
         self.tangents += 1
         factor, negative = self._factorise(upper)
         if negative is None and not indefinite:
@@ -199,17 +209,19 @@ class NonlinearModel:
     def _factorise(self, upper) -> tuple:
         """(factor, negative eigenvalues or None where unknown): Cholesky where it succeeds (positive definite: 0),
         else PARDISO's LDL^T with its inertia.  Cholesky first because the LDL^T's pivot perturbation (1e-8) costs
-        Newton digits; each kind's factor kept and refactorised on the tangent's fixed pattern."""
+        Newton digits; each kind's factor kept and refactorised on the union of the tangents' patterns
+        (:func:`~flexdesign.fe.symmetric.on_pattern`: ordered once or twice a path, not at every tangent)."""
         for kind in ("spd", "ldlt"):
             old = self._factors.get(kind)
             try:
-                if old is not None and old.same_pattern(upper):
-                    old.refactor(upper)
+                kept = on_pattern(old.upper, upper) if old is not None else upper
+                if old is not None and old.same_pattern(kept):
+                    old.refactor(kept)
                     factor = old
                 else:
                     if old is not None:
                         old.free()
-                    factor = self._factors[kind] = solvers.Factorization(upper, upper=True,
+                    factor = self._factors[kind] = solvers.Factorization(kept, upper=True,
                                                                          indefinite=kind == "ldlt")
             except InputError:
                 bad = self._factors.pop(kind, None)

@@ -155,7 +155,8 @@ class Factorization:
                 # analysis first: PARDISO's own prediction of the factor's memory, checked against what the
                 # machine has free before the numerical factorisation
                 t0 = time.perf_counter()
-                self._solver, self.predicted_bytes = _pardiso_analysis(self.upper, -2 if indefinite else 2)
+                self._mtype = -2 if indefinite else 2
+                self._solver, self.predicted_bytes = _pardiso_analysis(self.upper, self._mtype)
                 self.seconds["analysis"] = time.perf_counter() - t0
                 check_memory(self.predicted_bytes, f"factorising {self.n} DOFs", "PARDISO's estimate")
                 if progress:
@@ -211,9 +212,25 @@ class Factorization:
             x = x + self._solve(np.asarray(b, dtype=float) - self.matvec(x))
         return x
 
+    def unload(self):
+        """Release the factor's memory but keep what makes it (the upper triangle): the next solve factorises
+        again.  The nonlinear statics unload the linear factor while a tangent's factor is in use, so that a job
+        holds one factor at a time (the notch guider: 0.5 GB of its peak), and lose nothing if it is asked for."""
+        if self.backend == "pardiso" and getattr(self, "_solver", None) is not None:
+            self.free()
+            self._unloaded = True
+
+    def _reload(self):
+        if getattr(self, "_unloaded", False):
+            self._solver, self.predicted_bytes = _pardiso_analysis(self.upper, self._mtype)
+            self._solver.set_phase(22)
+            _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
+            self._unloaded = False
+
     def _solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
         if self.backend == "pardiso":
+            self._reload()
             self._solver.set_phase(33)  # solve with the stored factor, no re-factorisation check
             x = _call_pardiso(self._solver, self.upper, b)
         else:

@@ -82,6 +82,92 @@ def congruence_upper(A: sp.spmatrix, T: sp.csr_matrix) -> sp.csr_matrix:
     return _solver_csr(total.data, total.indices, total.indptr, (n, n))
 
 
+def on_pattern(pattern: sp.csr_matrix, A: sp.csr_matrix) -> sp.csr_matrix:
+    """``A`` (sorted CSR) stored on ``pattern``'s sparsity, a superset of A's made the union of both where it is
+    not one: scipy's sums and products drop exact zeros, so a Newton tangent's pattern changes from state to state
+    (symmetry zeros, a correction that is zero at rest) and a direct solver would order it anew each time; on
+    the kept pattern it refactorises.
+
+    >>> P = sp.csr_matrix(np.array([[1.0, 1], [0, 1]]))
+    >>> on_pattern(P, sp.csr_matrix(np.array([[2.0, 0], [0, 3]]))).nnz
+    3
+    >>> on_pattern(P, sp.csr_matrix(np.array([[0.0, 0], [4, 0]]))).toarray().tolist()
+    [[0.0, 0.0], [4.0, 0.0]]
+    """
+    from .kernels import scatter_onto
+
+    A = sp.csr_matrix(A)
+    A.sum_duplicates()
+    data = np.empty(pattern.nnz)
+    if not scatter_onto(pattern.indptr, pattern.indices, A.indptr, A.indices, A.data, data):
+        ones = sp.csr_matrix((np.ones(pattern.nnz), pattern.indices, pattern.indptr), shape=pattern.shape)
+        union = ones + sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)  # >= 1 everywhere
+        pattern = _solver_csr(union.data, union.indices, union.indptr, A.shape)
+        data = np.empty(pattern.nnz)
+        scatter_onto(pattern.indptr, pattern.indices, A.indptr, A.indices, A.data, data)
+    return _solver_csr(data, pattern.indices, pattern.indptr, A.shape)
+
+
+class Congruence:
+    """:func:`upper_triangle` of T^T A T for many matrices A on one sparsity (a Newton tangent's, whose node
+    pattern never changes) and a fixed T: every entry of the result is a fixed weighted sum of A's entries, found
+    once as a sparse gather matrix, so each A costs one sparse product with its data (two sparse products, their
+    sort and the triangle's mask were 30 ms of a 12 k-DOF tangent's 100).
+
+    >>> A = sp.csr_matrix([[4.0, 1, 0], [1, 3, 1], [0, 1, 2]])
+    >>> T = sp.csr_matrix([[1.0, 0], [0, 1], [0, 2]])
+    >>> bool(np.allclose(Congruence(A, T)(A.data).toarray(), np.triu((T.T @ A @ T).toarray())))
+    True
+    """
+
+    BLOCK = 1_000_000  # entries of A expanded at a time (the temporaries' peak: ~100 B an entry)
+
+    def __init__(self, A: sp.csr_matrix, T: sp.csr_matrix):
+        T = sp.csr_matrix(T)
+        T.sum_duplicates()
+        self.shape_in, self.nnz_in, n = A.shape, A.nnz, T.shape[1]
+        rows = np.repeat(np.arange(A.shape[0], dtype=np.int32), np.diff(A.indptr))
+        parts = []
+        for start in range(0, A.nnz, self.BLOCK):
+            entries = np.arange(start, min(start + self.BLOCK, A.nnz))
+            first, i, wi = _row_entries(rows[entries], T)  # T[r, i] for each entry (r, c)
+            second, j, wj = _row_entries(A.indices[entries[first]], T)  # and T[c, j]
+            i, w = i[second], wi[second] * wj
+            upper = i <= j  # the triangle kept: every contribution lands on its own (i, j)
+            keys = i[upper].astype(np.int64) * n + j[upper]
+            parts.append((keys, entries[first[second[upper]]].astype(np.int32), w[upper]))
+            del first, second, i, j, w, wi, wj, upper, keys
+        del rows
+        keys, source, weights = (np.concatenate(x) for x in zip(*parts))
+        del parts
+        order = np.argsort(keys, kind="stable")  # the gather's rows are the result's entries, in its order
+        keys = keys[order]
+        new = np.concatenate([[True], keys[1:] != keys[:-1]])
+        pattern = keys[new]
+        del keys
+        self.n = n
+        self.upper_indptr = np.concatenate([[0], np.cumsum(np.bincount(pattern // n, minlength=n))])
+        self.upper_indices = pattern % n
+        gather_indptr = np.append(np.flatnonzero(new), len(new))
+        del new, pattern
+        self.gather = sp.csr_matrix((weights[order], source[order], gather_indptr), shape=(len(gather_indptr) - 1, A.nnz))
+
+    def fits(self, A: sp.csr_matrix) -> bool:
+        return A.shape == self.shape_in and A.nnz == self.nnz_in
+
+    def __call__(self, data: np.ndarray) -> sp.csr_matrix:
+        """The upper triangle of T^T A T for A's ``data`` on the pattern it was built for."""
+        return _solver_csr(self.gather @ data, self.upper_indices, self.upper_indptr, (self.n, self.n))
+
+
+def _row_entries(rows: np.ndarray, T: sp.csr_matrix):
+    """For each of ``rows`` every entry of T's row: (which item, column, value)."""
+    counts = np.diff(T.indptr)[rows]
+    item = np.repeat(np.arange(len(rows), dtype=np.int64), counts)
+    at = T.indptr[rows][item] + np.arange(len(item)) - np.repeat(np.cumsum(counts) - counts, counts)
+    return item, T.indices[at], T.data[at]
+
+
 def full_from_upper(upper: sp.spmatrix) -> sp.csr_matrix:
     """The whole symmetric matrix from its upper triangle."""
     return (upper + sp.triu(upper, k=1).T).tocsr()
