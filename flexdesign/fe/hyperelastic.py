@@ -97,9 +97,10 @@ class StVenantKirchhoff:
 
         def work(k):
             for start, elems, G, wdet, F, S in self._chunks(u_nodes, chunks[k::threads]):
-                blocks = self._blocks(G, wdet, F, S)  # [e, a, i, b, k]: the entry of block (a, b) at (i, k)
+                PQ, X, geo = self._products(G, wdet, F, S)
                 with summing:
-                    add_tangent_blocks(blocks, self.position[start:start + len(elems)], elems, self.indptr, data)
+                    add_tangent_blocks(PQ, X, geo, self.lam, self.mu, self.position[start:start + len(elems)],
+                                       elems, self.indptr, data)
 
         if threads > 1:
             with ThreadPoolExecutor(threads) as pool:
@@ -133,25 +134,18 @@ class StVenantKirchhoff:
         n = mesh.n_dofs
         return sp.bsr_matrix((blocks.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n)).tocsr()
 
-    def _blocks(self, G, wdet, F, S):
-        """Element tangents (ne, nn, 3, nn, 3) as [e, a, i, b, k], contiguous: every sum over the quadrature points
-        a batched matrix product, the index permutations read once into the one output (strided sums over the
-        (a, b, i, k) layout cost five times the products)."""
+    def _products(self, G, wdet, F, S):
+        """The element tangents' three sums over the quadrature points, each a batched matrix product
+        (:func:`~flexdesign.fe.kernels.add_tangent_blocks` combines them): PQ[e, a, i, b, k] = sum_q (F G_a)_i
+        (F G_b)_k w, X[e, 3 i + k, a nn + b] = sum_q mu (F F^T)_ik G_a.G_b w, geo[e, a, b] = sum_q G_a.S.G_b w."""
         ne, nq, nn, _ = G.shape
         root = np.sqrt(wdet)[..., None, None]
         Qf = (np.matmul(G, F.transpose(0, 1, 3, 2)) * root).reshape(ne, nq, 3 * nn)  # (F G_a)_i sqrt(w): [e, q, ai]
-        PQ = np.matmul(Qf.transpose(0, 2, 1), Qf).reshape(ne, nn, 3, nn, 3)  # sum_q (F G_a)_i (F G_b)_k
-        K = self.lam * PQ
-        K += self.mu * PQ.transpose(0, 1, 4, 3, 2)  # (F G_b)_i (F G_a)_k
+        PQ = np.matmul(Qf.transpose(0, 2, 1), Qf).reshape(ne, nn, 3, nn, 3)
         Gw = G * root
-        # mu (F F^T)_ik G_a.G_b: the per-point G_a.G_b weighted by C_ik, summed over the points
         GG = np.matmul(Gw, Gw.transpose(0, 1, 3, 2)).reshape(ne, nq, nn * nn)  # [e, q, ab]
         C = np.matmul(F, F.transpose(0, 1, 3, 2)).reshape(ne, nq, 9) * self.mu
-        K += np.matmul(C.transpose(0, 2, 1), GG).reshape(ne, 3, 3, nn, nn).transpose(0, 3, 1, 4, 2)
-        geo = _geometric(G, root, S)
-        for i in range(3):
-            K[:, :, i, :, i] += geo
-        return K
+        return PQ, np.matmul(C.transpose(0, 2, 1), GG), _geometric(G, root, S)
 
 
 def worker_threads() -> int:

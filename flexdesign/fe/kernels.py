@@ -90,24 +90,30 @@ def upper_entries(indptr, indices, upper_indptr):
 
 
 @njit(cache=True, nogil=True)
-def add_tangent_blocks(K, where, elements, node_indptr, out):
-    """Element tangents K (ne, nn, 3, nn, 3) summed into a CSR matrix's data in place: node pair (a, b) of
-    element e sits at node-pattern position p = where[e, a nn + b] in row node n = elements[e, a], whose DOF row
-    3 n + i starts at 9 indptr[n] + 3 i c_n (c_n the node's neighbours), the pair's entries at 3 (p - indptr[n])
-    + k.  (numpy's bincount into 3x3 blocks and the block matrix's conversion were a third of a tangent's time at
-    12 k DOFs.)  No GIL: two chunks sum on two threads, each into its own ``out``."""
-    ne, nn = K.shape[0], K.shape[1]
+def add_tangent_blocks(PQ, X, geo, lam, mu, where, elements, node_indptr, out):
+    """The total Lagrangian element tangents summed into a CSR matrix's data in place, from their three products
+    (:meth:`flexdesign.fe.hyperelastic.StVenantKirchhoff.tangent`): K[e, a, i, b, k] = lam PQ[e, a, i, b, k] +
+    mu PQ[e, a, k, b, i] + X[e, 3 i + k, a nn + b] + delta_ik geo[e, a, b].  Node pair (a, b) of element e sits at
+    node-pattern position p = where[e, a nn + b] in row node n = elements[e, a], whose DOF row 3 n + i starts at
+    9 indptr[n] + 3 i c_n (c_n the node's neighbours), the pair's entries at 3 (p - indptr[n]) + k.  One pass:
+    numpy's transposed sums and its bincount into 3x3 blocks were two thirds of a tangent's time.  No GIL."""
+    ne, nn = PQ.shape[0], PQ.shape[1]
     for e in range(ne):
         for a in range(nn):
             n = elements[e, a]
             first = node_indptr[n]
             width = 3 * (node_indptr[n + 1] - first)
             for b in range(nn):
-                base = 9 * first + 3 * (where[e, a * nn + b] - first)
+                ab = a * nn + b
+                base = 9 * first + 3 * (where[e, ab] - first)
+                g = geo[e, a, b]
                 for i in range(3):
                     row = base + i * width
                     for k in range(3):
-                        out[row + k] += K[e, a, i, b, k]
+                        value = lam * PQ[e, a, i, b, k] + mu * PQ[e, a, k, b, i] + X[e, 3 * i + k, ab]
+                        if i == k:
+                            value += g
+                        out[row + k] += value
 
 
 @njit(cache=True)
