@@ -69,7 +69,8 @@ def _elastica_case(alpha, coupling):
     assert -tip[2] / LENGTH == pytest.approx(w, rel=0.01)
     assert -tip[0] / LENGTH == pytest.approx(shortening, rel=0.01)
     assert tip[4] == pytest.approx(theta, rel=0.01)  # rigid: its rotation vector; averaging: its face's finite fit
-    assert len(r["iterations"]) == steps and max(r["iterations"]) <= 7
+    assert len(r["iterations"]) == steps and max(r["iterations"]) <= 6  # the goal (4-7 before the
+    # first tangent of a step took the converged stress)
     if alpha == 1:  # the linear answer beside it: 1/3 L (Euler-Bernoulli), far from the elastica's 0.30172
         assert -r["references"]["tip"]["linear_displacement"][-1][2] / LENGTH == pytest.approx(1 / 3, rel=0.01)
     return r

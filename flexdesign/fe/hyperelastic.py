@@ -61,13 +61,16 @@ class StVenantKirchhoff:
     def _chunk_starts(self):
         return range(0, len(self.mesh.elements), self.chunk)
 
-    def _chunks(self, u_nodes, starts=None):
+    def _chunks(self, u_nodes, starts=None, stress_nodes=None):
+        """(start, elements, G, w det J, F, S) per chunk; S of ``stress_nodes`` where given, else of ``u_nodes``."""
         mesh = self.mesh
         for start in self._chunk_starts() if starts is None else starts:
             elems = mesh.elements[start:start + self.chunk]
             G, wdet = self.gradients(start, elems)  # (ne, nq, nn, 3), dN/dX
             H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G)  # du_i/dX_j
             F = H + np.eye(3)
+            if stress_nodes is not None:
+                H = np.einsum("eni,eqnj->eqij", stress_nodes[elems], G)
             E = 0.5 * (H + H.transpose(0, 1, 3, 2) + np.matmul(H.transpose(0, 1, 3, 2), H))
             S = 2 * self.mu * E
             S += (self.lam * np.trace(E, axis1=2, axis2=3))[..., None, None] * np.eye(3)
@@ -83,8 +86,11 @@ class StVenantKirchhoff:
             f += np.bincount((3 * elems[..., None] + np.arange(3)).ravel(), fe.ravel(), minlength=len(f))
         return f
 
-    def tangent(self, u_nodes: np.ndarray) -> sp.csr_matrix:
-        """The consistent tangent (3 n_nodes square, CSR) N/m at nodal displacements (n_nodes, 3) m.
+    def tangent(self, u_nodes: np.ndarray, stress_nodes: np.ndarray | None = None) -> sp.csr_matrix:
+        """The consistent tangent (3 n_nodes square, CSR) N/m at nodal displacements (n_nodes, 3) m;
+        ``stress_nodes``: other displacements whose stress S enters it instead of u's own (not then consistent:
+        the Newton iteration's first tangent after a predictor that stretched a slender member, see
+        :meth:`flexdesign.fe.nonlinear.NonlinearModel.converge`).
 
         The chunks are shared by :func:`worker_threads` threads (numpy's batched products and the compiled
         sum release the GIL), each summing into its own blocks: 1.6x on two cores at 12 k DOFs (measured)."""
@@ -96,7 +102,7 @@ class StVenantKirchhoff:
         summing = threading.Lock()  # the sum is 1/6 of a chunk's time: one shared result, not one per thread
 
         def work(k):
-            for start, elems, G, wdet, F, S in self._chunks(u_nodes, chunks[k::threads]):
+            for start, elems, G, wdet, F, S in self._chunks(u_nodes, chunks[k::threads], stress_nodes):
                 PQ, X, geo = self._products(G, wdet, F, S)
                 with summing:
                     add_tangent_blocks(PQ, X, geo, self.lam, self.mu, self.position[start:start + len(elems)],

@@ -14,9 +14,10 @@ turned off the moment's axis) the path stops once that error passes :data:`LIMIT
 
 Each step: Newton-Raphson on (du/dq)^T (f_int(u) - lambda f - s f_s) from the last converged state, first on
 the kept factor (**modified Newton** while it contracts fast: at a flexure's strokes the linear factor alone
-converges in 2-4 iterations), then a fresh consistent tangent at every iterate.  A step that fails - too many
-iterations, or an iterate whose tangent is not positive definite - is cut back (halved) up to :data:`CUTBACKS`
-times.  Stability: the linear buckling load factors (K + mu K_sigma singular) are estimated once per driver;
+converges in 2-4 iterations), then a fresh tangent at every iterate - the first with the last converged state's
+stress (the predictor's iterate of a bent slender member is stretched, its stress spurious), the rest
+consistent.  A step that fails - too many iterations, or an iterate whose tangent is not positive definite - is
+cut back (halved) up to :data:`CUTBACKS` times.  Stability: the linear buckling load factors (K + mu K_sigma singular) are estimated once per driver;
 near them every converged state's tangent inertia is read (PARDISO's LDL^T), and a critical point is claimed
 only between two converged states, the first positive definite and the second not, bracketed by bisection.
 """
@@ -173,12 +174,15 @@ class NonlinearModel:
         """Measure rotations from ``step``'s bases again (a path resumed, or cut back, from it)."""
         self.bases = step.bases if step.bases is not None else self.couplings.initial()
 
-    def refresh(self, ev: Evaluation, indefinite: bool = False):
+    def refresh(self, ev: Evaluation, indefinite: bool = False, stress: Step | None = None):
         """Factorise the consistent tangent at ``ev`` (records its negative eigenvalues where the factorisation
-        tells); :class:`Unstable` when it is not positive definite, unless ``indefinite``."""
+        tells); :class:`Unstable` when it is not positive definite, unless ``indefinite``.  ``stress``: a converged
+        state whose stress the solids' geometric stiffness and whose forces the rigid couplings' second-derivative
+        stiffness take instead of ev's (see :meth:`converge`)."""
         if self.factor is self.problem.factor:
             self.problem.factor.unload()  # one factor at a time: the linear one comes back if it is asked for
-        Kt = self.kernel.tangent(ev.u[: self.nd].reshape(-1, 3))
+        Kt = self.kernel.tangent(ev.u[: self.nd].reshape(-1, 3),
+                                 None if stress is None else stress.u[: self.nd].reshape(-1, 3))
         Kt = sp.csr_matrix((Kt.data, Kt.indices, np.concatenate([Kt.indptr, np.full(self.n_full - self.nd,
                             Kt.indptr[-1])])), shape=(self.n_full, self.n_full))
         if self._congruence is None or not self._congruence.fits(Kt):
@@ -191,7 +195,8 @@ class NonlinearModel:
         if D is not None:
             Y = D.T.tocsr() @ Kt
             YT = Y @ self.T
-            rest += [YT, YT.T, Y @ D, self.couplings.constraint_stiffness(ev.rotations, self.bases, ev.r)]
+            forces = ev.r if stress is None else stress.residual
+            rest += [YT, YT.T, Y @ D, self.couplings.constraint_stiffness(ev.rotations, self.bases, forces)]
         del Kt  # the full-DOF tangent goes before the factorisation: its peak is the job's
         if self.problem.attached is not None:
             J = self.T if D is None else (self.T + D).tocsr()
@@ -261,25 +266,34 @@ class NonlinearModel:
         self.factor, self.negative = self.problem.factor, 0
 
     # -- one load level ------------------------------------------------------------------------------------
-    def converge(self, q, lam, s, indefinite: bool = False) -> tuple[Evaluation, int, int]:
+    def converge(self, q, lam, s, indefinite: bool = False, converged: Step | None = None
+                 ) -> tuple[Evaluation, int, int]:
         """Newton from ``q`` at (lambda, s): (the converged state, iterations, fresh tangents); raises
         :class:`_NoConvergence` (an iterate's tangent not positive definite among the reasons, unless
         ``indefinite``: then Newton steps on whatever tangent, an equilibrium past a critical point).
 
         The kept factor first (modified Newton: a flexure's strokes converge on the linear one in 2-4 iterations,
-        no factorisation); once it contracts the error by less than SLOW^2 in an iteration, a fresh consistent
-        tangent at every iterate for the rest of the step (Newton, quadratic: the elastica's steps in 4-6)."""
+        no factorisation); once it contracts the error by less than SLOW^2 in an iteration, a fresh tangent at
+        every iterate for the rest of the step (Newton, quadratic).  The first of them takes its stress (and the rigid
+        couplings their forces) from ``converged``, the last converged state, its geometry from the iterate: the step from a bent
+        slender member moved its nodes along straight lines and stretched it, and that iterate's membrane
+        stress - as large as the load's effect, and spurious - stiffened the consistent tangent so that the next
+        correction did little (the elastica at PL^2/EI = 6 in 20 steps: 4-7 iterations a step with it, 4-5 with
+        the converged stress; measured).  Every later tangent is the consistent one."""
         refreshes, newton = 0, False
         ev = self.evaluate(q, lam, s)
+        stress = converged  # for the step's first fresh tangent only
         energy = None  # |dq . R| of the last iteration: Newton's error measure, quadratic in the error
         for iteration in range(1, MAX_ITERATIONS + 1):
             if newton and not self.fresh:
-                refreshes += self._refresh_at(ev, indefinite)
+                refreshes += self._refresh_at(ev, indefinite, stress)
+                stress = None
             dq = -self.factor.solve(ev.R)
             e = abs(float(dq @ ev.R))
             if not newton and energy is not None and e > SLOW**2 * energy:
                 newton = True  # the kept factor contracts too slowly: Newton from here
-                refreshes += self._refresh_at(ev, indefinite)
+                refreshes += self._refresh_at(ev, indefinite, stress)
+                stress = None
                 dq = -self.factor.solve(ev.R)
                 e = abs(float(dq @ ev.R))
             new = self._search(ev, dq, indefinite or bool(self.negative))
@@ -295,9 +309,9 @@ class NonlinearModel:
                 return ev, iteration, refreshes
         raise _NoConvergence(f"{MAX_ITERATIONS} iterations")
 
-    def _refresh_at(self, ev, indefinite) -> int:
+    def _refresh_at(self, ev, indefinite, stress=None) -> int:
         try:
-            self.refresh(ev, indefinite)
+            self.refresh(ev, indefinite, stress)
         except Unstable:
             raise _NoConvergence("an iterate's tangent is not positive definite", indefinite=True) from None
         return 1
@@ -399,7 +413,8 @@ def follow(model: NonlinearModel, targets: list[tuple[float, float]], start: Ste
             lam, s = lam0 + f * (lam_target - lam0), s0 + f * (s_target - s0)
             model.restore(previous)
             try:
-                ev, iterations, refreshes = model.converge(model.predict(previous, lam, s), lam, s, indefinite)
+                ev, iterations, refreshes = model.converge(model.predict(previous, lam, s), lam, s, indefinite,
+                                                           previous)
             except _NoConvergence as exc:
                 cuts += 1
                 if cuts > CUTBACKS and exc.indefinite and not indefinite:
@@ -463,7 +478,7 @@ def _critical(model: NonlinearModel, path: Path, stable: Step, unstable: Step, t
         s = 0.5 * (stable.stroke + unstable.stroke)
         model.restore(stable)
         try:
-            ev, iterations, refreshes = model.converge(stable.q, lam, s, indefinite=True)
+            ev, iterations, refreshes = model.converge(stable.q, lam, s, indefinite=True, converged=stable)
         except _NoConvergence:
             break
         mid = model.step(ev, iterations, refreshes, stable)
