@@ -274,26 +274,26 @@ class NonlinearModel:
 
         The kept factor first (modified Newton: a flexure's strokes converge on the linear one in 2-4 iterations,
         no factorisation); once it contracts the error by less than SLOW^2 in an iteration, a fresh tangent at
-        every iterate for the rest of the step (Newton, quadratic).  The first of them takes its stress (and the rigid
-        couplings their forces) from ``converged``, the last converged state, its geometry from the iterate: the step from a bent
-        slender member moved its nodes along straight lines and stretched it, and that iterate's membrane
-        stress - as large as the load's effect, and spurious - stiffened the consistent tangent so that the next
-        correction did little (the elastica at PL^2/EI = 6 in 20 steps: 4-7 iterations a step with it, 4-5 with
-        the converged stress; measured).  Every later tangent is the consistent one."""
+        every iterate for the rest of the step (Newton, quadratic).  Where the kept factor's step made the error
+        grow, the first of them takes its stress (and the rigid couplings their forces) from ``converged``, the last
+        converged state, its geometry from the iterate: the step from a bent slender member moved its nodes along
+        straight lines and stretched it, and that iterate's membrane stress - as large as the load's effect, and
+        spurious - stiffened the consistent tangent so that the next correction did little (the elastica at
+        PL^2/EI = 6 in 20 steps: 4-7 iterations a step with it, 4-5 with the converged stress; measured).  Every
+        later tangent is the consistent one (the notch guider's strokes, whose error never grows, use only those:
+        the converged stress cost them two tangents)."""
         refreshes, newton = 0, False
         ev = self.evaluate(q, lam, s)
-        stress = converged  # for the step's first fresh tangent only
         energy = None  # |dq . R| of the last iteration: Newton's error measure, quadratic in the error
         for iteration in range(1, MAX_ITERATIONS + 1):
             if newton and not self.fresh:
-                refreshes += self._refresh_at(ev, indefinite, stress)
-                stress = None
+                refreshes += self._refresh_at(ev, indefinite)
             dq = -self.factor.solve(ev.R)
             e = abs(float(dq @ ev.R))
             if not newton and energy is not None and e > SLOW**2 * energy:
                 newton = True  # the kept factor contracts too slowly: Newton from here
-                refreshes += self._refresh_at(ev, indefinite, stress)
-                stress = None
+                # the kept factor's step made the error grow: a stretched iterate, whose stress is not to be trusted
+                refreshes += self._refresh_at(ev, indefinite, converged if e > energy else None)
                 dq = -self.factor.solve(ev.R)
                 e = abs(float(dq @ ev.R))
             new = self._search(ev, dq, indefinite or bool(self.negative))
