@@ -290,23 +290,28 @@ class Problem:
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def build(cls, model, spec, timing: dict | None = None, refine: int = 0, keep_stiffness: bool = True,
-              progress=None, nearby: solvers.Factorization | None = None, nominal_dofmap=None) -> "Problem":
+              progress=None, nearby: solvers.Factorization | None = None, nominal_dofmap=None,
+              mass: bool = True, stiffness_of: "Problem | None" = None) -> "Problem":
         """``refine``: iterative refinement of the reference and port solves (a reduced model needs them
         exact to the last digits: ``REFINE_FOR_REDUCTION``); ``keep_stiffness = False``: the full K is not
         kept beside the factor (a part reduced to a superelement needs only the factor and M: 0.8 GB of the
         Li stage guider's peak); ``nearby``: the factor of the nominal model this one perturbs (same mesh, nodes
         moved: a design sensitivity), its solves refined on that instead of a factorisation, and
-        ``nominal_dofmap`` that model's DOF map, which this one's must equal.  The steps: what is attached where
+        ``nominal_dofmap`` that model's DOF map, which this one's must equal; ``mass = False``: no M (a statics-only
+        model: the nonlinear statics' own, 0.1 GB of the notch guider's peak; M is then None); ``stiffness_of``: a
+        model of the same mesh, material and springs held otherwise (a stroke's extra fix) whose full K this one
+        shares instead of assembling its own.  The steps: what is attached where
         (:func:`_attachments`), the DOF map and the rigid-body check, K and M, the loads, one factorisation."""
         timing = {} if timing is None else timing
-        a, dofmap, K, M, attached, f = _assembled(model, spec, timing, progress, nominal_dofmap)
+        a, dofmap, K, M, attached, f = _assembled(model, spec, timing, progress, nominal_dofmap, mass, stiffness_of)
         t0 = time.perf_counter()
         # only the upper triangle of T^T K T is kept (the full one is freed before the factorisation);
         # Problem.K_red remakes it for a reduced model
         T = dofmap.T
         upper = congruence_upper(K, T)
-        K = SymmetricMatrix.from_full(K) if keep_stiffness else None  # each triangle kept once
-        M = SymmetricMatrix.from_full(M)
+        shared = stiffness_of is not None and stiffness_of.K is not None and K.shape == stiffness_of.K.shape
+        K = (stiffness_of.K if shared else SymmetricMatrix.from_full(K)) if keep_stiffness else None  # one triangle
+        M = SymmetricMatrix.from_full(M) if M is not None else None
         timing["reduction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         release_freed_memory()  # the full K, M and T^T K T, freed, off the heap before the factor is allocated
@@ -334,7 +339,7 @@ class Problem:
                    a.lumped_masses, series=a.series, drives=a.drives, attached=attached)
 
 
-def _assembled(model, spec, timing: dict, progress, nominal_dofmap):
+def _assembled(model, spec, timing: dict, progress, nominal_dofmap, mass: bool = True, stiffness_of=None):
     """(attachments, DOF map, K, M, attached springs, load vector): what is attached where, the DOF map and the
     rigid-body check, K and M over the full DOFs, the loads."""
     _check_size(model, spec)
@@ -349,7 +354,11 @@ def _assembled(model, spec, timing: dict, progress, nominal_dofmap):
     if progress and dofmap.n_full >= LONG_WORK_DOFS:
         progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
     t0 = time.perf_counter()
-    K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full)
+    if stiffness_of is not None and stiffness_of.K is not None and stiffness_of.dofmap.n_full == dofmap.n_full:
+        K, attached = stiffness_of.K.tocsr(), stiffness_of.attached  # the full K does not depend on the fixes
+        M = stiffness_of.M.tocsr() if mass else None
+    else:
+        K, M, attached = _matrices(model.mesh, spec, a, dofmap.n_full, mass)
     timing["assembly_s"] = time.perf_counter() - t0
     f = _load_vector(model, spec, a.by_name, dofmap)
     return a, dofmap, K, M, attached, f
@@ -442,13 +451,14 @@ def _attachments(model, spec) -> _Attachments:
                         springs, driven.series, driven.drives)
 
 
-def _matrices(mesh, spec, a: _Attachments, n_full: int):
-    """K and M over the full DOFs (nodes, then six per reference): the mesh's, the springs, the lumped parts."""
-    K, M = (_padded(X, n_full) for X in assembly.assemble(mesh, spec.material))
+def _matrices(mesh, spec, a: _Attachments, n_full: int, mass: bool = True):
+    """K and M over the full DOFs (nodes, then six per reference): the mesh's, the springs, the lumped parts (M
+    None where not ``mass``)."""
+    K, M = (_padded(X, n_full) if X is not None else None for X in assembly.assemble(mesh, spec.material, mass))
     attached = attached_stiffness(a, n_full, mesh.n_dofs)
     if attached is not None:
         K = (K + attached).tocsr()
-    if a.lumped_masses:
+    if a.lumped_masses and M is not None:
         M = (M + _lumped(a.lumped_masses, a.by_name, n_full, mesh.n_dofs)).tocsr()
     return K, M, attached
 
