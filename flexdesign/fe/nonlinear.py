@@ -366,7 +366,8 @@ class NonlinearModel:
             return None, None
         n = A.shape[0]
         try:
-            theta = spla.eigsh(A, k=2, M=K.matrix_operator(), Minv=K.operator(), which="BE", tol=1e-4,
+            # tol 1e-3: the factors to ~1e-6 here (the notch guider: 1e-4 took 13 s, 1e-3 8.5 s; 1e-2 was 0.4 % off)
+            theta = spla.eigsh(A, k=2, M=K.matrix_operator(), Minv=K.operator(), which="BE", tol=1e-3,
                                return_eigenvectors=False, maxiter=max(300, n // 10))
         except (spla.ArpackNoConvergence, spla.ArpackError):
             return None, None

@@ -179,8 +179,10 @@ class Factorization:
                                  "unconstrained part is left") from None
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
-        """A @ x (from the upper triangle)."""
-        return symmetric_product(self.upper, x)
+        """A @ x (from the upper triangle, its diagonal kept while the triangle is the same)."""
+        if getattr(self, "_diagonal", (None, None))[0] is not self.upper:
+            self._diagonal = (self.upper, self.upper.diagonal())
+        return symmetric_product(self.upper, x, self._diagonal[1])
 
     def same_pattern(self, upper: sp.csr_matrix) -> bool:
         return (self.backend == "pardiso" and getattr(self, "_solver", None) is not None
@@ -277,7 +279,9 @@ class NearbyFactorization:
         self.steps = 0  # refinement steps taken, all solves
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
-        return symmetric_product(self.upper, x)
+        if getattr(self, "_diagonal", None) is None:
+            self._diagonal = self.upper.diagonal()
+        return symmetric_product(self.upper, x, self._diagonal)
 
     def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
         """Conjugate gradients on A' preconditioned by A's factor, every column at once: where refinement
