@@ -67,10 +67,10 @@ class StVenantKirchhoff:
         for start in self._chunk_starts() if starts is None else starts:
             elems = mesh.elements[start:start + self.chunk]
             G, wdet = self.gradients(start, elems)  # (ne, nq, nn, 3), dN/dX
-            H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G)  # du_i/dX_j
+            H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G, optimize=True)  # du_i/dX_j
             F = H + np.eye(3)
             if stress_nodes is not None:
-                H = np.einsum("eni,eqnj->eqij", stress_nodes[elems], G)
+                H = np.einsum("eni,eqnj->eqij", stress_nodes[elems], G, optimize=True)
             E = 0.5 * (H + H.transpose(0, 1, 3, 2) + np.matmul(H.transpose(0, 1, 3, 2), H))
             S = 2 * self.mu * E
             S += (self.lam * np.trace(E, axis1=2, axis2=3))[..., None, None] * np.eye(3)
@@ -130,7 +130,7 @@ class StVenantKirchhoff:
         for start in range(0, len(mesh.elements), self.chunk):
             elems = mesh.elements[start:start + self.chunk]
             G, wdet = self.gradients(start, elems)
-            H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G)
+            H = np.einsum("eni,eqnj->eqij", u_nodes[elems], G, optimize=True)
             eps = 0.5 * (H + H.transpose(0, 1, 3, 2))
             sigma = 2 * self.mu * eps + (self.lam * np.trace(eps, axis1=2, axis2=3))[..., None, None] * np.eye(3)
             geo = _geometric(G, np.sqrt(wdet)[..., None, None], sigma)

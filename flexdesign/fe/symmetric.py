@@ -150,7 +150,8 @@ class Congruence:
         self.upper_indices = pattern % n
         gather_indptr = np.append(np.flatnonzero(new), len(new))
         del new, pattern
-        self.gather = sp.csr_matrix((weights[order], source[order], gather_indptr), shape=(len(gather_indptr) - 1, A.nnz))
+        self.gather = sp.csr_matrix((weights[order], source[order], gather_indptr),
+                                    shape=(len(gather_indptr) - 1, A.nnz))
 
     def fits(self, A: sp.csr_matrix) -> bool:
         return A.shape == self.shape_in and A.nnz == self.nnz_in
