@@ -14,13 +14,13 @@ turned off the moment's axis) the path stops once that error passes :data:`LIMIT
 
 Each step: Newton-Raphson on (du/dq)^T (f_int(u) - lambda f - s f_s) from the last converged state, first on
 the kept factor (**modified Newton** while it contracts fast: at a flexure's strokes the linear factor alone
-converges in 2-4 iterations), then a fresh tangent at every iterate - the first, where the kept factor's step made the
-error grow, with the last converged state's stress (the iterate of a bent slender member is stretched, its
-stress spurious), the rest consistent.  A step that fails - too many iterations, or an iterate whose tangent is not positive definite - is
-cut back (halved) up to :data:`CUTBACKS` times.  Stability: the linear buckling load factors (K + mu K_sigma
-singular) are estimated once per driver; near them every converged state's tangent inertia is read (PARDISO's
-LDL^T), and a critical point is claimed only between two converged states, the first positive definite and the
-second not, bracketed by bisection.
+converges in 2-4 iterations), then a fresh tangent at every iterate - the first, where the kept factor's step
+made the error grow, with the last converged state's stress (the iterate of a bent slender member is stretched,
+its stress spurious), the rest consistent.  A step that fails - too many iterations, or an iterate whose tangent
+is not positive definite - is cut back (halved) up to :data:`CUTBACKS` times.  Stability: the linear buckling
+load factors (K + mu K_sigma singular) are estimated once per driver; near them every converged state's tangent
+inertia is read (PARDISO's LDL^T), and a critical point is claimed only between two converged states, the first
+positive definite and the second not, bracketed by bisection.
 """
 
 from __future__ import annotations
