@@ -15,6 +15,17 @@ MEMORY_HEADROOM = 0.85
 ASSEMBLY_BYTES_PER_NODE_PAIR = 170
 
 
+def available_cores(threads_setting: bool = True) -> int:
+    """The cores this process may use (its affinity); with ``threads_setting``, OMP_NUM_THREADS where set instead
+    (a study's points pin one): how many threads an element loop takes."""
+    import os
+
+    value = os.environ.get("OMP_NUM_THREADS", "") if threads_setting else ""
+    if value.isdigit() and int(value) > 0:
+        return int(value)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def available_memory_bytes() -> int | None:
     """MemAvailable from /proc/meminfo (Linux), capped by ``FLEXDESIGN_MEMORY_LIMIT_GB`` where set (a share of
     a machine others use too); None where neither is known."""

@@ -117,6 +117,8 @@ def test_a_factorised_model_keeps_each_matrix_once():
 
 
 def _random_dof_map(rng):
+    """A 400 x 330 DOF map: unit rows in q's order, one out of it (a reference's node numbered late), rows tied to
+    the last coordinates with three coefficients each, held (empty) rows."""
     import scipy.sparse as sp
 
     n_full, n_q = 400, 330
@@ -172,18 +174,9 @@ def test_congruence_upper_equals_the_products_for_any_dof_map():
     from flexdesign.fe.symmetric import congruence_upper
 
     rng = np.random.default_rng(7)
-    n_full, n_q = 400, 330
-    B = sp.random(n_full, n_full, density=0.02, random_state=rng)
-    A = (B + B.T + sp.identity(n_full) * 10).tocsr()
-    rows, cols, vals = [], [], []
-    columns = list(range(300))
-    columns[120], columns[121] = 325, 120  # one unit row out of order
-    for r, c in enumerate(columns):
-        rows.append(r), cols.append(c), vals.append(1.0)
-    for r in range(300, 380):  # tied to the last coordinates
-        for c in rng.choice(np.arange(300, n_q), 3, replace=False):
-            rows.append(r), cols.append(int(c)), vals.append(float(rng.standard_normal()))
-    T = sp.csr_matrix((vals, (rows, cols)), shape=(n_full, n_q))  # rows 380.. held: empty
+    B = sp.random(400, 400, density=0.02, random_state=rng)
+    A = (B + B.T + sp.identity(400) * 10).tocsr()
+    T = _random_dof_map(rng)
     expected = sp.triu(T.T @ A @ T).toarray()
     got = congruence_upper(A, T)
     assert np.allclose(got.toarray(), expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())

@@ -14,14 +14,13 @@ chunked kernel style: all elements of a chunk at once, summed into the node-pair
 
 from __future__ import annotations
 
-import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..memory import assembly_bytes, check_memory
+from ..memory import assembly_bytes, available_cores, check_memory
 from .assembly import CHUNK_PAIRS, gradients, lame, node_pattern
 
 GRADIENT_CACHE_BYTES = 1.5e9  # shape gradients kept between evaluations up to this size (the Li guider's: 0.6 GB)
@@ -43,7 +42,7 @@ class StVenantKirchhoff:
         self._dof_pattern = None  # the tangent's CSR indptr and indices (DOF rows), made at the first tangent
         # one chunk per thread at least (the tangent's threads share the chunks), each chunk's tangent a few tens
         # of MB (its temporaries are several times that, on each thread)
-        self.chunk = max(1, min(CHUNK_PAIRS // (4 * nn**2), -(-ne // worker_threads())))
+        self.chunk = max(1, min(CHUNK_PAIRS // (4 * nn**2), -(-ne // available_cores())))
         # the shape gradients are the same at every evaluation: kept when they fit (a third of a residual's time)
         nq = len(self.w)
         self._gradients = {} if ne * nq * (3 * nn + 1) * 8 <= GRADIENT_CACHE_BYTES else None
@@ -92,12 +91,13 @@ class StVenantKirchhoff:
         the Newton iteration's first tangent after a predictor that stretched a slender member, see
         :meth:`flexdesign.fe.nonlinear.NonlinearModel.converge`).
 
-        The chunks are shared by :func:`worker_threads` threads (numpy's batched products and the compiled
-        sum release the GIL), each summing into its own blocks: 1.6x on two cores at 12 k DOFs (measured)."""
+        The chunks are shared by :func:`~flexdesign.memory.available_cores` threads (numpy's batched products
+        and the compiled sum release the GIL), which sum into the one result in turn: 1.6x on two cores at 12 k
+        DOFs (measured)."""
         from .kernels import add_tangent_blocks
 
         chunks = list(self._chunk_starts())
-        threads = min(worker_threads(), len(chunks))
+        threads = min(available_cores(), len(chunks))
         data = np.zeros(9 * len(self.indices))
         summing = threading.Lock()  # the sum is 1/6 of a chunk's time: one shared result, not one per thread
 
@@ -152,15 +152,6 @@ class StVenantKirchhoff:
         GG = np.matmul(Gw, Gw.transpose(0, 1, 3, 2)).reshape(ne, nq, nn * nn)  # [e, q, ab]
         C = np.matmul(F, F.transpose(0, 1, 3, 2)).reshape(ne, nq, 9) * self.mu
         return PQ, np.matmul(C.transpose(0, 2, 1), GG), _geometric(G, root, S)
-
-
-def worker_threads() -> int:
-    """Threads for the element loops: OMP_NUM_THREADS where set (a study's points pin one), else the cores this
-    process may use."""
-    value = os.environ.get("OMP_NUM_THREADS", "")
-    if value.isdigit() and int(value) > 0:
-        return int(value)
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _geometric(G, root, S):

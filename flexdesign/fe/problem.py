@@ -309,7 +309,7 @@ class Problem:
         # Problem.K_red remakes it for a reduced model
         T = dofmap.T
         upper = congruence_upper(K, T)
-        shared = stiffness_of is not None and stiffness_of.K is not None and K.shape == stiffness_of.K.shape
+        shared = _shares_stiffness(stiffness_of, dofmap.n_full, mass)
         K = (stiffness_of.K if shared else SymmetricMatrix.from_full(K)) if keep_stiffness else None  # one triangle
         M = SymmetricMatrix.from_full(M) if M is not None else None
         timing["reduction_s"] = time.perf_counter() - t0
@@ -354,7 +354,7 @@ def _assembled(model, spec, timing: dict, progress, nominal_dofmap, mass: bool =
     if progress and dofmap.n_full >= LONG_WORK_DOFS:
         progress(f"assembling K and M ({len(model.mesh.elements)} elements, {dofmap.n_full} DOFs)")
     t0 = time.perf_counter()
-    if stiffness_of is not None and stiffness_of.K is not None and stiffness_of.dofmap.n_full == dofmap.n_full:
+    if _shares_stiffness(stiffness_of, dofmap.n_full, mass):
         K, attached = stiffness_of.K.tocsr(), stiffness_of.attached  # the full K does not depend on the fixes
         M = stiffness_of.M.tocsr() if mass else None
     else:
@@ -449,6 +449,12 @@ def _attachments(model, spec) -> _Attachments:
     return _Attachments(references, by_name, node_fixes, ref_fixes, sensors, ports,
                         resolved(model.lumped_masses, "lumped mass"), resolved(model.lumped_springs, "lumped spring"),
                         springs, driven.series, driven.drives)
+
+
+def _shares_stiffness(other, n_full: int, mass: bool) -> bool:
+    """Whether ``other`` (Problem.build's ``stiffness_of``) can give its full K (and M, where ``mass``)."""
+    return (other is not None and other.K is not None and other.dofmap.n_full == n_full
+            and (not mass or other.M is not None))
 
 
 def _matrices(mesh, spec, a: _Attachments, n_full: int, mass: bool = True):

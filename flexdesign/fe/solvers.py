@@ -278,10 +278,7 @@ class NearbyFactorization:
         self.n, self.backend, self.predicted_bytes = nominal.n, nominal.backend + " (nominal factor, refined)", None
         self.steps = 0  # refinement steps taken, all solves
 
-    def matvec(self, x: np.ndarray) -> np.ndarray:
-        if getattr(self, "_diagonal", None) is None:
-            self._diagonal = self.upper.diagonal()
-        return symmetric_product(self.upper, x, self._diagonal)
+    matvec = Factorization.matvec  # A' @ x from its upper triangle, the diagonal kept
 
     def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
         """Conjugate gradients on A' preconditioned by A's factor, every column at once: where refinement

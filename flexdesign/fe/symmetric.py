@@ -112,7 +112,8 @@ class Congruence:
     """:func:`upper_triangle` of T^T A T for many matrices A on one sparsity (a Newton tangent's, whose node
     pattern never changes) and a fixed T: every entry of the result is a fixed weighted sum of A's entries, found
     once as a sparse gather matrix, so each A costs one sparse product with its data (two sparse products, their
-    sort and the triangle's mask were 30 ms of a 12 k-DOF tangent's 100).
+    sort and the triangle's mask were 30 ms of a 12 k-DOF tangent's 100).  For one matrix
+    :func:`congruence_upper` is cheaper: the gather's build sorts every contribution.
 
     >>> A = sp.csr_matrix([[4.0, 1, 0], [1, 3, 1], [0, 1, 2]])
     >>> T = sp.csr_matrix([[1.0, 0], [0, 1], [0, 2]])

@@ -15,6 +15,7 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import connection, get_context
 
 from ..errors import InputError
+from ..memory import available_cores
 from .jobs import Job, Outcome, finished, point_environment, record_failure, run_point
 
 CONNECT_TIMEOUT_S = 10
@@ -29,9 +30,7 @@ def local_workers(requested: int, threads: int = 1, note=None) -> int:
     """The local pool's size: at most one worker per core (``threads`` cores each) — more only compete for
     the cores and multiply the memory — said in a line of its own when it is fewer than asked; refused when
     even the workers' own footprint would not fit in the memory available now."""
-    import os
-
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = available_cores(threads_setting=False)  # the machine's, not the point threads' setting
     usable = max(1, cores // max(threads, 1))
     workers = min(requested, usable)
     if workers < requested and note:
