@@ -99,7 +99,7 @@ def budget_plot(budget, path, title=""):
 
     f = budget.frequencies_hz
     cum = budget.cumulative_rms()
-    total = np.sqrt(sum(c**2 for c in cum.values()))
+    total = budget.cumulative_total()
     fig, axes = plt.subplots(1, len(budget.coordinates), figsize=(4.2 * len(budget.coordinates), 3.6), dpi=110)
     for i, (ax, c) in enumerate(zip(np.atleast_1d(axes), budget.coordinates)):
         k, unit = nano(c)

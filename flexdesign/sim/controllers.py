@@ -266,6 +266,8 @@ class TaskSpace:
     def applied(self, u):
         pass
 
+    M_c = np.eye(3)  # the sensors read the platform's x, y, z: the measured pose is the readings
+
     def measured_pose(self, readings: np.ndarray) -> np.ndarray:
         return readings
 

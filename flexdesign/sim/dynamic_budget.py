@@ -5,7 +5,11 @@ window, and the noise floor — the error a perfect controller would still show 
 
 Sources: each sensor's noise and quantisation (white, one sample per servo period), the sliding mode's
 switching remnant (what its tanh adds beyond its equivalent slope, driven by the noise), the disturbance
-(a constant or a sine: deterministic, its error through the loop's gain at its frequency).  The practice is
+(a constant or a sine: deterministic, its error through the loop's gain at its frequency); on the 3-PUU's
+task-space loop also its tracking error along the trajectory and the coils' hysteresis (deterministic: the
+linearised loop stepped along the trajectory, :mod:`.task_loop`).  Deterministic sources that share a cause
+are correlated: their total is the RMS of their summed errors, and each one's share is its part of that
+total in proportion to its own mean square.  The practice is
 Monkhorst's dynamic error budgeting (Jabben; Munnig Schmidt et al., *The Design of High Performance
 Mechatronics*, ch. 2): variances add because the sources are independent.
 
@@ -37,22 +41,39 @@ class DynamicBudget:
     switching_slope: list
     assumptions: list = field(default_factory=list)
     measured_rms: np.ndarray | None = None  # (3,) the measured pose's error RMS (SI)
+    # deterministic source -> (n, 3) its true pose error over the window (SI); summed before they are squared
+    signals: dict = field(default_factory=dict)
 
     def rms(self) -> dict:
         """source -> (3,) RMS (SI)."""
         # the trapezoid rule, as the cumulative spectrum and the peak's moments: the plot ends on the total
         out = {s: np.sqrt(np.maximum(np.trapezoid(psd, self.frequencies_hz, axis=0), 0.0))
                for s, psd in self.spectra.items()}
-        return {**out, **self.lines}
+        signals = {s: np.sqrt(np.mean(v**2, axis=0)) for s, v in self.signals.items()}
+        return {**out, **self.lines, **signals}
+
+    def _signals_ms(self) -> np.ndarray:
+        """(3,) the mean square of the deterministic signals' sum (0 without any)."""
+        return np.mean(sum(self.signals.values()) ** 2, axis=0) if self.signals else np.zeros(3)
 
     def total(self) -> np.ndarray:
-        return np.sqrt(sum(v**2 for v in self.rms().values()))
+        independent = sum(v**2 for s, v in self.rms().items() if s not in self.signals)
+        return np.sqrt(independent + self._signals_ms())
+
+    def shares(self) -> dict:
+        """source -> (3,) its share of the total's mean square (the signals' sum shared out by their own)."""
+        rms, total2 = self.rms(), self.total() ** 2
+        own = sum((rms[s] ** 2 for s in self.signals), np.zeros(3))
+        scale = np.where(own > 0, self._signals_ms() / np.where(own > 0, own, 1.0), 0.0)
+        return {s: np.where(total2 > 0, v**2 * (scale if s in self.signals else 1.0) / np.where(total2 > 0, total2, 1.0),
+                            0.0) for s, v in rms.items()}
 
     def expected_peak(self) -> np.ndarray:
         total_psd = sum(self.spectra.values())
         random = _davenport(self.frequencies_hz, total_psd, self.window_s)
         lines = np.sqrt(2.0) * np.sqrt(sum(v**2 for v in self.lines.values())) if self.lines else 0.0
-        return random + lines  # a line's peak is its amplitude, sqrt(2) x its RMS
+        signals = np.abs(sum(self.signals.values())).max(axis=0) if self.signals else 0.0
+        return random + lines + signals  # a line's peak is its amplitude, sqrt(2) x its RMS
 
     def window_samples(self) -> np.ndarray:
         """(3,) independent samples of the error in the steady-state window: the window times the spectrum's
@@ -71,8 +92,7 @@ class DynamicBudget:
                "assumptions": self.assumptions, "switching_slope": self.switching_slope,
                "rms": by(total), "expected_peak": by(self.expected_peak()),
                "sources": {s: by(v) for s, v in rms.items()},
-               "share": {s: by(np.where(total > 0, v**2 / np.where(total > 0, total, 1) ** 2, 0.0))
-                         for s, v in rms.items()},
+               "share": {s: by(v) for s, v in self.shares().items()},
                "noise_floor": {"rms": by(self.floor), "expected_peak": by(self.floor_peak),
                                "meaning": "the measured pose's error of a stage held exactly at its target: the "
                                           "sensors' noise through M_S2P"},
@@ -94,8 +114,26 @@ class DynamicBudget:
         """source -> (n_f, 3): the RMS of the error below each frequency (its cumulative power spectrum, sqrt)."""
         from scipy.integrate import cumulative_trapezoid
 
-        return {s: np.sqrt(cumulative_trapezoid(psd, self.frequencies_hz, axis=0, initial=0.0))
-                for s, psd in self.spectra.items()}
+        out = {s: np.sqrt(cumulative_trapezoid(psd, self.frequencies_hz, axis=0, initial=0.0))
+               for s, psd in self.spectra.items()}
+        return {**out, **{s: np.sqrt(self._cumulative_ms(v)) for s, v in self.signals.items()}}
+
+    def cumulative_total(self) -> np.ndarray:
+        """(n_f, 3): the total's cumulative RMS (the deterministic signals summed before they are squared)."""
+        cum = self.cumulative_rms()
+        independent = sum((cum[s] ** 2 for s in cum if s not in self.signals), np.zeros((len(self.frequencies_hz), 3)))
+        summed = self._cumulative_ms(sum(self.signals.values())) if self.signals else 0.0
+        return np.sqrt(independent + summed)
+
+    def _cumulative_ms(self, signal: np.ndarray) -> np.ndarray:
+        """(n_f, 3): a signal's mean square below each of the budget's frequencies (its periodogram summed)."""
+        n = len(signal)
+        X = np.fft.rfft(signal, axis=0)
+        power = np.abs(X) ** 2 / n**2
+        power[1:(n + 1) // 2] *= 2.0  # one-sided: every bin but 0 and (even n) Nyquist twice
+        f = np.fft.rfftfreq(n, 0.5 / self.frequencies_hz[-1])  # the grid ends at f_s / 2
+        cum = np.cumsum(power, axis=0)
+        return np.column_stack([np.interp(self.frequencies_hz, f, cum[:, i]) for i in range(signal.shape[1])])
 
 
 def _davenport(f: np.ndarray, psd: np.ndarray, window: float) -> np.ndarray:
@@ -121,8 +159,13 @@ def _per_channel(loop, group: str, variance: np.ndarray, output: str) -> list:
     return [np.abs(H[:, :, j]) ** 2 * variance[j] * loop.dt for j in range(3)]
 
 
-def budget(e, loop=None, window_s: float = 0.25) -> DynamicBudget:
-    """The dynamic error budget of experiment ``e`` (:func:`flexdesign.sim.build.build`) about its target."""
+WHITE_SOURCES = (("noise", "sensor {} noise"), ("quantisation", "sensor {} quantisation"))
+
+
+def budget(e, loop=None, window_s: float = 0.25, window_start: float | None = None) -> DynamicBudget:
+    """The dynamic error budget of experiment ``e`` (:func:`flexdesign.sim.build.build`) about its target (a
+    contour: about its trajectory) over the steady-state window of ``window_s`` from ``window_start`` s (the
+    window a loop's deterministic sources are taken over; default the experiment's last ``window_s``)."""
     loop = loop or linearised.linearise(e)
     if not loop.stable():
         from ..errors import InputError
@@ -131,13 +174,17 @@ def budget(e, loop=None, window_s: float = 0.25) -> DynamicBudget:
                          "budget (allowed: gains whose sampled loop is stable)")
     f = linearised.spectral_grid(loop.dt)[: linearised.FFT_POINTS // 2 + 1]
     spectra, measured = {}, 0.0
-    for group, label in (("noise", "sensor {} noise"), ("quantisation", "sensor {} quantisation")):
+    for group, label in WHITE_SOURCES:
         variance = loop.variances[group]
         if not np.any(variance > 0):
             continue
         for j, psd in enumerate(_per_channel(loop, group, variance, "pose")):
             spectra[label.format(j + 1)] = _one_sided(psd)
         measured = measured + sum(_one_sided(p) for p in _per_channel(loop, group, variance, "measured"))
+    white_remnant = loop.variances.get("remnant")
+    if white_remnant is not None and np.any(white_remnant > 0):  # the task-space law's: white (:mod:`.task_loop`)
+        spectra["switching remnant (tsmc)"] = sum(_one_sided(p) for p in _per_channel(loop, "remnant", white_remnant, "pose"))
+        measured = measured + sum(_one_sided(p) for p in _per_channel(loop, "remnant", white_remnant, "measured"))
     if loop.remnant is not None:
         H = loop.frequency_response(linearised.spectral_grid(loop.dt), "remnant", "pose")
         psd = np.einsum("fij,fjk,fik->fi", H, loop.remnant, H.conj()).real
@@ -150,7 +197,17 @@ def budget(e, loop=None, window_s: float = 0.25) -> DynamicBudget:
     measured_rms = np.sqrt(np.trapezoid(measured, f, axis=0)) if np.ndim(measured) else None
     return DynamicBudget(coords, f, spectra, lines, np.sqrt(np.trapezoid(floor_psd, f, axis=0)),
                          _davenport(f, floor_psd, window_s), window_s, [float(s) for s in loop.switching_gain],
-                         list(loop.assumptions) + _notes(e), measured_rms)
+                         list(loop.assumptions) + _notes(e, loop), measured_rms,
+                         _signals(loop, window_s, window_start))
+
+
+def _signals(loop, window_s: float, window_start: float | None) -> dict:
+    """The loop's deterministic sources over the window: source -> (n, 3) true pose error (SI)."""
+    out = {}
+    for source, (t, error) in loop.deterministic.items():
+        lo = t[-1] + (t[1] - t[0]) - window_s if window_start is None else window_start
+        out[source] = error[t >= lo - 1e-12]
+    return out
 
 
 def _floor_psd(e, loop, n_f: int) -> np.ndarray:
@@ -177,9 +234,9 @@ def _disturbance_lines(e, loop) -> dict:
     return {f"disturbance ({f:g} Hz)": np.abs(H @ (spec["amplitude"] * phases)) / np.sqrt(2.0)}
 
 
-def _notes(e) -> list:
+def _notes(e, loop) -> list:
     out = []
-    if e.step is None:
+    if e.step is None and not loop.deterministic:
         out.append("a contour: the budget is the noise-driven error about the trajectory; its own tracking error "
                    "(the loop's finite bandwidth) is not in it")
     return out

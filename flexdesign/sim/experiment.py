@@ -57,7 +57,7 @@ def error_budget(e, trace, m: dict):
     from .dynamic_budget import budget
 
     lo, hi = m.get("steady_state_window_s", [0.5 * trace.t[-1], trace.t[-1]])
-    return budget(e, window_s=float(hi - lo) or float(trace.t[1] - trace.t[0]))
+    return budget(e, window_s=float(hi - lo) or float(trace.t[1] - trace.t[0]), window_start=float(lo))
 
 
 def steady_state(trace, m: dict, axes) -> dict:

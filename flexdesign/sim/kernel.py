@@ -108,3 +108,37 @@ def li_loop(Ad, Bu, Bd, Cs, Cr, Cp, Ca, Cv, x0, J_c_inv, M_c, refs, dist, noise,
                           + Bd[i, 0] * dist[k, 0] + Bd[i, 1] * dist[k, 1] + Bd[i, 2] * dist[k, 2])
         x[:] = x_next
         u_prev[:] = u_apply
+
+
+@njit(cache=True)
+def _response(A, BW, rows, DW, z0):
+    n, m = BW.shape[0], rows.shape[0]
+    out = np.empty((n, m))
+    z, nxt, y = z0.copy(), np.empty_like(z0), np.empty(m)
+    for k in range(n):
+        _matvec(rows, z, y)
+        out[k] = y + DW[k]
+        _matvec(A, z, nxt)
+        z = nxt + BW[k]
+    return out
+
+
+def linear_response(A, B, rows, drows, z0, W):
+    """(n, len(rows)): the outputs rows z_k + drows w_k of z_{k+1} = A z_k + B w_k from z_0 under the inputs W
+    (n, m) — a linearised loop stepped along a trajectory, compiled."""
+    W = np.ascontiguousarray(W, float)
+    return _response(np.ascontiguousarray(A), np.ascontiguousarray(W @ B.T), np.ascontiguousarray(rows),
+                     np.ascontiguousarray(W @ drows.T), np.asarray(z0, float).copy())
+
+
+@njit(cache=True)
+def bouc_wen_path(i, A, beta, gamma):
+    """(n, 3): the Bouc-Wen hysteresis h (n = 1, :class:`~.actuators.BoucWen`) along the currents i (n, 3),
+    from h = 0, each sample's h the one held over the next period."""
+    h = np.zeros_like(i)
+    for k in range(1, i.shape[0]):
+        for c in range(i.shape[1]):
+            di = i[k, c] - i[k - 1, c]
+            hk = h[k - 1, c]
+            h[k, c] = hk + A * di - beta * abs(di) * hk - gamma * di * abs(hk)
+    return h

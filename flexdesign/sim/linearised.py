@@ -17,8 +17,8 @@ Linear, and what is not (said in :attr:`LinearLoop.assumptions`):
   commands do nothing: flagged, the budget does not hold);
 * the gait's ripple: a stationary rod's ripple is a fixed offset the loop removes.
 
-Only the actuator-space loop (smc and pid on the Li plant and its FE plants) is linearised here; the 3-PUU's
-task-space loop (tsmc with its hysteresis, open loop) is refused by name.
+The actuator-space loop (smc and pid on the Li plant and its FE plants) is linearised here; the 3-PUU's
+task-space loop (tsmc) in :mod:`.task_loop`, through the same :class:`LinearLoop`; an open loop is refused by name.
 """
 
 from __future__ import annotations
@@ -32,7 +32,10 @@ from ..errors import InputError
 from .controllers import PID, ActuatorSpace, SlidingMode
 
 UM = 1e-6
-GROUPS = ("noise", "quantisation", "remnant", "disturbance", "break")  # the input groups, three channels each
+# the input groups and their widths: three channels each but the reference (x_d, v_d, a_d, j_d, three each),
+# which with the coils' hysteresis (A) only the task-space loop models (:mod:`.task_loop`)
+GROUPS = {"noise": 3, "quantisation": 3, "remnant": 3, "disturbance": 3, "break": 3, "hysteresis": 3, "reference": 12}
+INPUTS = sum(GROUPS.values())
 
 
 @dataclass
@@ -46,10 +49,11 @@ class LinearLoop:
     assumptions: list = field(default_factory=list)
     variances: dict = field(default_factory=dict)  # input group -> each channel's white variance (SI^2)
     remnant: np.ndarray | None = None  # the switching remnant's cross-spectral density on spectral_grid
+    # deterministic source -> (t s, (n, 3) true pose error SI): the loop's response along the trajectory
+    deterministic: dict = field(default_factory=dict)
 
     def columns(self, group: str) -> slice:
-        k = GROUPS.index(group)
-        return slice(3 * k, 3 * k + 3)
+        return columns(group)
 
     rows = {"pose": slice(0, 3), "measured": slice(3, 6), "command": slice(6, 9), "sliding": slice(9, 12)}
 
@@ -83,6 +87,16 @@ class LinearLoop:
         return self.C[r][None] @ X + self.D[r, c][None]
 
 
+def columns(group: str) -> slice:
+    """The input columns of ``group`` in B and D."""
+    at = 0
+    for name, width in GROUPS.items():
+        if name == group:
+            return slice(at, at + width)
+        at += width
+    raise KeyError(group)
+
+
 @dataclass
 class _Parts:
     """The loop's pieces as matrices and numbers, read from an :class:`Experiment`."""
@@ -102,15 +116,34 @@ class _Parts:
     delay: int
     dt: float
 
+    def layout(self) -> dict:
+        return _layout(self)
 
-def parts(e) -> _Parts:
-    """The pieces of experiment ``e``'s loop; a loop this module does not linearise is refused."""
+    def sample(self, lay: dict, z, w, switching, broken):
+        return _sample(self, lay, z, w, switching, broken)
+
+
+def parts(e):
+    """The pieces of experiment ``e``'s loop (:class:`_Parts`, or :class:`.task_loop.TaskParts` for the 3-PUU's
+    tsmc); a loop neither linearises is refused."""
+    from .controllers import TaskSpace
+
+    c = e.controller
+    if isinstance(c, TaskSpace):
+        from . import task_loop
+
+        return task_loop.parts(e)
+    if not isinstance(c, ActuatorSpace) or not isinstance(c.law, (SlidingMode, PID)):
+        raise InputError(f"controller.type: the linearised loop (budget, margins, tuning) covers smc and pid in "
+                         f"actuator coordinates and tsmc in task space; this loop is {c.describe().get('controller')} "
+                         "(allowed: smc, pid, tsmc)")
+    return _actuator_parts(e)
+
+
+def _actuator_parts(e) -> _Parts:
     from .loop import _linear_rows
 
     c = e.controller
-    if not isinstance(c, ActuatorSpace) or not isinstance(c.law, (SlidingMode, PID)):
-        raise InputError(f"controller.type: the linearised loop (budget, margins, tuning) covers smc and pid in "
-                         f"actuator coordinates; this loop is {c.describe().get('controller')} (allowed: smc, pid)")
     plant = e.plant
     if not getattr(plant, "linear", False) and not getattr(plant.actuators, "ripple", 0):
         raise InputError("plant: the linearised loop needs a linear plant (the Li plant or an FE ROM)")
@@ -201,14 +234,15 @@ def _sample(p: _Parts, lay: dict, z, w, switching, broken):
     return z_next, np.concatenate([p.Cp @ x, p.M_c @ y, u, sliding])
 
 
-def state_space(p: _Parts, switching=np.ones(3), broken=(False, False, False)) -> LinearLoop:
-    """The loop's matrices, column by column (every piece is linear: exact, not a finite difference)."""
-    lay = _layout(p)
-    n, m = lay["size"], 3 * len(GROUPS)
+def state_space(p, switching=np.ones(3), broken=(False, False, False)) -> LinearLoop:
+    """The loop's matrices, column by column (every piece is linear: exact, not a finite difference); ``p``
+    any parts with ``layout()`` and ``sample()`` (one servo period: (z next, outputs))."""
+    lay = p.layout()
+    n, m = lay["size"], INPUTS
     broken = np.asarray(broken, bool)
     zero_w, zero_z = np.zeros(m), np.zeros(n)
-    cols_z = [_sample(p, lay, col, zero_w, switching, broken) for col in np.eye(n)]
-    cols_w = [_sample(p, lay, zero_z, col, switching, broken) for col in np.eye(m)]
+    cols_z = [p.sample(lay, col, zero_w, switching, broken) for col in np.eye(n)]
+    cols_w = [p.sample(lay, zero_z, col, switching, broken) for col in np.eye(m)]
     A = np.column_stack([c[0] for c in cols_z])
     C = np.column_stack([c[1] for c in cols_z])
     B = np.column_stack([c[0] for c in cols_w])
@@ -311,8 +345,12 @@ def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int, in
 def linearise(e, tol: float = 1e-3, max_iterations: int = 60, initial=None) -> LinearLoop:
     """Experiment ``e``'s loop linearised about its target; a sliding mode's switching term statistically
     linearised under the loop's own noise (a fixed point of sigma_S -> equivalent slope -> loop; ``initial``:
-    slopes to start from, e.g. a nearby loop's)."""
+    slopes to start from, e.g. a nearby loop's); the task-space loop by :func:`.task_loop.linearise`."""
     p = parts(e)
+    if not isinstance(p, _Parts):
+        from . import task_loop
+
+        return task_loop.linearise(e, p, tol=tol, max_iterations=max_iterations, initial=initial)
     assumptions = ["the drive's speed limit left out (small steady-state commands)"]
     if getattr(e.plant.actuators, "dead_zone", 0):
         assumptions.append(f"NOT LINEAR: the drive's dead zone ({e.plant.actuators.dead_zone:g}) makes small commands "
