@@ -142,3 +142,99 @@ def bouc_wen_path(i, A, beta, gamma):
             hk = h[k - 1, c]
             h[k, c] = hk + A * di - beta * abs(di) * hk - gamma * di * abs(hk)
     return h
+
+
+@njit(cache=True)
+def tsmc_loop(Ad, Bd, substeps, x0, refs, dist, noise, quantum, sensor_alpha, sensor_gain,
+              # long: one compiled loop, as li_loop: the task-space loop's every stage of a sample inline
+              observer, ob_Ad, ob_Bd, ob_K, model, plant_model, force_inv, coil, law, poly_map, falling, T_poly, dt,
+              bouc_wen, delay, v_limit, out_pose, out_meas, out_act, out_speed, out_cmd):
+    """One run of :class:`~.controllers.TaskSpace` with :class:`~.controllers.TerminalSlidingMode` on the
+    3-PUU (:class:`~.plants.Xiao3PUUNominal`: [q, q', i] by ``substeps`` exact sub-steps, Bouc-Wen between).
+    ``refs`` (n, 4, 3): x_d, v_d, a_d, j_d; ``model``/``plant_model`` (4, 3, 3): M, D, K, B k_f of the
+    controller's model / the plant; ``force_inv`` the model's (B k_f)^-1; ``coil``: L, R; ``law``: c1, c2,
+    c3, rho, boundary; ``poly_map`` (4, 4): the t^4..t^7 coefficients of p from its t^0..t^3 ones; ``falling``
+    (8, 4): j (j-1)..(j-m+1); ``bouc_wen``: A, beta, gamma (active when beta or gamma or A != 1)."""
+    n_steps = refs.shape[0]
+    x = x0.copy()
+    lin, ins = np.empty(9), np.zeros(9)
+    M, D, K, Bk = model[0], model[1], model[2], model[3]
+    Mp, Dp, Kp, Bkp = plant_model[0], plant_model[1], plant_model[2], plant_model[3]
+    c1, c2, c3, rho, phi = law[0], law[1], law[2], law[3], law[4]
+    L, R = coil[0], coil[1]
+    Minv = np.linalg.inv(M)
+    Mpinv = np.linalg.inv(Mp)
+    active = bouc_wen[1] != 0.0 or bouc_wen[2] != 0.0 or bouc_wen[0] != 1.0
+    filtered, y = np.empty(3), np.empty(3)
+    ob, u_prev = np.zeros((3, 3)), np.zeros(3)
+    coeffs = np.zeros((8, 3))
+    pending = np.zeros((max(delay, 1), 3))
+    i_previous = x0[6:9].copy()
+    t0 = 0.0
+    factorial = np.array([1.0, 1.0, 2.0, 6.0])
+    for k in range(n_steps):
+        t = k * dt
+        for c in range(3):
+            g = sensor_gain * x[c]
+            filtered[c] = g if k == 0 else sensor_alpha * filtered[c] + (1.0 - sensor_alpha) * g
+            s_ = filtered[c] + noise[k, c]
+            y[c] = np.round(s_ / quantum) * quantum if quantum > 0 else s_
+        i_now = x[6:9].copy()
+        force = Bk @ i_now
+        if observer:
+            if k == 0:
+                for c in range(3):
+                    ob[c, 0], ob[c, 1], ob[c, 2] = y[c], 0.0, 0.0
+                u_prev[:] = force
+            for c in range(3):
+                pred = ob_Ad[c] @ ob[c] + ob_Bd[c] * u_prev[c]
+                ob[c] = pred + ob_K[c] * (y[c] - pred[0])
+            u_prev[:] = force
+            q, v = ob[:, 0].copy(), ob[:, 1].copy()
+            a = Minv @ (force - K @ q - D @ v + ob[:, 2])
+        else:
+            q, v = x[0:3].copy(), x[3:6].copy()
+            a = Mpinv @ (Bkp @ (x[6:9] - x[9:12]) - Kp @ q - Dp @ v)
+        e, de, dde = q - refs[k, 0], v - refs[k, 1], a - refs[k, 2]
+        if k == 0:  # the first sample fixes p(t): sigma starts at zero
+            t0 = t
+            for c in range(3):
+                coeffs[0, c], coeffs[1, c], coeffs[2, c] = e[c], de[c], dde[c] / factorial[2]
+                coeffs[3, c] = -refs[k, 3, c] / factorial[3]
+            coeffs[4:] = poly_map @ coeffs[:4]
+        tau = t - t0
+        p = np.zeros((4, 3))
+        if tau <= T_poly:
+            for m in range(4):
+                for j in range(m, 8):
+                    p[m] += falling[j, m] * tau ** (j - m) * coeffs[j]
+        sigma = c1 * (e - p[0]) + c2 * (de - p[1]) + c3 * (dde - p[2])
+        s = c3 * sigma
+        norm = np.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2)
+        jerk = refs[k, 3] + p[3] - (c1 * (de - p[1]) + c2 * (dde - p[2])) / c3 - rho * s / (norm + phi)
+        di = force_inv @ (M @ jerk + D @ a + K @ v)
+        V = L * di + R * i_now + Bk.T @ v  # the back-EMF k_f B^T q'
+        if delay > 0:
+            V_apply = pending[k % delay].copy()
+            pending[k % delay] = V
+        else:
+            V_apply = V.copy()
+        for c in range(3):
+            if v_limit > 0:
+                V_apply[c] = min(max(V_apply[c], -v_limit), v_limit)
+        out_pose[k] = x[0:3]
+        out_meas[k] = y
+        out_act[k] = i_now
+        out_speed[k] = (i_now - i_previous) / dt
+        i_previous[:] = i_now
+        out_cmd[k] = V
+        lin[:] = x[0:9]
+        h = x[9:12].copy()
+        for _ in range(substeps):
+            i_before = lin[6:9].copy()
+            ins[0:3], ins[3:6], ins[6:9] = V_apply, h, dist[k]
+            lin = Ad @ lin + Bd @ ins
+            if active:
+                di_c = lin[6:9] - i_before
+                h = h + bouc_wen[0] * di_c - bouc_wen[1] * np.abs(di_c) * h - bouc_wen[2] * di_c * np.abs(h)
+        x[0:9], x[9:12] = lin, h

@@ -3,8 +3,9 @@ decoupling and law) -> delay -> the actuators' input limits (ZOH) -> the plant, 
 servo period (:mod:`.plants`' protocol).
 
 The Li et al. loop on a linear plant (walking piezo actuators, the sliding-mode law in actuator
-coordinates) runs as one compiled function (:mod:`.kernel`, the same law and the same steps), which
-:func:`run` uses whenever it can and names in ``trace.info["loop"]``.
+coordinates) and Xiao & Li's task-space loop (the terminal sliding mode on the 3-PUU) run as compiled
+functions (:mod:`.kernel`, the same steps), which :func:`run` uses whenever it can (``compiled=False``: the
+Python loop, the reference they are tested against) and names in ``trace.info["loop"]``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import ActuatorSpace, SlidingMode, Truth
+from .controllers import ActuatorSpace, SlidingMode, TaskSpace, TerminalSlidingMode, Truth
 from .sensors import CapacitiveSensors
 
 
@@ -30,14 +31,17 @@ class Trace:
 
 
 def run(plant, controller, trajectory, duration: float, dt: float, sensors: CapacitiveSensors,
-        delay_samples: int = 0, disturbance=None, start: str = "reference") -> Trace:
+        delay_samples: int = 0, disturbance=None, start: str = "reference", compiled: bool = True) -> Trace:
     """``start``: "reference" (on the trajectory at t = 0) or "rest" (at rest at the origin)."""
     plant.discretise(dt)
     n_steps = int(round(duration / dt))
     reference0 = trajectory.at(0.0)
-    if (plant.linear and isinstance(controller, ActuatorSpace) and isinstance(controller.law, SlidingMode)
+    if (compiled and plant.linear and isinstance(controller, ActuatorSpace) and isinstance(controller.law, SlidingMode)
             and hasattr(trajectory, "sample") and start == "reference"):
         return _compiled(plant, controller, trajectory, duration, dt, sensors, delay_samples, disturbance)
+    if compiled and isinstance(controller, TaskSpace) and isinstance(controller.law, TerminalSlidingMode) \
+            and controller.law.polynomial is None:
+        return _compiled_task(plant, controller, trajectory, duration, dt, sensors, delay_samples, disturbance, start)
     x = plant.initial_state(reference0 if start == "reference" else None)
     pending = [np.zeros(3)] * delay_samples
     out = {k: np.zeros((n_steps, 3)) for k in ("reference", "pose", "pose_measured", "actuator", "speed", "command")}
@@ -108,3 +112,48 @@ def _compiled(plant, controller: ActuatorSpace, trajectory, duration, dt, sensor
     return Trace(t=t, reference=P, pose=pose, pose_measured=meas, actuator=rods, actuator_speed=speeds,
                  command=command, info={"servo_period_s": dt, "noise_rms_m": sensors.noise_rms,
                                         "loop": "compiled (numba)", "start": "reference"})
+
+
+def _polynomial_maps(T: float) -> tuple[np.ndarray, np.ndarray]:
+    """((4, 4) the finite-time polynomial's t^4..t^7 coefficients from its t^0..t^3 ones, (8, 4) the falling
+    factorials): :class:`~.controllers.FiniteTimePolynomial`'s solve, as matrices for the compiled loop."""
+    from .controllers import _falling
+
+    falling = np.array([[_falling(j, m) for m in range(4)] for j in range(8)])
+    rows = np.array([[falling[j, m] * T ** (j - m) for j in range(4, 8)] for m in range(4)])
+    low = np.array([[falling[j, m] * T ** (j - m) if j >= m else 0.0 for j in range(4)] for m in range(4)])
+    return -np.linalg.solve(rows, low), falling
+
+
+def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, sensors, delay_samples, disturbance,
+                   start) -> Trace:
+    """The same loop as :func:`run` for the 3-PUU's terminal sliding mode, in :func:`.kernel.tsmc_loop`."""
+    from .kernel import tsmc_loop
+
+    law, n_steps = controller.law, int(round(duration / dt))
+    t = np.arange(n_steps) * dt
+    refs = np.array([np.stack(trajectory.at(tk)) for tk in t])
+    dist = np.zeros((n_steps, 3)) if disturbance is None else _sampled(disturbance, t)
+    noise = sensors.rng.normal(0.0, sensors.noise_rms, (n_steps, 3)) if sensors.noise_rms > 0 else np.zeros((n_steps, 3))
+    x0 = plant.initial_state(trajectory.at(0.0) if start == "reference" else None)
+    Ad, Bd = plant._Ad, plant._Bd
+    m, ob, bw, act = law.model, controller.observer, plant.actuators.hysteresis, plant.actuators
+    use_observer = controller.velocity != "true"
+    poly_map, falling = _polynomial_maps(law.T)
+    force = m.B * m.actuators.k_f
+    c = np.ascontiguousarray
+    out = [np.zeros((n_steps, 3)) for _ in range(5)]
+    tsmc_loop(c(Ad), c(Bd), int(plant.substeps), c(x0), c(refs), c(dist), c(noise), float(sensors.quantum),
+              float(sensors.alpha), float(sensors.gain), use_observer,
+              c(np.array(ob.Ad)) if use_observer else np.zeros((3, 3, 3)),
+              c(np.array(ob.Bd)) if use_observer else np.zeros((3, 3)),
+              c(np.array(ob.gains)) if use_observer else np.zeros((3, 3)),
+              c(np.stack([m.M, m.D, m.K, force])), c(np.stack([plant.M, plant.D, plant.K, plant.B * act.k_f])),
+              c(np.linalg.inv(force)), np.array([m.actuators.inductance, m.actuators.resistance]),
+              np.array([law.c1, law.c2, law.c3, law.rho, law.boundary]), c(poly_map), c(falling), float(law.T),
+              float(dt), np.array([bw.A, bw.beta, bw.gamma]), int(delay_samples),
+              float(act.max_voltage or 0.0), *out)
+    pose, meas, currents, rates, command = out
+    return Trace(t=t, reference=refs[:, 0], pose=pose, pose_measured=meas, actuator=currents, actuator_speed=rates,
+                 command=command, info={"servo_period_s": dt, "noise_rms_m": sensors.noise_rms,
+                                        "loop": "compiled (numba)", "start": start})
