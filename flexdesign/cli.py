@@ -618,7 +618,7 @@ def _run_verbs(sub):
                         "phase margin >= 30 deg on the plant's corners")
     tu.add_argument("files", nargs="+", help="simulation files (TOML), each an experiment on the same plant")
     tu.add_argument("--out", required=False, help="folder (the tuned files, tune.json, report.md); replaced as a whole")
-    tu.add_argument("--controller", choices=("smc", "pid"), default=None, help="the controller type to tune "
+    tu.add_argument("--controller", choices=("smc", "pid", "tsmc"), default=None, help="the controller type to tune "
                     "(default: the files')")
     tu.add_argument("--evaluations", type=int, default=150, help="simulations of every file the search may spend "
                     "(default 150)")

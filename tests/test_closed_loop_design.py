@@ -112,14 +112,6 @@ def test_tune_writes_files_that_reproduce_its_figures(tmp_path, capsys):
     assert "margins after" in printed
 
 
-def test_budget_and_tune_refuse_the_task_space_loop(tmp_path, capsys):
-    """The 3-PUU's terminal sliding mode is not linearised here: one line naming the key, exit 2."""
-    assert main(["simulate", "examples/xiao_helix_tsmc.toml", "--out", str(tmp_path / "x"), "--budget"]) == 2
-    assert "controller.type" in capsys.readouterr().err
-    assert main(["tune", "examples/xiao_helix_tsmc.toml", "--out", str(tmp_path / "y")]) == 2
-    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
-
-
 @pytest.mark.parametrize("options, message", [
     (["--evaluations", "0"], "--evaluations"),
     (["--min-bandwidth", "-5 Hz"], "--min-bandwidth"),

@@ -148,13 +148,14 @@ def bouc_wen_path(i, A, beta, gamma):
 def tsmc_loop(Ad, Bd, substeps, x0, refs, dist, noise, quantum, sensor_alpha, sensor_gain,
               # long: one compiled loop, as li_loop: the task-space loop's every stage of a sample inline
               observer, ob_Ad, ob_Bd, ob_K, model, plant_model, force_inv, coil, law, poly_map, falling, T_poly, dt,
-              bouc_wen, delay, v_limit, out_pose, out_meas, out_act, out_speed, out_cmd):
+              bouc_wen, delay, v_limit, out_pose, out_meas, out_act, out_speed, out_cmd, out_coeffs):
     """One run of :class:`~.controllers.TaskSpace` with :class:`~.controllers.TerminalSlidingMode` on the
     3-PUU (:class:`~.plants.Xiao3PUUNominal`: [q, q', i] by ``substeps`` exact sub-steps, Bouc-Wen between).
     ``refs`` (n, 4, 3): x_d, v_d, a_d, j_d; ``model``/``plant_model`` (4, 3, 3): M, D, K, B k_f of the
     controller's model / the plant; ``force_inv`` the model's (B k_f)^-1; ``coil``: L, R; ``law``: c1, c2,
     c3, rho, boundary; ``poly_map`` (4, 4): the t^4..t^7 coefficients of p from its t^0..t^3 ones; ``falling``
-    (8, 4): j (j-1)..(j-m+1); ``bouc_wen``: A, beta, gamma (active when beta or gamma or A != 1)."""
+    (8, 4): j (j-1)..(j-m+1); ``bouc_wen``: A, beta, gamma (active when beta or gamma or A != 1);
+    ``out_coeffs`` (8, 3): p's coefficients, as the first sample fixed them."""
     n_steps = refs.shape[0]
     x = x0.copy()
     lin, ins = np.empty(9), np.zeros(9)
@@ -202,6 +203,7 @@ def tsmc_loop(Ad, Bd, substeps, x0, refs, dist, noise, quantum, sensor_alpha, se
                 coeffs[0, c], coeffs[1, c], coeffs[2, c] = e[c], de[c], dde[c] / factorial[2]
                 coeffs[3, c] = -refs[k, 3, c] / factorial[3]
             coeffs[4:] = poly_map @ coeffs[:4]
+            out_coeffs[:] = coeffs
         tau = t - t0
         p = np.zeros((4, 3))
         if tau <= T_poly:

@@ -129,10 +129,11 @@ def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, senso
                    start) -> Trace:
     """The same loop as :func:`run` for the 3-PUU's terminal sliding mode, in :func:`.kernel.tsmc_loop`."""
     from .kernel import tsmc_loop
+    from .trajectories import derivatives
 
     law, n_steps = controller.law, int(round(duration / dt))
     t = np.arange(n_steps) * dt
-    refs = np.array([np.stack(trajectory.at(tk)) for tk in t])
+    refs = derivatives(trajectory, t)
     dist = np.zeros((n_steps, 3)) if disturbance is None else _sampled(disturbance, t)
     noise = sensors.rng.normal(0.0, sensors.noise_rms, (n_steps, 3)) if sensors.noise_rms > 0 else np.zeros((n_steps, 3))
     x0 = plant.initial_state(trajectory.at(0.0) if start == "reference" else None)
@@ -152,7 +153,11 @@ def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, senso
               c(np.linalg.inv(force)), np.array([m.actuators.inductance, m.actuators.resistance]),
               np.array([law.c1, law.c2, law.c3, law.rho, law.boundary]), c(poly_map), c(falling), float(law.T),
               float(dt), np.array([bw.A, bw.beta, bw.gamma]), int(delay_samples),
-              float(act.max_voltage or 0.0), *out)
+              float(act.max_voltage or 0.0), *out, coeffs := np.zeros((8, 3)))
+    from .controllers import FiniteTimePolynomial
+
+    # the law left as the Python loop leaves it: p(t) fixed by the first sample's errors and their derivatives
+    law.t0, law.polynomial = 0.0, FiniteTimePolynomial(coeffs[:4] * np.array([1.0, 1.0, 2.0, 6.0])[:, None], law.T)
     pose, meas, currents, rates, command = out
     return Trace(t=t, reference=refs[:, 0], pose=pose, pose_measured=meas, actuator=currents, actuator_speed=rates,
                  command=command, info={"servo_period_s": dt, "noise_rms_m": sensors.noise_rms,

@@ -138,13 +138,22 @@ def _bandwidth(f: np.ndarray, S: np.ndarray) -> float:
     return float(np.exp(x0 + (1 / np.sqrt(2) - y0) * (x1 - x0) / (y1 - y0)))
 
 
+# an actuator model's (gain, time constant) fields, the corners' k_a and T_a: a walking drive's speed gain and
+# lag; a voice coil's force constant (its back-EMF with it) and inductance (L/R); a piezo stack's stroke gain
+# (no lag: its time-constant corners are the nominal plant again)
+CORNER_FIELDS = {"WalkingPiezoActuators": ("k_a", "T_a"), "VoiceCoilActuators": ("k_f", "inductance"),
+                 "PiezoStackActuators": ("gain", None)}
+
+
 def corner(e, k_a: float = 1.0, T_a: float = 1.0, J: float = 1.0):
     """Experiment ``e`` with its plant's actuators' gain and time constant and its J scaled (the controller,
     built for the nominal plant, unchanged)."""
     out = copy.copy(e)
     out.plant = copy.copy(e.plant)
     act = e.plant.actuators
-    out.plant.actuators = dataclasses.replace(act, k_a=act.k_a * k_a, T_a=act.T_a * T_a)
+    gain, lag = CORNER_FIELDS[type(act).__name__]
+    scaled = {gain: getattr(act, gain) * k_a, **({lag: getattr(act, lag) * T_a} if lag else {})}
+    out.plant.actuators = dataclasses.replace(act, **scaled)
     out.sensors = copy.copy(e.sensors)
     out.sensors.gain = e.sensors.gain * J
     return out

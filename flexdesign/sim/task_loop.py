@@ -1,5 +1,5 @@
 """The 3-PUU's task-space loop (Xiao & Li's terminal sliding mode, :class:`~.controllers.TaskSpace`) linearised
-about its trajectory, as the same :class:`~.linearised.LinearLoop` the actuator-space loop gives: the dynamic
+about its trajectory, as the same :class:`~.linear_loop.LinearLoop` the actuator-space loop gives: the dynamic
 error budget, the margins and the tuner then read it alike.
 
 One servo period as :func:`flexdesign.sim.loop.run` steps it: the sensors (gain, bandwidth) plus noise and
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import linearised
-from .linearised import LinearLoop, columns
+from . import linear_loop
+from .linear_loop import LinearLoop, columns
 
 HYSTERESIS_PASSES = 3  # h along the current, the current under h: 3 passes change h by < 1e-3 on the helix
 GAIN_SAMPLES = 16  # Gaussian draws of the noise part of s per sampled time, for the equivalent gain
@@ -130,9 +130,11 @@ def _initial_state(p: TaskParts, lay: dict, plant_state: np.ndarray) -> np.ndarr
 
 def trajectory_inputs(e) -> tuple[np.ndarray, np.ndarray]:
     """(t (n,) s, (n, 12) the reference's x_d, v_d, a_d, j_d at every servo sample)."""
+    from .trajectories import derivatives
+
     dt = e.run_options["dt"]
     t = np.arange(int(round(e.run_options["duration"] / dt))) * dt
-    return t, np.array([np.concatenate(e.trajectory.at(tk)) for tk in t])
+    return t, derivatives(e.trajectory, t).reshape(len(t), 12)
 
 
 def along_trajectory(e, p: TaskParts, loop: LinearLoop, reference: np.ndarray, variances: dict) -> dict:
@@ -146,7 +148,7 @@ def along_trajectory(e, p: TaskParts, loop: LinearLoop, reference: np.ndarray, v
     lay = p.layout()
     z0 = _initial_state(p, lay, e.plant.initial_state(e.trajectory.at(0.0)))
     n = len(reference)
-    W = np.zeros((n, linearised.INPUTS))
+    W = np.zeros((n, linear_loop.INPUTS))
     W[:, columns("reference")] = reference
     rows = np.vstack([loop.C[loop.rows["pose"]], loop.C[loop.rows["sliding"]], np.eye(lay["size"])[6:9]])
     drows = np.vstack([loop.D[loop.rows["pose"]], loop.D[loop.rows["sliding"]], np.zeros((3, loop.D.shape[1]))])
@@ -185,7 +187,7 @@ def equivalent_gain(s_det: np.ndarray, noise_cov: np.ndarray, phi: float, seed: 
 
 def _noise_covariance(loop: LinearLoop, variances: dict) -> np.ndarray:
     """The covariance (3, 3) of s under the white sources (noise, quantisation, the remnant)."""
-    f = linearised.spectral_grid(loop.dt)
+    f = linear_loop.spectral_grid(loop.dt)
     df = f[1] - f[0]
     out = np.zeros((3, 3))
     for group, var in variances.items():
@@ -200,14 +202,14 @@ def linearise(e, p: TaskParts, tol: float = 1e-3, max_iterations: int = 60, init
     """The task-space loop linearised about its trajectory: the unit vector's equivalent gain g a fixed point
     of the loop's own s (deterministic along the trajectory's second half, plus the noise's), damped in log g."""
     law = p.law
-    variances = linearised.noise_variances(e)
+    variances = linear_loop.noise_variances(e)
     variances["remnant"] = np.zeros(3)
     t, reference = trajectory_inputs(e)
     window = t >= 0.5 * t[-1]  # the steady state the budget is taken over (the metrics' second half)
     g = float(np.atleast_1d(initial)[0]) if initial is not None else 1.0
     converged, responses = False, None
     for _ in range(max_iterations):
-        loop = linearised.state_space(p, np.full(3, g))
+        loop = linear_loop.state_space(p, np.full(3, g))
         if not loop.stable():
             g *= 0.5
             continue
@@ -219,7 +221,7 @@ def linearise(e, p: TaskParts, tol: float = 1e-3, max_iterations: int = 60, init
         if done:
             converged = True
             break
-    loop = linearised.state_space(p, np.full(3, g))
+    loop = linear_loop.state_space(p, np.full(3, g))
     loop.variances = {k: v for k, v in variances.items()}
     loop.assumptions = [
         (f"the law's unit vector rho s/(|s| + phi) statistically linearised over the loop's own s: equivalent gain "

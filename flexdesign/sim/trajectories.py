@@ -99,6 +99,13 @@ class Helix:
         p = np.asarray(self.centre, float) + np.column_stack([r * c, r * s, self.rise * t])
         return p, np.column_stack([-r * w * s, r * w * c, rise]), np.column_stack([-r * w**2 * c, -r * w**2 * s, zero])
 
+    def derivatives(self, t: np.ndarray) -> np.ndarray:
+        """(n, 4, 3): position, velocity, acceleration and jerk at every time of ``t`` (what ``at`` gives)."""
+        w, r = 2 * np.pi / self.period, self.radius
+        c, s = np.cos(w * t), np.sin(w * t)
+        jerk = np.column_stack([r * w**3 * s, -r * w**3 * c, np.zeros_like(t)])
+        return np.stack([*self.sample(t), jerk], axis=1)
+
     stepped_axes = None
 
 
@@ -127,3 +134,10 @@ class Table:
         p, v, a = (np.asarray(self.spline(inside, nu)) for nu in range(3))
         v[t > self.t_end], a[t > self.t_end] = 0.0, 0.0
         return p, v, a
+
+
+def derivatives(trajectory, t: np.ndarray) -> np.ndarray:
+    """(n, 4, 3): a trajectory's position, velocity, acceleration and jerk at the times ``t`` (s)."""
+    if hasattr(trajectory, "derivatives"):
+        return trajectory.derivatives(np.asarray(t, float))
+    return np.array([np.stack(trajectory.at(tk)) for tk in t])

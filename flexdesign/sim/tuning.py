@@ -12,7 +12,9 @@ gain margin below by 1/(1 - m) and the phase margin by 2 asin(m/2), so the searc
 Search: scipy's Nelder-Mead in the logarithms of the gains, within bounds, from the files' own gains and a
 seed with the sliding mode's switching amplitude cut tenfold (the budget's finding on the Li loop: the
 switching remnant driven by the velocity estimate's noise is most of the error) — the better start is
-refined.  Only the actuator-space loop is tuned (smc, pid); the 3-PUU's tsmc is refused by name.
+refined.  The 3-PUU's tsmc is tuned the same way: its sliding surface's bandwidth, its switching gain rho and
+boundary layer phi, and its observer's force noise (the observer's bandwidth), the margins on its corners
+(each coil's force constant and inductance +-20 %, the sensors' gain +-5 %).
 """
 
 from __future__ import annotations
@@ -43,11 +45,17 @@ GAINS = {
     "smc": (Gain("gamma", 1.0, 1e5, "1/s"), Gain("beta", 1.0, 1e7, "um/s^2"), Gain("eta", 1e-3, 1e3, "um/s"),
             Gain("lambda", 1.0, 1e4, "1/s"), Gain("delta", 1.0, 1e7, "um/s^2")),
     "pid": (Gain("kp", 1.0, 1e9, "1/m"), Gain("ki", 1e-3, 1e12, "1/(m s)"), Gain("kd", 1e-6, 1e6, "s/m")),
+    "tsmc": (Gain("bandwidth", 1.0, 2000.0, "Hz", "Hz"), Gain("rho", 1e-3, 1e6, "m/s^3", "m/s^3"),
+             Gain("boundary", 1e-6, 1e3, "m/s^2", "m/s^2")),
 }
 ESTIMATOR_GAINS = {"lowpass": Gain("cutoff", 5.0, 2400.0, "Hz", "Hz"),
-                   "kalman": Gain("process_noise", 1e-6, 1e2, "m/s^2")}
-# the estimates each law reads: the SMC the velocity (and a Kalman's position), the PID only a Kalman's position
-ESTIMATORS_READ = {"smc": ("lowpass", "kalman"), "pid": ("kalman",)}
+                   "kalman": Gain("process_noise", 1e-6, 1e2, "m/s^2"),
+                   "observer": Gain("force_noise", 1e-6, 1e4, "N/sqrt(s)")}
+# the estimates each law reads: the SMC the velocity (and a Kalman's position), the PID only a Kalman's position,
+# the TSMC its observer's q, q', q''
+ESTIMATORS_READ = {"smc": ("lowpass", "kalman"), "pid": ("kalman",), "tsmc": ("observer",)}
+# the builders' defaults of the tuned keys a file may leave out (SI)
+TSMC_DEFAULTS = {"bandwidth": 20.0, "rho": 20.0, "boundary": 1e-4, "force_noise": 1.0}
 
 
 def gain_units(kind: str) -> dict:
@@ -107,7 +115,7 @@ def gains_of(s, e, kind: str, tuned: tuple) -> dict:
     if kind == "pid" and (s.controller.type != "pid" or given.get("kp") is None):
         given.update(_pid_seed(e))
     defaults = {**LI2021_SMC, "lambda": LI2021_SMC["lam"], "cutoff": 500.0, "ki": 0.0, "kd": 0.0,
-                "process_noise": (given.get("delta") or LI2021_SMC["delta"]) * 1e-6}
+                "process_noise": (given.get("delta") or LI2021_SMC["delta"]) * 1e-6, **TSMC_DEFAULTS}
     return {g.key: float(given[g.key] if given.get(g.key) is not None else defaults[g.key]) for g in tuned}
 
 
@@ -295,7 +303,8 @@ def prepare(experiments: list, controller: str | None = None):
         e = build.build(s)  # every file checked (plant, controller, claims) before any search
         kinds.add(controller or s.controller.type or e.plant.controllers[0])
         plants.add(s.plant)
-        velocities.add(e.controller.estimator.method if hasattr(e.controller, "estimator") else None)
+        velocities.add(e.controller.estimator.method if hasattr(e.controller, "estimator")
+                       else getattr(e.controller, "velocity", None))
         if e.claims.get("accuracy") is None and not e.claims.get("tracking"):
             raise InputError(f"claims.accuracy: {ex.name} states no accuracy claim to tune against (allowed: a file "
                              "with [claims] accuracy or tracking)")
@@ -306,7 +315,7 @@ def prepare(experiments: list, controller: str | None = None):
                          f"{sorted(plants)}, controllers {sorted(kinds)}, velocity {sorted(map(str, velocities))})")
     kind = kinds.pop()
     if kind not in GAINS:
-        raise InputError(f"controller.type: tune covers {sorted(GAINS)} (the actuator-space loop); got {kind!r}")
+        raise InputError(f"controller.type: tune covers {sorted(GAINS)}; got {kind!r}")
     linearised.parts(built[0][1])  # a plant the margins cannot linearise is refused before the search
     if len({f.name for f in files}) < len(files):
         raise InputError("tune: two files share a name; each experiment is keyed by its file's stem")
