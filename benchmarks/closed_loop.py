@@ -3,10 +3,11 @@
 
     python benchmarks/closed_loop.py                         # the nominal Li plant, the three experiments
     python benchmarks/closed_loop.py --rom reports/li2021/points/<key>/rom.npz   # and a stage's ROM
-    python benchmarks/closed_loop.py --tune                  # and the SMC tuned for each plant (~1-3 min each)
+    python benchmarks/closed_loop.py --tune                  # and the controller tuned for each plant (~1-5 min each)
 
 The simulation files are examples/li2021_step_1..3.toml; with --rom their plant is replaced by the ROM
-(decoupling with its own static J).  Nothing here is compared with itself: the budget is a frequency-domain
+(decoupling with its own static J); and the 3-PUU's helix under its terminal sliding mode
+(examples/xiao_helix_tsmc.toml: its tracking error and the coils' hysteresis are sources too).  Nothing here is compared with itself: the budget is a frequency-domain
 model of the linearised loop, the simulation the nonlinear sampled loop run in time.
 """
 
@@ -21,13 +22,14 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 FILES = [ROOT / "examples" / f"li2021_step_{k}.toml" for k in (1, 2, 3)]
+HELIX = [ROOT / "examples" / "xiao_helix_tsmc.toml"]
 
 
-def experiments(rom: str | None):
+def experiments(rom: str | None, files=FILES):
     from flexdesign.sim.tuning import SimFile
 
     out = []
-    for f in FILES:
+    for f in files:
         data = tomllib.loads(f.read_text())
         if rom:
             data = {**copy.deepcopy(data), "plant": str(Path(rom).resolve()), "decoupling": "plant"}
@@ -48,7 +50,7 @@ def budget_table(label: str, files) -> float:
     for ex in files:
         t0 = time.perf_counter()
         m = simulate(simulation.parse(ex.data, name=ex.name, source_dir=ex.source_dir), budget=True)[1]["budget"]
-        for axis in ("z", "rx", "ry"):
+        for axis in m["rms"]:
             k, unit = nano(axis)
             ratio = m["rms"][axis] / m["simulated"]["rms"][axis]
             worst = max(worst, abs(ratio - 1))
@@ -70,7 +72,7 @@ def tune_table(label: str, files):
 
     t0 = time.perf_counter()
     result = tuning.tune(tuning.prepare(files))
-    print(f"\n{label}: the SMC tuned ({time.perf_counter() - t0:.0f} s)")
+    print(f"\n{label}: the {result.controller} tuned ({time.perf_counter() - t0:.0f} s)")
     print("\n".join(lines(result)))
 
 
@@ -79,11 +81,12 @@ def main():
     p.add_argument("--rom", default=None, help="a stage's ROM (flexdesign rom --inputs displacement) as the plant too")
     p.add_argument("--tune", action="store_true", help="tune the SMC for each plant and print it beside the paper's")
     args = p.parse_args()
-    plants = [("nominal Li plant", None)] + ([(f"ROM {args.rom}", args.rom)] if args.rom else [])
-    worst = max(budget_table(label, experiments(rom)) for label, rom in plants)
+    plants = [("nominal Li plant", experiments(None))] + ([(f"ROM {args.rom}", experiments(args.rom))] if args.rom else [])
+    plants.append(("3-PUU (Xiao & Li), helix", experiments(None, HELIX)))
+    worst = max(budget_table(label, files) for label, files in plants)
     if args.tune:
-        for label, rom in plants:
-            tune_table(label, experiments(rom))
+        for label, files in plants:
+            tune_table(label, files)
     return 0 if worst <= 0.2 else 1
 
 

@@ -46,6 +46,21 @@ def _rows(result) -> list[tuple]:
     return out
 
 
+def _claim_rows(result) -> list[tuple]:
+    """(experiment, tracking claim, error before, after, met before, met after) per contour claim (m)."""
+    out = []
+    for name, after in result.metrics_after.items():
+        before = result.metrics_before[name]
+        for claim, err in after.get("claim_values", {}).items():
+            out.append((name, claim, before["claim_values"][claim], err, before["claim_met"][claim],
+                        after["claim_met"][claim]))
+    return out
+
+
+def _met(v) -> str:
+    return "met" if v else "NOT met"
+
+
 def lines(result) -> list[str]:
     from ..sim.tuning import gain_units
 
@@ -60,6 +75,8 @@ def lines(result) -> list[str]:
         k, unit = nano(axis)
         out.append(f"  {name} {axis}: steady-state peak error {eb * k:.3g} -> {ea * k:.3g} {unit}, settling "
                    f"{_ms(sb)} -> {_ms(sa)}")
+    for name, claim, eb, ea, mb, ma in _claim_rows(result):
+        out.append(f"  {name} claim {claim}: tracking error {eb * 1e9:.3g} -> {ea * 1e9:.3g} nm ({_met(mb)} -> {_met(ma)})")
     out += [f"  note: {n}" for n in result.notes]
     return out
 
@@ -92,10 +109,18 @@ def markdown(result) -> list[str]:
     for label, m in (("before", result.margins_before), ("after", result.margins_after)):
         md.append(f"| {label} | {_db(m['gain_db'])} | {_deg(m['phase_deg'])} | {m['modulus']:.3g} | "
                   f"{m['bandwidth_hz']:.3g} |")
-    md += ["", "| experiment | axis | peak error before | after | settling before | after |", "|---|---|---|---|---|---|"]
-    for name, axis, eb, ea, sb, sa in _rows(result):
+    steps = _rows(result)
+    if steps:
+        md += ["", "| experiment | axis | peak error before | after | settling before | after |", "|---|---|---|---|---|---|"]
+    for name, axis, eb, ea, sb, sa in steps:
         k, unit = nano(axis)
         md.append(f"| {name} | {axis} | {eb * k:.3g} {unit} | {ea * k:.3g} {unit} | {_ms(sb)} | {_ms(sa)} |")
+    claims = _claim_rows(result)
+    if claims:
+        md += ["", "| experiment | tracking claim | error before (nm) | after (nm) | before | after |",
+               "|---|---|---|---|---|---|"]
+        md += [f"| {name} | {claim} | {eb * 1e9:.4g} | {ea * 1e9:.4g} | {_met(mb)} | {_met(ma)} |"
+               for name, claim, eb, ea, mb, ma in claims]
     md += ["", "![loop gain](loop_gain.png)", "", "![sensitivity](sensitivity.png)", ""]
     md += [f"![error {name}](error_{name}.png)" for name in result.traces_after] + [""]
     md += [f"Note: {n}" for n in result.notes]

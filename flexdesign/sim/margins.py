@@ -191,7 +191,9 @@ def robust(e, loop: linearised.LinearLoop | None = None) -> Margins:
     worst = None
     for scales in corner_list():
         m = margins(corner(e, *scales), switching=switching)
-        m.corner = dict(zip(CORNERS, scales))
+        gain, lag = CORNER_FIELDS[type(e.plant.actuators).__name__]
+        m.corner = {f"actuators.{gain}": scales[0], **({f"actuators.{lag}": scales[1]} if lag else {}),
+                    "J": scales[2]}  # the scales, named by the plant's own actuator model
         if worst is None or m.shortfall() > worst.shortfall() or (
                 m.shortfall() == worst.shortfall() and m.modulus < worst.modulus):
             worst = m

@@ -12,7 +12,8 @@ gain margin below by 1/(1 - m) and the phase margin by 2 asin(m/2), so the searc
 Search: scipy's Nelder-Mead in the logarithms of the gains, within bounds, from the files' own gains and a
 seed with the sliding mode's switching amplitude cut tenfold (the budget's finding on the Li loop: the
 switching remnant driven by the velocity estimate's noise is most of the error) — the better start is
-refined.  The 3-PUU's tsmc is tuned the same way: its sliding surface's bandwidth, its switching gain rho and
+refined, and restarted from its best point with a fresh simplex while evaluations remain and a restart
+still improves it.  The 3-PUU's tsmc is tuned the same way: its sliding surface's bandwidth, its switching gain rho and
 boundary layer phi, and its observer's force noise (the observer's bandwidth), the margins on its corners
 (each coil's force constant and inductance +-20 %, the sensors' gain +-5 %).
 """
@@ -262,11 +263,15 @@ def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0
 
     starts = [np.log([max(min(seed[g.key], g.high), g.low) for g in tuned]) for seed in _seeds(kind, before)]
     values = [f(x) for x in starts]
-    x0 = starts[int(np.argmin(values))]
-    res = minimize(f, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-                   options={"maxfev": max(evaluations - len(starts), 1), "xatol": 1e-3, "fatol": 1e-4,
-                            "initial_simplex": _simplex(x0, lo, hi)})
-    best = res.x if res.fun <= min(values) else x0
+    best, best_value = starts[int(np.argmin(values))], min(values)
+    while evaluations - count[0] > len(tuned) + 1:  # restarted from the best with a fresh simplex while it lasts:
+        # a collapsed simplex stops Nelder-Mead early, on a penalty's edge as often as at an optimum
+        res = minimize(f, best, method="Nelder-Mead", bounds=list(zip(lo, hi)),
+                       options={"maxfev": evaluations - count[0], "xatol": 1e-3, "fatol": 1e-4,
+                                "initial_simplex": _simplex(best, lo, hi)})
+        if res.fun >= best_value - 1e-4 * abs(best_value):
+            break  # the restart found nothing better: converged
+        best, best_value = res.x, res.fun
     after = {g.key: float(np.exp(v)) for g, v in zip(tuned, np.clip(best, lo, hi))}
     out = _result(files, kind, before, after, count[0], time.perf_counter() - t0)
     if min_bandwidth:
