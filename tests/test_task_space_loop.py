@@ -91,12 +91,21 @@ def test_budget_predicts_the_simulated_helix():
     assert not any("tracking error" in a and "not in it" in a for a in b["assumptions"])
 
 
-def test_budget_and_tune_refuse_the_open_loop(tmp_path, capsys):
-    """No feedback, nothing to linearise: one line naming the key, exit 2, nothing written."""
-    assert main(["simulate", "examples/xiao_helix_open_loop.toml", "--out", str(tmp_path / "x"), "--budget"]) == 2
-    assert "controller.type" in capsys.readouterr().err
+def test_open_loop_budget_is_its_hysteresis_and_tune_refuses_it(tmp_path, capsys):
+    """No feedback: the budget is the plant under the inverse model's voltages — the ZOH's lag and the coils'
+    hysteresis, within 1 % of the simulated error (the hysteresis along the nominal current is the plant's); the
+    sensors' noise only on the measured pose.  Nothing to tune: one line naming the key, exit 2, nothing written."""
+    data = _short_helix()
+    data.pop("controller")
+    data["controller"] = {"type": "open_loop"}
+    b = simulate(simspec.parse(data), budget=True)[1]["budget"]
+    for axis in ("x", "y", "z"):
+        assert b["rms"][axis] == pytest.approx(b["simulated"]["rms"][axis], rel=0.01)
+        assert b["share"]["coil hysteresis"][axis] > 0.99
+        assert b["sources"]["sensor 1 noise"][axis] == 0.0
     assert main(["tune", "examples/xiao_helix_open_loop.toml", "--out", str(tmp_path / "y")]) == 2
-    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+    assert "controller.type" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()
 
 
 @pytest.mark.slow

@@ -281,6 +281,8 @@ class TaskSpace:
 class OpenLoop:
     """No feedback: the voltages of the nominal inverse model of the plant (``model.feedforward``)."""
 
+    M_c = np.eye(3)  # the sensors read the platform's x, y, z
+
     def __init__(self, model):
         self.model = model
 

@@ -83,7 +83,15 @@ class DynamicBudget:
             return np.full(3, np.inf)
         m0 = np.trapezoid(psd, self.frequencies_hz, axis=0)
         m00 = np.trapezoid(psd**2, self.frequencies_hz, axis=0)
-        return self.window_s * m0**2 / np.where(m00 > 0, m00, np.inf)
+        return np.where(m00 > 0, self.window_s * m0**2 / np.where(m00 > 0, m00, 1.0), np.inf)  # none: no scatter
+
+    def rms_scatter(self) -> np.ndarray:
+        """(3,) the relative 1-sigma scatter of a window's simulated RMS about the budget's: the random part's
+        1/sqrt(2 n) times its share of the mean square (the deterministic sources do not scatter)."""
+        random_ms = sum((np.trapezoid(p, self.frequencies_hz, axis=0) for p in self.spectra.values()), np.zeros(3))
+        total_ms = self.total() ** 2
+        share = np.where(total_ms > 0, random_ms / np.where(total_ms > 0, total_ms, 1.0), 0.0)
+        return share / np.sqrt(2.0 * np.maximum(self.window_samples(), 1e-12))
 
     def to_json(self, simulated: dict | None = None) -> dict:
         rms, total = self.rms(), self.total()
@@ -100,12 +108,13 @@ class DynamicBudget:
         if self.measured_rms is not None:
             out["rms_measured"] = by(self.measured_rms)
         if simulated:
-            n = self.window_samples()
-            scatter = 1.0 / np.sqrt(2.0 * np.maximum(n, 1e-12))
-            out["simulated"] = {**simulated, "window_independent_samples": by(n), "rms_scatter": by(scatter)}
+            n, scatter = self.window_samples(), self.rms_scatter()
+            samples = {c: (float(x) if np.isfinite(x) else None) for c, x in zip(self.coordinates, n)}  # null: no
+            out["simulated"] = {**simulated, "window_independent_samples": samples,  # random error in the window
+                                "rms_scatter": by(scatter)}
             if np.any(scatter > 0.1):
                 out["assumptions"] = out["assumptions"] + [
-                    f"the simulated window holds only {float(np.min(n)):.3g} independent samples of the error: its RMS "
+                    f"the simulated window holds only {float(np.min(n)):.3g} independent samples of the random error: its RMS "
                     f"scatters by ~{100 * float(np.max(scatter)):.0f} % about the budget's (lengthen the duration to "
                     "compare)"]
         return out

@@ -60,19 +60,19 @@ class _Parts:
 
 
 def parts(e):
-    """The pieces of experiment ``e``'s loop (:class:`_Parts`, or :class:`.task_loop.TaskParts` for the 3-PUU's
-    tsmc); a loop neither linearises is refused."""
-    from .controllers import TaskSpace
+    """The pieces of experiment ``e``'s loop (:class:`_Parts`, or :mod:`.task_loop`'s for the 3-PUU's tsmc and
+    open loop); a loop none of them linearises is refused."""
+    from .controllers import OpenLoop, TaskSpace
 
     c = e.controller
-    if isinstance(c, TaskSpace):
+    if isinstance(c, (TaskSpace, OpenLoop)):
         from . import task_loop
 
         return task_loop.parts(e)
     if not isinstance(c, ActuatorSpace) or not isinstance(c.law, (SlidingMode, PID)):
         raise InputError(f"controller.type: the linearised loop (budget, margins, tuning) covers smc and pid in "
-                         f"actuator coordinates and tsmc in task space; this loop is {c.describe().get('controller')} "
-                         "(allowed: smc, pid, tsmc)")
+                         f"actuator coordinates, tsmc in task space and the 3-PUU's open loop; this loop is "
+                         f"{c.describe().get('controller')} (allowed: smc, pid, tsmc, open_loop)")
     return _actuator_parts(e)
 
 

@@ -99,10 +99,54 @@ class TaskParts:
         return np.concatenate([new.ravel(), force]), (qh, vh, np.linalg.solve(self.M, force - self.K @ qh - self.D @ vh + dh))
 
 
-def parts(e) -> TaskParts:
+@dataclass
+class OpenLoopParts:
+    """The 3-PUU under its nominal inverse model (:class:`~.controllers.OpenLoop`): no feedback, so the loop is
+    the plant driven by the reference's voltages — its error the ZOH's lag and the hysteresis, the sensors'
+    noise only on the measured pose."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    M: np.ndarray  # the inverse model's
+    D: np.ndarray
+    K: np.ndarray
+    force: np.ndarray
+    coil: tuple
+    sensor_alpha: float
+    sensor_gain: float
+    dt: float
+    delay: int = 0
+    observer: object | None = None
+
+    def layout(self) -> dict:
+        return {"plant": slice(0, 9), "sensor": slice(9, 12), "observer": slice(12, 12), "delay": slice(12, 12),
+                "size": 12}
+
+    def sample(self, lay: dict, z, w, switching, broken):
+        x = z[lay["plant"]]
+        xd, vd, ad, jd = w[columns("reference")].reshape(4, 3)
+        filtered = self.sensor_alpha * z[lay["sensor"]] + (1 - self.sensor_alpha) * self.sensor_gain * x[0:3]
+        y = filtered + w[columns("noise")] + w[columns("quantisation")]
+        L, R, k_f, B = self.coil
+        i = np.linalg.solve(self.force, self.M @ ad + self.D @ vd + self.K @ xd)
+        di = np.linalg.solve(self.force, self.M @ jd + self.D @ ad + self.K @ vd)
+        V = np.where(broken, w[columns("break")], L * di + R * i + k_f * B.T @ vd)
+        x_next = self.Ad @ x + self.Bd @ np.concatenate([V, w[columns("hysteresis")], w[columns("disturbance")]])
+        return np.concatenate([x_next, filtered]), np.concatenate([x[0:3] - xd, y - xd, V, np.zeros(3)])
+
+
+def parts(e):
+    """:class:`TaskParts` of a tsmc loop, :class:`OpenLoopParts` of the open loop."""
     from ..rom.discrete import zoh
+    from .controllers import OpenLoop
 
     c, plant = e.controller, e.plant
+    if isinstance(c, OpenLoop):
+        A, Bm = plant.continuous()
+        m, act = c.model, c.model.actuators
+        return OpenLoopParts(*zoh(A, Bm, e.run_options["dt"]), m.M, m.D, m.K, m.B * act.k_f,
+                             (act.inductance, act.resistance, act.k_f, m.B), e.sensors.alpha, e.sensors.gain,
+                             e.run_options["dt"])
     A, Bm = plant.continuous()
     Ad, Bd = zoh(A, Bm, e.run_options["dt"])
     m = c.law.model
@@ -198,9 +242,26 @@ def _noise_covariance(loop: LinearLoop, variances: dict) -> np.ndarray:
     return out
 
 
-def linearise(e, p: TaskParts, tol: float = 1e-3, max_iterations: int = 60, initial=None) -> LinearLoop:
+def _open_loop(e, p: OpenLoopParts) -> LinearLoop:
+    """The open loop along its trajectory: exact but for the hysteresis (along the reference's own current)."""
+    loop = linear_loop.state_space(p)
+    loop.variances = linear_loop.noise_variances(e)
+    t, reference = trajectory_inputs(e)
+    responses = along_trajectory(e, p, loop, reference, {})
+    loop.deterministic = {"tracking along the trajectory": (t, responses["tracking"])}
+    loop.assumptions = ["open loop: the sensors' noise reaches the measured pose only; the voltage limit left out"]
+    if e.plant.actuators.hysteresis.active:
+        loop.deterministic["coil hysteresis"] = (t, responses["hysteresis"])
+        loop.assumptions.append("the coils' hysteresis: Bouc-Wen along the nominal current, an input to the plant")
+    return loop
+
+
+def linearise(e, p, tol: float = 1e-3, max_iterations: int = 60, initial=None) -> LinearLoop:
     """The task-space loop linearised about its trajectory: the unit vector's equivalent gain g a fixed point
-    of the loop's own s (deterministic along the trajectory's second half, plus the noise's), damped in log g."""
+    of the loop's own s (deterministic along the trajectory's second half, plus the noise's), damped in log g;
+    the open loop as it is (:func:`_open_loop`)."""
+    if isinstance(p, OpenLoopParts):
+        return _open_loop(e, p)
     law = p.law
     variances = linear_loop.noise_variances(e)
     variances["remnant"] = np.zeros(3)

@@ -306,7 +306,10 @@ def prepare(experiments: list, controller: str | None = None):
     for ex in experiments:
         s = _parse(ex, ex.data)
         e = build.build(s)  # every file checked (plant, controller, claims) before any search
-        kinds.add(controller or s.controller.type or e.plant.controllers[0])
+        kind = controller or s.controller.type or e.plant.controllers[0]
+        if kind not in GAINS:  # before the claims: an open loop has nothing to tune, whatever it claims
+            raise InputError(f"controller.type: tune covers {sorted(GAINS)}; {ex.name} is {kind!r}")
+        kinds.add(kind)
         plants.add(s.plant)
         velocities.add(e.controller.estimator.method if hasattr(e.controller, "estimator")
                        else getattr(e.controller, "velocity", None))
@@ -319,8 +322,6 @@ def prepare(experiments: list, controller: str | None = None):
         raise InputError(f"tune: the files must share one plant, controller type and velocity estimate (got plants "
                          f"{sorted(plants)}, controllers {sorted(kinds)}, velocity {sorted(map(str, velocities))})")
     kind = kinds.pop()
-    if kind not in GAINS:
-        raise InputError(f"controller.type: tune covers {sorted(GAINS)}; got {kind!r}")
     linearised.parts(built[0][1])  # a plant the margins cannot linearise is refused before the search
     if len({f.name for f in files}) < len(files):
         raise InputError("tune: two files share a name; each experiment is keyed by its file's stem")
