@@ -126,7 +126,7 @@ def _problem(spec, stroke, problem, model=None):
     if problem is None or fix is not None or model is not problem.model:
         shared = problem if problem is not None and model is problem.model else None  # its K: the same matrix
         if problem is not None:
-            problem.factor.unload()  # the linear analysis' factor, refactorised if anything asks for it again
+            problem.unload_factor()  # the linear analysis' factor, refactorised if anything asks for it again
         problem = Problem.build(model, spec, {}, mass=False, stiffness_of=shared)  # statics: no M
     return problem
 

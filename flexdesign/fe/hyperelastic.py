@@ -42,7 +42,7 @@ class StVenantKirchhoff:
         self._dof_pattern = None  # the tangent's CSR indptr and indices (DOF rows), made at the first tangent
         # one chunk per thread at least (the tangent's threads share the chunks), each chunk's tangent a few tens
         # of MB (its temporaries are several times that, on each thread)
-        self.chunk = max(1, min(CHUNK_PAIRS // (4 * nn**2), -(-ne // available_cores())))
+        self.chunk = max(1, min(CHUNK_PAIRS // (8 * nn**2), -(-ne // available_cores())))
         # the shape gradients are the same at every evaluation: kept when they fit (a third of a residual's time)
         nq = len(self.w)
         self._gradients = {} if ne * nq * (3 * nn + 1) * 8 <= GRADIENT_CACHE_BYTES else None

@@ -181,7 +181,9 @@ class NonlinearModel:
         state whose stress the solids' geometric stiffness and whose forces the rigid couplings' second-derivative
         stiffness take instead of ev's (see :meth:`converge`)."""
         if self.factor is self.problem.factor:
-            self.problem.factor.unload()  # one factor at a time: the linear one comes back if it is asked for
+            self.problem.unload_factor()  # one factor at a time: the linear one comes back if it is asked for
+        elif any(self.factor is f for f in self._factors.values()):
+            self.factor.drop_numbers()  # refactorised below: its numbers need not sit beside the tangent's assembly
         Kt = self.kernel.tangent(ev.u[: self.nd].reshape(-1, 3),
                                  None if stress is None else stress.u[: self.nd].reshape(-1, 3))
         Kt = sp.csr_matrix((Kt.data, Kt.indices, np.concatenate([Kt.indptr, np.full(self.n_full - self.nd,
@@ -205,22 +207,29 @@ class NonlinearModel:
         if rest:
             upper = upper + upper_triangle(sum(rest[1:], rest[0]).tocsr())
         self.tangents += 1
-        factor, negative = self._factorise(upper)
+        handed = [upper]  # handed over, not shared: _factorise drops it once it is on the kept pattern
+        del upper
+        factor, negative = self._factorise(handed)
         if negative is None and not indefinite:
             negative = 0 if _positive_definite(factor) else 1
         if negative and not indefinite:
             raise Unstable()
         self.factor, self.fresh, self.negative = factor, True, negative
 
-    def _factorise(self, upper) -> tuple:
-        """(factor, negative eigenvalues or None where unknown): Cholesky where it succeeds (positive definite: 0),
-        else PARDISO's LDL^T with its inertia.  Cholesky first because the LDL^T's pivot perturbation (1e-8) costs
-        Newton digits; each kind's factor kept and refactorised on the union of the tangents' patterns
-        (:func:`~flexdesign.fe.symmetric.on_pattern`: ordered once or twice a path, not at every tangent)."""
+    def _factorise(self, handed: list) -> tuple:
+        """(factor, negative eigenvalues or None where unknown) of the tangent's upper triangle, ``handed`` over
+        in a list (it is dropped once copied onto a kept factor's pattern: one copy fewer at the refactorisation,
+        the job's peak): Cholesky where it succeeds (positive definite: 0), else PARDISO's LDL^T with its inertia.
+        Cholesky first because the LDL^T's pivot perturbation (1e-8) costs Newton digits; each kind's factor kept
+        and refactorised on the union of the tangents' patterns (:func:`~flexdesign.fe.symmetric.on_pattern`:
+        ordered once or twice a path, not at every tangent)."""
+        upper = handed.pop()
         for kind in ("spd", "ldlt"):
             old = self._factors.get(kind)
             try:
-                kept = on_pattern(old.upper, upper) if old is not None else upper
+                # the old factor's matrix takes the new values: it is refactorised with them next, or freed
+                kept = on_pattern(old.upper, upper, reuse=True) if old is not None else upper
+                upper = kept  # the tangent from here on (the same values on the kept pattern): one copy of it
                 if old is not None and old.same_pattern(kept):
                     old.refactor(kept)
                     factor = old

@@ -116,6 +116,12 @@ class Problem:
         """Free the factor now (MKL keeps it until told)."""
         self.factor.free()
 
+    def unload_factor(self):
+        """The factor's memory released, and its matrix T^T K T too where the full K is kept to remake it: both
+        come back on the next solve (:meth:`~flexdesign.fe.solvers.Factorization.unload`)."""
+        K, T = self.K, self.dofmap.T
+        self.factor.unload(None if K is None else (lambda: congruence_upper(K.tocsr(), T)))
+
     def compliance(self, reference) -> np.ndarray:
         """6x6 compliance at a reference point: displacement per unit load, prescribed values excluded."""
         rd = reference.dofs(self.dofmap.n_node_dofs)

@@ -198,6 +198,7 @@ class Factorization:
 
         self.upper = upper
         self._solver.set_phase(22)
+        self._numbers_dropped = False
         try:
             _call_pardiso(self._solver, self.upper, np.zeros((self.n, 1)))
         except pypardiso.pardiso_wrapper.PyPardisoError as exc:
@@ -214,13 +215,35 @@ class Factorization:
             x = x + self._solve(np.asarray(b, dtype=float) - self.matvec(x))
         return x
 
-    def unload(self):
-        """Release the factor's memory but keep what makes it (the upper triangle): the next solve factorises
-        again.  The nonlinear statics unload the linear factor while a tangent's factor is in use, so that a job
-        holds one factor at a time (the notch guider: 0.5 GB of its peak), and lose nothing if it is asked for."""
+    def unload(self, rebuild=None):
+        """Release the factor's memory but keep what makes it: the next solve factorises again.  The nonlinear
+        statics unload the linear factor while a tangent's factor is in use, so that a job holds one factor at a
+        time (the notch guider: 0.5 GB of its peak), and lose nothing if it is asked for.  ``rebuild``: a
+        function that makes the upper triangle again (from the model's K): the triangle is dropped too (the
+        notch guider's two unloaded factors: 0.18 GB) and remade on the next use."""
         if self.backend == "pardiso" and getattr(self, "_solver", None) is not None:
             self.free()
             self._unloaded = True
+            if rebuild is not None:
+                self._rebuild, self._upper, self._diagonal = rebuild, None, (None, None)
+
+    def drop_numbers(self):
+        """Free the factor's numbers (L and U) but keep its ordering and symbolic analysis: for a factor about to
+        be refactorised (:meth:`refactor`), whose numbers the new matrix's assembly would otherwise sit beside
+        (the notch guider's tangent: 0.1-0.2 GB of its peak).  Solving before the refactorisation is an error."""
+        if self.backend == "pardiso" and getattr(self, "_solver", None) is not None:
+            self._solver.free_memory(everything=False)
+            self._numbers_dropped = True
+
+    @property
+    def upper(self) -> sp.csr_matrix:
+        if self._upper is None:
+            self._upper = self._rebuild()
+        return self._upper
+
+    @upper.setter
+    def upper(self, value: sp.csr_matrix):
+        self._upper = value
 
     def _reload(self):
         if getattr(self, "_unloaded", False):
@@ -233,6 +256,8 @@ class Factorization:
         b = np.asarray(b, dtype=float)
         if self.backend == "pardiso":
             self._reload()
+            if getattr(self, "_numbers_dropped", False):
+                raise RuntimeError("a factor whose numbers were dropped was solved with before its refactorisation")
             self._solver.set_phase(33)  # solve with the stored factor, no re-factorisation check
             x = _call_pardiso(self._solver, self.upper, b)
         else:

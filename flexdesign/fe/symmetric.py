@@ -82,11 +82,12 @@ def congruence_upper(A: sp.spmatrix, T: sp.csr_matrix) -> sp.csr_matrix:
     return _solver_csr(total.data, total.indices, total.indptr, (n, n))
 
 
-def on_pattern(pattern: sp.csr_matrix, A: sp.csr_matrix) -> sp.csr_matrix:
+def on_pattern(pattern: sp.csr_matrix, A: sp.csr_matrix, reuse: bool = False) -> sp.csr_matrix:
     """``A`` (sorted CSR) stored on ``pattern``'s sparsity, a superset of A's made the union of both where it is
     not one: scipy's sums and products drop exact zeros, so a Newton tangent's pattern changes from state to state
     (symmetry zeros, a correction that is zero at rest) and a direct solver would order it anew each time; on
-    the kept pattern it refactorises.
+    the kept pattern it refactorises.  ``reuse``: ``pattern``'s own data array receives the values (a factor's
+    previous matrix, about to be refactorised with the result: one copy of the tangent fewer at the job's peak).
 
     >>> P = sp.csr_matrix(np.array([[1.0, 1], [0, 1]]))
     >>> on_pattern(P, sp.csr_matrix(np.array([[2.0, 0], [0, 3]]))).nnz
@@ -98,7 +99,7 @@ def on_pattern(pattern: sp.csr_matrix, A: sp.csr_matrix) -> sp.csr_matrix:
 
     A = sp.csr_matrix(A)
     A.sum_duplicates()
-    data = np.empty(pattern.nnz)
+    data = pattern.data if reuse else np.empty(pattern.nnz)
     if not scatter_onto(pattern.indptr, pattern.indices, A.indptr, A.indices, A.data, data):
         ones = sp.csr_matrix((np.ones(pattern.nnz), pattern.indices, pattern.indptr), shape=pattern.shape)
         union = ones + sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)  # >= 1 everywhere
@@ -147,19 +148,33 @@ class Congruence:
         pattern = keys[new]
         del keys
         self.n = n
-        self.upper_indptr = np.concatenate([[0], np.cumsum(np.bincount(pattern // n, minlength=n))])
-        self.upper_indices = pattern % n
-        gather_indptr = np.append(np.flatnonzero(new), len(new))
+        index = np.int32 if len(pattern) < 2**31 and A.nnz < 2**31 else np.int64
+        self.upper_indptr = np.concatenate([[0], np.cumsum(np.bincount(pattern // n, minlength=n))]).astype(index)
+        self.upper_indices = (pattern % n).astype(index)
+        starts = np.flatnonzero(new)
         del new, pattern
-        self.gather = sp.csr_matrix((weights[order], source[order], gather_indptr),
-                                    shape=(len(gather_indptr) - 1, A.nnz))
+        weights, source = weights[order], source[order]
+        del order
+        # most entries are one of A's, unweighted (a free DOF is one coordinate): those are read straight from
+        # A's data (an index each); the few sums (DOFs tied to a reference) go through a small gather matrix —
+        # a gather over every entry was 0.19 GB of the notch guider's tangent
+        counts = np.diff(np.append(starts, len(source)))
+        single = (counts == 1) & (weights[starts] == 1.0)
+        self.direct = np.where(single, source[starts], -1).astype(index)
+        self.summed = np.flatnonzero(~single).astype(index)  # the result's entries that are sums
+        lengths = counts[~single]
+        take = np.repeat(starts[~single], lengths) + np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        self.gather = sp.csr_matrix((weights[take], source[take], np.concatenate([[0], np.cumsum(lengths)]).astype(index)),
+                                    shape=(len(lengths), A.nnz))
 
     def fits(self, A: sp.csr_matrix) -> bool:
         return A.shape == self.shape_in and A.nnz == self.nnz_in
 
     def __call__(self, data: np.ndarray) -> sp.csr_matrix:
         """The upper triangle of T^T A T for A's ``data`` on the pattern it was built for."""
-        return _solver_csr(self.gather @ data, self.upper_indices, self.upper_indptr, (self.n, self.n))
+        out = data[self.direct]  # the summed entries' -1 reads a placeholder, overwritten next
+        out[self.summed] = self.gather @ data
+        return _solver_csr(out, self.upper_indices, self.upper_indptr, (self.n, self.n))
 
 
 def _row_entries(rows: np.ndarray, T: sp.csr_matrix):
