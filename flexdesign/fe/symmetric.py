@@ -122,7 +122,7 @@ class Congruence:
     True
     """
 
-    BLOCK = 1_000_000  # entries of A expanded at a time (the temporaries' peak: ~100 B an entry)
+    BLOCK = 250_000  # entries of A expanded at a time (the temporaries' peak: ~100 B an entry, 25 MB)
 
     def __init__(self, A: sp.csr_matrix, T: sp.csr_matrix):
         T = sp.csr_matrix(T)
