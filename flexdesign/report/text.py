@@ -10,6 +10,11 @@ STIFFNESS_UNITS = ["N/m", "N/m", "N/m", "N*m/rad", "N*m/rad", "N*m/rad"]
 POOR = " (WARNING: on an element of Jacobian ratio < 0.05: the mesh's peak, not the part's)"
 
 
+def vector(values, fmt: str = ".6g") -> str:
+    """A vector as its numbers in parentheses, not a Python list: ``(0.001, -2.5e-07, 0)``."""
+    return "(" + ", ".join(f"{float(v):{fmt}}" for v in values) + ")"
+
+
 def summary(r: dict) -> str:
     m = r["mesh"]
     lines = [f"{r.get('name') or r['kind']}: {r['description']}",
@@ -46,11 +51,12 @@ def reference_lines(r: dict) -> list[str]:
         if parts:
             lines.append("  stiffness matrix diagonal (others held, K_ii): " + ", ".join(parts))
         disp = ref["displacement"]
-        lines.append("  displacement under the loads: " + ", ".join(
-            f"{d} {v:.6g} {'m' if i < 3 else 'rad'}" for i, (d, v) in enumerate(zip(DOF_NAMES, disp))))
+        if r.get("stress", {}).get("loaded", any(disp)):  # a part without loads has nothing to show here
+            lines.append("  displacement under the loads: " + ", ".join(
+                f"{d} {v:.6g} {'m' if i < 3 else 'rad'}" for i, (d, v) in enumerate(zip(DOF_NAMES, disp))))
     for name, p in r.get("ports", {}).items():
         resp = "; ".join(f"{ref} " + " ".join(f"{v:.4g}" for v in vals) for ref, vals in p["response"].items())
-        lines.append(f"port {name} (axis {[round(v, 4) for v in p['axis']]}): actuator force "
+        lines.append(f"port {name} (axis {vector(p['axis'], '.4g')}): actuator force "
                      f"{p['force_per_stroke_n_per_m']:.6g} N/m of stroke; per unit stroke (m/m, rad/m, "
                      f"x y z rx ry rz): {resp}")
     if "J" in r:
@@ -65,12 +71,12 @@ def stress_lines(r: dict) -> list[str]:
     lines = []
     for name, p in r.get("probes", {}).items():
         s = p["stress"]
-        lines.append(f"probe {name}: displacement {[f'{v:.6g}' for v in p['displacement']]} m, "
+        lines.append(f"probe {name}: displacement (x, y, z) {vector(p['displacement'])} m, "
                      f"sxx {s[0][0]:.6g} Pa, syy {s[1][1]:.6g} Pa, szz {s[2][2]:.6g} Pa, von Mises {p['von_mises_pa']:.6g} Pa")
     st = r["stress"]
     if st["loaded"]:
         sf = f", safety factor {st['safety_factor']:.3g}" if st["safety_factor"] else ""
-        lines.append(f"max von Mises {st['max_von_mises_pa']:.6g} Pa at {[round(v, 9) for v in st['max_von_mises_location_m']]} m{sf}"
+        lines.append(f"max von Mises {st['max_von_mises_pa']:.6g} Pa at {vector(st['max_von_mises_location_m'], '.6g')} m{sf}"
                      + (POOR if st.get("at_poor_element") else ""))
     g = r.get("guidance")
     if g:
@@ -80,7 +86,7 @@ def stress_lines(r: dict) -> list[str]:
         lines.append(f"guidance: stiffness ratios (constraint / working) {ratios}; first parasitic mode "
                      + (f"{mode['frequency_hz']:.6g} Hz ({mode['label']})" if mode.get("frequency_hz") else
                         f"above {mode.get('above_hz')} Hz (none in the modes computed)" if mode else "not computed")
-                     + f"; over the working range +- {[float(f'{v:.6g}') for v in gs['pose_range']]} ({', '.join(gs['pose_dofs'])}): peak von Mises "
+                     + f"; over the working range +- {vector(gs['pose_range'])} ({', '.join(gs['pose_dofs'])}; m, rad): peak von Mises "
                      f"{gs['max_von_mises_pa']:.4g} Pa" + (POOR if gs.get("at_poor_element") else ""))
     lines += fatigue_lines(r.get("fatigue"))
     lines += thermal_lines(r.get("thermal"))
@@ -104,7 +110,7 @@ def fatigue_lines(f: dict | None) -> list[str]:
         lines.append(f"  WARNING: {f['warning']}")
     for spot in f["hot_spots"][:3]:
         where = f"{spot['part']} " if spot.get("part") else ""
-        lines.append(f"  hot spot {where}at {[round(v, 6) for v in spot['location_m']]} m: factor "
+        lines.append(f"  hot spot {where}at {vector(spot['location_m'])} m: factor "
                      f"{spot['safety_factor']:.3g}, alternating {spot['alternating_von_mises_pa'] / 1e6:.4g} MPa, mean "
                      f"{spot['mean_signed_von_mises_pa'] / 1e6:+.4g} MPa")
     return lines
@@ -115,10 +121,10 @@ def thermal_lines(t: dict | None) -> list[str]:
     if not t:
         return []
     nano_ = lambda v, d: f"{v * 1e9:+.4g} {'nm' if d < 3 else 'nrad'}"  # noqa: E731
-    lines = [f"thermal (delta_t {t['delta_t_k']:g} K, gradient {[float(f'{g:.6g}') for g in t['gradient_k_per_m']]} K/m; "
+    lines = [f"thermal (delta_t {t['delta_t_k']:g} K, gradient {vector(t['gradient_k_per_m'])} K/m; "
              f"alpha {t['material_thermal_expansion_per_k']:.4g} /K): peak thermal von Mises "
              f"{t['max_von_mises_pa'] / 1e6:.4g} MPa" + (f" in {t['max_von_mises_part']}" if t.get("max_von_mises_part") else "")
-             + f" at {[round(v, 6) for v in t['max_von_mises_location_m']]} m (integration points "
+             + f" at {vector(t['max_von_mises_location_m'])} m (integration points "
              f"{t['max_von_mises_integration_points_pa'] / 1e6:.4g} MPa)"]
     if t.get("warning"):
         lines.append(f"  WARNING: {t['warning']}")
@@ -132,7 +138,7 @@ def thermal_lines(t: dict | None) -> list[str]:
     c = t.get("centre")
     if c:
         lines.append(f"  thermal centre of {c['reference']}: " + (
-            f"{[round(v, 6) for v in c['point_m']]} m" if c["point_m"] else f"none ({c['why']})")
+            f"{vector(c['point_m'])} m" if c["point_m"] else f"none ({c['why']})")
             + f"; lateral drift at the reference {c['lateral_drift_at_reference_m_per_k'] * 1e9:.4g} nm/K")
     lines += [f"  assumes: {a}" for a in t["assumptions"]]
     return lines
@@ -164,7 +170,8 @@ def mode_lines(r: dict) -> list[str]:
 def markdown(r: dict, source) -> str:
     """A short report of one analysis: the summary, and which figures are converged."""
     lines = [f"# {r.get('name') or r['kind']}", "", f"Description file: `{source}`  ",
-             f"flexdesign {r['flexdesign_version']}, solver {r['timing'].get('solver')}", "", "```", summary(r), "```", ""]
+             f"flexdesign {r['flexdesign_version']}, solver {r['timing'].get('solver', 'dense (superelements)')}", "", "```",
+             summary(r), "```", ""]
     conv = r.get("convergence")
     if conv:
         lines += ["## Mesh convergence", "", f"{conv['method']}; a figure is converged when its "
@@ -213,7 +220,7 @@ def stage_lines(r: dict) -> list[str]:
     if fs:
         sf = f", safety factor {fs['safety_factor']:.3g}" if fs.get("safety_factor") else ""
         lines.append(f"full stroke (+- {fs['pose_range']} of {fs['pose_dofs']}): peak von Mises "
-                     f"{fs['max_von_mises_pa']:.4g} Pa at {[round(v, 6) for v in fs['worst_corner']['location_m']]} m"
+                     f"{fs['max_von_mises_pa']:.4g} Pa at {vector(fs['worst_corner']['location_m'])} m"
                      f"{sf}; actuator stroke {fs['actuator_stroke_needed_m']:.4g} m, force "
                      f"{fs['actuator_force_needed_n']:.4g} N")
     if paper.get("modes_hz"):
