@@ -1,6 +1,7 @@
 """`flexdesign analyze` end to end, and bad input: one line, exit code 2, nothing half-written."""
 
 import json
+import re
 
 import meshio
 import numpy as np
@@ -45,7 +46,11 @@ def test_analyze_writes_results_and_vtu(write_toml, tmp_path, capsys):
     assert {"mesh_s", "assembly_s", "factorization_s"} <= set(r["timing"])
     vtu = meshio.read(out / "static.vtu")
     assert "displacement_m" in vtu.point_data and (out / "mode_03.vtu").exists()
-    assert "mode" in capsys.readouterr().out
+    # the Voigt stress's components named for ParaView (its own 6-component order is XX YY ZZ XY YZ XZ)
+    header = re.search(r'<DataArray[^>]*Name="stress_pa"[^>]*>', (out / "static.vtu").read_text()).group(0)
+    assert [re.search(f'ComponentName{i}="(\\w+)"', header).group(1) for i in range(6)] == ["xx", "yy", "zz", "yz", "xz", "xy"]
+    printed = capsys.readouterr().out
+    assert "mode" in printed and "['" not in printed  # vectors printed as numbers, not Python lists
 
 
 def test_modes_zero_skips_modal_solve(write_toml, tmp_path):

@@ -189,21 +189,34 @@ def _jsonable(obj):
 VTU_COMPRESSION = None
 
 
+# the components ParaView names in its array selector (VTK XML's ComponentName attributes): the stresses are
+# Voigt-ordered (flexdesign.fe.stress), not VTK's XX YY ZZ XY YZ XZ, so they are named rather than left to guess
+COMPONENT_NAMES = {"stress_pa": ("xx", "yy", "zz", "yz", "xz", "xy"), "displacement_m": ("x", "y", "z")}
+
+
 def write_vtu(path, mesh, point_data: dict, field_data: dict | None = None):
     """A VTU file; ``field_data`` (name -> numbers: a mode's frequency) as the grid's FieldData, which
-    ParaView shows with the data set (meshio writes none for VTU, so it is added to the XML here)."""
+    ParaView shows with the data set (meshio writes none for VTU), and the components of :data:`COMPONENT_NAMES`'
+    arrays named — both added to the XML here."""
     import meshio
 
     # int32 connectivity where it fits (VTK's own type): half the bytes of int64's
     cells = mesh.elements.astype(np.int32) if mesh.n_nodes < 2**31 else mesh.elements
     meshio.vtu.write(str(path), meshio.Mesh(mesh.points, [(MESHIO_CELL[mesh.element_type], cells)],
                                             point_data=point_data), binary=True, compression=VTU_COMPRESSION)
+    named = {k: v for k, v in COMPONENT_NAMES.items() if k in point_data and np.shape(point_data[k])[-1] == len(v)}
+    if not field_data and not named:
+        return
+    text = Path(path).read_text()
+    for name, components in named.items():
+        attributes = " ".join(f'ComponentName{i}="{c}"' for i, c in enumerate(components))
+        text = text.replace(f'Name="{name}"', f'Name="{name}" {attributes}', 1)
     if field_data:
         arrays = "".join(f'<DataArray type="Float64" Name="{name}" NumberOfTuples="{len(np.atleast_1d(v))}" '
                          f'format="ascii">{" ".join(repr(float(x)) for x in np.atleast_1d(v))}</DataArray>'
                          for name, v in field_data.items())
-        text = Path(path).read_text()
-        Path(path).write_text(text.replace("<Piece", f"<FieldData>{arrays}</FieldData><Piece", 1))
+        text = text.replace("<Piece", f"<FieldData>{arrays}</FieldData><Piece", 1)
+    Path(path).write_text(text)
 
 
 def write_pvd(path, entries: list[tuple[float, str, str]]):
