@@ -12,3 +12,19 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # PARDISO settings, puu_limb necks three elements across, healed notch cuts; 0.4.1: no folded plan quads, the notched lever finer at its output;
 # 0.5.0: stages from superelements, the declarative input layer)
 __version__ = "0.5.0"
+
+
+_API = ("analyze", "rom", "simulate", "study")  # the CLI's verbs as functions (flexdesign.api), imported on first use
+
+
+def __getattr__(name):
+    # lazy: ``import flexdesign`` stays light (and sets the environment above before numpy loads)
+    if name in _API:
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'flexdesign' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_API])

@@ -97,9 +97,9 @@ def _cache(args):
 def _analyze(args):
     from . import pipeline
     from . import inputs
-    from .io.output import replaced_directory, write_json
+    from .io.output import replaced_directory
     from .report import text as report_text
-    from .report.files import write_analysis_files
+    from .report.files import write_analyze_folder
 
     out = _out_folder(args.out, "analyze")
     spec = inputs.load(args.file)
@@ -114,18 +114,7 @@ def _analyze(args):
     results = pipeline.results(point)
     large = point.large
     with replaced_directory(out, "analyze") as tmp:
-        # the numbers first: a failure drawing the fields must not cost the figures
-        write_json(tmp / "results.json", results)
-        (tmp / "report.md").write_text(report_text.markdown(results, args.file))
-        if point.sensitivities is not None:
-            _sensitivity_files(tmp, point.sensitivities, spec.name, pictures=not args.no_pictures)
-        write_analysis_files(tmp, point.analysis, pictures=not args.no_pictures)
-        if large is not None:
-            from .report import nonlinear as nonlinear_report
-
-            nonlinear_report.write_steps(tmp, large)
-            if not args.no_pictures:
-                nonlinear_report.plot(results, tmp / "nonlinear.png", f"{spec.name}: large-deflection statics")
+        write_analyze_folder(tmp, point, results, args.file, pictures=not args.no_pictures)
     progress.close()
     for note in cache.notes:
         print(note, file=sys.stderr)
@@ -150,14 +139,6 @@ def _parameter_list(args) -> tuple:
         raise InputError("sensitivity.parameters: got an empty list (allowed dotted description keys, e.g. "
                          "lever.hinge_thickness,movable_mass)")
     return names
-
-
-def _sensitivity_files(folder: Path, s, name: str, pictures: bool = True):
-    from .report import sensitivity as sensitivity_report
-
-    sensitivity_report.write_csv(folder / "sensitivities.csv", s)
-    if pictures:
-        sensitivity_report.heat_map(folder / "sensitivities.png", s, f"{name}: design sensitivities (elasticities)")
 
 
 def _sensitivity(args):
@@ -189,7 +170,7 @@ def _sensitivity(args):
         write_json(tmp / "results.json", results)
         (tmp / "report.md").write_text(report_text.markdown(results, args.file) + "\n## Design sensitivities\n\n```\n"
                                        + sensitivity_report.table(point.sensitivities, limit=200) + "\n```\n")
-        _sensitivity_files(tmp, point.sensitivities, spec.name, pictures=not args.no_pictures)
+        sensitivity_report.write_files(tmp, point.sensitivities, spec.name, pictures=not args.no_pictures)
         if checked is not None:
             sensitivity_report.write_check(tmp / "check.csv", checked)
     progress.close()

@@ -21,7 +21,7 @@ LAYERS = [
     {"pipeline"},
     {"report"},
     {"studies"},
-    {"schemas", "cli", "__main__"},
+    {"schemas", "cli", "api", "__main__"},
 ]
 LAYER_OF = {name: k for k, names in enumerate(LAYERS) for name in names}
 LONG = 60  # lines
@@ -39,6 +39,8 @@ def _imports(name: str, path: pathlib.Path) -> set[str]:
     tree = ast.parse(path.read_text())
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out = set()
+    if name == "flexdesign":  # the package's lazy facade (its __getattr__ reaches the top layer's api): not a
+        tree.body = [n for n in tree.body if not (isinstance(n, ast.FunctionDef) and n.name == "__getattr__")]
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.startswith("flexdesign")}

@@ -170,8 +170,13 @@ def replaced_directory(out_dir, verb: str = "output"):
 def write_json(path, data):
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=_jsonable, allow_nan=False))
+    tmp.write_text(json_text(data))
     os.replace(tmp, path)
+
+
+def json_text(data) -> str:
+    """``data`` as the JSON the result files hold (numpy numbers and arrays as numbers and lists, no NaN)."""
+    return json.dumps(data, indent=1, default=_jsonable, allow_nan=False)
 
 
 def _jsonable(obj):

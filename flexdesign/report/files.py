@@ -137,3 +137,27 @@ def write_rom_modes(rom, folder: Path) -> str:
         u = problem.node_displacements(problem.dofmap.T @ red.T[:, nb + k])
         write_vtu(folder / f"rom_mode_{k + 1:02d}.vtu", problem.mesh, {"mode_shape": u})
     return f"wrote {red.T.shape[1] - nb} kept mode shapes to {folder}"
+
+
+def write_analyze_folder(folder: Path, point, results: dict, source, pictures: bool = True):
+    """What ``flexdesign analyze --out`` writes into ``folder`` for a computed point (the CLI's and the Python
+    API's one writer): results.json and report.md first (a failure drawing the fields must not cost the
+    figures), the sensitivities' table and heat map, the VTU files and pictures, the large-deflection steps."""
+    from ..io.output import write_json
+    from . import text as report_text
+
+    folder = Path(folder)
+    write_json(folder / "results.json", results)
+    (folder / "report.md").write_text(report_text.markdown(results, source))
+    name = point.spec.name
+    if point.sensitivities is not None:
+        from . import sensitivity as sensitivity_report
+
+        sensitivity_report.write_files(folder, point.sensitivities, name, pictures)
+    write_analysis_files(folder, point.analysis, pictures=pictures)
+    if point.large is not None:
+        from . import nonlinear as nonlinear_report
+
+        nonlinear_report.write_steps(folder, point.large)
+        if pictures:
+            nonlinear_report.plot(results, folder / "nonlinear.png", f"{name}: large-deflection statics")

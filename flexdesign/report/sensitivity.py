@@ -105,3 +105,13 @@ def check_summary(rows: list) -> str:
 
 
 __all__ = ["check_summary", "heat_map", "table", "write_check", "write_csv"]
+
+
+def write_files(folder, s, name: str, pictures: bool = True):
+    """sensitivities.csv and (with ``pictures``) the heat map sensitivities.png into ``folder``."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    write_csv(folder / "sensitivities.csv", s)
+    if pictures:
+        heat_map(folder / "sensitivities.png", s, f"{name}: design sensitivities (elasticities)")
