@@ -161,3 +161,12 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
         nonlinear_report.write_steps(folder, point.large)
         if pictures:
             nonlinear_report.plot(results, folder / "nonlinear.png", f"{name}: large-deflection statics")
+    # the report again, now with the pictures drawn, as markdown and as a page
+    shown = sorted(p.relative_to(folder).as_posix() for p in [*folder.glob("pictures/*.png"), *folder.glob("*.png")])
+    md = report_text.markdown(results, source).rstrip("\n").split("\n")
+    if shown:
+        md += ["", "## Pictures", ""] + [f"![{Path(p).stem.replace('_', ' ')}]({p})\n" for p in shown]
+    (folder / "report.md").write_text("\n".join(md) + "\n")
+    from .study_report import markdown_to_html
+
+    (folder / "report.html").write_text(markdown_to_html(md, f"{name}: analysis"))

@@ -313,48 +313,10 @@ def best_mode_shapes(study, rows, folder: Path) -> list[str]:
 
 
 def markdown_to_html(lines: list[str], title: str) -> str:
-    """The subset of markdown these reports use: headings, tables, images, code blocks, paragraphs."""
-    import re
+    """The report's page (:func:`flexdesign.report.html.to_html`)."""
+    from .html import to_html
 
-    def inline(t):
-        t = html.escape(t)
-        t = re.sub(r"`([^`]*)`", r"<code>\1</code>", t)
-        return re.sub(r"\*\*([^*]*)\*\*", r"<b>\1</b>", t)
-
-    out = [f"<html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head><body>"]
-    code = table = False
-    for line in lines:
-        if line.startswith("```"):
-            out.append("</pre>" if code else "<pre>")
-            code = not code
-            continue
-        if code:
-            out.append(html.escape(line))
-            continue
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if all(set(c) <= set("-: ") for c in cells):
-                continue
-            tag = "th" if not table else "td"
-            if not table:
-                out.append("<table border=1 cellpadding=3>")
-                table = True
-            out.append("<tr>" + "".join(f"<{tag}>{inline(c)}</{tag}>" for c in cells) + "</tr>")
-            continue
-        if table:
-            out.append("</table>")
-            table = False
-        image = re.fullmatch(r"!\[([^]]*)\]\(([^)]*)\)", line.strip())
-        if image:
-            out.append(f"<p><img src='{html.escape(image.group(2))}' alt='{html.escape(image.group(1))}'></p>")
-        elif line.startswith("#"):
-            level = len(line) - len(line.lstrip("#"))
-            out.append(f"<h{level}>{inline(line[level:].strip())}</h{level}>")
-        elif line.strip():
-            out.append(f"<p>{inline(line)}</p>")
-    if table:
-        out.append("</table>")
-    return "\n".join(out + ["</body></html>"])
+    return to_html(lines, title)
 
 
 def study_lines(spec, result, out: Path) -> list[str]:
