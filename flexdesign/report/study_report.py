@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-import html
+import re
 from pathlib import Path
 
 import numpy as np
@@ -135,12 +135,52 @@ def save_figure(fig, folder: Path, name: str, files: list):
     files.append(name)
 
 
+SIGNIFICANT = 4  # digits of a report's numbers (results.csv keeps them all)
+_QUANTITY = re.compile(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([^\d\s].*)?")
+# a key path's last part -> its unit, for a table's header (a study's output is named by the user, its path says)
+UNIT_SUFFIXES = (("_n_per_m", "N/m"), ("_hz", "Hz"), ("_pa", "Pa"), ("_kg", "kg"), ("_m", "m"), ("_s", "s"),
+                 ("_rad", "rad"), ("_n", "N"), ("_v", "V"), ("_gb", "GB"), ("safety_factor", "1"))
+
+
 def _fmt(v):
+    """A value for a report's table: numbers to :data:`SIGNIFICANT` digits, a quantity ("46.18629 mm") too."""
     if v is None or v == "":
         return "—"
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return f"{v:.{SIGNIFICANT}g}"
+    if isinstance(v, str):
+        m = _QUANTITY.fullmatch(v)
+        if m and m.group(2):
+            return f"{float(m.group(1)):.{SIGNIFICANT}g} {m.group(2).strip()}"
     return str(v)
+
+
+def output_unit(path: str) -> str:
+    """The unit of a study output from its key path; "" for an expression or a path whose name does not say.
+
+    >>> output_unit("modes.0.frequency_hz"), output_unit("references.tip.stiffness.2.2"), output_unit("J.0.1")
+    ('Hz', 'N/m', 'm/m')
+    >>> output_unit("references.tip.compliance.3.4"), output_unit("k_z / f1 ** 2")
+    ('rad/(N*m)', '')
+    """
+    matrix = re.fullmatch(r"(?:.*\.)?(stiffness|compliance|J|M_S2P)\.(\d)\.(\d)", str(path))
+    if matrix:  # a 6 x 6 entry by its DOFs (translations 0-2, rotations 3-5); J and M_S2P: m/m and rad/m
+        kind, i, j = matrix.group(1), int(matrix.group(2)), int(matrix.group(3))
+        if kind == "J":
+            return "m/m"
+        if kind == "M_S2P":
+            return "m/m" if i == 0 else "rad/m"
+        force, motion = ("N*m" if i > 2 else "N"), ("rad" if j > 2 else "m")
+        return f"{force}/{motion}" if kind == "stiffness" else f"{motion}/({force})" if "*" in force else f"{motion}/{force}"
+    last = str(path).rsplit(".", 1)[-1]
+    if not re.fullmatch(r"[A-Za-z_][\w]*", last):
+        return ""
+    return next((unit for suffix, unit in UNIT_SUFFIXES if last.endswith(suffix)), "")
+
+
+def _header(name: str, path: str) -> str:
+    unit = output_unit(path)
+    return f"{name} ({unit})" if unit else name
 
 
 def paper_table(study, rows) -> list[str]:
@@ -274,18 +314,21 @@ def write_reports(study, result, folder: Path, seconds: float):
     compute = sum(r.get("seconds") or 0.0 for r in rows)
     how = (f"optimisation ({o['method']}, {o.get('starts', 1)} start(s))" if o else f"sample: {study.method}")
     extra = [c for c in ("label", "start", "evaluation", "feasible", "best") if any(c in r for r in rows)]
-    head = ["point"] + extra + params + outputs + ["status", "s"]
+    head = (["point"] + extra + params + [_header(o_, study.outputs[o_]) for o_ in outputs]
+            + ["status", "compute (s)"])
     table = [[r["key"][:8]] + [_fmt(r.get(c)) for c in extra] + [_fmt(r[f"param.{p}"]) for p in params]
              + [_fmt(r.get(o)) for o in outputs]
              + [r["status"] + (f": {r['error']}" if r.get("error") else ""), _fmt(r.get("seconds"))] for r in rows]
     md = [f"# Study {study.path.stem}", "", f"Base description: `{study.base_path.name}`; {how}, "
           f"{len(rows)} points ({n_ok} ok, {len(rows) - n_ok} failed); this run {seconds:.1f} s, the points' "
-          f"compute time {compute:.0f} s (a resumed run reuses finished points).", "",
-          "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    md += ["| " + " | ".join(row) + " |" for row in table]
-    md += [""] + paper_table(study, rows) + optimisation_lines(study, rows, o)
+          f"compute time {compute:.0f} s (a resumed run reuses finished points).", ""]
+    # the answer first (the verdict, the best point, the paper's numbers, the pictures), then every point folded
+    md += optimisation_lines(study, rows, o) + paper_table(study, rows)
     md += [f"![{i}]({i})" for i in images]
     md += best_mode_shapes(study, rows, folder)
+    md += ["", f"<details><summary>All {len(rows)} points (numbers to {SIGNIFICANT} digits; results.csv has them "
+           "all)</summary>", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(row) + " |" for row in table] + ["", "</details>", ""]
     if study.pipeline.rom or study.pipeline.analysis.convergence:
         import json
         for r in [r for r in rows if r["status"] == "ok"][: study.report.get("points_in_full", 1)]:
