@@ -167,6 +167,6 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
     if shown:
         md += ["", "## Pictures", ""] + [f"![{Path(p).stem.replace('_', ' ')}]({p})\n" for p in shown]
     (folder / "report.md").write_text("\n".join(md) + "\n")
-    from .study_report import markdown_to_html
+    from .html import to_html
 
-    (folder / "report.html").write_text(markdown_to_html(md, f"{name}: analysis"))
+    (folder / "report.html").write_text(to_html(md, f"{name}: analysis"))
