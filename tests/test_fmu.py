@@ -95,6 +95,11 @@ def test_rom_cli_writes_fmu_and_bode(write_toml, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "discrete time: zero-order hold at 0.0002 s" in out and "ROM against the full FE model" in out
     assert (tmp_path / "bode" / "bode.png").stat().st_size > 20_000
+    # one figure per input; the beam's tip force along x barely moves y, z and the rotations (below 1e-9 of its
+    # largest response): not drawn, and said
+    per_input = sorted(p.name for p in (tmp_path / "bode").glob("bode_*.png"))
+    assert len(per_input) == 6 and "bode_tip_x_force.png" in per_input
+    assert "not drawn (below 1e-09 of the input's largest response" in out
     header = (tmp_path / "bode" / "frf.csv").read_text().splitlines()[0]
     assert header.startswith("frequency_hz,tip.x/tip.x.force magnitude")
     reference = (tmp_path / "bode" / "frf_reference.csv").read_text().splitlines()

@@ -1,7 +1,9 @@
 """``flexdesign rom ... --bode DIR``: the ROM's frequency responses from every input to every output (PNG and
 CSV: magnitude in the output's unit per the input's, phase in degrees), beside the harmonic response of the
 model it was reduced from at a few frequencies, so a user sees where the ROM stops being right; the ROM's
-resonances marked."""
+resonances marked.  ``bode.png`` is the overview (the sensors and the pose first, at most MAX_PANELS pairs);
+``bode_<input>.png`` one figure per input with every output whose response reaches NEGLIGIBLE of that input's
+largest (the others are said, and are in the CSV)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ import numpy as np
 GRID_POINTS = 400
 REFERENCE_POINTS = 6
 MAX_PANELS = 12  # outputs x inputs drawn; the CSV has every pair
+NEGLIGIBLE = 1e-9  # an output whose peak response is below this of its input's largest is not drawn
+MAX_ROWS = 16  # outputs in one input's figure (the largest responses first)
 
 
 def _unit(name: str, output: bool) -> str:
@@ -112,8 +116,51 @@ def write_bode(rom, folder: Path) -> str:
     fig.tight_layout()
     fig.savefig(folder / "bode.png")
     plt.close(fig)
-    line = f"wrote {folder / 'bode.png'} and {folder / 'frf.csv'}"
+    per_input = [_input_figure(rom, f, G, f_ref, G_ref, positive[positive <= f_hi], b, folder) for b in range(n_in)]
+    line = f"wrote {folder / 'bode.png'}, one figure per input (bode_<input>.png) and {folder / 'frf.csv'}"
+    dropped = [f"{rom.input_names[b]}: {', '.join(names)}" for b, names in enumerate(per_input) if names]
+    if dropped:
+        line += f"; not drawn (below {NEGLIGIBLE:g} of the input's largest response, or past {MAX_ROWS} rows): " \
+                + "; ".join(dropped)
     if worst is not None:
         line += ("; ROM against " + rom.reference.label + ": max relative difference "
                  + ", ".join(f"{d:.2g} at {fk:.4g} Hz" for d, fk in zip(worst, f_ref)))
     return line
+
+
+def _input_figure(rom, f, G, f_ref, G_ref, modes, b: int, folder: Path) -> list[str]:
+    """``bode_<input>.png``: input ``b`` to every output that is not negligible, a row each (magnitude, phase),
+    the largest responses first; returns the outputs left out."""
+    import matplotlib.pyplot as plt
+
+    peak = np.abs(G[:, b]).max(axis=1)
+    order = [a for a in np.argsort(-peak) if peak[a] >= NEGLIGIBLE * peak.max()] if peak.max() > 0 else []
+    drawn = order[:MAX_ROWS]
+    left = [rom.output_names[a] for a in range(len(peak)) if a not in drawn]
+    if not drawn:
+        return left
+    fig, axes = plt.subplots(len(drawn), 2, figsize=(10, 2.1 * len(drawn) + 0.8), dpi=100, squeeze=False, sharex=True)
+    for row, a in enumerate(drawn):
+        mag, ph = axes[row]
+        mag.loglog(f, np.abs(G[a, b]), lw=1.2, label="ROM")
+        ph.semilogx(f, np.degrees(np.angle(G[a, b])), lw=1.2)
+        if G_ref is not None:
+            mag.loglog(f_ref, np.abs(G_ref[a, b]), "ko", ms=4, label=rom.reference.label)
+            ph.semilogx(f_ref, np.degrees(np.angle(G_ref[a, b])), "ko", ms=4)
+        for fm in modes:
+            mag.axvline(fm, color="0.8", lw=0.6, ls=":")
+        unit = f"{_unit(rom.output_names[a], True)}/{_unit(rom.input_names[b], False)}"
+        mag.set_ylabel(f"{rom.output_names[a]}\n({unit})", fontsize=9)
+        ph.set_ylabel("phase (deg)", fontsize=9)
+        for ax in (mag, ph):
+            ax.tick_params(labelsize=8)
+            ax.grid(alpha=0.3, which="both")
+    for ax in axes[-1]:
+        ax.set_xlabel("frequency (Hz)", fontsize=9)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{rom.info.get('name', 'rom')}: response to {rom.input_names[b]} (dotted: ROM modes)", fontsize=10)
+    fig.tight_layout()
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in rom.input_names[b])
+    fig.savefig(folder / f"bode_{safe}.png")
+    plt.close(fig)
+    return left
