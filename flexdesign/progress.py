@@ -1,5 +1,6 @@
 """Progress of long work, on stderr: counts with an ETA, one line per update when stderr is not a terminal
-(no carriage returns in a log), updated in place when it is; silent with ``quiet``."""
+(no carriage returns in a log), a live bar drawn by rich (done/total, failed, elapsed, remaining) when it is;
+silent with ``quiet``."""
 
 from __future__ import annotations
 
@@ -15,22 +16,47 @@ class Progress:
         self.total = self.done = self.failed = 0
         self.t0 = time.perf_counter()
         self._open = False
+        self._bar = None  # rich's live bar, on a terminal
 
     def note(self, text: str):
         """A line of its own (what is being done now)."""
-        if not self.quiet:
-            self._end_line()
-            print(f"{text} [{time.perf_counter() - self.t0:.0f} s]", file=self.stream, flush=True)
+        if self.quiet:
+            return
+        line = f"{text} [{time.perf_counter() - self.t0:.0f} s]"
+        if self._bar is not None:
+            self._bar.console.print(line, markup=False, highlight=False)  # above the bar
+            return
+        self._end_line()
+        print(line, file=self.stream, flush=True)
 
     def start(self, total: int, already: int = 0, unit: str | None = None):
         self.total, self.done, self.failed = total, already, 0
         self.unit = unit or self.what
         self._started, self._first = time.perf_counter(), already
-        self._show()
+        if self.tty and not self.quiet:
+            self._start_bar(already)
+        else:
+            self._show()
+
+    def _start_bar(self, already: int):
+        from rich.console import Console
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn,
+                                   TimeRemainingColumn)
+
+        self.close()
+        self._bar = Bar(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TimeRemainingColumn(),
+                        console=Console(file=self.stream), transient=False)
+        self._bar.start()
+        self._task = self._bar.add_task(self.unit, total=self.total, completed=already, failed=0)
 
     def advance(self, failed: bool = False, note: str = ""):
         self.done += 1
         self.failed += bool(failed)
+        if self._bar is not None:
+            self._bar.update(self._task, completed=self.done, failed=self.failed,
+                             description=self.unit + (f" ({note})" if note else ""))
+            return
         self._show(note)
 
     def _eta(self) -> str:
@@ -57,4 +83,7 @@ class Progress:
             self._open = False
 
     def close(self):
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
         self._end_line()
