@@ -64,7 +64,7 @@ def check(command: str, lines: list[str], folder: Path) -> list[str]:
     args = shlex.split(command)
     exe = [sys.executable, "-m", "flexdesign"] if args[0] == "flexdesign" else [sys.executable]
     args = args[1:]
-    for flag in ("--out", "--vtu", "--bode"):  # written into a scratch folder, never the checkout
+    for flag in ("--out", "--vtu", "--bode", "--parts"):  # written into a scratch folder, never the checkout
         if flag in args:
             k = args.index(flag) + 1
             args[k] = str(folder / Path(args[k]).name)
