@@ -119,13 +119,17 @@ class FiniteTimePolynomial:
         coeffs = np.zeros((8, e0.shape[1]))
         for k in range(4):
             coeffs[k] = e0[k] / factorial(k)
-        # p^(m)(T) = 0, m = 0..3: a 4 x 4 system for the t^4..t^7 coefficients
-        powers = np.arange(8)
-        rows = np.array([[_falling(j, m) * T ** (j - m) for j in range(4, 8)] for m in range(4)])
-        rhs = np.array([[sum(_falling(j, m) * T ** (j - m) * coeffs[j, a] for j in range(4) if j >= m)
-                         for a in range(e0.shape[1])] for m in range(4)])
-        coeffs[4:] = np.linalg.solve(rows, -rhs)
-        self.coeffs, self.powers = coeffs, powers
+        coeffs[4:] = self.maps(self.T)[0] @ coeffs[:4]
+        self.coeffs, self.powers = coeffs, np.arange(8)
+
+    @staticmethod
+    def maps(T: float) -> tuple[np.ndarray, np.ndarray]:
+        """((4, 4) the t^4..t^7 coefficients from the t^0..t^3 ones, (8, 4) the falling factorials j..(j-m+1)):
+        p^(m)(T) = 0, m = 0..3, a 4 x 4 system solved once for every axis (and for the compiled loop)."""
+        falling = np.array([[_falling(j, m) for m in range(4)] for j in range(8)])
+        rows = np.array([[falling[j, m] * T ** (j - m) for j in range(4, 8)] for m in range(4)])
+        low = np.array([[falling[j, m] * T ** (j - m) if j >= m else 0.0 for j in range(4)] for m in range(4)])
+        return -np.linalg.solve(rows, low), falling
 
     def derivatives(self, t: float) -> np.ndarray:
         """(4, n_axes): p, p', p'', p''' at t."""

@@ -65,6 +65,16 @@ class LinearLoop:
         return self.C[r][None] @ X + self.D[r, c][None]
 
 
+def layout(sizes: dict) -> dict:
+    """The state's slices, in the order of ``sizes`` (name -> length), and its ``size``."""
+    out, at = {}, 0
+    for name, n in sizes.items():
+        out[name] = slice(at, at + n)
+        at += n
+    out["size"] = at
+    return out
+
+
 def columns(group: str) -> slice:
     """The input columns of ``group`` in B and D."""
     at = 0

@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import InputError
 from .controllers import PID, ActuatorSpace, SlidingMode
 # the loop's representation, re-exported: callers read one module for a linearised loop, whichever its kind
-from .linear_loop import FFT_POINTS, INPUTS, LinearLoop, columns, noise_variances, spectral_grid, state_space  # noqa: F401
+from .linear_loop import FFT_POINTS, INPUTS, LinearLoop, columns, layout, noise_variances, spectral_grid, state_space  # noqa: F401
 
 UM = 1e-6
 @dataclass
@@ -141,14 +141,8 @@ def _law_size(law) -> int:
 
 
 def _layout(p: _Parts) -> dict:
-    sizes = {"plant": p.Ad.shape[0], "sensor": 3, "estimator": _estimator_size(p.estimator),
-             "law": _law_size(p.law), "delay": 3 * p.delay, "applied": 3}
-    out, at = {}, 0
-    for name, n in sizes.items():
-        out[name] = slice(at, at + n)
-        at += n
-    out["size"] = at
-    return out
+    return layout({"plant": p.Ad.shape[0], "sensor": 3, "estimator": _estimator_size(p.estimator),
+                   "law": _law_size(p.law), "delay": 3 * p.delay, "applied": 3})
 
 
 def _sample(p: _Parts, lay: dict, z, w, switching, broken):

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import ActuatorSpace, SlidingMode, TaskSpace, TerminalSlidingMode, Truth
+from .controllers import ActuatorSpace, FiniteTimePolynomial, SlidingMode, TaskSpace, TerminalSlidingMode, Truth
 from .sensors import CapacitiveSensors
 
 
@@ -114,17 +114,6 @@ def _compiled(plant, controller: ActuatorSpace, trajectory, duration, dt, sensor
                                         "loop": "compiled (numba)", "start": "reference"})
 
 
-def _polynomial_maps(T: float) -> tuple[np.ndarray, np.ndarray]:
-    """((4, 4) the finite-time polynomial's t^4..t^7 coefficients from its t^0..t^3 ones, (8, 4) the falling
-    factorials): :class:`~.controllers.FiniteTimePolynomial`'s solve, as matrices for the compiled loop."""
-    from .controllers import _falling
-
-    falling = np.array([[_falling(j, m) for m in range(4)] for j in range(8)])
-    rows = np.array([[falling[j, m] * T ** (j - m) for j in range(4, 8)] for m in range(4)])
-    low = np.array([[falling[j, m] * T ** (j - m) if j >= m else 0.0 for j in range(4)] for m in range(4)])
-    return -np.linalg.solve(rows, low), falling
-
-
 def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, sensors, delay_samples, disturbance,
                    start) -> Trace:
     """The same loop as :func:`run` for the 3-PUU's terminal sliding mode, in :func:`.kernel.tsmc_loop`."""
@@ -140,7 +129,7 @@ def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, senso
     Ad, Bd = plant._Ad, plant._Bd
     m, ob, bw, act = law.model, controller.observer, plant.actuators.hysteresis, plant.actuators
     use_observer = controller.velocity != "true"
-    poly_map, falling = _polynomial_maps(law.T)
+    poly_map, falling = FiniteTimePolynomial.maps(law.T)
     force = m.B * m.actuators.k_f
     c = np.ascontiguousarray
     out = [np.zeros((n_steps, 3)) for _ in range(5)]
@@ -154,8 +143,6 @@ def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, senso
               np.array([law.c1, law.c2, law.c3, law.rho, law.boundary]), c(poly_map), c(falling), float(law.T),
               float(dt), np.array([bw.A, bw.beta, bw.gamma]), int(delay_samples),
               float(act.max_voltage or 0.0), *out, coeffs := np.zeros((8, 3)))
-    from .controllers import FiniteTimePolynomial
-
     # the law left as the Python loop leaves it: p(t) fixed by the first sample's errors and their derivatives
     law.t0, law.polynomial = 0.0, FiniteTimePolynomial(coeffs[:4] * np.array([1.0, 1.0, 2.0, 6.0])[:, None], law.T)
     pose, meas, currents, rates, command = out

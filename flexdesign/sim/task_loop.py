@@ -52,14 +52,8 @@ class TaskParts:
     dt: float
 
     def layout(self) -> dict:
-        sizes = {"plant": 9, "sensor": 3, "observer": 12 if self.observer is not None else 0,
-                 "delay": 3 * self.delay}
-        out, at = {}, 0
-        for name, n in sizes.items():
-            out[name] = slice(at, at + n)
-            at += n
-        out["size"] = at
-        return out
+        return linear_loop.layout({"plant": 9, "sensor": 3, "observer": 12 if self.observer is not None else 0,
+                                   "delay": 3 * self.delay})
 
     def sample(self, lay: dict, z, w, switching, broken):
         """One servo period: (z next, outputs [pose - x_d, measured - x_d, coil voltages V, s m/s^2])."""
@@ -119,8 +113,7 @@ class OpenLoopParts:
     observer: object | None = None
 
     def layout(self) -> dict:
-        return {"plant": slice(0, 9), "sensor": slice(9, 12), "observer": slice(12, 12), "delay": slice(12, 12),
-                "size": 12}
+        return linear_loop.layout({"plant": 9, "sensor": 3, "observer": 0, "delay": 0})
 
     def sample(self, lay: dict, z, w, switching, broken):
         x = z[lay["plant"]]
@@ -204,7 +197,6 @@ def along_trajectory(e, p: TaskParts, loop: LinearLoop, reference: np.ndarray, v
         rng = np.random.default_rng(0)
         for group, var in variances.items():
             dithered[:, columns(group)] = rng.standard_normal((n, 3)) * np.sqrt(var)
-        dithered[:, columns("reference")] = reference
         current = linear_response(loop.A, loop.B, rows, drows, z0, dithered)[:, 6:9]
         for _ in range(HYSTERESIS_PASSES):
             h = bouc_wen_path(current, bw.A, bw.beta, bw.gamma)
@@ -247,13 +239,19 @@ def _open_loop(e, p: OpenLoopParts) -> LinearLoop:
     loop = linear_loop.state_space(p)
     loop.variances = linear_loop.noise_variances(e)
     t, reference = trajectory_inputs(e)
-    responses = along_trajectory(e, p, loop, reference, {})
-    loop.deterministic = {"tracking along the trajectory": (t, responses["tracking"])}
+    loop.deterministic = _deterministic(e, t, along_trajectory(e, p, loop, reference, {}))
     loop.assumptions = ["open loop: the sensors' noise reaches the measured pose only; the voltage limit left out"]
     if e.plant.actuators.hysteresis.active:
-        loop.deterministic["coil hysteresis"] = (t, responses["hysteresis"])
         loop.assumptions.append("the coils' hysteresis: Bouc-Wen along the nominal current, an input to the plant")
     return loop
+
+
+def _deterministic(e, t: np.ndarray, responses: dict) -> dict:
+    """:attr:`LinearLoop.deterministic` from :func:`along_trajectory`'s responses: source -> (t, error)."""
+    out = {"tracking along the trajectory": (t, responses["tracking"])}
+    if e.plant.actuators.hysteresis.active:
+        out["coil hysteresis"] = (t, responses["hysteresis"])
+    return out
 
 
 def linearise(e, p, tol: float = 1e-3, max_iterations: int = 60, initial=None) -> LinearLoop:
@@ -283,7 +281,7 @@ def linearise(e, p, tol: float = 1e-3, max_iterations: int = 60, initial=None) -
             converged = True
             break
     loop = linear_loop.state_space(p, np.full(3, g))
-    loop.variances = {k: v for k, v in variances.items()}
+    loop.variances = dict(variances)
     loop.assumptions = [
         (f"the law's unit vector rho s/(|s| + phi) statistically linearised over the loop's own s: equivalent gain "
          f"{g:.3g} of rho/phi; what it leaves (the switching remnant) white"),
@@ -294,9 +292,6 @@ def linearise(e, p, tol: float = 1e-3, max_iterations: int = 60, initial=None) -
     if not converged:
         loop.assumptions.append("NOT CONVERGED: the statistical linearisation found no fixed point of the "
                                 "unit vector's gain")
-    if responses is not None:
-        responses = along_trajectory(e, p, loop, reference, variances)
-        loop.deterministic = {"tracking along the trajectory": (t, responses["tracking"])}
-        if e.plant.actuators.hysteresis.active:
-            loop.deterministic["coil hysteresis"] = (t, responses["hysteresis"])
+    if responses is not None:  # again at the damped g the loop is built with
+        loop.deterministic = _deterministic(e, t, along_trajectory(e, p, loop, reference, variances))
     return loop
