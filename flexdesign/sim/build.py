@@ -20,7 +20,7 @@ from ..inputs.schema import Field, Quantity, refuse
 from ..inputs.simulation import CONTROLLER_COMMON, CONTROLLER_KEYS
 from .actuators import BoucWen, PiezoStackActuators, VoiceCoilActuators, WalkingPiezoActuators
 from .controllers import PID, ActuatorSpace, OpenLoop, SlidingMode, TaskSpace, TerminalSlidingMode
-from .estimators import DisturbanceObserver, VelocityEstimator
+from .estimators import FORCE_NOISE, DisturbanceObserver, VelocityEstimator
 from .plants import FEPiezoPlant, FEPlant, Li2021Nominal, Xiao3PUUNominal
 from .sensors import CapacitiveSensors
 from .trajectories import Helix, Sine, Steps, Table
@@ -156,7 +156,7 @@ def _terminal_sliding_mode(s, plant, sensors):
     if velocity not in ("observer", "true"):
         refuse("controller.velocity", f"got {velocity!r}", "\"observer\" or \"true\" (the 3-PUU loop)")
     observer = DisturbanceObserver(model, s.servo_period, sensors.noise_rms,
-                                   c.force_noise if c.force_noise is not None else 1.0)
+                                   c.force_noise if c.force_noise is not None else FORCE_NOISE)
     return TaskSpace(TerminalSlidingMode(model, **gains), observer, velocity)
 
 

@@ -73,6 +73,9 @@ class VelocityEstimator:
         return x_measured.copy(), self.v.copy()
 
 
+FORCE_NOISE = 1.0  # N/sqrt(s): the observer's default for how fast its lumped force wanders
+
+
 class DisturbanceObserver:
     """Position, velocity and acceleration of q from sampled positions and the known coil forces: a
     steady-state Kalman filter per axis on q'' = (u - k q - c q' + d) / m with a random-walk force d
@@ -80,7 +83,7 @@ class DisturbanceObserver:
     model's errors and the disturbances, so the acceleration estimate has no hysteresis bias).
     ``force_noise`` (N/sqrt(s)): how fast d may wander; with the sensor noise it sets the bandwidth."""
 
-    def __init__(self, model, dt: float, noise_rms: float, force_noise: float = 1.0):
+    def __init__(self, model, dt: float, noise_rms: float, force_noise: float = FORCE_NOISE):
         from ..rom.discrete import zoh
 
         self.model, self.dt = model, dt

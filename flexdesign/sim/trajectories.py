@@ -101,10 +101,10 @@ class Helix:
 
     def derivatives(self, t: np.ndarray) -> np.ndarray:
         """(n, 4, 3): position, velocity, acceleration and jerk at every time of ``t`` (what ``at`` gives)."""
-        w, r = 2 * np.pi / self.period, self.radius
-        c, s = np.cos(w * t), np.sin(w * t)
-        jerk = np.column_stack([r * w**3 * s, -r * w**3 * c, np.zeros_like(t)])
-        return np.stack([*self.sample(t), jerk], axis=1)
+        p, v, a = self.sample(t)
+        jerk = -(2 * np.pi / self.period) ** 2 * v  # the circle's: -w^2 v in x, y; the rise is steady
+        jerk[:, 2] = 0.0
+        return np.stack([p, v, a, jerk], axis=1)
 
     stepped_axes = None
 

@@ -28,6 +28,8 @@ import numpy as np
 
 from ..errors import InputError
 from . import build, experiment, linearised, margins
+from .controllers import TerminalSlidingMode
+from .estimators import FORCE_NOISE
 
 SEARCH_MODULUS = 0.52
 
@@ -55,8 +57,9 @@ ESTIMATOR_GAINS = {"lowpass": Gain("cutoff", 5.0, 2400.0, "Hz", "Hz"),
 # the estimates each law reads: the SMC the velocity (and a Kalman's position), the PID only a Kalman's position,
 # the TSMC its observer's q, q', q''
 ESTIMATORS_READ = {"smc": ("lowpass", "kalman"), "pid": ("kalman",), "tsmc": ("observer",)}
-# the builders' defaults of the tuned keys a file may leave out (SI)
-TSMC_DEFAULTS = {"bandwidth": 20.0, "rho": 20.0, "boundary": 1e-4, "force_noise": 1.0}
+# the builders' defaults of the tuned keys a file may leave out (SI): the law's own and its observer's
+TSMC_DEFAULTS = {"bandwidth": TerminalSlidingMode.bandwidth_hz, "rho": TerminalSlidingMode.rho,
+                 "boundary": TerminalSlidingMode.boundary, "force_noise": FORCE_NOISE}
 
 
 def gain_units(kind: str) -> dict:
