@@ -132,15 +132,19 @@ def linear_response(A, B, rows, drows, z0, W):
 
 
 @njit(cache=True)
+def _bouc_wen(h, di, A, beta, gamma):
+    """One increment ``di`` of :class:`~.actuators.BoucWen` (n = 1) from ``h``: the compiled loops' one copy."""
+    return h + A * di - beta * abs(di) * h - gamma * di * abs(h)
+
+
+@njit(cache=True)
 def bouc_wen_path(i, A, beta, gamma):
     """(n, 3): the Bouc-Wen hysteresis h (n = 1, :class:`~.actuators.BoucWen`) along the currents i (n, 3),
     from h = 0, each sample's h the one held over the next period."""
     h = np.zeros_like(i)
     for k in range(1, i.shape[0]):
         for c in range(i.shape[1]):
-            di = i[k, c] - i[k - 1, c]
-            hk = h[k - 1, c]
-            h[k, c] = hk + A * di - beta * abs(di) * hk - gamma * di * abs(hk)
+            h[k, c] = _bouc_wen(h[k - 1, c], i[k, c] - i[k - 1, c], A, beta, gamma)
     return h
 
 
@@ -148,13 +152,13 @@ def bouc_wen_path(i, A, beta, gamma):
 def tsmc_loop(Ad, Bd, substeps, x0, refs, dist, noise, quantum, sensor_alpha, sensor_gain,
               # long: one compiled loop, as li_loop: the task-space loop's every stage of a sample inline
               observer, ob_Ad, ob_Bd, ob_K, model, plant_model, force_inv, coil, law, poly_map, falling, T_poly, dt,
-              bouc_wen, delay, v_limit, out_pose, out_meas, out_act, out_speed, out_cmd, out_coeffs):
+              bouc_wen, hysteresis, delay, v_limit, out_pose, out_meas, out_act, out_speed, out_cmd, out_coeffs):
     """One run of :class:`~.controllers.TaskSpace` with :class:`~.controllers.TerminalSlidingMode` on the
     3-PUU (:class:`~.plants.Xiao3PUUNominal`: [q, q', i] by ``substeps`` exact sub-steps, Bouc-Wen between).
     ``refs`` (n, 4, 3): x_d, v_d, a_d, j_d; ``model``/``plant_model`` (4, 3, 3): M, D, K, B k_f of the
     controller's model / the plant; ``force_inv`` the model's (B k_f)^-1; ``coil``: L, R; ``law``: c1, c2,
     c3, rho, boundary; ``poly_map`` (4, 4): the t^4..t^7 coefficients of p from its t^0..t^3 ones; ``falling``
-    (8, 4): j (j-1)..(j-m+1); ``bouc_wen``: A, beta, gamma (active when beta or gamma or A != 1);
+    (8, 4): j (j-1)..(j-m+1); ``bouc_wen``: A, beta, gamma, stepped where ``hysteresis`` (its ``active``);
     ``out_coeffs`` (8, 3): p's coefficients, as the first sample fixed them."""
     n_steps = refs.shape[0]
     x = x0.copy()
@@ -165,7 +169,6 @@ def tsmc_loop(Ad, Bd, substeps, x0, refs, dist, noise, quantum, sensor_alpha, se
     L, R = coil[0], coil[1]
     Minv = np.linalg.inv(M)
     Mpinv = np.linalg.inv(Mp)
-    active = bouc_wen[1] != 0.0 or bouc_wen[2] != 0.0 or bouc_wen[0] != 1.0
     filtered, y = np.empty(3), np.empty(3)
     ob, u_prev = np.zeros((3, 3)), np.zeros(3)
     coeffs = np.zeros((8, 3))
@@ -236,7 +239,7 @@ def tsmc_loop(Ad, Bd, substeps, x0, refs, dist, noise, quantum, sensor_alpha, se
             i_before = lin[6:9].copy()
             ins[0:3], ins[3:6], ins[6:9] = V_apply, h, dist[k]
             lin = Ad @ lin + Bd @ ins
-            if active:
-                di_c = lin[6:9] - i_before
-                h = h + bouc_wen[0] * di_c - bouc_wen[1] * np.abs(di_c) * h - bouc_wen[2] * di_c * np.abs(h)
+            if hysteresis:
+                for c in range(3):
+                    h[c] = _bouc_wen(h[c], lin[6 + c] - i_before[c], bouc_wen[0], bouc_wen[1], bouc_wen[2])
         x[0:9], x[9:12] = lin, h

@@ -141,7 +141,7 @@ def _compiled_task(plant, controller: TaskSpace, trajectory, duration, dt, senso
               c(np.stack([m.M, m.D, m.K, force])), c(np.stack([plant.M, plant.D, plant.K, plant.B * act.k_f])),
               c(np.linalg.inv(force)), np.array([m.actuators.inductance, m.actuators.resistance]),
               np.array([law.c1, law.c2, law.c3, law.rho, law.boundary]), c(poly_map), c(falling), float(law.T),
-              float(dt), np.array([bw.A, bw.beta, bw.gamma]), int(delay_samples),
+              float(dt), np.array([bw.A, bw.beta, bw.gamma]), bool(bw.active), int(delay_samples),
               float(act.max_voltage or 0.0), *out, coeffs := np.zeros((8, 3)))
     # the law left as the Python loop leaves it: p(t) fixed by the first sample's errors and their derivatives
     law.t0, law.polynomial = 0.0, FiniteTimePolynomial(coeffs[:4] * np.array([1.0, 1.0, 2.0, 6.0])[:, None], law.T)
