@@ -163,7 +163,7 @@ class Congruence:
         self.direct = np.where(single, source[starts], -1).astype(index)
         self.summed = np.flatnonzero(~single).astype(index)  # the result's entries that are sums
         lengths = counts[~single]
-        take = np.repeat(starts[~single], lengths) + np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        take = _ranges(starts[~single], lengths)
         self.gather = sp.csr_matrix((weights[take], source[take], np.concatenate([[0], np.cumsum(lengths)]).astype(index)),
                                     shape=(len(lengths), A.nnz))
 
@@ -181,8 +181,13 @@ def _row_entries(rows: np.ndarray, T: sp.csr_matrix):
     """For each of ``rows`` every entry of T's row: (which item, column, value)."""
     counts = np.diff(T.indptr)[rows]
     item = np.repeat(np.arange(len(rows), dtype=np.int64), counts)
-    at = T.indptr[rows][item] + np.arange(len(item)) - np.repeat(np.cumsum(counts) - counts, counts)
+    at = _ranges(T.indptr[rows], counts)
     return item, T.indices[at], T.data[at]
+
+
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The indices start .. start + length - 1 of every range, concatenated (no Python loop over the ranges)."""
+    return np.repeat(starts, lengths) + np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
 def full_from_upper(upper: sp.spmatrix) -> sp.csr_matrix:
