@@ -36,6 +36,13 @@ def _table(source, what: str, read) -> tuple[dict, Path | None, str]:
     return data, path.parent.resolve(), path.stem
 
 
+def _as_json(data: dict) -> dict:
+    """``data`` as its JSON file holds it (numpy numbers and arrays as numbers and lists)."""
+    from .io.output import json_text
+
+    return json.loads(json_text(data))
+
+
 def _with(data: dict, overrides: dict) -> dict:
     from .inputs.study import with_parameters
 
@@ -53,9 +60,7 @@ class AnalysisResult:
 
     def to_dict(self) -> dict:
         """``results.json``, as the CLI writes it (JSON numbers and lists)."""
-        from .io.output import json_text
-
-        return json.loads(json_text(self.results))
+        return _as_json(self.results)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -99,18 +104,22 @@ def _description(source, overrides: dict):
 
 
 def analyze(source, *, modes: int = 6, convergence: bool = False, nonlinear: bool = False,
-            steps: int | None = None, sensitivities=None, full: bool = False, **overrides) -> AnalysisResult:
-    """``flexdesign analyze``: a description file's path (or its table) analysed; ``sensitivities``: the
-    parameters (dotted names) whose design sensitivities to add, () for every one; ``overrides``: dotted keys
-    set on the description first."""
+            steps: int | None = None, sensitivities=None, full: bool = False, cache=None, progress=None,
+            **overrides) -> AnalysisResult:
+    """``flexdesign analyze`` (the CLI calls this): a description file's path (or its table) analysed;
+    ``sensitivities``: the parameters (dotted names) whose design sensitivities to add, () for every one;
+    ``cache``: a :class:`flexdesign.io.cache.Cache` (default the user's); ``progress``: a callable taking a line;
+    ``overrides``: dotted keys set on the description first."""
     from . import pipeline
     from .io.cache import Cache
 
+    if steps is not None and steps < 1:
+        raise InputError(f"analysis.steps: got {steps} (allowed a whole number >= 1)")
     spec, name = _description(source, overrides)
     request = pipeline.Request(modes=modes, method="full" if full else None, convergence=convergence,
                                nonlinear=nonlinear or steps is not None, steps=steps,
                                sensitivities=tuple(sensitivities) if sensitivities is not None else None)
-    point = pipeline.compute(spec, request, Cache())
+    point = pipeline.compute(spec, request, cache if cache is not None else Cache(), progress)
     return AnalysisResult(pipeline.results(point), point, str(source) if not isinstance(source, dict) else name)
 
 
@@ -138,9 +147,8 @@ class SimulationResult:
     name: str
 
     def to_dict(self) -> dict:
-        from .io.output import json_text
-
-        return json.loads(json_text(self.metrics))
+        """``metrics.json``, as the CLI writes it."""
+        return _as_json(self.metrics)
 
     def write(self, folder) -> Path:
         """What ``flexdesign simulate --out folder`` writes."""

@@ -95,23 +95,18 @@ def _cache(args):
 
 
 def _analyze(args):
-    from . import pipeline
-    from . import inputs
+    from . import api
     from .io.output import replaced_directory
     from .report import text as report_text
     from .report.files import write_analyze_folder
 
     out = _out_folder(args.out, "analyze")
-    spec = inputs.load(args.file)
     progress = _progress(args, "steps")
     cache = _cache(args)
-    if args.steps is not None and args.steps < 1:
-        raise InputError(f"analysis.steps: got {args.steps} (allowed a whole number >= 1)")
-    request = pipeline.Request(modes=args.modes, method="full" if args.full else None, convergence=args.convergence,
-                               nonlinear=args.nonlinear or args.steps is not None, steps=args.steps,
-                               sensitivities=_parameter_list(args) if args.sensitivities else None)
-    point = pipeline.compute(spec, request, cache, progress.note)
-    results = pipeline.results(point)
+    analysis = api.analyze(args.file, modes=args.modes, convergence=args.convergence, nonlinear=args.nonlinear,
+                           steps=args.steps, sensitivities=_parameter_list(args) if args.sensitivities else None,
+                           full=args.full, cache=cache, progress=progress.note)
+    point, results = analysis.point, analysis.results
     large = point.large
     with replaced_directory(out, "analyze") as tmp:
         write_analyze_folder(tmp, point, results, args.file, pictures=not args.no_pictures)
