@@ -148,7 +148,8 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
 
     folder = Path(folder)
     write_json(folder / "results.json", results)
-    (folder / "report.md").write_text(report_text.markdown(results, source))
+    summary = report_text.markdown(results, source)
+    (folder / "report.md").write_text(summary)
     name = point.spec.name
     if point.sensitivities is not None:
         from . import sensitivity as sensitivity_report
@@ -163,7 +164,7 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
             nonlinear_report.plot(results, folder / "nonlinear.png", f"{name}: large-deflection statics")
     # the report again, now with the pictures drawn, as markdown and as a page
     shown = sorted(p.relative_to(folder).as_posix() for p in [*folder.glob("pictures/*.png"), *folder.glob("*.png")])
-    md = report_text.markdown(results, source).rstrip("\n").split("\n")
+    md = summary.rstrip("\n").split("\n")
     if shown:
         md += ["", "## Pictures", ""] + [f"![{Path(p).stem.replace('_', ' ')}]({p})\n" for p in shown]
     (folder / "report.md").write_text("\n".join(md) + "\n")
