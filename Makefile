@@ -4,9 +4,11 @@
 PYTHON ?= python3
 VENV = .venv
 BIN = $(VENV)/bin
-# CalculiX (verification), the X/GL libraries the gmsh wheel links against, python3-venv (ensurepip), time,
-# gcc (the FMU export compiles its binary)
-APT_PACKAGES = calculix-ccx libglu1-mesa libxcursor1 libxinerama1 libxft2 libxrender1 libgl1 time python3-venv gcc
+# CalculiX (verification), the X/GL libraries the gmsh wheel links against, EGL and Mesa's software renderer
+# (VTK's off-screen pictures without a display), python3-venv (ensurepip), time, gcc (the FMU export compiles
+# its binary)
+APT_PACKAGES = calculix-ccx libglu1-mesa libxcursor1 libxinerama1 libxft2 libxrender1 libgl1 libegl1 libegl-mesa0 \
+	libgl1-mesa-dri time python3-venv gcc
 
 .PHONY: system install run test benchmark check-readme
 

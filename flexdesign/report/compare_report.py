@@ -131,14 +131,16 @@ def convergence_lines(result, names, folder: Path) -> list[str]:
 
 def pair_mode_shapes(comp, pair, names, folder: Path) -> list[str]:
     """The nominal pair's first modes (``[report] mode_shapes = n``), one picture per design."""
-    from .mode_shapes import render
+    from .html import view_lines
+    from .mode_shapes import render, view
 
     out = []
     for d in names:
         npz = folder / "points" / pair["rows"][d]["key"] / "modes.npz"
         if comp.pipeline.mode_shapes and npz.is_file():
             render(npz, folder / f"modes_{d}.png", title=d)
-            out += [f"![{d} mode shapes](modes_{d}.png)", ""]
+            view(npz, folder / f"view_{d}.html", title=d)
+            out += [f"![{d} mode shapes](modes_{d}.png)", "", *view_lines(f"view_{d}.html")]
     return out
 
 

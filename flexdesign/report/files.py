@@ -87,34 +87,44 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
 
 
 def write_pictures(folder: Path, analysis, static_field=None, corner=None):
-    """OUT/pictures/: the deformed shape under the loads, a stage's worst full-stroke corner and its parts in
-    plan, the first modes."""
-    from .pictures import deformed, mode_pictures, plan_views
+    """OUT/pictures/ (rendered, :mod:`.render`): the deformed shape under the loads, a stage's worst full-stroke
+    corner and its assembly, every computed mode; OUT/view.html, the interactive view of the same fields."""
+    from . import render
 
     folder = Path(folder)
-    static, modes = analysis.static, analysis.modes
+    static, modes, system = analysis.static, analysis.modes, analysis.system
     if static_field is None:
         mesh, u, (s,) = merged(static.fields, [static.stress])
         static_field = (mesh, u, von_mises(s))
         corner = _full_stroke_corner(analysis)
     mesh, u, vm = static_field
     (folder / "pictures").mkdir(exist_ok=True)
+    names = _region_arrays(analysis, static.fields)
+    stage = len(static.fields) > 1
+    name = analysis.spec.name
     if static.loaded:
-        deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
-                 f"{analysis.spec.name}: deformed under the loads, von Mises stress (Pa)")
+        render.deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
+                        f"{name}: deformed under the loads", names,
+                        render.stage_extras(system, static.state) if stage else None)
     if corner is not None:
-        deformed(*corner[:3], folder / "pictures" / "full_stroke_von_mises.png", corner[3])
-    if len(static.fields) > 1:
-        plan_views(static.fields, folder / "pictures" / "plan.png", f"{analysis.spec.name}: parts in plan")
+        render.deformed(*corner[:3], folder / "pictures" / "full_stroke_von_mises.png", corner[3], names,
+                        render.stage_extras(system, corner[4]) if stage else None)
+    if stage:
+        render.assembly(static.fields, folder / "pictures" / "plan.png", f"{name}: the assembly",
+                        render.stage_extras(system))
+    shapes, listed = [], []
     if modes is not None:
-        shapes = [merged(analysis.system.fields(modes.shapes[:, k]))[1] for k in range(min(4, modes.shapes.shape[1]))]
-        mode_pictures(mesh, shapes, analysis.results["modes"], folder / "pictures" / "modes.png",
-                      f"{analysis.spec.name}: first modes")
+        shapes = [merged(system.fields(modes.shapes[:, k]))[1] for k in range(modes.shapes.shape[1])]
+        listed = analysis.results["modes"]
+        if shapes:
+            render.modes(mesh, shapes, listed, folder / "pictures" / "modes.png", f"{name}: modes")
+    render.view_html(mesh, folder / "view.html", (u, vm) if static.loaded else None, shapes, listed,
+                     name)
 
 
 def _full_stroke_corner(analysis):
     """A stage's worst corner of the pose range, each port's unit-stroke state times its stroke there:
-    (mesh, displacement, von Mises, title), or None."""
+    (mesh, displacement, von Mises, title, state), or None."""
     full_stroke = analysis.results.get("full_stroke")
     if not full_stroke or not analysis.ports:
         return None
@@ -122,8 +132,7 @@ def _full_stroke_corner(analysis):
     state = sum(a * u for a, (u, _) in zip(worst["strokes_m"], analysis.ports))
     mesh, u, (s,) = merged(analysis.system.fields(state), [analysis.system.part_stresses(state)])
     pose = ", ".join(f"{d} {v:+.3g}" for d, v in zip(full_stroke["pose_dofs"], worst["pose"]))
-    return (mesh, u, von_mises(s), f"{analysis.spec.name}: the full stroke's worst corner ({pose}; m, rad), von Mises "
-            f"stress (Pa), peak {full_stroke['max_von_mises_pa']:.4g} Pa")
+    return (mesh, u, von_mises(s), f"{analysis.spec.name}: the full stroke's worst corner ({pose}; m, rad)", state)
 
 
 def write_rom_modes(rom, folder: Path) -> str:
@@ -167,6 +176,10 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
     md = summary.rstrip("\n").split("\n")
     if shown:
         md += ["", "## Pictures", ""] + [f"![{Path(p).stem.replace('_', ' ')}]({p})\n" for p in shown]
+    if (folder / "view.html").is_file():
+        from .html import view_lines
+
+        md += ["", "## Interactive view", "", *view_lines("view.html")]
     (folder / "report.md").write_text("\n".join(md) + "\n")
     from .html import to_html
 

@@ -29,3 +29,15 @@ def to_html(lines: list[str], title: str) -> str:
 
     markdown, template = _renderers()
     return template.render(title=title, body=Markup(markdown.render("\n".join(lines))), version=__version__)
+
+
+def view_lines(name: str) -> list[str]:
+    """A report's markdown lines embedding an interactive view (``name``, beside the report) in its page, with
+    a plain link for markdown viewers that drop frames.
+
+    >>> view_lines("view.html")[0]
+    '<iframe class="view" src="view.html" title="interactive 3-D view"></iframe>'
+    """
+    return [f'<iframe class="view" src="{name}" title="interactive 3-D view"></iframe>', "",
+            f"[The interactive 3-D view]({name}) (one self-contained page, offline: turn with the mouse, scroll to "
+            "zoom)", ""]

@@ -1,4 +1,4 @@
-"""Mode-shape pictures for reports: the deformed outer surface of a part, coloured by |u|.
+"""Mode-shape pictures for reports: the deformed outer surface of a part, coloured by |u| (rendered by :mod:`.render`).
 
 A study point saves its first modes on the boundary surface only (``save``: face corners and their
 displacements, float32 — a few hundred kB for a guider), so a report can draw the best point's
@@ -29,34 +29,27 @@ def save(analysis, path, n_modes: int = 4):
 
 
 def render(npz_path, png_path, title: str = ""):
-    """One 3-D view per saved mode, the largest displacement drawn at 8 % of the part's size."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    """Every saved mode in a grid (:func:`~flexdesign.report.render.modes`)."""
+    from . import render as rendered
 
     data = np.load(npz_path)
-    pts, faces, shapes = data["points"].astype(float), data["faces"], data["shapes"].astype(float)
-    size = float(np.ptp(pts, axis=0).max())
-    n = len(shapes)
-    fig = plt.figure(figsize=(3.6 * n, 3.6), dpi=100)
-    cmap = plt.get_cmap("viridis")
-    for k in range(n):
-        u = shapes[k]
-        mag = np.linalg.norm(u, axis=1)
-        scale = 0.08 * size / max(mag.max(), 1e-300)
-        deformed = (pts + scale * u) * 1e3
-        ax = fig.add_subplot(1, n, k + 1, projection="3d")
-        colour = cmap(mag[faces].mean(axis=1) / max(mag.max(), 1e-300))
-        ax.add_collection3d(Poly3DCollection(deformed[faces], facecolors=colour, edgecolors="none"))
-        lo, hi = deformed.min(axis=0), deformed.max(axis=0)
-        for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
-            setter(a, b)
-        ax.set_box_aspect(np.maximum(hi - lo, 0.05 * (hi - lo).max()))
-        ax.set_axis_off()
-        ax.set_title(f"mode {k + 1}: {data['frequencies_hz'][k]:.5g} Hz ({data['labels'][k]})", fontsize=8)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(png_path)
-    plt.close(fig)
+    poly = _surface(data)
+    modes = [{"frequency_hz": float(f), "label": str(lab)} for f, lab in zip(data["frequencies_hz"], data["labels"])]
+    rendered.modes(None, list(data["shapes"].astype(float)), modes, png_path, title, poly=poly)
+
+
+def view(npz_path, html_path, title: str = ""):
+    """The saved modes as an interactive view (:func:`~flexdesign.report.render.view_html`)."""
+    from . import render as rendered
+
+    data = np.load(npz_path)
+    modes = [{"frequency_hz": float(f), "label": str(lab)} for f, lab in zip(data["frequencies_hz"], data["labels"])]
+    rendered.view_html(None, html_path, mode_shapes=list(data["shapes"].astype(float)), modes_results=modes,
+                       title=title, poly=_surface(data))
+
+
+def _surface(data):
+    from . import render as rendered
+
+    faces = data["faces"]
+    return rendered.polydata(data["points"].astype(float), faces)

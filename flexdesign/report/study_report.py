@@ -341,7 +341,8 @@ def write_reports(study, result, folder: Path, seconds: float):
 
 def best_mode_shapes(study, rows, folder: Path) -> list[str]:
     """``[report] mode_shapes = n``: the best point's (the optimum, else the first that solved) first modes."""
-    from .mode_shapes import render
+    from .html import view_lines
+    from .mode_shapes import render, view
 
     if not study.pipeline.mode_shapes:
         return []
@@ -351,8 +352,9 @@ def best_mode_shapes(study, rows, folder: Path) -> list[str]:
     if npz is None or not npz.is_file():
         return []
     render(npz, folder / "best_point_modes.png", title=f"point {best['key'][:8]}")
+    view(npz, folder / "view.html", title=f"point {best['key'][:8]}")
     return ["", f"Mode shapes of point `{best['key'][:8]}`" + (" (the optimum)" if best.get("best") else "") + ":",
-            "", "![mode shapes](best_point_modes.png)", ""]
+            "", "![mode shapes](best_point_modes.png)", "", *view_lines("view.html")]
 
 
 def markdown_to_html(lines: list[str], title: str) -> str:
