@@ -271,7 +271,10 @@ def _rom(args):
     from .report.files import write_rom_modes
     from .report.frf import write_bode
 
-    for folder, verb, write in ((vtu, "rom --vtu", write_rom_modes), (bode, "rom --bode", write_bode)):
+    from functools import partial
+
+    bode_writer = partial(write_bode, progress=_progress(args, "harmonic solves"))
+    for folder, verb, write in ((vtu, "rom --vtu", write_rom_modes), (bode, "rom --bode", bode_writer)):
         if folder is not None:
             with replaced_directory(folder, verb) as tmp:
                 line = write(rom, tmp)

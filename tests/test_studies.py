@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -241,3 +242,24 @@ max_evaluations = 3
 """)
     assert main(["study", str(tmp_path / "opt.toml"), "--check"]) == 2
     assert "optimize.max_evaluations: got 3 for 2 parameters (allowed >= 4" in capsys.readouterr().err
+
+
+def test_a_two_parameter_sweep_draws_the_fe_beside_its_closed_form_as_lines(tmp_path):
+    """FE ``analytic.<figure>.fe`` and its closed form ``.analytic`` share one figure (lines per level of the
+    second parameter, not a heat map each), placed first in the report."""
+    (tmp_path / "s.toml").write_text(f'''base = "{(Path("geometry") / "circular_hinge.toml").resolve()}"
+[parameters]
+thickness = ["0.5 mm", "0.8 mm"]
+radius = ["4 mm", "5 mm", "6 mm"]
+[outputs]
+K_fe = "analytic.rotational_stiffness_1d_exact.fe"
+K_formula = "analytic.rotational_stiffness_1d_exact.analytic"
+[analysis]
+modes = 0
+''')
+    assert main(["study", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "-q"]) == 0
+    out = tmp_path / "out"
+    assert (out / "K_fe_vs_K_formula.png").is_file()
+    assert not (out / "K_fe.png").exists() and not (out / "K_formula.png").exists()
+    report = (out / "report.md").read_text()
+    assert report.index("K_fe_vs_K_formula.png") < report.index("<details>")

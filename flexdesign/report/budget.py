@@ -7,6 +7,8 @@ import csv
 import re
 from pathlib import Path
 
+from .study_report import output_unit
+
 # the figures budget.md and the bar charts show (every figure is in budget.csv)
 SHOWN = [re.compile(p + "$") for p in (r"J\.\d\.\d", r"modes\.[0-2]\.frequency_hz", r"coupling\.\w+\.parasitic\.\w+",
                                        r"full_stroke\.(safety_factor|max_von_mises_pa|actuator_force_needed_n)",
@@ -25,11 +27,11 @@ def _tol(it) -> str:
 def write_csv(path: Path, budget) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["figure", "nominal", "std", "p05", "p95", "source", "distribution", "tolerance", "unit",
+        w.writerow(["figure", "figure_unit", "nominal", "std", "p05", "p95", "source", "distribution", "tolerance", "unit",
                     "sensitivity_si_per_si", "contribution_1sigma", "worst_case", "share"])
         for f, b in budget.figures.items():
             for it in b["contributions"]:
-                w.writerow([f, repr(b["nominal"]), repr(b["std"]), repr(b["p05"]), repr(b["p95"]), it["source"],
+                w.writerow([f, output_unit(f), repr(b["nominal"]), repr(b["std"]), repr(b["p05"]), repr(b["p95"]), it["source"],
                             it["distribution"], repr(it["tolerance"]), it["unit"], repr(it["sensitivity"]),
                             repr(it["contribution_1sigma"]), repr(it["worst_case"]), repr(it["share"])])
 
@@ -55,8 +57,9 @@ def markdown(budget, title: str, monte_carlo: dict | None = None) -> str:
             pair = (" **A mode of a pair (within 0.1 % of its neighbour): scatter that breaks the symmetry splits the "
                     "pair at first order in |dp|, which this linear band does not hold (a source was re-meshed); "
                     "take the pair's spread from `--method monte-carlo`.**")
-        lines += ["", f"## {f}", "", f"nominal {b['nominal']:.6g}, std {b['std']:.4g}, 5-95 % "
-                  f"[{b['p05']:.6g}, {b['p95']:.6g}], worst case +-{b['worst_case']:.4g}{mc}.{pair}", "",
+        unit = output_unit(f)
+        lines += ["", f"## {f}" + (f" ({unit})" if unit else ""), "", f"nominal {b['nominal']:.6g}, std {b['std']:.4g}, "
+                  f"5-95 % [{b['p05']:.6g}, {b['p95']:.6g}], worst case +-{b['worst_case']:.4g}{mc}.{pair}", "",
                   "| source | tolerance | sensitivity (SI/SI) | contribution (1 sigma) | worst case | share |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {it['source']} | {_tol(it)} | {it['sensitivity']:.4g} | {it['contribution_1sigma']:.4g} | "

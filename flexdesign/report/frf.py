@@ -48,7 +48,24 @@ def _away_from_modes(f: np.ndarray, modes: np.ndarray, gap: float = 0.1) -> np.n
     return np.array(out)
 
 
-def write_bode(rom, folder: Path) -> str:
+def _harmonic(rom, f_ref, progress=None):
+    """The reduced-from model's harmonic responses at ``f_ref`` (Hz): one complex factorisation each, the
+    slow part of ``--bode`` on a large model, counted on ``progress``."""
+    if rom.reference is None:
+        return None
+    if progress is not None:
+        progress.start(len(f_ref), unit="harmonic solves of the full model")
+    out = []
+    for fk in f_ref:
+        out.append(rom.reference(np.array([2 * np.pi * fk])))
+        if progress is not None:
+            progress.advance(note=f"{fk:.4g} Hz")
+    if progress is not None:
+        progress.close()
+    return np.concatenate(out, axis=-1)
+
+
+def write_bode(rom, folder: Path, progress=None) -> str:
     # long: the figure's panels, frf.csv and the reference points are written from the same arrays in one pass
     import matplotlib
 
@@ -64,7 +81,7 @@ def write_bode(rom, folder: Path) -> str:
     f = np.geomspace(f_lo, f_hi, GRID_POINTS)
     G = rom.frequency_response(2 * np.pi * f)
     f_ref = _away_from_modes(np.geomspace(f_lo * 2, f_hi / 1.2, REFERENCE_POINTS), positive)
-    G_ref = rom.reference(2 * np.pi * f_ref) if rom.reference is not None else None
+    G_ref = _harmonic(rom, f_ref, progress)
     with open(folder / "frf.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["frequency_hz"] + [f"{o}/{i} {kind}" for o in rom.output_names for i in rom.input_names

@@ -23,9 +23,11 @@ def save(analysis, path, n_modes: int = 4):
     nodes, local = np.unique(corners, return_inverse=True)
     u = np.stack([displacement[nodes] for _, displacement, _ in fields])
     modes = analysis.results["modes"][: shapes.shape[1]]
+    dofs = list((modes[0].get("effective_mass_fraction") or {}).keys()) if modes else []
     np.savez_compressed(path, points=mesh.points[nodes].astype(np.float32), faces=local.reshape(corners.shape),
                         shapes=u.astype(np.float32), frequencies_hz=[m["frequency_hz"] for m in modes],
-                        labels=[m["label"] for m in modes])
+                        labels=[m["label"] for m in modes], mass_dofs=dofs,
+                        effective_mass=[[m["effective_mass_fraction"][d] for d in dofs] for m in modes])
 
 
 def render(npz_path, png_path, title: str = ""):
@@ -33,9 +35,7 @@ def render(npz_path, png_path, title: str = ""):
     from . import render as rendered
 
     data = np.load(npz_path)
-    poly = _surface(data)
-    modes = [{"frequency_hz": float(f), "label": str(lab)} for f, lab in zip(data["frequencies_hz"], data["labels"])]
-    rendered.modes(None, list(data["shapes"].astype(float)), modes, png_path, title, poly=poly)
+    rendered.modes(None, list(data["shapes"].astype(float)), _modes(data), png_path, title, poly=_surface(data))
 
 
 def view(npz_path, html_path, title: str = ""):
@@ -43,9 +43,17 @@ def view(npz_path, html_path, title: str = ""):
     from . import render as rendered
 
     data = np.load(npz_path)
-    modes = [{"frequency_hz": float(f), "label": str(lab)} for f, lab in zip(data["frequencies_hz"], data["labels"])]
-    rendered.view_html(None, html_path, mode_shapes=list(data["shapes"].astype(float)), modes_results=modes,
+    rendered.view_html(None, html_path, mode_shapes=list(data["shapes"].astype(float)), modes_results=_modes(data),
                        title=title, poly=_surface(data))
+
+
+def _modes(data) -> list[dict]:
+    """The saved modes as results.json lists them (frequency, label, effective mass where saved)."""
+    dofs = [str(d) for d in data["mass_dofs"]] if "mass_dofs" in data else []
+    fractions = data["effective_mass"] if dofs else [None] * len(data["labels"])
+    return [{"frequency_hz": float(f), "label": str(lab),
+             "effective_mass_fraction": dict(zip(dofs, map(float, row))) if row is not None else {}}
+            for f, lab, row in zip(data["frequencies_hz"], data["labels"], fractions)]
 
 
 def _surface(data):

@@ -66,9 +66,11 @@ def _plotter(shape=(1, 1), size=(1200, 900), col_weights=None):
     return p
 
 
-def _save(p, path, title: str):
-    """The rendered window under its title (matplotlib's text: wrapped, never cut off), to ``path`` (PNG)."""
+def _save(p, path, title: str, legend: list | None = None):
+    """The rendered window under its title (matplotlib's text: wrapped, never cut off), to ``path`` (PNG);
+    ``legend``: (name, RGB) pairs, drawn by matplotlib at the top right (VTK's legend box clips long names)."""
     from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
 
     image = p.screenshot(return_img=True)
     p.close()
@@ -80,18 +82,25 @@ def _save(p, path, title: str):
     ax.imshow(image, interpolation="none")
     ax.set_axis_off()
     fig.text(0.01, 1 - 6 / (h + band), "\n".join(lines), va="top", fontsize=13)
+    if legend:
+        ax.legend([Patch(color=c) for _, c in legend], [n for n, _ in legend], loc="upper right", fontsize=11,
+                  framealpha=0.9)
     fig.savefig(path)
 
 
 def _frame(p, bounds_of, zoom: float = 1.0, direction=VIEW, fill: float = 0.82):
-    """The common camera: along ``direction`` (:data:`VIEW`), the box of ``bounds_of`` (a dataset or a
-    renderer) fitted to ``fill`` of the viewport (VTK's own reset frames the bounding sphere: a slender part
+    """The common camera: along ``direction`` (:data:`VIEW`), ``bounds_of`` (a dataset's points, or a
+    renderer's box) fitted to ``fill`` of the viewport (VTK's own reset frames the bounding sphere: a slender part
     came out small, and any fixed zoom clipped one part or another), times ``zoom``."""
     centre = np.asarray(bounds_of.center, float)
     p.camera_position = [tuple(centre + np.asarray(direction)), tuple(centre), UP]
     p.reset_camera(bounds=bounds_of.bounds)
-    b = np.asarray(bounds_of.bounds, float).reshape(3, 2)
-    corners = np.array([[x, y, z, 1.0] for x in b[0] for y in b[1] for z in b[2]])
+    if hasattr(bounds_of, "points"):  # the drawn points (a sample), not the box: a cross's box corners are empty
+        drawn = np.asarray(bounds_of.points, float)[:: max(1, bounds_of.n_points // 4000)]
+    else:
+        b = np.asarray(bounds_of.bounds, float).reshape(3, 2)
+        drawn = np.array([[x, y, z] for x in b[0] for y in b[1] for z in b[2]])
+    corners = np.hstack([drawn, np.ones((len(drawn), 1))])
     width, height = p.renderer.GetSize()
     for _ in range(3):  # perspective: the fit moves the corners a little; three passes settle it
         matrix = p.camera.GetCompositeProjectionTransformMatrix(width / max(height, 1), -1, 1)
@@ -311,12 +320,11 @@ def assembly(fields: list, path, title: str, extras=None):
         p.subplot(0, column)
         shown = [(lever, polys[fields.index(lever)])] if column == 2 else list(zip(fields, polys))
         for f, poly in shown:
-            p.add_mesh(poly, color=colours(fields.index(f) % 10)[:3], label=f.name, smooth_shading=False)
+            p.add_mesh(poly, color=colours(fields.index(f) % 10)[:3], smooth_shading=False)
         if extras is not None and column < 2:
             extras(p, 0.0)
         if column == 0:
             _frame(p, whole)
-            p.add_legend(bcolor="white", face="rectangle", size=(0.22, 0.04 * len(fields) + 0.04), loc="lower left")
         elif column == 1:
             p.view_xy()
             p.reset_camera(bounds=whole.bounds)
@@ -327,7 +335,7 @@ def assembly(fields: list, path, title: str, extras=None):
             p.reset_camera(bounds=shown[0][1].bounds)
         p.add_text(what, font_size=10, color="black", position="upper_left")
     _save(p, path, title + " (grey disc: the lumped movable part; orange arrows: the drives' push axes; blue: "
-          "the sensors)")
+          "the sensors)", legend=[(f.name, colours(k % 10)[:3]) for k, f in enumerate(fields)])
 
 
 def _decimated(poly, faces: int = MAX_VIEW_FACES):

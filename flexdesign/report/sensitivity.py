@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .study_report import output_unit
+
 MAX_ROWS = 60  # figures in the heat map (the ones whose largest elasticity is largest)
 SHOWN = 3  # elasticities per figure in the printed table
 
@@ -18,12 +20,12 @@ def write_csv(path: Path, s) -> None:
     el = s.elasticities
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["figure", "figure_value_si", "parameter", "parameter_value_si", "parameter_unit",
+        w.writerow(["figure", "figure_value_si", "figure_unit", "parameter", "parameter_value_si", "parameter_unit",
                     "derivative_si_per_si", "elasticity", "method"])
         for f, row in s.derivatives.items():
             for k, d in row.items():
                 e = el[f][k]
-                w.writerow([f, repr(s.nominal[f]), k, repr(params[k].value), params[k].unit, repr(d),
+                w.writerow([f, repr(s.nominal[f]), output_unit(f), k, repr(params[k].value), params[k].unit, repr(d),
                             "" if e is None else repr(e), params[k].method])
 
 
@@ -41,7 +43,7 @@ def table(s, limit: int = 30) -> str:
     figures = [f for f in s.derivatives if f in set(_ranked(s))][:limit]
     for f in figures:
         top = sorted(((k, v) for k, v in el[f].items() if v is not None), key=lambda kv: -abs(kv[1]))[:SHOWN]
-        lines.append(f"  {f} ({s.nominal[f]:.6g}): " + ", ".join(f"{k} {v:+.3g}" for k, v in top))
+        lines.append(f"  {f} ({s.nominal[f]:.6g} {output_unit(f)}".rstrip() + "): " + ", ".join(f"{k} {v:+.3g}" for k, v in top))
     left = len(s.derivatives) - len(figures)
     if left > 0:
         lines.append(f"  ... {left} more figures in sensitivities.csv")

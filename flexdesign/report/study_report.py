@@ -35,7 +35,23 @@ def _numeric(values):
     return np.array(out)
 
 
-def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
+def closed_form_pairs(paths: dict) -> list[tuple[str, str]]:
+    """(FE output, closed-form output) name pairs among a study's outputs: ``analytic.<figure>.fe`` beside
+    ``analytic.<figure>.analytic`` (a kind's closed form printed beside its FE figure), drawn on one plot.
+
+    >>> closed_form_pairs({"R_fe": "analytic.r.fe", "R_formula": "analytic.r.analytic", "f1": "modes.0.frequency_hz"})
+    [('R_fe', 'R_formula')]
+    """
+    by_path = {str(v): k for k, v in paths.items()}
+    return [(by_path[f"{path[:-len('.analytic')]}.fe"], name) for name, path in paths.items()
+            if str(path).startswith("analytic.") and str(path).endswith(".analytic")
+            and f"{str(path)[:-len('.analytic')]}.fe" in by_path]
+
+
+def plots(rows, parameters, outputs, folder: Path, pareto=None, paths: dict | None = None) -> list[str]:
+    """One figure per output against the parameters (two parameters: against the one with more levels, a line
+    per level of the other); an FE output and its closed form (:func:`closed_form_pairs`) share one figure,
+    the closed form dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -46,22 +62,31 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
     if not ok:
         return files
     units = {p: _unit(ok, p) for p in parameters}
-    for out in outputs:
-        y = _numeric([r.get(out) for r in ok])
-        if np.all(np.isnan(y)):
+    pairs = [pair for pair in closed_form_pairs(paths or {}) if pair[0] in outputs and pair[1] in outputs]
+    paired = {name for pair in pairs for name in pair}
+    # the FE beside its closed form first: the comparison a sweep of a kind with a formula is for
+    figures = [(list(pair), f"{pair[0]}_vs_{pair[1]}") for pair in pairs] + [([out], out) for out in outputs
+                                                                             if out not in paired]
+    for names, file in figures:
+        curves = [(name, _numeric([r.get(name) for r in ok])) for name in names]
+        curves = [(name, y) for name, y in curves if not np.all(np.isnan(y))]
+        if not curves:
             continue
         if len(parameters) == 2:
-            fig = _two_parameter_plot(ok, parameters, units, out, y)
+            fig = _two_parameter_plot(ok, parameters, units, curves)
         else:
-            fig, axes = plt.subplots(1, len(parameters), figsize=(4 * len(parameters), 3.2), dpi=100, squeeze=False)
+            fig, axes = plt.subplots(1, len(parameters), figsize=(4.6 * len(parameters), 3.6), dpi=110, squeeze=False)
             for ax, p in zip(axes[0], parameters):
                 x = _numeric([r[f"param.{p}"] for r in ok])
                 order = np.argsort(x)
-                ax.plot(x[order], y[order], "o-" if len(parameters) == 1 else "o", ms=4)
+                for (name, y), style in zip(curves, ("o-", "s--")):
+                    ax.plot(x[order], y[order], style if len(parameters) == 1 else style[0], ms=4, label=name)
                 ax.set_xlabel(_axis_label(p, units[p]))
-                ax.set_ylabel(out)
+                ax.set_ylabel(", ".join(_output_label(name, paths) for name, _ in curves))
+                if len(curves) > 1:
+                    ax.legend(fontsize=8)
                 ax.grid(alpha=0.3)
-        save_figure(fig, folder, f"{out}.png", files)
+        save_figure(fig, folder, f"{file}.png", files)
     if pareto and len(pareto) == 2:
         a, b = (_numeric([r.get(k) for r in ok]) for k in pareto)
         fig, ax = plt.subplots(figsize=(4.5, 3.5), dpi=100)
@@ -75,6 +100,10 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None) -> list[str]:
     return files
 
 
+def _output_label(name: str, paths: dict | None) -> str:
+    unit = output_unit(str((paths or {}).get(name, name)))
+    return f"{name} ({unit})" if unit and unit != "1" else name
+
 
 def _unit(rows, parameter) -> str:
     """The unit a parameter's values were written in ("mm" for "1.5 mm"), or ""."""
@@ -86,41 +115,35 @@ def _axis_label(parameter, unit) -> str:
     return f"{parameter} ({unit})" if unit else parameter
 
 
-def _two_parameter_plot(rows, parameters, units, out, y):
-    """A full two-parameter grid as a heatmap; scattered points as one series per level of the
-    parameter with fewer levels (marginal scatters would hide the interaction)."""
+def _two_parameter_plot(rows, parameters, units, curves):
+    """Each output against the parameter with more levels, one line per level of the other (a colour per
+    level; a second curve, the closed form, dashed in the same colour); more than 8 levels: points coloured by
+    the level.  Lines, not a heat map: the values and the trend read off directly, and the FE and its closed
+    form lie on one plot."""
     import matplotlib.pyplot as plt
 
     a, b = (_numeric([r[f"param.{p}"] for r in rows]) for p in parameters)
-    levels_a, levels_b = np.unique(a), np.unique(b)
-    fig, ax = plt.subplots(figsize=(5.2, 3.8), dpi=100)
-    if len(levels_a) * len(levels_b) == len(rows) and len(levels_a) > 1 and len(levels_b) > 1:
-        grid = np.full((len(levels_b), len(levels_a)), np.nan)
-        grid[np.searchsorted(levels_b, b), np.searchsorted(levels_a, a)] = y
-        mesh = ax.pcolormesh(levels_a, levels_b, grid, shading="nearest", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label=out)
-        for i, vb in enumerate(levels_b):
-            for j, va in enumerate(levels_a):
-                if np.isfinite(grid[i, j]):
-                    ax.text(va, vb, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=6, color="w")
-        ax.set_xlabel(_axis_label(parameters[0], units[parameters[0]]))
-        ax.set_ylabel(_axis_label(parameters[1], units[parameters[1]]))
-        return fig
-    # the parameter with fewer levels labels the series
-    (x, px), (s, ps) = ((a, 0), (b, 1)) if len(levels_b) <= len(levels_a) else ((b, 1), (a, 0))
+    (x, px), (s, ps) = ((a, 0), (b, 1)) if len(np.unique(b)) <= len(np.unique(a)) else ((b, 1), (a, 0))
     series = np.unique(s)
-    if len(series) > 8:
-        sc = ax.scatter(x, y, c=s, s=14, cmap="viridis")
-        fig.colorbar(sc, ax=ax, label=_axis_label(parameters[ps], units[parameters[ps]]))
-    else:
-        for level in series:
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(series), 1)))
+    level_name = parameters[ps]
+    for k, (name, y) in enumerate(curves):
+        style = ("o-", "s--")[k % 2]
+        if len(series) > 8:
+            sc = ax.scatter(x, y, c=s, s=14, cmap="viridis", marker="os"[k % 2], label=name)
+            if k == 0:
+                fig.colorbar(sc, ax=ax, label=_axis_label(level_name, units[level_name]))
+            continue
+        for colour, level in zip(colours, series):
             pick = s == level
             order = np.argsort(x[pick])
-            ax.plot(x[pick][order], y[pick][order], "o-", ms=4,
-                    label=f"{parameters[ps]} = {level:.4g} {units[parameters[ps]]}".rstrip())
-        ax.legend(fontsize=7)
+            what = f"{level_name} = {level:.4g} {units[level_name]}".rstrip()
+            ax.plot(x[pick][order], y[pick][order], style, ms=4, color=colour,
+                    label=f"{name}, {what}" if len(curves) > 1 else what)
+    ax.legend(fontsize=7)
     ax.set_xlabel(_axis_label(parameters[px], units[parameters[px]]))
-    ax.set_ylabel(out)
+    ax.set_ylabel(", ".join(name for name, _ in curves))
     ax.grid(alpha=0.3)
     return fig
 
@@ -162,7 +185,20 @@ def output_unit(path: str) -> str:
     ('Hz', 'N/m', 'm/m')
     >>> output_unit("references.tip.compliance.3.4"), output_unit("k_z / f1 ** 2")
     ('rad/(N*m)', '')
+    >>> output_unit("coupling.z.parasitic.rx"), output_unit("coupling.z.ratio.x"), output_unit("working_stiffness.rx")
+    ('rad/m', 'm/m', 'N*m/rad')
     """
+    motion = lambda d: "rad" if d.startswith("r") else "m"  # noqa: E731
+    coupling = re.fullmatch(r"(?:.*\.)?coupling\.(\w+)\.(parasitic|ratio)\.(\w+)", str(path))
+    if coupling:  # a parasitic motion per unit commanded pose DOF; the ratio: the commanded motion per parasitic
+        commanded, kind, parasitic = coupling.groups()
+        return (f"{motion(parasitic)}/{motion(commanded)}" if kind == "parasitic"
+                else f"{motion(commanded)}/{motion(parasitic)}")
+    stiffness = re.fullmatch(r"(?:.*\.)?(working|constraint)_stiffness\.(\w+)", str(path))
+    if stiffness:
+        return "N*m/rad" if stiffness.group(2).startswith("r") else "N/m"
+    if re.fullmatch(r"(?:.*\.)?stiffness_ratios\.\S+", str(path)):
+        return "1"
     matrix = re.fullmatch(r"(?:.*\.)?(stiffness|compliance|J|M_S2P)\.(\d)\.(\d)", str(path))
     if matrix:  # a 6 x 6 entry by its DOFs (translations 0-2, rotations 3-5); J and M_S2P: m/m and rad/m
         kind, i, j = matrix.group(1), int(matrix.group(2)), int(matrix.group(3))
@@ -309,7 +345,8 @@ def write_reports(study, result, folder: Path, seconds: float):
     elif o:  # an optimisation's points follow its search: its history says more than one scatter per output
         images = history_plot(rows, o, folder) + plots(rows, params, [o["objective"]], folder)
     else:
-        images = plots(rows, params, outputs, folder, pareto=study.report.get("pareto")) if params else []
+        images = (plots(rows, params, outputs, folder, pareto=study.report.get("pareto"), paths=study.outputs)
+                  if params else [])
     n_ok = sum(r["status"] == "ok" for r in rows)
     compute = sum(r.get("seconds") or 0.0 for r in rows)
     how = (f"optimisation ({o['method']}, {o.get('starts', 1)} start(s))" if o else f"sample: {study.method}")

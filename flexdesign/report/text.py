@@ -211,11 +211,10 @@ def stage_lines(r: dict) -> list[str]:
         f"{k} {v:.4g}" for k, v in r["stiffness_ratios"].items()))
     if r.get("coupling"):
         for d, c in r["coupling"].items():
-            par = ", ".join(f"{k} {v:+.4g} {'m' if k in ('x', 'y', 'z') else 'rad'}"
-                            for k, v in c["parasitic"].items())
+            motion = lambda k: "m" if k in ("x", "y", "z") else "rad"  # noqa: E731
+            par = ", ".join(f"{k} {v:+.4g} {motion(k)}/{motion(d)}" for k, v in c["parasitic"].items())
             ratio = ", ".join(f"{d}:{k} {v:.4g}:1" for k, v in c["ratio"].items() if v)
-            lines.append(f"coupling per unit commanded {d} ({'m' if d in ('x', 'y', 'z') else 'rad'}): {par}"
-                         + (f"; {ratio}" if ratio else ""))
+            lines.append(f"coupling per unit commanded {d}: {par}" + (f"; {ratio}" if ratio else ""))
     fs = r.get("full_stroke")
     if fs:
         sf = f", safety factor {fs['safety_factor']:.3g}" if fs.get("safety_factor") else ""
