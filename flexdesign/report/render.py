@@ -4,8 +4,8 @@ Every picture looks along the same direction (:data:`VIEW`) with the same colour
 compare: the deformed shape coloured by von Mises stress in MPa over the undeformed outline, the peak marked
 and named (part, region) with a zoomed view of its neighbourhood; every requested mode in a grid (frequency,
 label, effective mass); a stage as an assembly (its lumped movable part drawn, drives as arrows at their
-ports, sensors marked).  The interactive view (:func:`view_html`) is vtk.js through PyVista's trame export:
-one self-contained HTML file, the scene embedded, no server.
+ports, sensors marked).  The interactive view (:func:`view_html`) is vtk.js: the scene serialised by
+trame-vtk into its static viewer, one self-contained HTML file, no server, no network.
 
 Displacements are drawn scaled so that the largest is :data:`DEFORMATION` of the part's size; the factor is
 in the picture's title.
@@ -97,6 +97,8 @@ def _frame(p, bounds_of, zoom: float = 1.0, direction=VIEW, fill: float = 0.82):
     p.reset_camera(bounds=bounds_of.bounds)
     if hasattr(bounds_of, "points"):  # the drawn points (a sample), not the box: a cross's box corners are empty
         drawn = np.asarray(bounds_of.points, float)[:: max(1, bounds_of.n_points // 4000)]
+    elif _actor_points(bounds_of) is not None:
+        drawn = _actor_points(bounds_of)
     else:
         b = np.asarray(bounds_of.bounds, float).reshape(3, 2)
         drawn = np.array([[x, y, z] for x in b[0] for y in b[1] for z in b[2]])
@@ -111,6 +113,17 @@ def _frame(p, bounds_of, zoom: float = 1.0, direction=VIEW, fill: float = 0.82):
             break
         p.camera.zoom(fill / extent)
     p.camera.zoom(zoom)
+
+
+def _actor_points(renderer):
+    """A sample of the points of every dataset a renderer draws (a stage with its movable part), or None."""
+    samples = []
+    for actor in getattr(renderer, "actors", {}).values():
+        dataset = getattr(getattr(actor, "mapper", None), "dataset", None)
+        points = getattr(dataset, "points", None)
+        if points is not None and len(points):
+            samples.append(np.asarray(points, float)[:: max(1, len(points) // 2000)])
+    return np.vstack(samples) if samples else None
 
 
 def _scale(points, u) -> float:
@@ -173,10 +186,12 @@ def deformed(mesh, u, von_mises_pa, path, title: str, names: dict | None = None,
         # the label beside the marker, not over it
         p.add_point_labels(moved.points[k:k + 1] + 0.06 * extent * np.asarray(UP), [label], font_size=14,
                            show_points=False, text_color="black", shape_opacity=0.7, always_visible=True)
-        _frame(p, what, fill=0.75, direction=direction)
+        # with extras (a stage's movable part) the whole scene is framed, else the drawn surface's points
+        _frame(p, p.renderer if extras is not None and not zoomed else what, fill=0.75, direction=direction)
         p.add_text(("the peak's neighbourhood" if zoomed else "the part (grey lines: undeformed)") + seen,
                    font_size=10, color="black", position="upper_left")
-    _save(p, path, f"{title}; von Mises stress (MPa); displacement drawn x {scale:.3g}")
+    capped = f", colours capped at its 99.9th percentile {top:.4g} MPa" if top < vm[k] else ""
+    _save(p, path, f"{title}; von Mises stress (MPa{capped}); displacement drawn x {scale:.3g}")
     return scale
 
 
@@ -324,10 +339,10 @@ def assembly(fields: list, path, title: str, extras=None):
         if extras is not None and column < 2:
             extras(p, 0.0)
         if column == 0:
-            _frame(p, whole)
+            _frame(p, p.renderer if extras is not None else whole)
         elif column == 1:
             p.view_xy()
-            p.reset_camera(bounds=whole.bounds)
+            p.reset_camera()
         else:
             centre = np.asarray(shown[0][1].center)
             outward = centre * np.array([1.0, 1.0, 0.0]) / max(np.linalg.norm(centre[:2]), 1e-12)
@@ -355,7 +370,7 @@ def _decimated(poly, faces: int = MAX_VIEW_FACES):
 
 def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: str = "", poly=None):
     """``DIR/view.html``: the outer surface (decimated to about :data:`MAX_VIEW_FACES` triangles) in one
-    self-contained vtk.js page (PyVista's trame export: no server, no network; turn, zoom and pan with the
+    self-contained vtk.js page (:func:`export_html`: no server, no network; turn, zoom and pan with the
     mouse).  The static state deformed and coloured by von Mises (MPa) and every mode (coloured by |u|) are laid
     out side by side, each over its undeformed outline and named by a 3-D label (the exported viewer has no
     list to choose objects from: what is hidden is not exported).  ``poly``: the surface already made
@@ -393,5 +408,34 @@ def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: 
         p.add_mesh(heading.translate((small.bounds[0], small.bounds[3] + 0.15 * size, 0.0), inplace=False),
                    color="black")
     _frame(p, p.renderer, direction=PLAN_VIEW)
-    p.trame.export_html(str(path))
+    export_html(p, path)
     p.close()
+
+
+def export_html(p, path):
+    """The plotter's scene as one self-contained vtk.js page: the scene serialised by trame-vtk's serializers
+    (what PyVista's own ``export_html`` runs, there through a trame server that also fetches a WebAssembly
+    viewer from the network; here called directly, offline) into trame-vtk's static OfflineLocalView viewer."""
+    import io
+    import json
+    import zipfile
+
+    from trame_vtk.modules.vtk.serializers import (SynchronizationContext, extract_array_hash,
+                                                    initialize_serializers, reference_id, serialize)
+    from trame_vtk.tools.vtksz2html import write_html
+
+    p.render()
+    initialize_serializers()
+    context = SynchronizationContext()
+    context.set_ignore_last_dependencies(True)
+    window, camera = p.render_window, p.renderer.GetActiveCamera()
+    scene = serialize(None, window, reference_id(window), context, 1)
+    scene["extra"] = {"vtkRefId": reference_id(window), "centerOfRotation": camera.GetFocalPoint(),
+                      "camera": reference_id(camera)}
+    hashes = {e["hash"]: dict(**e, content=context.get_cached_data_array(e["hash"], False))
+              for e in extract_array_hash(scene)}
+    archive = io.BytesIO()
+    with zipfile.ZipFile(archive, "a") as z:
+        z.writestr("index.json", json.dumps({"hashes": hashes, "scene": scene}), compress_type=zipfile.ZIP_DEFLATED)
+    with open(path, "w", encoding="utf-8") as fh:
+        write_html(archive.getvalue(), fh)
