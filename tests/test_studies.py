@@ -263,3 +263,15 @@ modes = 0
     assert not (out / "K_fe.png").exists() and not (out / "K_formula.png").exists()
     report = (out / "report.md").read_text()
     assert report.index("K_fe_vs_K_formula.png") < report.index("<details>")
+
+
+def test_many_parameters_plot_as_a_grid_not_a_strip(tmp_path):
+    """An optimisation over ten parameters: its objective's plot is a grid of panels, legible at 100 %."""
+    import matplotlib.image
+
+    from flexdesign.report.study_report import plots
+
+    rows = [{"status": "ok", **{f"param.p{k}": f"{i + k} mm" for k in range(10)}, "y": float(i * i)} for i in range(6)]
+    assert plots(rows, [f"p{k}" for k in range(10)], ["y"], tmp_path) == ["y.png"]
+    height, width = matplotlib.image.imread(str(tmp_path / "y.png")).shape[:2]
+    assert width / height < 2.5 and width < 2500

@@ -75,8 +75,14 @@ def plots(rows, parameters, outputs, folder: Path, pareto=None, paths: dict | No
         if len(parameters) == 2:
             fig = _two_parameter_plot(ok, parameters, units, curves)
         else:
-            fig, axes = plt.subplots(1, len(parameters), figsize=(4.6 * len(parameters), 3.6), dpi=110, squeeze=False)
-            for ax, p in zip(axes[0], parameters):
+            # at most four panels a row: ten parameters in one row made a 5000 x 360 px strip
+            columns = min(4, len(parameters))
+            rows_of_panels = -(-len(parameters) // columns)
+            fig, axes = plt.subplots(rows_of_panels, columns, figsize=(4.2 * columns, 3.4 * rows_of_panels), dpi=110,
+                                     squeeze=False)
+            for ax in axes.ravel()[len(parameters):]:
+                ax.set_visible(False)
+            for ax, p in zip(axes.ravel(), parameters):
                 x = _numeric([r[f"param.{p}"] for r in ok])
                 order = np.argsort(x)
                 for (name, y), style in zip(curves, ("o-", "s--")):
