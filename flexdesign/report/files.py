@@ -106,9 +106,9 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
         render.deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
                         f"{name}: deformed under the loads", names,
                         render.stage_extras(system, static.state) if stage else None)
-    if corner is not None:
-        render.deformed(*corner[:3], folder / "pictures" / "full_stroke_von_mises.png", corner[3], names,
-                        render.stage_extras(system, corner[4]) if stage else None)
+    if corner is not None:  # the static model's merged mesh: the same placed parts, its outer faces found once
+        render.deformed(mesh, corner[1], corner[2], folder / "pictures" / "full_stroke_von_mises.png", corner[3],
+                        names, render.stage_extras(system, corner[4]) if stage else None)
     if stage:
         render.assembly(static.fields, folder / "pictures" / "plan.png", f"{name}: the assembly",
                         render.stage_extras(system))
@@ -116,10 +116,17 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
     if modes is not None:
         shapes = [merged(system.fields(modes.shapes[:, k]))[1] for k in range(modes.shapes.shape[1])]
         listed = analysis.results["modes"]
-        if shapes:
-            render.modes(mesh, shapes, listed, folder / "pictures" / "modes.png", f"{name}: modes")
-    render.view_html(mesh, folder / "view.html", (u, vm) if static.loaded else None, shapes, listed,
-                     name)
+    # the modes' grid and the interactive view from one decimated surface: a mode's shape needs no million faces
+    # at 500 px (the stress pictures above keep every face: a peak does)
+    small = render.decimated(mesh, {"displacement_m": u, "von_mises_pa": vm,
+                                    **{f"mode_{k}": shape for k, shape in enumerate(shapes)}})
+    mode_fields = [small.point_data[f"mode_{k}"] for k in range(len(shapes))]
+    if shapes:
+        render.modes(None, mode_fields, listed, folder / "pictures" / "modes.png", f"{name}: modes", poly=small,
+                     extras=[render.stage_extras(system, modes.shapes[:, k]) for k in range(len(shapes))]
+                     if stage else None)
+    render.view_html(None, folder / "view.html", (small.point_data["displacement_m"], small.point_data["von_mises_pa"])
+                     if static.loaded else None, mode_fields, listed, name, poly=small)
 
 
 def _full_stroke_corner(analysis):

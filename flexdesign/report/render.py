@@ -137,10 +137,19 @@ def _bar(title: str) -> dict:
             "vertical": False, "position_x": 0.2, "position_y": 0.02, "height": 0.07, "width": 0.6}
 
 
+def outline_of(poly):
+    """The undeformed shape's feature edges (kept on the surface's field data: a grid of modes draws one)."""
+    cached = getattr(poly, "_flexdesign_outline", None)
+    if cached is None:
+        cached = poly.extract_feature_edges(feature_angle=40, boundary_edges=True, non_manifold_edges=False,
+                                            manifold_edges=False)
+        poly._flexdesign_outline = cached
+    return cached
+
+
 def _outline(p, poly):
     """The undeformed shape: its feature edges, thin and grey, under the deformed one."""
-    p.add_mesh(poly.extract_feature_edges(feature_angle=40, boundary_edges=True, non_manifold_edges=False,
-                                          manifold_edges=False), color=OUTLINE, line_width=1, opacity=0.6)
+    p.add_mesh(outline_of(poly), color=OUTLINE, line_width=1, opacity=0.6)
 
 
 def peak_name(node: int, names: dict) -> str:
@@ -198,14 +207,34 @@ def deformed(mesh, u, von_mises_pa, path, title: str, names: dict | None = None,
 def facing(poly, k: int) -> np.ndarray:
     """The camera direction that sees point ``k`` of a closed surface: :data:`VIEW` when the surface's
     outward normal there faces it, else VIEW mirrored (below, behind, or both) to face it best."""
-    normals = poly.compute_normals(point_normals=True, cell_normals=False, auto_orient_normals=True,
-                                   split_vertices=False, consistent_normals=True)["Normals"]
-    n = normals[k]
+    n = _outward_normal(poly, k)
     view = np.asarray(VIEW, float)
     candidates = [view * np.array(signs) for signs in
                   ((1, 1, 1), (1, 1, -1), (-1, -1, 1), (-1, -1, -1), (1, -1, 1), (-1, 1, 1), (1, -1, -1), (-1, 1, -1))]
     facing_k = [float(n @ c) / np.linalg.norm(c) for c in candidates]
     return view if facing_k[0] > 0.2 else candidates[int(np.argmax(facing_k))]
+
+
+def _outward_normal(poly, k: int) -> np.ndarray:
+    """The mean normal of the faces at point ``k`` (an FE mesh's boundary faces are outward, counter-clockwise
+    seen from outside; their corners' order gives the side)."""
+    faces = poly.faces.reshape(-1, poly.faces[0] + 1)[:, 1:] if poly.is_all_triangles or _uniform(poly) else None
+    if faces is None:
+        return np.asarray(poly.compute_normals(point_normals=True, cell_normals=False, auto_orient_normals=True,
+                                               split_vertices=False)["Normals"][k])
+    at = faces[np.any(faces == k, axis=1)]
+    corners = poly.points[at]
+    normal = np.cross(corners[:, 2] - corners[:, 0], corners[:, -1] - corners[:, 1] if at.shape[1] == 4
+                      else corners[:, 1] - corners[:, 0])
+    normal = normal if at.shape[1] == 4 else -normal  # (p2 - p0) x (p1 - p0) points inward for a triangle
+    total = normal.sum(axis=0)
+    return total / max(np.linalg.norm(total), 1e-300)
+
+
+def _uniform(poly) -> bool:
+    """Every face has the same number of corners (the faces array is then a plain table)."""
+    n = int(poly.faces[0])
+    return len(poly.faces) == poly.n_cells * (n + 1) and bool(np.all(poly.faces[:: n + 1] == n))
 
 
 def _neighbourhood(poly, k: int):
@@ -226,10 +255,11 @@ def _dominant(fractions: dict) -> str:
     return f", effective mass {100 * fractions[dof]:.0f} % in {dof}"
 
 
-def modes(mesh, shapes: list, modes_results: list, path, title: str, columns: int = 3, poly=None):
+def modes(mesh, shapes: list, modes_results: list, path, title: str, columns: int = 3, poly=None, extras=None):
     """Every given mode in a grid: the shape (largest displacement at :data:`DEFORMATION` of the size) over
     the undeformed outline, coloured by |u| normalised, titled with its frequency, label and the direction of
-    its largest effective mass.  ``poly``: the surface already made (``shapes`` then at its points)."""
+    its largest effective mass.  ``poly``: the surface already made (``shapes`` then at its points);
+    ``extras``: per mode, what :func:`deformed` takes (a stage's movable part moving with the mode)."""
     poly = surface(mesh) if poly is None else poly
     nodes = poly.point_data["node"] if mesh is not None else None
     n = len(shapes)
@@ -240,15 +270,18 @@ def modes(mesh, shapes: list, modes_results: list, path, title: str, columns: in
         u = np.asarray(u, float)[nodes] if nodes is not None else np.asarray(u, float)
         p.subplot(k // columns, k % columns)
         moved = poly.copy()
-        moved.points = poly.points + _scale(poly.points, u) * u
+        scale = _scale(poly.points, u)
+        moved.points = poly.points + scale * u
         moved.point_data["|u|"] = np.linalg.norm(u, axis=1) / max(np.linalg.norm(u, axis=1).max(), 1e-300)
         _outline(p, poly)
+        if extras is not None:
+            extras[k](p, scale)
         p.add_mesh(moved, scalars="|u|", cmap=MODE_MAP, clim=(0, 1), show_scalar_bar=False)
         m = modes_results[k]
         p.add_text(f"mode {k + 1}: {m['frequency_hz']:.5g} Hz\n{m.get('label', '')}"
                    f"{_dominant(m.get('effective_mass_fraction') or {})}", font_size=9, color="black",
                    position="upper_left")
-        _frame(p, poly, zoom=0.95)
+        _frame(p, poly if extras is None else p.renderer, zoom=0.95)
     _save(p, path, title + " (colour: displacement magnitude, normalised; each shape scaled to "
           f"{100 * DEFORMATION:g} % of the size; grey lines: undeformed)")
 
@@ -302,7 +335,7 @@ def stage_extras(system, state=None):
             centre, radius, thickness = shape
             disc = pv.Cylinder(center=centre, direction=(0, 0, 1), radius=radius, height=thickness, resolution=90)
             disc.points = _rigid(disc.points, scale * _platform_motion(system, state, name), ref.position)
-            p.add_mesh(disc, color="#b0b8c8", opacity=0.35, smooth_shading=True)
+            p.add_mesh(disc, color="#b0b8c8", opacity=0.25, smooth_shading=True)
             p.add_mesh(disc.extract_feature_edges(feature_angle=30), color="#4a5878", line_width=1.5)
         for port in system.ports:
             ref = system.reference(port.reference)
@@ -351,6 +384,12 @@ def assembly(fields: list, path, title: str, extras=None):
         p.add_text(what, font_size=10, color="black", position="upper_left")
     _save(p, path, title + " (grey disc: the lumped movable part; orange arrows: the drives' push axes; blue: "
           "the sensors)", legend=[(f.name, colours(k % 10)[:3]) for k, f in enumerate(fields)])
+
+
+def decimated(mesh, arrays: dict, faces: int = MAX_VIEW_FACES):
+    """The outer surface of ``mesh`` with ``arrays`` (per node), triangulated and decimated to about ``faces``
+    triangles (:func:`_decimated`)."""
+    return _decimated(surface(mesh, arrays), faces)
 
 
 def _decimated(poly, faces: int = MAX_VIEW_FACES):
