@@ -7,7 +7,7 @@ import csv
 import re
 from pathlib import Path
 
-from .study_report import output_unit
+from .units import output_unit
 
 # the figures budget.md and the bar charts show (every figure is in budget.csv)
 SHOWN = [re.compile(p + "$") for p in (r"J\.\d\.\d", r"modes\.[0-2]\.frequency_hz", r"coupling\.\w+\.parasitic\.\w+",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .study_report import output_unit
+from .units import output_unit
 
 MAX_ROWS = 60  # figures in the heat map (the ones whose largest elasticity is largest)
 SHOWN = 3  # elasticities per figure in the printed table
