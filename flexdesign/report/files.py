@@ -118,6 +118,8 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
         listed = analysis.results["modes"]
     # the modes' grid and the interactive view from one decimated surface: a mode's shape needs no million faces
     # at 500 px (the stress pictures above keep every face: a peak does)
+    if not (static.loaded or shapes):
+        return  # nothing moves: no modes' grid, no view
     small = render.decimated(mesh, {"displacement_m": u, "von_mises_pa": vm,
                                     **{f"mode_{k}": shape for k, shape in enumerate(shapes)}})
     mode_fields = [small.point_data[f"mode_{k}"] for k in range(len(shapes))]
@@ -125,8 +127,9 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
         render.modes(None, mode_fields, listed, folder / "pictures" / "modes.png", f"{name}: modes", poly=small,
                      extras=[render.stage_extras(system, modes.shapes[:, k]) for k in range(len(shapes))]
                      if stage else None)
-    render.view_html(None, folder / "view.html", (small.point_data["displacement_m"], small.point_data["von_mises_pa"])
-                     if static.loaded else None, mode_fields, listed, name, poly=small)
+    render.view_html(None, folder / "view.html", (small.point_data["displacement_m"],
+                                                  small.point_data["von_mises_pa"]) if static.loaded else None,
+                     mode_fields, listed, name, poly=small)
 
 
 def _full_stroke_corner(analysis):
