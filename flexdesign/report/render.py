@@ -27,7 +27,7 @@ OUTLINE = "#555555"
 MAX_VIEW_FACES = 20_000  # the interactive view's surface is decimated to about this many triangles
 
 
-def _pyvista():
+def pyvista_module():
     # without a display VTK tries X first and prints a warning before falling back: go to EGL directly
     if not os.environ.get("DISPLAY"):
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -39,7 +39,7 @@ def _pyvista():
 
 def polydata(points, faces):
     """A PolyData of ``faces`` (rows of point numbers: triangles or quadrilaterals) on ``points`` (m)."""
-    pv = _pyvista()
+    pv = pyvista_module()
     faces = np.asarray(faces)
     cells = np.hstack([np.full((len(faces), 1), faces.shape[1]), faces]).ravel()
     return pv.PolyData(np.asarray(points, float), cells)
@@ -59,14 +59,14 @@ def surface(mesh, arrays: dict | None = None):
     return poly
 
 
-def _plotter(shape=(1, 1), size=(1200, 900), col_weights=None):
-    pv = _pyvista()
+def plotter(shape=(1, 1), size=(1200, 900), col_weights=None):
+    pv = pyvista_module()
     p = pv.Plotter(off_screen=True, shape=shape, window_size=list(size), border=False, col_weights=col_weights)
     p.set_background("white")
     return p
 
 
-def _save(p, path, title: str, legend: list | None = None):
+def save_picture(p, path, title: str, legend: list | None = None):
     """The rendered window under its title (matplotlib's text: wrapped, never cut off), to ``path`` (PNG);
     ``legend``: (name, RGB) pairs, drawn by matplotlib at the top right (VTK's legend box clips long names)."""
     from matplotlib.figure import Figure
@@ -88,7 +88,7 @@ def _save(p, path, title: str, legend: list | None = None):
     fig.savefig(path)
 
 
-def _frame(p, bounds_of, zoom: float = 1.0, direction=VIEW, fill: float = 0.82):
+def frame(p, bounds_of, zoom: float = 1.0, direction=VIEW, fill: float = 0.82):
     """The common camera: along ``direction`` (:data:`VIEW`), ``bounds_of`` (a dataset's points, or a
     renderer's box) fitted to ``fill`` of the viewport (VTK's own reset frames the bounding sphere: a slender part
     came out small, and any fixed zoom clipped one part or another), times ``zoom``."""
@@ -168,7 +168,7 @@ def deformed(mesh, u, von_mises_pa, path, title: str, names: dict | None = None,
     peak's own value in its label), the undeformed outline, the peak marked and named from ``names`` (see
     :func:`peak_name`), and beside it a zoomed view of the peak's neighbourhood.  ``extras(plotter, scale)``
     draws more (a stage's movable part) at the same deformation scale."""
-    pv = _pyvista()
+    pv = pyvista_module()
     poly = surface(mesh, {"von_mises_mpa": von_mises_pa * 1e-6, "u": u})
     scale = _scale(poly.points, poly.point_data["u"])
     moved = poly.copy()
@@ -179,8 +179,9 @@ def deformed(mesh, u, von_mises_pa, path, title: str, names: dict | None = None,
     where = peak_name(int(poly.point_data["node"][k]), names or {})
     label = f"peak {vm[k]:.4g} MPa\n({where})"
     direction = facing(moved, k)
-    seen = "" if np.allclose(direction, VIEW) else f" (seen from {'below' if direction[2] < 0 else 'behind'}: the peak's side)"
-    p = _plotter(shape=(1, 2), size=(1500, 800), col_weights=[3, 2])
+    side = "below" if direction[2] < 0 else "behind"
+    seen = "" if np.allclose(direction, VIEW) else f" (seen from {side}: the peak's side)"
+    p = plotter(shape=(1, 2), size=(1500, 800), col_weights=[3, 2])
     for column, (what, zoomed) in enumerate(((moved, False), (_neighbourhood(moved, k), True))):
         p.subplot(0, column)
         if not zoomed:
@@ -196,11 +197,11 @@ def deformed(mesh, u, von_mises_pa, path, title: str, names: dict | None = None,
         p.add_point_labels(moved.points[k:k + 1] + 0.06 * extent * np.asarray(UP), [label], font_size=14,
                            show_points=False, text_color="black", shape_opacity=0.7, always_visible=True)
         # with extras (a stage's movable part) the whole scene is framed, else the drawn surface's points
-        _frame(p, p.renderer if extras is not None and not zoomed else what, fill=0.75, direction=direction)
+        frame(p, p.renderer if extras is not None and not zoomed else what, fill=0.75, direction=direction)
         p.add_text(("the peak's neighbourhood" if zoomed else "the part (grey lines: undeformed)") + seen,
                    font_size=10, color="black", position="upper_left")
     capped = f", colours capped at its 99.9th percentile {top:.4g} MPa" if top < vm[k] else ""
-    _save(p, path, f"{title}; von Mises stress (MPa{capped}); displacement drawn x {scale:.3g}")
+    save_picture(p, path, f"{title}; von Mises stress (MPa{capped}); displacement drawn x {scale:.3g}")
     return scale
 
 
@@ -265,7 +266,7 @@ def modes(mesh, shapes: list, modes_results: list, path, title: str, columns: in
     n = len(shapes)
     columns = 2 if n == 4 else min(columns, n)  # four modes as 2 x 2, not 3 + 1
     rows = -(-n // columns)
-    p = _plotter(shape=(rows, columns), size=(520 * columns, 470 * rows + 40))
+    p = plotter(shape=(rows, columns), size=(520 * columns, 470 * rows + 40))
     for k, u in enumerate(shapes):
         u = np.asarray(u, float)[nodes] if nodes is not None else np.asarray(u, float)
         p.subplot(k // columns, k % columns)
@@ -281,8 +282,8 @@ def modes(mesh, shapes: list, modes_results: list, path, title: str, columns: in
         p.add_text(f"mode {k + 1}: {m['frequency_hz']:.5g} Hz\n{m.get('label', '')}"
                    f"{_dominant(m.get('effective_mass_fraction') or {})}", font_size=9, color="black",
                    position="upper_left")
-        _frame(p, poly if extras is None else p.renderer, zoom=0.95)
-    _save(p, path, title + " (colour: displacement magnitude, normalised; each shape scaled to "
+        frame(p, poly if extras is None else p.renderer, zoom=0.95)
+    save_picture(p, path, title + " (colour: displacement magnitude, normalised; each shape scaled to "
           f"{100 * DEFORMATION:g} % of the size; grey lines: undeformed)")
 
 
@@ -323,7 +324,7 @@ def stage_extras(system, state=None):
     """``extras`` for :func:`deformed` / :func:`assembly`: the lumped movable parts drawn as their discs (moved
     by their reference's motion at the picture's scale), the drives as arrows along their push axes at their
     ports, the sensors as small spheres on their targets with their names."""
-    pv = _pyvista()
+    pv = pyvista_module()
 
     def draw(p, scale: float):
         size = max(np.ptp(np.array([r.position for r in system.references]), axis=0).max(), 1e-3)
@@ -355,13 +356,13 @@ def assembly(fields: list, path, title: str, extras=None):
     """A stage as an assembly, undeformed: each part its own colour (named in the legend), seen along
     :data:`VIEW` and from above, and its first lever in its own plane when it has one; ``extras`` as for
     :func:`deformed` (its movable part, drives and sensors)."""
-    pv = _pyvista()
+    pv = pyvista_module()
     import matplotlib
 
     colours = matplotlib.colormaps[PART_MAP]
     lever = next((f for f in fields if f.name.startswith("lever")), None)
     views = ["along the common view", "from above"] + (["the first lever in its plane"] if lever else [])
-    p = _plotter(shape=(1, len(views)), size=(620 * len(views), 640))
+    p = plotter(shape=(1, len(views)), size=(620 * len(views), 640))
     polys = [surface(f.mesh) for f in fields]
     whole = pv.merge(polys)
     for column, what in enumerate(views):
@@ -372,7 +373,7 @@ def assembly(fields: list, path, title: str, extras=None):
         if extras is not None and column < 2:
             extras(p, 0.0)
         if column == 0:
-            _frame(p, p.renderer if extras is not None else whole)
+            frame(p, p.renderer if extras is not None else whole)
         elif column == 1:
             p.view_xy()
             p.reset_camera()
@@ -382,7 +383,7 @@ def assembly(fields: list, path, title: str, extras=None):
             p.camera_position = [tuple(centre + outward), tuple(centre), UP]
             p.reset_camera(bounds=shown[0][1].bounds)
         p.add_text(what, font_size=10, color="black", position="upper_left")
-    _save(p, path, title + " (grey disc: the lumped movable part; orange arrows: the drives' push axes; blue: "
+    save_picture(p, path, title + " (grey disc: the lumped movable part; orange arrows: the drives' push axes; blue: "
           "the sensors)", legend=[(f.name, colours(k % 10)[:3]) for k, f in enumerate(fields)])
 
 
@@ -414,7 +415,7 @@ def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: 
     out side by side, each over its undeformed outline and named by a 3-D label (the exported viewer has no
     list to choose objects from: what is hidden is not exported).  ``poly``: the surface already made
     (``static`` and ``mode_shapes`` then at its points; ``mesh`` unused)."""
-    pv = _pyvista()
+    pv = pyvista_module()
     shown = []  # (name, displacement, scalars name, scalars, colour map)
     if static is not None:
         shown.append(("static: von Mises (MPa)", static[0], "von Mises (MPa)", static[1] * 1e-6, STRESS_MAP))
@@ -429,7 +430,7 @@ def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: 
     small = _decimated(base)
     size = float(np.ptp(small.points, axis=0).max())
     columns = 3 if len(shown) > 4 else max(len(shown), 1)
-    p = _plotter(size=(1000, 750))
+    p = plotter(size=(1000, 750))
     outline = small.extract_feature_edges(feature_angle=40, boundary_edges=True, non_manifold_edges=False,
                                           manifold_edges=False)
     for k, (name, _, scalars, _, cmap) in enumerate(shown):
@@ -446,7 +447,7 @@ def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: 
         heading = pv.Text3D(title, depth=0.0).scale(0.07 * size, inplace=False)
         p.add_mesh(heading.translate((small.bounds[0], small.bounds[3] + 0.15 * size, 0.0), inplace=False),
                    color="black")
-    _frame(p, p.renderer, direction=PLAN_VIEW)
+    frame(p, p.renderer, direction=PLAN_VIEW)
     export_html(p, path)
     p.close()
 

@@ -33,13 +33,13 @@ def render(model, path, references=(), title="", spec=None):
 
     from . import render as rendered
 
-    pv = rendered._pyvista()
+    pv = rendered.pyvista_module()
     mesh = model.mesh
     faces, _ = mesh.boundary_faces()
     label, order = _labels(model, mesh, faces)
     poly = rendered.surface(mesh)  # its cells in boundary_faces' order
     cmap = matplotlib.colormaps["tab20"]
-    p = rendered._plotter(size=(1300, 950))
+    p = rendered.plotter(size=(1300, 950))
     unnamed = label < 0
     if unnamed.any():
         p.add_mesh(poly.extract_cells(np.flatnonzero(unnamed)), color=(0.8, 0.8, 0.8), show_edges=True,
@@ -49,10 +49,10 @@ def render(model, path, references=(), title="", spec=None):
             p.add_mesh(poly.extract_cells(np.flatnonzero(label == k)), color=cmap(k % 20)[:3], show_edges=True,
                        edge_color="#777777", line_width=0.2)
     _markers(p, pv, model, mesh, references, spec)
-    rendered._frame(p, poly, fill=0.8)
+    rendered.frame(p, poly, fill=0.8)
     legend = [(name, cmap(k % 20)[:3]) for k, name in enumerate(order) if (label == k).any()]
-    rendered._save(p, path, (title or model.description) + " (coloured: named regions; red: fixed nodes; "
-                   "orange: loads; black: reference points)", legend=legend + [("fixed", (1.0, 0.0, 0.0))])
+    rendered.save_picture(p, path, (title or model.description) + " (coloured: named regions; red: fixed nodes; "
+                          "orange: loads; black: reference points)", legend=legend + [("fixed", (1.0, 0.0, 0.0))])
 
 
 def _markers(p, pv, model, mesh, references, spec):
