@@ -55,13 +55,14 @@ def test_analyze_writes_results_and_vtu(write_toml, tmp_path, capsys):
 
 def test_modes_zero_skips_modal_solve(write_toml, tmp_path):
     out = tmp_path / "out"
-    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "0"]) == 0
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "0", "--no-pictures"]) == 0
     assert json.loads((out / "results.json").read_text())["modes"] == []
 
 
 def test_convergence_reports_error_estimates(write_toml, tmp_path):
     out = tmp_path / "out"
-    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "1", "--convergence"]) == 0
+    assert main(["analyze", str(write_toml(CANTILEVER)), "--out", str(out), "--modes", "1", "--convergence",
+                 "--no-pictures"]) == 0
     conv = json.loads((out / "results.json").read_text())["convergence"]
     assert len(conv["levels"]) == 3
     nodes = [lv["nodes"] for lv in conv["levels"]]  # each level 1.25x (coarse) and 1.4x (medium) coarser than the next
