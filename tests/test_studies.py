@@ -177,9 +177,7 @@ def test_report_draws_the_best_points_mode_shapes(tmp_path):
     assert main(["study", str(bad), "--out", str(tmp_path / "bad")]) == 2  # more shapes than modes
 
 
-def test_a_comparison_without_a_match_computes_every_design(tmp_path):
-    """No [match]: each design is its own nominal point (it ran only the first's before: the others were
-    missing from the verdict); the stiffer box is the stiffer design, its ratio the closed form's (t^3)."""
+def _two_boxes(tmp_path):
     for name, height in (("thin", "4 mm"), ("thick", "5 mm")):
         (tmp_path / f"{name}.toml").write_text(f'''kind = "box"
 material = "steel_431"
@@ -206,6 +204,12 @@ k_z = "higher"
 [analysis]
 modes = 0
 ''')
+
+
+def test_a_comparison_without_a_match_computes_every_design(tmp_path):
+    """No [match]: each design is its own nominal point (it ran only the first's before: the others were
+    missing from the verdict); the stiffer box is the stiffer design, its ratio the closed form's (t^3)."""
+    _two_boxes(tmp_path)
     result = studies.run(studies.load(tmp_path / "cmp.toml"), tmp_path / "out")
     k = {r["design"]: r["k_z"] for r in result.rows if r.get("role") == "final"}
     assert set(k) == {"thin", "thick"} and not result.failed
@@ -275,3 +279,14 @@ def test_many_parameters_plot_as_a_grid_not_a_strip(tmp_path):
     assert plots(rows, [f"p{k}" for k in range(10)], ["y"], tmp_path) == ["y.png"]
     height, width = matplotlib.image.imread(str(tmp_path / "y.png")).shape[:2]
     assert width / height < 2.5 and width < 2500
+
+
+def test_a_comparison_draws_each_designs_modes_and_its_view(tmp_path):
+    _two_boxes(tmp_path)
+    text = (tmp_path / "cmp.toml").read_text().replace("modes = 0", "modes = 2") + "[report]\nmode_shapes = 2\n"
+    (tmp_path / "cmp.toml").write_text(text)
+    assert main(["study", str(tmp_path / "cmp.toml"), "--out", str(tmp_path / "out"), "-q"]) == 0
+    report = (tmp_path / "out" / "report.md").read_text()
+    for design in ("thin", "thick"):
+        assert (tmp_path / "out" / f"modes_{design}.png").stat().st_size > 10_000
+        assert f"view_{design}.html" in report and (tmp_path / "out" / f"view_{design}.html").stat().st_size > 1e5
