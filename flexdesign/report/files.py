@@ -101,17 +101,18 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
     (folder / "pictures").mkdir(exist_ok=True)
     names = _region_arrays(analysis, static.fields)
     stage = len(static.fields) > 1
+    size = float(np.ptp(mesh.points, axis=0).max())
     name = analysis.spec.name
     if static.loaded:
         render.deformed(mesh, u, vm, folder / "pictures" / "static_von_mises.png",
                         f"{name}: deformed under the loads", names,
-                        render.stage_extras(system, static.state) if stage else None)
+                        render.stage_extras(system, static.state, size) if stage else None)
     if corner is not None:  # the static model's merged mesh: the same placed parts, its outer faces found once
         render.deformed(mesh, corner[1], corner[2], folder / "pictures" / "full_stroke_von_mises.png", corner[3],
-                        names, render.stage_extras(system, corner[4]) if stage else None)
+                        names, render.stage_extras(system, corner[4], size) if stage else None)
     if stage:
         render.assembly(static.fields, folder / "pictures" / "plan.png", f"{name}: the assembly",
-                        render.stage_extras(system))
+                        render.stage_extras(system, size=size))
     shapes, listed = [], []
     if modes is not None:
         shapes = [merged(system.fields(modes.shapes[:, k]))[1] for k in range(modes.shapes.shape[1])]
@@ -125,7 +126,7 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
     mode_fields = [small.point_data[f"mode_{k}"] for k in range(len(shapes))]
     if shapes:
         render.modes(None, mode_fields, listed, folder / "pictures" / "modes.png", f"{name}: modes", poly=small,
-                     extras=[render.stage_extras(system, modes.shapes[:, k]) for k in range(len(shapes))]
+                     extras=[render.stage_extras(system, modes.shapes[:, k], size) for k in range(len(shapes))]
                      if stage else None)
     render.view_html(None, folder / "view.html", (small.point_data["displacement_m"],
                                                   small.point_data["von_mises_pa"]) if static.loaded else None,

@@ -320,14 +320,15 @@ def _platform_motion(system, state, name: str) -> np.ndarray:
     return u6
 
 
-def stage_extras(system, state=None):
+def stage_extras(system, state=None, size: float | None = None):
     """``extras`` for :func:`deformed` / :func:`assembly`: the lumped movable parts drawn as their discs (moved
     by their reference's motion at the picture's scale), the drives as arrows along their push axes at their
-    ports, the sensors as small spheres on their targets with their names."""
+    ports, the sensors as small spheres on their targets with their names; ``size``: the stage's, m."""
     pv = pyvista_module()
 
     def draw(p, scale: float):
-        size = max(np.ptp(np.array([r.position for r in system.references]), axis=0).max(), 1e-3)
+        # the arrows' length: a tenth of the stage (``size``, m; else the spread of its points)
+        extent = size or max(np.ptp(np.array([r.position for r in system.references]), axis=0).max(), 1e-3)
         for name, m6 in (getattr(system, "lumped_masses", None) or {}).items():
             ref = system.reference(name)
             shape = lumped_shape(m6, ref.position)
@@ -342,7 +343,7 @@ def stage_extras(system, state=None):
             ref = system.reference(port.reference)
             axis = ref.axes[0] if getattr(ref, "axes", None) is not None else np.array([1.0, 0.0, 0.0])
             tip = ref.position
-            p.add_mesh(pv.Arrow(start=tip - 0.12 * size * axis, direction=axis, scale=0.12 * size), color="#e07020")
+            p.add_mesh(pv.Arrow(start=tip - 0.12 * extent * axis, direction=axis, scale=0.12 * extent), color="#e07020")
         if system.sensors:
             points = np.array([s.point for s in system.sensors], float)
             p.add_point_labels(points, [s.name for s in system.sensors], font_size=12, point_size=12,
