@@ -290,3 +290,12 @@ def test_a_comparison_draws_each_designs_modes_and_its_view(tmp_path):
     for design in ("thin", "thick"):
         assert (tmp_path / "out" / f"modes_{design}.png").stat().st_size > 10_000
         assert f"view_{design}.html" in report and (tmp_path / "out" / f"view_{design}.html").stat().st_size > 1e5
+
+
+def test_a_points_pictures_come_with_its_interactive_view(tmp_path):
+    # a point printed in full (a study with convergence levels) shows its pictures and links its view
+    path = _study(tmp_path, ["30 mm"], extra="convergence = true\n[report]\npictures = true\n")
+    assert main(["study", str(path), "--out", str(tmp_path / "out"), "-q"]) == 0
+    views = list((tmp_path / "out" / "points").glob("*/view.html"))
+    assert len(views) == 1
+    assert f"points/{views[0].parent.name}/view.html" in (tmp_path / "out" / "report.md").read_text()

@@ -273,6 +273,10 @@ def point_sections(results: dict, rel: str, folder: Path | None = None) -> list[
              "```", text.summary(results), "```", ""]
     pictures = sorted((folder / rel / "pictures").glob("*.png")) if folder is not None else []
     lines += [f"![{p.stem}]({rel}/pictures/{p.name})" for p in pictures] + ([""] if pictures else [])
+    if folder is not None and (folder / rel / "view.html").is_file():
+        from .html import view_lines
+
+        lines += view_lines(f"{rel}/view.html")
     conv = text.markdown(results, results.get("name")).split("## Mesh convergence", 1)
     if len(conv) == 2:
         lines += ["### Mesh convergence" + conv[1].rstrip(), ""]
