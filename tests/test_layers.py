@@ -8,7 +8,7 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent / "flexdesign"
 LAYERS = [
-    {"flexdesign", "errors", "units", "memory", "reference_data", "progress"},
+    {"flexdesign", "errors", "units", "memory", "reference_data", "progress", "paths"},
     {"materials", "drives"},
     {"inputs"},
     {"fe"},

@@ -73,23 +73,31 @@ class Superelement:
     def n_modes(self) -> int:
         return len(self.mode_omega2)
 
+    def _float64(self, name: str) -> np.ndarray:
+        """A stored float32 array as float64, converted once (a rerun recovers nine fields per part: the
+        conversion at each was 1.4 s of a 6 s warm rerun of the designed stage)."""
+        cache = self.__dict__.setdefault("_as_float64", {})
+        if name not in cache:
+            cache[name] = getattr(self, name).astype(float)
+        return cache[name]
+
     def fields(self, r: np.ndarray) -> np.ndarray:
         """(n_nodes, 3) node displacements (part frame) of the reduced coordinates r."""
         nb = self.n_interface
         u = np.tensordot(r[:nb], self.constraint_fields, axes=1)
         if self.n_modes:
-            u = u + np.tensordot(r[nb:], self.mode_fields.astype(float), axes=1)
+            u = u + np.tensordot(r[nb:], self._float64("mode_fields"), axes=1)
         return u
 
     def stress(self, r: np.ndarray, material) -> np.ndarray:
         """(n_nodes, 6) nodal stress (part frame, Pa) of the reduced coordinates r: the constraint modes'
         stored fields, and the modes' recovered from their displacement where r excites them."""
         nb = self.n_interface
-        s = np.tensordot(r[:nb], self.constraint_stress.astype(float), axes=1)
+        s = np.tensordot(r[:nb], self._float64("constraint_stress"), axes=1)
         if self.n_modes and np.any(r[nb:]):
             from .stress import nodal_stress
 
-            modal = np.tensordot(r[nb:], self.mode_fields.astype(float), axes=1)
+            modal = np.tensordot(r[nb:], self._float64("mode_fields"), axes=1)
             s = s + nodal_stress(Mesh(self.points, self.elements, self.element_type), material, modal)
         return s
 

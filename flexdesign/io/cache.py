@@ -17,14 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..paths import cache_folder
+
 FORMAT = 1  # of an entry's layout; a different one is a foreign entry
 
 
 def default_folder() -> Path:
-    if os.environ.get("FLEXDESIGN_CACHE"):
-        return Path(os.environ["FLEXDESIGN_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "flexdesign"
+    return cache_folder()
 
 
 class Cache:

@@ -64,10 +64,11 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
                             {"displacement_m": u, "stress_pa": s, "von_mises_pa": vm,
                              **_region_arrays(analysis, static.fields)})]
         modes = analysis.modes
-        entries = []
+        entries, shapes = [], []
         if modes is not None:
             for k in range(modes.shapes.shape[1]):
                 _, shape, _ = merged(analysis.system.fields(modes.shapes[:, k]))
+                shapes.append(shape)
                 m = analysis.results["modes"][k]
                 name = f"mode_{k + 1:02d}.vtu"
                 # a mode's shape to float32's 7 digits (its scale is arbitrary): a quarter less to write
@@ -81,14 +82,15 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
             jobs.append(pool.submit(write_vtu, folder / "full_stroke.vtu", corner[0],
                                     {"displacement_m": corner[1], "von_mises_pa": corner[2]}))
         if pictures:
-            write_pictures(folder, analysis, (mesh, u, vm), corner)
+            write_pictures(folder, analysis, (mesh, u, vm), corner, shapes)
         for job in jobs:
             job.result()  # a writer's error, raised here
 
 
-def write_pictures(folder: Path, analysis, static_field=None, corner=None):
+def write_pictures(folder: Path, analysis, static_field=None, corner=None, shapes=None):
     """OUT/pictures/ (rendered, :mod:`.render`): the deformed shape under the loads, a stage's worst full-stroke
-    corner and its assembly, every computed mode; OUT/view.html, the interactive view of the same fields."""
+    corner and its assembly, every computed mode; OUT/view.html, the interactive view of the same fields.
+    ``shapes``: the modes' merged displacement fields when the caller has them (the VTU files' own)."""
     from . import render
 
     folder = Path(folder)
@@ -113,10 +115,10 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None):
     if stage:
         render.assembly(static.fields, folder / "pictures" / "plan.png", f"{name}: the assembly",
                         render.stage_extras(system, size=size))
-    shapes, listed = [], []
-    if modes is not None:
-        shapes = [merged(system.fields(modes.shapes[:, k]))[1] for k in range(modes.shapes.shape[1])]
-        listed = analysis.results["modes"]
+    listed = analysis.results["modes"] if modes is not None else []
+    if shapes is None:
+        shapes = [merged(system.fields(modes.shapes[:, k]))[1] for k in range(modes.shapes.shape[1])] \
+            if modes is not None else []
     # the modes' grid and the interactive view from one decimated surface: a mode's shape needs no million faces
     # at 500 px (the stress pictures above keep every face: a peak does)
     if not (static.loaded or shapes):
