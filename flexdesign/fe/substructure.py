@@ -663,8 +663,12 @@ class AssembledStage:
                 for part, E, e0, (_, _, held_stress) in self._thermal_parts(temperature)]
 
     def placed_mesh(self, part: PlacedPart) -> Mesh:
-        return Mesh(part.element.points @ part.rotation.T + part.offset, part.element.elements,
-                    part.element.element_type)
+        """The part's mesh where the stage puts it, made once per part (every recovered field reads it)."""
+        placed = self.__dict__.setdefault("_placed_meshes", {})
+        if part.name not in placed:
+            placed[part.name] = Mesh(part.element.points @ part.rotation.T + part.offset, part.element.elements,
+                                     part.element.element_type)
+        return placed[part.name]
 
     @property
     def total_mass(self) -> float:

@@ -67,7 +67,7 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
         entries, shapes = [], []
         if modes is not None:
             for k in range(modes.shapes.shape[1]):
-                _, shape, _ = merged(analysis.system.fields(modes.shapes[:, k]))
+                shape = np.vstack([f.displacement for f in analysis.system.fields(modes.shapes[:, k])])
                 shapes.append(shape)
                 m = analysis.results["modes"][k]
                 name = f"mode_{k + 1:02d}.vtu"
@@ -117,8 +117,8 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None, shape
                         render.stage_extras(system, size=size))
     listed = analysis.results["modes"] if modes is not None else []
     if shapes is None:
-        shapes = [merged(system.fields(modes.shapes[:, k]))[1] for k in range(modes.shapes.shape[1])] \
-            if modes is not None else []
+        shapes = [np.vstack([f.displacement for f in system.fields(modes.shapes[:, k])])
+                  for k in range(modes.shapes.shape[1])] if modes is not None else []
     # the modes' grid and the interactive view from one decimated surface: a mode's shape needs no million faces
     # at 500 px (the stress pictures above keep every face: a peak does)
     if not (static.loaded or shapes):
