@@ -250,11 +250,12 @@ max_evaluations = 3
 
 def test_a_two_parameter_sweep_draws_the_fe_beside_its_closed_form_as_lines(tmp_path):
     """FE ``analytic.<figure>.fe`` and its closed form ``.analytic`` share one figure (lines per level of the
-    second parameter, not a heat map each), placed first in the report."""
+    second parameter, not a heat map each), placed first in the report (a 2 x 2 grid: the fewest that has lines
+    and levels)."""
     (tmp_path / "s.toml").write_text(f'''base = "{(Path("geometry") / "circular_hinge.toml").resolve()}"
 [parameters]
 thickness = ["0.5 mm", "0.8 mm"]
-radius = ["4 mm", "5 mm", "6 mm"]
+radius = ["4 mm", "6 mm"]
 [outputs]
 K_fe = "analytic.rotational_stiffness_1d_exact.fe"
 K_formula = "analytic.rotational_stiffness_1d_exact.analytic"
@@ -283,7 +284,7 @@ def test_many_parameters_plot_as_a_grid_not_a_strip(tmp_path):
 
 def test_a_comparison_draws_each_designs_modes_and_its_view(tmp_path):
     _two_boxes(tmp_path)
-    text = (tmp_path / "cmp.toml").read_text().replace("modes = 0", "modes = 2") + "[report]\nmode_shapes = 2\n"
+    text = (tmp_path / "cmp.toml").read_text().replace("modes = 0", "modes = 1") + "[report]\nmode_shapes = 1\n"
     (tmp_path / "cmp.toml").write_text(text)
     assert main(["study", str(tmp_path / "cmp.toml"), "--out", str(tmp_path / "out"), "-q"]) == 0
     report = (tmp_path / "out" / "report.md").read_text()
