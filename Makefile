@@ -28,8 +28,8 @@ install: system $(BIN)/python
 run: install  # the main job: studies/li2021.toml (a finished point is reused; delete reports/li2021 to redo it)
 	$(BIN)/flexdesign study studies/li2021.toml --out reports/li2021 --workers 2 --resume
 
-test: install
-	$(BIN)/python -m pytest -q
+test: install  # on two processes (pytest-xdist): CI's two cores
+	$(BIN)/python -m pytest -q -n 2
 
 benchmark: install  # the slow tests (convergence series, the monolithic comparisons), then flexdesign against CalculiX
 	$(BIN)/python -m pytest -q -m slow
