@@ -128,3 +128,18 @@ def test_the_view_is_written_with_no_network(tmp_path, monkeypatch):
                      modes_results=[{"frequency_hz": 100.0, "label": "rz"}], title="cube", poly=cube)
     index = _scene(tmp_path / "view.html")
     assert len(_field(index, "|u|")) >= 8
+
+
+def test_a_renderer_that_fails_costs_the_pictures_only(tmp_path, monkeypatch, capsys):
+    from flexdesign.report import files
+
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("no EGL display")
+
+    monkeypatch.setattr(files, "write_pictures", broken)
+    result = flexdesign.analyze("geometry/cantilever.toml", modes=1, **{"mesh.size": "5 mm"})
+    result.write(tmp_path / "out", pictures=True)
+    err = capsys.readouterr().err
+    assert "pictures: not drawn (RuntimeError: no EGL display)" in err and err.count("\n") == 1
+    assert (tmp_path / "out" / "results.json").is_file() and (tmp_path / "out" / "static.vtu").is_file()
+    assert (tmp_path / "out" / "report.md").is_file()

@@ -82,7 +82,14 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
             jobs.append(pool.submit(write_vtu, folder / "full_stroke.vtu", corner[0],
                                     {"displacement_m": corner[1], "von_mises_pa": corner[2]}))
         if pictures:
-            write_pictures(folder, analysis, (mesh, u, vm), corner, shapes)
+            try:
+                write_pictures(folder, analysis, (mesh, u, vm), corner, shapes)
+            except Exception as exc:  # noqa: BLE001 -- a renderer that cannot start must not cost the results
+                import sys
+
+                print(f"pictures: not drawn ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
+                      "results.json, report.md and the VTU files are written; --no-pictures skips them",
+                      file=sys.stderr)
         for job in jobs:
             job.result()  # a writer's error, raised here
 
