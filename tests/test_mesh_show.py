@@ -46,6 +46,17 @@ def test_show_writes_png(write_toml, tmp_path):
     out = tmp_path / "hinge.png"
     assert main(["show", str(write_toml(HINGE)), "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+    # read back: the part drawn (not blank), in frame (the outer rows and columns white), its regions coloured
+    import matplotlib.colors
+    import matplotlib.image
+
+    body = matplotlib.image.imread(str(out))[60:, :, :3]  # below the title
+    drawn = np.any(body < 0.9, axis=2)
+    assert 0.05 < drawn.mean() < 0.8
+    assert not drawn[-3:].any() and not drawn[:, :3].any()
+    saturated = (body.max(axis=2) - body.min(axis=2)) > 0.25
+    hues = np.unique(np.round(matplotlib.colors.rgb_to_hsv(body[saturated])[:, 0] * 12))
+    assert saturated.mean() > 0.02 and len(hues) >= 2
 
 
 def test_unknown_mesh_format(write_toml, tmp_path, capsys):
