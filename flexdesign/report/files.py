@@ -129,6 +129,8 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None, shape
     # the modes' grid and the interactive view from one decimated surface: a mode's shape needs no million faces
     # at 500 px (the stress pictures above keep every face: a peak does)
     if not (static.loaded or shapes):
+        if not any((folder / "pictures").iterdir()):
+            (folder / "pictures").rmdir()  # nothing drawn: no empty folder either
         return  # nothing moves: no modes' grid, no view
     small = render.decimated(mesh, {"displacement_m": u, "von_mises_pa": vm,
                                     **{f"mode_{k}": shape for k, shape in enumerate(shapes)}})
