@@ -532,8 +532,7 @@ def _analysis_verbs(sub):
                    "instead of from superelements")
     a.add_argument("--cache", default=None, help="superelement cache folder (default $FLEXDESIGN_CACHE or "
                    "~/.cache/flexdesign)")
-    a.add_argument("--no-pictures", action="store_true",
-                   help="skip the rendered pictures (deformed shape, stress, modes) and view.html")
+    a.add_argument("--no-pictures", action="store_true", help="skip the pictures (stress, modes) and view.html")
     a.add_argument("--nonlinear", action="store_true", help="also geometrically nonlinear statics (the loads ramped; "
                    "with [analysis] stroke the stroke curve); a stage runs it on its monolithic model. Exit code 4 "
                    "when the path stops short (a step that does not converge, or a buckling load)")
