@@ -124,8 +124,8 @@ def test_the_view_is_written_with_no_network(tmp_path, monkeypatch):
     corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
     cube = render.polydata(corners, [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]])
     twist = np.cross([0.0, 0.0, 1.0], corners - 0.5) * corners[:, 2:]
-    render.view_html(None, tmp_path / "view.html", mode_shapes=[twist],
-                     modes_results=[{"frequency_hz": 100.0, "label": "rz"}], title="cube", poly=cube)
+    render.view_html(cube, tmp_path / "view.html", mode_shapes=[twist],
+                     modes_results=[{"frequency_hz": 100.0, "label": "rz"}], title="cube")
     index = _scene(tmp_path / "view.html")
     assert len(_field(index, "|u|")) >= 8
 

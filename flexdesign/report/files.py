@@ -27,6 +27,11 @@ def merged(fields: list, arrays: list | None = None):
     return mesh, displacement, stacked
 
 
+def _stacked_displacement(system, state) -> np.ndarray:
+    """A state's displacement over every part's nodes, in the order :func:`merged` stacks the meshes."""
+    return np.vstack([f.displacement for f in system.fields(state)])
+
+
 def _region_arrays(analysis, fields) -> dict:
     """A 0/1 point array per named region of a monolithic model, or per part of a stage from superelements."""
     system = analysis.system
@@ -67,7 +72,7 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
         entries, shapes = [], []
         if modes is not None:
             for k in range(modes.shapes.shape[1]):
-                shape = np.vstack([f.displacement for f in analysis.system.fields(modes.shapes[:, k])])
+                shape = _stacked_displacement(analysis.system, modes.shapes[:, k])
                 shapes.append(shape)
                 m = analysis.results["modes"][k]
                 name = f"mode_{k + 1:02d}.vtu"
@@ -124,7 +129,7 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None, shape
                         render.stage_extras(system, size=size))
     listed = analysis.results["modes"] if modes is not None else []
     if shapes is None:
-        shapes = [np.vstack([f.displacement for f in system.fields(modes.shapes[:, k])])
+        shapes = [_stacked_displacement(system, modes.shapes[:, k])
                   for k in range(modes.shapes.shape[1])] if modes is not None else []
     # the modes' grid and the interactive view from one decimated surface: a mode's shape needs no million faces
     # at 500 px (the stress pictures above keep every face: a peak does)
@@ -136,12 +141,12 @@ def write_pictures(folder: Path, analysis, static_field=None, corner=None, shape
                                     **{f"mode_{k}": shape for k, shape in enumerate(shapes)}})
     mode_fields = [small.point_data[f"mode_{k}"] for k in range(len(shapes))]
     if shapes:
-        render.modes(None, mode_fields, listed, folder / "pictures" / "modes.png", f"{name}: modes", poly=small,
+        render.modes(small, mode_fields, listed, folder / "pictures" / "modes.png", f"{name}: modes",
                      extras=[render.stage_extras(system, modes.shapes[:, k], size) for k in range(len(shapes))]
                      if stage else None)
-    render.view_html(None, folder / "view.html", (small.point_data["displacement_m"],
-                                                  small.point_data["von_mises_pa"]) if static.loaded else None,
-                     mode_fields, listed, name, poly=small)
+    render.view_html(small, folder / "view.html", (small.point_data["displacement_m"],
+                                                   small.point_data["von_mises_pa"]) if static.loaded else None,
+                     mode_fields, listed, name)
 
 
 def _full_stroke_corner(analysis):

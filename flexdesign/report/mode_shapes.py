@@ -35,7 +35,7 @@ def render(npz_path, png_path, title: str = ""):
     from . import render as rendered
 
     data = np.load(npz_path)
-    rendered.modes(None, list(data["shapes"].astype(float)), _modes(data), png_path, title, poly=_surface(data))
+    rendered.modes(_surface(data), list(data["shapes"].astype(float)), _modes(data), png_path, title)
 
 
 def view(npz_path, html_path, title: str = ""):
@@ -43,8 +43,8 @@ def view(npz_path, html_path, title: str = ""):
     from . import render as rendered
 
     data = np.load(npz_path)
-    rendered.view_html(None, html_path, mode_shapes=list(data["shapes"].astype(float)), modes_results=_modes(data),
-                       title=title, poly=_surface(data))
+    rendered.view_html(_surface(data), html_path, mode_shapes=list(data["shapes"].astype(float)),
+                       modes_results=_modes(data), title=title)
 
 
 def _modes(data) -> list[dict]:

@@ -256,19 +256,17 @@ def _dominant(fractions: dict) -> str:
     return f", effective mass {100 * fractions[dof]:.0f} % in {dof}"
 
 
-def modes(mesh, shapes: list, modes_results: list, path, title: str, columns: int = 3, poly=None, extras=None):
+def modes(poly, shapes: list, modes_results: list, path, title: str, columns: int = 3, extras=None):
     """Every given mode in a grid: the shape (largest displacement at :data:`DEFORMATION` of the size) over
     the undeformed outline, coloured by |u| normalised, titled with its frequency, label and the direction of
-    its largest effective mass.  ``poly``: the surface already made (``shapes`` then at its points);
-    ``extras``: per mode, what :func:`deformed` takes (a stage's movable part moving with the mode)."""
-    poly = surface(mesh) if poly is None else poly
-    nodes = poly.point_data["node"] if mesh is not None else None
+    its largest effective mass.  ``poly``: the outer surface (:func:`surface`, :func:`decimated`), ``shapes``
+    at its points; ``extras``: per mode, what :func:`deformed` takes (a stage's movable part moving with it)."""
     n = len(shapes)
     columns = 2 if n == 4 else min(columns, n)  # four modes as 2 x 2, not 3 + 1
     rows = -(-n // columns)
     p = plotter(shape=(rows, columns), size=(520 * columns, 470 * rows + 40))
     for k, u in enumerate(shapes):
-        u = np.asarray(u, float)[nodes] if nodes is not None else np.asarray(u, float)
+        u = np.asarray(u, float)
         p.subplot(k // columns, k % columns)
         moved = poly.copy()
         scale = _scale(poly.points, u)
@@ -409,13 +407,13 @@ def _decimated(poly, faces: int = MAX_VIEW_FACES):
     return small
 
 
-def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: str = "", poly=None):
+def view_html(poly, path, static=None, mode_shapes=(), modes_results=(), title: str = ""):
     """``DIR/view.html``: the outer surface (decimated to about :data:`MAX_VIEW_FACES` triangles) in one
     self-contained vtk.js page (:func:`export_html`: no server, no network; turn, zoom and pan with the
     mouse).  The static state deformed and coloured by von Mises (MPa) and every mode (coloured by |u|) are laid
     out side by side, each over its undeformed outline and named by a 3-D label (the exported viewer has no
-    list to choose objects from: what is hidden is not exported).  ``poly``: the surface already made
-    (``static`` and ``mode_shapes`` then at its points; ``mesh`` unused)."""
+    list to choose objects from: what is hidden is not exported).  ``poly``: the outer surface
+    (:func:`surface`, :func:`decimated`), ``static`` and ``mode_shapes`` at its points."""
     pv = pyvista_module()
     shown = []  # (name, displacement, scalars name, scalars, colour map)
     if static is not None:
@@ -423,11 +421,10 @@ def view_html(mesh, path, static=None, mode_shapes=(), modes_results=(), title: 
     for k, (u, m) in enumerate(zip(mode_shapes, modes_results)):
         name = f"mode {k + 1}: {m['frequency_hz']:.5g} Hz {m.get('label', '')}"
         shown.append((name, u, "|u|", np.linalg.norm(np.asarray(u, float), axis=1), MODE_MAP))
-    base = surface(mesh) if poly is None else poly.copy()
-    nodes = base.point_data["node"] if poly is None else np.arange(base.n_points)
+    base = poly.copy()
     for k, (_, u, _, values, _) in enumerate(shown):
-        base.point_data[f"u{k}"] = np.asarray(u, float)[nodes]
-        base.point_data[f"s{k}"] = np.asarray(values, float)[nodes]
+        base.point_data[f"u{k}"] = np.asarray(u, float)
+        base.point_data[f"s{k}"] = np.asarray(values, float)
     small = _decimated(base)
     size = float(np.ptp(small.points, axis=0).max())
     columns = 3 if len(shown) > 4 else max(len(shown), 1)
