@@ -257,6 +257,33 @@ def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
     assert "finite differences for fz <= 2" in (tmp_path / "fd" / "report.md").read_text()
 
 
+def test_slsqp_splits_a_max_of_abs_into_smooth_constraints(tmp_path):
+    """A two-sided bound written as the designs in studies/ write it, max(abs(k / k0 - 1), ...) <= 2 %: SLSQP
+    sees one smooth constraint per side and argument (gradients.smooth_pieces), so minimising the mass lands
+    on the lower side, k = 0.98 k0 with the height on its bound (k ~ w h^3, mass ~ w h), the never-binding
+    argument ignored."""
+    import csv
+
+    (tmp_path / "box.toml").write_text("\n".join([
+        'kind = "box"', 'material = "steel"', 'length = "40 mm"', 'width = "4 mm"', 'height = "3 mm"',
+        '[mesh]', 'size = "2 mm"', '[[fix]]', 'region = "xmin"', '[[reference]]', 'name = "tip"',
+        'region = "xmax"', 'coupling = "averaging"', '[[load]]', 'reference = "tip"',
+        'force = ["0 N", "0 N", "-1 N"]']))
+    (tmp_path / "study.toml").write_text("\n".join([
+        'base = "box.toml"', 'constraints = ["k_error <= 0.02"]', '[parameters]',
+        'height = {low = "2 mm", high = "4 mm"}', 'width = {low = "2 mm", high = "6 mm"}', '[optimize]',
+        'minimize = "mass"', 'method = "SLSQP"', 'max_evaluations = 20', '[analysis]', 'modes = 1',
+        '[outputs]', 'mass = "mass_kg"', 'k = "references.tip.stiffness.2.2"',
+        'k_error = "max(abs(k / 5e5 - 1), 0.1 * mass)"']))
+    run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "study.toml"), "--out",
+                          str(tmp_path / "out"), "-q"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    best = next(r for r in rows if r["best"] == "True")
+    assert float(best["param.height"].split()[0]) == pytest.approx(4.0, abs=1e-6)
+    assert float(best["k"]) == pytest.approx(0.98 * 5e5, rel=1e-3) and len(rows) <= 15
+
+
 def test_study_scatter_gives_every_output_its_band(tmp_path):
     """A study's [tolerance]: each point's outputs get .p05, .p95 and .std from its linear budget, which
     constraints use; the band holds the nominal, a ratio without a sensitivity gets none (nan), and a

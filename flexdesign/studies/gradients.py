@@ -46,7 +46,13 @@ def _constant(path: str, results: dict) -> bool:
 
 def expression_gradient(expression: str, values: dict, grads: dict):
     """The gradient of an expression over outputs (None where one of them has none)."""
-    names = {n.id for n in ast.walk(ast.parse(expression, mode="eval")) if isinstance(n, ast.Name)} & set(values)
+    # a statistic (``J_error.p95``) is the name J_error__p95 to the engine: its own gradient, not J_error's
+    values = {outs.plain(k): v for k, v in values.items()}
+    grads = {outs.plain(k): v for k, v in grads.items()}
+    names = {n.id for n in ast.walk(ast.parse(outs.plain(expression), mode="eval")) if isinstance(n, ast.Name)}
+    names -= set(outs.FUNCTIONS)
+    if names - set(values):
+        return None
     total = None
     for name in sorted(names):
         g = grads.get(name)
@@ -82,9 +88,58 @@ def margin_gradients(constraints: list, values: dict, grads: dict, n: int) -> li
     return out
 
 
+def smooth_pieces(constraints: list, outputs: dict) -> list[tuple]:
+    """Each constraint as the smooth constraints it stands for, for a gradient optimiser: the study's
+    expression outputs written out down to the key-path outputs they read, then a ``max`` on the small side
+    (or a ``min`` on the large side) one constraint per argument, and ``abs(e) <= c`` as ``e <= c`` and
+    ``-e <= c``.  A max's gradient jumps where its arguments cross; a linearisation of it (SLSQP's, each
+    step) sees only the argument that is largest here, and steps past where another takes over.
+    Returns (small side, op, large side, index of the constraint it came from), as expression texts.
+
+    >>> smooth_pieces([("e", "<=", "0.1")], {"a": "x", "e": "max(abs(a - 1), b)", "b": "y"})
+    [('a - 1', '<=', '0.1', 0), ('-(a - 1)', '<=', '0.1', 0), ('b', '<=', '0.1', 0)]
+    """
+    out = []
+    for index, (left, op, right) in enumerate(constraints):
+        small, large = (left, right) if op == "<=" else (right, left)
+        for s in _upper_pieces(_inlined(small, outputs)):
+            for g in _lower_pieces(_inlined(large, outputs)):
+                s_text, g_text = ast.unparse(s), ast.unparse(g)
+                out.append((s_text, "<=", g_text, index) if op == "<=" else (g_text, ">=", s_text, index))
+    return out
+
+
+def _inlined(text: str, outputs: dict) -> ast.AST:
+    """The expression's tree with every expression output replaced by its own (inlined) tree."""
+    class Inline(ast.NodeTransformer):
+        def visit_Name(self, node):
+            what = outputs.get(node.id)
+            return _inlined(what, outputs) if isinstance(what, str) and outs.is_expression(what) else node
+
+    return Inline().visit(ast.parse(outs.plain(text), mode="eval").body)
+
+
+def _call(node, name: str) -> bool:
+    return isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == name
+
+
+def _upper_pieces(node) -> list:
+    """Expressions whose largest is ``node``'s value, so that node <= c holds iff each of them does."""
+    if _call(node, "max"):
+        return [p for a in node.args for p in _upper_pieces(a)]
+    if _call(node, "abs") and len(node.args) == 1:
+        return [*_upper_pieces(node.args[0]), ast.UnaryOp(ast.USub(), node.args[0])]
+    return [node]
+
+
+def _lower_pieces(node) -> list:
+    """Expressions whose smallest is ``node``'s value (c <= node iff c <= each of them)."""
+    return [p for a in node.args for p in _lower_pieces(a)] if _call(node, "min") else [node]
+
+
 def to_unit_cube(gradient, spans_si: np.ndarray):
     """d f / d x of the unit cube (x = (p - low) / (high - low)): d f / d p times each range's span in SI."""
     return None if gradient is None else np.asarray(gradient) * spans_si
 
 
-__all__ = ["expression_gradient", "margin_gradients", "output_gradients", "to_unit_cube"]
+__all__ = ["expression_gradient", "margin_gradients", "output_gradients", "smooth_pieces", "to_unit_cube"]

@@ -60,6 +60,9 @@ class _Search:
         self.scale = None
         self.message = ""
         self.differenced: set = set()  # what had no sensitivity and was differenced instead
+        # a gradient method's constraints: the study's, split into smooth pieces, each scaled by its bound
+        self.pieces = gradient_pieces(study, constraints) if spans is not None else []
+        self.piece_scales = None
 
     def evaluate(self, x) -> dict:
         x = np.clip(np.asarray(x, float), 0.0, 1.0)
@@ -75,12 +78,21 @@ class _Search:
         # a nan or inf objective (an output that could not be computed here, allowed by allow_missing) is a
         # failed point to the search, never a number COBYLA compares
         ok = r["status"] == "ok" and isinstance(value, (int, float)) and math.isfinite(value)
-        if ok and self.scale is None:
-            self.scale = max(abs(value), 1e-300)
         margins = outs.constraint_margins(self.constraints, r) if ok else [None] * len(self.constraints)
         r["_objective"], r["_margins"] = (opt.sense * value if ok else None), margins
         if self.spans is not None:
-            r["_gradients"] = self._gradients(b.jobs[0]) if ok else None
+            triples = [p[:3] for p in self.pieces]
+            r["_pieces"] = outs.constraint_margins(triples, r) if ok else [None] * len(triples)
+            r["_gradients"] = self._gradients(b.jobs[0], triples) if ok else None
+            if ok and self.piece_scales is None:
+                self.piece_scales = [_bound_scale(t, r) for t in triples]
+        if ok and self.scale is None:
+            self.scale = max(abs(value), 1e-300)
+            objective_gradient = (r.get("_gradients") or (None,))[0]
+            if objective_gradient is not None:
+                # SLSQP's first step is the scaled objective's negative gradient (its Hessian starts as the
+                # identity): scaled so that no parameter moves further than initial_step of its range at once
+                self.scale = max(self.scale, float(np.max(np.abs(objective_gradient))) / opt.initial_step)
         self.memo[key] = r
         self.evaluations.append(r)
         if self.progress:
@@ -88,9 +100,9 @@ class _Search:
                 self.progress.advance(r["status"] != "ok", note=f"start {self.index + 1}")
         return r
 
-    def _gradients(self, j):
-        """(objective gradient, [margin gradients]) in the unit cube from the point's sensitivities; None where
-        an output has none (differenced then)."""
+    def _gradients(self, j, constraints):
+        """(objective gradient, [margin gradients of ``constraints``]) in the unit cube from the point's
+        sensitivities; None where an output has none (differenced then)."""
         from . import gradients
         from .jobs import finished
 
@@ -99,7 +111,7 @@ class _Search:
         grads = gradients.output_gradients(self.study.outputs, results, keys)
         values = outs.collect(self.study.outputs, results)
         objective = grads.get(self.study.optimize.objective)
-        margins = gradients.margin_gradients(self.constraints, values, grads, len(keys))
+        margins = gradients.margin_gradients(constraints, values, grads, len(keys))
         return (gradients.to_unit_cube(objective, self.spans),
                 [gradients.to_unit_cube(g, self.spans) for g in margins])
 
@@ -125,15 +137,15 @@ class _Search:
             return self._differenced(x, self.objective, self.study.optimize.objective)
         return self.study.optimize.sense * g[0] / (self.scale or 1.0)
 
-    def margin_gradient(self, k):
+    def piece_gradient(self, k):
         def dg(x):
             r = self.evaluate(x)
             g = r.get("_gradients")
             if r["_objective"] is None or g is None:
                 return np.zeros(len(x))
             if g[1][k] is None:
-                return self._differenced(x, self.margin(k), self.study.constraints[k])
-            return g[1][k] / (self.scale or 1.0)
+                return self._differenced(x, self.piece(k), self.study.constraints[self.pieces[k][3]])
+            return g[1][k] / self.piece_scales[k]
         return dg
 
     def objective(self, x) -> float:
@@ -154,6 +166,12 @@ class _Search:
             return -1.0 if m is None or not math.isfinite(m) else m / (self.scale or 1.0)
         return g
 
+    def piece(self, k):
+        def g(x):
+            m = self.evaluate(x)["_pieces"][k]
+            return -1.0 if m is None or not math.isfinite(m) else m / self.piece_scales[k]
+        return g
+
     def run(self):
         from scipy.optimize import minimize
 
@@ -162,24 +180,45 @@ class _Search:
         if opt.method in ("COBYLA", "COBYQA"):
             constraints = [{"type": "ineq", "fun": self.margin(k)} for k in k_all]
         elif opt.method == "SLSQP":
-            constraints = [{"type": "ineq", "fun": self.margin(k), "jac": self.margin_gradient(k)} for k in k_all]
+            self.evaluate(self.x0)  # the pieces' scales
+            constraints = [{"type": "ineq", "fun": self.piece(k), "jac": self.piece_gradient(k)}
+                           for k in range(len(self.pieces))]
         elif opt.method == "trust-constr":
             from scipy.optimize import NonlinearConstraint
 
-            constraints = [NonlinearConstraint(self.margin(k), 0.0, np.inf, jac=lambda x, k=k: self.margin_gradient(k)(x)[None, :])
-                           for k in k_all]
+            self.evaluate(self.x0)
+            constraints = [NonlinearConstraint(self.piece(k), 0.0, np.inf,
+                                               jac=lambda x, k=k: self.piece_gradient(k)(x)[None, :])
+                           for k in range(len(self.pieces))]
         else:
             constraints = []
         n = opt.max_evaluations  # each method's names for its evaluation budget and first step (unit cube)
         step = opt.initial_step
         options = {"COBYLA": {"maxiter": n, "rhobeg": step}, "COBYQA": {"maxfev": n, "initial_tr_radius": step},
                    "Nelder-Mead": {"maxfev": n}, "Powell": {"maxfev": n}, "SLSQP": {"maxiter": n},
-                   "trust-constr": {"maxiter": n}}[opt.method]
+                   "trust-constr": {"maxiter": n, "initial_tr_radius": step}}[opt.method]
         gradient = self.gradient if self.spans is not None else None
         result = minimize(self.objective, self.x0, method=opt.method, jac=gradient, bounds=[(0.0, 1.0)] * len(self.x0),
                           constraints=constraints, options=options)
         self.message = str(result.message)
         return self
+
+
+def gradient_pieces(study, constraints: list) -> list[tuple]:
+    """The smooth constraints a gradient method sees (:func:`.gradients.smooth_pieces`)."""
+    from .gradients import smooth_pieces
+
+    return smooth_pieces(constraints, study.outputs)
+
+
+def _bound_scale(constraint: tuple, values: dict) -> float:
+    """A piece's margin is divided by its bound's size (the right side's value, else the left's, else 1), so
+    that a force in newtons and a frequency error weigh alike in the search."""
+    for side in (constraint[2], constraint[0]):
+        v = outs.evaluate(side, values, "constraints")
+        if v is not None and math.isfinite(v) and abs(v) > 1e-12:
+            return abs(float(v))
+    return 1.0
 
 
 def _closest(constraints: list, evaluations: list, texts: list, n: int = 3) -> list[dict]:
@@ -218,7 +257,7 @@ def optimise(study, constraints: list, out, executor, resume: bool, cache: str |
     best = _best(evaluations)
     for r in evaluations:
         r["best"] = r is best
-        r.pop("_objective"), r.pop("_margins"), r.pop("_gradients", None)
+        r.pop("_objective"), r.pop("_margins"), r.pop("_gradients", None), r.pop("_pieces", None)
     summary = {"objective": opt.objective, "sense": "minimise" if opt.sense > 0 else "maximise", "method": opt.method,
                "evaluations": len(evaluations), "starts": len(searches),
                "scipy_message": "; ".join(f"start {s.index + 1}: {s.message}" for s in searches),

@@ -32,7 +32,7 @@ MAX_NODES = 400
 
 _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
            ast.Pow: operator.pow}
-_FUNCTIONS = {"abs": abs, "min": min, "max": max, "sqrt": math.sqrt, "log": math.log, "exp": math.exp,
+FUNCTIONS = {"abs": abs, "min": min, "max": max, "sqrt": math.sqrt, "log": math.log, "exp": math.exp,
               "log10": math.log10}
 
 
@@ -98,7 +98,7 @@ STATISTICS = ("p05", "p95", "std")  # an output's scatter under a study's [toler
 _STATISTIC = re.compile(r"\b([A-Za-z_]\w*)\.(" + "|".join(STATISTICS) + r")\b")
 
 
-def _plain(text: str) -> str:
+def plain(text: str) -> str:
     """``name.p95`` as the expression engine's name ``name__p95``."""
     return _STATISTIC.sub(r"\1__\2", text)
 
@@ -121,16 +121,16 @@ def parse(expression: str, names, where: str = "outputs") -> ast.Expression:
     abs min max sqrt log log10 exp."""
     if len(expression) > MAX_EXPRESSION:
         raise InputError(f"{where}: an expression of {len(expression)} characters (allowed at most {MAX_EXPRESSION})")
-    names = {_plain(n) for n in names}
+    names = {plain(n) for n in names}
     try:
-        tree = ast.parse(_plain(expression), mode="eval")
+        tree = ast.parse(plain(expression), mode="eval")
     except SyntaxError:
         raise InputError(f"{where}: cannot parse the expression {expression!r}") from None
     nodes = list(ast.walk(tree))
     if len(nodes) > MAX_NODES:
         raise InputError(f"{where}: {expression!r} is too long (allowed at most {MAX_NODES} terms)")
     for node in nodes:
-        if isinstance(node, ast.Name) and node.id not in names and node.id not in _FUNCTIONS:
+        if isinstance(node, ast.Name) and node.id not in names and node.id not in FUNCTIONS:
             name = _STATISTIC.sub(r"\1.\2", node.id.replace("__", ".")) if "__" in node.id else node.id
             if name != node.id:
                 raise InputError(f"{where}: {expression!r} uses {name!r}, an output's scatter statistic: it needs "
@@ -147,9 +147,9 @@ def parse(expression: str, names, where: str = "outputs") -> ast.Expression:
         allowed = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Constant, ast.Load,
                    ast.USub, ast.UAdd, *_BINARY)
         if not isinstance(node, allowed) or (isinstance(node, ast.Call) and (
-                not isinstance(node.func, ast.Name) or node.func.id not in _FUNCTIONS or node.keywords)):
+                not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS or node.keywords)):
             raise InputError(f"{where}: {expression!r}: only numbers, output names, + - * / ** and "
-                             f"{sorted(_FUNCTIONS)} are allowed")
+                             f"{sorted(FUNCTIONS)} are allowed")
     return tree
 
 
@@ -163,7 +163,7 @@ def evaluate(expression: str, names: dict, where: str = "outputs"):
 def evaluate_with_reason(expression: str, names: dict, where: str = "outputs"):
     """(value, "") for a finite value; (nan or inf, why) when the arithmetic has none (a division by zero, an
     overflow, a math domain error, an operand that is itself nan); (None, why) when an operand is missing."""
-    names = {_plain(k): v for k, v in names.items()}
+    names = {plain(k): v for k, v in names.items()}
     tree = parse(expression, names, where)
     missing = []
 
@@ -177,7 +177,7 @@ def evaluate_with_reason(expression: str, names: dict, where: str = "outputs"):
         return None
 
     try:
-        value = _walk(tree, operand, _FUNCTIONS)
+        value = _walk(tree, operand, FUNCTIONS)
     except ZeroDivisionError:
         return math.nan, "division by zero"
     except OverflowError:  # 9.0 ** 1e9: the float range
@@ -208,7 +208,7 @@ def evaluate_samples(expression: str, names: dict):
     >>> evaluate_samples("max(abs(a - 1), b)", {"a": np.array([0.5, 1.2]), "b": np.array([0.1, 0.1])}).round(3).tolist()
     [0.5, 0.2]
     """
-    names = {_plain(k): v for k, v in names.items()}
+    names = {plain(k): v for k, v in names.items()}
     tree = parse(expression, names)
 
     def operand(name):
@@ -245,7 +245,7 @@ class _NotFinite(ArithmeticError):
 def _constant_subexpressions(tree):
     """The largest subtrees that use no output name (evaluated when the study loads)."""
     def uses_names(node):
-        return any(isinstance(n, ast.Name) and n.id not in _FUNCTIONS for n in ast.walk(node))
+        return any(isinstance(n, ast.Name) and n.id not in FUNCTIONS for n in ast.walk(node))
 
     todo, found = [tree.body], []
     while todo:
@@ -285,7 +285,7 @@ def _check_constants(tree, expression: str, where: str):
                              f"{where}: {ast.unparse(node)} in {expression!r} has no finite value ({reason})")
     for node in ast.walk(tree):
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and not any(
-                isinstance(n, ast.Name) and n.id not in _FUNCTIONS for n in ast.walk(node.right)):
+                isinstance(n, ast.Name) and n.id not in FUNCTIONS for n in ast.walk(node.right)):
             if evaluate_with_reason(ast.unparse(node.right), {}, where)[0] == 0:
                 raise InputError(f"{where}: {expression!r} divides by {ast.unparse(node.right)}, which is zero")
 
