@@ -29,6 +29,7 @@ class LinearLoop:
     remnant: np.ndarray | None = None  # the switching remnant's cross-spectral density on spectral_grid
     # deterministic source -> (t s, (n, 3) true pose error SI): the loop's response along the trajectory
     deterministic: dict = field(default_factory=dict)
+    _resolvents: dict = field(default_factory=dict, repr=False, compare=False)  # the last grid's 1 / (z - w)
 
     def columns(self, group: str) -> slice:
         return columns(group)
@@ -49,7 +50,10 @@ class LinearLoop:
         c, r = self.columns(group), self.rows[output]
         z = np.exp(2j * np.pi * np.asarray(f_hz) * self.dt)
         w, CV, VB = self._modal
-        out = (CV[r][None] * (1.0 / (z[:, None] - w[None, :]))[:, None, :]) @ VB[:, c] + self.D[r, c][None]
+        # sum_k CV[i, k] VB[k, j] / (z - w_k): one product of the (n_f, n) resolvent with the (n, 9) outer products
+        outer = (CV[r].T[:, :, None] * VB[:, c][:, None, :]).reshape(len(w), -1)
+        out = (self._resolvent(z) @ outer).reshape(len(z), r.stop - r.start, c.stop - c.start)
+        out += self.D[r, c][None]
         probe = np.unique(np.linspace(0, len(z) - 1, 9).astype(int))
         exact = self._solved(z[probe], c, r)
         if np.max(np.abs(out[probe] - exact)) <= 1e-5 * max(np.max(np.abs(exact)), 1e-300):
@@ -57,6 +61,14 @@ class LinearLoop:
         for k in range(0, len(z), 256):  # (nearly) defective: solves, in chunks
             out[k:k + 256] = self._solved(z[k:k + 256], c, r)
         return out
+
+    def _resolvent(self, z: np.ndarray) -> np.ndarray:
+        """1 / (z - w_k) on the frequencies z, kept for the next group's response on the same grid (a spectrum
+        takes several groups' responses on one grid)."""
+        key = (len(z), complex(z[0]), complex(z[-1])) if len(z) else (0,)
+        if self._resolvents.get("key") != key:
+            self._resolvents.update(key=key, value=1.0 / (z[:, None] - self._modal[0][None, :]))
+        return self._resolvents["value"]
 
     def _solved(self, z: np.ndarray, c: slice, r: slice) -> np.ndarray:
         eye = np.eye(len(self.A))
