@@ -257,11 +257,13 @@ def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
     assert "finite differences for fz <= 2" in (tmp_path / "fd" / "report.md").read_text()
 
 
-def test_slsqp_splits_a_max_of_abs_into_smooth_constraints(tmp_path):
-    """A two-sided bound written as the designs in studies/ write it, max(abs(k / k0 - 1), ...) <= 2 %: SLSQP
-    sees one smooth constraint per side and argument (gradients.smooth_pieces), so minimising the mass lands
-    on the lower side, k = 0.98 k0 with the height on its bound (k ~ w h^3, mass ~ w h), the never-binding
-    argument ignored."""
+@pytest.mark.parametrize("method", ["SLSQP", "trust-constr"])
+def test_gradient_methods_split_a_max_of_abs_into_smooth_constraints(tmp_path, method):
+    """A two-sided bound written as the designs in studies/ write it, max(abs(k / k0 - 1), ...) <= 2 %: the
+    search sees one smooth constraint per side and argument (gradients.smooth_pieces), so minimising the mass
+    lands on the lower side, k = 0.98 k0 with the height on its bound (k ~ w h^3, mass ~ w h), the
+    never-binding argument ignored.  trust-constr's interior point approaches the bounds from inside (the height
+    within 1 % of its bound in its 20 iterations)."""
     import csv
 
     (tmp_path / "box.toml").write_text("\n".join([
@@ -272,7 +274,7 @@ def test_slsqp_splits_a_max_of_abs_into_smooth_constraints(tmp_path):
     (tmp_path / "study.toml").write_text("\n".join([
         'base = "box.toml"', 'constraints = ["k_error <= 0.02"]', '[parameters]',
         'height = {low = "2 mm", high = "4 mm"}', 'width = {low = "2 mm", high = "6 mm"}', '[optimize]',
-        'minimize = "mass"', 'method = "SLSQP"', 'max_evaluations = 20', '[analysis]', 'modes = 1',
+        'minimize = "mass"', f'method = "{method}"', 'max_evaluations = 20', '[analysis]', 'modes = 1',
         '[outputs]', 'mass = "mass_kg"', 'k = "references.tip.stiffness.2.2"',
         'k_error = "max(abs(k / 5e5 - 1), 0.1 * mass)"']))
     run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "study.toml"), "--out",
@@ -280,8 +282,17 @@ def test_slsqp_splits_a_max_of_abs_into_smooth_constraints(tmp_path):
     assert run.returncode == 0, run.stderr
     rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
     best = next(r for r in rows if r["best"] == "True")
-    assert float(best["param.height"].split()[0]) == pytest.approx(4.0, abs=1e-6)
-    assert float(best["k"]) == pytest.approx(0.98 * 5e5, rel=1e-3) and len(rows) <= 15
+    assert abs(float(best["k"]) / 5e5 - 1) <= 0.02 + 1e-9
+    if method == "SLSQP":
+        assert float(best["param.height"].split()[0]) == pytest.approx(4.0, abs=1e-6)
+        assert float(best["k"]) == pytest.approx(0.98 * 5e5, rel=1e-3) and len(rows) <= 15
+    else:  # the optimum's mass: 0.98 k0 at h = 4 mm from k ~ w h^3 through the first point's FE stiffness
+        first = rows[0]
+        h0, w0 = (float(first[f"param.{n}"].split()[0]) for n in ("height", "width"))
+        w_opt = w0 * (0.98 * 5e5 / float(first["k"])) * (h0 / 4.0) ** 3
+        # (beam scaling leaves out the section's shear, ~(h / L)^2: 3 %)
+        assert float(best["mass"]) == pytest.approx(float(first["mass"]) * w_opt * 4.0 / (w0 * h0), rel=0.03)
+        assert float(best["param.height"].split()[0]) == pytest.approx(4.0, rel=0.01)
 
 
 def test_study_scatter_gives_every_output_its_band(tmp_path):

@@ -103,6 +103,10 @@ def state_space(p, switching=np.ones(3), broken=(False, False, False)) -> Linear
     lay = p.layout()
     n, m = lay["size"], INPUTS
     broken = np.asarray(broken, bool)
+    if getattr(p, "columns_at_once", False):  # one call with every unit column of (z, w)
+        eye = np.eye(n + m)
+        z_next, y = p.sample(lay, eye[:n], eye[n:], switching, broken)
+        return LinearLoop(z_next[:, :n], z_next[:, n:], y[:, :n], y[:, n:], p.dt, np.asarray(switching, float))
     zero_w, zero_z = np.zeros(m), np.zeros(n)
     cols_z = [p.sample(lay, col, zero_w, switching, broken) for col in np.eye(n)]
     cols_w = [p.sample(lay, zero_z, col, switching, broken) for col in np.eye(m)]

@@ -55,6 +55,8 @@ class _Parts:
     def layout(self) -> dict:
         return _layout(self)
 
+    columns_at_once = True  # sample() takes every unit column together (state_space)
+
     def sample(self, lay: dict, z, w, switching, broken):
         return _sample(self, lay, z, w, switching, broken)
 
@@ -93,15 +95,16 @@ def _actuator_parts(e) -> _Parts:
 
 # -- one sample of each piece, as linear functions of (state, inputs) ------------------------------------------------
 def _estimate(p: _Parts, state, xm, u_prev, x):
-    """(new state, x_hat, v_hat) of the velocity estimator (:mod:`.estimators`) after one sample."""
+    """(new state, x_hat, v_hat) of the velocity estimator (:mod:`.estimators`) after one sample; every argument
+    a column per case (:func:`_sample`)."""
     est = p.estimator
     if est.method == "true":
         return state, p.J_c_inv @ (p.Cs @ x), p.J_c_inv @ (p.Cr @ x)
     if est.method == "kalman":
-        kal = state.reshape(3, 2)
-        pred = kal @ est.Ad.T + np.outer(u_prev, est.Bd[:, 0])
-        new = pred + (xm - pred[:, 0])[:, None] * est.K
-        return new.ravel(), new[:, 0], new[:, 1]
+        kal = state.reshape(3, 2, -1)  # per axis (position, velocity), per case
+        pred = np.einsum("ab,ibk->iak", est.Ad, kal) + u_prev[:, None, :] * est.Bd[:, 0][None, :, None]
+        new = pred + (xm - pred[:, 0])[:, None, :] * est.K[:, :, None]
+        return new.reshape(6, -1), new[:, 0], new[:, 1]
     prev = state[:3]
     diff = (xm - prev) / p.dt
     if est.method == "backward_difference":
@@ -120,7 +123,7 @@ def _law(p: _Parts, state, e, de, v, switching, remnant):
     law = p.law
     if isinstance(law, SlidingMode):
         S = de + law.lam * e
-        slope = law.gamma + switching * (law.beta + law.delta) / law.eta  # tanh(S/eta) ~ switching S/eta
+        slope = law.gamma + np.asarray(switching)[:, None] * (law.beta + law.delta) / law.eta  # tanh ~ switching S/eta
         return state, (law.T_a / law.k_a) * (slope * S + v / law.T_a + law.lam * de + remnant), S / UM
     integral, prev, d = state[0:3], state[3:6], state[6:9]
     integral = integral + e * law.dt if law.ki else 0.0 * integral  # ki = 0: no integrator left marginal
@@ -129,11 +132,11 @@ def _law(p: _Parts, state, e, de, v, switching, remnant):
     u = law.kp * e + law.ki * integral + law.kd * d
     notch_states = []
     for k, (b, a_) in enumerate(law._filters):
-        z = state[9 + 6 * k: 15 + 6 * k].reshape(2, 3)
+        z = state[9 + 6 * k: 15 + 6 * k].reshape(2, 3, -1)
         y = b[0] * u + z[0]
         notch_states.append(np.concatenate([b[1] * u - a_[1] * y + z[1], b[2] * u - a_[2] * y]))
         u = y
-    return np.concatenate([integral, e.copy(), d, *notch_states]), u, np.zeros(3)
+    return np.concatenate([integral, e.copy(), d, *notch_states]), u, np.zeros_like(e)
 
 
 def _law_size(law) -> int:
@@ -146,7 +149,8 @@ def _layout(p: _Parts) -> dict:
 
 
 def _sample(p: _Parts, lay: dict, z, w, switching, broken):
-    """One servo period of the loop as :func:`flexdesign.sim.kernel.li_loop` runs it: (z next, outputs)."""
+    """One servo period of the loop as :func:`flexdesign.sim.kernel.li_loop` runs it, for many cases at once:
+    states ``z`` (n, K) and inputs ``w`` (m, K), a column each: (z next (n, K), outputs (12, K))."""
     x = z[lay["plant"]]
     S = p.Cs @ x
     filtered = p.sensor_alpha * z[lay["sensor"]] + (1 - p.sensor_alpha) * p.sensor_gain * S
@@ -155,12 +159,12 @@ def _sample(p: _Parts, lay: dict, z, w, switching, broken):
     u_prev = z[lay["applied"]]
     est, x_hat, v_hat = _estimate(p, z[lay["estimator"]], xm, u_prev, x)
     law, u, sliding = _law(p, z[lay["law"]], -x_hat, -v_hat, v_hat, switching, w[6:9])
-    u_in = np.where(broken, w[12:15], u)  # the loop opened at the chosen actuators' inputs
-    line = z[lay["delay"]].reshape(-1, 3)
+    u_in = np.where(np.asarray(broken)[:, None], w[12:15], u)  # the loop opened at the chosen actuators' inputs
+    line = z[lay["delay"]].reshape(-1, 3, z.shape[1])
     applied = line[-1] if p.delay else u_in
-    line = np.vstack([u_in[None], line[:-1]]) if p.delay else line
+    line = np.concatenate([u_in[None], line[:-1]]) if p.delay else line
     x_next = p.Ad @ x + p.Bu @ applied + p.Bd @ w[9:12]
-    z_next = np.concatenate([x_next, filtered, est, law, line.ravel(), applied])
+    z_next = np.concatenate([x_next, filtered, est, law, line.reshape(-1, z.shape[1]), applied])
     return z_next, np.concatenate([p.Cp @ x, p.M_c @ y, u, sliding])
 
 

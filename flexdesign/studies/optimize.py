@@ -89,7 +89,7 @@ class _Search:
         if ok and self.scale is None:
             self.scale = max(abs(value), 1e-300)
             objective_gradient = (r.get("_gradients") or (None,))[0]
-            if objective_gradient is not None:
+            if objective_gradient is not None and opt.method == "SLSQP":
                 # SLSQP's first step is the scaled objective's negative gradient (its Hessian starts as the
                 # identity): scaled so that no parameter moves further than initial_step of its range at once
                 self.scale = max(self.scale, float(np.max(np.abs(objective_gradient))) / opt.initial_step)
