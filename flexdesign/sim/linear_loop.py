@@ -37,7 +37,7 @@ class LinearLoop:
     rows = {"pose": slice(0, 3), "measured": slice(3, 6), "command": slice(6, 9), "sliding": slice(9, 12)}
 
     def stable(self) -> bool:
-        return bool(np.max(np.abs(np.linalg.eigvals(self.A))) < 1.0)
+        return bool(np.max(np.abs(self._modal[0])) < 1.0)  # the eigenvalues the responses use next
 
     @functools.cached_property
     def _modal(self):
