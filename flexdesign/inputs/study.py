@@ -63,8 +63,9 @@ OPTIMIZE = Table("optimize", "minimise or maximise one output over the range par
           "where the search starts", default_doc="the middle of every range"),
     Field("starts", Integer(), 1, "independent searches from spread start points (the first from start)",
           minimum=1, maximum=64),
-    Field("initial_step", Number(), 0.25, "the first step of COBYLA and COBYQA as a fraction of each range (their "
-          "rhobeg and initial trust radius in the unit cube): small to refine a design already near its optimum",
+    Field("initial_step", Number(), 0.25, "the first step as a fraction of each range: COBYLA's rhobeg, COBYQA's and "
+          "trust-constr's initial trust radius in the unit cube, SLSQP's largest first move (its objective scaled "
+          "so); small to refine a design already near its optimum",
           minimum=0.001, maximum=1.0),
 ])
 

@@ -20,7 +20,9 @@ in evaluation order per start, with ``start``, ``evaluation`` and the best feasi
 SLSQP and trust-constr take gradients: every point then computes its design sensitivities by the study's
 parameters (:mod:`flexdesign.analysis.sensitivity`, about one analysis more), and the objective's and each
 constraint's gradient follow from them (:mod:`.gradients`); one without a sensitivity is differenced over the
-unit cube, each step a point, and the summary says which.
+unit cube, each step a point, and the summary says which.  They see each constraint as its smooth pieces (a max
+one constraint per argument, an abs two sides: :func:`.gradients.smooth_pieces`), each divided by its bound; the
+rows, the feasibility and the report judge the study's own constraints.
 """
 
 from __future__ import annotations
