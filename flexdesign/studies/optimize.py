@@ -39,6 +39,7 @@ from ..errors import InputError
 from ..inputs.study import GRADIENT_OPTIMIZERS, split_unit
 from . import outputs as outs
 from . import plan
+from .gradients import smooth_pieces
 from .jobs import prepare, row
 from .sweep import StudyResult, batch, run_batch
 
@@ -63,8 +64,8 @@ class _Search:
         self.message = ""
         self.differenced: set = set()  # what had no sensitivity and was differenced instead
         # a gradient method's constraints: the study's, split into smooth pieces, each scaled by its bound
-        self.pieces = gradient_pieces(study, constraints) if spans is not None else []
-        self.piece_scales = None
+        self.pieces = smooth_pieces(constraints, study.outputs) if spans is not None else []
+        self.piece_scales = None  # from the first point that computes (1 until then)
 
     def evaluate(self, x) -> dict:
         x = np.clip(np.asarray(x, float), 0.0, 1.0)
@@ -147,7 +148,7 @@ class _Search:
                 return np.zeros(len(x))
             if g[1][k] is None:
                 return self._differenced(x, self.piece(k), self.study.constraints[self.pieces[k][3]])
-            return g[1][k] / self.piece_scales[k]
+            return g[1][k] / self._piece_scale(k)
         return dg
 
     def objective(self, x) -> float:
@@ -171,8 +172,11 @@ class _Search:
     def piece(self, k):
         def g(x):
             m = self.evaluate(x)["_pieces"][k]
-            return -1.0 if m is None or not math.isfinite(m) else m / self.piece_scales[k]
+            return -1.0 if m is None or not math.isfinite(m) else m / self._piece_scale(k)
         return g
+
+    def _piece_scale(self, k) -> float:
+        return self.piece_scales[k] if self.piece_scales is not None else 1.0
 
     def run(self):
         from scipy.optimize import minimize
@@ -182,7 +186,7 @@ class _Search:
         if opt.method in ("COBYLA", "COBYQA"):
             constraints = [{"type": "ineq", "fun": self.margin(k)} for k in k_all]
         elif opt.method == "SLSQP":
-            self.evaluate(self.x0)  # the pieces' scales
+            self.evaluate(self.x0)  # the pieces' and the objective's scales, before scipy reads any
             constraints = [{"type": "ineq", "fun": self.piece(k), "jac": self.piece_gradient(k)}
                            for k in range(len(self.pieces))]
         elif opt.method == "trust-constr":
@@ -204,13 +208,6 @@ class _Search:
                           constraints=constraints, options=options)
         self.message = str(result.message)
         return self
-
-
-def gradient_pieces(study, constraints: list) -> list[tuple]:
-    """The smooth constraints a gradient method sees (:func:`.gradients.smooth_pieces`)."""
-    from .gradients import smooth_pieces
-
-    return smooth_pieces(constraints, study.outputs)
 
 
 def _bound_scale(constraint: tuple, values: dict) -> float:
