@@ -338,8 +338,10 @@ def build_hex(g: Diaphragm, mesh_settings):
         points2d, quads, names = morph.plan(gmsh, generate)
         plan_mesher = meshers[0]
     t, zc = g.thickness, g.thickness / 2
-    spans = {"membrane": (0.0, t), "boss": (zc - g.boss_thickness / 2, zc + g.boss_thickness / 2),
-             "rim": (zc - g.rim_thickness / 2, zc + g.rim_thickness / 2)}
+    perturbed = {"membrane": (0.0, t), "boss": (zc - g.boss_thickness / 2, zc + g.boss_thickness / 2),
+                 "rim": (zc - g.rim_thickness / 2, zc + g.rim_thickness / 2)}
+    spans = morph.extrusion_spans(perturbed)  # the nominal ones while morphing: the same segments
+    t = spans["membrane"][1]
     cuts = sorted({round(v, 12) for span in spans.values() for v in span})
     segments = []
     for z0, z1 in zip(cuts[:-1], cuts[1:]):
@@ -355,6 +357,9 @@ def build_hex(g: Diaphragm, mesh_settings):
         for lo, hi in _graded(z0, z1, sizes.first_layer, coarse, upwards=towards):
             segments.append(Segment(lo, hi, 1, active))
     model = extrude(points2d, quads, names, segments, description=_describe(g) + ", hex20 extruded")
+    if spans is not perturbed:  # morphing: each column's levels onto the perturbed spans
+        columns = {n: model.regions[n].nodes for n in ("boss", "rim")}
+        model.mesh.points[:, 2] = morph.moved_levels(model.mesh.points[:, 2], columns, spans, perturbed, "membrane")
     eps = 1e-6 * g.outer_radius
     r = np.hypot(model.mesh.points[:, 0], model.mesh.points[:, 1])
     for name, region, z in (("boss_top", "boss", zc + g.boss_thickness / 2), ("boss_bottom", "boss", zc - g.boss_thickness / 2),

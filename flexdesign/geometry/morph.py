@@ -46,6 +46,7 @@ class PlanRecord:
     min_edge_m: float
     signatures: dict  # curve tag -> its start, middle and end points (model units)
     layers: list | None = None  # the extrusion's element layers per segment (kept: a layer count is no design)
+    spans: dict | None = None  # the z spans the extrusion's segments were cut by (extrusion_spans)
     _laplacian: object = field(default=None, repr=False)
 
 
@@ -114,13 +115,56 @@ def extrusion(segments: list) -> list:
 
     if _state.mode is None or not _state.records:
         return segments
-    record = _state.records[-1] if _state.mode == "record" else _state.records[_state.next - 1]
+    record = _current()
     if _state.mode == "record":
         record.layers = [s.layers for s in segments]
         return segments
     if record.layers is None or len(record.layers) != len(segments):
         raise MorphError("the perturbed part is extruded in other segments than the nominal one")
     return [replace(s, layers=n) for s, n in zip(segments, record.layers)]
+
+
+def _current():
+    return _state.records[-1] if _state.mode == "record" else _state.records[_state.next - 1]
+
+
+def extrusion_spans(spans: dict) -> dict:
+    """The z spans (name -> (z0, z1), m) an extruded part cuts its segments by: recorded; while morphing the
+    perturbed ones, or the nominal ones where two of their cuts meet on one side only (a boss as thick as the
+    rim: at p + h the boss's top parts from the rim's, another segment), so that the nominal segments stay and
+    each node's z is moved onto the perturbed spans instead (:func:`moved_levels`)."""
+    if _state.mode is None or not _state.records:
+        return spans
+    record = _current()
+    if _state.mode == "record":
+        record.spans = dict(spans)
+        return spans
+    if record.spans is None or set(record.spans) != set(spans):
+        raise MorphError("the perturbed part is extruded in other spans than the nominal one")
+
+    def cuts(table):
+        return len({round(v, 12) for span in table.values() for v in span})
+
+    return spans if cuts(spans) == cuts(record.spans) else record.spans
+
+
+def moved_levels(z: np.ndarray, columns: dict, nominal: dict, perturbed: dict, base: str) -> np.ndarray:
+    """Each node's z moved from the nominal spans onto the perturbed ones, piecewise linearly between the cuts of
+    its own column's spans (``base``'s, and those of the region ``columns`` puts it in: region -> node indices),
+    so that a boss's and a rim's tops, one z level in the nominal mesh, move apart where their thicknesses do.
+
+    >>> moved_levels(np.array([0.0, 0.5, 1.0, 2.0, 2.0]), {"boss": np.array([3])},
+    ...              {"m": (0.0, 1.0), "boss": (0.0, 2.0)}, {"m": (0.0, 1.2), "boss": (0.0, 3.0)}, "m").tolist()
+    [0.0, 0.6, 1.2, 3.0, 1.2]
+    """
+    out = np.interp(z, np.array(nominal[base]), np.array(perturbed[base]))
+    for name, nodes in columns.items():
+        cuts0 = np.array(sorted({*nominal[base], *nominal[name]}))
+        cuts1 = np.array(sorted({*perturbed[base], *perturbed[name]}))
+        if len(cuts0) != len(cuts1):
+            raise MorphError(f"the perturbed {name} has other cuts than the nominal one")
+        out[nodes] = np.interp(z[nodes], cuts0, cuts1)
+    return out
 
 
 def classify(gmsh, points, quads, regions) -> PlanRecord:
