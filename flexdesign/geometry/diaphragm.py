@@ -342,7 +342,7 @@ def build_hex(g: Diaphragm, mesh_settings):
                  "rim": (zc - g.rim_thickness / 2, zc + g.rim_thickness / 2)}
     spans = morph.extrusion_spans(perturbed)  # the nominal ones while morphing: the same segments
     t = spans["membrane"][1]
-    cuts = sorted({round(v, 12) for span in spans.values() for v in span})
+    cuts = morph.cuts(spans)
     segments = []
     for z0, z1 in zip(cuts[:-1], cuts[1:]):
         active = tuple(n for n, (lo, hi) in spans.items() if lo <= z0 + 1e-12 and hi >= z1 - 1e-12)

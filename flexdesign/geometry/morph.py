@@ -141,11 +141,12 @@ def extrusion_spans(spans: dict) -> dict:
         return spans
     if record.spans is None or set(record.spans) != set(spans):
         raise MorphError("the perturbed part is extruded in other spans than the nominal one")
+    return spans if len(cuts(spans)) == len(cuts(record.spans)) else record.spans
 
-    def cuts(table):
-        return len({round(v, 12) for span in table.values() for v in span})
 
-    return spans if cuts(spans) == cuts(record.spans) else record.spans
+def cuts(spans: dict) -> list:
+    """The z levels (m) the spans (name -> (z0, z1)) cut an extrusion at, sorted, each once (to 1e-12 m)."""
+    return sorted({round(v, 12) for span in spans.values() for v in span})
 
 
 def moved_levels(z: np.ndarray, columns: dict, nominal: dict, perturbed: dict, base: str) -> np.ndarray:

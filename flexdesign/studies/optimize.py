@@ -65,6 +65,7 @@ class _Search:
         self.differenced: set = set()  # what had no sensitivity and was differenced instead
         # a gradient method's constraints: the study's, split into smooth pieces, each scaled by its bound
         self.pieces = smooth_pieces(constraints, study.outputs) if spans is not None else []
+        self.piece_constraints = [p[:3] for p in self.pieces]  # (left, op, right) as constraint_margins reads them
         self.piece_scales = None  # from the first point that computes (1 until then)
 
     def evaluate(self, x) -> dict:
@@ -84,7 +85,7 @@ class _Search:
         margins = outs.constraint_margins(self.constraints, r) if ok else [None] * len(self.constraints)
         r["_objective"], r["_margins"] = (opt.sense * value if ok else None), margins
         if self.spans is not None:
-            triples = [p[:3] for p in self.pieces]
+            triples = self.piece_constraints
             r["_pieces"] = outs.constraint_margins(triples, r) if ok else [None] * len(triples)
             r["_gradients"] = self._gradients(b.jobs[0], triples) if ok else None
             if ok and self.piece_scales is None:
@@ -183,16 +184,16 @@ class _Search:
 
         opt = self.study.optimize
         k_all = range(len(self.constraints))
+        if self.spans is not None:
+            self.evaluate(self.x0)  # the pieces' and the objective's scales, before scipy reads any
         if opt.method in ("COBYLA", "COBYQA"):
             constraints = [{"type": "ineq", "fun": self.margin(k)} for k in k_all]
         elif opt.method == "SLSQP":
-            self.evaluate(self.x0)  # the pieces' and the objective's scales, before scipy reads any
             constraints = [{"type": "ineq", "fun": self.piece(k), "jac": self.piece_gradient(k)}
                            for k in range(len(self.pieces))]
         elif opt.method == "trust-constr":
             from scipy.optimize import NonlinearConstraint
 
-            self.evaluate(self.x0)
             constraints = [NonlinearConstraint(self.piece(k), 0.0, np.inf,
                                                jac=lambda x, k=k: self.piece_gradient(k)(x)[None, :])
                            for k in range(len(self.pieces))]
