@@ -9,6 +9,7 @@ environment variables naming the CA, certificate and key): ``--scheduler tls://h
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -79,7 +80,7 @@ class Executor:
 
     def _new_pool(self):
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
-                                   initializer=point_environment, initargs=(self.threads,))
+                                   initializer=point_environment, initargs=(self.threads, os.getpid()))
 
     def __exit__(self, *exc):
         if self.scheduler:
@@ -117,8 +118,8 @@ class Executor:
                 self._pool = self._new_pool()
 
 
-def _child(j: Job, threads: int, conn):
-    point_environment(threads)
+def _child(j: Job, threads: int, conn, parent: int):
+    point_environment(threads, parent)
     conn.send(run_point(j))
     conn.close()
 
@@ -131,7 +132,7 @@ def _one_process_each(jobs: list[Job], workers: int, threads: int, timeout: floa
         while waiting and len(running) < workers:
             j = waiting.pop(0)
             parent, child = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_child, args=(j, threads, child), daemon=True)
+            proc = ctx.Process(target=_child, args=(j, threads, child, os.getpid()), daemon=True)
             proc.start()
             child.close()
             running[proc.sentinel] = (j, proc, parent, time.perf_counter())

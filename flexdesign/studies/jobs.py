@@ -98,19 +98,21 @@ def level_jobs(main: Job, out: Path) -> list[Job]:
 POINT_ENVIRONMENT = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_CBWR": "AUTO"}
 
 
-def point_environment(threads: int = 1):
+def point_environment(threads: int = 1, parent: int | None = None):
+    """A worker's environment; ``parent``: the study's process id (given by the study, so that a study killed
+    while its worker was still starting is seen as gone: the worker's own parent id is then init's already)."""
     os.environ.update({**POINT_ENVIRONMENT, "MKL_NUM_THREADS": str(threads), "OMP_NUM_THREADS": str(threads)})
-    _die_with_parent()
+    _die_with_parent(parent)
 
 
-def _die_with_parent(every_s: float = 0.5):
+def _die_with_parent(parent: int | None = None, every_s: float = 0.5):
     """A worker ends when the study that started it is gone (SIGKILLed: no one would read its points, and it
     must not write more of them into the folder).  A thread watches the parent's process id; once per worker."""
     import threading
 
     if getattr(_die_with_parent, "watching", False):
         return
-    parent = os.getppid()
+    parent = os.getppid() if parent is None else parent
 
     def watch():
         while True:
