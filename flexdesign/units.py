@@ -76,32 +76,41 @@ def article(noun: str) -> str:
 def quantity(value, dimension: str) -> float:
     """``value`` (a number = SI, or ``"<number> <unit>"``) as an SI float; ValueError with a message that
     does not name the parameter (the caller does).  A unit alone (``"mm"``) is not a quantity."""
-    dim, si_unit = DIMENSIONS[dimension]
+    si_unit = DIMENSIONS[dimension][1]
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         raise ValueError(f"expected {article(dimension)} (a number in {si_unit} or a string with a unit), got {value!r}")
     if isinstance(value, str):
-        text = value.strip()
-        if not NUMBER_FIRST.match(text):  # pint reads "mm" as 1 mm: a unit without its number is a typo
-            raise ValueError(f"cannot read {value!r} as {article(dimension)}: it must start with a number, e.g. \"1.5 {si_unit}\"")
-        try:
-            q = registry().Quantity(text)
-        except Exception:
-            raise ValueError(f"cannot read {value!r} as {article(dimension)}; write e.g. \"1.5 {si_unit}\"") from None
-        if dim == "":
-            if not q.dimensionless:
-                raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use {si_unit}")
-            result = float(q.to("radian" if dimension == "angle" else "dimensionless").magnitude)
-        else:
-            if q.dimensionless:
-                raise ValueError(f"{value!r} has no unit; write {article(dimension)} with one, e.g. \"{text} {si_unit}\"")
-            if not q.check(dim):
-                raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use a unit of {si_unit}")
-            # pint's base-unit conversion leaves round-off like 7799.999999999999
-            result = float(f"{float(q.to_base_units().magnitude):.15g}")
+        result = _parsed(value, dimension)
     else:
         result = float(value)
     if not math.isfinite(result):
         raise ValueError(f"must be finite, got {value!r}")
+    return result
+
+
+@functools.lru_cache(maxsize=8192)
+def _parsed(value: str, dimension: str) -> float:
+    """A string quantity as SI (memoised: a tuner's evaluations re-read the same files' strings, 7 s of pint in
+    a 150-evaluation tuning)."""
+    dim, si_unit = DIMENSIONS[dimension]
+    text = value.strip()
+    if not NUMBER_FIRST.match(text):  # pint reads "mm" as 1 mm: a unit without its number is a typo
+        raise ValueError(f"cannot read {value!r} as {article(dimension)}: it must start with a number, e.g. \"1.5 {si_unit}\"")
+    try:
+        q = registry().Quantity(text)
+    except Exception:
+        raise ValueError(f"cannot read {value!r} as {article(dimension)}; write e.g. \"1.5 {si_unit}\"") from None
+    if dim == "":
+        if not q.dimensionless:
+            raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use {si_unit}")
+        result = float(q.to("radian" if dimension == "angle" else "dimensionless").magnitude)
+    else:
+        if q.dimensionless:
+            raise ValueError(f"{value!r} has no unit; write {article(dimension)} with one, e.g. \"{text} {si_unit}\"")
+        if not q.check(dim):
+            raise ValueError(f"{value!r} is not {article(dimension)} (its unit is {q.units:~}); use a unit of {si_unit}")
+        # pint's base-unit conversion leaves round-off like 7799.999999999999
+        result = float(f"{float(q.to_base_units().magnitude):.15g}")
     return result
 
 

@@ -43,7 +43,11 @@ class LinearLoop:
     def _modal(self):
         """(eigenvalues, C V, V^-1 B) of the whole loop: one eigen-decomposition for every group and frequency."""
         w, V = np.linalg.eig(self.A)
-        return w, self.C @ V, np.linalg.lstsq(V, self.B, rcond=None)[0]
+        try:  # LU; a singular V (a defective A) by least squares, and the probes in frequency_response judge it
+            VB = np.linalg.solve(V, self.B)
+        except np.linalg.LinAlgError:
+            VB = np.linalg.lstsq(V, self.B, rcond=None)[0]
+        return w, self.C @ V, VB
 
     def frequency_response(self, f_hz: np.ndarray, group: str, output: str) -> np.ndarray:
         """(n_f, 3, 3) complex: output per input at each frequency (Hz), z = exp(j 2 pi f dt)."""

@@ -213,19 +213,39 @@ def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float)
     return spectrum, slope
 
 
-def output_spectra(loop: LinearLoop, variances: dict, remnant: np.ndarray | None, output: str) -> dict:
-    """Per source group, the output group's cross-spectral densities (n_f, 3, 3) (SI^2/Hz) on the spectral grid."""
-    f = spectral_grid(loop.dt)
-    out = {}
-    for group, var in variances.items():
-        H = loop.frequency_response(f, group, output)
-        if group == "remnant":
-            if remnant is None:
-                continue
-            out[group] = (H @ remnant @ np.swapaxes(H.conj(), 1, 2)).real
-        else:
-            out[group] = ((H * (var * loop.dt)[None, None]) @ np.swapaxes(H.conj(), 1, 2)).real
-    return out
+class _Slopes:
+    """The loop at any equivalent slope n, from one loop at ``n_ref``: the switching term's change
+    (n - n_ref) (beta + delta) / eta S enters the law where the remnant does (both are added to its command), so the
+    loop at n is the reference loop with its remnant input fed back from its sliding output, r = K y_s.  Exact (a
+    linear fractional transformation), and a 3 x 3 solve per frequency where a loop per slope cost its state space,
+    its eigen-decomposition and every group's response (0.3 s of a tuner's 0.7 s evaluation)."""
+
+    def __init__(self, p: _Parts, variances: dict, n_ref):
+        law = p.law
+        self.n_ref = np.asarray(n_ref, float).copy()
+        self.per_slope = (law.beta + law.delta) / law.eta * UM  # r per unit slope per unit y_s (um/s)
+        base = state_space(p, self.n_ref)
+        f = spectral_grid(p.dt)
+        r, s = base.columns("remnant"), base.rows["sliding"]
+        self.A, self.B_r, self.C_s, self.D_sr = base.A, base.B[:, r], base.C[s], base.D[s, r]
+        self.G_r = base.frequency_response(f, "remnant", "sliding")
+        self.white = sum(((H := base.frequency_response(f, group, "sliding")) * (var * p.dt)[None, None])
+                         @ np.swapaxes(H.conj(), 1, 2) for group, var in variances.items() if group != "remnant")
+
+    def _gain(self, n) -> np.ndarray:
+        return (np.asarray(n, float) - self.n_ref) * self.per_slope
+
+    def stable(self, n) -> bool:
+        K = np.diag(self._gain(n))
+        A = self.A + self.B_r @ K @ np.linalg.solve(np.eye(3) - self.D_sr @ K, self.C_s)
+        return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
+
+    def sliding_spectrum(self, n, remnant) -> np.ndarray:
+        """The sliding variables' cross-spectral density ((um/s)^2/Hz) at slope ``n``, the remnant's spectrum
+        ``remnant`` ((m/s^2)^2/Hz; None: none yet) driving it beside the white sources."""
+        M = np.linalg.inv(np.eye(3)[None] - self.G_r * self._gain(n)[None, None, :])
+        inner = self.white if remnant is None else self.white + self.G_r @ remnant @ np.swapaxes(self.G_r.conj(), 1, 2)
+        return (M @ inner @ np.swapaxes(M.conj(), 1, 2)).real
 
 
 def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int, initial=None):
@@ -234,14 +254,13 @@ def _fixed_point(p: _Parts, variances: dict, tol: float, max_iterations: int, in
     law = p.law
     gain = (law.beta + law.delta) * UM
     n = np.full(3, 1e-3) if initial is None else np.asarray(initial, float).copy()
+    slopes = _Slopes(p, variances, n)
     remnant = None
     for _ in range(max_iterations):
-        loop = state_space(p, n)
-        if not loop.stable():
+        if not slopes.stable(n):
             n = 0.5 * n  # the slope overshot the loop's stability: back off
             continue
-        S = sum(output_spectra(loop, variances, remnant, "sliding").values())
-        remnant_new, n_new = remnant_spectrum(S, law.eta, gain, p.dt)
+        remnant_new, n_new = remnant_spectrum(slopes.sliding_spectrum(n, remnant), law.eta, gain, p.dt)
         done = remnant is not None and np.max(np.abs(np.log(n_new / n))) < tol
         n = n * (n_new / n) ** 0.5  # damped in log n
         remnant = remnant_new if remnant is None else 0.5 * remnant + 0.5 * remnant_new

@@ -66,8 +66,8 @@ def margins(e, switching=None) -> Margins:
         broken = linearised.state_space(p, switching, broken=np.arange(3) == i)
         gm.append(_gain_margin_db(broken, i))
         pm.append(_phase_margin_deg(_loop_gain(broken, f, i)))
-    return Margins(float(min(gm)), float(min(pm)), *_modulus_and_bandwidth(f, _input_sensitivity(p, switching, f)),
-                   True)
+    figures = _modulus_and_bandwidth(f, _input_sensitivity(_all_broken(p, switching), f))
+    return Margins(float(min(gm)), float(min(pm)), *figures, True)
 
 
 def _loop_gain(broken: linearised.LinearLoop, f: np.ndarray, i: int) -> np.ndarray:
@@ -75,9 +75,13 @@ def _loop_gain(broken: linearised.LinearLoop, f: np.ndarray, i: int) -> np.ndarr
     return -broken.frequency_response(f, "break", "command")[:, i, i]
 
 
-def _input_sensitivity(p, switching, f: np.ndarray) -> np.ndarray:
+def _all_broken(p, switching) -> linearised.LinearLoop:
+    return linearised.state_space(p, switching, broken=np.ones(3, bool))
+
+
+def _input_sensitivity(broken: linearised.LinearLoop, f: np.ndarray) -> np.ndarray:
     """(n_f, 3, 3): S = (I + L)^-1 with L the three loops broken at the actuators' inputs together."""
-    L = -linearised.state_space(p, switching, broken=np.ones(3, bool)).frequency_response(f, "break", "command")
+    L = -broken.frequency_response(f, "break", "command")
     return np.linalg.inv(np.eye(3)[None] + L)
 
 
@@ -165,19 +169,24 @@ def corner_list() -> list:
 
 
 def modulus(e, switching) -> tuple[float, float]:
-    """(modulus margin, sensitivity bandwidth Hz) alone ((0, 0) for an unstable loop): the search's cheap figures."""
+    """(modulus margin, sensitivity bandwidth Hz) alone ((0, 0) for an unstable loop): the search's cheap figures.
+    One loop, broken at the three actuators' inputs: closing it (u_in = u) is the closed loop whose stability counts."""
     p = linearised.parts(e)
-    if not linearised.state_space(p, switching).stable():
+    broken = _all_broken(p, switching)
+    b, c = broken.B[:, broken.columns("break")], broken.C[broken.rows["command"]]
+    d = broken.D[broken.rows["command"], broken.columns("break")]
+    closed = broken.A + b @ np.linalg.solve(np.eye(3) - d, c)
+    if np.max(np.abs(np.linalg.eigvals(closed))) >= 1.0:
         return 0.0, 0.0
     f = frequency_grid(p.dt)
-    return _modulus_and_bandwidth(f, _input_sensitivity(p, switching, f))
+    return _modulus_and_bandwidth(f, _input_sensitivity(broken, f))
 
 
 def loop_responses(e, loop: linearised.LinearLoop) -> dict:
     """The first actuator's loop gain L (others closed), and S, T of the three loops (diagonal), on the grid."""
     p = linearised.parts(e)
     f = frequency_grid(p.dt)
-    S = _input_sensitivity(p, loop.switching_gain, f)
+    S = _input_sensitivity(_all_broken(p, loop.switching_gain), f)
     T = np.eye(3)[None] - S
     first = linearised.state_space(p, loop.switching_gain, broken=np.arange(3) == 0)
     return {"frequency_hz": f, "L": _loop_gain(first, f, 0), "S": np.array([S[:, i, i] for i in range(3)]).T,
