@@ -106,7 +106,7 @@ def compute(spec, request: Request = Request(), cache=None, progress=None, folde
     if request.rom is not None:
         _step(point, "rom_s", progress, None, lambda: _reduce(point, request, folder))
     if request.simulations:
-        _step(point, "simulations_s", progress, None, lambda: _simulate(point, request, folder))
+        _step(point, "simulations_s", progress, None, lambda: _simulate(point, request, folder, cache))
     if request.nonlinear or spec.analysis.nonlinear:
         from . import geometry
 
@@ -132,15 +132,16 @@ def _reduce(point: Point, request: Request, folder: Path | None):
         point.rom_file = "rom.npz"
 
 
-def _simulate(point: Point, request: Request, folder: Path | None):
-    """Each simulation on the point's ROM, saved as ``folder/rom.npz`` (the simulation files name it)."""
+def _simulate(point: Point, request: Request, folder: Path | None, cache=None):
+    """Each simulation on the point's ROM, saved as ``folder/rom.npz`` (the simulation files name it); ``cache``:
+    where a tuning's search outcome is kept (sim.tuning.tune)."""
     from .sim.experiment import simulate
     from .inputs import simulation
 
     if point.rom_file is None:
         raise ValueError("simulations need a ROM (Request.rom) saved in a folder (compute(..., folder=...))")
     if request.tune:
-        return _tuned(point, request, folder)
+        return _tuned(point, request, folder, cache)
     for name, data in request.simulations.items():
         s = simulation.parse({**data, "plant": str(Path(folder) / "rom.npz")}, name=name)
         trace, m = simulate(s)
@@ -148,14 +149,14 @@ def _simulate(point: Point, request: Request, folder: Path | None):
         point.simulations[name] = (trace, m)
 
 
-def _tuned(point: Point, request: Request, folder):
+def _tuned(point: Point, request: Request, folder, cache=None):
     """The simulations' controller tuned for the point's ROM (sim.tuning), the simulations those of the tuned loop."""
     from .sim import tuning
 
     files = [tuning.SimFile(name, {**data, "plant": "rom.npz"}, Path(folder))
              for name, data in request.simulations.items()]
     loaded = tuning.prepare(files)
-    result = tuning.tune(loaded, evaluations=request.tune, min_bandwidth=request.tune_min_bandwidth)
+    result = tuning.tune(loaded, evaluations=request.tune, min_bandwidth=request.tune_min_bandwidth, cache=cache)
     for name, trace in result.traces_after.items():
         result.metrics_after[name]["simulation"]["plant"] = "rom.npz"
         point.simulations[name] = (trace, result.metrics_after[name])

@@ -170,3 +170,28 @@ def test_tune_refuses_files_whose_own_gains_diverge(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "controller: the files' own gains make the loop diverge" in err
     assert not (tmp_path / "t").exists()
+
+
+def test_an_identical_tuning_reuses_its_search_and_computes_its_figures(tmp_path):
+    """tune's cache: the same files, plant and budget again skip the search (the gains found before, said so),
+    every figure still simulated now (equal to the first run's); another seed is another search."""
+    import copy
+
+    from flexdesign.io.cache import Cache
+    from flexdesign.sim import tuning
+
+    cache = Cache(tmp_path / "cache")
+    files = tuning.load_files(["examples/li2021_step_1.toml"])
+    first = tuning.tune(files, evaluations=9, cache=cache)
+    again = tuning.tune(tuning.load_files(["examples/li2021_step_1.toml"]), evaluations=9, cache=cache)
+    assert not first.search_reused and again.search_reused and again.to_json()["search_reused"]
+    assert again.gains_after == first.gains_after and again.evaluations == first.evaluations
+    assert any("reused from the cache" in n for n in again.notes)
+    name = files[0][0].name
+    assert again.metrics_after[name]["steady_state_peak_error"] == first.metrics_after[name]["steady_state_peak_error"]
+    assert again.margins_after == first.margins_after
+    other = copy.deepcopy(files[0][0].data)
+    other["seed"] = int(other.get("seed", 0)) + 1
+    changed = tuning.prepare([tuning.SimFile(name, other, files[0][0].source_dir)])
+    assert tuning.search_key(changed[0], "smc", 9, 0.0) != tuning.search_key(files[0], "smc", 9, 0.0)
+    assert not tuning.tune(changed, evaluations=9, cache=cache).search_reused

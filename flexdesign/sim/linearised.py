@@ -171,23 +171,28 @@ def _sample(p: _Parts, lay: dict, z, w, switching, broken):
 HERMITE_TERMS = 41  # Mehler's series of the remnant's correlation, odd terms 3..41
 
 
-def _expectations(sigma: float, eta: float):
-    """(b_m = E[tanh(sigma xi / eta) He_m(xi)] / sqrt(m!), m = 0 .. HERMITE_TERMS; E[tanh^2]) for xi ~ N(0, 1).
+def _expectations(sigma: np.ndarray, eta: float):
+    """(b_m = E[tanh(sigma xi / eta) He_m(xi)] / sqrt(m!), m = 0 .. HERMITE_TERMS; E[tanh^2]) for xi ~ N(0, 1),
+    a row per sigma: ((len(sigma), HERMITE_TERMS + 1), (len(sigma),)).
 
     A trapezoid rule on a grid that resolves both the Gaussian to |xi| = 14 and tanh's step (width eta / sigma:
     a relay when the noise is large), with the normalised Hermite functions' stable recurrence (He_m itself
     reaches 1e24 at m = 41): Gauss-Hermite quadrature misses a step narrower than its points' spacing."""
-    width = eta / sigma
+    width = eta / np.asarray(sigma, float)[:, None]
     # 0.007 apart over the Gaussian (m = 41's Hermite function has ~50 points a wavelength), 1000 points over
-    # tanh's step: the expectations to 1e-5 of a 14001 + 4001-point grid's, at a seventh of its cost
-    grid = np.union1d(np.linspace(-14.0, 14.0, 4001), np.linspace(-25.0, 25.0, 1001) * width)
-    weight = np.exp(-0.5 * grid**2) / np.sqrt(2 * np.pi)
+    # tanh's step: the expectations to 1e-5 of a 14001 + 4001-point grid's, at a seventh of its cost; the two
+    # sets merged by sorting (a point in both adds an interval of zero width)
+    fixed = np.broadcast_to(np.linspace(-14.0, 14.0, 4001), (len(width), 4001))
+    grid = np.sort(np.concatenate([fixed, np.linspace(-25.0, 25.0, 1001)[None] * width], axis=1), axis=1)
+    gaps = np.diff(grid, axis=1)
+    trapezoid = 0.5 * (np.pad(gaps, ((0, 0), (1, 0))) + np.pad(gaps, ((0, 0), (0, 1))))  # the rule's weights
+    weighted = np.exp(-0.5 * grid**2) / np.sqrt(2 * np.pi) * trapezoid
     f = np.tanh(grid / width)
-    h = np.zeros((HERMITE_TERMS + 1, len(grid)))
+    h = np.zeros((HERMITE_TERMS + 1,) + grid.shape)
     h[0], h[1] = 1.0, grid
     for m in range(1, HERMITE_TERMS):  # h_m = He_m / sqrt(m!)
         h[m + 1] = (grid * h[m] - np.sqrt(m) * h[m - 1]) / np.sqrt(m + 1)
-    return np.trapezoid(f * weight * h, grid, axis=1), float(np.trapezoid(f**2 * weight, grid))
+    return np.einsum("mkn,kn->km", h, f * weighted), np.sum(f**2 * weighted, axis=1)
 
 
 def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float):
@@ -199,9 +204,7 @@ def remnant_spectrum(S_spectrum: np.ndarray, eta: float, gain: float, dt: float)
     R = np.fft.ifft(S_spectrum, axis=0).real * FFT_POINTS * df  # (lags, 3, 3) correlations
     sigma = np.sqrt(np.maximum(np.diagonal(R[0]), 1e-300))
     rho = np.clip(R / np.outer(sigma, sigma)[None], -1.0, 1.0)
-    found = [_expectations(s, eta) for s in sigma]
-    b = np.array([c for c, _ in found])  # a_m / sqrt(m!)
-    total = np.array([t for _, t in found])
+    b, total = _expectations(sigma, eta)  # b: a_m / sqrt(m!)
     Rr = np.zeros_like(R)
     power, rho2 = rho**3, rho**2
     for m in range(3, HERMITE_TERMS + 1, 2):

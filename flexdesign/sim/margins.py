@@ -87,7 +87,8 @@ def _input_sensitivity(broken: linearised.LinearLoop, f: np.ndarray) -> np.ndarr
 
 def _modulus_and_bandwidth(f: np.ndarray, S: np.ndarray) -> tuple[float, float]:
     """1 / max over frequency of S's largest singular value; the smallest actuator's sensitivity bandwidth."""
-    return (1.0 / float(np.max(np.linalg.svd(S, compute_uv=False))),
+    gram = np.swapaxes(S.conj(), 1, 2) @ S  # its largest eigenvalue: sigma_max^2 (a batched SVD costs 3x)
+    return (1.0 / float(np.sqrt(np.max(np.linalg.eigvalsh(gram)))),
             min(_bandwidth(f, np.abs(S[:, i, i])) for i in range(3)))
 
 

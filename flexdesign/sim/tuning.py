@@ -94,6 +94,7 @@ class TuneResult:
     traces_after: dict = field(default_factory=dict)
     loops: dict = field(default_factory=dict)  # "before"/"after" -> (frequencies Hz, L, S, T) of the first file
     notes: list = field(default_factory=list)
+    search_reused: bool = False  # the gains from an identical earlier search (tune's cache), the figures computed now
 
     def to_json(self) -> dict:
         return {"controller": self.controller, "gains_before": self.gains_before, "gains_after": self.gains_after,
@@ -106,7 +107,8 @@ class TuneResult:
                                                 "claim over the experiments (1: on the claim)",
                                      "before": self.error_over_claim_before, "after": self.error_over_claim_after},
                 "metrics_before": self.metrics_before, "metrics_after": self.metrics_after,
-                "evaluations": self.evaluations, "seconds": self.seconds, "notes": self.notes}
+                "evaluations": self.evaluations, "seconds": self.seconds, "search_reused": self.search_reused,
+                "notes": self.notes}
 
 
 def gains_of(s, e, kind: str, tuned: tuple) -> dict:
@@ -234,17 +236,41 @@ def _seeds(kind: str, gains: dict) -> list[dict]:
     return seeds
 
 
-def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0.0) -> TuneResult:
+def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0.0, cache=None) -> TuneResult:
     """Tune one controller for the plant of the files :func:`load_files` read (one plant, one controller);
-    ``min_bandwidth`` (Hz): the loop's sensitivity bandwidth held at least this on every corner."""
+    ``min_bandwidth`` (Hz): the loop's sensitivity bandwidth held at least this on every corner; ``cache``
+    (:class:`flexdesign.io.cache.Cache`): the search's outcome (the gains it found, its evaluations) kept under a
+    key of all it depends on (:func:`search_key`), so an identical tuning again skips the search — every figure
+    (simulations, budgets, margins) is still computed with the gains, and the result says they were reused."""
     import time
-
-    from scipy.optimize import minimize
 
     t0 = time.perf_counter()
     files, kind, velocity, first = loaded
     tuned = _tuned(kind, velocity)
     before = gains_of(*first, kind, tuned)
+    key = search_key(files, kind, evaluations, min_bandwidth) if cache is not None else None
+    hit = cache.get(key, "tuning") if key else None
+    reused = hit is not None and set(hit[1].get("gains", ())) == {g.key for g in tuned}
+    if reused:
+        after, count = {k: float(v) for k, v in hit[1]["gains"].items()}, int(hit[1]["evaluations"])
+    else:
+        after, count = _search(files, kind, tuned, before, evaluations, progress, min_bandwidth)
+        if key:
+            cache.put(key, {}, {"gains": after, "evaluations": count}, "tuning")
+    out = _result(files, kind, before, after, count, time.perf_counter() - t0)
+    out.search_reused = reused
+    if reused:
+        out.notes.append(f"the search's outcome reused from the cache (an identical earlier tuning: the same files, "
+                         f"plant, budget and code; {count} evaluations then); every figure computed now with its gains")
+    if min_bandwidth:
+        out.notes.append(f"asked: bandwidth >= {min_bandwidth:g} Hz on every corner; found {out.margins_after['bandwidth_hz']:.3g} Hz")
+    return out
+
+
+def _search(files, kind, tuned, before, evaluations, progress, min_bandwidth) -> tuple[dict, int]:
+    """(the gains found, evaluations used): Nelder-Mead in the gains' logarithms from each seed, restarted."""
+    from scipy.optimize import minimize
+
     lo, hi = np.log([g.low for g in tuned]), np.log([g.high for g in tuned])
     count, cache = [0], {"switching": None}
 
@@ -275,11 +301,53 @@ def tune(loaded, evaluations: int = 150, progress=None, min_bandwidth: float = 0
         if res.fun >= best_value - 1e-4 * abs(best_value):
             break  # the restart found nothing better: converged
         best, best_value = res.x, res.fun
-    after = {g.key: float(np.exp(v)) for g, v in zip(tuned, np.clip(best, lo, hi))}
-    out = _result(files, kind, before, after, count[0], time.perf_counter() - t0)
-    if min_bandwidth:
-        out.notes.append(f"asked: bandwidth >= {min_bandwidth:g} Hz on every corner; found {out.margins_after['bandwidth_hz']:.3g} Hz")
-    return out
+    return {g.key: float(np.exp(v)) for g, v in zip(tuned, np.clip(best, lo, hi))}, count[0]
+
+
+def search_key(files: list, kind: str, evaluations: int, min_bandwidth: float) -> str:
+    """A search's cache key: the files' tables, the contents of the files they name (the plant's arrays, a
+    trajectory table), the controller, the budget, and this package's simulation code (its sources' bytes: a
+    changed simulator is another search)."""
+    import hashlib
+    import json
+    from pathlib import Path
+
+    h = hashlib.sha256(json.dumps({"kind": kind, "evaluations": evaluations, "min_bandwidth": min_bandwidth,
+                                   "files": [[ex.name, ex.data] for ex in files]}, sort_keys=True, default=str).encode())
+    here = Path(__file__).parent
+    for source in sorted([*here.glob("*.py"), here.parent / "inputs" / "simulation.py"]):
+        h.update(source.read_bytes())
+    for ex in files:
+        for name in (ex.data.get("plant"), (ex.data.get("trajectory") or {}).get("file")):
+            path = Path(ex.source_dir or ".") / str(name) if isinstance(name, str) else None
+            if path is not None and path.is_file():
+                h.update(_contents(path))
+    return h.hexdigest()[:20]
+
+
+def _contents(path) -> bytes:
+    """A file's bytes; an .npz's arrays' (its zip members carry their writing time), a JSON text in it without
+    its timings (a ROM's ``info`` says how long it took)."""
+    import json
+
+    def untimed(value):
+        if isinstance(value, dict):
+            return {k: untimed(v) for k, v in value.items() if k != "seconds"}
+        return [untimed(v) for v in value] if isinstance(value, list) else value
+
+    if not str(path).endswith(".npz"):
+        return path.read_bytes()
+    out = []
+    with np.load(path, allow_pickle=False) as z:
+        for k in sorted(z.files):
+            a = z[k]
+            if a.dtype.kind == "U" and a.ndim == 0:
+                try:
+                    a = np.array(json.dumps(untimed(json.loads(str(a))), sort_keys=True))
+                except ValueError:
+                    pass
+            out.append(k.encode() + np.ascontiguousarray(a).tobytes())
+    return b"".join(out)
 
 
 def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
