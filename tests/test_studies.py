@@ -300,3 +300,27 @@ def test_a_points_pictures_come_with_its_interactive_view(tmp_path):
     views = list((tmp_path / "out" / "points").glob("*/view.html"))
     assert len(views) == 1
     assert f"points/{views[0].parent.name}/view.html" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_a_convergence_level_search_meshes_nothing_the_second_time(tmp_path, monkeypatch):
+    """The level sizes are found by meshing trial sizes; their node counts are cached (keyed by the whole
+    description), so the same search again builds no mesh and finds the same levels; another part meshes."""
+    from flexdesign import geometry, inputs
+    from flexdesign.analysis import convergence
+    from flexdesign.io.cache import Cache
+
+    cache = Cache(tmp_path / "cache")
+    spec = inputs.load("geometry/cantilever.toml")
+    nodes, size, model = convergence.mesh_facts(spec, cache)
+    assert model is not None and nodes == model.mesh.n_nodes
+    monkeypatch.setenv("FLEXDESIGN_CACHE", str(tmp_path / "cache"))
+    first = [(s.mesh.size, m.mesh.n_nodes) for s, m in convergence.coarser_levels(spec, size, nodes)]
+    built = []
+    real = geometry.build
+    monkeypatch.setattr(geometry, "build", lambda s: built.append(s) or real(s))
+    assert convergence.mesh_facts(spec, cache)[:2] == (nodes, size) and not built
+    again = convergence.coarser_levels(spec, size, nodes)
+    assert [s.mesh.size for s, _ in again] == [s for s, _ in first] and not built
+    assert all(m is None for _, m in again)
+    convergence.mesh_facts(spec.with_params(length="60 mm"), cache)
+    assert len(built) == 1

@@ -14,6 +14,9 @@ largest change between levels (reported as ``observed_order: null``).
 
 from __future__ import annotations
 
+import functools
+from pathlib import Path
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -114,8 +117,8 @@ def convergence_study(spec, finest, n_modes: int, method: str | None = None, cac
 
     full = method_of(spec, method) == "full"
     found, direction = levels(spec, finest.results["mesh"].get("size_m"), finest.results["mesh"]["nodes"])
-    return table(finest.results, [analyze(s, n_modes=n_modes, model=m if full else None, method=method,
-                                          cache=cache).results for s, m in found], direction)
+    return table(finest.results, [analyze(s, n_modes=n_modes, model=(m or geometry.build(s)) if full else None,
+                                          method=method, cache=cache).results for s, m in found], direction)
 
 
 def levels(spec, size: float | None, nodes: int, index: int | None = None) -> tuple[list, str]:
@@ -169,8 +172,7 @@ def _levels(spec, size: float, nodes: int, finer: bool, depth: int) -> list:
         factor = max(start, factor * 1.2) if levels else start
         for _ in range(8):
             level_spec = spec.with_mesh_size(size / factor if finer else size * factor)
-            model = geometry.build(level_spec)
-            n = model.mesh.n_nodes
+            n, _, model = mesh_facts(level_spec)
             if (n >= ratio * previous) if finer else (n * ratio <= previous):
                 break
             factor *= 1.2
@@ -181,8 +183,54 @@ def _levels(spec, size: float, nodes: int, finer: bool, depth: int) -> list:
             raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {previous} nodes up to mesh size "
                                 f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
         levels.append((level_spec, model))
-        previous = model.mesh.n_nodes
+        previous = n
     return levels
+
+
+def mesh_facts(spec, cache=None) -> tuple[int, float | None, object]:
+    """(nodes, the mesh's size_m, the model or None) of ``spec``'s mesh.  The counts are kept in the cache
+    (kind ``nodes``, keyed by the whole description but its folder, the files it names and the geometry code),
+    so a search for a level's mesh size — a stage meshed whole at up to eight trial sizes a level, 14 s of a
+    warm main job's convergence point — meshes nothing the second time; the model is given when it was built."""
+    import dataclasses
+    import hashlib
+
+    from ..io.cache import Cache
+
+    cache = cache or Cache()
+    key = hashlib.sha256(repr(dataclasses.replace(spec, source_dir=Path("."), name="")).encode()
+                         + _named_files(spec) + _geometry_code()).hexdigest()[:24]
+    hit = cache.get(key, "nodes")
+    if hit is not None:
+        return int(hit[1]["nodes"]), hit[1]["size_m"], None
+    model = geometry.build(spec)
+    size = model.mesh_info.get("size_m")
+    cache.put(key, {}, {"nodes": int(model.mesh.n_nodes), "size_m": size}, "nodes")
+    return model.mesh.n_nodes, size, model
+
+
+def _named_files(spec) -> bytes:
+    """The bytes of the files a description's parameters name (a STEP file, a mesh): their contents count."""
+    out = b""
+    for value in spec.params.values():
+        if isinstance(value, str) and len(value) < 300:
+            path = Path(spec.source_dir) / value
+            if path.suffix and path.is_file():
+                out += path.read_bytes()
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _geometry_code() -> bytes:
+    """The geometry package's sources (a changed mesher is another mesh) and gmsh's version."""
+    import hashlib
+    from importlib.metadata import version
+
+    here = Path(geometry.__file__).parent
+    h = hashlib.sha256(version("gmsh").encode())
+    for source in sorted(here.glob("*.py")):
+        h.update(source.read_bytes())
+    return h.digest()
 
 
 def _error_of_coarsest(est: dict, values: list[float]) -> dict:

@@ -180,12 +180,12 @@ def _compute(j: Job):
 
         from ..analysis.system import method_of
 
-        model = geometry.build(spec)
-        found, direction = convergence.levels(spec, model.mesh_info.get("size_m"), model.mesh.n_nodes, j.level)
-        del model
+        nodes, size, _ = convergence.mesh_facts(spec, cache)
+        found, direction = convergence.levels(spec, size, nodes, j.level)
         (level_spec, level_model), = found
+        full = method_of(level_spec, a.method) == "full"  # (no model when its node count was cached)
         level = pipeline.compute(level_spec, pipeline.Request(modes=a.modes, method=a.method), cache,
-                                 model=level_model if method_of(level_spec, a.method) == "full" else None)
+                                 model=(level_model or geometry.build(level_spec)) if full else None)
         level.release()
         return level, {"convergence_direction": direction}
     sensitivities = None
