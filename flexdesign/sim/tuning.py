@@ -306,16 +306,17 @@ def _search(files, kind, tuned, before, evaluations, progress, min_bandwidth) ->
 
 def search_key(files: list, kind: str, evaluations: int, min_bandwidth: float) -> str:
     """A search's cache key: the files' tables, the contents of the files they name (the plant's arrays, a
-    trajectory table), the controller, the budget, and this package's simulation code (its sources' bytes: a
-    changed simulator is another search)."""
+    trajectory table), the controller, the budget, and this package's simulation code, file readers and the
+    paper's constants (their sources' bytes: a changed simulator is another search)."""
     import hashlib
     import json
     from pathlib import Path
 
     h = hashlib.sha256(json.dumps({"kind": kind, "evaluations": evaluations, "min_bandwidth": min_bandwidth,
                                    "files": [[ex.name, ex.data] for ex in files]}, sort_keys=True, default=str).encode())
-    here = Path(__file__).parent
-    for source in sorted([*here.glob("*.py"), here.parent / "inputs" / "simulation.py"]):
+    package = Path(__file__).parent.parent  # the simulator, the file readers, the paper's constants
+    for source in sorted([*package.glob("sim/*.py"), *package.glob("inputs/*.py"), package / "reference_data.py",
+                          package / "units.py"]):
         h.update(source.read_bytes())
     for ex in files:
         for name in (ex.data.get("plant"), (ex.data.get("trajectory") or {}).get("file")):
