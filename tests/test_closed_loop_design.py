@@ -110,6 +110,11 @@ def test_tune_writes_files_that_reproduce_its_figures(tmp_path, capsys):
     assert (out / "loop_gain.png").stat().st_size > 10_000 and (out / "report.md").is_file()
     printed = capsys.readouterr().out
     assert "margins after" in printed
+    # the tuned figure re-simulated with two other noise realisations: other draws, the same order of size
+    others = t["error_over_claim"]["other_seeds_after"]
+    assert len(others) == 2 and all(0.3 < r / t["error_over_claim"]["after"] < 3 for r in others)
+    assert all(r != t["error_over_claim"]["after"] for r in others)
+    assert "with the seeds + 1000, 2000" in printed
 
 
 @pytest.mark.parametrize("options, message", [

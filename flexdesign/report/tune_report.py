@@ -71,6 +71,7 @@ def lines(result) -> list[str]:
     for label, m in (("before", result.margins_before), ("after", result.margins_after)):
         out.append(f"  margins {label} (worst corner): gain {_db(m['gain_db'])}, phase {_deg(m['phase_deg'])}, modulus "
                    f"{m['modulus']:.3g}, bandwidth {m['bandwidth_hz']:.3g} Hz")
+    out.append(f"  worst error over its claim: {realisations(result)}")
     for name, axis, eb, ea, sb, sa in _rows(result):
         k, unit = nano(axis)
         out.append(f"  {name} {axis}: steady-state peak error {eb * k:.3g} -> {ea * k:.3g} {unit}, settling "
@@ -79,6 +80,19 @@ def lines(result) -> list[str]:
         out.append(f"  {name} claim {claim}: tracking error {eb * 1e9:.3g} -> {ea * 1e9:.3g} nm ({_met(mb)} -> {_met(ma)})")
     out += [f"  note: {n}" for n in result.notes]
     return out
+
+
+def realisations(result) -> str:
+    """The worst error over its claim before -> after, and at the other noise realisations (tune.OTHER_SEEDS)."""
+    from ..sim.tuning import OTHER_SEEDS
+
+    def listed(values):
+        return ", ".join("diverged" if v is None else f"{v:.3g}" for v in values or [])
+
+    others = result.other_realisations
+    return (f"{result.error_over_claim_before:.3g} -> {result.error_over_claim_after:.3g} with the files' seeds; "
+            f"{listed(others.get('before'))} -> {listed(others.get('after'))} with the seeds + "
+            f"{', '.join(map(str, OTHER_SEEDS))} (one simulation's peak is one draw of the noise)")
 
 
 def _db(v):
@@ -109,6 +123,7 @@ def markdown(result) -> list[str]:
     for label, m in (("before", result.margins_before), ("after", result.margins_after)):
         md.append(f"| {label} | {_db(m['gain_db'])} | {_deg(m['phase_deg'])} | {m['modulus']:.3g} | "
                   f"{m['bandwidth_hz']:.3g} |")
+    md += ["", f"Worst error over its claim: {realisations(result)}."]
     steps = _rows(result)
     if steps:
         md += ["", "| experiment | axis | peak error before | after | settling before | after |", "|---|---|---|---|---|---|"]

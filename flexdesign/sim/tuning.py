@@ -95,6 +95,7 @@ class TuneResult:
     loops: dict = field(default_factory=dict)  # "before"/"after" -> (frequencies Hz, L, S, T) of the first file
     notes: list = field(default_factory=list)
     search_reused: bool = False  # the gains from an identical earlier search (tune's cache), the figures computed now
+    other_realisations: dict = field(default_factory=dict)  # "before"/"after" -> error over claim at OTHER_SEEDS
 
     def to_json(self) -> dict:
         return {"controller": self.controller, "gains_before": self.gains_before, "gains_after": self.gains_after,
@@ -105,7 +106,10 @@ class TuneResult:
                               "before": self.objective_before, "after": self.objective_after},
                 "error_over_claim": {"meaning": "worst steady-state peak error of the true pose over its accuracy "
                                                 "claim over the experiments (1: on the claim)",
-                                     "before": self.error_over_claim_before, "after": self.error_over_claim_after},
+                                     "before": self.error_over_claim_before, "after": self.error_over_claim_after,
+                                     "other_seeds_before": self.other_realisations.get("before"),
+                                     "other_seeds_after": self.other_realisations.get("after"),
+                                     "other_seeds": list(OTHER_SEEDS)},
                 "metrics_before": self.metrics_before, "metrics_after": self.metrics_after,
                 "evaluations": self.evaluations, "seconds": self.seconds, "search_reused": self.search_reused,
                 "notes": self.notes}
@@ -208,17 +212,10 @@ def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool =
     """Every file simulated with ``gains``; the first one's loop linearised (warm-started at ``switching``)
     for the modulus margin over the plant's corners (and the sensitivity bandwidth, held >= ``min_bandwidth``
     Hz on each corner when given)."""
-    runs, ratio, settle = [], 0.0, 0.0
-    for ex in files:
-        s = _parse(ex, with_gains(ex.data, kind, gains))
-        e = build.build(s)
-        try:
-            trace, m = experiment.run(e, s, budget=budget)
-        except InputError:  # the loop diverged: the worst there is
-            return Evaluation(1e6, math.inf, math.inf, 0.0, None, [])
-        r, st = objective_terms(m, e.claims)
-        ratio, settle = max(ratio, r), settle + st
-        runs.append((e, s, trace, m))
+    simulated = _simulated(files, kind, gains, budget)
+    if simulated is None:  # the loop diverged: the worst there is
+        return Evaluation(1e6, math.inf, math.inf, 0.0, None, [])
+    runs, ratio, settle = simulated
     e0 = runs[0][0]
     loop = linearised.linearise(e0, initial=switching)
     figures = [margins.modulus(margins.corner(e0, *c), loop.switching_gain) for c in margins.corner_list()]
@@ -227,6 +224,40 @@ def evaluate(files: list, kind: str, gains: dict, switching=None, budget: bool =
     if min_bandwidth:
         penalty += 10.0 * max(0.0, 1.0 - bandwidth / min_bandwidth)
     return Evaluation(ratio + penalty, ratio, settle, worst, loop, runs)
+
+
+def _simulated(files: list, kind: str, gains: dict, budget: bool = False):
+    """(runs, worst error over claim, settling shortfall) of every file simulated with ``gains``; None when a
+    loop diverges."""
+    runs, ratio, settle = [], 0.0, 0.0
+    for ex in files:
+        s = _parse(ex, with_gains(ex.data, kind, gains))
+        e = build.build(s)
+        try:
+            trace, m = experiment.run(e, s, budget=budget)
+        except InputError:
+            return None
+        r, st = objective_terms(m, e.claims)
+        ratio, settle = max(ratio, r), settle + st
+        runs.append((e, s, trace, m))
+    return runs, ratio, settle
+
+
+OTHER_SEEDS = (1000, 2000)  # added to each file's seed: the noise realisations a result is re-simulated with
+
+
+def other_realisations(files: list, kind: str, gains: dict) -> list:
+    """The worst error over its claim with each file's noise seed moved by each of OTHER_SEEDS (None: diverged).
+    The loop's steady state is chaotic where the noise drives the sliding variable outside its boundary layer
+    (on the designed stage's ROM a 1e-9 change of the plant moves the simulated peak by 4.5 %: the trajectories
+    part after 0.12 s), so a single simulation's peak is one draw; these are two more."""
+    out = []
+    for offset in OTHER_SEEDS:
+        moved = [SimFile(ex.name, {**ex.data, "seed": int(ex.data.get("seed", 0)) + offset}, ex.source_dir)
+                 for ex in files]
+        simulated = _simulated(moved, kind, gains)
+        out.append(None if simulated is None else simulated[1])
+    return out
 
 
 def _seeds(kind: str, gains: dict) -> list[dict]:
@@ -417,8 +448,27 @@ def _result(files: list, kind: str, before: dict, after: dict, count: int, secon
                      "against one, or ask for a bandwidth (flexdesign tune --min-bandwidth)")
     if ea.ratio > 1.0:
         notes.append(f"the tuned controller does not meet every accuracy claim (worst error/claim {ea.ratio:.3g})")
+    others = {"before": other_realisations(files, kind, before), "after": other_realisations(files, kind, after)}
+    notes += _realisation_notes(ea.ratio, others["after"])
     return TuneResult(kind, before, after, mb.to_json(), ma.to_json(),
                       {ex.name: r[3] for ex, r in zip(files, eb.runs)}, {ex.name: r[3] for ex, r in zip(files, ea.runs)},
                       eb.value, ea.value, eb.ratio, ea.ratio, count, seconds,
                       {ex.name: r[2] for ex, r in zip(files, eb.runs)}, {ex.name: r[2] for ex, r in zip(files, ea.runs)},
-                      {"before": lb, "after": la}, notes)
+                      {"before": lb, "after": la}, notes, other_realisations=others)
+
+
+def _realisation_notes(ratio: float, others: list) -> list:
+    """A note when the tuned figure moves by more than 10 % with another noise realisation."""
+    found = [r for r in others if r is not None]
+    if len(found) < len(others):
+        return ["the tuned loop diverged under another noise realisation (seed + "
+                f"{', '.join(str(o) for o, r in zip(OTHER_SEEDS, others) if r is None)}): it is not robust to its noise"]
+    spread = max(abs(r / ratio - 1.0) for r in found) if ratio > 0 else 0.0
+    if spread <= 0.10:
+        return []
+    fitted = all(r > ratio for r in found)
+    return [f"the tuned worst error over its claim is {ratio:.3g} with the files' seeds and "
+            f"{', '.join(f'{r:.3g}' for r in found)} with the seeds + {', '.join(map(str, OTHER_SEEDS))}: one "
+            f"simulation's peak is one draw of the noise-driven steady state"
+            + (", and the search fitted the files' own draws (another realisation does worse)" if fitted else "")
+            + "; expect this scatter between realisations, and between runs whose plants differ in their last digits"]
