@@ -117,7 +117,7 @@ def convergence_study(spec, finest, n_modes: int, method: str | None = None, cac
 
     full = method_of(spec, method) == "full"
     found, direction = levels(spec, finest.results["mesh"].get("size_m"), finest.results["mesh"]["nodes"])
-    return table(finest.results, [analyze(s, n_modes=n_modes, model=(m or geometry.build(s)) if full else None,
+    return table(finest.results, [analyze(s, n_modes=n_modes, model=(geometry.build(s) if m is None else m) if full else None,
                                           method=method, cache=cache).results for s, m in found], direction)
 
 
@@ -223,14 +223,11 @@ def _named_files(spec) -> bytes:
 @functools.lru_cache(maxsize=1)
 def _geometry_code() -> bytes:
     """The geometry package's sources (a changed mesher is another mesh) and gmsh's version."""
-    import hashlib
     from importlib.metadata import version
 
-    here = Path(geometry.__file__).parent
-    h = hashlib.sha256(version("gmsh").encode())
-    for source in sorted(here.glob("*.py")):
-        h.update(source.read_bytes())
-    return h.digest()
+    from ..io.cache import sources_digest
+
+    return version("gmsh").encode() + sources_digest("geometry/*.py")
 
 
 def _error_of_coarsest(est: dict, values: list[float]) -> dict:

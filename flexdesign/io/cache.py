@@ -10,6 +10,8 @@ truncated, another program's, another version's) is ignored; the caller rebuilds
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import json
 import os
 import tempfile
@@ -20,6 +22,17 @@ import numpy as np
 from ..paths import cache_folder
 
 FORMAT = 1  # of an entry's layout; a different one is a foreign entry
+
+
+@functools.lru_cache(maxsize=None)
+def sources_digest(*patterns: str) -> bytes:
+    """The digest of this package's source files matching ``patterns`` (globs relative to the package, e.g.
+    ``"sim/*.py"``): part of a cache key whose entry a changed algorithm must not serve (read once a process)."""
+    package = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for source in sorted({path for pattern in patterns for path in package.glob(pattern)}):
+        h.update(source.read_bytes())
+    return h.digest()
 
 
 def default_folder() -> Path:

@@ -81,6 +81,13 @@ class LinearLoop:
         return self.C[r][None] @ X + self.D[r, c][None]
 
 
+def fed_back_stable(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, K: np.ndarray) -> bool:
+    """Whether the sampled loop z+ = A z + B w, y = C z + D w is stable with its inputs fed back, w = K y:
+    the spectral radius of A + B K (I - D K)^-1 C below 1 (eigenvalues only)."""
+    closed = A + B @ K @ np.linalg.solve(np.eye(len(K)) - D @ K, C)
+    return bool(np.max(np.abs(np.linalg.eigvals(closed))) < 1.0)
+
+
 def layout(sizes: dict) -> dict:
     """The state's slices, in the order of ``sizes`` (name -> length), and its ``size``."""
     out, at = {}, 0

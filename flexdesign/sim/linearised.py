@@ -30,7 +30,8 @@ import numpy as np
 from ..errors import InputError
 from .controllers import PID, ActuatorSpace, SlidingMode
 # the loop's representation, re-exported: callers read one module for a linearised loop, whichever its kind
-from .linear_loop import FFT_POINTS, INPUTS, LinearLoop, columns, layout, noise_variances, spectral_grid, state_space  # noqa: F401
+from .linear_loop import (FFT_POINTS, INPUTS, LinearLoop, columns, fed_back_stable, layout,  # noqa: F401
+                          noise_variances, spectral_grid, state_space)
 
 UM = 1e-6
 @dataclass
@@ -239,9 +240,7 @@ class _Slopes:
         return (np.asarray(n, float) - self.n_ref) * self.per_slope
 
     def stable(self, n) -> bool:
-        K = np.diag(self._gain(n))
-        A = self.A + self.B_r @ K @ np.linalg.solve(np.eye(3) - self.D_sr @ K, self.C_s)
-        return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
+        return fed_back_stable(self.A, self.B_r, self.C_s, self.D_sr, np.diag(self._gain(n)))
 
     def sliding_spectrum(self, n, remnant) -> np.ndarray:
         """The sliding variables' cross-spectral density ((um/s)^2/Hz) at slope ``n``, the remnant's spectrum

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import linearised
+from .linear_loop import fed_back_stable
 
 REQUIRED = {"gain_db": 6.0, "phase_deg": 30.0, "modulus": 0.5}
 CORNERS = {"k_a": (0.8, 1.2), "T_a": (0.8, 1.2), "J": (0.95, 1.05)}
@@ -174,10 +175,8 @@ def modulus(e, switching) -> tuple[float, float]:
     One loop, broken at the three actuators' inputs: closing it (u_in = u) is the closed loop whose stability counts."""
     p = linearised.parts(e)
     broken = _all_broken(p, switching)
-    b, c = broken.B[:, broken.columns("break")], broken.C[broken.rows["command"]]
-    d = broken.D[broken.rows["command"], broken.columns("break")]
-    closed = broken.A + b @ np.linalg.solve(np.eye(3) - d, c)
-    if np.max(np.abs(np.linalg.eigvals(closed))) >= 1.0:
+    cols, rows = broken.columns("break"), broken.rows["command"]
+    if not fed_back_stable(broken.A, broken.B[:, cols], broken.C[rows], broken.D[rows, cols], np.eye(3)):
         return 0.0, 0.0
     f = frequency_grid(p.dt)
     return _modulus_and_bandwidth(f, _input_sensitivity(broken, f))

@@ -343,12 +343,11 @@ def search_key(files: list, kind: str, evaluations: int, min_bandwidth: float) -
     import json
     from pathlib import Path
 
+    from ..io.cache import sources_digest
+
     h = hashlib.sha256(json.dumps({"kind": kind, "evaluations": evaluations, "min_bandwidth": min_bandwidth,
                                    "files": [[ex.name, ex.data] for ex in files]}, sort_keys=True, default=str).encode())
-    package = Path(__file__).parent.parent  # the simulator, the file readers, the paper's constants
-    for source in sorted([*package.glob("sim/*.py"), *package.glob("inputs/*.py"), package / "reference_data.py",
-                          package / "units.py"]):
-        h.update(source.read_bytes())
+    h.update(sources_digest("sim/*.py", "inputs/*.py", "reference_data.py", "units.py"))
     for ex in files:
         for name in (ex.data.get("plant"), (ex.data.get("trajectory") or {}).get("file")):
             path = Path(ex.source_dir or ".") / str(name) if isinstance(name, str) else None

@@ -185,7 +185,8 @@ def _compute(j: Job):
         (level_spec, level_model), = found
         full = method_of(level_spec, a.method) == "full"  # (no model when its node count was cached)
         level = pipeline.compute(level_spec, pipeline.Request(modes=a.modes, method=a.method), cache,
-                                 model=(level_model or geometry.build(level_spec)) if full else None)
+                                 model=(geometry.build(level_spec) if level_model is None else level_model) if full
+                                 else None)
         level.release()
         return level, {"convergence_direction": direction}
     sensitivities = None
