@@ -71,9 +71,10 @@ def compare(se: dict, full: dict) -> str:
     return ", ".join(parts)
 
 
-def warm_process(path: Path, cache: Path, changes: dict) -> tuple[float, str]:
+def warm_process(path: Path, cache: Path, changes: dict, options=()) -> tuple[float, str]:
     """`flexdesign analyze` on ``path`` with ``changes`` (top-level keys) and its parts in ``cache``, timed as a
-    whole process with its default outputs (VTU files, pictures): (seconds, what it wrote)."""
+    whole process with its default outputs (a stage from superelements: results.json and the report) or
+    ``options``' (``--vtu --pictures``): (seconds, what it wrote)."""
     import tomllib
 
     data = tomllib.loads(path.read_text())
@@ -85,7 +86,7 @@ def warm_process(path: Path, cache: Path, changes: dict) -> tuple[float, str]:
     try:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "flexdesign", "analyze", str(changed), "--out", str(out / "a"),
-                        "--cache", str(cache), "-q"], check=True, capture_output=True, cwd=ROOT)
+                        "--cache", str(cache), "-q", *options], check=True, capture_output=True, cwd=ROOT)
         seconds = time.perf_counter() - t0
     finally:
         changed.unlink()
@@ -120,8 +121,10 @@ def stage(name, path, changes_warm, change_part, skip_full):
             print("      " + floor_line(p["reduction_phases_s"]))
     warm = run(path, "superelements", cache, changes_warm)
     print(f"  warm, only {', '.join(changes_warm)} changed: {warm['seconds']:.1f} s, peak {warm['peak_gb']:.2f} GB")
-    seconds, outputs = warm_process(path, cache, changes_warm)
-    print(f"  warm as a whole process (flexdesign analyze, default outputs: {outputs}): {seconds:.1f} s")
+    for options in ((), ("--vtu", "--pictures")):
+        seconds, outputs = warm_process(path, cache, changes_warm, options)
+        print(f"  warm as a whole process (flexdesign analyze {' '.join(options) or 'with its default outputs'}: "
+              f"{outputs}): {seconds:.1f} s")
     part = run(path, "superelements", cache, change_part)
     print(f"  one part parameter changed ({', '.join(change_part)}): {part['seconds']:.1f} s, peak {part['peak_gb']:.2f} GB")
     if skip_full:

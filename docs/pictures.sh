@@ -10,7 +10,7 @@ done
 flexdesign analyze geometry/cantilever.toml --out /tmp/flexdesign_cantilever -q >/dev/null
 cp /tmp/flexdesign_cantilever/pictures/static_von_mises.png docs/img/cantilever_von_mises.png
 # docs/li2021.md's pictures of the designed stage (analyze's own pictures)
-flexdesign analyze geometry/li2021_design.toml --out /tmp/flexdesign_li2021_design -q >/dev/null
+flexdesign analyze geometry/li2021_design.toml --out /tmp/flexdesign_li2021_design --pictures -q >/dev/null
 for p in plan modes full_stroke_von_mises; do
   cp "/tmp/flexdesign_li2021_design/pictures/$p.png" "docs/img/li2021_design_${p%_von_mises}.png"
 done

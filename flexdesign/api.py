@@ -78,14 +78,15 @@ class AnalysisResult:
             raise InputError(f"reference: {reference!r} is not one of this result's ({', '.join(refs) or 'none'})")
         return np.array(refs[reference]["stiffness"])
 
-    def write(self, folder, pictures: bool = True) -> Path:
-        """What ``flexdesign analyze --out folder`` writes (the folder replaced as a whole)."""
+    def write(self, folder, pictures: bool | None = None, vtu: bool | None = None) -> Path:
+        """What ``flexdesign analyze --out folder`` writes (the folder replaced as a whole); ``pictures``,
+        ``vtu``: None as the CLI's default (:func:`flexdesign.report.files.field_files`)."""
         from .io.output import replaced_directory
         from .report.files import write_analyze_folder
 
         folder = Path(folder)
         with replaced_directory(folder, "analyze") as tmp:
-            write_analyze_folder(tmp, self.point, self.results, self.source, pictures=pictures)
+            write_analyze_folder(tmp, self.point, self.results, self.source, pictures=pictures, vtu=vtu)
         return folder
 
     def summary(self) -> str:

@@ -109,11 +109,13 @@ def _analyze(args):
     point, results = analysis.point, analysis.results
     large = point.large
     with replaced_directory(out, "analyze") as tmp:
-        write_analyze_folder(tmp, point, results, args.file, pictures=not args.no_pictures)
+        left_out = write_analyze_folder(tmp, point, results, args.file, pictures=_pictures(args), vtu=args.vtu or None)
     progress.close()
     for note in cache.notes:
         print(note, file=sys.stderr)
     print(report_text.summary(results))
+    if left_out:
+        print(left_out)
     if point.sensitivities is not None:
         from .report import sensitivity as sensitivity_report
 
@@ -122,6 +124,11 @@ def _analyze(args):
     if large is not None and not large.path.converged:
         print(f"flexdesign: nonlinear statics stopped short: {large.path.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
+
+
+def _pictures(args) -> bool | None:
+    """``--pictures`` / ``--no-pictures``; None: as the model's size asks (report.files.field_files)."""
+    return True if getattr(args, "pictures", False) else False if args.no_pictures else None
 
 
 def _parameter_list(args) -> tuple:
@@ -521,6 +528,16 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _field_file_options(a):
+    shown = a.add_mutually_exclusive_group()
+    shown.add_argument("--pictures", action="store_true", help="draw the pictures (stress, modes) and view.html; "
+                       "the default for a part or a --full stage, not for a stage from superelements (most of a "
+                       "rerun's time there)")
+    shown.add_argument("--no-pictures", action="store_true", help="skip the pictures (stress, modes) and view.html")
+    a.add_argument("--vtu", action="store_true", help="write the VTU files (static, modes, full stroke) for a stage "
+                   "from superelements too (a part and a --full stage write them always)")
+
+
 def _analysis_verbs(sub):
     a = _command(sub, "analyze", "static + modal FE of a part or stage description: stiffness, modes, stress, "
                  "a stage's J, M_S2P and coupling", _analyze,
@@ -532,7 +549,7 @@ def _analysis_verbs(sub):
                    "instead of from superelements")
     a.add_argument("--cache", default=None, help="superelement cache folder (default $FLEXDESIGN_CACHE or "
                    "~/.cache/flexdesign)")
-    a.add_argument("--no-pictures", action="store_true", help="skip the pictures (stress, modes) and view.html")
+    _field_file_options(a)
     a.add_argument("--nonlinear", action="store_true", help="also geometrically nonlinear statics (the loads ramped; "
                    "with [analysis] stroke the stroke curve); a stage runs it on its monolithic model. Exit code 4 "
                    "when the path stops short (a step that does not converge, or a buckling load)")

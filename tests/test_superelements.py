@@ -97,6 +97,30 @@ def test_a_stage_from_superelements_writes_its_fields(both, tmp_path):
     assert saved["shapes"].shape == (2, len(saved["points"]), 3) and np.all(np.isfinite(saved["shapes"]))
 
 
+def test_a_stage_from_superelements_writes_its_heavy_files_on_request(both, tmp_path, capsys):
+    """analyze's default for a stage from superelements: results.json and the report, the VTU files and pictures
+    left out and said so (in the output and the report); --vtu writes the fields, --full its own by default."""
+    from flexdesign.cli import main
+
+    from test_stage_kinds import toml_text
+
+    file = tmp_path / "stage.toml"
+    file.write_text(toml_text(STAGE))
+    cache = ["--cache", str(both[2].folder), "--modes", "2", "-q"]
+    assert main(["analyze", str(file), "--out", str(tmp_path / "a"), *cache]) == 0
+    said = capsys.readouterr().out
+    assert "--vtu and --pictures write them" in said
+    written = {p.name for p in (tmp_path / "a").iterdir()}
+    assert written == {"results.json", "report.md", "report.html", ".flexdesign-output.json"}
+    assert "--vtu and --pictures write them" in (tmp_path / "a" / "report.md").read_text()
+    assert main(["analyze", str(file), "--out", str(tmp_path / "b"), "--vtu", "--no-pictures", *cache]) == 0
+    assert "write them" not in capsys.readouterr().out
+    written = {p.name for p in (tmp_path / "b").iterdir()}
+    assert {"static.vtu", "mode_02.vtu", "modes.pvd", "full_stroke.vtu"} <= written and "pictures" not in written
+    assert json.loads((tmp_path / "a" / "results.json").read_text())["J"] == \
+        json.loads((tmp_path / "b" / "results.json").read_text())["J"]
+
+
 def test_a_parts_condensed_stiffness_is_the_part_analysed_alone(both):
     """The lever's superelement, its driven end held: the stiffness left at its output is the lever
     analysed alone with the same clamp, the driven end held in all six DOFs, the output free."""

@@ -178,7 +178,7 @@ def modal_figures(system, n_modes: int) -> Modes:
     if system.references:
         about, about_name = system.references[0].position, system.references[0].name
     else:
-        about, about_name = _centre_of_mass(system.fields(np.zeros(len(system.prescribed)))[0].mesh), "centre_of_mass"
+        about, about_name = _centre_of_mass(system.at_rest()[0].mesh), "centre_of_mass"
     return Modes(freqs, shapes, system.effective_mass_fractions(shapes, about), np.asarray(about), about_name)
 
 

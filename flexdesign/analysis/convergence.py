@@ -18,7 +18,6 @@ import functools
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .. import geometry
 from ..errors import InputError
@@ -92,6 +91,8 @@ def richardson(h: list[float], f: list[float]) -> dict:
         result.update(extrapolated=f3, estimated_relative_error=0.0)
         return result
     if d12 * d23 > 0:
+        from scipy.optimize import brentq  # here: scipy.optimize is 0.17 s of every start-up
+
         ratio = d12 / d23
 
         def mismatch(p):

@@ -119,7 +119,7 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
     """Peak von Mises stress at every corner of +- ``pose_range``: the states (one per input) combined with
     amplitudes ``to_amplitudes @ pose``, part by part (``part`` names where the peak is); each corner's
     stress also goes to ``fatigue``."""
-    per_part = [system.fields(np.zeros_like(states[0]))] if states else [[]]  # the parts' meshes
+    per_part = [system.at_rest()] if states else [[]]  # the parts' meshes
     materials = system.part_materials
     sig = system.stresses(states)  # [state][part] -> nodal stress
     corners = []

@@ -14,8 +14,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from skfem.quadrature import get_quadrature
-from skfem.refdom import RefHex, RefQuad, RefTet, RefTri
 
 TET_EDGES = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]
 HEX_EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
@@ -30,7 +28,7 @@ class ElementType:
     dim: int
     n_nodes: int
     n_corners: int
-    refdom: type  # scikit-fem reference domain (for quadrature)
+    refdom: str  # scikit-fem's reference domain (skfem.refdom), for quadrature: imported when first needed
     to_natural: tuple  # (scale, shift): natural coordinate = scale * skfem coordinate + shift
     stiffness_order: int  # quadrature degree for K
     mass_order: int  # quadrature degree for M (exact for the consistent mass of straight elements)
@@ -52,8 +50,11 @@ class ElementType:
 
 @lru_cache(maxsize=None)
 def _quadrature(name: str, order: int):
+    import skfem.refdom  # not at import: a rerun from cached superelements integrates nothing (0.5 s of start-up)
+    from skfem.quadrature import get_quadrature
+
     et = ELEMENTS[name]
-    X, W = get_quadrature(et.refdom, order)
+    X, W = get_quadrature(getattr(skfem.refdom, et.refdom), order)
     scale, shift = et.to_natural
     return X.T * scale + shift, W * scale**et.dim
 
@@ -167,15 +168,15 @@ def _quadratic_faces(corner_faces, edges, n_corners):
 
 
 ELEMENTS: dict[str, ElementType] = {
-    "tet4": ElementType("tet4", 3, 4, 4, RefTet, (1.0, 0.0), 1, 2, tuple(TET_FACES), "tri3"),
+    "tet4": ElementType("tet4", 3, 4, 4, "RefTet", (1.0, 0.0), 1, 2, tuple(TET_FACES), "tri3"),
     # 4-point stiffness rule as CalculiX C3D10; degree-4 rule makes the consistent mass exact.
-    "tet10": ElementType("tet10", 3, 10, 4, RefTet, (1.0, 0.0), 2, 4,
+    "tet10": ElementType("tet10", 3, 10, 4, "RefTet", (1.0, 0.0), 2, 4,
                          _quadratic_faces(TET_FACES, TET_EDGES, 4), "tri6"),
     # 2x2x2 Gauss for stiffness (reduced integration, as ANSYS SOLID186's default and CalculiX C3D20R: no
     # locking in bending, no communicable hourglass modes in hex20 meshes); 3x3x3 for the consistent mass.
-    "hex20": ElementType("hex20", 3, 20, 8, RefHex, (2.0, -1.0), 3, 5,
+    "hex20": ElementType("hex20", 3, 20, 8, "RefHex", (2.0, -1.0), 3, 5,
                          _quadratic_faces(HEX_FACES, HEX_EDGES, 8), "quad8"),
-    "tri3": ElementType("tri3", 2, 3, 3, RefTri, (1.0, 0.0), 2, 2),
-    "tri6": ElementType("tri6", 2, 6, 3, RefTri, (1.0, 0.0), 4, 4),
-    "quad8": ElementType("quad8", 2, 8, 4, RefQuad, (2.0, -1.0), 5, 5),
+    "tri3": ElementType("tri3", 2, 3, 3, "RefTri", (1.0, 0.0), 2, 2),
+    "tri6": ElementType("tri6", 2, 6, 3, "RefTri", (1.0, 0.0), 4, 4),
+    "quad8": ElementType("quad8", 2, 8, 4, "RefQuad", (2.0, -1.0), 5, 5),
 }

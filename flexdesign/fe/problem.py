@@ -231,6 +231,10 @@ class Problem:
         """The displacement field of a state vector, per part (one part here)."""
         return [PartField("part", self.mesh, self.node_displacements(u_full))]
 
+    def at_rest(self) -> list:
+        """The parts by name and mesh, with a zero field (one part here)."""
+        return [PartField("part", self.mesh, np.zeros((self.mesh.n_nodes, 3)))]
+
     def part_stresses(self, u_full: np.ndarray) -> list:
         """Nodal stress (Pa) of a state vector, per part (one part here)."""
         from .stress import nodal_stress

@@ -4,7 +4,6 @@ and point probes (displacement and stress interpolated inside the containing ele
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from .assembly import CHUNK_ELEMENTS, gradients, lame
@@ -113,6 +112,8 @@ class PointLocator:
     def __init__(self, mesh):
         self.mesh = mesh
         self.centroids = mesh.points[mesh.elements[:, : mesh.etype.n_corners]].mean(axis=1)
+        from scipy.spatial import cKDTree  # here: scipy.spatial is 0.2 s of a cached rerun's start-up
+
         self.tree = cKDTree(self.centroids)
         self.size = np.linalg.norm(np.ptp(mesh.points[mesh.elements[:, :2]], axis=1), axis=1).max()
 

@@ -601,6 +601,10 @@ class AssembledStage:
             out.append(PartField(part.name, self.placed_mesh(part), local @ part.rotation.T))
         return out
 
+    def at_rest(self) -> list[PartField]:
+        """Each part's placed mesh with a zero field: the parts by name and mesh, nothing recovered."""
+        return [PartField(p.name, self.placed_mesh(p), np.zeros((len(p.element.points), 3))) for p in self.parts]
+
     def part_stresses(self, u: np.ndarray) -> list:
         """Each part's nodal stress (global axes, Pa) in state ``u``."""
         out = []

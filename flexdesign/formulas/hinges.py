@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import quad
 
 
 @dataclass(frozen=True)
@@ -56,6 +55,8 @@ class Profile:
 
 
 def _integral(f, profile):
+    from scipy.integrate import quad  # here: scipy.integrate is 0.25 s of every start-up
+
     L2 = profile.half_length
     # split at the profile's kinks so quad sees smooth pieces
     points = [0.0]

@@ -53,21 +53,50 @@ def _region_arrays(analysis, fields) -> dict:
     return out
 
 
-def write_analysis_files(folder: Path, analysis, pictures: bool = True):
+def field_files(results: dict, pictures: bool | None = None, vtu: bool | None = None) -> tuple[bool, bool, str]:
+    """Whether ``analyze`` writes its heavy files — (pictures, vtu, the line saying what was left out) —, each
+    ``None`` chosen by the model: written where they cost little beside the analysis (a part, a stage's
+    ``--full`` model: its solve dominates), asked for where they would be most of it (a stage from
+    superelements: its fields are every part's expansion — a 1.1 M-DOF stage with its parts cached is
+    analysed in about a second, its VTU and pictures take 12 s more).
+
+    >>> field_files({"superelements": {}})[:2], field_files({})[:2], field_files({"superelements": {}}, True)[:2]
+    ((False, False), (True, True), (True, False))
+    """
+    by_default = "superelements" not in results
+    draw = by_default if pictures is None else pictures
+    write = by_default if vtu is None else vtu
+    left = [what for what, done in (("the VTU files", write), ("the pictures and view.html", draw)) if not done]
+    flags = [flag for flag, done in (("--vtu", write), ("--pictures", draw)) if not done]
+    note = ""
+    if left and not by_default and (pictures is None or vtu is None):
+        note = (f"{' and '.join(left)}: not written (a stage from superelements: its fields are every part's "
+                f"expansion, most of a rerun's time); {' and '.join(flags)} write them")
+    return draw, write, note
+
+
+def write_analysis_files(folder: Path, analysis, pictures: bool = True, vtu: bool = True):
     """static.vtu (with the region or part arrays), mode_NN.vtu + modes.pvd, a stage's full_stroke.vtu (its
-    worst corner), and with ``pictures`` the PNGs of OUT/pictures/.  The VTU files are written on two threads
-    while the pictures are drawn (zlib, most of a VTU's time, runs outside the interpreter's lock): a 1.1 M-DOF
-    stage's eight files and three pictures took 17 s one after the other."""
+    worst corner) with ``vtu``, and with ``pictures`` the PNGs of OUT/pictures/.  The VTU files are written on
+    two threads while the pictures are drawn (zlib, most of a VTU's time, runs outside the interpreter's lock):
+    a 1.1 M-DOF stage's eight files and three pictures took 17 s one after the other."""
     from concurrent.futures import ThreadPoolExecutor
 
     folder = Path(folder)
+    if not (pictures or vtu):
+        return
     static = analysis.static
     mesh, u, (s,) = merged(static.fields, [static.stress])
     vm = von_mises(s)
     with ThreadPoolExecutor(max_workers=2) as pool:
-        jobs = [pool.submit(write_vtu, folder / "static.vtu", mesh,
-                            {"displacement_m": u, "stress_pa": s, "von_mises_pa": vm,
-                             **_region_arrays(analysis, static.fields)})]
+        jobs = []
+
+        def write(path, *args, **kwargs):
+            if vtu:
+                jobs.append(pool.submit(write_vtu, path, *args, **kwargs))
+
+        write(folder / "static.vtu", mesh, {"displacement_m": u, "stress_pa": s, "von_mises_pa": vm,
+                                            **_region_arrays(analysis, static.fields)})
         modes = analysis.modes
         entries, shapes = [], []
         if modes is not None:
@@ -77,15 +106,14 @@ def write_analysis_files(folder: Path, analysis, pictures: bool = True):
                 m = analysis.results["modes"][k]
                 name = f"mode_{k + 1:02d}.vtu"
                 # a mode's shape to float32's 7 digits (its scale is arbitrary): a quarter less to write
-                jobs.append(pool.submit(write_vtu, folder / name, mesh, {"mode_shape": shape.astype(np.float32)},
-                                        field_data={"frequency_hz": np.array([m["frequency_hz"]]),
-                                                    "mode": np.array([k + 1])}))
+                write(folder / name, mesh, {"mode_shape": shape.astype(np.float32)},
+                      field_data={"frequency_hz": np.array([m["frequency_hz"]]), "mode": np.array([k + 1])})
                 entries.append((m["frequency_hz"], name, f"mode {k + 1}: {m['frequency_hz']:.6g} Hz ({m['label']})"))
-            write_pvd(folder / "modes.pvd", entries)
+            if vtu:
+                write_pvd(folder / "modes.pvd", entries)
         corner = _full_stroke_corner(analysis)
         if corner is not None:
-            jobs.append(pool.submit(write_vtu, folder / "full_stroke.vtu", corner[0],
-                                    {"displacement_m": corner[1], "von_mises_pa": corner[2]}))
+            write(folder / "full_stroke.vtu", corner[0], {"displacement_m": corner[1], "von_mises_pa": corner[2]})
         if pictures:
             try:
                 write_pictures(folder, analysis, (mesh, u, vm), corner, shapes)
@@ -175,23 +203,28 @@ def write_rom_modes(rom, folder: Path) -> str:
     return f"wrote {red.T.shape[1] - nb} kept mode shapes to {folder}"
 
 
-def write_analyze_folder(folder: Path, point, results: dict, source, pictures: bool = True):
+def write_analyze_folder(folder: Path, point, results: dict, source, pictures: bool | None = None,
+                         vtu: bool | None = None) -> str:
     """What ``flexdesign analyze --out`` writes into ``folder`` for a computed point (the CLI's and the Python
     API's one writer): results.json and report.md first (a failure drawing the fields must not cost the
-    figures), the sensitivities' table and heat map, the VTU files and pictures, the large-deflection steps."""
+    figures), the sensitivities' table and heat map, the VTU files and pictures (``None``: as
+    :func:`field_files` chooses), the large-deflection steps.  Returns the line saying what was left out ("")."""
     from ..io.output import write_json
     from . import text as report_text
 
     folder = Path(folder)
     write_json(folder / "results.json", results)
+    pictures, vtu, left_out = field_files(results, pictures, vtu)
     summary = report_text.markdown(results, source)
+    if left_out:
+        summary = summary.rstrip("\n") + f"\n\n{left_out[0].upper()}{left_out[1:]}.\n"
     (folder / "report.md").write_text(summary)
     name = point.spec.name
     if point.sensitivities is not None:
         from . import sensitivity as sensitivity_report
 
         sensitivity_report.write_files(folder, point.sensitivities, name, pictures)
-    write_analysis_files(folder, point.analysis, pictures=pictures)
+    write_analysis_files(folder, point.analysis, pictures=pictures, vtu=vtu)
     if point.large is not None:
         from . import nonlinear as nonlinear_report
 
@@ -211,3 +244,4 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
     from .html import to_html
 
     (folder / "report.html").write_text(to_html(md, f"{name}: analysis"))
+    return left_out
