@@ -33,10 +33,11 @@ HOT_SPOT_BAND = 1.5  # a patch is a hot spot while its nodes' factors are within
 HOT_SPOTS = 8  # reported at most
 
 
-def signed_von_mises(s: np.ndarray) -> np.ndarray:
-    """Von Mises (Pa) with the sign of the stress's first invariant (Voigt xx yy zz yz xz xy)."""
+def signed_von_mises(s: np.ndarray, von_mises: np.ndarray | None = None) -> np.ndarray:
+    """Von Mises (Pa; ``von_mises`` when the caller has it) with the sign of the stress's first invariant (Voigt
+    xx yy zz yz xz xy)."""
     trace = s[..., 0] + s[..., 1] + s[..., 2]
-    return np.where(trace < 0, -1.0, 1.0) * stress.von_mises(s)
+    return np.where(trace < 0, -1.0, 1.0) * (stress.von_mises(s) if von_mises is None else von_mises)
 
 
 def goodman(alternating: np.ndarray, mean: np.ndarray, endurance: float, ultimate: float) -> np.ndarray:
@@ -75,14 +76,15 @@ class Fatigue:
     def has_data(self) -> bool:
         return bool(self.material.endurance_limit and self.material.ultimate_strength)
 
-    def add(self, part, nodal_stress: np.ndarray, case: list | None = None, material=None):
+    def add(self, part, nodal_stress: np.ndarray, case: list | None = None, material=None, von_mises=None):
         """One load case's nodal stress (n, 6) Pa on ``part`` (a PartField) of ``material`` (default the
-        accumulator's); ``case`` names it (a corner's pose)."""
+        accumulator's), its von Mises stress when the caller has it; ``case`` names it (a corner's pose)."""
         material = material or self.material
         if not (material.endurance_limit and material.ultimate_strength):
             self.missing = material.name
             return
-        vm, svm = stress.von_mises(nodal_stress), signed_von_mises(nodal_stress)
+        vm = stress.von_mises(nodal_stress) if von_mises is None else von_mises
+        svm = signed_von_mises(nodal_stress, vm)
         alternating = 0.5 * (self.upper - self.lower) * vm
         mean = 0.5 * (self.upper + self.lower) * svm + 0.0  # no -0 printed
         n = goodman(alternating, mean, material.endurance_limit, material.ultimate_strength)

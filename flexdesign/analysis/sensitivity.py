@@ -39,6 +39,7 @@ from ..errors import InputError
 from ..inputs.schema import ListOf, Nested, Number, Quantity, Vector
 from ..units import DIMENSIONS
 from .analyze import analyze
+from ..fe.assembly import reusing_patterns
 from ..fe.substructure import MOVED
 from .system import Perturbation, method_of
 
@@ -291,21 +292,22 @@ def compute(spec, names: list[str] | None = None, n_modes: int = 6, method: str 
                      "(a parasitic motion at the solver's round-off: a symmetric design's zero)")
         base = {f: v for f, v in base.items() if f not in zero}
     rows = {f: {} for f in base}
-    for i, p in enumerate(params):
-        if progress:
-            progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")
-        tp = time.perf_counter()
-        plus, minus, span = _pair(model, spec, p, relative_step, method, cache, base)
-        _pair_derivatives(pairs, p.key, model.blocks, span)
-        p.seconds = time.perf_counter() - tp
-        moved = _relabelled(nominal.results, model.last)
-        for f in base:
-            if f in plus and f in minus and f not in moved:
-                rows[f][p.key] = (plus[f] - minus[f]) / span
-        if moved:
-            notes.append(f"{p.key}: no derivative of {', '.join(sorted(moved))}: the label goes to another mode "
-                         "between p - h and p + h (a pair of modes; modes.N.frequency_hz has it)")
-        notes += _kinks(p, nominal.results, model.last)
+    with reusing_patterns():  # every perturbation of a part meshes the same elements: one sort of them
+        for i, p in enumerate(params):
+            if progress:
+                progress(f"sensitivity {i + 1}/{len(params)}: {p.key}")
+            tp = time.perf_counter()
+            plus, minus, span = _pair(model, spec, p, relative_step, method, cache, base)
+            _pair_derivatives(pairs, p.key, model.blocks, span)
+            p.seconds = time.perf_counter() - tp
+            moved = _relabelled(nominal.results, model.last)
+            for f in base:
+                if f in plus and f in minus and f not in moved:
+                    rows[f][p.key] = (plus[f] - minus[f]) / span
+            if moved:
+                notes.append(f"{p.key}: no derivative of {', '.join(sorted(moved))}: the label goes to another mode "
+                             "between p - h and p + h (a pair of modes; modes.N.frequency_hz has it)")
+            notes += _kinks(p, nominal.results, model.last)
     notes += _pairs(nominal.results)
     unpaired = [p.key for p in params if pairs and any(p.key not in pr["derivatives"] for pr in pairs)]
     if unpaired:

@@ -121,17 +121,19 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
     stress also goes to ``fatigue``."""
     per_part = [system.at_rest()] if states else [[]]  # the parts' meshes
     materials = system.part_materials
-    sig = system.stresses(states)  # [state][part] -> nodal stress
+    sig = system.stresses(states, global_axes=False)  # [state][part] -> nodal stress: invariants only here
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=len(pose_range))))
+    poses = signs * pose_range
+    amplitudes = poses @ to_amplitudes.T  # (corner, state)
+    stacked = [np.stack([s[k] for s in sig]) for k in range(len(per_part[0]))]  # part -> (state, node, 6)
     corners = []
-    for signs in itertools.product((-1.0, 1.0), repeat=len(pose_range)):
-        pose = pose_range * np.array(signs)
-        a = to_amplitudes @ pose
+    for pose, a in zip(poses, amplitudes):
         best, utilisation = None, 0.0
         for k, (f, material) in enumerate(zip(per_part[0], materials)):
-            corner_stress = sum(ak * s[k] for ak, s in zip(a, sig))
+            corner_stress = np.tensordot(a, stacked[k], axes=1)  # a corner is linear in the states' stresses
             vm = stress.von_mises(corner_stress)
             if fatigue is not None:
-                fatigue.add(f, corner_stress, pose.tolist(), material)
+                fatigue.add(f, corner_stress, pose.tolist(), material, von_mises=vm)
             i = int(np.argmax(vm))
             y = material.yield_strength
             utilisation = None if utilisation is None or not y else max(utilisation, float(vm[i]) / y)

@@ -10,6 +10,8 @@ DOF numbering: node-interleaved, ``3 * node + component``.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -33,8 +35,32 @@ def jacobians(points, elements, element_type, xi):
     _, dN = et.shape(xi)  # (nq, nn, 3)
     X = points[elements]  # (ne, nn, 3)
     J = np.matmul(X.transpose(0, 2, 1)[:, None], dN[None])  # batched products: einsum's generic loop was 5x slower
-    det = np.linalg.det(J)
-    return J, det, dN
+    return J, _det3(J), dN
+
+
+def _cofactors(J):
+    """The first column of the 3 x 3 matrices' cofactors (..., 3): with the first row, the determinant."""
+    return (J[..., 1, 1] * J[..., 2, 2] - J[..., 1, 2] * J[..., 2, 1],
+            J[..., 1, 2] * J[..., 2, 0] - J[..., 1, 0] * J[..., 2, 2],
+            J[..., 1, 0] * J[..., 2, 1] - J[..., 1, 1] * J[..., 2, 0])
+
+
+def _det3(J):
+    """Batched 3 x 3 determinants by cofactors (LAPACK's batched LU was 3x slower for 3 x 3 matrices)."""
+    A, B, C = _cofactors(J)
+    return J[..., 0, 0] * A + J[..., 0, 1] * B + J[..., 0, 2] * C
+
+
+def _inv3(J, det):
+    """Batched 3 x 3 inverses: the adjugate over the determinant (agrees with LAPACK's to round-off)."""
+    a, b, c = J[..., 0, 0], J[..., 0, 1], J[..., 0, 2]
+    d, e, f = J[..., 1, 0], J[..., 1, 1], J[..., 1, 2]
+    g, h, i = J[..., 2, 0], J[..., 2, 1], J[..., 2, 2]
+    adj = np.empty_like(J)
+    adj[..., 0, 0], adj[..., 1, 0], adj[..., 2, 0] = _cofactors(J)
+    adj[..., 0, 1], adj[..., 1, 1], adj[..., 2, 1] = c * h - b * i, a * i - c * g, b * g - a * h
+    adj[..., 0, 2], adj[..., 1, 2], adj[..., 2, 2] = b * f - c * e, c * d - a * f, a * e - b * d
+    return adj / det[..., None, None]
 
 
 def gradients(points, elements, element_type, xi):
@@ -44,14 +70,45 @@ def gradients(points, elements, element_type, xi):
         bad = int(np.argwhere(det <= 0)[0, 0])
         raise InputError(f"mesh: element {bad} is inverted or degenerate (Jacobian determinant "
                          f"{det.min():.3g} <= 0); remesh, or turn on high-order optimisation")
-    invJ = np.linalg.inv(J)  # dxi_j/dx_i
+    invJ = _inv3(J, det)  # dxi_j/dx_i
     G = np.matmul(dN[None], invJ)
     return G, det
+
+
+class _KeptPattern:
+    """The last node pattern assembled while :func:`reusing_patterns` is on (its connectivity's digest)."""
+
+    depth, key, pattern = 0, None, None
+
+
+@contextlib.contextmanager
+def reusing_patterns():
+    """Inside: the node pattern of a mesh assembled again (a design perturbation's morphed mesh: the same
+    elements, other coordinates) is kept from the last assembly, not sorted again (0.3 s a lever at 1.6 mm).
+    Outside nothing is kept: a large model's pattern would stay in memory through its factorisation."""
+    _KeptPattern.depth += 1
+    try:
+        yield
+    finally:
+        _KeptPattern.depth -= 1
+        if not _KeptPattern.depth:
+            _KeptPattern.key = _KeptPattern.pattern = None
 
 
 def node_pattern(elements: np.ndarray, n_nodes: int):
     """The node-to-node sparsity (CSR indptr, indices, sorted) and, for every element's (a, b) node
     pair, its position in it (ne, nn * nn)."""
+    if not _KeptPattern.depth:
+        return _node_pattern(elements, n_nodes)
+    import hashlib
+
+    key = (n_nodes, elements.shape, hashlib.sha1(np.ascontiguousarray(elements)).hexdigest())
+    if _KeptPattern.key != key:
+        _KeptPattern.key, _KeptPattern.pattern = key, _node_pattern(elements, n_nodes)
+    return _KeptPattern.pattern
+
+
+def _node_pattern(elements: np.ndarray, n_nodes: int):
     ne, nn = elements.shape
     keys = (elements.astype(np.int64)[:, :, None] * n_nodes + elements[:, None, :]).ravel()
     pairs, position = np.unique(keys, return_inverse=True)
@@ -76,6 +133,7 @@ def assemble(mesh, material, mass: bool = True):
     xk, wk = et.quadrature(et.stiffness_order)
     xm, wm = et.quadrature(et.mass_order)
     Nm, _ = et.shape(xm)
+    NmNm = (Nm[:, :, None] * Nm[:, None, :]).reshape(len(Nm), -1)  # (quadrature point, node pair)
     n_nodes = mesh.n_nodes
     indptr, indices, position = node_pattern(mesh.elements, n_nodes)
     k_blocks = np.zeros(9 * len(indices))  # (pairs, 3, 3), flat: np.add.at's fast path is one-dimensional
@@ -88,7 +146,7 @@ def assemble(mesh, material, mass: bool = True):
         kernels.add_stiffness_blocks(G, det * wk, lam, mu, position[start:start + chunk], k_blocks)
         if mass:
             _, detm, _ = jacobians(mesh.points, elems, et.name, xm)
-            m = np.einsum("eq,qa,qb->eab", detm * wm, Nm, Nm) * material.density
+            m = (detm * wm) @ NmNm * material.density  # one product: einsum's three-operand loop was 16x slower
             np.add.at(m_pairs, where, m.ravel())
     shape = (mesh.n_dofs, mesh.n_dofs)
     K = sp.bsr_matrix((k_blocks.reshape(-1, 3, 3), indices, indptr), shape=shape).tocsr()

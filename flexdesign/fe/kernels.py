@@ -45,30 +45,34 @@ def add_stiffness_blocks(G, wdet, lam, mu, where, out):
 
 @njit(cache=True)
 def add_nodal_stresses(G, elements, fields, lam, mu, totals):
-    """totals[f, n] += the linear-elastic stress (Voigt xx yy zz yz xz xy, Pa) of field f at each element's node
-    n, from G (ne, nn, nn, 3): the shape gradients at the element's own nodes; fields (nf, n_nodes, 3) m."""
+    """totals[n, f] += the linear-elastic stress (Voigt xx yy zz yz xz xy, Pa) of field f at each element's node
+    n, from G (ne, nn, nn, 3): the shape gradients at the element's own nodes; fields (n_nodes, nf, 3) m.  Node
+    first, then field: a node's fields are read together (field first was 1.5x slower at twelve fields)."""
     ne, nq, nn, _ = G.shape
-    nf = fields.shape[0]
-    H = np.empty((3, 3))
+    nf = fields.shape[1]
+    H = np.empty((nf, 3, 3))
     for e in range(ne):
         for q in range(nq):
             node = elements[e, q]
-            for f in range(nf):
-                H[:, :] = 0.0
-                for n in range(nn):
-                    m = elements[e, n]
+            H[:, :, :] = 0.0
+            for n in range(nn):
+                m = elements[e, n]
+                g0, g1, g2 = G[e, q, n, 0], G[e, q, n, 1], G[e, q, n, 2]
+                for f in range(nf):
                     for j in range(3):
-                        u = fields[f, m, j]
-                        for i in range(3):
-                            H[j, i] += u * G[e, q, n, i]  # du_j / dx_i
-                exx, eyy, ezz = H[0, 0], H[1, 1], H[2, 2]
+                        u = fields[m, f, j]
+                        H[f, j, 0] += u * g0  # du_j / dx_i
+                        H[f, j, 1] += u * g1
+                        H[f, j, 2] += u * g2
+            for f in range(nf):
+                exx, eyy, ezz = H[f, 0, 0], H[f, 1, 1], H[f, 2, 2]
                 tr = lam * (exx + eyy + ezz)
-                totals[f, node, 0] += 2 * mu * exx + tr
-                totals[f, node, 1] += 2 * mu * eyy + tr
-                totals[f, node, 2] += 2 * mu * ezz + tr
-                totals[f, node, 3] += mu * (H[1, 2] + H[2, 1])
-                totals[f, node, 4] += mu * (H[0, 2] + H[2, 0])
-                totals[f, node, 5] += mu * (H[0, 1] + H[1, 0])
+                totals[node, f, 0] += 2 * mu * exx + tr
+                totals[node, f, 1] += 2 * mu * eyy + tr
+                totals[node, f, 2] += 2 * mu * ezz + tr
+                totals[node, f, 3] += mu * (H[f, 1, 2] + H[f, 2, 1])
+                totals[node, f, 4] += mu * (H[f, 0, 2] + H[f, 2, 0])
+                totals[node, f, 5] += mu * (H[f, 0, 1] + H[f, 1, 0])
 
 
 @njit(cache=True)

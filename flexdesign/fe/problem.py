@@ -235,8 +235,8 @@ class Problem:
         """The parts by name and mesh, with a zero field (one part here)."""
         return [PartField("part", self.mesh, np.zeros((self.mesh.n_nodes, 3)))]
 
-    def part_stresses(self, u_full: np.ndarray) -> list:
-        """Nodal stress (Pa) of a state vector, per part (one part here)."""
+    def part_stresses(self, u_full: np.ndarray, global_axes: bool = True) -> list:
+        """Nodal stress (Pa) of a state vector, per part (one part here, in global axes either way)."""
         from .stress import nodal_stress
 
         return [nodal_stress(self.mesh, self.material, self.node_displacements(u_full))]
@@ -272,8 +272,9 @@ class Problem:
         correction = thermal.stress_correction(self.material, temperature.at(self.mesh.points))
         return [s + correction for s in self.part_stresses(u_full)]
 
-    def stresses(self, states: list) -> list:
-        """[state][part] nodal stress of several states: one pass of the shape gradients for all of them."""
+    def stresses(self, states: list, global_axes: bool = True) -> list:
+        """[state][part] nodal stress of several states: one pass of the shape gradients for all of them (in
+        global axes either way: one part)."""
         from .stress import nodal_stresses
 
         return [[s] for s in nodal_stresses(self.mesh, self.material, [self.node_displacements(u) for u in states])]

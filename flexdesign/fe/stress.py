@@ -27,13 +27,18 @@ def nodal_stresses(mesh, material, fields: list, large: bool = False) -> list:
     if not large:
         from . import kernels  # compiled: the loop over fields without numpy's temporaries (5x faster)
 
-        stacked = np.ascontiguousarray(np.array(fields, dtype=float).reshape(len(fields), mesh.n_nodes, 3))
-        totals = np.zeros((len(fields), mesh.n_nodes, 6))
+        stacked = np.empty((mesh.n_nodes, len(fields), 3))  # node first: a node's fields side by side
+        for f, u in enumerate(fields):
+            stacked[:, f] = np.asarray(u, float).reshape(mesh.n_nodes, 3)
+        totals = np.zeros((mesh.n_nodes, len(fields), 6))
         for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
             elems = mesh.elements[start:start + CHUNK_ELEMENTS]
             G, _ = gradients(mesh.points, elems, et.name, xi)  # (ne, nq=nn, nn, 3)
             kernels.add_nodal_stresses(G, elems, stacked, lam, mu, totals)
-        return list(totals / count[None, :, None])
+        per_field = np.ascontiguousarray(np.moveaxis(totals, 1, 0))  # each field's (n_nodes, 6) contiguous
+        del totals
+        per_field /= count[None, :, None]
+        return list(per_field)
     totals = [np.zeros((mesh.n_nodes, 6)) for _ in fields]
     for start in range(0, len(mesh.elements), CHUNK_ELEMENTS):
         elems = mesh.elements[start:start + CHUNK_ELEMENTS]

@@ -285,7 +285,11 @@ class Linearisation:
 
 def moved(se, tangent: dict, step: float) -> "Superelement":
     """``se`` with its :data:`MOVED` arrays at ``se + step x tangent`` (float64), the rest its own."""
-    arrays = se.arrays() | {k: getattr(se, k).astype(float) + step * tangent[k] for k in MOVED if k != "mass_kg"}
+    def nominal(k):  # a stored float32 array converted once per superelement (both sides of every parameter)
+        x = getattr(se, k)
+        return x if x.dtype == np.float64 else se._float64(k)
+
+    arrays = se.arrays() | {k: nominal(k) + step * tangent[k] for k in MOVED if k != "mass_kg"}
     meta = se.meta()
     meta["info"] = dict(meta["info"], mass_kg=float(se.info["mass_kg"] + step * tangent["mass_kg"]))
     return Superelement.from_arrays(arrays, meta)
@@ -605,15 +609,17 @@ class AssembledStage:
         """Each part's placed mesh with a zero field: the parts by name and mesh, nothing recovered."""
         return [PartField(p.name, self.placed_mesh(p), np.zeros((len(p.element.points), 3))) for p in self.parts]
 
-    def part_stresses(self, u: np.ndarray) -> list:
-        """Each part's nodal stress (global axes, Pa) in state ``u``."""
+    def part_stresses(self, u: np.ndarray, global_axes: bool = True) -> list:
+        """Each part's nodal stress (Pa) in state ``u``, in global axes or (not ``global_axes``: for invariants
+        such as von Mises, which need no rotation) each in its part's own."""
         out = []
         for part, E in zip(self.parts, self._maps):
-            out.append(stress.rotated(part.element.stress(E @ u, self.material_of(part)), part.rotation))
+            local = part.element.stress(E @ u, self.material_of(part))
+            out.append(stress.rotated(local, part.rotation) if global_axes else local)
         return out
 
-    def stresses(self, states: list) -> list:
-        return [self.part_stresses(u) for u in states]
+    def stresses(self, states: list, global_axes: bool = True) -> list:
+        return [self.part_stresses(u, global_axes) for u in states]
 
     def material_of(self, part: PlacedPart):
         return part.material or self.material
