@@ -203,3 +203,21 @@ def test_an_unloaded_factor_factorises_again_when_it_is_asked():
     after = factor.solve(b)
     assert np.allclose(after, before, rtol=1e-12, atol=0) and np.allclose(A @ after, b, rtol=1e-9)
     factor.free()
+
+
+def test_a_kept_pattern_assembles_the_matrices_of_a_fresh_one():
+    """Inside reusing_patterns() a mesh assembled again (a design perturbation's: the same elements, moved nodes)
+    takes its node pattern and CSR layout from the last assembly: K and M equal to the last bit to a fresh one's."""
+    from flexdesign.fe.assembly import reusing_patterns
+
+    m = skfem.MeshTet.init_tensor(np.linspace(0, 1, 4), np.linspace(0, 0.5, 3), np.linspace(0, 0.3, 3))
+    m = _positive(skfem.MeshTet, m.p, m.t)
+    scalar = skfem.Basis(m, skfem.ElementTetP2())
+    mesh = Mesh(scalar.doflocs.T.copy(), scalar.element_dofs.T.copy(), "tet10")
+    moved = Mesh(mesh.points * [1.0, 1.01, 0.99], mesh.elements, "tet10")
+    with reusing_patterns():
+        assemble(mesh, STEEL)
+        kept = assemble(moved, STEEL)
+    for a, b in zip(kept, assemble(moved, STEEL)):
+        assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+        assert np.array_equal(a.data, b.data) and a.has_sorted_indices

@@ -11,6 +11,7 @@ DOF numbering: node-interleaved, ``3 * node + component``.
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -76,9 +77,18 @@ def gradients(points, elements, element_type, xi):
 
 
 class _KeptPattern:
-    """The last node pattern assembled while :func:`reusing_patterns` is on (its connectivity's digest)."""
+    """The last node pattern assembled while :func:`reusing_patterns` is on (its connectivity's digest), and its
+    DOF-level layout once asked for."""
 
-    depth, key, pattern = 0, None, None
+    depth, key, pattern, dof_layout = 0, None, None, None
+
+    @classmethod
+    def layout(cls, indptr, indices) -> "_DofLayout | None":
+        if cls.pattern is None or cls.pattern[0] is not indptr:
+            return None
+        if cls.dof_layout is None:
+            cls.dof_layout = _DofLayout.of(indptr, indices)
+        return cls.dof_layout
 
 
 @contextlib.contextmanager
@@ -92,7 +102,7 @@ def reusing_patterns():
     finally:
         _KeptPattern.depth -= 1
         if not _KeptPattern.depth:
-            _KeptPattern.key = _KeptPattern.pattern = None
+            _KeptPattern.key = _KeptPattern.pattern = _KeptPattern.dof_layout = None
 
 
 def node_pattern(elements: np.ndarray, n_nodes: int):
@@ -105,6 +115,7 @@ def node_pattern(elements: np.ndarray, n_nodes: int):
     key = (n_nodes, elements.shape, hashlib.sha1(np.ascontiguousarray(elements)).hexdigest())
     if _KeptPattern.key != key:
         _KeptPattern.key, _KeptPattern.pattern = key, _node_pattern(elements, n_nodes)
+        _KeptPattern.dof_layout = None
     return _KeptPattern.pattern
 
 
@@ -149,13 +160,60 @@ def assemble(mesh, material, mass: bool = True):
             m = (detm * wm) @ NmNm * material.density  # one product: einsum's three-operand loop was 16x slower
             np.add.at(m_pairs, where, m.ravel())
     shape = (mesh.n_dofs, mesh.n_dofs)
-    K = sp.bsr_matrix((k_blocks.reshape(-1, 3, 3), indices, indptr), shape=shape).tocsr()
+    layout = _KeptPattern.layout(indptr, indices) if _KeptPattern.depth else None
+    if layout is None:
+        K = sp.bsr_matrix((k_blocks.reshape(-1, 3, 3), indices, indptr), shape=shape).tocsr()
+    else:  # the pattern's DOF-level layout kept: K's entries placed, not converted (bit-identical to tocsr)
+        K = sp.csr_matrix((_placed(k_blocks, layout.k_dest), layout.k_indices, layout.k_indptr), shape=shape)
     del k_blocks
     M = None
     if mass:
-        scalar = sp.csr_matrix((m_pairs, indices, indptr), shape=(n_nodes, n_nodes))
-        M = sp.kron(scalar, sp.identity(3), format="csr")
+        if layout is None:
+            scalar = sp.csr_matrix((m_pairs, indices, indptr), shape=(n_nodes, n_nodes))
+            M = sp.kron(scalar, sp.identity(3), format="csr")
+        else:
+            M = sp.csr_matrix((_placed(np.repeat(m_pairs, 3), layout.m_dest), layout.m_indices, layout.m_indptr),
+                              shape=shape)
     return K, M
+
+
+def _placed(values: np.ndarray, dest: np.ndarray) -> np.ndarray:
+    out = np.empty(len(values))
+    out[dest] = values
+    return out
+
+
+@dataclass
+class _DofLayout:
+    """A node pattern's DOF-level CSR: where each 3 x 3 block entry (pair, i, j) and each mass pair's diagonal
+    entry (pair, i) go, and the CSR's indices and row pointers (K's as bsr_matrix.tocsr() orders them, M's as
+    kron(scalar, I3))."""
+
+    k_dest: np.ndarray
+    k_indices: np.ndarray
+    k_indptr: np.ndarray
+    m_dest: np.ndarray
+    m_indices: np.ndarray
+    m_indptr: np.ndarray
+
+    @classmethod
+    def of(cls, indptr: np.ndarray, indices: np.ndarray) -> "_DofLayout":
+        n_nodes, i = len(indptr) - 1, np.arange(3)
+        degree = np.diff(indptr)
+        row = np.repeat(np.arange(n_nodes), degree)  # each pair's node row
+        local = np.arange(len(indices)) - indptr[row]  # its place in that row
+        k_dest = (9 * indptr[row] + 3 * local)[:, None, None] + 3 * degree[row][:, None, None] * i[:, None] + i
+        k_indices = np.empty(9 * len(indices), np.int32)
+        k_indices[k_dest.ravel()] = np.broadcast_to(3 * indices[:, None, None] + i[None, None, :], k_dest.shape).ravel()
+        m_dest = (3 * indptr[row] + local)[:, None] + degree[row][:, None] * i
+        m_indices = np.empty(3 * len(indices), np.int32)
+        m_indices[m_dest.ravel()] = (3 * indices[:, None] + i).ravel()
+        def rows(width):  # each node row's three DOF rows start here
+            return np.append((width * indptr[:-1, None] + (width // 3) * degree[:, None] * i).ravel(),
+                             width * indptr[-1])
+
+        small = np.int32 if 9 * len(indices) < 2**31 else np.int64  # the kept layout's memory halved
+        return cls(k_dest.ravel().astype(small), k_indices, rows(9), m_dest.ravel().astype(small), m_indices, rows(3))
 
 
 def volume(mesh) -> float:
