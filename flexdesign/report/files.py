@@ -57,8 +57,8 @@ def field_files(results: dict, pictures: bool | None = None, vtu: bool | None = 
     """Whether ``analyze`` writes its heavy files — (pictures, vtu, the line saying what was left out) —, each
     ``None`` chosen by the model: written where they cost little beside the analysis (a part, a stage's
     ``--full`` model: its solve dominates), asked for where they would be most of it (a stage from
-    superelements: its fields are every part's expansion — a 1.1 M-DOF stage with its parts cached is
-    analysed in about a second, its VTU and pictures take 12 s more).
+    superelements: its fields are every part's expansion — a 1.1 M-DOF stage with its parts cached is analysed
+    in about a second, 2 s as a whole process; its VTU files and pictures take 12 s more).
 
     >>> field_files({"superelements": {}})[:2], field_files({})[:2], field_files({"superelements": {}}, True)[:2]
     ((False, False), (True, True), (True, False))
@@ -70,7 +70,7 @@ def field_files(results: dict, pictures: bool | None = None, vtu: bool | None = 
     flags = [flag for flag, done in (("--vtu", write), ("--pictures", draw)) if not done]
     note = ""
     if left and not by_default and (pictures is None or vtu is None):
-        note = (f"{' and '.join(left)}: not written (a stage from superelements: its fields are every part's "
+        note = (f"not written: {', '.join(left)} (a stage from superelements: its fields are every part's "
                 f"expansion, most of a rerun's time); {' and '.join(flags)} write them")
     return draw, write, note
 
@@ -217,7 +217,7 @@ def write_analyze_folder(folder: Path, point, results: dict, source, pictures: b
     pictures, vtu, left_out = field_files(results, pictures, vtu)
     summary = report_text.markdown(results, source)
     if left_out:
-        summary = summary.rstrip("\n") + f"\n\n{left_out[0].upper()}{left_out[1:]}.\n"
+        summary = summary.rstrip("\n") + f"\n\nFiles {left_out}.\n"
     (folder / "report.md").write_text(summary)
     name = point.spec.name
     if point.sensitivities is not None:
