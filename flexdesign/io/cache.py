@@ -39,6 +39,34 @@ def default_folder() -> Path:
     return cache_folder()
 
 
+MAPPED_BYTES = 1 << 20  # an entry's arrays from 1 MB up are mapped, not read
+
+
+def _member(path: Path, npz, name: str) -> np.ndarray:
+    """One array of an entry: a large one mapped from the file copy-on-write (read where it is used: a rerun
+    of a stage reads its parts' stresses, not their modal and thermal fields, 125 of 195 MB), a small one read.
+    ``np.savez`` stores members uncompressed, so a member's data is a byte range of the file."""
+    import struct
+    import zipfile
+
+    info = npz.zip.getinfo(f"{name}.npy")
+    if info.compress_type != zipfile.ZIP_STORED or info.file_size < MAPPED_BYTES:
+        return npz[name]
+    with open(path, "rb") as f:
+        f.seek(info.header_offset)
+        local = f.read(30)  # the member's local header: its name and extra field lengths at bytes 26-29
+        if local[:4] != b"PK\x03\x04":
+            raise ValueError("a member's local header is not one")
+        f.seek(info.header_offset + 30 + sum(struct.unpack("<HH", local[26:30])))
+        version = np.lib.format.read_magic(f)
+        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, fortran, dtype = read_header(f)
+        offset = f.tell()
+    if dtype.hasobject:
+        return npz[name]
+    return np.memmap(path, dtype=dtype, mode="c", offset=offset, shape=shape, order="F" if fortran else "C")
+
+
 class Cache:
     """``get(key)`` -> (arrays, meta) or None; ``put(key, arrays, meta)``; ``folder=None``: off."""
 
@@ -61,7 +89,7 @@ class Cache:
                 meta = json.loads(str(z["__meta__"]))
                 if meta.get("format") != FORMAT or meta.get("key") != key:
                     raise ValueError("a foreign entry")
-                arrays = {k: z[k] for k in z.files if k != "__meta__"}
+                arrays = {k: _member(path, z, k) for k in z.files if k != "__meta__"}
             return arrays, meta["meta"]
         except Exception as exc:  # corrupt, truncated, foreign: rebuilt by the caller
             self.notes.append(f"cache: ignored unreadable entry {path.name} ({type(exc).__name__}); rebuilt it")
