@@ -32,11 +32,18 @@ def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
 
 def jacobians(points, elements, element_type, xi):
     """Jacobian matrices (ne, nq, 3, 3) [dx_i/dxi_j] and shape gradients dN/dx (ne, nq, nn, 3)."""
+    J, dN, _, det = _jacobian(points, elements, element_type, xi)
+    return J, det, dN
+
+
+def _jacobian(points, elements, element_type, xi):
+    """(J, dN/dxi, J's first column of cofactors, det J): the cofactors kept for the inverse."""
     et = ELEMENTS[element_type]
     _, dN = et.shape(xi)  # (nq, nn, 3)
     X = points[elements]  # (ne, nn, 3)
     J = np.matmul(X.transpose(0, 2, 1)[:, None], dN[None])  # batched products: einsum's generic loop was 5x slower
-    return J, _det3(J), dN
+    cofactors = _cofactors(J)
+    return J, dN, cofactors, _det3(cofactors, J)
 
 
 def _cofactors(J):
@@ -46,19 +53,20 @@ def _cofactors(J):
             J[..., 1, 0] * J[..., 2, 1] - J[..., 1, 1] * J[..., 2, 0])
 
 
-def _det3(J):
-    """Batched 3 x 3 determinants by cofactors (LAPACK's batched LU was 3x slower for 3 x 3 matrices)."""
-    A, B, C = _cofactors(J)
+def _det3(cofactors, J):
+    """Batched 3 x 3 determinants from their first column of cofactors (LAPACK's batched LU was 3x slower for
+    3 x 3 matrices)."""
+    A, B, C = cofactors
     return J[..., 0, 0] * A + J[..., 0, 1] * B + J[..., 0, 2] * C
 
 
-def _inv3(J, det):
+def _inv3(cofactors, J, det):
     """Batched 3 x 3 inverses: the adjugate over the determinant (agrees with LAPACK's to round-off)."""
     a, b, c = J[..., 0, 0], J[..., 0, 1], J[..., 0, 2]
     d, e, f = J[..., 1, 0], J[..., 1, 1], J[..., 1, 2]
     g, h, i = J[..., 2, 0], J[..., 2, 1], J[..., 2, 2]
     adj = np.empty_like(J)
-    adj[..., 0, 0], adj[..., 1, 0], adj[..., 2, 0] = _cofactors(J)
+    adj[..., 0, 0], adj[..., 1, 0], adj[..., 2, 0] = cofactors
     adj[..., 0, 1], adj[..., 1, 1], adj[..., 2, 1] = c * h - b * i, a * i - c * g, b * g - a * h
     adj[..., 0, 2], adj[..., 1, 2], adj[..., 2, 2] = b * f - c * e, c * d - a * f, a * e - b * d
     return adj / det[..., None, None]
@@ -66,12 +74,12 @@ def _inv3(J, det):
 
 def gradients(points, elements, element_type, xi):
     """dN/dx (ne, nq, nn, 3) and det J (ne, nq)."""
-    J, det, dN = jacobians(points, elements, element_type, xi)
+    J, dN, cofactors, det = _jacobian(points, elements, element_type, xi)
     if np.any(det <= 0):
         bad = int(np.argwhere(det <= 0)[0, 0])
         raise InputError(f"mesh: element {bad} is inverted or degenerate (Jacobian determinant "
                          f"{det.min():.3g} <= 0); remesh, or turn on high-order optimisation")
-    invJ = _inv3(J, det)  # dxi_j/dx_i
+    invJ = _inv3(cofactors, J, det)  # dxi_j/dx_i
     G = np.matmul(dN[None], invJ)
     return G, det
 
@@ -160,7 +168,7 @@ def assemble(mesh, material, mass: bool = True):
             m = (detm * wm) @ NmNm * material.density  # one product: einsum's three-operand loop was 16x slower
             np.add.at(m_pairs, where, m.ravel())
     shape = (mesh.n_dofs, mesh.n_dofs)
-    layout = _KeptPattern.layout(indptr, indices) if _KeptPattern.depth else None
+    layout = _KeptPattern.layout(indptr, indices)  # None outside reusing_patterns()
     if layout is None:
         K = sp.bsr_matrix((k_blocks.reshape(-1, 3, 3), indices, indptr), shape=shape).tocsr()
     else:  # the pattern's DOF-level layout kept: K's entries placed, not converted (bit-identical to tocsr)
@@ -208,6 +216,7 @@ class _DofLayout:
         m_dest = (3 * indptr[row] + local)[:, None] + degree[row][:, None] * i
         m_indices = np.empty(3 * len(indices), np.int32)
         m_indices[m_dest.ravel()] = (3 * indices[:, None] + i).ravel()
+
         def rows(width):  # each node row's three DOF rows start here
             return np.append((width * indptr[:-1, None] + (width // 3) * degree[:, None] * i).ravel(),
                              width * indptr[-1])

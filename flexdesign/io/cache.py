@@ -42,29 +42,28 @@ def default_folder() -> Path:
 MAPPED_BYTES = 1 << 20  # an entry's arrays from 1 MB up are mapped, not read
 
 
-def _member(path: Path, npz, name: str) -> np.ndarray:
-    """One array of an entry: a large one mapped from the file copy-on-write (read where it is used: a rerun
-    of a stage reads its parts' stresses, not their modal and thermal fields, 125 of 195 MB), a small one read.
-    ``np.savez`` stores members uncompressed, so a member's data is a byte range of the file."""
+def _member(raw, npz, name: str) -> np.ndarray:
+    """One array of an entry (``raw``: the entry's file, opened once for all its members): a large one mapped
+    from the file copy-on-write (read where it is used: a rerun of a stage reads its parts' stresses, not their
+    modal and thermal fields, 125 of 195 MB), a small one read.  ``np.savez`` stores members uncompressed, so a
+    member's data is a byte range of the file."""
     import struct
     import zipfile
 
     info = npz.zip.getinfo(f"{name}.npy")
     if info.compress_type != zipfile.ZIP_STORED or info.file_size < MAPPED_BYTES:
         return npz[name]
-    with open(path, "rb") as f:
-        f.seek(info.header_offset)
-        local = f.read(30)  # the member's local header: its name and extra field lengths at bytes 26-29
-        if local[:4] != b"PK\x03\x04":
-            raise ValueError("a member's local header is not one")
-        f.seek(info.header_offset + 30 + sum(struct.unpack("<HH", local[26:30])))
-        version = np.lib.format.read_magic(f)
-        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, fortran, dtype = read_header(f)
-        offset = f.tell()
+    raw.seek(info.header_offset)
+    local = raw.read(30)  # the member's local header: its name and extra field lengths at bytes 26-29
+    if local[:4] != b"PK\x03\x04":
+        raise ValueError("a member's local header is not one")
+    raw.seek(info.header_offset + 30 + sum(struct.unpack("<HH", local[26:30])))
+    version = np.lib.format.read_magic(raw)
+    read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    shape, fortran, dtype = read_header(raw)
     if dtype.hasobject:
         return npz[name]
-    return np.memmap(path, dtype=dtype, mode="c", offset=offset, shape=shape, order="F" if fortran else "C")
+    return np.memmap(raw, dtype=dtype, mode="c", offset=raw.tell(), shape=shape, order="F" if fortran else "C")
 
 
 class Cache:
@@ -85,11 +84,11 @@ class Cache:
         if not path.is_file():
             return None
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with np.load(path, allow_pickle=False) as z, open(path, "rb") as raw:
                 meta = json.loads(str(z["__meta__"]))
                 if meta.get("format") != FORMAT or meta.get("key") != key:
                     raise ValueError("a foreign entry")
-                arrays = {k: _member(path, z, k) for k in z.files if k != "__meta__"}
+                arrays = {k: _member(raw, z, k) for k in z.files if k != "__meta__"}
             return arrays, meta["meta"]
         except Exception as exc:  # corrupt, truncated, foreign: rebuilt by the caller
             self.notes.append(f"cache: ignored unreadable entry {path.name} ({type(exc).__name__}); rebuilt it")
