@@ -391,6 +391,13 @@ def modes(K, M, n_modes: int, factor, massive: int | None = None):
     return vals, vecs
 
 
+def _grown(X: np.ndarray, m: int, capacity: int) -> np.ndarray:
+    """X's first m columns in a column-major array of ``capacity`` columns."""
+    out = np.empty((X.shape[0], capacity), order="F")
+    out[:, :m] = X[:, :m]
+    return out
+
+
 def block_lanczos(apply_inverse, M, n: int, n_modes: int, block: int = 8, tol: float = 1e-9, seed: int = 12345,
                   project=None):
     """The ``n_modes`` lowest eigenpairs of K phi = w^2 M phi by shift-invert block Lanczos: blocks of
@@ -423,8 +430,10 @@ def block_lanczos(apply_inverse, M, n: int, n_modes: int, block: int = 8, tol: f
     # the basis and M times it (keeping M V saves a product with M per pass: 7 s of a 550 k-DOF part's modes,
     # for 0.7 GB), in arrays grown by doubling when full (stacking them anew each block copied the whole
     # basis every time: 14 s of that part's 46 s)
+    # column-major: a column is contiguous, so only the columns written are ever touched (row-major, the first
+    # block touched every page of both: 1.1 GB at once on the Li stage's 524 k-DOF guider, which used 80 of 136)
     capacity = 6 * n_modes + 4 * block
-    basis, Mbasis = np.empty((n, capacity)), np.empty((n, capacity))
+    basis, Mbasis = np.empty((n, capacity), order="F"), np.empty((n, capacity), order="F")
     m = V.shape[1]
     basis[:, :m], Mbasis[:, :m] = V, MV
     H = np.zeros((0, 0))
@@ -446,7 +455,7 @@ def block_lanczos(apply_inverse, M, n: int, n_modes: int, block: int = 8, tol: f
             break
         if m + V.shape[1] > capacity:
             capacity = 2 * capacity + V.shape[1]
-            basis, Mbasis = (np.concatenate([X[:, :m], np.empty((n, capacity - m))], axis=1) for X in (basis, Mbasis))
+            basis, Mbasis = (_grown(X, m, capacity) for X in (basis, Mbasis))
         basis[:, m:m + V.shape[1]], Mbasis[:, m:m + V.shape[1]] = V, MV
         m += V.shape[1]
     basis = basis[:, :m]
