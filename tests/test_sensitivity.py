@@ -381,3 +381,51 @@ def test_linearised_part_against_its_exact_reduction(part_name, key):
         again = superelements.perturbation(moved_spec, moved_part, superelements.refactorised(spec, part, cached))
         np.testing.assert_allclose(again["K"], change["K"], atol=1e-6 * np.abs(change["K"]).max())
         cached.problem.release()
+
+
+def test_a_study_point_with_sensitivities_leaves_nothing_of_its_parts_behind(tmp_path, monkeypatch):
+    """A study's local workers live for many points, so a point must free its parts itself, not wait for Python's
+    collector (which counts objects, not bytes, and seldom ran: a robust study's worker grew by ~0.8 GB a point,
+    to 11.8 GB).  With the collector off, a point whose scatter perturbs the levers (their kept reductions and
+    linearisations) leaves no superelement, problem or factorisation alive, and the sensitivity run itself leaves
+    none of them in a reference cycle."""
+    import gc
+
+    from flexdesign.fe.problem import Problem
+    from flexdesign.fe.solvers import Factorization
+    from flexdesign.fe.substructure import Superelement
+    from flexdesign.studies import jobs, run as study_run
+    from test_stage_kinds import SMALL_STAGE, toml_text
+
+    heavy = (Superelement, Problem, Factorization)
+    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}})
+    gc.collect()
+    gc.set_debug(gc.DEBUG_SAVEALL)
+    try:
+        nominal, s = sensitivity.compute(spec, ["lever.hinge_thickness", "movable_mass"], n_modes=3)
+        nominal.system.release()
+        del nominal, s
+        gc.collect()
+        cycled = [type(o).__name__ for o in gc.garbage if isinstance(o, heavy)]
+    finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
+    assert not cycled, cycled
+
+    (tmp_path / "stage.toml").write_text(toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}))
+    (tmp_path / "study.toml").write_text("\n".join([
+        'base = "stage.toml"', '[parameters]', 'movable_mass = ["1 kg"]', '[sample]', 'method = "list"',
+        '[analysis]', 'modes = 3', '[tolerance]', 'hinge_thickness = "10 um"', 'limb_angle = "0 deg"',
+        '[outputs]', 'f1 = "modes.0.frequency_hz"']))
+    study = study_run.load(tmp_path / "study.toml")
+    point = jobs.job(study, {"movable_mass": "1 kg"}, tmp_path / "out", cache=str(tmp_path / "cache"))
+    monkeypatch.setattr(jobs, "point_environment", lambda threads=1, parent=None: None)  # this process's own
+    gc.collect()
+    gc.disable()
+    try:
+        outcome = jobs.run_point(point)
+        alive = [type(o).__name__ for o in gc.get_objects() if isinstance(o, heavy)]
+    finally:
+        gc.enable()
+    assert outcome.status == "ok", outcome.error
+    assert not alive, alive

@@ -638,10 +638,16 @@ class Stage:
         return change
 
     def release(self):
+        """Each kept part's factor freed and what it holds dropped: a kept superelement and its linearisation
+        refer to each other (a cycle the collector would free only at its next full pass: 1.5 GB of the designed
+        stage's problems, matrices and superelements after three parameters)."""
         for se in self.kept.values():
             if getattr(se, "problem", None) is not None:
                 se.problem.release()
+            se.problem = se.records = se.linearisation = None
         self.kept.clear()
+        self.used.clear()
+        self.changes.clear()
 
 
 __all__ = ["FIGURES", "Parameter", "Sensitivities", "available", "compute", "figures", "first_of_labels", "parameters",

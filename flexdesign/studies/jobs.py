@@ -149,7 +149,23 @@ def run_point(j: Job) -> Outcome:
     except Exception as exc:  # anything else is a failed point too, with what it was: the study goes on
         where = traceback.extract_tb(exc.__traceback__)[-1]
         error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} (in {Path(where.filename).name}:{where.lineno})"
+    finally:
+        point = None
+        _collect_garbage()
     return record_failure(j, error, time.perf_counter() - t0)
+
+
+def _collect_garbage():
+    """A long-lived worker's point leaves reference cycles holding its arrays (a system and its parts, a
+    factorisation and its problem), which Python's collector, counting objects rather than bytes, seldom visits:
+    without a collection after each point the Li notch stage's robust study grew its worker by ~0.8 GB a point
+    (11.8 GB after 30).  Collected, and the freed heap given back to the system."""
+    import gc
+
+    from ..memory import release_freed_memory
+
+    gc.collect()
+    release_freed_memory()
 
 
 def record_failure(j: Job, error: str, seconds: float = 0.0) -> Outcome:
