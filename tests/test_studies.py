@@ -324,3 +324,33 @@ def test_a_convergence_level_search_meshes_nothing_the_second_time(tmp_path, mon
     assert all(m is None for _, m in again)
     convergence.mesh_facts(spec.with_params(length="60 mm"), cache)
     assert len(built) == 1
+
+
+def test_both_levels_of_a_check_take_one_direction(monkeypatch, tmp_path):
+    """A mesh that coarsens once but not twice (the robust Li stage at 1.6 mm: its guider coarsens, its levers'
+    necks do not) must give both level points of its check finer meshes: asked for level 1 alone, the search once
+    took the one coarser mesh while level 0 took a finer one.  Level points meshed in opposite directions (an
+    older study folder) make no table: the point's convergence says why."""
+    from flexdesign.analysis import convergence
+    from flexdesign.io.output import write_json
+    from flexdesign.studies import jobs
+
+    def coarser(spec, size, nodes, depth=2):
+        if depth > 1:
+            raise convergence.NoCoarserMesh("analysis.convergence: no mesh coarser than ... (a test's)")
+        return [("coarser", None)]
+
+    monkeypatch.setattr(convergence, "coarser_levels", coarser)
+    monkeypatch.setattr(convergence, "finer_levels", lambda spec, size, nodes: [("finer 1", None), ("finer 0", None)])
+    assert convergence.levels(None, 1e-3, 100, 1) == ([("finer 1", None)], "finer")
+    assert convergence.levels(None, 1e-3, 100, 0) == ([("finer 0", None)], "finer")
+
+    folders = {name: tmp_path / name for name in ("main", "level0", "level1")}
+    for name, direction in (("main", None), ("level0", "finer"), ("level1", "coarser")):
+        folders[name].mkdir()
+        write_json(folders[name] / "results.json", {"convergence_direction": direction, "mesh": {"nodes": 1}})
+    main = jobs.Job({}, {}, "main", folders["main"], None, str(tmp_path))
+    levels = [jobs.Job({}, {}, n, folders[n], None, str(tmp_path)) for n in ("level0", "level1")]
+    jobs.attach_convergence(main, levels)
+    written = jobs.finished(folders["main"])[1]["convergence"]
+    assert "opposite directions" in written["error"]

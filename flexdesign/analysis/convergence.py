@@ -125,15 +125,16 @@ def convergence_study(spec, finest, n_modes: int, method: str | None = None, cac
 def levels(spec, size: float | None, nodes: int, index: int | None = None) -> tuple[list, str]:
     """A mesh's two convergence levels, ``([(spec, model) of level 0, of level 1], direction)``: two coarser
     meshes, level 0 the coarsest (``"coarser"``), or — a mesh at its mesher's floor (elements across a notch),
-    which cannot coarsen — two finer ones, level 0 the finest (``"finer"``), the reported value's error then
-    estimated against the finer extrapolation.  ``index``: only that level (a study point computing one level
-    meshes no more than it needs).  The one place that decides between the two."""
+    which cannot coarsen twice — two finer ones, level 0 the finest (``"finer"``), the reported value's error then
+    estimated against the finer extrapolation.  ``index``: only that level.  The one place that decides between
+    the two, and it decides on both levels whichever is asked for: a study computes each level as a point of its
+    own, and a mesh that coarsens once but not twice (the robust Li stage at 1.6 mm: its guider coarsens, its
+    levers do not) gave level 1 a coarser mesh and level 0 a finer one, a table of three meshes in no order."""
     try:
-        found = coarser_levels(spec, size, nodes, depth=2 if index in (None, 0) else 1)
-        return (found if index is None else found[:1]), "coarser"
+        found, direction = coarser_levels(spec, size, nodes, depth=2), "coarser"
     except NoCoarserMesh:
-        found = finer_levels(spec, size, nodes)[::-1]
-        return (found if index is None else [found[index]]), "finer"
+        found, direction = finer_levels(spec, size, nodes)[::-1], "finer"
+    return (found if index is None else [found[index]]), direction
 
 
 def table(reported: dict, level_results: list[dict], direction: str) -> dict:

@@ -265,9 +265,12 @@ def attach_convergence(main: Job, levels: list[Job]):
         return
     results = state[1]
     level_states = [finished(j.folder) for j in levels]
-    if all(st and st[0] == "ok" for st in level_states):
-        direction = "finer" if all(st[1].get("convergence_direction") == "finer" for st in level_states) else "coarser"
-        results["convergence"] = table(results, [st[1] for st in level_states], direction)
+    directions = {st[1].get("convergence_direction", "coarser") for st in level_states if st and st[0] == "ok"}
+    if len(directions) > 1:  # levels from before the direction was decided on both (or a foreign folder)
+        results["convergence"] = {"error": "the two levels were meshed in opposite directions (one coarser, one "
+                                           "finer); rerun the study without --resume for this point"}
+    elif all(st and st[0] == "ok" for st in level_states):
+        results["convergence"] = table(results, [st[1] for st in level_states], directions.pop())
     else:
         errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
                   if not st or st[0] != "ok"]
