@@ -31,7 +31,8 @@ def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
 
 
 def jacobians(points, elements, element_type, xi):
-    """Jacobian matrices (ne, nq, 3, 3) [dx_i/dxi_j] and shape gradients dN/dx (ne, nq, nn, 3)."""
+    """(J, det J, dN/dxi): the Jacobian matrices (ne, nq, 3, 3) [dx_i/dxi_j], their determinants (ne, nq) and the
+    reference element's shape gradients dN/dxi (nq, nn, 3) - not dN/dx, which :func:`gradients` gives."""
     J, dN, _, det = _jacobian(points, elements, element_type, xi)
     return J, det, dN
 
