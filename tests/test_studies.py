@@ -354,3 +354,29 @@ def test_both_levels_of_a_check_take_one_direction(monkeypatch, tmp_path):
     jobs.attach_convergence(main, levels)
     written = jobs.finished(folders["main"])[1]["convergence"]
     assert "opposite directions" in written["error"]
+
+
+def test_a_comparisons_report_says_where_its_mesh_errors_are(tmp_path):
+    """The verdict promises brackets only where an output has an estimate; a design whose check could not be
+    made gets a line saying why (it was left out without a word); a check against finer meshes is labelled so."""
+    from types import SimpleNamespace
+
+    from flexdesign.io.output import write_json
+    from flexdesign.report import compare_report
+
+    quantity = {"unit": "Hz", "values": [100.0, 100.5, 100.6], "estimated_relative_error": 0.001, "converged": True}
+    checks = {"a": {"reported_level": 0, "levels": [{"dofs": 10}, {"dofs": 20}, {"dofs": 40}],
+                    "quantities": {"mode_1_frequency": quantity}},
+              "b": {"error": "analysis.convergence: no mesh finer than 9 nodes (a test's)"}}
+    for d, check in checks.items():
+        (tmp_path / "points" / d).mkdir(parents=True)
+        write_json(tmp_path / "points" / d / "results.json", {"convergence": check})
+    result = SimpleNamespace(nominal=None, pairs=[{"sweep": None, "rows": {d: {"key": d, "status": "ok"}
+                                                                            for d in checks}}])
+    text = "\n".join(compare_report.convergence_lines(result, ["a", "b"], tmp_path))
+    assert "values (reported → finer)" in text
+    assert "### b (`points/b`): no convergence estimate" in text and "no mesh finer than 9 nodes" in text
+    comp = SimpleNamespace(pipeline=SimpleNamespace(analysis=SimpleNamespace(convergence=True)))
+    no_estimates = [{"errors": {"a": None, "b": None}}]
+    assert "in brackets" not in compare_report._convergence_sentence(comp, no_estimates)
+    assert "in brackets" in compare_report._convergence_sentence(comp, [{"errors": {"a": 0.01, "b": None}}])

@@ -28,6 +28,17 @@ def verdict_lines(comp, lines: list[dict], names: list[str]) -> list[str]:
     return out
 
 
+def _convergence_sentence(comp, lines: list[dict]) -> str:
+    """What the verdict says of its figures' mesh error: in brackets where an output has an estimate; otherwise
+    where the estimates are (per quantity of the analysis, not per output) - never a promise the table breaks."""
+    if not comp.pipeline.analysis.convergence:
+        return " No mesh-convergence levels in this comparison."
+    if any(isinstance(e, float) for ln in lines for e in ln["errors"].values()):
+        return " Mesh-convergence estimates in brackets (Richardson over three meshes; see the end)."
+    return (" The outputs have no mesh-error estimates of their own: each design's convergence table (the analysis' "
+            "quantities over three meshes, Richardson) is at the end.")
+
+
 def sweep_lines(comp, result, names) -> list[str]:
     if not comp.sweep:
         return []
@@ -118,10 +129,14 @@ def convergence_lines(result, names, folder: Path) -> list[str]:
         if r["status"] != "ok" or not f.is_file():
             continue
         conv = json.loads(f.read_text()).get("convergence")
-        if not conv or "quantities" not in conv:
+        if not conv or "quantities" not in conv:  # a check that could not be made says so, with why
+            why = conv.get("error", "its levels were not computed") if conv else "its levels were not computed"
+            out += [f"### {d} (`points/{r['key']}`): no convergence estimate", "", f"{why}.", ""]
             continue
+        # a mesh at its floor is checked against finer ones: the reported mesh is then the coarsest (first)
+        order = "reported → finer" if conv.get("reported_level") == 0 else "coarse → reported"
         out += [f"### {d} (`points/{r['key']}`): DOFs " + " / ".join(str(lv["dofs"]) for lv in conv["levels"]), "",
-                "| quantity | values (coarse → reported) | est. error | converged |", "|---|---|---|---|"]
+                f"| quantity | values ({order}) | est. error | converged |", "|---|---|---|---|"]
         for name, q in conv["quantities"].items():
             out.append(f"| {name} ({q['unit']}) | " + " / ".join(f"{v:.6g}" for v in q["values"])
                        + f" | {100 * q['estimated_relative_error']:.2g} % | {'yes' if q['converged'] else '**no**'} |")
@@ -163,8 +178,7 @@ def write_comparison_reports(comp, result, folder: Path, seconds: float):
                                                               pair["rows"][d].items() if k.startswith("param."))
                                          for d in names) + "." if comp.match_output else
             "Each design as its description gives it (no match).")
-           + (" Mesh-convergence estimates in brackets (Richardson over three meshes; see the end)."
-              if comp.pipeline.analysis.convergence else " No mesh-convergence levels in this comparison."), ""]
+           + _convergence_sentence(comp, result.verdict), ""]
     md += verdict_lines(comp, result.verdict, names) + [""]
     note = comp.report.get("note")
     if note:

@@ -274,7 +274,7 @@ def attach_convergence(main: Job, levels: list[Job]):
     else:
         errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
                   if not st or st[0] != "ok"]
-        results["convergence"] = {"error": "; ".join(errors)}
+        results["convergence"] = {"error": "; ".join(dict.fromkeys(errors))}  # both levels often fail alike
     write_json(main.folder / "results.json", results)
 
 
