@@ -379,4 +379,27 @@ def test_a_comparisons_report_says_where_its_mesh_errors_are(tmp_path):
     comp = SimpleNamespace(pipeline=SimpleNamespace(analysis=SimpleNamespace(convergence=True)))
     no_estimates = [{"errors": {"a": None, "b": None}}]
     assert "in brackets" not in compare_report._convergence_sentence(comp, no_estimates)
-    assert "in brackets" in compare_report._convergence_sentence(comp, [{"errors": {"a": 0.01, "b": None}}])
+    sentence = compare_report._convergence_sentence(comp, [{"errors": {"a": 0.01, "b": None}}])
+    assert "in brackets" in sentence and "none for b" in sentence
+
+
+def test_a_comparisons_outputs_get_their_mesh_error_from_the_levels(tmp_path):
+    """Each verdict output's estimated mesh error: the output evaluated on the final point's convergence levels and
+    Richardson'd - here 100, 100.5, 100.6 at h halving (DOFs x8), whose extrapolation 100.625 puts the reported
+    (coarsest, checked against finer) value 0.621 % off; a label has none, failed levels give none."""
+    from flexdesign.io.output import write_json
+    from flexdesign.studies import compare, jobs
+
+    def point(name, mass, dofs, direction=None):
+        (tmp_path / name).mkdir()
+        results = {"mass_kg": mass, "label": "rx", "mesh": {"dofs": dofs, "nodes": dofs // 3, "size_m": 1e-3}}
+        write_json(tmp_path / name / "results.json", {**results, **({"convergence_direction": direction}
+                                                                    if direction else {})})
+        return jobs.Job({}, {}, name, tmp_path / name, None, str(tmp_path))
+
+    main, finest, finer = point("main", 100.0, 10), point("l0", 100.6, 640, "finer"), point("l1", 100.5, 80, "finer")
+    errors = compare.output_errors({"m": "mass_kg", "l": "label"}, main, [finest, finer])
+    assert errors == {"m_error": pytest.approx(0.625 / 100.625, rel=1e-9)}
+    write_json(tmp_path / "l1" / "error.json", {"status": "failed", "error": "x"})
+    (tmp_path / "l1" / "results.json").unlink()
+    assert compare.output_errors({"m": "mass_kg"}, main, [finest, finer]) == {}

@@ -137,12 +137,13 @@ def levels(spec, size: float | None, nodes: int, index: int | None = None) -> tu
     return (found if index is None else [found[index]]), direction
 
 
-def table(reported: dict, level_results: list[dict], direction: str) -> dict:
+def table(reported: dict, level_results: list[dict], direction: str, quantities=None) -> dict:
     """The convergence table of a reported mesh's results from its two levels' (level 0 first) as
-    :func:`levels` chose them."""
+    :func:`levels` chose them; ``quantities``: results -> {name: (value, unit)}, default the analysis' headline
+    quantities (a study's outputs, evaluated on each level's results, are another)."""
     if direction == "finer":  # reported, the nearer finer level (1), the finest (0)
-        return assemble([reported, level_results[1], level_results[0]], reported=0)
-    return assemble(list(level_results) + [reported])
+        return assemble([reported, level_results[1], level_results[0]], reported=0, quantities=quantities)
+    return assemble(list(level_results) + [reported], quantities=quantities)
 
 
 class NoCoarserMesh(InputError):
@@ -244,12 +245,12 @@ def _error_of_coarsest(est: dict, values: list[float]) -> dict:
     return est
 
 
-def assemble(levels: list[dict], reported: int = -1) -> dict:
+def assemble(levels: list[dict], reported: int = -1, quantities=None) -> dict:
     """The convergence table from three levels' results, coarsest first; the reported mesh is the last
-    (or, with ``reported=0``, the first: checked against two finer ones)."""
+    (or, with ``reported=0``, the first: checked against two finer ones); ``quantities`` as :func:`table`'s."""
     dofs = [lv["mesh"]["dofs"] for lv in levels]
     h = [float(d) ** (-1 / 3) for d in dofs]
-    per_level = [headline_quantities(lv) for lv in levels]
+    per_level = [(quantities or headline_quantities)(lv) for lv in levels]
     out = {}
     for name, (value, unit) in per_level[reported].items():
         if not all(name in q for q in per_level):

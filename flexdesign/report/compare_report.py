@@ -33,8 +33,11 @@ def _convergence_sentence(comp, lines: list[dict]) -> str:
     where the estimates are (per quantity of the analysis, not per output) - never a promise the table breaks."""
     if not comp.pipeline.analysis.convergence:
         return " No mesh-convergence levels in this comparison."
-    if any(isinstance(e, float) for ln in lines for e in ln["errors"].values()):
-        return " Mesh-convergence estimates in brackets (Richardson over three meshes; see the end)."
+    with_estimates = {d for ln in lines for d, e in ln["errors"].items() if isinstance(e, float)}
+    if with_estimates:
+        without = sorted({d for ln in lines for d in ln["errors"]} - with_estimates)
+        return (" Mesh-convergence estimates in brackets (Richardson over three meshes; see the end)"
+                + (f"; none for {', '.join(without)} (why: at the end)." if without else "."))
     return (" The outputs have no mesh-error estimates of their own: each design's convergence table (the analysis' "
             "quantities over three meshes, Richardson) is at the end.")
 

@@ -123,7 +123,7 @@ def run(comp, out, executor, resume: bool, cache: str | None, progress=None) -> 
             j = c.final[d.name]
             if j.key in levels:
                 attach_convergence(j, levels[j.key])
-    result = _collect(comp, chains, nominal, samples)
+    result = _collect(comp, chains, nominal, samples, levels)
     result.verdict = verdict(comp, result)
     return result
 
@@ -216,9 +216,10 @@ def _tolerance_jobs(comp, nominal: Chain, out, cache) -> list:
     return jobs
 
 
-def _collect(comp, chains: list[Chain], nominal: Chain, samples: list) -> ComparisonResult:
+def _collect(comp, chains: list[Chain], nominal: Chain, samples: list, levels: dict | None = None) -> ComparisonResult:
     from .tolerance import summarise
 
+    levels = levels or {}
     rows, pairs = [], []
     for c in chains:
         pair = {"sweep": c.sweep, "rows": {}, "match_error": {}}
@@ -228,6 +229,7 @@ def _collect(comp, chains: list[Chain], nominal: Chain, samples: list) -> Compar
                 rows += [_row(d, j, "match", c.sweep) for j in s.jobs[:-1]]
                 pair["match_error"][d.name] = s.error
             r = _row(d, c.final[d.name], "final", c.sweep)
+            r.update(output_errors(d.study.outputs, c.final[d.name], levels.get(c.final[d.name].key, [])))
             if s is not None and s.error:
                 r["error"] = (r.get("error") or "") + f" (match: {s.error})"
             rows.append(r)
@@ -252,6 +254,29 @@ def _row(d, j: Job, role: str, sweep) -> dict:
     r = row(d.study, j, [])
     r.update({"design": d.name, "role": role, "sweep": sweep})
     return r
+
+
+def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
+    """``{output}_error``: each output's estimated mesh error at a final point, the outputs evaluated on the point's
+    convergence levels' results and Richardson'd as the analysis' own quantities are (the verdict's brackets);
+    nothing where the levels failed or were meshed in opposite directions."""
+    from ..analysis.convergence import table
+
+    states = [finished(j.folder) for j in [main, *levels]]
+    if not levels or not all(st and st[0] == "ok" for st in states):
+        return {}
+    level_results = [st[1] for st in states[1:]]
+    directions = {r.get("convergence_direction", "coarser") for r in level_results}
+    if len(directions) != 1:
+        return {}
+
+    def numeric_outputs(results: dict) -> dict:
+        values, _ = outs.collect_with_reasons(outputs, results)
+        return {name: (float(v), "") for name, v in values.items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
+
+    found = table(states[0][1], level_results, directions.pop(), quantities=numeric_outputs)["quantities"]
+    return {f"{name}_error": q["estimated_relative_error"] for name, q in found.items()}
 
 
 def _relative_to(comp, r: dict, nominal: dict):
