@@ -133,7 +133,7 @@ def convergence_lines(result, names, folder: Path) -> list[str]:
             continue
         conv = json.loads(f.read_text()).get("convergence")
         if not conv or "quantities" not in conv:  # a check that could not be made says so, with why
-            why = conv.get("error", "its levels were not computed") if conv else "its levels were not computed"
+            why = (conv or {}).get("error", "its levels were not computed")
             out += [f"### {d} (`points/{r['key']}`): no convergence estimate", "", f"{why}.", ""]
             continue
         # a mesh at its floor is checked against finer ones: the reported mesh is then the coarsest (first)

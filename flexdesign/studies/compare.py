@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import InputError
 from ..inputs.study import join_unit, split_unit
 from . import outputs as outs
-from .jobs import Job, attach_convergence, finished, job, level_jobs, prepare, row
+from .jobs import Job, attach_convergence, convergence_from_levels, finished, job, level_jobs, prepare, row
 from .sweep import Batch, run_batch
 
 MAX_MATCH_STEPS = 8
@@ -216,10 +216,10 @@ def _tolerance_jobs(comp, nominal: Chain, out, cache) -> list:
     return jobs
 
 
-def _collect(comp, chains: list[Chain], nominal: Chain, samples: list, levels: dict | None = None) -> ComparisonResult:
+def _collect(comp, chains: list[Chain], nominal: Chain, samples: list, levels: dict) -> ComparisonResult:
+    """``levels``: final point key -> its convergence level points (none where the comparison has no check)."""
     from .tolerance import summarise
 
-    levels = levels or {}
     rows, pairs = [], []
     for c in chains:
         pair = {"sweep": c.sweep, "rows": {}, "match_error": {}}
@@ -259,15 +259,9 @@ def _row(d, j: Job, role: str, sweep) -> dict:
 def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
     """``{output}_error``: each output's estimated mesh error at a final point, the outputs evaluated on the point's
     convergence levels' results and Richardson'd as the analysis' own quantities are (the verdict's brackets);
-    nothing where the levels failed or were meshed in opposite directions."""
-    from ..analysis.convergence import table
-
-    states = [finished(j.folder) for j in [main, *levels]]
-    if not levels or not all(st and st[0] == "ok" for st in states):
-        return {}
-    level_results = [st[1] for st in states[1:]]
-    directions = {r.get("convergence_direction", "coarser") for r in level_results}
-    if len(directions) != 1:
+    nothing where the point has no levels or they give no table."""
+    state = finished(main.folder)
+    if not levels or not state or state[0] != "ok":
         return {}
 
     def numeric_outputs(results: dict) -> dict:
@@ -275,7 +269,7 @@ def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
         return {name: (float(v), "") for name, v in values.items()
                 if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
 
-    found = table(states[0][1], level_results, directions.pop(), quantities=numeric_outputs)["quantities"]
+    found = convergence_from_levels(state[1], levels, numeric_outputs).get("quantities", {})
     return {f"{name}_error": q["estimated_relative_error"] for name, q in found.items()}
 
 

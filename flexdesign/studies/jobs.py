@@ -257,25 +257,32 @@ def finished(folder: Path):
 
 def attach_convergence(main: Job, levels: list[Job]):
     """Write the point's convergence table (from its two level points) into its results.json."""
-    from ..analysis.convergence import table
     from ..io.output import write_json
 
     state = finished(main.folder)
     if not state or state[0] != "ok" or "convergence" in state[1]:
         return
     results = state[1]
+    results["convergence"] = convergence_from_levels(results, levels)
+    write_json(main.folder / "results.json", results)
+
+
+def convergence_from_levels(results: dict, levels: list[Job], quantities=None) -> dict:
+    """A point's convergence table from its two finished level points (``quantities`` as
+    :func:`~flexdesign.analysis.convergence.table`'s), or ``{"error": why}`` where a level failed, was not computed
+    or was meshed in the other direction."""
+    from ..analysis.convergence import table
+
     level_states = [finished(j.folder) for j in levels]
     directions = {st[1].get("convergence_direction", "coarser") for st in level_states if st and st[0] == "ok"}
     if len(directions) > 1:  # levels from before the direction was decided on both (or a foreign folder)
-        results["convergence"] = {"error": "the two levels were meshed in opposite directions (one coarser, one "
-                                           "finer); rerun the study without --resume for this point"}
-    elif all(st and st[0] == "ok" for st in level_states):
-        results["convergence"] = table(results, [st[1] for st in level_states], directions.pop())
-    else:
-        errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
-                  if not st or st[0] != "ok"]
-        results["convergence"] = {"error": "; ".join(dict.fromkeys(errors))}  # both levels often fail alike
-    write_json(main.folder / "results.json", results)
+        return {"error": "the two levels were meshed in opposite directions (one coarser, one finer); rerun the "
+                         "study without --resume for this point"}
+    if all(st and st[0] == "ok" for st in level_states):
+        return table(results, [st[1] for st in level_states], directions.pop(), quantities)
+    errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
+              if not st or st[0] != "ok"]
+    return {"error": "; ".join(dict.fromkeys(errors))}  # both levels often fail alike
 
 
 def row(study, j: Job, constraints: list) -> dict:
