@@ -221,3 +221,22 @@ def test_a_kept_pattern_assembles_the_matrices_of_a_fresh_one():
     for a, b in zip(kept, assemble(moved, STEEL)):
         assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
         assert np.array_equal(a.data, b.data) and a.has_sorted_indices
+
+
+def test_stress_at_some_nodes_is_the_whole_meshs_there():
+    """Recovered from the elements around the nodes only (a perturbed design's full stroke asks for the nominal
+    peak's neighbourhood): each node's average is over all of its own elements, so it is the whole mesh's."""
+    from flexdesign.fe.stress import nodal_stresses
+
+    m = skfem.MeshTet.init_tensor(np.linspace(0, 1, 5), np.linspace(0, 0.5, 4), np.linspace(0, 0.3, 3))
+    m = _positive(skfem.MeshTet, m.p, m.t)
+    scalar = skfem.Basis(m, skfem.ElementTetP2())
+    mesh = Mesh(scalar.doflocs.T.copy(), scalar.element_dofs.T.copy(), "tet10")
+    x = mesh.points
+    fields = [np.column_stack([x[:, 0] ** 2, x[:, 1] * x[:, 2], np.sin(x[:, 0])]), 1e-3 * np.cos(x)]
+    nodes = np.array([0, 7, len(x) // 2, len(x) - 1])
+    whole = nodal_stresses(mesh, STEEL, fields)
+    some = nodal_stresses(mesh, STEEL, fields, nodes=nodes)
+    for w, s in zip(whole, some):
+        assert s.shape == (len(nodes), 6) and np.abs(w[nodes]).max(axis=1).min() > 0
+        np.testing.assert_allclose(s, w[nodes], rtol=1e-13, atol=1e-13 * np.abs(w).max())

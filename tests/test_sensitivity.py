@@ -429,3 +429,33 @@ def test_a_study_point_with_sensitivities_leaves_nothing_of_its_parts_behind(tmp
         gc.enable()
     assert outcome.status == "ok", outcome.error
     assert not alive, alive
+
+
+def test_a_perturbed_full_stroke_looks_only_where_the_nominal_peaks_are():
+    """A perturbed design's corners are evaluated at the nominal peak's and fatigue's weakest nodes only (within
+    2 % of them: a step of 1e-4 cannot bring another node up from further): a fraction of each part's nodes, and
+    every figure what the whole parts give (the same side of the same parameter, evaluated everywhere)."""
+    from test_stage_kinds import SMALL_STAGE
+
+    from flexdesign.io.cache import Cache
+
+    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "2 mm"}})
+    model = sensitivity.Stage(spec, 4, Cache(enabled=False))
+    nominal = model.nominal()
+    sizes = {f.name: f.mesh.n_nodes for f in nominal.system.at_rest()}
+    candidates = model.candidates.nodes
+    assert set(candidates) == set(sizes)
+    assert all(0 < len(candidates[name]) < 0.05 * sizes[name] for name in sizes), \
+        {name: len(nodes) for name, nodes in candidates.items()}
+    worst = nominal.results["full_stroke"]["worst_corner"]
+    assert worst["node"] in candidates[worst["part"]]
+    p = sensitivity.parameters(spec, ["lever.hinge_thickness"])[0]
+    moved = sensitivity.with_value(spec, p, p.value * (1 + 1e-4))
+    looked = model.perturbed(moved, p.key, +1)
+    model.candidates = None  # the same perturbation, every node of every part
+    everywhere = model.perturbed(moved, p.key, +1)
+    model.release()
+    for key in ("full_stroke.max_von_mises_pa", "full_stroke.safety_factor", "fatigue.safety_factor"):
+        assert looked[key] == pytest.approx(everywhere[key], rel=1e-12), key
+        assert looked[key] != pytest.approx(sensitivity.figures(nominal.results)[key], rel=1e-9), key
+    assert looked == pytest.approx(everywhere, rel=1e-12)

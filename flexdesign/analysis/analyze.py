@@ -82,14 +82,16 @@ def analyze(spec, n_modes: int = 6, timing: dict | None = None, model=None, refi
     a = Analysis(spec, system, facts, solve_static(system), reference_figures(system), port_figures(system))
     timing["static_s"] = time.perf_counter() - t0
     over_range = Fatigue.for_cycle(system.material, spec.analysis.cycle, working_range=True)
+    candidates = perturb.candidates if perturb is not None else None  # where a perturbed peak can be
     if facts.stage and system.ports and system.sensors:
         J = transmission(system, a.ports)
         forces = np.array([[f[k] for _, f in a.ports] for k in range(len(system.ports))])
         a.stage = stage.characterise(system, facts.stage, J, a.references[facts.stage.platform][1],
-                                     [u for u, _ in a.ports], forces, M_S2P, over_range)
+                                     [u for u, _ in a.ports], forces, M_S2P, over_range, candidates)
     if facts.guide:
         C, K6 = a.references[facts.guide.reference]
-        a.guidance = guidance.characterise(system, facts.guide, K6, C, None if over_range.parts else over_range)
+        a.guidance = guidance.characterise(system, facts.guide, K6, C, None if over_range.parts else over_range,
+                                           candidates)
     a.fatigue = fatigue_figures(spec, system, a.static, over_range)
     a.thermal = thermal.figures(spec, system, facts)
     a.probes = probe_figures(spec, a.static)

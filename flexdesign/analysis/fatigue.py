@@ -67,6 +67,7 @@ class Fatigue:
     parts: dict = field(default_factory=dict)  # part name -> [PartField, factors, alternating, mean, case]
     materials: dict = field(default_factory=dict)  # part name -> its material
     missing: str | None = None  # a part's material without fatigue data
+    nodes: dict = field(default_factory=dict)  # part name -> the nodes its arrays are at (None: all of them)
 
     @classmethod
     def for_cycle(cls, material, cycle, working_range: bool) -> "Fatigue":
@@ -76,9 +77,11 @@ class Fatigue:
     def has_data(self) -> bool:
         return bool(self.material.endurance_limit and self.material.ultimate_strength)
 
-    def add(self, part, nodal_stress: np.ndarray, case: list | None = None, material=None, von_mises=None):
+    def add(self, part, nodal_stress: np.ndarray, case: list | None = None, material=None, von_mises=None,
+            nodes: np.ndarray | None = None):
         """One load case's nodal stress (n, 6) Pa on ``part`` (a PartField) of ``material`` (default the
-        accumulator's), its von Mises stress when the caller has it; ``case`` names it (a corner's pose)."""
+        accumulator's), its von Mises stress when the caller has it; ``case`` names it (a corner's pose);
+        ``nodes``: the stress is at these of the part's nodes only (the rest count as unstressed)."""
         material = material or self.material
         if not (material.endurance_limit and material.ultimate_strength):
             self.missing = material.name
@@ -92,6 +95,7 @@ class Fatigue:
         if kept is None:
             self.parts[part.name] = [part, n, alternating, mean, np.zeros(len(n), int), [case]]
             self.materials[part.name] = material
+            self.nodes[part.name] = nodes
             return
         better = n < kept[1]
         kept[5].append(case)
@@ -114,7 +118,8 @@ class Fatigue:
             out["reason"] = (f"material {self.missing or m.name!r} has no endurance_limit and ultimate_strength (give "
                              "them in an inline [material] table)")
             return out
-        spots = [spot for kept in self.parts.values() for spot in _hot_spots(*kept, many=len(self.parts) > 1)]
+        spots = [spot for name, kept in self.parts.items()
+                 for spot in _hot_spots(*_over_mesh(kept, self.nodes.get(name)), many=len(self.parts) > 1)]
         if len({mat.name for mat in self.materials.values()}) > 1:  # parts of other materials: each spot's
             for spot in spots:
                 spot["material"] = self.materials[spot["part"]].name
@@ -127,6 +132,30 @@ class Fatigue:
         if out["safety_factor"] is None:
             out["reason"] = "nothing alternates and no mean stress is tensile (unloaded)"
         return out
+
+
+    def weakest(self, band: float) -> dict:
+        """Part name -> the nodes whose factor is within ``band`` (relative) of the part's smallest."""
+        out = {}
+        for name, (_, n, *_) in self.parts.items():
+            finite = np.isfinite(n)
+            if finite.any():
+                weak = np.flatnonzero(finite & (n <= (1.0 + band) * n[finite].min()))
+                at = self.nodes.get(name)
+                out[name] = weak if at is None else at[weak]
+        return out
+
+
+def _over_mesh(kept: list, nodes: np.ndarray | None) -> list:
+    """A part's accumulated arrays over every node of its mesh: those not evaluated unstressed (factor inf)."""
+    if nodes is None:
+        return kept
+    part, n, alternating, mean, case, cases = kept
+    size = part.mesh.n_nodes
+    full = [np.full(size, np.inf), np.zeros(size), np.zeros(size), np.zeros(size, int)]
+    for array, values in zip(full, (n, alternating, mean, case)):
+        array[nodes] = values
+    return [part, *full, cases]
 
 
 def _yielding(spots: list, materials: dict) -> str | None:

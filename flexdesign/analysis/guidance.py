@@ -29,9 +29,11 @@ from .stage import all_corners, safety_factor
 PARASITIC_FRACTION = 0.01
 
 
-def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray, fatigue=None) -> dict:
+def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray, fatigue=None,
+                 candidates=None) -> dict:
     """The figures of ``results.json`` ``guidance``, from the guided reference's 6x6 stiffness and compliance
-    (``fatigue``, a :class:`~.fatigue.Fatigue`, is given every corner's stress)."""
+    (``fatigue``, a :class:`~.fatigue.Fatigue`, is given every corner's stress; ``candidates``: see
+    :class:`~.stage.Candidates`)."""
     ref = system.reference(guide.reference)
     working, constraint = list(guide.motion.working), list(guide.motion.constraint)
     held = [DOF_NAMES[d] for d in working if system.prescribed[system.reference_dofs(ref)[d]]]
@@ -57,7 +59,7 @@ def characterise(system, guide, stiffness: np.ndarray, compliance: np.ndarray, f
     U = system.load_states(ref)[:, working]
     to_loads = np.linalg.inv(C[np.ix_(working, working)])
     pose_range = np.asarray(guide.stroke, float)
-    corners = all_corners(system, [U[:, j] for j in range(len(working))], to_loads, pose_range, fatigue)
+    corners = all_corners(system, [U[:, j] for j in range(len(working))], to_loads, pose_range, fatigue, candidates)
     corner = max(corners, key=lambda c: c["max_von_mises_pa"])
     corner["loads"] = corner.pop("amplitudes")  # N, N*m on the working DOFs
     out["full_stroke"] = {"pose_range": pose_range.tolist(), "pose_dofs": out["working_dofs"],

@@ -41,6 +41,7 @@ from ..units import DIMENSIONS
 from .analyze import analyze
 from ..fe.assembly import reusing_patterns
 from ..fe.substructure import MOVED
+from .stage import Candidates
 from .system import Perturbation, method_of
 
 RELATIVE_STEP = 1e-4  # of the morphed central difference (its truncation error: ~1e-8 of a figure)
@@ -510,12 +511,14 @@ class Monolithic:
 
         with morph.recording() as self.records:
             model = geometry.build(self.spec)
-        self.analysis = analyze(self.spec, self.n_modes, model=model, progress=progress, refine=self.refine)
+        self.candidates = Candidates()
+        self.analysis = analyze(self.spec, self.n_modes, model=model, progress=progress, refine=self.refine,
+                                perturb=Perturbation(candidates=self.candidates))
         problem = self.analysis.system
         shapes = self.analysis.modes.shapes if self.analysis.modes is not None else None
         self.perturb = Perturbation(factor=problem.factor,
                                     modal_basis=None if shapes is None else shapes[problem.dofmap.independent],
-                                    dofmap=problem.dofmap)
+                                    dofmap=problem.dofmap, candidates=self.candidates)
         return self.analysis
 
     def perturbed(self, spec, parameter: str = "", sign: int = 1) -> dict:
@@ -562,8 +565,9 @@ class Stage:
             self.used[part.key] = se
             return se, hit
 
+        self.candidates = Candidates()
         self.analysis = analyze(self.spec, self.n_modes, method="superelements", cache=self.cache,
-                                progress=progress, perturb=Perturbation(provide=provide))
+                                progress=progress, perturb=Perturbation(provide=provide, candidates=self.candidates))
         return self.analysis
 
     @property
@@ -618,7 +622,7 @@ class Stage:
             return made[part.key], True
 
         a = analyze(spec, self.n_modes, method="superelements", cache=self.cache,
-                    perturb=Perturbation(provide=provide))
+                    perturb=Perturbation(provide=provide, candidates=self.candidates))
         self.blocks[sign] = [a.system.modal_matrices(S) for S in self.pair_shapes]
         self.last = (self.last + [a.results])[-2:]
         return figures(a.results)

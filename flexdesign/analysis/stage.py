@@ -21,6 +21,7 @@ from superelements (:class:`~flexdesign.fe.substructure.AssembledStage`).
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -48,10 +49,11 @@ def sensor_to_pose(system, stage) -> np.ndarray:
 
 
 def characterise(system, stage, J: np.ndarray, platform_stiffness: np.ndarray, port_fields: list,
-                 port_forces: np.ndarray, M_S2P: np.ndarray, fatigue=None) -> dict:
+                 port_forces: np.ndarray, M_S2P: np.ndarray, fatigue=None, candidates=None) -> dict:
     """The stage's figures (the keys of ``results.json``): ``port_fields`` the unit-stroke states and
     ``port_forces[k, j]`` the force at port k per unit stroke of port j, in ``system.ports`` order;
-    ``fatigue`` (a :class:`~.fatigue.Fatigue`) is given every corner's stress."""
+    ``fatigue`` (a :class:`~.fatigue.Fatigue`) is given every corner's stress; ``candidates``: see
+    :class:`Candidates`."""
     platform = system.reference(stage.platform)
     working, constraint = list(stage.motion.working), list(stage.motion.constraint)
     diag = np.diag(platform_stiffness)
@@ -73,7 +75,7 @@ def characterise(system, stage, J: np.ndarray, platform_stiffness: np.ndarray, p
     R = np.column_stack([u[system.reference_dofs(platform)] for u in port_fields])  # platform per unit stroke
     out["coupling"] = coupling(R @ to_strokes, working, constraint)
     out["full_stroke"] = full_stroke(system, port_fields, port_forces, to_strokes, np.asarray(stage.pose_range, float),
-                                     working, fatigue)
+                                     working, fatigue, candidates)
     if stage.paper:
         out["paper"] = stage.paper
     return out
@@ -92,8 +94,9 @@ def coupling(per_pose: np.ndarray, working: list, constraint: list) -> dict:
     return out
 
 
-def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, working, fatigue=None) -> dict:
-    corners = all_corners(system, port_fields, to_strokes, pose_range, fatigue)
+def full_stroke(system, port_fields, port_forces, to_strokes, pose_range, working, fatigue=None,
+                candidates=None) -> dict:
+    corners = all_corners(system, port_fields, to_strokes, pose_range, fatigue, candidates)
     for c in corners:
         c["strokes_m"] = c.pop("amplitudes")
         c["forces_n"] = (port_forces @ np.array(c["strokes_m"])).tolist()
@@ -115,17 +118,47 @@ def safety_factor(corners: list) -> float | None:
     return 1.0 / worst if np.isfinite(worst) and worst > 0 else None
 
 
-def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None) -> list[dict]:
+@dataclass
+class Candidates:
+    """Where a full stroke's peak stress and fatigue's weakest node can be after a small design change (a
+    sensitivity's step, 1e-4 of a parameter, moves a stress by about 1e-4 of itself): the nodes whose nominal
+    von Mises over the corners is within ``band`` of their part's peak, or whose fatigue factor is within ``band``
+    of their part's least.  The nominal analysis records them (``nodes`` None); a perturbed one then recovers
+    its corners' stresses at those nodes only -- every figure the same, the rest of each part left unevaluated
+    (a perturbed result's other corners' peaks and its hot spots' patches are over these nodes only)."""
+
+    band: float = 0.02
+    nodes: dict | None = None  # part name -> node indices
+    recording: bool = True  # the nominal analysis finds them; the perturbed ones use them
+
+    def record(self, peaks: dict, fatigue=None):
+        """From the nominal corners: ``peaks`` part name -> each node's largest von Mises over them."""
+        nodes = dict(self.nodes or {})
+        found = {name: np.flatnonzero(vm >= (1.0 - self.band) * vm.max()) for name, vm in peaks.items()}
+        for name, weak in (fatigue.weakest(self.band) if fatigue is not None else {}).items():
+            found[name] = np.union1d(found.get(name, []), weak).astype(int)
+        for name, idx in found.items():
+            nodes[name] = np.union1d(nodes.get(name, []), idx).astype(int)
+        self.nodes = nodes
+        self.recording = False
+
+
+def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.ndarray, fatigue=None,
+                candidates: Candidates | None = None) -> list[dict]:
     """Peak von Mises stress at every corner of +- ``pose_range``: the states (one per input) combined with
     amplitudes ``to_amplitudes @ pose``, part by part (``part`` names where the peak is); each corner's
-    stress also goes to ``fatigue``."""
+    stress also goes to ``fatigue``.  ``candidates``: recorded here on a nominal design, the only nodes looked
+    at on a perturbed one (:class:`Candidates`)."""
     per_part = [system.at_rest()] if states else [[]]  # the parts' meshes
     materials = system.part_materials
-    sig = system.stresses(states, global_axes=False)  # [state][part] -> nodal stress: invariants only here
+    at = candidates.nodes if candidates is not None and not candidates.recording else None
+    sig = system.stresses(states, global_axes=False, nodes=at)  # [state][part] -> nodal stress: invariants only
     signs = np.array(list(itertools.product((-1.0, 1.0), repeat=len(pose_range))))
     poses = signs * pose_range
     amplitudes = poses @ to_amplitudes.T  # (corner, state)
     stacked = [np.stack([s[k] for s in sig]) for k in range(len(per_part[0]))]  # part -> (state, node, 6)
+    nodes = [None if at is None else at.get(f.name) for f in per_part[0]]
+    peaks = {}
     corners = []
     for pose, a in zip(poses, amplitudes):
         best, utilisation = None, 0.0
@@ -133,17 +166,20 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
             corner_stress = np.tensordot(a, stacked[k], axes=1)  # a corner is linear in the states' stresses
             vm = stress.von_mises(corner_stress)
             if fatigue is not None:
-                fatigue.add(f, corner_stress, pose.tolist(), material, von_mises=vm)
+                fatigue.add(f, corner_stress, pose.tolist(), material, von_mises=vm, nodes=nodes[k])
+            if candidates is not None and candidates.recording:
+                peaks[f.name] = np.maximum(peaks.get(f.name, 0.0), vm)
             i = int(np.argmax(vm))
             y = material.yield_strength
             utilisation = None if utilisation is None or not y else max(utilisation, float(vm[i]) / y)
             if best is None or vm[i] > best[0]:
-                best = (float(vm[i]), f, i)
+                best = (float(vm[i]), f, i if nodes[k] is None else int(nodes[k][i]))
         peak, f, i = best
         corner = {"pose": pose.tolist(), "amplitudes": a.tolist(), "max_von_mises_pa": peak,
                   "location_m": f.mesh.points[i].tolist(), "node": i, "utilisation": utilisation}
         if len(per_part[0]) > 1:
             corner["part"] = f.name
         corners.append(corner)
+    if candidates is not None and candidates.recording and peaks:
+        candidates.record(peaks, fatigue)
     return corners
-

@@ -43,6 +43,7 @@ class Perturbation:
     modal_basis: np.ndarray | None = None
     dofmap: object = None  # the nominal model's: the perturbed one must have the same DOFs
     provide: object = None
+    candidates: object = None  # stage.Candidates: recorded by the nominal analysis, the perturbed ones' stress nodes
 
 
 def method_of(spec, method: str | None = None) -> str:
@@ -74,7 +75,7 @@ def build_system(spec, timing: dict, refine: int = 0, method: str | None = None,
     problem = Problem.build(model, spec, timing, refine=refine, progress=progress,
                             nearby=perturb.factor if perturb else None,
                             nominal_dofmap=perturb.dofmap if perturb else None)
-    if perturb is not None:
+    if perturb is not None and perturb.modal_basis is not None:
         problem.modal_basis = perturb.modal_basis
     return problem, Facts(model.description, model.mesh_info, model.stage, model.guide, model.analytic, worst,
                           int((ratios < quality.POOR_ELEMENT).sum()),

@@ -272,12 +272,13 @@ class Problem:
         correction = thermal.stress_correction(self.material, temperature.at(self.mesh.points))
         return [s + correction for s in self.part_stresses(u_full)]
 
-    def stresses(self, states: list, global_axes: bool = True) -> list:
+    def stresses(self, states: list, global_axes: bool = True, nodes: dict | None = None) -> list:
         """[state][part] nodal stress of several states: one pass of the shape gradients for all of them (in
-        global axes either way: one part)."""
+        global axes either way: one part); ``nodes``: {"part": the nodes to recover it at}."""
         from .stress import nodal_stresses
 
-        return [[s] for s in nodal_stresses(self.mesh, self.material, [self.node_displacements(u) for u in states])]
+        return [[s] for s in nodal_stresses(self.mesh, self.material, [self.node_displacements(u) for u in states],
+                                            nodes=(nodes or {}).get("part"))]
 
     def modal_matrices(self, shapes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(shapes^T K shapes, shapes^T M shapes) over the free DOFs, for full shapes of this model's DOF map (a

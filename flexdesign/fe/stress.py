@@ -3,10 +3,13 @@ and point probes (displacement and stress interpolated inside the containing ele
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..errors import InputError
 from .assembly import CHUNK_ELEMENTS, gradients, lame
+from .mesh import Mesh
 
 # Voigt order of the 6-vectors: xx yy zz yz xz xy
 
@@ -16,10 +19,17 @@ def nodal_stress(mesh, material, u_nodes: np.ndarray) -> np.ndarray:
     return nodal_stresses(mesh, material, [u_nodes])[0]
 
 
-def nodal_stresses(mesh, material, fields: list, large: bool = False) -> list:
+def nodal_stresses(mesh, material, fields: list, large: bool = False, nodes: np.ndarray | None = None) -> list:
     """:func:`nodal_stress` of several displacement fields on one mesh: the shape gradients at the element
     nodes (most of the work) computed once for all of them.  ``large``: the Cauchy stress of the St Venant-
-    Kirchhoff solid (:mod:`flexdesign.fe.hyperelastic`) on the deformed configuration, not the linear one."""
+    Kirchhoff solid (:mod:`flexdesign.fe.hyperelastic`) on the deformed configuration, not the linear one.
+    ``nodes``: the stress at these nodes only (len(nodes), 6), from the elements around them: a node's average
+    is over its own elements, so it is the whole mesh's to the last bit of its sums' order."""
+    if nodes is not None:
+        around, local = _around(mesh, np.asarray(nodes))
+        return [s[local] for s in nodal_stresses(Mesh(mesh.points[around.kept], around.elements, mesh.element_type),
+                                                 material, [np.asarray(u, float).reshape(-1, 3)[around.kept]
+                                                            for u in fields], large)]
     et = mesh.etype
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xi = et.natural_nodes
@@ -48,6 +58,21 @@ def nodal_stresses(mesh, material, fields: list, large: bool = False) -> list:
             grad = np.matmul(Gt, u_nodes[elems][:, None]).transpose(0, 1, 3, 2)  # du_j/dx_i -> [e, q, j, i]
             np.add.at(total, elems, _cauchy_from_gradient(grad, lam, mu))  # (ne, nn, 6)
     return [total / count[:, None] for total in totals]
+
+
+@dataclass
+class _Around:
+    kept: np.ndarray  # the mesh's nodes the elements around the asked-for nodes use
+    elements: np.ndarray  # those elements, numbered over ``kept``
+
+
+def _around(mesh, nodes: np.ndarray) -> tuple[_Around, np.ndarray]:
+    """The elements touching ``nodes`` renumbered over the nodes they use, and where ``nodes`` are among those."""
+    touching = np.zeros(mesh.n_nodes, bool)
+    touching[nodes] = True
+    elements = mesh.elements[touching[mesh.elements].any(axis=1)]
+    kept, renumbered = np.unique(elements, return_inverse=True)
+    return _Around(kept, renumbered.reshape(elements.shape)), np.searchsorted(kept, nodes)
 
 
 def _stress_from_gradient(grad, lam, mu):

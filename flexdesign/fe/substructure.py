@@ -90,16 +90,26 @@ class Superelement:
         return u
 
     def stress(self, r: np.ndarray, material) -> np.ndarray:
-        """(n_nodes, 6) nodal stress (part frame, Pa) of the reduced coordinates r: the constraint modes'
-        stored fields, and the modes' recovered from their displacement where r excites them."""
-        nb = self.n_interface
-        s = np.tensordot(r[:nb], self._float64("constraint_stress"), axes=1)
-        if self.n_modes and np.any(r[nb:]):
-            from .stress import nodal_stress
+        """(n_nodes, 6) nodal stress (part frame, Pa) of the reduced coordinates r."""
+        return self.stresses([r], material)[0]
 
-            modal = np.tensordot(r[nb:], self._float64("mode_fields"), axes=1)
-            s = s + nodal_stress(Mesh(self.points, self.elements, self.element_type), material, modal)
-        return s
+    def stresses(self, states: list, material, nodes: np.ndarray | None = None) -> list:
+        """Each state's nodal stress (part frame, Pa; at ``nodes`` only where given) of reduced coordinates: the
+        constraint modes' stored fields, and the modes' recovered from their displacement where a state excites
+        them (one pass of the shape gradients for all states)."""
+        from .stress import nodal_stresses
+
+        nb = self.n_interface
+        stored = self._float64("constraint_stress")
+        stored = stored if nodes is None else stored[:, nodes]
+        out = [np.tensordot(r[:nb], stored, axes=1) for r in states]
+        excited = [k for k, r in enumerate(states) if self.n_modes and np.any(r[nb:])]
+        if excited:
+            modal = [np.tensordot(states[k][nb:], self._float64("mode_fields"), axes=1) for k in excited]
+            mesh = Mesh(self.points, self.elements, self.element_type)
+            for k, s in zip(excited, nodal_stresses(mesh, material, modal, nodes=nodes)):
+                out[k] = out[k] + s
+        return out
 
     def thermal(self, coefficients: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(interface load, fixed-interface field, its stress) of sum_k c_k case_k (part frame; see _thermal_basis)."""
@@ -612,14 +622,21 @@ class AssembledStage:
     def part_stresses(self, u: np.ndarray, global_axes: bool = True) -> list:
         """Each part's nodal stress (Pa) in state ``u``, in global axes or (not ``global_axes``: for invariants
         such as von Mises, which need no rotation) each in its part's own."""
+        return [per_part[0] for per_part in self._stresses([u], global_axes)]
+
+    def stresses(self, states: list, global_axes: bool = True, nodes: dict | None = None) -> list:
+        """[state][part] nodal stress; ``nodes``: part name -> the nodes to recover it at (all where not named)."""
+        per_part = self._stresses(states, global_axes, nodes or {})
+        return [[s[k] for s in per_part] for k in range(len(states))]
+
+    def _stresses(self, states: list, global_axes: bool, nodes: dict | None = None) -> list:
+        """[part][state] nodal stress: each part's states recovered together."""
         out = []
         for part, E in zip(self.parts, self._maps):
-            local = part.element.stress(E @ u, self.material_of(part))
-            out.append(stress.rotated(local, part.rotation) if global_axes else local)
+            local = part.element.stresses([E @ u for u in states], self.material_of(part),
+                                          (nodes or {}).get(part.name))
+            out.append([stress.rotated(s, part.rotation) for s in local] if global_axes else local)
         return out
-
-    def stresses(self, states: list, global_axes: bool = True) -> list:
-        return [self.part_stresses(u, global_axes) for u in states]
 
     def material_of(self, part: PlacedPart):
         return part.material or self.material
