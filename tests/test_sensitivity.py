@@ -257,13 +257,13 @@ def test_slsqp_takes_the_points_sensitivities_as_gradients(tmp_path):
     assert "finite differences for fz <= 2" in (tmp_path / "fd" / "report.md").read_text()
 
 
-@pytest.mark.parametrize("method", ["SLSQP", "trust-constr"])
+@pytest.mark.parametrize("method", ["SLSQP", "trust-constr", "SAO"])
 def test_gradient_methods_split_a_max_of_abs_into_smooth_constraints(tmp_path, method):
     """A two-sided bound written as the designs in studies/ write it, max(abs(k / k0 - 1), ...) <= 2 %: the
     search sees one smooth constraint per side and argument (gradients.smooth_pieces), so minimising the mass
     lands on the lower side, k = 0.98 k0 with the height on its bound (k ~ w h^3, mass ~ w h), the
     never-binding argument ignored.  trust-constr's interior point approaches the bounds from inside (the height
-    within 1 % of its bound in its 20 iterations)."""
+    within 1 % of its bound in its 20 iterations); SAO, one point a step, in fewer points than SLSQP."""
     import csv
 
     (tmp_path / "box.toml").write_text("\n".join([
@@ -283,9 +283,9 @@ def test_gradient_methods_split_a_max_of_abs_into_smooth_constraints(tmp_path, m
     rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
     best = next(r for r in rows if r["best"] == "True")
     assert abs(float(best["k"]) / 5e5 - 1) <= 0.02 + 1e-9
-    if method == "SLSQP":
+    if method in ("SLSQP", "SAO"):
         assert float(best["param.height"].split()[0]) == pytest.approx(4.0, abs=1e-6)
-        assert float(best["k"]) == pytest.approx(0.98 * 5e5, rel=1e-3) and len(rows) <= 15
+        assert float(best["k"]) == pytest.approx(0.98 * 5e5, rel=1e-3) and len(rows) <= (15 if method == "SLSQP" else 8)
     else:  # the optimum's mass: 0.98 k0 at h = 4 mm from k ~ w h^3 through the first point's FE stiffness
         first = rows[0]
         h0, w0 = (float(first[f"param.{n}"].split()[0]) for n in ("height", "width"))

@@ -18,8 +18,9 @@ from .schema import (REQUIRED, Anything, Boolean, Choice, Field, Integer, ListOf
                      Table, Text, refuse)
 
 SAMPLERS = ("grid", "list", "lhs", "sobol")
-OPTIMIZERS = ("COBYLA", "COBYQA", "Nelder-Mead", "Powell", "SLSQP", "trust-constr")  # scipy.optimize with bounds
-GRADIENT_OPTIMIZERS = ("SLSQP", "trust-constr")  # these take each point's design sensitivities as gradients
+OPTIMIZERS = ("COBYLA", "COBYQA", "Nelder-Mead", "Powell", "SLSQP", "trust-constr",  # scipy.optimize with bounds
+              "SAO")  # flexdesign.studies.sao: sequential approximate optimisation
+GRADIENT_OPTIMIZERS = ("SLSQP", "trust-constr", "SAO")  # these take each point's design sensitivities as gradients
 
 SAMPLE = Table("sample", "how the points are chosen", [
     Field("method", Choice(SAMPLERS), "grid", "every combination of the lists (grid), the lists zipped (list), "
@@ -55,9 +56,11 @@ REPORT = Table("report", "what the report adds", [
 OPTIMIZE = Table("optimize", "minimise or maximise one output over the range parameters (scipy.optimize)", [
     Field("minimize", Text("an output"), None, "the output to minimise (or maximize)"),
     Field("maximize", Text("an output"), None, "the output to maximise"),
-    Field("method", Choice(OPTIMIZERS), "COBYLA", "the scipy.optimize.minimize method; SLSQP and trust-constr use "
-          "every point's design sensitivities as the gradients of the objective and the constraints (an output "
-          "without one: finite differences, said in the report)"),
+    Field("method", Choice(OPTIMIZERS), "COBYLA", "the scipy.optimize.minimize method, or SAO (sequential "
+          "approximate optimisation: one point a step, each step a quadratic program on the point's sensitivities "
+          "within a move limit, SOL 200's way); SLSQP, trust-constr and SAO use every point's design sensitivities "
+          "as the gradients of the objective and the constraints (an output without one: finite differences, said "
+          "in the report)"),
     Field("max_evaluations", Integer(), 30, "the evaluation budget", minimum=2, maximum=100000),
     Field("start", Mapping(Anything("a value in the range's unit"), "parameter", identifiers=False), None,
           "where the search starts", default_doc="the middle of every range"),
@@ -65,7 +68,7 @@ OPTIMIZE = Table("optimize", "minimise or maximise one output over the range par
           minimum=1, maximum=64),
     Field("initial_step", Number(), 0.25, "the first step as a fraction of each range: COBYLA's rhobeg, COBYQA's and "
           "trust-constr's initial trust radius in the unit cube, SLSQP's largest first move (its objective scaled "
-          "so); small to refine a design already near its optimum",
+          "so), SAO's first move limit; small to refine a design already near its optimum",
           minimum=0.001, maximum=1.0),
 ])
 

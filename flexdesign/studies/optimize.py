@@ -5,6 +5,7 @@
     [optimize]
     maximize = "R"                                       # or minimize = "peak_stress"
     method = "COBYLA"                                    # COBYLA | COBYQA | Nelder-Mead | Powell | SLSQP | trust-constr
+                                                         # | SAO (flexdesign's: .sao)
     max_evaluations = 20                                 # per start
     starts = 4                                           # independent searches (the first from start)
     initial_step = 0.25                                  # COBYLA's/COBYQA's first step, a fraction of each range
@@ -17,7 +18,7 @@ re-run or ``--resume`` replays the (deterministic) searches from the finished po
 again.  A failed point (infeasible geometry) counts as a bad objective, not as an error.  The rows come back
 in evaluation order per start, with ``start``, ``evaluation`` and the best feasible point marked.
 
-SLSQP and trust-constr take gradients: every point then computes its design sensitivities by the study's
+SLSQP, trust-constr and SAO take gradients: every point then computes its design sensitivities by the study's
 parameters (:mod:`flexdesign.analysis.sensitivity`, about one analysis more), and the objective's and each
 constraint's gradient follow from them (:mod:`.gradients`); one without a sensitivity is differenced over the
 unit cube, each step a point, and the summary says which.  They see each constraint as its smooth pieces (a max
@@ -179,10 +180,26 @@ class _Search:
     def _piece_scale(self, k) -> float:
         return self.piece_scales[k] if self.piece_scales is not None else 1.0
 
+    def linearised(self, x):
+        """(objective, its gradient, the pieces, their gradients) at x as the search scales them; None where the
+        point failed (the sequential approximate search's view: :mod:`.sao`)."""
+        r = self.evaluate(x)
+        if r["_objective"] is None or r.get("_gradients") is None:
+            return None
+        k_all = range(len(self.pieces))
+        return (self.objective(x), self.gradient(x), np.array([self.piece(k)(x) for k in k_all]),
+                np.array([self.piece_gradient(k)(x) for k in k_all]).reshape(len(self.pieces), len(x)))
+
     def run(self):
         from scipy.optimize import minimize
 
         opt = self.study.optimize
+        if opt.method == "SAO":
+            from . import sao
+
+            _, message, _ = sao.minimise(self.linearised, self.x0, opt.max_evaluations, opt.initial_step)
+            self.message = message
+            return self
         k_all = range(len(self.constraints))
         if self.spans is not None:
             self.evaluate(self.x0)  # the pieces' and the objective's scales, before scipy reads any
