@@ -239,9 +239,11 @@ def history_plot(rows, o: dict, folder: Path) -> list[str]:
 def optimisation_lines(study, rows, o: dict | None) -> list[str]:
     if not o:
         return []
-    lines = ["## Optimisation", "", f"{o['sense']} `{o['objective']}` with scipy.optimize.minimize "
-             f"({o['method']}) over {', '.join(study.parameters)}; {o['evaluations']} evaluations from "
-             f"{o.get('starts', 1)} start(s); scipy: {o['scipy_message']}"]
+    own = o["method"] == "SAO"  # flexdesign's sequential approximate optimisation (studies/sao.py), not scipy's
+    by = "sequential approximate optimisation (SAO)" if own else f"scipy.optimize.minimize ({o['method']})"
+    lines = ["## Optimisation", "", f"{o['sense']} `{o['objective']}` with {by} over {', '.join(study.parameters)}; "
+             f"{o['evaluations']} evaluations from {o.get('starts', 1)} start(s); {'why it stopped' if own else 'scipy'}: "
+             f"{o['scipy_message']}"]
     if study.constraints:
         lines.append("subject to " + ", ".join(f"`{c}`" for c in study.constraints))
     if o.get("gradients"):

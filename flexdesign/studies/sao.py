@@ -14,8 +14,11 @@ approached by zig-zag).  The slacks s make it solvable from an infeasible design
 (the l1 penalty's elastic mode).  The step is taken where the l1 merit f + penalty * sum(max(0, -c)) falls by at
 least a tenth of what the model promised; the radius (the unit cube's move limit) halves where the point
 disagrees with its model (less than a quarter of the promised fall) and doubles where it agrees (three quarters)
-with the step on the limit.  A step refused because it left a held bound violated (the bound's curvature)
-is corrected once, back onto its linearisation's bound (a second-order correction: one point more).  Each trial is one design point with its sensitivities: no line search, no finite
+with the step on the limit, up to the first radius (a design's figures are re-meshed at every point: their noise
+and their curvature both argue against long steps).  A step refused because it left a held bound violated (the bound's curvature)
+is corrected once, back onto its bound from the step's own point and gradients (a second-order correction: one
+point more, and only where the correction is at least 2 % of the step).  Where the gathered curvature promises
+no fall (noisy gradients) the step is the linear one.  Each trial is one design point with its sensitivities: no line search, no finite
 differences (where an output has no sensitivity the search differences it and says so).  It stops when the
 model promises a fall below ``FTOL`` of the merit, when the radius is below ``min_radius`` or after
 ``max_evaluations`` points.
@@ -33,7 +36,6 @@ from dataclasses import dataclass
 import numpy as np
 
 ACCEPT, SHRINK, GROW = 0.1, 0.25, 0.75  # of the promised fall: take the step; halve the radius; double it
-MAX_RADIUS = 0.5  # of each range
 FTOL = 1e-4  # a promised fall of the merit below this fraction of it is convergence (a mesh's noise is larger)
 
 
@@ -54,29 +56,53 @@ class Linearised:
 
 
 def step(p: Linearised, radius: float, penalty: float, B: np.ndarray | None = None) -> tuple:
-    """(the step d, the fall of the merit its model promises, the pieces' multipliers at the step): the linear
-    program, then (``B``, the Lagrangian's curvature so far) the quadratic one from the linear one's answer."""
-    from scipy.optimize import linprog, minimize
+    """(the step d, the fall of the merit its model promises, the pieces' multipliers at the step, the penalty):
+    the linear program, then (``B``, the Lagrangian's curvature so far) the quadratic one from the linear one's
+    answer.  The penalty is raised (tenfold, at most five times) while the linear program leaves more of the
+    linearised pieces violated than the move limit must (steering: a penalty too small for the multipliers
+    makes the l1 merit trade feasibility for objective)."""
+    from scipy.optimize import minimize
 
     n, m = len(p.x), len(p.c)
     bounds = [(max(-radius, -x), min(radius, 1.0 - x)) for x in p.x] + [(0.0, None)] * m
-    lp = linprog(np.concatenate([p.g, np.full(m, penalty)]), A_ub=np.hstack([-p.A, -np.eye(m)]) if m else None,
-                 b_ub=p.c if m else None, bounds=bounds, method="highs")
-    if lp.status != 0:
-        return np.zeros(n), 0.0, np.zeros(m)
-    z = lp.x
+    least = _elastic(p, bounds, np.zeros(n), 1.0)  # the least linearised violation the move limit allows
+    if least is None:
+        return np.zeros(n), 0.0, np.zeros(m), penalty
+    floor = least[n:].sum()
+    for _ in range(6):
+        z = _elastic(p, bounds, p.g, penalty)
+        if z is None:
+            return np.zeros(n), 0.0, np.zeros(m), penalty
+        if z[n:].sum() <= floor + 1e-6 * max(1.0, floor) or penalty >= 1e6:
+            break
+        penalty *= 10.0
     if B is not None:  # the quadratic model from the linear one's vertex (feasible for it: a safe start)
         qp = minimize(lambda z: p.g @ z[:n] + 0.5 * z[:n] @ B @ z[:n] + penalty * z[n:].sum(), z,
                       jac=lambda z: np.concatenate([p.g + B @ z[:n], np.full(m, penalty)]), method="SLSQP",
                       bounds=bounds, constraints=[{"type": "ineq", "fun": lambda z: p.c + p.A @ z[:n] + z[n:],
                                                    "jac": lambda z: np.hstack([p.A, np.eye(m)])}] if m else [],
                       options={"maxiter": 200, "ftol": 1e-12})
-        if qp.success:
-            z = qp.x
-    d = z[:n]
+        quadratic = _fall(p, qp.x[:n], penalty, B) if qp.success else -np.inf
+        if quadratic > 0:
+            return qp.x[:n], quadratic, _multipliers(p, qp.x[:n], B), penalty
+    # the linear step: the first, or where the curvature gathered so far promises no fall (noisy gradients)
+    return z[:n], _fall(p, z[:n], penalty), _multipliers(p, z[:n], None), penalty
+
+
+def _elastic(p: Linearised, bounds: list, g: np.ndarray, penalty: float) -> np.ndarray | None:
+    """(d, s) of the linear program  min g . d + penalty sum(s),  c + A d + s >= 0  within ``bounds`` (HiGHS)."""
+    from scipy.optimize import linprog
+
+    m = len(p.c)
+    lp = linprog(np.concatenate([g, np.full(m, penalty)]), A_ub=np.hstack([-p.A, -np.eye(m)]) if m else None,
+                 b_ub=p.c if m else None, bounds=bounds, method="highs")
+    return lp.x if lp.status == 0 else None
+
+
+def _fall(p: Linearised, d: np.ndarray, penalty: float, B: np.ndarray | None = None) -> float:
+    """The fall of the merit the model promises for the step d."""
     curvature = 0.0 if B is None else 0.5 * d @ B @ d
-    model = p.f + p.g @ d + curvature + penalty * np.maximum(0.0, -(p.c + p.A @ d)).sum()
-    return d, p.merit(penalty) - float(model), _multipliers(p, d, B)
+    return p.merit(penalty) - float(p.f + p.g @ d + curvature + penalty * np.maximum(0.0, -(p.c + p.A @ d)).sum())
 
 
 def _multipliers(p: Linearised, d: np.ndarray, B) -> np.ndarray:
@@ -128,7 +154,7 @@ def _curvature(B, s: np.ndarray, y: np.ndarray) -> np.ndarray | None:
     return B - np.outer(Bs, Bs) / sBs + np.outer(y, y) / sy
 
 
-def minimise(evaluate, x0: np.ndarray, max_evaluations: int, radius: float, penalty: float = 10.0,
+def minimise(evaluate, x0: np.ndarray, max_evaluations: int, radius: float, penalty: float = 1.0,
              min_radius: float = 1e-3) -> tuple[np.ndarray, str, int]:
     """(the best design seen by the merit, why the search stopped, how many points it evaluated).
     ``evaluate(x) -> (f, gradient, pieces, their gradients)`` or None for a failed point; ``radius`` the first
@@ -141,18 +167,20 @@ def minimise(evaluate, x0: np.ndarray, max_evaluations: int, radius: float, pena
         return Linearised(x, float(f), np.asarray(g, float), np.asarray(c, float),
                           np.asarray(A, float).reshape(len(c), len(x)))
 
-    p, n, B = at(np.asarray(x0, float)), 1, None
+    p, n, B, first = at(np.asarray(x0, float)), 1, None, radius
     if p.failed:
         return p.x, "the start could not be analysed", n
     while True:
         if n >= max_evaluations:
             return p.x, f"stopped: {n} evaluations (max_evaluations)", n
-        d, promised, lam = step(p, radius, penalty, B)
+        d, promised, lam, penalty = step(p, radius, penalty, B)
         if promised <= FTOL * max(1.0, abs(p.merit(penalty))):
             return p.x, f"converged: the model's merit falls no further within a move limit of {radius:.3g}", n
         q, n = at(np.clip(p.x + d, 0.0, 1.0)), n + 1
         agreement = -np.inf if q.failed else (p.merit(penalty) - q.merit(penalty)) / promised
         correction = None if q.failed or agreement >= ACCEPT or n >= max_evaluations else _correction(p, q, d, lam)
+        if correction is not None and np.abs(correction).max() < 0.02 * np.abs(d).max():
+            correction = None  # the bound's curvature is not what refused it
         if correction is not None:  # a second-order correction: the step's own curvature taken back
             r, n = at(q.x + correction), n + 1
             corrected = -np.inf if r.failed else (p.merit(penalty) - r.merit(penalty)) / promised
@@ -163,10 +191,11 @@ def minimise(evaluate, x0: np.ndarray, max_evaluations: int, radius: float, pena
         longest = float(np.abs(d).max())
         if agreement >= ACCEPT:
             p = q
+        penalty = max(penalty, 1.5 * lam.max(initial=0.0))  # an exact l1 penalty exceeds every multiplier
         if agreement < SHRINK:
             radius = 0.5 * longest
         elif agreement > GROW and longest >= 0.99 * radius:
-            radius = min(2.0 * radius, MAX_RADIUS)
+            radius = min(2.0 * radius, first)
         if radius < min_radius:
             return p.x, f"converged: the move limit shrank below {min_radius:g} of the ranges", n
 
