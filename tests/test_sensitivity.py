@@ -459,3 +459,23 @@ def test_a_perturbed_full_stroke_looks_only_where_the_nominal_peaks_are():
         assert looked[key] == pytest.approx(everywhere[key], rel=1e-12), key
         assert looked[key] != pytest.approx(sensitivity.figures(nominal.results)[key], rel=1e-9), key
     assert looked == pytest.approx(everywhere, rel=1e-12)
+
+
+def test_a_percentile_takes_its_outputs_gradient():
+    """A robust constraint on ``k.p95`` gets k's gradient (the band moved with its nominal, its width held), both
+    as written and as the smooth piece a gradient search sees (``k__p95``); a standard deviation gets none (the
+    search differences it)."""
+    from flexdesign.studies import gradients, outputs as outs
+
+    outputs = {"k": "references.tip.stiffness.2.2", "twice": "2 * k"}
+    stiffness = [[0.0] * 6, [0.0] * 6, [0.0, 0.0, 5.0, 0, 0, 0]] + [[0.0] * 6] * 3
+    results = {"references": {"tip": {"stiffness": stiffness}},
+               "sensitivities": {"references.tip.stiffness.2.2": {"a": 2.0, "b": -1.0}}}
+    grads = gradients.output_gradients(outputs, results, ["a", "b"])
+    assert grads["k.p95"].tolist() == [2.0, -1.0] and np.allclose(grads["twice.p05"], [4.0, -2.0], rtol=1e-8)
+    assert "k.std" not in grads
+    values = {"k": 5.0, "twice": 10.0, "k.p95": 5.5}
+    piece = gradients.smooth_pieces([("k.p95", ">=", "4")], outputs)[0]
+    assert np.allclose(gradients.margin_gradients([piece[:3]], values, grads, 2)[0], [2.0, -1.0], rtol=1e-8)
+    assert gradients.margin_gradients([("k.std", "<=", "1")], values, grads, 2) == [None]
+    assert outs.plain("k.p95") == "k__p95"

@@ -5,7 +5,10 @@ optimisers (``[optimize] method = "SLSQP"`` or ``"trust-constr"``).
 A key-path output's gradient is its figure's row of sensitivities (SI per SI); an expression's follows by the
 chain rule, its partial derivatives by central differences of the expression itself (cheap: no FE).  An output
 without a sensitivity (a ratio, a ROM or simulation metric) has none: the optimiser then differences whole points
-for it, and says so.  :func:`to_unit_cube` scales SI gradients to the search's unit cube.
+for it, and says so.  A percentile of an output's scatter (``J_error.p95``, a study's [tolerance]) takes its
+output's gradient: the band moved with its nominal, its width held over a step (the width's own gradient would
+need second derivatives; a search that evaluates every step sees the width's change at the next point); a
+standard deviation has none.  :func:`to_unit_cube` scales SI gradients to the search's unit cube.
 
 >>> values, grads = {"a": 2.0}, {"a": np.array([1.0, 0.0])}
 >>> expression_gradient("a ** 2 + 1", values, grads).round(6).tolist()
@@ -36,6 +39,9 @@ def output_gradients(outputs: dict, results: dict, keys: list[str]) -> dict:
             row = sensitivities.get(what)
             grads[name] = (np.array([row[k] for k in keys], float) if row and all(k in row for k in keys)
                            else (np.zeros(len(keys)) if _constant(what, results) else None))
+    for name in list(grads):  # a percentile of the scatter moves with its nominal (the band's width held)
+        for statistic in ("p05", "p95"):
+            grads[f"{name}.{statistic}"] = grads[name]
     return grads
 
 

@@ -29,7 +29,7 @@ rows, the feasibility and the report judge the study's own constraints.
 from __future__ import annotations
 
 import math
-
+import re
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -88,7 +88,7 @@ class _Search:
         if self.spans is not None:
             triples = self.piece_constraints
             r["_pieces"] = outs.constraint_margins(triples, r) if ok else [None] * len(triples)
-            r["_gradients"] = self._gradients(b.jobs[0], triples) if ok else None
+            r["_gradients"] = self._gradients(b.jobs[0], triples, r) if ok else None
             if ok and self.piece_scales is None:
                 self.piece_scales = [_bound_scale(t, r) for t in triples]
         if ok and self.scale is None:
@@ -105,9 +105,10 @@ class _Search:
                 self.progress.advance(r["status"] != "ok", note=f"start {self.index + 1}")
         return r
 
-    def _gradients(self, j, constraints):
+    def _gradients(self, j, constraints, r: dict):
         """(objective gradient, [margin gradients of ``constraints``]) in the unit cube from the point's
-        sensitivities; None where an output has none (differenced then)."""
+        sensitivities; None where an output has none (differenced then).  ``r``: the point's row (its outputs'
+        scatter statistics, where the study has a [tolerance])."""
         from . import gradients
         from .jobs import finished
 
@@ -115,6 +116,7 @@ class _Search:
         keys = list(self.study.parameters)
         grads = gradients.output_gradients(self.study.outputs, results, keys)
         values = outs.collect(self.study.outputs, results)
+        values.update({k: r[k] for k in outs.statistic_names(self.study.outputs) if k in r})
         objective = grads.get(self.study.optimize.objective)
         margins = gradients.margin_gradients(constraints, values, grads, len(keys))
         return (gradients.to_unit_cube(objective, self.spans),
@@ -283,6 +285,11 @@ def optimise(study, constraints: list, out, executor, resume: bool, cache: str |
         differenced = sorted({w for s in searches for w in s.differenced})
         summary["gradients"] = ("design sensitivities" + (f"; finite differences for {', '.join(differenced)} "
                                                           "(no sensitivity)" if differenced else ""))
+        banded = sorted({m.group(0) for text in [*study.constraints, opt.objective]
+                         for m in re.finditer(r"\b\w+\.p(05|95)\b", text)})
+        if banded:
+            summary["gradients"] += (f"; {', '.join(banded)}: each its output's gradient (the scatter's band moved "
+                                     "with its nominal, its width held over a step)")
     if best is None and constraints:
         summary["closest"] = _closest(constraints, evaluations, study.constraints)
     return StudyResult(evaluations, optimisation=summary)

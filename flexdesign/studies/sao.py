@@ -6,12 +6,13 @@ move limits; Fletcher's Sl1QP): at the current design x the objective f and ever
 are linearised from the point's design sensitivities, and the step d solves
 
     minimise   g . d + 1/2 d B d + penalty * sum(s)
-    subject to c + A d + s >= 0,  s >= 0,  |d_j| <= radius,  0 <= x + d <= 1
+    subject to c + A d + s >= inside,  s >= 0,  |d_j| <= radius,  0 <= x + d <= 1
 
 -- a linear program on the first step (B = 0, solved by HiGHS), then the quadratic one from its answer, B the
 Lagrangian's curvature gathered by damped BFGS over the steps (without it a curved active constraint is
 approached by zig-zag).  The slacks s make it solvable from an infeasible design
-(the l1 penalty's elastic mode).  The step is taken where the l1 merit f + penalty * sum(max(0, -c)) falls by at
+(the l1 penalty's elastic mode); ``inside`` aims each step a little inside the bounds (1 % of each: an active
+bound's curvature and the figures' noise would leave every step a hair outside).  The step is taken where the l1 merit f + penalty * sum(max(0, -c)) falls by at
 least a tenth of what the model promised; the radius (the unit cube's move limit) halves where the point
 disagrees with its model (less than a quarter of the promised fall) and doubles where it agrees (three quarters)
 with the step on the limit, up to the first radius (a design's figures are re-meshed at every point: their noise
@@ -24,9 +25,9 @@ model promises a fall below ``FTOL`` of the merit, when the radius is below ``mi
 ``max_evaluations`` points.
 
 >>> f = lambda x: (x[0] + x[1], np.array([1.0, 1.0]), np.array([x[0] * x[1] - 0.16]), np.array([[x[1], x[0]]]))
->>> x, message, n = minimise(f, np.array([0.9, 0.9]), 40, 0.25)  # min x + y on x y >= 0.16: (0.4, 0.4)
->>> x.round(4).tolist(), message.split(":")[0], n
-([0.4, 0.4], 'converged', 5)
+>>> x, message, n = minimise(f, np.array([0.9, 0.9]), 40, 0.25)  # min x + y on x y >= 0.16: (0.4, 0.4),
+>>> x.round(4).tolist(), message.split(":")[0], n  # aimed at x y >= 0.16 + 0.01 (INSIDE): 0.17 ** 0.5
+([0.4123, 0.4123], 'converged', 5)
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 
 ACCEPT, SHRINK, GROW = 0.1, 0.25, 0.75  # of the promised fall: take the step; halve the radius; double it
+INSIDE = 0.01  # a step aims each piece this far inside its bound (1 % of a study's bound): an active bound's
+# curvature and the re-meshed figures' noise otherwise leave every step a hair outside (a search that hovers at
+# J error 10.01 %, tilt 3.01 % and never lands)
 FTOL = 1e-4  # a promised fall of the merit below this fraction of it is convergence (a mesh's noise is larger)
 
 
@@ -50,6 +54,11 @@ class Linearised:
     c: np.ndarray
     A: np.ndarray
     failed: bool = False
+    inside: float = 0.0  # where a step aims the pieces: c >= inside (a margin against their curvature and noise)
+
+    @property
+    def aim(self) -> np.ndarray:
+        return self.c - self.inside
 
     def merit(self, penalty: float) -> float:
         return float(self.f + penalty * np.maximum(0.0, -self.c).sum())
@@ -79,7 +88,7 @@ def step(p: Linearised, radius: float, penalty: float, B: np.ndarray | None = No
     if B is not None:  # the quadratic model from the linear one's vertex (feasible for it: a safe start)
         qp = minimize(lambda z: p.g @ z[:n] + 0.5 * z[:n] @ B @ z[:n] + penalty * z[n:].sum(), z,
                       jac=lambda z: np.concatenate([p.g + B @ z[:n], np.full(m, penalty)]), method="SLSQP",
-                      bounds=bounds, constraints=[{"type": "ineq", "fun": lambda z: p.c + p.A @ z[:n] + z[n:],
+                      bounds=bounds, constraints=[{"type": "ineq", "fun": lambda z: p.aim + p.A @ z[:n] + z[n:],
                                                    "jac": lambda z: np.hstack([p.A, np.eye(m)])}] if m else [],
                       options={"maxiter": 200, "ftol": 1e-12})
         quadratic = _fall(p, qp.x[:n], penalty, B) if qp.success else -np.inf
@@ -95,7 +104,7 @@ def _elastic(p: Linearised, bounds: list, g: np.ndarray, penalty: float) -> np.n
 
     m = len(p.c)
     lp = linprog(np.concatenate([g, np.full(m, penalty)]), A_ub=np.hstack([-p.A, -np.eye(m)]) if m else None,
-                 b_ub=p.c if m else None, bounds=bounds, method="highs")
+                 b_ub=p.aim if m else None, bounds=bounds, method="highs")
     return lp.x if lp.status == 0 else None
 
 
@@ -111,7 +120,7 @@ def _multipliers(p: Linearised, d: np.ndarray, B) -> np.ndarray:
     from scipy.optimize import nnls
 
     lam = np.zeros(len(p.c))
-    active = np.flatnonzero(np.abs(p.c + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0)))
+    active = np.flatnonzero(np.abs(p.aim + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0)))
     if len(active):
         gradient = p.g + (0.0 if B is None else B @ d)
         lam[active] = nnls(p.A[active].T, gradient)[0]
@@ -123,14 +132,14 @@ def _correction(p: Linearised, q: Linearised, d: np.ndarray, lam: np.ndarray) ->
     bound's tangent leaves it, and the merit refuses a step that would converge -- Maratos' effect): the least
     move from the step's point, on the pieces' gradients there, that brings them back to their bound (None where
     none is violated)."""
-    held = np.flatnonzero((lam > 0) | (np.abs(p.c + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0))))
+    held = np.flatnonzero((lam > 0) | (np.abs(p.aim + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0))))
     held = held[q.c[held] < 0]
     if not len(held):
         return None
     free = (q.x > 1e-4) & (q.x < 1.0 - 1e-4)  # a parameter on its bound cannot take a share of the move
     move = np.zeros(len(q.x))
     if free.any():
-        move[free] = np.linalg.lstsq(q.A[np.ix_(held, free)], -q.c[held], rcond=None)[0]
+        move[free] = np.linalg.lstsq(q.A[np.ix_(held, free)], -q.aim[held], rcond=None)[0]
     move = np.clip(q.x + move, 0.0, 1.0) - q.x
     return move if np.abs(move).max() > 1e-4 else None
 
@@ -155,17 +164,18 @@ def _curvature(B, s: np.ndarray, y: np.ndarray) -> np.ndarray | None:
 
 
 def minimise(evaluate, x0: np.ndarray, max_evaluations: int, radius: float, penalty: float = 1.0,
-             min_radius: float = 1e-3) -> tuple[np.ndarray, str, int]:
+             min_radius: float = 1e-3, inside: float = INSIDE) -> tuple[np.ndarray, str, int]:
     """(the best design seen by the merit, why the search stopped, how many points it evaluated).
     ``evaluate(x) -> (f, gradient, pieces, their gradients)`` or None for a failed point; ``radius`` the first
-    move limit in the unit cube."""
+    move limit in the unit cube; ``inside``: each step aims the pieces this far inside their bounds (in the
+    pieces' units: a study's are each divided by its bound, so 0.01 is 1 % of each bound)."""
     def at(x):
         got = evaluate(x)
         if got is None:
             return Linearised(x, np.inf, np.zeros(len(x)), np.zeros(0), np.zeros((0, len(x))), failed=True)
         f, g, c, A = got
         return Linearised(x, float(f), np.asarray(g, float), np.asarray(c, float),
-                          np.asarray(A, float).reshape(len(c), len(x)))
+                          np.asarray(A, float).reshape(len(c), len(x)), inside=inside)
 
     p, n, B, first = at(np.asarray(x0, float)), 1, None, radius
     if p.failed:
