@@ -403,3 +403,23 @@ def test_a_comparisons_outputs_get_their_mesh_error_from_the_levels(tmp_path):
     write_json(tmp_path / "l1" / "error.json", {"status": "failed", "error": "x"})
     (tmp_path / "l1" / "results.json").unlink()
     assert compare.output_errors({"m": "mass_kg"}, main, [finest, finer]) == {}
+
+
+def test_a_study_extends_another_in_its_folder(tmp_path):
+    """The shipped SAO study is the COBYLA design study's problem with another [optimize] method: the tables merged
+    key by key; an extends out of the folder or in a cycle is refused naming the key."""
+    from flexdesign.inputs import study as study_inputs
+
+    studies_dir = Path(__file__).resolve().parent.parent / "studies"
+    cobyla, sao = (study_inputs.load(studies_dir / f) for f in ("li2021_design.toml", "li2021_design_sao.toml"))
+    assert (cobyla.optimize.method, sao.optimize.method) == ("COBYLA", "SAO")
+    assert sao.optimize.max_evaluations == 12 and sao.optimize.starts == cobyla.optimize.starts == 2
+    assert sao.parameters == cobyla.parameters and sao.constraints == cobyla.constraints
+    assert sao.optimize.start == cobyla.optimize.start and sao.outputs == cobyla.outputs
+    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+    with pytest.raises(InputError, match="^extends: .* extends itself"):
+        study_inputs.load(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text(f'extends = "{studies_dir / "li2021_design.toml"}"\n')
+    with pytest.raises(InputError, match="^extends: .*allowed a study file in the same folder"):
+        study_inputs.load(tmp_path / "c.toml")

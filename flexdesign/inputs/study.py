@@ -72,8 +72,13 @@ OPTIMIZE = Table("optimize", "minimise or maximise one output over the range par
           minimum=0.001, maximum=1.0),
 ])
 
+EXTENDS = Field("extends", Text("a study file"), None, "another study file in the same folder whose keys this one's "
+                "are laid over (tables merged key by key, anything else replaced): the same problem with another "
+                "[optimize] method, say")
+
 STUDY = Table("study", "a study: design points of one description, their outputs, constraints, optionally an "
               "optimisation, ROMs and simulations", [
+    EXTENDS,
     Field("base", Text("a description file"), None, "the description every point starts from (relative to the "
           "study file)", default_doc="required unless bases"),
     Field("bases", ListOf(Text("a description file")), None, "a list sample: each point's own description file "
@@ -139,6 +144,7 @@ TOLERANCE = Table("tolerance", "manufacturing scatter on the nominal pair: sampl
     Field("differences", ListOf(Text("an output")), None, "taken as the sample's change from the nominal part"),
 ], open=True)
 COMPARISON = Table("comparison", "designs of different kinds, matched on one output, compared on the others", [
+    EXTENDS,
     Field("description", Text(), None, "a line for the report"),
     Field("designs", Mapping(Nested(DESIGN), "design"), REQUIRED, "two or more designs; the first is the reference"),
     Field("match", Nested(MATCH), None, "the match"),
@@ -259,9 +265,29 @@ class ComparisonSpec:
 def load(path) -> StudySpec | ComparisonSpec:
     path = Path(path)
     data, text = read_toml(path, "study file")
+    data = _extended(path, data)
     if "designs" in data:
         return parse_comparison(data, path, text)
     return parse_study(data, path, text)
+
+
+def _extended(path: Path, data: dict) -> dict:
+    """``data`` laid over the study it ``extends`` (and that one over its own): one folder, so that every path in
+    either file means the same file."""
+    from .files import MAX_BASES, overlay
+
+    chain = [path.resolve()]
+    while "extends" in data:
+        name = data.pop("extends")
+        parent = (chain[-1].parent / name).resolve() if isinstance(name, str) and name else None
+        if parent is None or parent.parent != chain[0].parent or not parent.is_file():
+            refuse("extends", f"got {name!r} in {str(chain[-1])!r}", "a study file in the same folder")
+        if parent in chain or len(chain) > MAX_BASES:
+            refuse("extends", f"{str(parent)!r} extends itself", f"a chain without a cycle, at most {MAX_BASES} deep")
+        below, _ = read_toml(parent, "study file")
+        data = overlay(below, data)
+        chain.append(parent)
+    return data
 
 
 def split_unit(value, where: str) -> tuple[float, str]:
