@@ -20,7 +20,9 @@ Where the morph is impossible (the perturbed geometry has other curves, another 
 parameter falls back to a central difference of complete re-analyses (re-meshed, h = 1e-2 p), said per parameter
 (``sensitivity.parameters[].method``).  Non-smooth figures: the full-stroke peak von Mises is differentiated at
 the peak's node and corner (the morph keeps the node; where the peak moves to another node or corner between
-p - h and p + h, a note says so: the peak has a kink there); modes closer than 0.1 % are a pair whose sorted
+p - h and p + h, a note says so: the peak has a kink there); a perturbed design's corners are recovered only at
+the nominal peak's and fatigue's weakest nodes (within 2 % of them: :class:`~.stage.Candidates`), where alone a
+step of 1e-4 p can put the peak; modes closer than 0.1 % are a pair whose sorted
 frequencies are differentiated (a splitting is not differentiable: a note says which).
 """
 
