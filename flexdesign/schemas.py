@@ -28,6 +28,15 @@ def _kinds_schema(base: dict) -> dict:
     return out
 
 
+def _extendable(schema: dict) -> dict:
+    """A study that ``extends`` another takes its required keys from it."""
+    out = dict(schema)
+    required = out.pop("required", [])
+    if required:
+        out["anyOf"] = [{"required": ["extends"]}, {"required": required}]
+    return out
+
+
 def json_schema(file_type: str) -> dict:
     if file_type == "description":
         body = _kinds_schema(description.DESCRIPTION.json_schema())
@@ -35,7 +44,7 @@ def json_schema(file_type: str) -> dict:
     elif file_type == "simulation":
         body, title = simulation.SIMULATION.json_schema(), "flexdesign simulation"
     elif file_type == "study":
-        body = {"anyOf": [study.STUDY.json_schema(), study.COMPARISON.json_schema()]}
+        body = {"anyOf": [_extendable(study.STUDY.json_schema()), _extendable(study.COMPARISON.json_schema())]}
         title = "flexdesign study or comparison"
     else:
         raise ValueError(file_type)
