@@ -516,6 +516,7 @@ class Monolithic:
         self.candidates = Candidates()
         self.analysis = analyze(self.spec, self.n_modes, model=model, progress=progress, refine=self.refine,
                                 perturb=Perturbation(candidates=self.candidates))
+        self.candidates.use()
         problem = self.analysis.system
         shapes = self.analysis.modes.shapes if self.analysis.modes is not None else None
         self.perturb = Perturbation(factor=problem.factor,
@@ -570,6 +571,7 @@ class Stage:
         self.candidates = Candidates()
         self.analysis = analyze(self.spec, self.n_modes, method="superelements", cache=self.cache,
                                 progress=progress, perturb=Perturbation(provide=provide, candidates=self.candidates))
+        self.candidates.use()
         return self.analysis
 
     @property

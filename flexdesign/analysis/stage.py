@@ -123,13 +123,14 @@ class Candidates:
     """Where a full stroke's peak stress and fatigue's weakest node can be after a small design change (a
     sensitivity's step, 1e-4 of a parameter, moves a stress by about 1e-4 of itself): the nodes whose nominal
     von Mises over the corners is within ``band`` of their part's peak, or whose fatigue factor is within ``band``
-    of their part's least.  The nominal analysis records them (``nodes`` None); a perturbed one then recovers
+    of their part's least.  The nominal analysis records them (every full stroke it runs, until :meth:`use`);
+    a perturbed one then recovers
     its corners' stresses at those nodes only -- every figure the same, the rest of each part left unevaluated
     (a perturbed result's other corners' peaks and its hot spots' patches are over these nodes only)."""
 
     band: float = 0.02
     nodes: dict | None = None  # part name -> node indices
-    recording: bool = True  # the nominal analysis finds them; the perturbed ones use them
+    recording: bool = True  # the nominal analysis finds them (all its full strokes); the perturbed ones use them
 
     def record(self, peaks: dict, fatigue=None):
         """From the nominal corners: ``peaks`` part name -> each node's largest von Mises over them."""
@@ -140,6 +141,9 @@ class Candidates:
         for name, idx in found.items():
             nodes[name] = np.union1d(nodes.get(name, []), idx).astype(int)
         self.nodes = nodes
+
+    def use(self):
+        """The nominal analysis is done (every full stroke it ran recorded): the perturbed ones look only here."""
         self.recording = False
 
 
