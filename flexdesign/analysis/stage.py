@@ -123,10 +123,10 @@ class Candidates:
     """Where a full stroke's peak stress and fatigue's weakest node can be after a small design change (a
     sensitivity's step, 1e-4 of a parameter, moves a stress by about 1e-4 of itself): the nodes whose nominal
     von Mises over the corners is within ``band`` of their part's peak, or whose fatigue factor is within ``band``
-    of their part's least.  The nominal analysis records them (every full stroke it runs, until :meth:`use`);
-    a perturbed one then recovers
-    its corners' stresses at those nodes only -- every figure the same, the rest of each part left unevaluated
-    (a perturbed result's other corners' peaks and its hot spots' patches are over these nodes only)."""
+    of their part's least.  The nominal analysis records them (every full stroke it runs, until :meth:`use`); a
+    perturbed one then recovers its corners' stresses at those nodes only -- every figure the same, the rest of
+    each part left unevaluated (a perturbed result's other corners' peaks and its hot spots' patches are over
+    these nodes only)."""
 
     band: float = 0.02
     nodes: dict | None = None  # part name -> node indices
