@@ -133,7 +133,6 @@ class Fatigue:
             out["reason"] = "nothing alternates and no mean stress is tensile (unloaded)"
         return out
 
-
     def weakest(self, band: float) -> dict:
         """Part name -> the nodes whose factor is within ``band`` (relative) of the part's smallest."""
         out = {}

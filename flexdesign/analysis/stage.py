@@ -135,10 +135,9 @@ class Candidates:
     def record(self, peaks: dict, fatigue=None):
         """From the nominal corners: ``peaks`` part name -> each node's largest von Mises over them."""
         nodes = dict(self.nodes or {})
-        found = {name: np.flatnonzero(vm >= (1.0 - self.band) * vm.max()) for name, vm in peaks.items()}
-        for name, weak in (fatigue.weakest(self.band) if fatigue is not None else {}).items():
-            found[name] = np.union1d(found.get(name, []), weak).astype(int)
-        for name, idx in found.items():
+        near_peak = [(name, np.flatnonzero(vm >= (1.0 - self.band) * vm.max())) for name, vm in peaks.items()]
+        weakest = list((fatigue.weakest(self.band) if fatigue is not None else {}).items())
+        for name, idx in near_peak + weakest:
             nodes[name] = np.union1d(nodes.get(name, []), idx).astype(int)
         self.nodes = nodes
 
@@ -155,7 +154,8 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
     at on a perturbed one (:class:`Candidates`)."""
     per_part = [system.at_rest()] if states else [[]]  # the parts' meshes
     materials = system.part_materials
-    at = candidates.nodes if candidates is not None and not candidates.recording else None
+    recording = candidates is not None and candidates.recording
+    at = candidates.nodes if candidates is not None and not recording else None
     sig = system.stresses(states, global_axes=False, nodes=at)  # [state][part] -> nodal stress: invariants only
     signs = np.array(list(itertools.product((-1.0, 1.0), repeat=len(pose_range))))
     poses = signs * pose_range
@@ -171,7 +171,7 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
             vm = stress.von_mises(corner_stress)
             if fatigue is not None:
                 fatigue.add(f, corner_stress, pose.tolist(), material, von_mises=vm, nodes=nodes[k])
-            if candidates is not None and candidates.recording:
+            if recording:
                 peaks[f.name] = np.maximum(peaks.get(f.name, 0.0), vm)
             i = int(np.argmax(vm))
             y = material.yield_strength
@@ -184,6 +184,6 @@ def all_corners(system, states: list, to_amplitudes: np.ndarray, pose_range: np.
         if len(per_part[0]) > 1:
             corner["part"] = f.name
         corners.append(corner)
-    if candidates is not None and candidates.recording and peaks:
+    if recording and peaks:
         candidates.record(peaks, fatigue)
     return corners

@@ -3,8 +3,6 @@ and point probes (displacement and stress interpolated inside the containing ele
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import InputError
@@ -26,10 +24,9 @@ def nodal_stresses(mesh, material, fields: list, large: bool = False, nodes: np.
     ``nodes``: the stress at these nodes only (len(nodes), 6), from the elements around them: a node's average
     is over its own elements, so it is the whole mesh's to the last bit of its sums' order."""
     if nodes is not None:
-        around, local = _around(mesh, np.asarray(nodes))
-        return [s[local] for s in nodal_stresses(Mesh(mesh.points[around.kept], around.elements, mesh.element_type),
-                                                 material, [np.asarray(u, float).reshape(-1, 3)[around.kept]
-                                                            for u in fields], large)]
+        kept, elements, local = _around(mesh, np.asarray(nodes))
+        return [s[local] for s in nodal_stresses(Mesh(mesh.points[kept], elements, mesh.element_type), material,
+                                                 [np.asarray(u, float).reshape(-1, 3)[kept] for u in fields], large)]
     et = mesh.etype
     lam, mu = lame(material.youngs_modulus, material.poisson_ratio)
     xi = et.natural_nodes
@@ -60,19 +57,14 @@ def nodal_stresses(mesh, material, fields: list, large: bool = False, nodes: np.
     return [total / count[:, None] for total in totals]
 
 
-@dataclass
-class _Around:
-    kept: np.ndarray  # the mesh's nodes the elements around the asked-for nodes use
-    elements: np.ndarray  # those elements, numbered over ``kept``
-
-
-def _around(mesh, nodes: np.ndarray) -> tuple[_Around, np.ndarray]:
-    """The elements touching ``nodes`` renumbered over the nodes they use, and where ``nodes`` are among those."""
+def _around(mesh, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the mesh's nodes that the elements touching ``nodes`` use, those elements numbered over them, where
+    ``nodes`` are among them)."""
     touching = np.zeros(mesh.n_nodes, bool)
     touching[nodes] = True
     elements = mesh.elements[touching[mesh.elements].any(axis=1)]
     kept, renumbered = np.unique(elements, return_inverse=True)
-    return _Around(kept, renumbered.reshape(elements.shape)), np.searchsorted(kept, nodes)
+    return kept, renumbered.reshape(elements.shape), np.searchsorted(kept, nodes)
 
 
 def _stress_from_gradient(grad, lam, mu):

@@ -626,7 +626,7 @@ class AssembledStage:
 
     def stresses(self, states: list, global_axes: bool = True, nodes: dict | None = None) -> list:
         """[state][part] nodal stress; ``nodes``: part name -> the nodes to recover it at (all where not named)."""
-        per_part = self._stresses(states, global_axes, nodes or {})
+        per_part = self._stresses(states, global_axes, nodes)
         return [[s[k] for s in per_part] for k in range(len(states))]
 
     def _stresses(self, states: list, global_axes: bool, nodes: dict | None = None) -> list:

@@ -29,7 +29,6 @@ rows, the feasibility and the report judge the study's own constraints.
 from __future__ import annotations
 
 import math
-import re
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -285,8 +284,8 @@ def optimise(study, constraints: list, out, executor, resume: bool, cache: str |
         differenced = sorted({w for s in searches for w in s.differenced})
         summary["gradients"] = ("design sensitivities" + (f"; finite differences for {', '.join(differenced)} "
                                                           "(no sensitivity)" if differenced else ""))
-        banded = sorted({m.group(0) for text in [*study.constraints, opt.objective]
-                         for m in re.finditer(r"\b\w+\.p(05|95)\b", text)})
+        banded = sorted({s for text in [*study.constraints, opt.objective] for s in outs.statistics_in(text)
+                         if not s.endswith(".std")})
         if banded:
             summary["gradients"] += (f"; {', '.join(banded)}: each its output's gradient (the scatter's band moved "
                                      "with its nominal, its width held over a step)")

@@ -111,6 +111,11 @@ def per_sample(text: str, where: str) -> str:
     return _STATISTIC.sub(r"\1", text)
 
 
+def statistics_in(text: str) -> list[str]:
+    """The scatter statistics an expression reads (``J_error.p95``), as written."""
+    return [m.group(0) for m in _STATISTIC.finditer(text)]
+
+
 def statistic_names(outputs) -> list[str]:
     """Every output's scatter statistics, as constraints and objectives name them (``f1.p05``)."""
     return [f"{name}.{s}" for name in outputs for s in STATISTICS]

@@ -120,19 +120,29 @@ def _multipliers(p: Linearised, d: np.ndarray, B) -> np.ndarray:
     from scipy.optimize import nnls
 
     lam = np.zeros(len(p.c))
-    active = np.flatnonzero(np.abs(p.aim + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0)))
+    active = np.flatnonzero(_on_bound(p, d))
     if len(active):
         gradient = p.g + (0.0 if B is None else B @ d)
         lam[active] = nnls(p.A[active].T, gradient)[0]
     return lam
 
 
+def _agreement(p: Linearised, trial: Linearised, penalty: float, promised: float) -> float:
+    """The fall of the merit the trial point gives, as a fraction of what the model promised (-inf: it failed)."""
+    return -np.inf if trial.failed else (p.merit(penalty) - trial.merit(penalty)) / promised
+
+
+def _on_bound(p: Linearised, d: np.ndarray) -> np.ndarray:
+    """Which pieces the step d holds at their aimed bound (to the linear program's round-off)."""
+    return np.abs(p.aim + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0))
+
+
 def _correction(p: Linearised, q: Linearised, d: np.ndarray, lam: np.ndarray) -> np.ndarray | None:
     """Where the step left pieces it meant to hold violated (the constraint's curvature: a step along a curved
     bound's tangent leaves it, and the merit refuses a step that would converge -- Maratos' effect): the least
     move from the step's point, on the pieces' gradients there, that brings them back to their bound (None where
-    none is violated)."""
-    held = np.flatnonzero((lam > 0) | (np.abs(p.aim + p.A @ d) <= 1e-7 * max(1.0, np.abs(p.c).max(initial=0.0))))
+    none is violated, or where the move is under 2 % of the step: the bound's curvature is not what refused it)."""
+    held = np.flatnonzero((lam > 0) | _on_bound(p, d))
     held = held[q.c[held] < 0]
     if not len(held):
         return None
@@ -141,7 +151,8 @@ def _correction(p: Linearised, q: Linearised, d: np.ndarray, lam: np.ndarray) ->
     if free.any():
         move[free] = np.linalg.lstsq(q.A[np.ix_(held, free)], -q.aim[held], rcond=None)[0]
     move = np.clip(q.x + move, 0.0, 1.0) - q.x
-    return move if np.abs(move).max() > 1e-4 else None
+    longest = np.abs(move).max()
+    return move if longest > 1e-4 and longest >= 0.02 * np.abs(d).max() else None
 
 
 def _curvature(B, s: np.ndarray, y: np.ndarray) -> np.ndarray | None:
@@ -187,13 +198,11 @@ def minimise(evaluate, x0: np.ndarray, max_evaluations: int, radius: float, pena
         if promised <= FTOL * max(1.0, abs(p.merit(penalty))):
             return p.x, f"converged: the model's merit falls no further within a move limit of {radius:.3g}", n
         q, n = at(np.clip(p.x + d, 0.0, 1.0)), n + 1
-        agreement = -np.inf if q.failed else (p.merit(penalty) - q.merit(penalty)) / promised
+        agreement = _agreement(p, q, penalty, promised)
         correction = None if q.failed or agreement >= ACCEPT or n >= max_evaluations else _correction(p, q, d, lam)
-        if correction is not None and np.abs(correction).max() < 0.02 * np.abs(d).max():
-            correction = None  # the bound's curvature is not what refused it
         if correction is not None:  # a second-order correction: the step's own curvature taken back
             r, n = at(q.x + correction), n + 1
-            corrected = -np.inf if r.failed else (p.merit(penalty) - r.merit(penalty)) / promised
+            corrected = _agreement(p, r, penalty, promised)
             if corrected >= ACCEPT:
                 q, agreement = r, corrected
         if not q.failed:
