@@ -168,6 +168,28 @@ def test_stage_layout_errors(change, message):
         geometry.build(inputs.parse({**SMALL_STAGE, **change}))
 
 
+def test_guider_mesh_scale_coarsens_the_guider_alone():
+    """The guider's mesh size times guider_mesh_scale, the levers' as they were; a [mesh] size scales both alike
+    (the ratio held, so a convergence check's levels coarsen both); out of range: a one-line error naming it."""
+    import re
+
+    def sizes(**change):
+        info = geometry.layout(inputs.parse({**SMALL_STAGE, **change})).mesh_info
+        return info["guider_size_m"], info["lever_neck_size_m"]
+
+    guider, lever = sizes()
+    assert sizes(guider_mesh_scale=3) == pytest.approx((3 * guider, lever), rel=1e-12)
+    coarse = {"mesh": {"size": "1 mm"}}
+    assert sizes(guider_mesh_scale=3, **coarse) == pytest.approx((6 * guider, 2 * lever), rel=1e-12)
+    model = geometry.build_part(inputs.parse({**SMALL_STAGE, "guider_mesh_scale": 2}),
+                                geometry.layout(inputs.parse({**SMALL_STAGE, "guider_mesh_scale": 2})).parts[0])
+    nominal = geometry.build_part(inputs.parse(SMALL_STAGE), geometry.layout(inputs.parse(SMALL_STAGE)).parts[0])
+    assert model.mesh.n_nodes < nominal.mesh.n_nodes
+    with pytest.raises(InputError, match=re.escape("z_tilt_stage.guider_mesh_scale")) as e:
+        geometry.layout(inputs.parse({**SMALL_STAGE, "guider_mesh_scale": 0.1}))
+    assert "0.25" in str(e.value) and "\n" not in str(e.value)
+
+
 def test_guider_and_lever_errors():
     with pytest.raises(InputError, match=r"notch_guider\.strut_width / boss_radius: 4 struts of 0.01 m crowd a boss"):
         geometry.build(inputs.parse({**GUIDER, "strut_width": "10 mm"}))
