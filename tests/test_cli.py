@@ -87,6 +87,16 @@ def test_a_mesh_that_cannot_coarsen_is_checked_against_finer_ones(tmp_path):
     k = conv["quantities"]["tip_stiffness_rz"]
     assert k["values"][0] == pytest.approx(r["references"]["tip"]["stiffness"][5][5], rel=1e-12)
     assert k["converged"] and k["estimated_relative_error"] < 0.01
+    # the report heads its columns in that order, and the printed line states the reported value, not the finest
+    from flexdesign.report import text
+
+    assert "| quantity | reported | finer | finest |" in (out / "report.md").read_text()
+    line = next(x for x in text.mode_lines(r) if x.startswith("convergence tip_stiffness_rz:"))
+    assert f"{k['values'][0]:.6g}" in line and f"{k['values'][2]:.6g}" not in line
+    # a study's check whose level points failed ({"error": why}) is said, not a KeyError (it lost a whole study's report)
+    failed = {**r, "convergence": {"error": "level 1: factorising 1703601 DOFs needs about 22.1 GB"}}
+    assert "No estimate: level 1: factorising 1703601 DOFs" in text.markdown(failed, "hinge.toml")
+    assert any("convergence: no estimate (level 1" in x for x in text.mode_lines(failed))
 
 
 def _bad(text_or_path, tmp_path, capsys, write_toml, *extra):

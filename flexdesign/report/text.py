@@ -152,9 +152,13 @@ def mode_lines(r: dict) -> list[str]:
         for md in r["modes"]:
             fr = " ".join(f"{md['effective_mass_fraction'][d]:.3f}" for d in DOF_NAMES)
             lines.append(f"{md['mode']:>4}  {md['frequency_hz']:>14.6g}  {md['label']:>5}  {fr}")
-    for name, c in r.get("convergence", {}).get("quantities", {}).items():
+    conv = r.get("convergence") or {}
+    if conv and "quantities" not in conv:
+        lines.append(f"convergence: no estimate ({conv.get('error', 'its levels were not computed')})")
+    reported = conv.get("reported_level", -1)  # 0: checked against two finer meshes
+    for name, c in conv.get("quantities", {}).items():
         flag = "converged" if c["converged"] else "NOT converged"
-        lines.append(f"convergence {name}: {c['values'][-1]:.6g} {c['unit']}, estimated error "
+        lines.append(f"convergence {name}: {c['values'][reported]:.6g} {c['unit']}, estimated error "
                      f"{100 * c['estimated_relative_error']:.2f} % ({flag}, observed order {c['observed_order']})")
     se = r.get("superelements")
     if se:
@@ -173,9 +177,13 @@ def markdown(r: dict, source) -> str:
              f"flexdesign {r['flexdesign_version']}, solver {r['timing'].get('solver', 'dense (superelements)')}", "", "```",
              summary(r), "```", ""]
     conv = r.get("convergence")
-    if conv:
+    if conv and "quantities" not in conv:  # a study's check whose level points failed: {"error": why}
+        lines += ["## Mesh convergence", "", f"No estimate: {conv.get('error', 'its levels were not computed')}.", ""]
+    elif conv:
+        # a mesh at its floor is checked against two finer ones: the reported mesh is then the first
+        heads = "reported | finer | finest" if conv.get("reported_level") == 0 else "coarse | medium | reported"
         lines += ["## Mesh convergence", "", f"{conv['method']}; a figure is converged when its "
-                  f"{conv['criterion']}.", "", "| quantity | coarse | medium | reported | extrapolated | est. error | |",
+                  f"{conv['criterion']}.", "", f"| quantity | {heads} | extrapolated | est. error | |",
                   "|---|---|---|---|---|---|---|"]
         for name, c in conv["quantities"].items():
             ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
