@@ -400,9 +400,29 @@ def test_a_comparisons_outputs_get_their_mesh_error_from_the_levels(tmp_path):
     main, finest, finer = point("main", 100.0, 10), point("l0", 100.6, 640, "finer"), point("l1", 100.5, 80, "finer")
     errors = compare.output_errors({"m": "mass_kg", "l": "label"}, main, [finest, finer])
     assert errors == {"m_error": pytest.approx(0.625 / 100.625, rel=1e-9)}
+    # an output already named m_error keeps its own column
+    assert set(jobs.output_errors({"m": "mass_kg", "m_error": "mass_kg"}, main, [finest, finer])) == {"m_error_error"}
     write_json(tmp_path / "l1" / "error.json", {"status": "failed", "error": "x"})
     (tmp_path / "l1" / "results.json").unlink()
     assert compare.output_errors({"m": "mass_kg"}, main, [finest, finer]) == {}
+
+
+def test_a_studys_paper_table_brackets_each_figures_mesh_error():
+    """The main job's first table: each FE output with its mesh error where the point has one (a loop figure none),
+    a sentence saying what the brackets are; no sentence where no row has one."""
+    from types import SimpleNamespace
+
+    from flexdesign.report.study_report import paper_table
+
+    study = SimpleNamespace(report={"paper": {"f1": 173.2, "settle": 0.2}}, outputs={"f1": "modes.0.frequency_hz",
+                                                                                     "settle": "metrics.x"})
+    rows = [{"status": "ok", "key": "abcdef12", "label": "a", "f1": 176.8, "f1_error": 5.6e-5, "settle": 0.13},
+            {"status": "ok", "key": "0123abcd", "label": "b", "f1": 78.2, "f1_error": 3.5, "settle": 0.12}]
+    text = "\n".join(paper_table(study, rows))
+    assert "Mesh-convergence estimates in brackets" in text
+    assert "| 176.8 (±0.0056 %) |" in text and "| 78.2 (±350 %) |" in text and "| 0.13 |" in text
+    assert "in brackets" not in "\n".join(paper_table(study, [{k: v for k, v in r.items() if not k.endswith("_error")}
+                                                              for r in rows]))
 
 
 def test_a_study_extends_another_in_its_folder(tmp_path):

@@ -188,22 +188,31 @@ def _header(name: str, path: str) -> str:
     return f"{name} ({unit})" if unit else name
 
 
+def _percent(fraction: float) -> str:
+    """A relative error in per cent, two digits, never in exponent form (a 400 % error reads as 400)."""
+    return f"{100 * fraction:.2g}" if fraction < 1 else f"{100 * fraction:.0f}"
+
+
 def paper_table(study, rows) -> list[str]:
     """``[report] paper = {output = value}``: each output beside the published number (markdown lines), one
-    column per point that solved (up to four)."""
+    column per point that solved (up to four), its mesh error in brackets where the point has convergence levels."""
     paper = study.report.get("paper") or {}
     ok = [r for r in rows if r["status"] == "ok"][:4]
     if not paper or not ok:
         return []
     names = [f"{r['label']} (`{r['key'][:8]}`)" if r.get("label") else f"`{r['key'][:8]}`" for r in ok]
-    lines = ["## flexdesign beside the paper", "",
+    bracketed = any(isinstance(r.get(f"{n}_error"), float) for r in ok for n in paper)
+    lines = ["## flexdesign beside the paper", ""] + (
+        ["Mesh-convergence estimates in brackets (each output Richardson'd over the point's three meshes, as its "
+         "convergence table below; none for the loop's figures, which are not the mesh's).", ""] if bracketed else []) + [
              "| output | key | " + " | ".join(f"{n} | / paper - 1" for n in names) + " | paper |",
              "|---|---|" + "---|---|" * len(ok) + "---|"]
     for name, ref in paper.items():
         cells = []
         for r in ok:
-            ours = r.get(name)
-            cells += [_fmt(ours), f"{100 * (ours / ref - 1):+.1f} %" if isinstance(ours, (int, float))
+            ours, error = r.get(name), r.get(f"{name}_error")
+            cells += [_fmt(ours) + (f" (±{_percent(error)} %)" if isinstance(error, float) else ""),
+                      f"{100 * (ours / ref - 1):+.1f} %" if isinstance(ours, (int, float))
                       and isinstance(ref, (int, float)) and ref else "—"]
         lines.append(f"| {name} | `{study.outputs.get(name, '')}` | " + " | ".join(cells) + f" | {_fmt(ref)} |")
     note = study.report.get("paper_note")

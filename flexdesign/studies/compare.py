@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import InputError
 from ..inputs.study import join_unit, split_unit
 from . import outputs as outs
-from .jobs import Job, attach_convergence, convergence_from_levels, finished, job, level_jobs, prepare, row
+from .jobs import Job, attach_convergence, finished, job, level_jobs, output_errors, prepare, row
 from .sweep import Batch, run_batch
 
 MAX_MATCH_STEPS = 8
@@ -254,23 +254,6 @@ def _row(d, j: Job, role: str, sweep) -> dict:
     r = row(d.study, j, [])
     r.update({"design": d.name, "role": role, "sweep": sweep})
     return r
-
-
-def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
-    """``{output}_error``: each output's estimated mesh error at a final point, the outputs evaluated on the point's
-    convergence levels' results and Richardson'd as the analysis' own quantities are (the verdict's brackets);
-    nothing where the point has no levels or they give no table."""
-    state = finished(main.folder)
-    if not levels or not state or state[0] != "ok":
-        return {}
-
-    def numeric_outputs(results: dict) -> dict:
-        values, _ = outs.collect_with_reasons(outputs, results)
-        return {name: (float(v), "") for name, v in values.items()
-                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
-
-    found = convergence_from_levels(state[1], levels, numeric_outputs).get("quantities", {})
-    return {f"{name}_error": q["estimated_relative_error"] for name, q in found.items()}
 
 
 def _relative_to(comp, r: dict, nominal: dict):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
 import traceback
@@ -283,6 +284,24 @@ def convergence_from_levels(results: dict, levels: list[Job], quantities=None) -
     errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
               if not st or st[0] != "ok"]
     return {"error": "; ".join(dict.fromkeys(errors))}  # both levels often fail alike
+
+
+def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
+    """``{output}_error``: each output's estimated mesh error at a final point, the outputs evaluated on the point's
+    convergence levels' results and Richardson'd as the analysis' own quantities are (a comparison's verdict and a study's paper table put them in brackets);
+    nothing where the point has no levels or they give no table."""
+    state = finished(main.folder)
+    if not levels or not state or state[0] != "ok":
+        return {}
+
+    def numeric_outputs(results: dict) -> dict:
+        values, _ = outs.collect_with_reasons(outputs, results)
+        return {name: (float(v), "") for name, v in values.items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
+
+    found = convergence_from_levels(state[1], levels, numeric_outputs).get("quantities", {})
+    # an output already named <name>_error (J_error beside J) keeps its column: its mesh error is not written
+    return {f"{name}_error": q["estimated_relative_error"] for name, q in found.items() if f"{name}_error" not in outputs}
 
 
 def row(study, j: Job, constraints: list) -> dict:

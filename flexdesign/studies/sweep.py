@@ -7,7 +7,7 @@ from pathlib import Path
 
 from . import plan
 from .executors import Executor
-from .jobs import attach_convergence, job, level_jobs, prepare, row
+from .jobs import attach_convergence, job, level_jobs, output_errors, prepare, row
 
 
 @dataclass
@@ -61,4 +61,6 @@ def run(study, constraints: list, out: Path, executor: Executor, resume: bool, c
     b = batch(study, plan.points(study, progress.note if progress else None), out, cache)
     prepare(study, out, b.jobs, resume)
     run_batch(executor, b, progress)
-    return StudyResult([row(study, j, constraints) for j in b.jobs])
+    # each output's mesh error beside it (``<output>_error``) where the point has its convergence levels
+    return StudyResult([row(study, j, constraints) | output_errors(study.outputs, j, b.levels.get(j.key))
+                        for j in b.jobs])
