@@ -168,26 +168,31 @@ def test_stage_layout_errors(change, message):
         geometry.build(inputs.parse({**SMALL_STAGE, **change}))
 
 
-def test_guider_mesh_scale_coarsens_the_guider_alone():
-    """The guider's mesh size times guider_mesh_scale, the levers' as they were; a [mesh] size scales both alike
-    (the ratio held, so a convergence check's levels coarsen both); out of range: a one-line error naming it."""
+def test_a_mesh_guider_scale_coarsens_the_guider_alone():
+    """[mesh] guider_scale: the guider's mesh size times it, the levers' as they were; a [mesh] size scales both alike
+    (the ratio held, so a convergence check's levels coarsen both); out of range or on another kind: a one-line
+    error naming it; not a design parameter (the sensitivities' default list leaves it out)."""
     import re
 
-    def sizes(**change):
-        info = geometry.layout(inputs.parse({**SMALL_STAGE, **change})).mesh_info
+    from flexdesign.analysis.sensitivity import parameters
+
+    def sizes(**mesh):
+        info = geometry.layout(inputs.parse({**SMALL_STAGE, "mesh": {**SMALL_STAGE["mesh"], **mesh}})).mesh_info
         return info["guider_size_m"], info["lever_neck_size_m"]
 
     guider, lever = sizes()
-    assert sizes(guider_mesh_scale=3) == pytest.approx((3 * guider, lever), rel=1e-12)
-    coarse = {"mesh": {"size": "1 mm"}}
-    assert sizes(guider_mesh_scale=3, **coarse) == pytest.approx((6 * guider, 2 * lever), rel=1e-12)
-    model = geometry.build_part(inputs.parse({**SMALL_STAGE, "guider_mesh_scale": 2}),
-                                geometry.layout(inputs.parse({**SMALL_STAGE, "guider_mesh_scale": 2})).parts[0])
-    nominal = geometry.build_part(inputs.parse(SMALL_STAGE), geometry.layout(inputs.parse(SMALL_STAGE)).parts[0])
-    assert model.mesh.n_nodes < nominal.mesh.n_nodes
-    with pytest.raises(InputError, match=re.escape("z_tilt_stage.guider_mesh_scale")) as e:
-        geometry.layout(inputs.parse({**SMALL_STAGE, "guider_mesh_scale": 0.1}))
-    assert "0.25" in str(e.value) and "\n" not in str(e.value)
+    assert sizes(guider_scale=3) == pytest.approx((3 * guider, lever), rel=1e-12)
+    assert sizes(guider_scale=3, size="1 mm") == pytest.approx((6 * guider, 2 * lever), rel=1e-12)
+    coarse = inputs.parse({**SMALL_STAGE, "mesh": {**SMALL_STAGE["mesh"], "guider_scale": 2}})
+    nominal = inputs.parse(SMALL_STAGE)
+    assert (geometry.build_part(coarse, geometry.layout(coarse).parts[0]).mesh.n_nodes
+            < geometry.build_part(nominal, geometry.layout(nominal).parts[0]).mesh.n_nodes)
+    assert not any("guider_scale" in p.key for p in parameters(coarse))
+    for bad, where in (({**SMALL_STAGE, "mesh": {"guider_scale": 0.1}}, "mesh.guider_scale"),
+                       ({**LEVER, "mesh": {"guider_scale": 2}}, "mesh.guider_scale: sets a z_tilt_stage's guider")):
+        with pytest.raises(InputError, match=re.escape(where)) as e:
+            inputs.parse(bad)
+        assert "\n" not in str(e.value)
 
 
 def test_guider_and_lever_errors():

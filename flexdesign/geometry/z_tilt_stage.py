@@ -27,7 +27,7 @@ Parts (one material), all hanging below the movable part's underside, the plane 
 ``geometry/li2021_stage.toml`` gives the paper's layout: sensors at r = 173.75 mm (what the paper's
 M_S2P implies), lever outputs at 179.06 mm (0.9704 of it: the rigid-platform J of the paper), 431
 stainless steel, and ``paper = "li2021"`` to set the paper's figures beside the FE.  A ``[mesh] size`` scales every part's default mesh by the same factor (size = the
-finest element, at the lever's notch necks); ``guider_mesh_scale`` sets the guider's against the levers'.
+finest element, at the lever's notch necks); ``[mesh] guider_scale`` sets the guider's against the levers'.
 """
 
 from __future__ import annotations
@@ -85,10 +85,6 @@ PARAMETERS = Table("z_tilt_stage", "the Li et al. Z-theta_x-theta_y stage: guide
                                ("z", "theta_x", "theta_y")), None, "the full-stroke check's range +-",
           default_doc="the Li et al. stage's +-80 um, 120 urad, 120 urad"),
     Field("paper", Choice(tuple(papers())), None, "a paper whose published figures are set beside the FE"),
-    Field("guider_mesh_scale", Number(), 1.0, "the guider's default mesh size times this, against the levers' "
-          "(a [mesh] size scales both alike; a diaphragm's junction grading and face layers stay its own): a "
-          "coarser guider where the stage's figures allow it, measured with analyze --convergence", minimum=0.25,
-          maximum=10.0),
 ])
 
 
@@ -129,7 +125,7 @@ def read(raw: dict):
     d = dict(guider=guider, guider_geometry=g, lever=lever, levers=levers, actuators=actuators,
              **{k: p.get(k) for k in ("lever_radius", "sensor_radius", "movable_mass", "movable_radius",
                                       "movable_thickness", "movable_shape", "spring_stiffness", "spring_radius",
-                                      "movable_inertia", "paper", "guider_mesh_scale")})
+                                      "movable_inertia", "paper")})
     pose_range = p.get("pose_range")
     d["pose_range"] = tuple(LI2021_POSE_RANGE) if pose_range is None else tuple(pose_range)
     if d["movable_inertia"] is None:
@@ -161,13 +157,14 @@ def _check_layout(d):
                          f"{d['movable_radius']:g} m), got {d['sensor_radius']:g} m")
 
 
-def mesh_sizes(d, requested):
-    """(lever neck size, guider size, finest) in m; a requested size scales both defaults alike."""
+def mesh_sizes(d, requested, guider_scale: float = 1.0):
+    """(lever neck size, guider size, finest) in m; a requested size scales both defaults alike; ``guider_scale``
+    ([mesh] guider_scale) times the guider's against the levers'."""
     lever = d["lever"]
     lever_fine = bridge_lever.default_size(lever)
     g = d["guider_geometry"]
-    guider_fine = d["guider_mesh_scale"] * (diaphragm.hex_sizes(g, None).plan if d["guider"] == "diaphragm"
-                                            else g.hinge_thickness / 4)
+    guider_fine = guider_scale * (diaphragm.hex_sizes(g, None).plan if d["guider"] == "diaphragm"
+                                  else g.hinge_thickness / 4)
     finest = min(lever_fine, guider_fine)
     scale = 1.0 if requested is None else requested / finest
     return lever_fine * scale, guider_fine * scale, finest * scale
@@ -179,7 +176,7 @@ def layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
     d = read(raw)
     if mesh_settings.element == "tet":
         raise InputError("mesh.element: z_tilt_stage is meshed with extruded hex20 only; remove element = \"tet\"")
-    lever_size, guider_size, finest = mesh_sizes(d, mesh_settings.size)
+    lever_size, guider_size, finest = mesh_sizes(d, mesh_settings.size, mesh_settings.guider_scale)
     parts = [_guider_part(d, guider_size)]
     references = [ReferenceSpec("platform", "", "rigid", (0.0, 0.0, 0.0))]
     fixes, ports = [], []

@@ -16,8 +16,8 @@ from ..errors import InputError
 from ..materials import LIBRARY, Material, get_material
 from ..units import article
 from .files import read_description
-from .schema import (REQUIRED, Anything, Mapping, Boolean, Choice, Direction, Field, Integer, Invalid, ListOf, Nested, Quantity,
-                     Table, Text, Vector, refuse)
+from .schema import (REQUIRED, Anything, Mapping, Boolean, Choice, Direction, Field, Integer, Invalid, ListOf, Nested, Number,
+                     Quantity, Table, Text, Vector, refuse)
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")  # a reference's six DOFs, in this order everywhere
 TRANSLATIONS = DOF_NAMES[:3]
@@ -30,6 +30,7 @@ class MeshSettings:
     element: str | None = None  # "tet" or "hex" (hex where the kind can extrude); None = the kind's default
     optimize_high_order: bool = False
     max_dofs: int | None = None  # refuse a finer mesh before assembling it; None = only the memory check
+    guider_scale: float = 1.0  # a stage's guider meshed this many times coarser than its levers (z_tilt_stage)
 
 
 @dataclass(frozen=True)
@@ -263,6 +264,9 @@ MESH = Table("mesh", "meshing controls", [
     Field("optimize_high_order", Boolean(), False, "run gmsh's high-order optimiser on curved elements"),
     Field("max_dofs", Integer(), None, "refuse a finer mesh before assembling it", minimum=1,
           default_doc="only the memory check"),
+    Field("guider_scale", Number(), 1.0, "a z_tilt_stage's guider meshed this many times coarser than its levers "
+          "(its default size times this; size scales both alike; a diaphragm's junction grading and face layers stay "
+          "its own): speed for certainty, measured with analyze --convergence", minimum=0.25, maximum=10.0),
 ], build=MeshSettings)
 
 DOF_LIST = ListOf(Choice(DOF_NAMES), min_items=1)
@@ -420,6 +424,9 @@ def parse(data: dict, source_dir: Path | None = None, name: str = "") -> PartSpe
     sensors = [SensorSpec(s["name"], s["reference"], s["point"], s["direction"]) for s in top["sensor"] or []]
     ports = [PortSpec(p["name"], p["reference"], drive(p["actuator"])) for p in top["port"] or []]
     params = {k: v for k, v in data.items() if k not in COMMON_KEYS}
+    if top["mesh"] and top["mesh"].guider_scale != 1.0 and kind != "z_tilt_stage":
+        refuse("mesh.guider_scale", f"sets a z_tilt_stage's guider against its levers; this is a {kind}",
+               "1, or remove it")
     return PartSpec(kind=kind, material=material, params=params, mesh=top["mesh"] or MeshSettings(),
                     fixes=tuple(fixes), references=tuple(references), loads=tuple(loads), springs=tuple(springs),
                     probes=tuple(probes), sensors=tuple(sensors), ports=tuple(ports),
