@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .study_report import _fmt, _numeric, markdown_to_html, save_figure, write_csv
+from . import text
+from .study_report import _fmt, _numeric, markdown_to_html, save_figure, with_error, write_csv
 
 
 def _by(line) -> str:
@@ -22,8 +23,7 @@ def verdict_lines(comp, lines: list[dict], names: list[str]) -> list[str]:
     for ln in lines:
         cells = []
         for d in names:
-            v, err = ln["values"].get(d), ln["errors"].get(d)
-            cells.append(_fmt(v) + (f" (±{100 * err:.2g} %)" if isinstance(err, float) else ""))
+            cells.append(with_error(ln["values"].get(d), ln["errors"].get(d)))
         out.append(f"| `{ln['output']}` | {ln['what']} | {ln['better_is']} | " + " | ".join(cells) + f" | {_by(ln)} |")
     return out
 
@@ -132,8 +132,8 @@ def convergence_lines(result, names, folder: Path) -> list[str]:
         if r["status"] != "ok" or not f.is_file():
             continue
         conv = json.loads(f.read_text()).get("convergence")
-        if not conv or "quantities" not in conv:  # a check that could not be made says so, with why
-            why = (conv or {}).get("error", "its levels were not computed")
+        why = text.no_estimate(conv)
+        if why:  # a check that could not be made says so, with why
             out += [f"### {d} (`points/{r['key']}`): no convergence estimate", "", f"{why}.", ""]
             continue
         # a mesh at its floor is checked against finer ones: the reported mesh is then the coarsest (first)

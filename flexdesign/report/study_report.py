@@ -188,9 +188,13 @@ def _header(name: str, path: str) -> str:
     return f"{name} ({unit})" if unit else name
 
 
-def _percent(fraction: float) -> str:
-    """A relative error in per cent, two digits, never in exponent form (a 400 % error reads as 400)."""
-    return f"{100 * fraction:.2g}" if fraction < 1 else f"{100 * fraction:.0f}"
+def with_error(value, error) -> str:
+    """A figure as a table shows it, its estimated mesh error in brackets where it has one: per cent, two digits,
+    never in exponent form (a 400 % error reads as 400)."""
+    if not isinstance(error, float):
+        return _fmt(value)
+    percent = f"{100 * error:.2g}" if error < 1 else f"{100 * error:.0f}"
+    return f"{_fmt(value)} (±{percent} %)"
 
 
 def paper_table(study, rows) -> list[str]:
@@ -210,8 +214,8 @@ def paper_table(study, rows) -> list[str]:
     for name, ref in paper.items():
         cells = []
         for r in ok:
-            ours, error = r.get(name), r.get(f"{name}_error")
-            cells += [_fmt(ours) + (f" (±{_percent(error)} %)" if isinstance(error, float) else ""),
+            ours = r.get(name)
+            cells += [with_error(ours, r.get(f"{name}_error")),
                       f"{100 * (ours / ref - 1):+.1f} %" if isinstance(ours, (int, float))
                       and isinstance(ref, (int, float)) and ref else "—"]
         lines.append(f"| {name} | `{study.outputs.get(name, '')}` | " + " | ".join(cells) + f" | {_fmt(ref)} |")

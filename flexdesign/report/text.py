@@ -153,8 +153,8 @@ def mode_lines(r: dict) -> list[str]:
             fr = " ".join(f"{md['effective_mass_fraction'][d]:.3f}" for d in DOF_NAMES)
             lines.append(f"{md['mode']:>4}  {md['frequency_hz']:>14.6g}  {md['label']:>5}  {fr}")
     conv = r.get("convergence") or {}
-    if conv and "quantities" not in conv:
-        lines.append(f"convergence: no estimate ({conv.get('error', 'its levels were not computed')})")
+    if conv and (why := no_estimate(conv)):
+        lines.append(f"convergence: no estimate ({why})")
     reported = conv.get("reported_level", -1)  # 0: checked against two finer meshes
     for name, c in conv.get("quantities", {}).items():
         flag = "converged" if c["converged"] else "NOT converged"
@@ -171,14 +171,22 @@ def mode_lines(r: dict) -> list[str]:
     return lines
 
 
+def no_estimate(conv: dict | None) -> str | None:
+    """Why a point's convergence check has no table (a study's level points failed: ``{"error": why}``, or were
+    never computed), or None where it has one."""
+    if conv and "quantities" in conv:
+        return None
+    return (conv or {}).get("error", "its levels were not computed")
+
+
 def markdown(r: dict, source) -> str:
     """A short report of one analysis: the summary, and which figures are converged."""
     lines = [f"# {r.get('name') or r['kind']}", "", f"Description file: `{source}`  ",
              f"flexdesign {r['flexdesign_version']}, solver {r['timing'].get('solver', 'dense (superelements)')}", "", "```",
              summary(r), "```", ""]
     conv = r.get("convergence")
-    if conv and "quantities" not in conv:  # a study's check whose level points failed: {"error": why}
-        lines += ["## Mesh convergence", "", f"No estimate: {conv.get('error', 'its levels were not computed')}.", ""]
+    if conv and (why := no_estimate(conv)):
+        lines += ["## Mesh convergence", "", f"No estimate: {why}.", ""]
     elif conv:
         # a mesh at its floor is checked against two finer ones: the reported mesh is then the first
         heads = "reported | finer | finest" if conv.get("reported_level") == 0 else "coarse | medium | reported"

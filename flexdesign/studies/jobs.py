@@ -288,8 +288,8 @@ def convergence_from_levels(results: dict, levels: list[Job], quantities=None) -
 
 def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
     """``{output}_error``: each output's estimated mesh error at a final point, the outputs evaluated on the point's
-    convergence levels' results and Richardson'd as the analysis' own quantities are (a comparison's verdict and a study's paper table put them in brackets);
-    nothing where the point has no levels or they give no table."""
+    convergence levels' results and Richardson'd as the analysis' own quantities are (a comparison's verdict and a
+    study's paper table put them in brackets); nothing where the point has no levels or they give no table."""
     state = finished(main.folder)
     if not levels or not state or state[0] != "ok":
         return {}
@@ -301,7 +301,8 @@ def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:
 
     found = convergence_from_levels(state[1], levels, numeric_outputs).get("quantities", {})
     # an output already named <name>_error (J_error beside J) keeps its column: its mesh error is not written
-    return {f"{name}_error": q["estimated_relative_error"] for name, q in found.items() if f"{name}_error" not in outputs}
+    return {f"{name}_error": q["estimated_relative_error"] for name, q in found.items()
+            if f"{name}_error" not in outputs}
 
 
 def row(study, j: Job, constraints: list) -> dict:
