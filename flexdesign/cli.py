@@ -544,7 +544,7 @@ def _analysis_verbs(sub):
                  "output folder (results.json, report.md, VTU files, pictures/); replaced as a whole")
     a.add_argument("--modes", type=int, default=6, help="number of modes (0 skips the modal solve); default 6")
     a.add_argument("--convergence", action="store_true",
-                   help="also solve at two coarser meshes and estimate every figure's discretisation error")
+                   help="solve at further meshes (a stage's: per part) and estimate each figure's mesh error")
     a.add_argument("--full", action="store_true", help="a stage as one monolithic model (the verification path) "
                    "instead of from superelements")
     a.add_argument("--cache", default=None, help="superelement cache folder (default $FLEXDESIGN_CACHE or "

@@ -100,7 +100,7 @@ def compute(spec, request: Request = Request(), cache=None, progress=None, folde
         point = Point(spec, None, system, facts)
     point.seconds["sensitivities_s" if sensitivities else "analyze_s"] = time.perf_counter() - t0
     if request.convergence:
-        _step(point, "convergence_s", progress, "convergence: two coarser meshes", lambda: setattr(
+        _step(point, "convergence_s", progress, "convergence: further meshes", lambda: setattr(
             point, "convergence", mesh_convergence.convergence_study(spec, analysis, n_modes=request.modes,
                                                                      method=request.method, cache=cache)))
     if request.rom is not None:

@@ -364,8 +364,10 @@ def test_a_comparisons_report_says_where_its_mesh_errors_are(tmp_path):
     from flexdesign.io.output import write_json
     from flexdesign.report import compare_report
 
-    quantity = {"unit": "Hz", "values": [100.0, 100.5, 100.6], "estimated_relative_error": 0.001, "converged": True}
-    checks = {"a": {"reported_level": 0, "levels": [{"dofs": 10}, {"dofs": 20}, {"dofs": 40}],
+    quantity = {"unit": "Hz", "values": [100.0, 100.5, 100.6], "estimated_relative_error": 0.001, "converged": True,
+                "extrapolated": None}
+    checks = {"a": {"reported_level": 0, "levels": [{"dofs": 10}, {"dofs": 20}, {"dofs": 40}], "method": "Richardson",
+                    "criterion": "estimated relative error < 1%",
                     "quantities": {"mode_1_frequency": quantity}},
               "b": {"error": "analysis.convergence: no mesh finer than 9 nodes (a test's)"}}
     for d, check in checks.items():
@@ -374,7 +376,7 @@ def test_a_comparisons_report_says_where_its_mesh_errors_are(tmp_path):
     result = SimpleNamespace(nominal=None, pairs=[{"sweep": None, "rows": {d: {"key": d, "status": "ok"}
                                                                             for d in checks}}])
     text = "\n".join(compare_report.convergence_lines(result, ["a", "b"], tmp_path))
-    assert "values (reported → finer)" in text
+    assert "| quantity | reported | finer | finest |" in text and "DOFs 10 / 20 / 40" in text
     assert "### b (`points/b`): no convergence estimate" in text and "no mesh finer than 9 nodes" in text
     comp = SimpleNamespace(pipeline=SimpleNamespace(analysis=SimpleNamespace(convergence=True)))
     no_estimates = [{"errors": {"a": None, "b": None}}]

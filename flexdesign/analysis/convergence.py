@@ -10,11 +10,20 @@ with h the effective element size (DOFs^-1/3, which an unstructured mesh's size 
 approximately follows).  A figure is called converged when its estimate is below 1 %.  Where the
 three values do not converge monotonically, p is not defined, and the estimate falls back to the
 largest change between levels (reported as ``observed_order: null``).
+
+A stage analysed from superelements is checked part by part (:func:`plan`): each group of its parts (a
+z_tilt_stage's guider, its levers) is meshed coarser alone — finer where that part is at its mesher's floor —
+the others kept as reported (so their reductions come from the cache), Richardson'd with h from that part's
+nodes, and the stage's estimate is the parts' corrections summed.  Coarsening the whole stage instead made the
+levels' node ratios depend on how the parts' sizes compare (a guider meshed coarser than the levers left the
+levers to supply the coarsening, which they do only at their necks).
 """
 
 from __future__ import annotations
 
 import functools
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +38,11 @@ CONVERGED_BELOW = 0.01
 # size field is not the mesh - a kind's mesher may switch strategy with the size (a plan that no longer
 # pairs into quads falls back to a subdivided, finer mesh) - so a level's size grows until its mesh is coarser
 MIN_NODE_RATIO = (1.4, 1.25)  # medium vs reported, coarse vs medium
+PART_STEPS = 14  # the per-part search's growth steps (a whole mesh's: 8)
+PART_COARSEST = 4.0  # a part's coarsest level at most this many times its reported size
+# a part's finer levels start nearer: refining the shipped lever by 1.5 and 2.25 (its width layers and its plan
+# both) gave 2.4x and 6.4x its DOFs (721 k, 10 GB); by 1.1 it has 1.40x the nodes already
+PART_FINER = (1.1, 1.32)
 
 
 def headline_quantities(results: dict) -> dict[str, tuple[float, str]]:
@@ -111,15 +125,94 @@ def richardson(h: list[float], f: list[float]) -> dict:
 
 
 def convergence_study(spec, finest, n_modes: int, method: str | None = None, cache=None) -> dict:
-    """Solve at two further meshes and estimate the error of every headline quantity of ``finest`` (a stage
-    solved from superelements: each level's parts reduced on their own, the stage assembled at each level)."""
+    """Solve at further meshes and estimate the error of every headline quantity of ``finest`` (a stage solved
+    from superelements: each level re-reduces the parts it coarsens, the others come from the cache)."""
     from .analyze import analyze  # local import: analyze is the caller
     from .system import method_of
 
     full = method_of(spec, method) == "full"
-    found, direction = levels(spec, finest.results["mesh"].get("size_m"), finest.results["mesh"]["nodes"])
-    return table(finest.results, [analyze(s, n_modes=n_modes, model=(geometry.build(s) if m is None else m) if full else None,
-                                          method=method, cache=cache).results for s, m in found], direction)
+    found = plan(spec, method, cache, size=finest.results["mesh"].get("size_m"), nodes=finest.results["mesh"]["nodes"])
+    results = [{**analyze(lv.spec, n_modes=n_modes, model=(geometry.build(lv.spec) if lv.model is None else lv.model)
+                          if full else None, method=method, cache=cache).results, **lv.facts()} for lv in found]
+    return table_of_levels(finest.results, results)
+
+
+@dataclass(frozen=True)
+class Level:
+    """One further mesh of a convergence check: its description (and model, where it was meshed whole for the
+    node count), ``direction`` ``"coarser"`` or ``"finer"`` and, in a per-part check, the group of parts meshed
+    alone (``part``), its ``part_scale`` and its nodes against the reported mesh's."""
+
+    spec: object
+    model: object = None
+    direction: str = "coarser"
+    part: str | None = None
+    part_scale: float | None = None
+    part_nodes: int | None = None
+    reported_part_nodes: int | None = None
+
+    def facts(self) -> dict:
+        """What the level's results carry into :func:`table_of_levels`."""
+        out = {"convergence_direction": self.direction}
+        if self.part is not None:
+            out["convergence_part"] = {"name": self.part, "part_scale": self.part_scale, "nodes": self.part_nodes,
+                                       "reported_nodes": self.reported_part_nodes}
+        return out
+
+
+def part_groups(spec, method: str | None = None) -> tuple[str, ...]:
+    """The groups of parts a stage's convergence check coarsens one at a time — a stage analysed from superelements
+    whose kind has them (geometry.MESH_GROUPS): each level then re-reduces one group, the others cached, and the
+    estimate is per part — or () for one check of the whole mesh."""
+    from .system import method_of
+
+    if spec.kind not in geometry.MESH_GROUPS or method_of(spec, method) == "full":
+        return ()
+    return geometry.MESH_GROUPS[spec.kind][0]
+
+
+def level_count(spec, method: str | None = None) -> int:
+    """How many further meshes the check of ``spec`` computes (two, or two per group of parts)."""
+    return 2 * max(1, len(part_groups(spec, method)))
+
+
+def plan(spec, method: str | None = None, cache=None, index: int | None = None, size=None, nodes=None) -> list:
+    """The further meshes of ``spec``'s convergence check as :class:`Level` s (``index``: only that one): the
+    whole mesh's two (:func:`levels`), or, per group of parts, two meshes of that group alone (coarser, or finer
+    where the group's mesh is at its floor) - groups in geometry.MESH_GROUPS' order.  ``size``, ``nodes``: the
+    reported mesh's, where the caller has them."""
+    groups = part_groups(spec, method)
+    if not groups:
+        if nodes is None:
+            nodes, size, _ = mesh_facts(spec, cache)
+        found, direction = levels(spec, size, nodes, index if index is None else index % 2)
+        return [Level(s, m, direction) for s, m in found]
+    wanted = groups if index is None else [groups[index // 2]]
+    found = [lv for g in wanted for lv in part_levels(spec, g, cache)]
+    return found if index is None else [found[index % 2]]
+
+
+def part_levels(spec, group: str, cache=None) -> list:
+    """Two meshes of one group of a stage's parts alone (``part_scale``), the rest as reported: coarser, level 0
+    the coarsest, or - the group at its mesher's floor - finer, level 0 the finest; node counts are the group's
+    first part's (the levers are meshed alike)."""
+    reported = group_nodes(spec, group, cache)
+
+    def count(s):
+        return group_nodes(s, group, cache), None
+
+    def variant(factor):
+        return spec.with_part_scale(group, factor)
+
+    # a lever's mesh coarsens (and, above its default size, refines) only at its necks, few of its nodes: its
+    # coarser levels took 13x and 69x the neck size to have 1.4x fewer nodes - meshes far outside the asymptotic
+    # range - so a part coarsens by PART_COARSEST at most, else it is refined; its finer levels may lie 10x and
+    # more below the reported size (a design study's 1.6 mm, down to the lever's default: PART_STEPS 1.5 x 1.2^13)
+    try:
+        found, direction = _levels(variant, count, reported, False, 2, PART_STEPS, PART_COARSEST)[::-1], "coarser"
+    except NoCoarserMesh:
+        found, direction = _levels(variant, count, reported, True, 2, PART_STEPS, starts=PART_FINER)[::-1], "finer"
+    return [Level(s, None, direction, group, dict(s.mesh.part_scale)[group], n, reported) for s, n, _ in found]
 
 
 def levels(spec, size: float | None, nodes: int, index: int | None = None) -> tuple[list, str]:
@@ -137,13 +230,73 @@ def levels(spec, size: float | None, nodes: int, index: int | None = None) -> tu
     return (found if index is None else [found[index]]), direction
 
 
-def table(reported: dict, level_results: list[dict], direction: str, quantities=None) -> dict:
+def table_of_levels(reported: dict, level_results: list[dict], quantities=None) -> dict:
+    """The convergence table from the further meshes' results in :func:`plan`'s order, each carrying its
+    :meth:`Level.facts`: one table of the whole mesh (:func:`table`), or per part (``parts``: each group's table,
+    h from that group's nodes) with the stage's estimate the sum of the parts' (first-order errors add; the sum
+    bounds the combined error where the parts' errors have opposite signs), or ``{"error": why}``."""
+    groups: dict = {}
+    for r in level_results:
+        groups.setdefault((r.get("convergence_part") or {}).get("name"), []).append(r)
+    tables = {}
+    for name, found in groups.items():
+        directions = {r.get("convergence_direction", "coarser") for r in found}
+        if len(directions) > 1 or len(found) != 2:  # levels from before the direction was decided on both
+            return {"error": "the levels were meshed in opposite directions (one coarser, one finer); rerun the "
+                             "study without --resume for this point"}
+        counts = None
+        if name is not None:
+            facts = [r["convergence_part"] for r in found]
+            counts = [(3 * f["nodes"], f["nodes"], f["part_scale"]) for f in facts] + [
+                (3 * facts[0]["reported_nodes"], facts[0]["reported_nodes"], 1.0)]
+        tables[name] = table(reported, found, directions.pop(), quantities, counts)
+    if None in tables:
+        return tables[None]
+    return {"method": PER_PART_METHOD, "criterion": f"estimated relative error < {CONVERGED_BELOW:.0%}",
+            "parts": tables, "quantities": _summed(tables)}
+
+
+PER_PART_METHOD = ("per part: each group of parts meshed coarser (finer at its mesher's floor) alone, the others as "
+                   "reported; Richardson extrapolation over its three meshes, h = the part's DOFs^(-1/3); the "
+                   "stage's estimate is the sum of the parts'")
+
+
+def _summed(tables: dict) -> dict:
+    """Each quantity's estimate from the parts' tables: the parts' corrections added (the extrapolation) and their
+    magnitudes summed against it (the error; ``by_part`` each part's), ``values`` and ``observed_order`` the part
+    contributing most (``dominant_part``)."""
+    out = {}
+    first = next(iter(tables.values()))["quantities"]
+    for name in first:
+        qs = {g: t["quantities"][name] for g, t in tables.items() if name in t["quantities"]}
+        if len(qs) < len(tables):
+            continue
+        value = first[name]["value"]
+        # each part's correction to the reported value (its error times the value where it has no extrapolation)
+        corrections = {g: (q["extrapolated"] - value if q["extrapolated"] is not None
+                           else q["estimated_relative_error"] * abs(value)) for g, q in qs.items()}
+        extrapolated = (None if any(q["extrapolated"] is None for q in qs.values())
+                        else value + sum(corrections.values()))
+        scale = max(abs(extrapolated if extrapolated is not None else value), 1e-300)
+        shares = {g: abs(c) / scale for g, c in corrections.items()}
+        error = sum(shares.values())
+        dominant = max(shares, key=shares.get)
+        out[name] = {"value": value, "values": qs[dominant]["values"], "unit": first[name]["unit"],
+                     "observed_order": qs[dominant]["observed_order"], "extrapolated": extrapolated,
+                     "estimated_relative_error": error, "converged": bool(error < CONVERGED_BELOW),
+                     "dominant_part": dominant, "by_part": shares}
+    return out
+
+
+def table(reported: dict, level_results: list[dict], direction: str, quantities=None, counts=None) -> dict:
     """The convergence table of a reported mesh's results from its two levels' (level 0 first) as
     :func:`levels` chose them; ``quantities``: results -> {name: (value, unit)}, default the analysis' headline
-    quantities (a study's outputs, evaluated on each level's results, are another)."""
+    quantities (a study's outputs, evaluated on each level's results, are another); ``counts``: (DOFs, nodes,
+    part_scale) of level 0, level 1 and the reported mesh where h is not the whole mesh's (a part's)."""
     if direction == "finer":  # reported, the nearer finer level (1), the finest (0)
-        return assemble([reported, level_results[1], level_results[0]], reported=0, quantities=quantities)
-    return assemble(list(level_results) + [reported], quantities=quantities)
+        return assemble([reported, level_results[1], level_results[0]], reported=0, quantities=quantities,
+                        counts=counts and [counts[2], counts[1], counts[0]])
+    return assemble(list(level_results) + [reported], quantities=quantities, counts=counts)
 
 
 class NoCoarserMesh(InputError):
@@ -153,7 +306,8 @@ class NoCoarserMesh(InputError):
 def finer_levels(spec, size: float, reported_nodes: int) -> list:
     """Two finer levels' (spec, model), coarser first: element size /1.5 and /2.25, each shrunk until its
     mesh has MIN_NODE_RATIO times more nodes than the next coarser one."""
-    return _levels(spec, size, reported_nodes, finer=True, depth=len(LEVEL_FACTORS))
+    return [(s, m) for s, _, m in _levels(lambda f: spec.with_mesh_size(size * f), _whole_count, reported_nodes,
+                                          finer=True, depth=len(LEVEL_FACTORS))]
 
 
 def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len(LEVEL_FACTORS)) -> list:
@@ -163,29 +317,42 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
     if size is None or spec.kind == "mesh":
         raise InputError("analysis.convergence: this part's mesh comes from a file and cannot be remeshed; "
                          "use a kind that meshes itself (box, step, the flexure kinds)")
-    return _levels(spec, size, finest_nodes, finer=False, depth=depth)[::-1]
+    return [(s, m) for s, _, m in _levels(lambda f: spec.with_mesh_size(size * f), _whole_count, finest_nodes,
+                                          finer=False, depth=depth)[::-1]]
 
 
-def _levels(spec, size: float, nodes: int, finer: bool, depth: int) -> list:
-    """Levels away from the reported mesh, nearest first; each level's size factor starts at LEVEL_FACTORS'
-    (and >= 1.2x the previous one's) and grows by 1.2 until its node count differs by MIN_NODE_RATIO."""
+def _whole_count(spec):
+    n, _, model = mesh_facts(spec)
+    return n, model
+
+
+def _levels(variant, count, nodes: int, finer: bool, depth: int, steps: int = 8, most: float = math.inf,
+            starts=LEVEL_FACTORS) -> list:
+    """Levels away from the reported mesh, nearest first, as (spec, nodes, model or None); ``variant(factor)``: the
+    description meshed ``factor`` times coarser (< 1: finer), ``count(spec)``: (nodes, model or None).  Each level's
+    factor starts at ``starts``' (and >= 1.2x the previous one's) and grows by 1.2 (``steps`` times, and up to
+    ``most``, at most) until its node count differs by MIN_NODE_RATIO."""
     ratios = MIN_NODE_RATIO[::-1] if finer else MIN_NODE_RATIO
     levels, previous, factor = [], nodes, 1.0
-    for start, ratio in list(zip(sorted(LEVEL_FACTORS), ratios))[:depth]:
+    for start, ratio in list(zip(sorted(starts), ratios))[:depth]:
         factor = max(start, factor * 1.2) if levels else start
-        for _ in range(8):
-            level_spec = spec.with_mesh_size(size / factor if finer else size * factor)
-            n, _, model = mesh_facts(level_spec)
+        found = None
+        for _ in range(steps):
+            if factor > most:
+                break
+            level_spec = variant(1 / factor if finer else factor)
+            n, model = count(level_spec)
             if (n >= ratio * previous) if finer else (n * ratio <= previous):
+                found = (level_spec, n, model)
                 break
             factor *= 1.2
-        else:
+        if found is None:
             if finer:
-                raise InputError(f"analysis.convergence: no mesh finer than {previous} nodes down to mesh size "
-                                 f"{size / factor:.3g} m; this part's mesh does not change with the size")
-            raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {previous} nodes up to mesh size "
-                                f"{size * factor:.3g} m; this part's mesh does not coarsen with the size")
-        levels.append((level_spec, model))
+                raise InputError(f"analysis.convergence: no mesh finer than {previous} nodes down to 1/{factor:.3g} "
+                                 "of the reported element size; this part's mesh does not change with the size")
+            raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {previous} nodes up to {factor:.3g} "
+                                "times the reported element size; this part's mesh does not coarsen with the size")
+        levels.append(found)
         previous = n
     return levels
 
@@ -195,21 +362,43 @@ def mesh_facts(spec, cache=None) -> tuple[int, float | None, object]:
     (kind ``nodes``, keyed by the whole description but its folder, the files it names and the geometry code),
     so a search for a level's mesh size — a stage meshed whole at up to eight trial sizes a level, 14 s of a
     warm main job's convergence point — meshes nothing the second time; the model is given when it was built."""
+    model = []
+
+    def count():
+        model.append(geometry.build(spec))
+        return {"nodes": int(model[0].mesh.n_nodes), "size_m": model[0].mesh_info.get("size_m")}
+
+    found = _counted(spec, "", count, cache)
+    return found["nodes"], found["size_m"], (model[0] if model else None)
+
+
+def group_nodes(spec, group: str, cache=None) -> int:
+    """The nodes of the first part of ``group`` in ``spec``'s stage layout, meshed alone (kept as
+    :func:`mesh_facts`' counts are)."""
+    def count():
+        _, group_of = geometry.MESH_GROUPS[spec.kind]
+        part = next(p for p in geometry.layout(spec).parts if group_of(p.name) == group)
+        return {"nodes": int(geometry.build_part(spec, part).mesh.n_nodes)}
+
+    return _counted(spec, group, count, cache)["nodes"]
+
+
+def _counted(spec, what: str, count, cache=None) -> dict:
+    """``count()``'s facts of ``spec``'s mesh (``what``: which part of it), from the cache where it has them."""
     import dataclasses
     import hashlib
 
     from ..io.cache import Cache
 
     cache = cache or Cache()
-    key = hashlib.sha256(repr(dataclasses.replace(spec, source_dir=Path("."), name="")).encode()
+    key = hashlib.sha256(repr(dataclasses.replace(spec, source_dir=Path("."), name="")).encode() + what.encode()
                          + _named_files(spec) + _geometry_code()).hexdigest()[:24]
     hit = cache.get(key, "nodes")
     if hit is not None:
-        return int(hit[1]["nodes"]), hit[1]["size_m"], None
-    model = geometry.build(spec)
-    size = model.mesh_info.get("size_m")
-    cache.put(key, {}, {"nodes": int(model.mesh.n_nodes), "size_m": size}, "nodes")
-    return model.mesh.n_nodes, size, model
+        return hit[1]
+    found = count()
+    cache.put(key, {}, found, "nodes")
+    return found
 
 
 def _named_files(spec) -> bytes:
@@ -245,10 +434,12 @@ def _error_of_coarsest(est: dict, values: list[float]) -> dict:
     return est
 
 
-def assemble(levels: list[dict], reported: int = -1, quantities=None) -> dict:
+def assemble(levels: list[dict], reported: int = -1, quantities=None, counts=None) -> dict:
     """The convergence table from three levels' results, coarsest first; the reported mesh is the last
-    (or, with ``reported=0``, the first: checked against two finer ones); ``quantities`` as :func:`table`'s."""
-    dofs = [lv["mesh"]["dofs"] for lv in levels]
+    (or, with ``reported=0``, the first: checked against two finer ones); ``quantities``, ``counts`` as
+    :func:`table`'s, in this order."""
+    counts = counts or [(lv["mesh"]["dofs"], lv["mesh"]["nodes"], None) for lv in levels]
+    dofs = [c[0] for c in counts]
     h = [float(d) ** (-1 / 3) for d in dofs]
     per_level = [(quantities or headline_quantities)(lv) for lv in levels]
     out = {}
@@ -259,11 +450,11 @@ def assemble(levels: list[dict], reported: int = -1, quantities=None) -> dict:
         est = richardson(h, values)
         if reported == 0:
             est = _error_of_coarsest(est, values)
-        out[name] = {"values": values, "unit": unit, **est,
+        out[name] = {"value": value, "values": values, "unit": unit, **est,
                      "converged": bool(est["estimated_relative_error"] < CONVERGED_BELOW)}
     return {"reported_level": reported % len(levels),
-            "levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d, "nodes": lv["mesh"]["nodes"]}
-                       for lv, d in zip(levels, dofs)],
+            "levels": [{"size_m": lv["mesh"].get("size_m"), "dofs": d, "nodes": n}
+                       | ({} if scale is None else {"part_scale": scale}) for lv, (d, n, scale) in zip(levels, counts)],
             "criterion": f"estimated relative error < {CONVERGED_BELOW:.0%}",
             "method": "Richardson extrapolation over three meshes, h = DOFs^(-1/3)",
             "quantities": out}

@@ -31,6 +31,8 @@ PARAMETERS = {
     "step": imported.STEP_FILE, "z_tilt_stage": z_tilt_stage.PARAMETERS,
 }
 LAYOUTS = {"puu3_stage": puu.stage_layout, "z_tilt_stage": z_tilt_stage.layout}
+# a stage kind whose parts' meshes coarsen group by group ([mesh] part_scale): its groups, a part's group
+MESH_GROUPS = {"z_tilt_stage": (z_tilt_stage.MESH_GROUPS, z_tilt_stage.mesh_group)}
 
 
 def _check_kind(spec):
@@ -73,5 +75,5 @@ def build_part(spec, part: Part) -> Model:
     return _gmsh_errors(spec, part.build, f"{spec.kind} part {part.name!r}")
 
 
-__all__ = ["KINDS", "LAYOUTS", "PARAMETERS", "Mesh", "Model", "Part", "Region", "StageLayout", "build",
+__all__ = ["KINDS", "LAYOUTS", "MESH_GROUPS", "PARAMETERS", "Mesh", "Model", "Part", "Region", "StageLayout", "build",
            "build_part", "layout", "merged"]

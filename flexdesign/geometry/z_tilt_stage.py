@@ -157,6 +157,13 @@ def _check_layout(d):
                          f"{d['movable_radius']:g} m), got {d['sensor_radius']:g} m")
 
 
+MESH_GROUPS = ("guider", "lever")  # what a per-part convergence check coarsens on its own (the levers together)
+
+
+def mesh_group(part_name: str) -> str:
+    return "lever" if part_name.startswith("lever") else "guider"
+
+
 def mesh_sizes(d, requested, guider_scale: float = 1.0):
     """(lever neck size, guider size, finest) in m; a requested size scales both defaults alike; ``guider_scale``
     ([mesh] guider_scale) times the guider's against the levers'."""
@@ -177,6 +184,8 @@ def layout(raw: dict, mesh_settings, source_dir) -> StageLayout:
     if mesh_settings.element == "tet":
         raise InputError("mesh.element: z_tilt_stage is meshed with extruded hex20 only; remove element = \"tet\"")
     lever_size, guider_size, finest = mesh_sizes(d, mesh_settings.size, mesh_settings.guider_scale)
+    part_scale = dict(mesh_settings.part_scale)  # a per-part convergence level's (the reported finest stays)
+    lever_size, guider_size = lever_size * part_scale.get("lever", 1.0), guider_size * part_scale.get("guider", 1.0)
     parts = [_guider_part(d, guider_size)]
     references = [ReferenceSpec("platform", "", "rigid", (0.0, 0.0, 0.0))]
     fixes, ports = [], []

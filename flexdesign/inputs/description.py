@@ -31,6 +31,9 @@ class MeshSettings:
     optimize_high_order: bool = False
     max_dofs: int | None = None  # refuse a finer mesh before assembling it; None = only the memory check
     guider_scale: float = 1.0  # a stage's guider meshed this many times coarser than its levers (z_tilt_stage)
+    # ((group, factor), ...): one group of a stage's parts meshed factor times coarser, the others as they are -
+    # set by a per-part convergence check (analysis.convergence), not by a description file
+    part_scale: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -211,6 +214,12 @@ class PartSpec:
 
     def with_mesh_size(self, size: float) -> "PartSpec":
         return replace(self, mesh=replace(self.mesh, size=size))
+
+    def with_part_scale(self, group: str, factor: float) -> "PartSpec":
+        """The same description with one group of its stage's parts (geometry.MESH_GROUPS) meshed ``factor`` times
+        coarser (< 1: finer) and the rest as they are."""
+        scale = {**dict(self.mesh.part_scale), group: factor}
+        return replace(self, mesh=replace(self.mesh, part_scale=tuple(sorted(scale.items()))))
 
     def with_params(self, **params) -> "PartSpec":
         return replace(self, params={**self.params, **params})

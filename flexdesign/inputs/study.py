@@ -32,8 +32,8 @@ SAMPLE = Table("sample", "how the points are chosen", [
 
 ANALYSIS = Table("analysis", "what each point computes", [
     Field("modes", Integer(), 6, "modes per point", minimum=0, maximum=500),
-    Field("convergence", Boolean(), False, "every point's mesh-convergence check (two coarser meshes, run as points "
-          "of their own)"),
+    Field("convergence", Boolean(), False, "every point's mesh-convergence check (two further meshes, a stage's "
+          "from superelements two per group of parts, run as points of their own)"),
     Field("threads", Integer(), 1, "threads per point (a study of one big point: the machine's cores)", minimum=1,
           maximum=256),
     Field("method", Choice(("superelements", "full")), None, "a stage's: from superelements, or monolithic",

@@ -36,7 +36,8 @@ def _convergence_sentence(comp, lines: list[dict]) -> str:
     with_estimates = {d for ln in lines for d, e in ln["errors"].items() if isinstance(e, float)}
     if with_estimates:
         without = sorted({d for ln in lines for d in ln["errors"]} - with_estimates)
-        return (" Mesh-convergence estimates in brackets (Richardson over three meshes; see the end)"
+        return (" Mesh-convergence estimates in brackets (Richardson over three meshes, per part for a stage from "
+                "superelements; see the end)"
                 + (f"; none for {', '.join(without)} (why: at the end)." if without else "."))
     return (" The outputs have no mesh-error estimates of their own: each design's convergence table (the analysis' "
             "quantities over three meshes, Richardson) is at the end.")
@@ -136,14 +137,7 @@ def convergence_lines(result, names, folder: Path) -> list[str]:
         if why:  # a check that could not be made says so, with why
             out += [f"### {d} (`points/{r['key']}`): no convergence estimate", "", f"{why}.", ""]
             continue
-        # a mesh at its floor is checked against finer ones: the reported mesh is then the coarsest (first)
-        order = "reported → finer" if conv.get("reported_level") == 0 else "coarse → reported"
-        out += [f"### {d} (`points/{r['key']}`): DOFs " + " / ".join(str(lv["dofs"]) for lv in conv["levels"]), "",
-                f"| quantity | values ({order}) | est. error | converged |", "|---|---|---|---|"]
-        for name, q in conv["quantities"].items():
-            out.append(f"| {name} ({q['unit']}) | " + " / ".join(f"{v:.6g}" for v in q["values"])
-                       + f" | {100 * q['estimated_relative_error']:.2g} % | {'yes' if q['converged'] else '**no**'} |")
-        out.append("")
+        out += [f"### {d} (`points/{r['key']}`)", ""] + text.convergence_lines(conv)
     return out
 
 

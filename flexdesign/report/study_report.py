@@ -207,8 +207,8 @@ def paper_table(study, rows) -> list[str]:
     names = [f"{r['label']} (`{r['key'][:8]}`)" if r.get("label") else f"`{r['key'][:8]}`" for r in ok]
     bracketed = any(isinstance(r.get(f"{n}_error"), float) for r in ok for n in paper)
     lines = ["## flexdesign beside the paper", ""] + (
-        ["Mesh-convergence estimates in brackets (each output Richardson'd over the point's three meshes, as its "
-         "convergence table below; none for the loop's figures, which are not the mesh's).", ""] if bracketed else []) + [
+        ["Mesh-convergence estimates in brackets (each output Richardson'd over the point's three meshes - a stage "
+         "from superelements: per part, the parts' estimates summed - as its convergence table below; none for the loop's figures, which are not the mesh's).", ""] if bracketed else []) + [
              "| output | key | " + " | ".join(f"{n} | / paper - 1" for n in names) + " | paper |",
              "|---|---|" + "---|---|" * len(ok) + "---|"]
     for name, ref in paper.items():

@@ -155,11 +155,12 @@ def mode_lines(r: dict) -> list[str]:
     conv = r.get("convergence") or {}
     if conv and (why := no_estimate(conv)):
         lines.append(f"convergence: no estimate ({why})")
-    reported = conv.get("reported_level", -1)  # 0: checked against two finer meshes
     for name, c in conv.get("quantities", {}).items():
         flag = "converged" if c["converged"] else "NOT converged"
-        lines.append(f"convergence {name}: {c['values'][reported]:.6g} {c['unit']}, estimated error "
-                     f"{100 * c['estimated_relative_error']:.2f} % ({flag}, observed order {c['observed_order']})")
+        how = (f"the parts' sum, most from the {c['dominant_part']}" if "dominant_part" in c
+               else f"observed order {c['observed_order']}")
+        lines.append(f"convergence {name}: {reported_value(conv, c):.6g} {c['unit']}, estimated error "
+                     f"{100 * c['estimated_relative_error']:.2f} % ({flag}, {how})")
     se = r.get("superelements")
     if se:
         parts = "; ".join(f"{p['name']} {p['dofs']} DOFs -> {p['interface_dofs']} + {p['modes_kept']} modes"
@@ -169,6 +170,12 @@ def mode_lines(r: dict) -> list[str]:
         lines.append(f"superelements: {parts}" + (f"; first {tr['modes_checked']} modes move "
                      f"{100 * tr['change_with_half_the_part_modes']:.2g} % with half the part modes" if tr else ""))
     return lines
+
+
+def reported_value(conv: dict, c: dict) -> float:
+    """A convergence table's quantity at the reported mesh (a table from before ``value`` was written: by
+    its ``reported_level``, 0 where the mesh was checked against finer ones)."""
+    return c["value"] if "value" in c else c["values"][conv.get("reported_level", -1)]
 
 
 def no_estimate(conv: dict | None) -> str | None:
@@ -188,20 +195,43 @@ def markdown(r: dict, source) -> str:
     if conv and (why := no_estimate(conv)):
         lines += ["## Mesh convergence", "", f"No estimate: {why}.", ""]
     elif conv:
-        # a mesh at its floor is checked against two finer ones: the reported mesh is then the first
-        heads = "reported | finer | finest" if conv.get("reported_level") == 0 else "coarse | medium | reported"
-        lines += ["## Mesh convergence", "", f"{conv['method']}; a figure is converged when its "
-                  f"{conv['criterion']}.", "", f"| quantity | {heads} | extrapolated | est. error | |",
-                  "|---|---|---|---|---|---|---|"]
-        for name, c in conv["quantities"].items():
-            ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
-            v = [f"{x:.6g}" for x in c["values"]]
-            lines.append(f"| {name} ({c['unit']}) | {v[0]} | {v[1]} | {v[2]} | {ext} | "
-                         f"{100 * c['estimated_relative_error']:.2f} % | {'converged' if c['converged'] else '**not converged**'} |")
-        lines.append("")
+        lines += ["## Mesh convergence", ""] + convergence_lines(conv)
     else:
         lines += ["Figures above are from a single mesh (run with `--convergence` for error estimates).", ""]
     return "\n".join(lines)
+
+
+def convergence_lines(conv: dict) -> list[str]:
+    """A convergence table as markdown lines: its method, then one table over three meshes, or (per part) the
+    stage's summed estimates with each part's share, then each part's own table."""
+    lines = [f"{conv['method']}; a figure is converged when its {conv['criterion']}.", ""]
+    if "parts" not in conv:
+        return lines + level_table(conv)
+    lines += ["| quantity | reported | extrapolated | est. error | " + " | ".join(conv["parts"]) + " | |",
+              "|---|---|---|---|" + "---|" * len(conv["parts"]) + "---|"]
+    for name, c in conv["quantities"].items():
+        ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
+        lines.append(f"| {name} ({c['unit']}) | {c['value']:.6g} | {ext} | {100 * c['estimated_relative_error']:.2f} % | "
+                     + " | ".join(f"{100 * e:.2f} %" for e in c["by_part"].values())
+                     + f" | {'converged' if c['converged'] else '**not converged**'} |")
+    lines.append("")
+    for part, t in conv["parts"].items():
+        lines += [f"**The {part} meshed alone** (the other parts as reported):", ""] + level_table(t)
+    return lines
+
+
+def level_table(conv: dict) -> list[str]:
+    """One convergence table over three meshes as markdown lines (a mesh at its floor is checked against two
+    finer ones: the reported mesh is then the first column)."""
+    heads = "reported | finer | finest" if conv.get("reported_level") == 0 else "coarse | medium | reported"
+    dofs = " / ".join(str(lv["dofs"]) for lv in conv["levels"])
+    lines = [f"DOFs {dofs}.", "", f"| quantity | {heads} | extrapolated | est. error | |", "|---|---|---|---|---|---|---|"]
+    for name, c in conv["quantities"].items():
+        ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
+        v = [f"{x:.6g}" for x in c["values"]]
+        lines.append(f"| {name} ({c['unit']}) | {v[0]} | {v[1]} | {v[2]} | {ext} | "
+                     f"{100 * c['estimated_relative_error']:.2f} % | {'converged' if c['converged'] else '**not converged**'} |")
+    return lines + [""]
 
 
 def _row(values, fmt="{:+.6f}"):

@@ -28,7 +28,7 @@ def point_keys() -> frozenset:
     """The top-level keys of a study point's results.json: the analysis' and what the pipeline adds."""
     from ..analysis.results import KEYS
 
-    return KEYS | {"rom", "metrics", "tune", "study_point", "convergence_direction"}
+    return KEYS | {"rom", "metrics", "tune", "study_point", "convergence_direction", "convergence_part"}
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class Outcome:
     error: str = ""
 
 
-def point_key(description: dict, pipeline: Pipeline, level: int | None = None) -> str:
+def point_key(description: dict, pipeline: Pipeline, level: int | str | None = None) -> str:
     options = asdict(pipeline)
     if not options.get("tune"):
         options.pop("tune_evaluations", None)
@@ -79,12 +79,23 @@ def job(study, values: dict, out: Path, cache: str | None = None) -> Job:
 
 
 def level_jobs(main: Job, out: Path) -> list[Job]:
-    """The two coarser meshes of a point's convergence check, as points of their own (they run beside the
-    point itself, on other workers); only the analysis is repeated there."""
+    """The further meshes of a point's convergence check (two, or two per group of a stage's parts:
+    analysis.convergence.plan), as points of their own (they run beside the point itself, on other workers);
+    only the analysis is repeated there."""
+    from .. import inputs
+    from ..analysis import convergence
+
+    method = main.pipeline.analysis.method
+    try:
+        spec = inputs.parse(main.description, source_dir=Path(main.source), name=main.description.get("name", "point"))
+        per_part, count = bool(convergence.part_groups(spec, method)), convergence.level_count(spec, method)
+    except InputError:  # the point fails on its own, saying why; its levels then fail alike
+        per_part, count = False, 2
     pipeline = Pipeline(analysis=main.pipeline.analysis)
     jobs = []
-    for level in (0, 1):
-        key = point_key(main.description, pipeline, level)
+    for level in range(count):
+        # a per-part level is another mesh than a whole-mesh level of the same index (a study resumed across them)
+        key = point_key(main.description, pipeline, f"{level} per part" if per_part else level)
         jobs.append(replace(main, key=key, folder=Path(out) / "points" / key, pipeline=pipeline, level=level))
     return jobs
 
@@ -181,7 +192,7 @@ def record_failure(j: Job, error: str, seconds: float = 0.0) -> Outcome:
 def _compute(j: Job):
     """(the point's :class:`flexdesign.pipeline.Point`, further results.json keys): one
     :func:`flexdesign.pipeline.compute` (a convergence level: the same pipeline on that level's mesh, found by
-    :func:`flexdesign.analysis.convergence.levels`)."""
+    :func:`flexdesign.analysis.convergence.plan`)."""
     from .. import pipeline
     from .. import inputs
     from ..io.cache import Cache
@@ -197,15 +208,13 @@ def _compute(j: Job):
 
         from ..analysis.system import method_of
 
-        nodes, size, _ = convergence.mesh_facts(spec, cache)
-        found, direction = convergence.levels(spec, size, nodes, j.level)
-        (level_spec, level_model), = found
-        full = method_of(level_spec, a.method) == "full"  # (no model when its node count was cached)
-        level = pipeline.compute(level_spec, pipeline.Request(modes=a.modes, method=a.method), cache,
-                                 model=(geometry.build(level_spec) if level_model is None else level_model) if full
+        (level,) = convergence.plan(spec, a.method, cache, index=j.level)
+        full = method_of(level.spec, a.method) == "full"  # (no model when its node count was cached)
+        point = pipeline.compute(level.spec, pipeline.Request(modes=a.modes, method=a.method), cache,
+                                 model=(geometry.build(level.spec) if level.model is None else level.model) if full
                                  else None)
-        level.release()
-        return level, {"convergence_direction": direction}
+        point.release()
+        return point, level.facts()
     sensitivities = None
     if j.pipeline.sensitivities or j.pipeline.gradients or j.pipeline.scatter:
         from ..analysis.sensitivity import parameters_of_paths
@@ -272,18 +281,14 @@ def convergence_from_levels(results: dict, levels: list[Job], quantities=None) -
     """A point's convergence table from its two finished level points (``quantities`` as
     :func:`~flexdesign.analysis.convergence.table`'s), or ``{"error": why}`` where a level failed, was not computed
     or was meshed in the other direction."""
-    from ..analysis.convergence import table
+    from ..analysis.convergence import table_of_levels
 
     level_states = [finished(j.folder) for j in levels]
-    directions = {st[1].get("convergence_direction", "coarser") for st in level_states if st and st[0] == "ok"}
-    if len(directions) > 1:  # levels from before the direction was decided on both (or a foreign folder)
-        return {"error": "the two levels were meshed in opposite directions (one coarser, one finer); rerun the "
-                         "study without --resume for this point"}
     if all(st and st[0] == "ok" for st in level_states):
-        return table(results, [st[1] for st in level_states], directions.pop(), quantities)
+        return table_of_levels(results, [st[1] for st in level_states], quantities)
     errors = [st[1].get("error", "failed") if st else "not computed" for st in level_states
               if not st or st[0] != "ok"]
-    return {"error": "; ".join(dict.fromkeys(errors))}  # both levels often fail alike
+    return {"error": "; ".join(dict.fromkeys(errors))}  # the levels often fail alike
 
 
 def output_errors(outputs: dict, main: Job, levels: list[Job]) -> dict:

@@ -1,0 +1,96 @@
+"""A stage's mesh-convergence check part by part: each group of parts (the guider, the levers) meshed coarser
+alone, a Richardson table per part with h from that part's nodes, the stage's estimate the parts' sum."""
+
+import json
+
+import pytest
+
+from flexdesign import inputs
+from flexdesign.analysis import convergence
+from flexdesign.report import text
+
+from test_stage_kinds import SMALL_STAGE
+
+
+def _level(part, nodes, reported_nodes, value, direction="coarser"):
+    return {"mesh": {"dofs": 1, "nodes": 1}, "convergence_direction": direction, "modes": [{"mode": 1, "frequency_hz": value}],
+            "convergence_part": {"name": part, "part_scale": None, "nodes": nodes, "reported_nodes": reported_nodes}}
+
+
+def test_per_part_richardson_recovers_a_sum_of_two_parts_errors():
+    """f = f0 + a h_g^2 + b h_l^2 (two parts' discretisation errors, each of order 2 in its own h = (3 nodes)^-1/3):
+    each part's levels alone give that part's correction exactly, so the summed extrapolation is f0 and the summed
+    estimate the true error of the reported mesh (both terms of one sign here)."""
+    f0, a, b = 100.0, 2.0e3, 9.0e3
+    def f(ng, nl):
+        return f0 + a * (3 * ng) ** (-2 / 3) + b * (3 * nl) ** (-2 / 3)
+
+    ng, nl = 20000, 50000  # the reported mesh's guider and lever nodes
+    levels = [_level("guider", 4000, ng, f(4000, nl)), _level("guider", 9000, ng, f(9000, nl)),
+              _level("lever", 150000, nl, f(ng, 150000), "finer"), _level("lever", 90000, nl, f(ng, 90000), "finer")]
+    reported = {"mesh": {"dofs": 1, "nodes": 1}, "modes": [{"mode": 1, "frequency_hz": f(ng, nl)}]}
+    conv = convergence.table_of_levels(reported, levels)
+    q = conv["quantities"]["mode_1_frequency"]
+    assert set(conv["parts"]) == {"guider", "lever"}
+    assert conv["parts"]["lever"]["reported_level"] == 0  # refined: the reported mesh is the coarsest of its three
+    assert conv["parts"]["guider"]["quantities"]["mode_1_frequency"]["observed_order"] == pytest.approx(2, abs=1e-3)
+    assert q["extrapolated"] == pytest.approx(f0, rel=1e-9)
+    assert q["estimated_relative_error"] == pytest.approx((f(ng, nl) - f0) / f0, rel=1e-6)
+    true_lever = b * (3 * nl) ** (-2 / 3) / f0
+    assert q["by_part"]["lever"] == pytest.approx(true_lever, rel=1e-6) and q["dominant_part"] == "lever"
+    lines = text.mode_lines({"convergence": conv})
+    assert any(x.startswith("convergence mode_1_frequency: ") and "most from the lever" in x for x in lines)
+    md = "\n".join(text.convergence_lines(conv))
+    assert "**The guider meshed alone**" in md and "| guider | lever |" in md
+
+
+def test_a_part_whose_levels_disagree_in_direction_gives_no_table():
+    levels = [_level("guider", 4000, 20000, 1.0), _level("guider", 9000, 20000, 1.0, "finer"),
+              _level("lever", 10, 20, 1.0), _level("lever", 14, 20, 1.0)]
+    conv = convergence.table_of_levels({"mesh": {"dofs": 1, "nodes": 1}, "modes": []}, levels)
+    assert "opposite directions" in conv["error"] and text.no_estimate(conv)
+
+
+def test_a_superelement_stage_plans_two_meshes_per_part_and_a_full_one_two_whole(tmp_path, monkeypatch):
+    """The plan: per group, meshes of that group alone with at least MIN_NODE_RATIO fewer (or more) nodes, the
+    others at the reported sizes; --full checks the whole mesh; a study makes one level point per mesh."""
+    monkeypatch.setenv("FLEXDESIGN_CACHE", str(tmp_path / "cache"))
+    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "2 mm"}})
+    assert convergence.part_groups(spec) == ("guider", "lever") and convergence.level_count(spec) == 4
+    assert convergence.part_groups(spec, "full") == () and convergence.level_count(spec, "full") == 2
+    found = convergence.plan(spec)
+    assert [lv.part for lv in found] == ["guider", "guider", "lever", "lever"]
+    for part in ("guider", "lever"):
+        lv0, lv1 = [lv for lv in found if lv.part == part]
+        assert dict(lv0.spec.mesh.part_scale) == {part: lv0.part_scale} and lv0.spec.mesh.size == spec.mesh.size
+        if lv0.direction == "coarser":
+            assert lv0.part_nodes * 1.25 <= lv1.part_nodes and lv1.part_nodes * 1.4 <= lv1.reported_part_nodes
+        else:
+            assert lv0.part_nodes >= 1.4 * lv1.part_nodes and lv1.part_nodes >= 1.25 * lv1.reported_part_nodes
+    # the other group's mesh is untouched: its part is the reported one (the same key, so its reduction is cached)
+    from flexdesign import geometry
+    nominal = {p.name: p.key for p in geometry.layout(spec).parts}
+    guider_level = {p.name: p.key for p in geometry.layout(found[0].spec).parts}
+    assert guider_level["lever1"] == nominal["lever1"] and guider_level["guider"] != nominal["guider"]
+    assert convergence.plan(spec, index=3)[0].spec == found[3].spec
+
+    from flexdesign.inputs.study import Pipeline
+    from flexdesign.studies import jobs
+    main = jobs.Job({}, json.loads(json.dumps(SMALL_STAGE)), "k", tmp_path / "k", Pipeline(), str(tmp_path))
+    level_jobs = jobs.level_jobs(main, tmp_path)
+    assert [j.level for j in level_jobs] == [0, 1, 2, 3] and len({j.key for j in level_jobs}) == 4
+
+
+def test_a_part_that_coarsens_only_at_its_necks_is_refined_instead():
+    """A lever's mesh coarsens only at its necks: 1.4x fewer nodes took 13x and 69x its neck size, meshes outside
+    the asymptotic range.  A part's coarser levels stop at PART_COARSEST times its size; past it, its levels are
+    finer ones."""
+    def count(factor):  # nodes falling slowly with the size: 1.32x fewer at 4x, 1.4x only at ~5.4x
+        return int(1e6 / factor ** 0.2), None
+
+    with pytest.raises(convergence.NoCoarserMesh):
+        convergence._levels(lambda f: f, count, 10**6, False, 2, convergence.PART_STEPS, convergence.PART_COARSEST)
+    found = convergence._levels(lambda f: f, count, 10**6, True, 2, convergence.PART_STEPS)
+    assert [n for _, n, _ in found] == [count(f)[0] for f, _, _ in found]
+    assert found[0][1] >= 1.25e6 and found[1][1] >= 1.4 * found[0][1]
+    assert convergence._levels(lambda f: f, count, 10**6, False, 2, convergence.PART_STEPS)[1][0] > convergence.PART_COARSEST
