@@ -1,8 +1,6 @@
 """A stage's mesh-convergence check part by part: each group of parts (the guider, the levers) meshed coarser
 alone, a Richardson table per part with h from that part's nodes, the stage's estimate the parts' sum."""
 
-import json
-
 import pytest
 
 from flexdesign import inputs
@@ -55,9 +53,12 @@ def test_a_superelement_stage_plans_two_meshes_per_part_and_a_full_one_two_whole
     """The plan: per group, meshes of that group alone with at least MIN_NODE_RATIO fewer (or more) nodes, the
     others at the reported sizes; --full checks the whole mesh; a study makes one level point per mesh."""
     monkeypatch.setenv("FLEXDESIGN_CACHE", str(tmp_path / "cache"))
-    spec = inputs.parse({**SMALL_STAGE, "mesh": {"size": "2 mm"}})
+    spec = inputs.parse({k: v for k, v in SMALL_STAGE.items() if k != "mesh"})  # the default mesh
     assert convergence.part_groups(spec) == ("guider", "lever") and convergence.level_count(spec) == 4
     assert convergence.part_groups(spec, "full") == () and convergence.level_count(spec, "full") == 2
+    # coarser than the parts' defaults (SMALL_STAGE's 0.5 mm against its levers' 0.2 mm necks) the levers refine only
+    # at their necks: the stage is checked whole, as a design study's 1.6 mm is
+    assert convergence.part_groups(inputs.parse(SMALL_STAGE)) == ()
     found = convergence.plan(spec)
     assert [lv.part for lv in found] == ["guider", "guider", "lever", "lever"]
     for part in ("guider", "lever"):
@@ -76,7 +77,8 @@ def test_a_superelement_stage_plans_two_meshes_per_part_and_a_full_one_two_whole
 
     from flexdesign.inputs.study import Pipeline
     from flexdesign.studies import jobs
-    main = jobs.Job({}, json.loads(json.dumps(SMALL_STAGE)), "k", tmp_path / "k", Pipeline(), str(tmp_path))
+    main = jobs.Job({}, {k: v for k, v in SMALL_STAGE.items() if k != "mesh"}, "k", tmp_path / "k", Pipeline(),
+                    str(tmp_path))
     level_jobs = jobs.level_jobs(main, tmp_path)
     assert [j.level for j in level_jobs] == [0, 1, 2, 3] and len({j.key for j in level_jobs}) == 4
 
@@ -94,3 +96,20 @@ def test_a_part_that_coarsens_only_at_its_necks_is_refined_instead():
     assert [n for _, n, _ in found] == [count(f)[0] for f, _, _ in found]
     assert found[0][1] >= 1.25e6 and found[1][1] >= 1.4 * found[0][1]
     assert convergence._levels(lambda f: f, count, 10**6, False, 2, convergence.PART_STEPS)[1][0] > convergence.PART_COARSEST
+
+
+def test_a_stage_checked_whole_says_what_its_levels_cannot_see(monkeypatch):
+    """Coarser than its parts' defaults (a design study's 1.6 mm) a stage is checked whole, and its levers' mesh then
+    changes only at their necks: the table says so (in results.json and in every report of it)."""
+    spec = inputs.parse(SMALL_STAGE)
+    monkeypatch.setattr(convergence, "levels", lambda spec, size, nodes, index=None: ([("a", None), ("b", None)], "finer"))
+    found = convergence.plan(spec, size=5e-4, nodes=100)
+    assert [lv.part for lv in found] == [None, None] and all("levers' mesh changes only" in lv.note for lv in found)
+    assert convergence.plan(spec, "full", size=5e-4, nodes=100)[0].note is None  # a monolithic stage: no parts
+    levels = [{"mesh": {"dofs": d, "nodes": d}, "modes": [{"mode": 1, "frequency_hz": v}], **lv.facts()}
+              for d, v, lv in zip((4000, 2000), (1.02, 1.01), found)]  # finer: level 0 the finest
+    conv = convergence.table_of_levels({"mesh": {"dofs": 1000, "nodes": 1000}, "modes": [{"mode": 1, "frequency_hz": 1.0}]},
+                                       levels)
+    assert conv["note"] == convergence.WHOLE_STAGE_NOTE and "quantities" in conv
+    assert any(x.startswith("Note: the stage was meshed coarser") for x in text.convergence_lines(conv))
+    assert any(x.startswith("convergence note: ") for x in text.mode_lines({"convergence": conv}))

@@ -150,10 +150,11 @@ class Level:
     part_scale: float | None = None
     part_nodes: int | None = None
     reported_part_nodes: int | None = None
+    note: str | None = None  # what the check cannot see, said with its table
 
     def facts(self) -> dict:
         """What the level's results carry into :func:`table_of_levels`."""
-        out = {"convergence_direction": self.direction}
+        out = {"convergence_direction": self.direction} | ({"convergence_note": self.note} if self.note else {})
         if self.part is not None:
             out["convergence_part"] = {"name": self.part, "part_scale": self.part_scale, "nodes": self.part_nodes,
                                        "reported_nodes": self.reported_part_nodes}
@@ -162,13 +163,15 @@ class Level:
 
 def part_groups(spec, method: str | None = None) -> tuple[str, ...]:
     """The groups of parts a stage's convergence check coarsens one at a time — a stage analysed from superelements
-    whose kind has them (geometry.MESH_GROUPS): each level then re-reduces one group, the others cached, and the
-    estimate is per part — or () for one check of the whole mesh."""
+    whose kind has them (geometry.MESH_GROUPS) at a mesh its parts refine with (the default or finer): each level
+    then re-reduces one group, the others cached, and the estimate is per part — or () for one check of the whole
+    mesh."""
     from .system import method_of
 
     if spec.kind not in geometry.MESH_GROUPS or method_of(spec, method) == "full":
         return ()
-    return geometry.MESH_GROUPS[spec.kind][0]
+    groups, _, per_part = geometry.MESH_GROUPS[spec.kind]
+    return groups if per_part(spec.params, spec.mesh) else ()
 
 
 def level_count(spec, method: str | None = None) -> int:
@@ -186,7 +189,10 @@ def plan(spec, method: str | None = None, cache=None, index: int | None = None, 
         if nodes is None:
             nodes, size, _ = mesh_facts(spec, cache)
         found, direction = levels(spec, size, nodes, index if index is None else index % 2)
-        return [Level(s, m, direction) for s, m in found]
+        from .system import method_of
+
+        note = WHOLE_STAGE_NOTE if spec.kind in geometry.MESH_GROUPS and method_of(spec, method) != "full" else None
+        return [Level(s, m, direction, note=note) for s, m in found]
     wanted = groups if index is None else [groups[index // 2]]
     found = [lv for g in wanted for lv in part_levels(spec, g, cache)]
     return found if index is None else [found[index % 2]]
@@ -251,11 +257,15 @@ def table_of_levels(reported: dict, level_results: list[dict], quantities=None) 
                 (3 * facts[0]["reported_nodes"], facts[0]["reported_nodes"], 1.0)]
         tables[name] = table(reported, found, directions.pop(), quantities, counts)
     if None in tables:
-        return tables[None]
+        notes = {r["convergence_note"] for r in level_results if r.get("convergence_note")}
+        return tables[None] | ({"note": notes.pop()} if notes else {})
     return {"method": PER_PART_METHOD, "criterion": f"estimated relative error < {CONVERGED_BELOW:.0%}",
             "parts": tables, "quantities": _summed(tables)}
 
 
+WHOLE_STAGE_NOTE = ("the stage was meshed coarser than its parts' defaults and checked whole: its levers' mesh changes "
+                    "only at their necks above their default size, so these levels measure mostly the guider's error; "
+                    "check the levers at the default mesh (no [mesh] size), where each part is checked on its own")
 PER_PART_METHOD = ("per part: each group of parts meshed coarser (finer at its mesher's floor) alone, the others as "
                    "reported; Richardson extrapolation over its three meshes, h = the part's DOFs^(-1/3); the "
                    "stage's estimate is the sum of the parts'")
@@ -376,7 +386,7 @@ def group_nodes(spec, group: str, cache=None) -> int:
     """The nodes of the first part of ``group`` in ``spec``'s stage layout, meshed alone (kept as
     :func:`mesh_facts`' counts are)."""
     def count():
-        _, group_of = geometry.MESH_GROUPS[spec.kind]
+        _, group_of, _ = geometry.MESH_GROUPS[spec.kind]
         part = next(p for p in geometry.layout(spec).parts if group_of(p.name) == group)
         return {"nodes": int(geometry.build_part(spec, part).mesh.n_nodes)}
 

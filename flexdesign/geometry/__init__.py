@@ -31,8 +31,9 @@ PARAMETERS = {
     "step": imported.STEP_FILE, "z_tilt_stage": z_tilt_stage.PARAMETERS,
 }
 LAYOUTS = {"puu3_stage": puu.stage_layout, "z_tilt_stage": z_tilt_stage.layout}
-# a stage kind whose parts' meshes coarsen group by group ([mesh] part_scale): its groups, a part's group
-MESH_GROUPS = {"z_tilt_stage": (z_tilt_stage.MESH_GROUPS, z_tilt_stage.mesh_group)}
+# a stage kind whose parts' meshes coarsen group by group ([mesh] part_scale): its groups, a part's group, and
+# whether a description's mesh is checked that way (raw parameters, mesh settings -> bool)
+MESH_GROUPS = {"z_tilt_stage": (z_tilt_stage.MESH_GROUPS, z_tilt_stage.mesh_group, z_tilt_stage.meshed_per_part)}
 
 
 def _check_kind(spec):

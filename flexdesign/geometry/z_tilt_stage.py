@@ -164,6 +164,17 @@ def mesh_group(part_name: str) -> str:
     return "lever" if part_name.startswith("lever") else "guider"
 
 
+def meshed_per_part(raw: dict, mesh_settings) -> bool:
+    """Whether each group of parts refines and coarsens with its own size: at the default mesh or finer, yes; at a
+    coarser [mesh] size (a design study's 1.6 mm) the levers are above their default, where their mesher changes
+    only the necks - a handful of nodes, so their own finer levels lay 10x to 14x below the reported size (660 k
+    DOFs at 1.6 mm) or were not found - and the stage is checked whole."""
+    if mesh_settings.size is None:
+        return True
+    d = read(raw)
+    return mesh_settings.size <= mesh_sizes(d, None, mesh_settings.guider_scale)[2] * (1 + 1e-9)
+
+
 def mesh_sizes(d, requested, guider_scale: float = 1.0):
     """(lever neck size, guider size, finest) in m; a requested size scales both defaults alike; ``guider_scale``
     ([mesh] guider_scale) times the guider's against the levers'."""

@@ -155,6 +155,8 @@ def mode_lines(r: dict) -> list[str]:
     conv = r.get("convergence") or {}
     if conv and (why := no_estimate(conv)):
         lines.append(f"convergence: no estimate ({why})")
+    if conv.get("note"):
+        lines.append(f"convergence note: {conv['note']}")
     for name, c in conv.get("quantities", {}).items():
         flag = "converged" if c["converged"] else "NOT converged"
         how = (f"the parts' sum, most from the {c['dominant_part']}" if "dominant_part" in c
@@ -205,6 +207,8 @@ def convergence_lines(conv: dict) -> list[str]:
     """A convergence table as markdown lines: its method, then one table over three meshes, or (per part) the
     stage's summed estimates with each part's share, then each part's own table."""
     lines = [f"{conv['method']}; a figure is converged when its {conv['criterion']}.", ""]
+    if conv.get("note"):
+        lines += [f"Note: {conv['note']}.", ""]
     if "parts" not in conv:
         return lines + level_table(conv)
     lines += ["| quantity | reported | extrapolated | est. error | " + " | ".join(conv["parts"]) + " | |",

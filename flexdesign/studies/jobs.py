@@ -28,7 +28,8 @@ def point_keys() -> frozenset:
     """The top-level keys of a study point's results.json: the analysis' and what the pipeline adds."""
     from ..analysis.results import KEYS
 
-    return KEYS | {"rom", "metrics", "tune", "study_point", "convergence_direction", "convergence_part"}
+    return KEYS | {"rom", "metrics", "tune", "study_point", "convergence_direction", "convergence_part",
+                   "convergence_note"}
 
 
 @dataclass(frozen=True)
