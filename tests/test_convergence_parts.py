@@ -1,6 +1,8 @@
 """A stage's mesh-convergence check part by part: each group of parts (the guider, the levers) meshed coarser
 alone, a Richardson table per part with h from that part's nodes, the stage's estimate the parts' sum."""
 
+import json
+
 import pytest
 
 from flexdesign import inputs
@@ -113,3 +115,21 @@ def test_a_stage_checked_whole_says_what_its_levels_cannot_see(monkeypatch):
     assert conv["note"] == convergence.WHOLE_STAGE_NOTE and "quantities" in conv
     assert any(x.startswith("Note: the stage was meshed coarser") for x in text.convergence_lines(conv))
     assert any(x.startswith("convergence note: ") for x in text.mode_lines({"convergence": conv}))
+
+
+def test_a_check_that_cannot_be_made_keeps_the_analysis(tmp_path, monkeypatch):
+    """A further mesh that would not fit (or cannot be meshed) loses the estimate, not the analysis: results.json
+    keeps every figure, its convergence says why, and so do the printed lines and the report."""
+    from flexdesign.cli import main
+    from flexdesign.errors import InputError
+
+    def refuse(*args, **kwargs):
+        raise InputError("analysis.convergence: factorising 9000000 DOFs needs about 31 GB, more than this machine")
+
+    monkeypatch.setattr(convergence, "plan", refuse)
+    out = tmp_path / "out"
+    assert main(["analyze", "geometry/cantilever.toml", "--out", str(out), "--modes", "1", "--convergence",
+                 "--no-pictures"]) == 0
+    r = json.loads((out / "results.json").read_text())
+    assert r["modes"][0]["frequency_hz"] > 0 and "31 GB" in r["convergence"]["error"]
+    assert "No estimate: analysis.convergence: factorising" in (out / "report.md").read_text()

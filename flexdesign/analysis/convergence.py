@@ -131,9 +131,13 @@ def convergence_study(spec, finest, n_modes: int, method: str | None = None, cac
     from .system import method_of
 
     full = method_of(spec, method) == "full"
-    found = plan(spec, method, cache, size=finest.results["mesh"].get("size_m"), nodes=finest.results["mesh"]["nodes"])
-    results = [{**analyze(lv.spec, n_modes=n_modes, model=(geometry.build(lv.spec) if lv.model is None else lv.model)
-                          if full else None, method=method, cache=cache).results, **lv.facts()} for lv in found]
+    try:  # a level that cannot be meshed or would not fit loses the estimate, not the analysis: the table says why
+        found = plan(spec, method, cache, size=finest.results["mesh"].get("size_m"),
+                     nodes=finest.results["mesh"]["nodes"])
+        results = [{**analyze(lv.spec, n_modes=n_modes, model=(geometry.build(lv.spec) if lv.model is None else lv.model)
+                              if full else None, method=method, cache=cache).results, **lv.facts()} for lv in found]
+    except InputError as exc:
+        return {"error": str(exc)}
     return table_of_levels(finest.results, results)
 
 
