@@ -36,6 +36,7 @@ benchmark: install  # the slow tests (convergence series, the monolithic compari
 	$(BIN)/python benchmarks/vs_calculix.py
 	$(BIN)/python benchmarks/sensitivities.py --size "1.6 mm"
 	$(BIN)/python benchmarks/cad_export.py
+	$(BIN)/python benchmarks/convergence_parts.py
 
 check-readme: install  # every figure the README prints after a command, re-derived (the suite runs the fast ones)
 	$(BIN)/python benchmarks/check_readme.py
