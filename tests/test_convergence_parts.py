@@ -89,15 +89,19 @@ def test_a_part_that_coarsens_only_at_its_necks_is_refined_instead():
     """A lever's mesh coarsens only at its necks: 1.4x fewer nodes took 13x and 69x its neck size, meshes outside
     the asymptotic range.  A part's coarser levels stop at PART_COARSEST times its size; past it, its levels are
     finer ones."""
-    def count(factor):  # nodes falling slowly with the size: 1.32x fewer at 4x, 1.4x only at ~5.4x
+    def slow(factor):  # nodes falling slowly with the size: 1.32x fewer at 4x, 1.4x only at ~5.4x
         return int(1e6 / factor ** 0.2), None
 
     with pytest.raises(convergence.NoCoarserMesh):
-        convergence._levels(lambda f: f, count, 10**6, False, 2, convergence.PART_STEPS, convergence.PART_COARSEST)
-    found = convergence._levels(lambda f: f, count, 10**6, True, 2, convergence.PART_STEPS)
-    assert [n for _, n, _ in found] == [count(f)[0] for f, _, _ in found]
-    assert found[0][1] >= 1.25e6 and found[1][1] >= 1.4 * found[0][1]
-    assert convergence._levels(lambda f: f, count, 10**6, False, 2, convergence.PART_STEPS)[1][0] > convergence.PART_COARSEST
+        convergence._levels(lambda f: f, slow, 10**6, False, 2, most=convergence.PART_COARSEST)
+    assert convergence._levels(lambda f: f, slow, 10**6, False, 2, steps=14)[1][0] > convergence.PART_COARSEST
+
+    def refined(factor):  # a refined part: every size with the factor (nodes ~ factor^-2 here)
+        return int(1e6 / factor ** 2), None
+
+    found = convergence._levels(lambda f: f, refined, 10**6, True, 2, starts=convergence.PART_FINER)
+    assert [n for _, n, _ in found] == [refined(f)[0] for f, _, _ in found]
+    assert found[0][1] >= 1.25e6 and found[1][1] >= 1.4 * found[0][1] and found[0][0] == pytest.approx(1 / 1.32)
 
 
 def test_a_stage_checked_whole_says_what_its_levels_cannot_see(monkeypatch):

@@ -38,7 +38,6 @@ CONVERGED_BELOW = 0.01
 # size field is not the mesh - a kind's mesher may switch strategy with the size (a plan that no longer
 # pairs into quads falls back to a subdivided, finer mesh) - so a level's size grows until its mesh is coarser
 MIN_NODE_RATIO = (1.4, 1.25)  # medium vs reported, coarse vs medium
-PART_STEPS = 14  # the per-part search's growth steps (a whole mesh's: 8)
 PART_COARSEST = 4.0  # a part's coarsest level at most this many times its reported size
 # a part's finer levels start nearer: refining the shipped lever by 1.5 and 2.25 (its width layers and its plan
 # both) gave 2.4x and 6.4x its DOFs (721 k, 10 GB); by 1.1 it has 1.40x the nodes already
@@ -214,14 +213,13 @@ def part_levels(spec, group: str, cache=None) -> list:
     def variant(factor):
         return spec.with_part_scale(group, factor)
 
-    # a lever's mesh coarsens (and, above its default size, refines) only at its necks, few of its nodes: its
-    # coarser levels took 13x and 69x the neck size to have 1.4x fewer nodes - meshes far outside the asymptotic
-    # range - so a part coarsens by PART_COARSEST at most, else it is refined; its finer levels may lie 10x and
-    # more below the reported size (a design study's 1.6 mm, down to the lever's default: PART_STEPS 1.5 x 1.2^13)
+    # a lever's mesh coarsens only at its necks, few of its nodes: its coarser levels took 13x and 69x the neck size
+    # to have 1.4x fewer nodes - meshes far outside the asymptotic range - so a part coarsens by PART_COARSEST at
+    # most, else it is refined (every size with it: plan, width layers, blocks)
     try:
-        found, direction = _levels(variant, count, reported, False, 2, PART_STEPS, PART_COARSEST)[::-1], "coarser"
+        found, direction = _levels(variant, count, reported, False, 2, most=PART_COARSEST)[::-1], "coarser"
     except NoCoarserMesh:
-        found, direction = _levels(variant, count, reported, True, 2, PART_STEPS, starts=PART_FINER)[::-1], "finer"
+        found, direction = _levels(variant, count, reported, True, 2, starts=PART_FINER)[::-1], "finer"
     return [Level(s, None, direction, group, dict(s.mesh.part_scale)[group], n, reported) for s, n, _ in found]
 
 
