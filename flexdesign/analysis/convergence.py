@@ -169,12 +169,17 @@ def part_groups(spec, method: str | None = None) -> tuple[str, ...]:
     whose kind has them (geometry.MESH_GROUPS) at a mesh its parts refine with (the default or finer): each level
     then re-reduces one group, the others cached, and the estimate is per part — or () for one check of the whole
     mesh."""
-    from .system import method_of
-
-    if spec.kind not in geometry.MESH_GROUPS or method_of(spec, method) == "full":
+    if not _grouped(spec, method):
         return ()
     groups, _, per_part = geometry.MESH_GROUPS[spec.kind]
     return groups if per_part(spec.params, spec.mesh) else ()
+
+
+def _grouped(spec, method: str | None) -> bool:
+    """A stage of a kind with groups of parts (geometry.MESH_GROUPS), analysed from superelements."""
+    from .system import method_of
+
+    return spec.kind in geometry.MESH_GROUPS and method_of(spec, method) != "full"
 
 
 def level_count(spec, method: str | None = None) -> int:
@@ -192,9 +197,7 @@ def plan(spec, method: str | None = None, cache=None, index: int | None = None, 
         if nodes is None:
             nodes, size, _ = mesh_facts(spec, cache)
         found, direction = levels(spec, size, nodes, index if index is None else index % 2)
-        from .system import method_of
-
-        note = WHOLE_STAGE_NOTE if spec.kind in geometry.MESH_GROUPS and method_of(spec, method) != "full" else None
+        note = WHOLE_STAGE_NOTE if _grouped(spec, method) else None  # a grouped stage checked whole: too coarse
         return [Level(s, m, direction, note=note) for s, m in found]
     wanted = groups if index is None else [groups[index // 2]]
     found = [lv for g in wanted for lv in part_levels(spec, g, cache)]

@@ -214,10 +214,9 @@ def convergence_lines(conv: dict) -> list[str]:
     lines += ["| quantity | reported | extrapolated | est. error | " + " | ".join(conv["parts"]) + " | |",
               "|---|---|---|---|" + "---|" * len(conv["parts"]) + "---|"]
     for name, c in conv["quantities"].items():
-        ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
-        lines.append(f"| {name} ({c['unit']}) | {c['value']:.6g} | {ext} | {100 * c['estimated_relative_error']:.2f} % | "
-                     + " | ".join(f"{100 * e:.2f} %" for e in c["by_part"].values())
-                     + f" | {'converged' if c['converged'] else '**not converged**'} |")
+        ext, error, verdict = _estimate_cells(c)
+        lines.append(f"| {name} ({c['unit']}) | {c['value']:.6g} | {ext} | {error} | "
+                     + " | ".join(f"{100 * e:.2f} %" for e in c["by_part"].values()) + f" | {verdict} |")
     lines.append("")
     for part, t in conv["parts"].items():
         lines += [f"**The {part} meshed alone** (the other parts as reported):", ""] + level_table(t)
@@ -231,11 +230,15 @@ def level_table(conv: dict) -> list[str]:
     dofs = " / ".join(str(lv["dofs"]) for lv in conv["levels"])
     lines = [f"DOFs {dofs}.", "", f"| quantity | {heads} | extrapolated | est. error | |", "|---|---|---|---|---|---|---|"]
     for name, c in conv["quantities"].items():
-        ext = "—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}"
         v = [f"{x:.6g}" for x in c["values"]]
-        lines.append(f"| {name} ({c['unit']}) | {v[0]} | {v[1]} | {v[2]} | {ext} | "
-                     f"{100 * c['estimated_relative_error']:.2f} % | {'converged' if c['converged'] else '**not converged**'} |")
+        lines.append(f"| {name} ({c['unit']}) | {v[0]} | {v[1]} | {v[2]} | " + " | ".join(_estimate_cells(c)) + " |")
     return lines + [""]
+
+
+def _estimate_cells(c: dict) -> tuple[str, str, str]:
+    """A quantity's extrapolated value, estimated error and verdict as a convergence table's cells."""
+    return ("—" if c["extrapolated"] is None else f"{c['extrapolated']:.6g}",
+            f"{100 * c['estimated_relative_error']:.2f} %", "converged" if c["converged"] else "**not converged**")
 
 
 def _row(values, fmt="{:+.6f}"):

@@ -279,9 +279,10 @@ def attach_convergence(main: Job, levels: list[Job]):
 
 
 def convergence_from_levels(results: dict, levels: list[Job], quantities=None) -> dict:
-    """A point's convergence table from its two finished level points (``quantities`` as
-    :func:`~flexdesign.analysis.convergence.table`'s), or ``{"error": why}`` where a level failed, was not computed
-    or was meshed in the other direction."""
+    """A point's convergence table from its finished level points (``quantities`` as
+    :func:`~flexdesign.analysis.convergence.table`'s; :func:`~flexdesign.analysis.convergence.table_of_levels` pairs
+    them, per part where they are), or ``{"error": why}`` where a level failed, was not computed or a pair was meshed
+    in opposite directions."""
     from ..analysis.convergence import table_of_levels
 
     level_states = [finished(j.folder) for j in levels]
