@@ -6,6 +6,7 @@ default meshes in benchmarks/sensitivities.py)."""
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -206,6 +207,11 @@ def test_linear_budget_of_known_sensitivities():
     assert g["worst_case"] == pytest.approx(0.03 + 0.04)
     assert budget.too_large([budget.Source("c", "z", 1.0, 0.3, "uniform", "1")])  # +-30 %: no first-order answer
     assert not budget.too_large(sources)
+    # an actuator's misalignment (nominal 0) is an angle by its tolerance's name, whatever unit the caller knew:
+    # the tolerance command asks with none, and +-1 deg ran linear before
+    tilted = [budget.Source("actuator1.misalignment.0", "actuator_misalignment", 0.0, np.radians(d), "uniform", "")
+              for d in (1.0, 0.1)]
+    assert budget.too_large(tilted[:1]) and not budget.too_large(tilted[1:])
 
 
 def test_a_max_of_errors_takes_each_draws_largest_branch():
@@ -319,12 +325,103 @@ def test_study_scatter_gives_every_output_its_band(tmp_path):
     f1, p05, p95, std = (float(row[k]) for k in ("f1", "f1.p05", "f1.p95", "f1.std"))
     assert p05 < f1 < p95 and 0 < std < 0.1 * f1 and row["feasible"] == "True"
     assert math.isnan(float(row["z_to_x.std"])) and float(row["rz_per_z.std"]) > 0
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "are its first-order error budget at each point" in report and "may not hold" not in report
     no_scatter = [line for line in study if not line.startswith(("[tolerance]", "hinge_thickness", "limb_angle",
                                                                   "actuator_misalignment", "drive_guidance"))]
     (tmp_path / "bad.toml").write_text("\n".join(no_scatter))
     bad = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "needs the study's [tolerance]" in bad.stderr, bad.stderr
+
+
+def test_a_robust_studys_bands_say_where_first_order_is_stretched():
+    """The shipped robust study's [tolerance] holds each drive's guidance +-10 %, past the 5 % a first-order band
+    carries (`flexdesign tolerance` would run Monte Carlo there): its report and printout say so, by source."""
+    from flexdesign.studies import budget
+    from flexdesign.studies import run as studies
+
+    spec = studies.load(Path(__file__).parent.parent / "studies" / "li2021_robust.toml")
+    warning = budget.first_order_warning(spec.base, spec.pipeline.scatter)
+    assert "actuator1.guidance_scale +-10 % of its value" in warning and "monte-carlo" in warning
+    assert "misalignment" not in warning  # +-0.1 deg: within the 0.5 deg first order holds to
+    assert budget.first_order_warning(spec.base, (("drive_guidance", "0.02"),)) == ""
+
+
+def test_a_one_sided_difference_is_second_order():
+    """Where the morph refuses p - h (the spiral diaphragm's thickness: another number of graded boss layers), the
+    derivative comes from p + h and p + 2h, (4 f1 - f2 - 3 f0) / 2h: a perturbed model whose value carries a bias
+    C (p - p0)^2 (Rayleigh-Ritz on the nominal modes, C large where the design velocity strains elements a mode
+    barely moves) gave f' + C h one-sided; here C = 1e8 would have made 3 into 1e4.  Where p + 2h is refused too,
+    first order, and the method says so."""
+    from dataclasses import dataclass
+
+    from flexdesign.geometry.morph import MorphError
+
+    @dataclass
+    class Spec:
+        params: dict
+        kind: str = "fake"
+
+    class Model:
+        method, blocks, last, pair_shapes = "semi-analytic (h = 1e-4 p)", {}, [], []
+        far_refused = False
+
+        def perturbed(self, spec, parameter, sign):
+            x = float(spec.params["x"].split()[0])
+            if x < 1.0 or (self.far_refused and x > 1.00015):
+                raise MorphError("other curves")
+            return {"f": 2 + 3 * x + 50 * (x - 1) ** 2 + 1e8 * (x - 1) ** 2}
+
+    base = {"f": 5.0}
+    for far_refused, expected in ((False, 3.0), (True, 3.0 + (50 + 1e8) * 1e-4)):
+        model = Model()
+        model.far_refused = far_refused
+        p = sensitivity.Parameter("x", 1.0, "m", "length")
+        plus, minus, span = sensitivity._morphed_pair(model, Spec({"x": "1 m"}), p, 1e-4, base)
+        assert (plus["f"] - minus["f"]) / span == pytest.approx(expected, rel=1e-6)
+        assert ("first order" in p.method) == far_refused and "one-sided (not p - h" in p.method
+
+
+def test_a_comparisons_linear_tolerance_is_each_designs_own_budget(tmp_path):
+    """[tolerance] method = "linear" in a comparison: no samples; each design's nominal point carries its linear
+    budget (the outputs' .p05/.p95/.std), the report's tolerance table says so, the verdict judges a tolerance output
+    by its band's worse side; samples or a list parameter's scatter with it are refused by name.  (The actuators'
+    scatter only: no part changes, each sensitivity is a dense stage solve.)"""
+    from test_stage_kinds import SMALL_STAGE, toml_text
+
+    from flexdesign.report import study_output
+    from flexdesign.studies import run as studies
+
+    for name, mass in (("light", "1 kg"), ("heavy", "2 kg")):
+        (tmp_path / f"{name}.toml").write_text(toml_text({**SMALL_STAGE, "movable_mass": mass,
+                                                          "mesh": {"size": "1.2 mm"}}))
+    scatter = '{ stage = { hinge_thickness = "0 um", limb_angle = "0 deg", actuator_misalignment = "0.1 deg" } }'
+    text = "\n".join(['[designs.light]', 'base = "light.toml"', '[designs.heavy]', 'base = "heavy.toml"',
+                      '[tolerance]', 'method = "linear"', 'outputs = ["f1", "z_to_x"]', f"light = {scatter}",
+                      "heavy = " + scatter.replace('"0.1 deg"', '"0.1 deg", drive_guidance = 0.1'), '[outputs]', 'f1 = "modes.0.frequency_hz"', 'z_to_x = "coupling.z.ratio.x"',
+                      '[verdict]', 'f1 = "higher"', '[analysis]', 'modes = 3', ''])
+    (tmp_path / "cmp.toml").write_text(text)
+    spec = studies.load(tmp_path / "cmp.toml")
+    result = studies.run(spec, tmp_path / "out")
+    study_output.write(spec, result, tmp_path / "out", 0.0)
+    assert not result.failed and not [r for r in result.rows if r["role"] == "tolerance"]
+    for design in ("light", "heavy"):
+        f1 = result.tolerance[design]["f1"]
+        assert f1["p5"] < f1["median"] < f1["p95"] and f1["samples"] == 0 and f1["method"] == "linear"
+        assert "z_to_x" not in result.tolerance[design]  # a ratio: no sensitivity, no band
+    line = next(v for v in result.verdict if v["what"].startswith("tolerance"))
+    assert line["what"] == "tolerance 5 % (linear budget)" and line["winner"] == "light"
+    assert line["values"]["light"] == result.tolerance["light"]["f1"]["p5"]
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "First-order error budget of each design" in report and "no band (no sensitivity)" in report
+    # the heavy design's guidance +-10 % is past what first order carries (5 %): its report says so, the light's not
+    assert "heavy: A first-order band may not hold for: actuator1.guidance_scale" in report and "light: A first-order" not in report
+    for bad, where in (("samples = 4", "tolerance.samples"), ("differences = [\"f1\"]", "tolerance.differences")):
+        (tmp_path / "bad.toml").write_text(text.replace('method = "linear"', f'method = "linear"\n{bad}'))
+        run = subprocess.run([sys.executable, "-m", "flexdesign", "study", str(tmp_path / "bad.toml"), "--check"],
+                             capture_output=True, text=True)
+        assert run.returncode == 2 and where in run.stderr, run.stderr
 
 
 @pytest.mark.parametrize("part_name, key", [("lever1", "lever.hinge_thickness"),

@@ -396,12 +396,37 @@ def _morphed_pair(model, spec, p: Parameter, relative: float, base: dict) -> tup
         p.method = model.method.replace("h = 1e-4 p", f"h = {relative:g} p")
         if refused:
             (sign, why), = refused.items()
-            p.method += f"; one-sided (not p {'+' if sign > 0 else '-'} h, {why})"
-            sides[sign] = base
-            return sides[+1], sides[-1], p.step
+            return _one_sided(model, spec, p, -sign, sides[-sign], base, why)
         return sides[+1], sides[-1], 2 * p.step
     except InputError as exc:
         raise MorphError(str(exc)) from None
+
+
+def _one_sided(model, spec, p: Parameter, side: int, near: dict, base: dict, why: str) -> tuple[dict, dict, float]:
+    """The derivative from one side only (``side`` +1: p + h and p + 2h), second order: (4 f(p + h) - f(p + 2h) -
+    3 f(p)) / 2h, returned as the (plus, minus, span) a central pair gives.  A first-order one-sided difference of
+    the morphed side against the nominal keeps the perturbed model's own O(h^2) bias / h: its modes are
+    Rayleigh-Ritz on the nominal ones, whose error grows as (C h)^2 with C large where the design velocity strains
+    elements the mode barely moves (the spiral diaphragm's thickness, p - h refused: tilt modes' p df/dp 1609
+    against 1151 Hz of the morphed model's own eigenvalues, 40 % off); the central pair cancels it, so does this.
+    Where p + 2h is refused too: first order, said."""
+    from ..geometry.morph import MorphError
+
+    p.method += f"; one-sided (not p {'-' if side > 0 else '+'} h, {why})"
+    blocks = model.blocks.get(side)
+    try:
+        far = model.perturbed(with_value(spec, p, p.value + 2 * side * p.step), f"{p.key}:{2 * p.step!r}", side)
+    except (MorphError, InputError) as exc:
+        p.method += f", first order (p {'+' if side > 0 else '-'} 2h refused too: {exc})"
+        model.blocks[side] = blocks
+        return (near, base, p.step) if side > 0 else (base, near, p.step)
+    p.method += ", second order (p, p + h, p + 2h)".replace("+", "+" if side > 0 else "-")
+    if blocks is not None:  # the pairs' 2 x 2 matrices the same way
+        nominal = [model.analysis.system.modal_matrices(S) for S in model.pair_shapes]
+        model.blocks[side] = [tuple(4 * a - b - 2 * c for a, b, c in zip(bn, bf, b0))
+                              for bn, bf, b0 in zip(blocks, model.blocks[side], nominal)]
+    combined = {f: 4 * near[f] - far[f] - 2 * base[f] for f in near if f in far and f in base}
+    return (combined, base, 2 * p.step) if side > 0 else (base, combined, 2 * p.step)
 
 
 def check(spec, s: Sensitivities, keys: list[str] | None = None, steps=(0.01, 0.02, 0.03, 0.04, 0.05),

@@ -136,8 +136,12 @@ SCATTER = Table("scatter", "a list parameter's manufacturing errors, each entry 
     Field("count", Integer(), REQUIRED, "entries", minimum=1, maximum=10000),
     Field("within", Quantity("length"), REQUIRED, "the tolerance", minimum=0.0),
 ])
+TOLERANCE_METHODS = ("monte-carlo", "linear")
 TOLERANCE = Table("tolerance", "manufacturing scatter on the nominal pair: samples, seed, outputs, differences, and "
                   "per design a table of its scattered list parameters", [
+    Field("method", Choice(TOLERANCE_METHODS), "monte-carlo", "monte-carlo: `samples` scattered points per design; "
+          "linear: each design's first-order budget from its sensitivities at its own point (a z_tilt_stage's `stage` "
+          "scatter; no samples), its outputs' 5-95 % band and standard deviation"),
     Field("samples", Integer(), 0, "samples per design (0: none)", minimum=0, maximum=10000),
     Field("seed", Integer(), 1, "the random seed"),
     Field("outputs", ListOf(Text("an output")), None, "summarised over the samples"),
@@ -256,6 +260,7 @@ class ComparisonSpec:
     pipeline: Pipeline
     report: dict = field(default_factory=dict)
     allow_missing: bool = False
+    tolerance_method: str = "monte-carlo"  # [tolerance] method: samples, or each design's linear budget
 
     @property
     def modes(self) -> int:
@@ -502,6 +507,8 @@ def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
             d.tolerance[key] = (e["count"], e["within"])
     if tol["samples"] == 1:
         refuse("tolerance.samples", "got 1", "0 (none) or >= 2 samples for a distribution")
+    if tol["method"] == "linear":
+        _linear_tolerance(tol, designs, outputs)
     for key in ("outputs", "differences"):
         for o in tol[key] or []:
             if o not in outputs:
@@ -515,7 +522,28 @@ def parse_comparison(data: dict, path: Path, text: str) -> ComparisonSpec:
                           verdict=verdict, match_output=match_output, match_tolerance=match_tolerance, sweep=sweep,
                           samples=tol["samples"], seed=tol["seed"], tolerance_outputs=tol["outputs"] or [],
                           differences=tol["differences"] or [], pipeline=pipe, report=v["report"] or {},
-                          allow_missing=v["allow_missing"])
+                          allow_missing=v["allow_missing"], tolerance_method=tol["method"])
+
+
+def _linear_tolerance(tol: dict, designs: list, outputs: dict):
+    """[tolerance] method = "linear": each design with a `stage` scatter computes its linear budget at its own
+    point (its pipeline's scatter, as a study's [tolerance]); samples and list-parameter scatter are Monte Carlo's."""
+    if tol["samples"]:
+        refuse("tolerance.samples", f"got {tol['samples']} with method = \"linear\"", "no samples (a linear budget "
+               "draws none), or method = \"monte-carlo\"")
+    if tol["differences"]:
+        refuse("tolerance.differences", "given with method = \"linear\"", "none (a linear budget's band is already "
+               "the change from the nominal), or method = \"monte-carlo\"")
+    for d in designs:
+        for key in d.tolerance:
+            refuse(f"tolerance.{d.name}.{key}", "a list parameter's scatter with method = \"linear\"",
+                   "a z_tilt_stage's `stage` scatter, or method = \"monte-carlo\"")
+        if d.stage_scatter:
+            d.study.pipeline = _with_sensitivities(d.study.pipeline, outputs, (),
+                                                   tuple(sorted(d.stage_scatter.items())))
+    if not any(d.stage_scatter for d in designs):
+        refuse("tolerance", "method = \"linear\" without a design's `stage` scatter",
+               "a [tolerance.<design>] stage = {...} table for at least one z_tilt_stage design")
 
 
 def _match(m: dict, designs: list, outputs: dict):

@@ -106,6 +106,8 @@ def tolerance_lines(comp, result, names) -> list[str]:
             "guider's thickness and slots, each actuator's axis and guidance; each uniform within ±), "
             + ", ".join(f"{k} {v}" for k, v in d.stage_scatter.items()) + ", the rest at that command's defaults"
             for d in staged)
+    if comp.tolerance_method == "linear":
+        return _linear_tolerance_lines(comp, result, names, specs)
     out = [f"{comp.samples} samples per design (seed {comp.seed}) around the nominal pair; {specs}.", "",
            "The worst sample is the lowest where the verdict says higher is better, the highest where lower is, "
            "else the farthest from the median; the table lists the tolerance outputs, then the verdict's.", "",
@@ -119,6 +121,27 @@ def tolerance_lines(comp, result, names) -> list[str]:
                 out.append(f"| `{o}` | {d} | {_fmt(s['median'])} | {_fmt(s['p5'])} | {_fmt(s['p95'])} | "
                            f"{_fmt(s['min'])} | {_fmt(s['max'])} | {_fmt(s.get('worst'))} | "
                            f"`{s.get('worst_key')}` | {s['samples']} |")
+    return out
+
+
+def _linear_tolerance_lines(comp, result, names, specs: str) -> list[str]:
+    """The tolerance table of a linear budget: each design's band at its own nominal point, no samples."""
+    out = [f"First-order error budget of each design at its nominal point (its design sensitivities times each "
+           f"tolerance; the 5-95 % band of the stated distributions, no samples drawn): {specs}. An output "
+           "without a sensitivity (a coupling ratio) has no band; `flexdesign tolerance --method monte-carlo` on the "
+           "design's file gives one, and says where a tolerance is too large for a first-order answer.", ""]
+    for name, warning in result.scatter_warnings.items():
+        out += [f"{name}: {warning}", ""]
+    out += ["| output | design | nominal | 5 % | 95 % | std |", "|---|---|---|---|---|---|"]
+    shown = list(comp.tolerance_outputs) + [o for o in comp.verdict if o not in comp.tolerance_outputs]
+    for o in shown:
+        for d in names:
+            s = result.tolerance.get(d, {}).get(o)
+            if s:
+                out.append(f"| `{o}` | {d} | {_fmt(s['median'])} | {_fmt(s['p5'])} | {_fmt(s['p95'])} | "
+                           f"{_fmt(s['std'])} |")
+            elif o in comp.tolerance_outputs:
+                out.append(f"| `{o}` | {d} | — | no band (no sensitivity) | | |")
     return out
 
 

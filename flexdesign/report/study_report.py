@@ -347,6 +347,7 @@ def write_reports(study, result, folder: Path, seconds: float):
     md = [f"# Study {study.path.stem}", "", f"Base description: `{study.base_path.name}`; {how}, "
           f"{len(rows)} points ({n_ok} ok, {len(rows) - n_ok} failed); this run {seconds:.1f} s, the points' "
           f"compute time {compute:.0f} s (a resumed run reuses finished points).", ""]
+    md += scatter_lines(study, result)
     # the answer first (the verdict, the best point, the paper's numbers, the pictures), then every point folded
     md += optimisation_lines(study, rows, o) + paper_table(study, rows)
     md += [f"![{i}]({i})" for i in images]
@@ -389,6 +390,17 @@ def markdown_to_html(lines: list[str], title: str) -> str:
     return to_html(lines, title)
 
 
+def scatter_lines(study, result) -> list[str]:
+    """What a study's [tolerance] gives its points (each output's linear band) and where first order is stretched."""
+    if not study.pipeline.scatter:
+        return []
+    given = ", ".join(f"{k} {v}" for k, v in study.pipeline.scatter)
+    warning = result.scatter_warning
+    return [f"Scatter ([tolerance]: {given}, the rest at `flexdesign tolerance`'s defaults): every output's "
+            "`.p05`, `.p95` and `.std` are its first-order error budget at each point (sensitivity times "
+            "tolerance), not samples." + (f" {warning}" if warning else ""), ""]
+
+
 def study_lines(spec, result, out: Path) -> list[str]:
     """What ``flexdesign study`` prints of a sweep, sample or optimisation: every point's parameters and outputs."""
     names = list(spec.parameters) + list(spec.outputs)
@@ -398,6 +410,8 @@ def study_lines(spec, result, out: Path) -> list[str]:
         lines.append("  ".join(f"{v:>14.6g}" if isinstance(v, float) else f"{str(v):>14}" for v in vals)
                      + f"  {r['status']}" + (f" ({r['error']})" if r.get("error") else ""))
     n_ok = len(result.rows) - result.failed
+    if result.scatter_warning:
+        lines.append(f"study: warning: {result.scatter_warning}")
     lines.append(f"{len(result.rows)} points, {n_ok} ok, {result.failed} failed; wrote {out / 'results.csv'} and "
                  f"{out / 'report.md'}")
     return lines

@@ -70,7 +70,7 @@ def too_large(found: list[Source]) -> list[str]:
         if s.nominal and s.tolerance / abs(s.nominal) > LINEAR_LIMIT:
             out.append(f"{s.key} +-{100 * s.tolerance / abs(s.nominal):.3g} % of its value (first order holds to "
                        f"{100 * LINEAR_LIMIT:g} %)")
-        elif not s.nominal and s.unit == "rad" and s.tolerance > ANGLE_LIMIT:
+        elif not s.nominal and (s.unit == "rad" or scatter_model.KINDS.get(s.name) == "angle") and s.tolerance > ANGLE_LIMIT:
             out.append(f"{s.key} +-{math.degrees(s.tolerance):.3g} deg (first order holds to "
                        f"{math.degrees(ANGLE_LIMIT):g} deg)")
     return out
@@ -178,6 +178,17 @@ def scatter_sources(description: dict, scatter) -> list[Source]:
     return sources(description, tolerances, shapes, {})
 
 
+def first_order_warning(description: dict, scatter) -> str:
+    """The sentence a study's or comparison's report gives its linear bands where a tolerance of its [tolerance] is
+    past what a first-order answer carries (:func:`too_large`; ``flexdesign tolerance`` would run Monte Carlo
+    there), "" where every one is within it."""
+    large = too_large(scatter_sources(description, scatter))
+    if not large:
+        return ""
+    return (f"A first-order band may not hold for: {'; '.join(large)} (`flexdesign tolerance` would run Monte Carlo "
+            "here): check the chosen design with `flexdesign tolerance FILE --method monte-carlo`.")
+
+
 def output_statistics(outputs: dict, results: dict, found: list[Source], seed: int = 1) -> dict:
     """``{name.p05, name.p95, name.std}`` of every output with a gradient (:mod:`.gradients`) under the sources:
     its linear budget at this point (nan where an output has none: a ratio, a simulation metric).  A key-path
@@ -230,5 +241,5 @@ def statistics(budget: Budget) -> dict:
     return out
 
 
-__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "linear", "output_statistics",
+__all__ = ["Budget", "LINEAR_LIMIT", "Source", "figures", "first_order_warning", "linear", "output_statistics",
            "pair_spreads", "scatter_sources", "sources", "statistics", "too_large"]

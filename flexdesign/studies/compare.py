@@ -77,6 +77,7 @@ class ComparisonResult:
     nominal: object
     tolerance: dict  # design -> output -> statistics
     verdict: list = field(default_factory=list)  # :func:`verdict` lines
+    scatter_warnings: dict = field(default_factory=dict)  # design -> where its linear band stretches first order
 
     @property
     def failed(self) -> int:
@@ -243,11 +244,42 @@ def _collect(comp, chains: list[Chain], nominal: Chain, samples: list, levels: d
             _relative_to(comp, r, nominal_pair["rows"][d.name])
         rows.append(r)
         tolerance_rows[d.name].append(r)
+    if comp.tolerance_method == "linear":
+        from .budget import first_order_warning
+
+        scattered = [d for d in comp.designs if d.study.pipeline.scatter]
+        warnings = {d.name: first_order_warning(d.study.base, d.study.pipeline.scatter) for d in scattered}
+        return ComparisonResult(rows, pairs, nominal.sweep, {d.name: linear_statistics(nominal_pair["rows"][d.name],
+                                                                                        comp.outputs)
+                                                             for d in scattered},
+                                scatter_warnings={k: v for k, v in warnings.items() if v})
     # every output is summarised over the samples (a verdict figure's worst sample is the one to see: a safety
     # factor below 1 hides in a band of the others), the verdict giving each its sense
     senses = dict(comp.verdict)
     return ComparisonResult(rows, pairs, nominal.sweep, {name: summarise(rs, list(comp.outputs), senses)
                                                          for name, rs in tolerance_rows.items() if rs})
+
+
+def linear_statistics(nominal_row: dict, outputs) -> dict:
+    """A design's tolerance statistics from its nominal point's linear budget (its row's ``name.p05``, ``.p95``,
+    ``.std``: :func:`.budget.output_statistics`), in :func:`.tolerance.summarise`'s keys: the median is the
+    nominal (first order), no sample, no worst one; an output without a band (nan: no sensitivity) is left out.
+
+    >>> linear_statistics({"status": "ok", "f": 10.0, "f.p05": 9.0, "f.p95": 11.0, "f.std": 0.6, "r": 2.0,
+    ...                    "r.p05": float("nan")}, ["f", "r"])["f"]["p95"]
+    11.0
+    """
+    if nominal_row.get("status") != "ok":
+        return {}
+    out = {}
+    for name in outputs:
+        band = [nominal_row.get(f"{name}.{s}") for s in ("p05", "p95", "std")]
+        value = nominal_row.get(name)
+        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in band + [value]):
+            continue
+        out[name] = {"median": float(value), "std": band[2], "p5": band[0], "p95": band[1], "min": None, "max": None,
+                     "worst": None, "worst_key": None, "samples": 0, "not_finite": 0, "method": "linear"}
+    return out
 
 
 def _row(d, j: Job, role: str, sweep) -> dict:
@@ -279,7 +311,11 @@ def verdict(comp, result: ComparisonResult) -> list[dict]:
     for name, sense in comp.verdict.items():
         judged = name in comp.tolerance_outputs and result.tolerance
         entries = [("nominal" + (" (not judged)" if judged else ""), {d: pair["rows"][d].get(name) for d in pair["rows"]})]
-        if judged:  # a symmetric drawing's parasitic motion is meshing noise: judge the scatter's median
+        if judged and comp.tolerance_method == "linear":  # first order: the band's worse side, 5 % of builds beyond
+            side = "p5" if sense > 0 else "p95"
+            entries.append((f"tolerance {'5' if sense > 0 else '95'} % (linear budget)",
+                            {d: result.tolerance.get(d, {}).get(name, {}).get(side) for d in pair["rows"]}))
+        elif judged:  # a symmetric drawing's parasitic motion is meshing noise: judge the scatter's median
             entries.append(("tolerance median", {d: result.tolerance.get(d, {}).get(name, {}).get("median")
                                                  for d in pair["rows"]}))
         for what, values in entries:

@@ -51,8 +51,14 @@ def run(spec, out, workers: int = 1, scheduler: str | None = None, resume: bool 
             return compare.run(spec, out, executor, resume, cache, progress)
         constraints = constraints_of(spec)
         if spec.optimize:
-            return optimize.optimise(spec, constraints, out, executor, resume, cache, progress)
-        return sweep.run(spec, constraints, out, executor, resume, cache, progress)
+            result = optimize.optimise(spec, constraints, out, executor, resume, cache, progress)
+        else:
+            result = sweep.run(spec, constraints, out, executor, resume, cache, progress)
+    if spec.pipeline.scatter:  # said with the bands: where a tolerance is past what first order carries
+        from .budget import first_order_warning
+
+        result.scatter_warning = first_order_warning(spec.base, spec.pipeline.scatter)
+    return result
 
 
 def constraints_of(spec) -> list:

@@ -18,6 +18,7 @@ class StudyResult:
     rows: list
     optimisation: dict | None = None
     failed: int = 0
+    scatter_warning: str = ""  # where the study's [tolerance] is past what a first-order band carries
 
     def __post_init__(self):
         self.failed = sum(r["status"] != "ok" for r in self.rows)
