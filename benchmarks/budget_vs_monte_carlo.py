@@ -68,7 +68,10 @@ def main():
     print(f"{'figure':28s} {'nominal':>12s} {'MC median':>12s} {'MC std':>10s} {'linear std':>10s} {'linear/MC-1':>11s}")
     for f in FIGURES:
         v = np.array([lookup(r, f) for r in samples], float)
-        b = budget[f]
+        b = budget.get(f)
+        if b is None:  # no derivative (a symmetric design's parasitic motion at round-off: budget.md's notes)
+            print(f"{f:28s} {'':12s} {np.median(v):12.6g} {v.std(ddof=1):10.4g} {'no band':>10s}")
+            continue
         pair = "  (a mode pair)" if b.get("pair") else ""
         print(f"{f:28s} {b['nominal']:12.6g} {np.median(v):12.6g} {v.std(ddof=1):10.4g} {b['std']:10.4g} "
               f"{100 * (b['std'] / v.std(ddof=1) - 1):+10.1f} %{pair}")
