@@ -312,6 +312,21 @@ def test_tolerance_spec_judges_each_sample_as_built(tmp_path):
     assert not (tmp_path / "lin").exists()
 
 
+def test_a_linear_budget_asked_past_first_order_says_so(tmp_path, capsys):
+    """``tolerance --method linear`` with an actuator axis +-1 deg (first order holds to 0.5 deg; the command's
+    default there is Monte Carlo): the budget is made as asked, and both the printout and budget.md say where it may
+    not hold (the angle limit read a unit the command never gave: +-1 deg ran linear without a word)."""
+    from flexdesign.cli import main
+
+    (tmp_path / "stage.toml").write_text(toml_text({**SMALL_STAGE, "mesh": {"size": "1.2 mm"}}))
+    scatter = ["--tolerance", "hinge_thickness=0 um", "--tolerance", "limb_angle=0 deg", "--tolerance",
+               "actuator_misalignment=1 deg"]
+    assert main(["tolerance", str(tmp_path / "stage.toml"), "--out", str(tmp_path / "lin"), "--method", "linear",
+                 "--cache", str(tmp_path / "c"), "-q", *scatter]) == 0
+    assert "a first-order answer may not hold: actuator1.misalignment.0 +-1 deg" in capsys.readouterr().out
+    assert "a first-order band may not hold for: actuator1.misalignment.0 +-1 deg" in (tmp_path / "lin" / "budget.md").read_text()
+
+
 @pytest.mark.slow  # ~15-30 s: make benchmark runs it
 def test_tolerance_scatter_breaks_the_symmetry(tmp_path, capsys):
     """Each lever and the guider perturbed within +-10 um / +-0.05 deg: reproducible for a seed, and the

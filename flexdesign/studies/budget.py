@@ -95,7 +95,10 @@ def linear(path, base: dict, tolerances: dict, shapes: dict, method: str | None 
     results = pipeline.results(point)
     point.release()
     s = point.sensitivities
-    budget = Budget(found, figures(s, found, seed, sensitivity.first_of_labels(results)), list(s.notes))
+    large = too_large(found)  # asked for linear anyway (the command's default is Monte Carlo there): said in budget.md
+    notes = ([f"a first-order band may not hold for: {'; '.join(large)} (check with --method monte-carlo)"]
+             if large else []) + list(s.notes)
+    budget = Budget(found, figures(s, found, seed, sensitivity.first_of_labels(results)), notes)
     for k in paired_modes(results):  # a pair splits at first order in |dp|: its band from its 2 x 2 problem
         f = f"modes.{k}.frequency_hz"
         if f in budget.figures:
