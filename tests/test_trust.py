@@ -248,7 +248,8 @@ def test_a_comparison_summary_names_the_worst_sample(tmp_path):
     stats = summarise(rows, ["safety_factor", "tilt"], {"safety_factor": +1})
     assert stats["safety_factor"]["worst"] == 0.967 and stats["safety_factor"]["worst_key"] == "s2"
     assert stats["tilt"]["worst_key"] == "s4"  # no sense: the farthest from the median
-    comp = SimpleNamespace(samples=5, seed=1, designs=[], tolerance_outputs=["tilt"], verdict={"safety_factor": +1})
+    comp = SimpleNamespace(samples=5, seed=1, designs=[], tolerance_outputs=["tilt"], verdict={"safety_factor": +1},
+                           tolerance_method="monte-carlo")
     text = "\n".join(tolerance_lines(comp, SimpleNamespace(tolerance={"notch": stats}), ["notch"]))
     assert "| `safety_factor` | notch |" in text and "0.967" in text and "`s2`" in text
 
