@@ -137,3 +137,13 @@ def test_a_check_that_cannot_be_made_keeps_the_analysis(tmp_path, monkeypatch):
     r = json.loads((out / "results.json").read_text())
     assert r["modes"][0]["frequency_hz"] > 0 and "31 GB" in r["convergence"]["error"]
     assert "No estimate: analysis.convergence: factorising" in (out / "report.md").read_text()
+
+
+def test_a_mesh_that_does_not_refine_steadily_says_what_it_found():
+    """The Li notch design's levers at 1.6 mm: 94 k nodes, and 86 k, 91 k, 85 k at finer sizes - the refusal names
+    the counts it found (it said the mesh "does not change with the size", which it did)."""
+    from flexdesign.errors import InputError
+
+    counts = iter([86_232, 90_677, 85_225, 88_000, 87_000, 86_500, 89_000, 90_000])
+    with pytest.raises(InputError, match=r"no mesh with 1.25x the 94485 nodes .*found 86232, 90677, 85225"):
+        convergence._levels(lambda factor: factor, lambda spec: (next(counts), None), 94_485, finer=True, depth=1)

@@ -351,22 +351,28 @@ def _levels(variant, count, nodes: int, finer: bool, depth: int, steps: int = 8,
     levels, previous, factor = [], nodes, 1.0
     for start, ratio in list(zip(sorted(starts), ratios))[:depth]:
         factor = max(start, factor * 1.2) if levels else start
-        found = None
+        found, tried = None, []
         for _ in range(steps):
             if factor > most:
                 break
             level_spec = variant(1 / factor if finer else factor)
             n, model = count(level_spec)
+            tried.append(n)
             if (n >= ratio * previous) if finer else (n * ratio <= previous):
                 found = (level_spec, n, model)
                 break
             factor *= 1.2
         if found is None:
+            # the counts said as found: a mesher whose node count does not follow the size (a plan that pairs into
+            # quads at one size and not at the next) is told apart from one that does not change at all
+            seen = f"{', '.join(map(str, tried))} nodes" if tried else "none meshed"
             if finer:
-                raise InputError(f"analysis.convergence: no mesh finer than {previous} nodes down to 1/{factor:.3g} "
-                                 "of the reported element size; this part's mesh does not change with the size")
-            raise NoCoarserMesh(f"analysis.convergence: no mesh coarser than {previous} nodes up to {factor:.3g} "
-                                "times the reported element size; this part's mesh does not coarsen with the size")
+                raise InputError(f"analysis.convergence: no mesh with {ratio:g}x the {previous} nodes of the last one "
+                                 f"down to 1/{factor:.3g} of the reported element size (found {seen}): this part's "
+                                 "mesh does not refine steadily with the size")
+            raise NoCoarserMesh(f"analysis.convergence: no mesh with 1/{ratio:g} of the {previous} nodes of the last "
+                                f"one up to {factor:.3g} times the reported element size (found {seen}): this part's "
+                                "mesh does not coarsen steadily with the size")
         levels.append(found)
         previous = n
     return levels
