@@ -321,8 +321,7 @@ class NoCoarserMesh(InputError):
 def finer_levels(spec, size: float, reported_nodes: int) -> list:
     """Two finer levels' (spec, model), coarser first: element size /1.5 and /2.25, each shrunk until its
     mesh has MIN_NODE_RATIO times more nodes than the next coarser one."""
-    return [(s, m) for s, _, m in _levels(lambda f: spec.with_mesh_size(size * f), _whole_count, reported_nodes,
-                                          finer=True, depth=len(LEVEL_FACTORS))]
+    return _whole_levels(spec, size, reported_nodes, finer=True, depth=len(LEVEL_FACTORS))
 
 
 def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len(LEVEL_FACTORS)) -> list:
@@ -332,13 +331,16 @@ def coarser_levels(spec, size: float | None, finest_nodes: int, depth: int = len
     if size is None or spec.kind == "mesh":
         raise InputError("analysis.convergence: this part's mesh comes from a file and cannot be remeshed; "
                          "use a kind that meshes itself (box, step, the flexure kinds)")
-    return [(s, m) for s, _, m in _levels(lambda f: spec.with_mesh_size(size * f), _whole_count, finest_nodes,
-                                          finer=False, depth=depth)[::-1]]
+    return _whole_levels(spec, size, finest_nodes, finer=False, depth=depth)[::-1]
 
 
-def _whole_count(spec):
-    n, _, model = mesh_facts(spec)
-    return n, model
+def _whole_levels(spec, size: float, nodes: int, finer: bool, depth: int) -> list:
+    """:func:`_levels` of the whole mesh (its [mesh] size scaled), as (spec, model or None), nearest first."""
+    def count(s):
+        n, _, model = mesh_facts(s)
+        return n, model
+
+    return [(s, m) for s, _, m in _levels(lambda f: spec.with_mesh_size(size * f), count, nodes, finer, depth)]
 
 
 def _levels(variant, count, nodes: int, finer: bool, depth: int, steps: int = 8, most: float = math.inf,

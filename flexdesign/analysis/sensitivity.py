@@ -418,7 +418,6 @@ def _one_sided(model, spec, p: Parameter, side: int, near: dict, base: dict, why
         far = model.perturbed(with_value(spec, p, p.value + 2 * side * p.step), f"{p.key}:{2 * p.step!r}", side)
     except (MorphError, InputError) as exc:
         p.method += f", first order (p {'+' if side > 0 else '-'} 2h refused too: {exc})"
-        model.blocks[side] = blocks
         return (near, base, p.step) if side > 0 else (base, near, p.step)
     p.method += ", second order (p, p + h, p + 2h)".replace("+", "+" if side > 0 else "-")
     if blocks is not None:  # the pairs' 2 x 2 matrices the same way
